@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.25)
+project(lancio VERSION 0.1.0 LANGUAGES C CXX)
+
+# lancio: a learned Cartesian controller for an iCub-like arm. See README.md and ../shared/DESIGN.md.
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(LANCIO_BUILD_TESTS "Build unit and HIL tests" ON)
+option(LANCIO_BUILD_HIL "Build the HIL simulator (needs ODE)" ON)
+option(LANCIO_BUILD_HOST "Build the host CLI (needs NLopt)" ON)
+option(LANCIO_BUILD_BENCHMARKS "Build Google Benchmark targets" ON)
+option(LANCIO_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+# Warnings as errors for every target we own.
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
+
+if(LANCIO_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+
+if(LANCIO_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+add_subdirectory(common)
+add_subdirectory(firmware)
+if(LANCIO_BUILD_HIL)
+  add_subdirectory(hil)
+endif()
+if(LANCIO_BUILD_HOST)
+  add_subdirectory(host)
+endif()
+if(LANCIO_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,1 @@
+#include "lancio/common/protocol.hpp"
