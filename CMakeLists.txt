@@ -28,6 +28,12 @@ if(LANCIO_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  if(EXISTS ${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)
+    include(${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)  # lancio_add_hil_test(): runs a test through hil/with-vcan
+  endif()
+endif()
+if(LANCIO_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
 endif()
 
 add_subdirectory(common)
