@@ -1,0 +1,77 @@
+#pragma once
+// The plan format (DESIGN.md "Plans, models, datasets"): what the host uploads and lancio-rt executes.
+// Versioned, little-endian binary, CRC-32 checked, size-bounded. Parsing and validation never allocate and
+// report the first field that is wrong; a failed parse leaves the output plan untouched.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string_view>
+
+#include "lancio/common/error.hpp"
+
+namespace lancio::plan {
+
+inline constexpr int kMaxSteps = 1000;
+inline constexpr int kJoints = 7;
+inline constexpr std::uint16_t kVersion = 1;
+inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'P'};
+inline constexpr std::size_t kHeaderBytes = 60;
+inline constexpr std::size_t kBytesPerStep = (kJoints + 3) * 8;
+inline constexpr std::size_t kMaxBytes = kHeaderBytes + kMaxSteps * kBytesPerStep + 4;
+inline constexpr std::uint32_t kDefaultLeadUs = 460000;  // hand-open lead: 0.46 s (the hand needs <= 0.425 s)
+
+// Values are the ControlMode bytes of the protocol.
+enum class JointMode : std::uint8_t { velocity = 0x02, torque = 0x03 };
+
+// A plan in memory. Fixed capacity (about 80 KB): keep one in static or caller-owned storage.
+struct Plan {
+  std::uint32_t dt_us = 10000;
+  std::uint16_t steps = 0;
+  std::array<JointMode, kJoints> modes{};  // per arm joint
+  // commands[k][j]: deg/s for a velocity joint, Nm for a torque joint, applied during step k.
+  std::array<std::array<double, kJoints>, kMaxSteps> commands{};
+  // predicted_palm[k]: the model's palm position (world frame, m) at the end of step k.
+  std::array<std::array<double, 3>, kMaxSteps> predicted_palm{};
+  std::array<double, 3> target{};  // m, world frame (reach: the final palm; throw: the landing target)
+  std::int32_t release_step = -1;  // step at which the ball should leave the hand, -1 for none
+  std::uint32_t hand_open_lead_us = kDefaultLeadUs;
+  std::uint64_t model_fingerprint = 0;  // of the model that predicted the trajectory (0: none)
+
+  constexpr Plan() { modes.fill(JointMode::velocity); }
+  bool has_release() const { return release_step >= 0; }
+};
+
+// Why a plan was refused: the field at fault and a short human-readable reason.
+struct PlanError {
+  std::string_view field;   // e.g. "steps", "commands[12][3]", "crc"
+  std::string_view reason;  // e.g. "exceeds 1000", "does not match the contents"
+  int index = -1;           // the step (or -1) the field refers to
+  int joint = -1;           // the joint (or -1)
+};
+
+// Bytes that serialize(plan) writes.
+std::size_t serialized_size(const Plan& plan);
+
+// Writes the plan into out (at least serialized_size bytes) with its CRC; returns the bytes written or 0
+// if out is too small. Real-time safe.
+std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out);
+
+// Parses and checks the format (magic, version, sizes, enum values, finite numbers, release and lead
+// within the plan, CRC). On success writes `out`; on failure fills `error` and leaves `out` untouched.
+// Real-time safe: a first pass checks every field in the bytes, a second decodes into `out`.
+bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error);
+
+// Physical bounds a controller checks a plan against before accepting it.
+struct PlanLimits {
+  std::array<double, kJoints> max_velocity_deg_s{};  // |command| bound of velocity joints
+  std::array<double, kJoints> max_torque_nm{};       // |command| bound of torque joints
+  double safety_y_min = 0.47, safety_y_max = 0.80;   // m: the Cartesian safety zone (DESIGN.md)
+  std::uint32_t dt_us = 10000;                        // the controller's tick
+};
+
+// Checks a parsed plan against the controller's limits: dt, command bounds, and the predicted trajectory
+// inside the safety zone. Real-time safe.
+bool validate(const Plan& plan, const PlanLimits& limits, PlanError& error);
+
+}  // namespace lancio::plan
