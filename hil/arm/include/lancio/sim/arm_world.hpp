@@ -1,0 +1,88 @@
+// lancio-sim physics: an ODE model of the iCub left arm (7 DOF, left_v2 DH chain, torso fixed at 0),
+// a kinematic hand (joints 7..15) and a ball. World frame of the thesis: X lateral, Y up, Z forward;
+// the floor (landing plane) is Y = 0. See hil/arm/README.md for the placement and the setup posture.
+//
+// Not real-time safe to construct (allocates the ODE world); step() and the accessors do not allocate.
+// Single-threaded and deterministic: the same calls give bit-identical results.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+
+#include <Eigen/Core>
+
+namespace lancio::sim {
+
+enum class BallState : std::uint8_t { held = 0, flying = 1, landed = 2 };
+
+struct ArmParams {  // physical variations; defaults are the nominal arm
+  // Nominal friction: plausible harmonic-drive figures (no identified iCub values are public), see README.
+  std::array<double, 7> viscous_friction{0.1, 0.1, 0.08, 0.08, 0.02, 0.02, 0.02};    // Nm s/rad per arm joint
+  std::array<double, 7> coulomb_friction{0.05, 0.05, 0.03, 0.03, 0.01, 0.01, 0.01};  // Nm
+  double mass_scale = 1.0;                     // multiplies every link mass
+  std::array<double, 7> initial_offset_rad{};  // added to the setup posture by reset()
+  // Addition: reflected rotor + gearbox inertia (armature) per joint, kg m^2, added to the moving link's
+  // inertia about its joint axis. Harmonic-drive joints (100:1) reflect a large share of their inertia.
+  std::array<double, 7> armature{0.02, 0.02, 0.01, 0.01, 0.002, 0.002, 0.002};
+};
+
+class ArmWorld {
+ public:
+  static constexpr int kArmJoints =
+      7;  // joints 0..6: shoulder pitch, roll, yaw, elbow, wrist prosup, pitch, yaw
+  static constexpr int kHandFirst = 7, kHandLast = 15;  // hand joints (kinematic, position-controlled)
+  static constexpr int kJoints = 16;                    // arm + hand
+  static constexpr double kStep = 0.001;                // s, one ODE step
+  static constexpr double kBallMass = 0.057;            // kg
+  static constexpr double kBallRadius = 0.033;          // m
+
+  explicit ArmWorld(const ArmParams& params = {});
+  ~ArmWorld();
+  ArmWorld(const ArmWorld&) = delete;
+  ArmWorld& operator=(const ArmWorld&) = delete;
+
+  void reset();  // setup posture (+ offsets), zero velocity, zero torques, hand closed on the ball, ball
+                 // held, time 0
+  double position(
+      int joint) const;  // rad, joints 0..15, robot joint convention (0 and sign of the iCub joint = DH q)
+  double velocity(int joint) const;  // rad/s, joints 0..15
+  void set_torque(int joint,
+                  double nm);  // arm joints 0..6; held until changed (motor torque, before friction)
+  void set_hand_position(
+      int joint, double rad);    // joints 7..15; kinematic target reached at once (the boards do the profile)
+  void release_ball();           // frees the ball: from now on ballistic with the palm's velocity
+  void step();                   // advance kStep
+  double time() const;           // s since reset
+  Eigen::Vector3d palm() const;  // palm centre, world frame (Y up), from the simulated bodies
+  BallState ball_state() const;
+  Eigen::Vector3d ball_position() const;
+  std::optional<Eigen::Vector3d> landing_point() const;  // where the ball first touched the floor (Y = 0)
+  static double lower_limit(int joint);  // rad, real-arm limits for 0..6, hand limits for 7..15
+  static double upper_limit(int joint);
+  static std::array<double, 7> setup_posture();  // rad
+
+  // Additions.
+  Eigen::Vector3d palm_velocity() const;  // m/s, world frame, of the palm centre (from the bodies)
+  Eigen::Vector3d ball_velocity() const;  // m/s, world frame (the palm's while held, zero once landed)
+  double torque(int joint) const;         // the commanded motor torque of an arm joint
+  const ArmParams& params() const;
+  // Test/tool helper: puts the arm at q (clamped to the limits) with zero velocity, ball held; time
+  // unchanged.
+  void set_arm_state(const std::array<double, 7>& q);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Forward kinematics of the left_v2 DH chain (torso at 0) with the documented world placement:
+// palm centre in the world frame for arm joint angles q (rad). Pure, allocation-free.
+Eigen::Vector3d palm_forward_kinematics(const std::array<double, 7>& q);
+
+// World placement of the iCub root frame: p_world = kRootRotation * p_root + root_translation().
+Eigen::Matrix3d root_rotation();
+Eigen::Vector3d root_translation();
+
+}  // namespace lancio::sim

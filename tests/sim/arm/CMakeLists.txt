@@ -1,0 +1,16 @@
+# Tests and benchmark of lancio_sim_arm (hil/arm).
+if(LANCIO_BUILD_TESTS)
+  add_executable(sim_arm_test arm_world_test.cpp)
+  target_link_libraries(sim_arm_test PRIVATE lancio::sim_arm GTest::gtest_main)
+  gtest_discover_tests(sim_arm_test)
+endif()
+
+if(LANCIO_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_executable(sim_arm_bench arm_world_bench.cpp)
+    target_link_libraries(sim_arm_bench PRIVATE lancio::sim_arm benchmark::benchmark)
+  else()
+    message(STATUS "sim_arm_bench: Google Benchmark not found, skipped")
+  endif()
+endif()
