@@ -1,0 +1,197 @@
+// lancio-sim: emulates the motor boards of the iCub-like arm on a CAN interface, with an ODE model of the arm,
+// the hand and the ball. This file only parses flags, opens the socket and runs the loop; the behaviour is
+// lancio::sim::SimCore (hil/sim/README.md).
+#include <signal.h>
+#include <time.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "lancio/common/candump_log.hpp"
+#include "lancio/sim/sim_core.hpp"
+#include "lancio/socketcan/socketcan_bus.hpp"
+
+namespace {
+
+volatile sig_atomic_t g_stop = 0;
+void on_signal(int) { g_stop = 1; }
+
+std::int64_t realtime_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+void add_ns(timespec& t, long ns) {
+  t.tv_nsec += ns;
+  while (t.tv_nsec >= 1000000000L) {
+    t.tv_nsec -= 1000000000L;
+    ++t.tv_sec;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using lancio::sim::Profile;
+  using lancio::sim::RunMode;
+
+  const char* env_can = std::getenv("LANCIO_CAN");
+  std::string iface = env_can && *env_can ? env_can : "vcan0";
+  std::string mode = "lockstep", profile = "ideal", log_path;
+  std::uint64_t seed = 1;
+  double drop = 0, delay_ms = 0, corrupt = 0;
+  std::vector<std::string> mutes;
+  double bus_off_at = -1, duration = -1;
+  bool quiet = false;
+
+  CLI::App app{
+      "lancio-sim: HIL simulator of the iCub-like left arm. Emulates motor boards 1-8 (MC4/BLL firmware behaviour)\n"
+      "and the palm tracker (address 14) on a CAN interface, with an ODE arm, a kinematic hand and a ball.\n"
+      "Lockstep: lancio-rt sends TICK 0x601 [tick,dt_us]; the sim applies the commands received before it, advances\n"
+      "dt, sends the boards' periodic frames, PALM 0x3E1, TRUTH 0x6F4, BALL 0x6F3 and last TICK_DONE 0x6F2.\n"
+      "Realtime: free-runs at 1 ms, state frames every 10 ms, TICKs ignored. Polling requests are always answered\n"
+      "at once. Fault injection never touches class-6 HIL frames. See hil/sim/README.md.",
+      "lancio-sim"};
+  app.add_option("--can", iface, "CAN interface (default: $LANCIO_CAN, else vcan0)")->capture_default_str();
+  app.add_option("--mode", mode, "lockstep (advance on TICK frames) | realtime (free-run on 1 ms deadlines)")
+      ->check(CLI::IsMember({"lockstep", "realtime"}))
+      ->capture_default_str();
+  app.add_option("--profile", profile,
+                 "ideal (deterministic) | icub (seeded noise: tracker 0.5 mm, torque noise, per-run friction/mass/"
+                 "encoder-offset variation, release delay 0.37+-0.05 s; calibrated to the thesis repeatability)")
+      ->check(CLI::IsMember({"ideal", "icub"}))
+      ->capture_default_str();
+  app.add_option("--seed", seed, "random seed of the icub profile and of fault injection")->capture_default_str();
+  app.add_option("--log", log_path,
+                 "write every frame received and sent to FILE in candump -l format (timestamps: simulated time in "
+                 "lockstep, wall clock in realtime)");
+  app.add_option("--drop", drop, "probability to lose each robot frame, received or sent (0..1)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  app.add_option("--delay-ms", delay_ms, "extra latency of every sent robot frame, ms of simulated time (1 ms steps)")
+      ->check(CLI::Range(0.0, 10000.0))
+      ->capture_default_str();
+  app.add_option("--mute-board", mutes,
+                 "ADDR@SECONDS: from that simulated time board ADDR (1-8, or 14 = tracker) is silent: no replies, no "
+                 "periodic frames, commands not received (repeatable)");
+  app.add_option("--bus-off-at", bus_off_at,
+                 "SECONDS: the boards go bus-off: a last STATUS (can_status 0x07, tx_err 255) and a CAN error frame "
+                 "(CAN_ERR_BUSOFF), then no robot frame is sent or received (TICK_DONE/TRUTH/BALL continue)");
+  app.add_option("--corrupt", corrupt, "probability to flip one data bit of each sent robot frame (0..1)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  app.add_option("--duration", duration, "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
+  app.add_flag("--quiet", quiet, "print only errors and the exit summary");
+  CLI11_PARSE(app, argc, argv);
+
+  lancio::sim::SimConfig config;
+  config.mode = mode == "realtime" ? RunMode::realtime : RunMode::lockstep;
+  config.profile = profile == "icub" ? Profile::icub : Profile::ideal;
+  config.seed = seed;
+  config.drop = drop;
+  config.delay_ms = delay_ms;
+  config.corrupt = corrupt;
+  for (const std::string& m : mutes) {
+    const auto at = m.find('@');
+    char* end = nullptr;
+    lancio::sim::MuteSpec spec;
+    const long addr = std::strtol(m.c_str(), &end, 10);
+    bool ok = at != std::string::npos && end == m.c_str() + at && ((addr >= 1 && addr <= 8) || addr == 14);
+    if (ok) {
+      spec.address = static_cast<std::uint8_t>(addr);
+      const char* t = m.c_str() + at + 1;
+      spec.at_s = std::strtod(t, &end);
+      ok = end != t && *end == '\0' && spec.at_s >= 0;
+    }
+    if (!ok) {
+      std::fprintf(stderr, "lancio-sim: --mute-board '%s': expected ADDR@SECONDS, ADDR 1-8 or 14, SECONDS >= 0\n",
+                   m.c_str());
+      return 2;
+    }
+    config.mutes.push_back(spec);
+  }
+  if (bus_off_at >= 0) config.bus_off_at = bus_off_at;
+  if (duration >= 0) config.duration = duration;
+
+  std::ofstream log;
+  if (!log_path.empty()) {
+    log.open(log_path, std::ios::out | std::ios::trunc);
+    if (!log) {
+      std::fprintf(stderr, "lancio-sim: cannot write log file '%s': %s\n", log_path.c_str(), std::strerror(errno));
+      return 2;
+    }
+  }
+
+  auto opened = lancio::socketcan::SocketCanBus::open(iface);
+  if (!opened) {
+    const std::string why(lancio::socketcan::SocketCanBus::last_open_error());
+    std::fprintf(stderr, "lancio-sim: cannot open CAN interface '%s': %s\n", iface.c_str(),
+                 why.empty() ? std::string(lancio::to_string(opened.error())).c_str() : why.c_str());
+    return 1;
+  }
+  auto& bus = *opened.value();
+
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+
+  std::unique_ptr<lancio::sim::SimCore> core;
+  try {
+    core = std::make_unique<lancio::sim::SimCore>(config, bus);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "lancio-sim: cannot build the simulation: %s\n", e.what());
+    return 1;
+  }
+  const bool lockstep = config.mode == RunMode::lockstep;
+  if (log.is_open()) {
+    core->set_logger([&log, &iface, lockstep](const lancio::can::Frame& f, bool err, lancio::sim::Direction,
+                                              double sim_time) {
+      char line[lancio::can::kCandumpLineMax];
+      const std::int64_t ts = lockstep ? static_cast<std::int64_t>(sim_time * 1e9 + 0.5) : realtime_ns();
+      const auto n = lancio::can::format_candump_line(line, ts, iface, f, err);
+      if (n) log.write(line, static_cast<std::streamsize>(n.value()));
+    });
+  }
+  core->set_event_sink([quiet](std::string_view msg) {
+    if (!quiet) std::printf("lancio-sim: %.*s\n", static_cast<int>(msg.size()), msg.data());
+  });
+  if (!quiet) {
+    std::printf("lancio-sim: %s on %s, profile %s, seed %llu\n", mode.c_str(), iface.c_str(), profile.c_str(),
+                static_cast<unsigned long long>(seed));
+    std::fflush(stdout);
+  }
+
+  if (lockstep) {
+    while (!g_stop && !core->finished()) core->pump(50'000'000);  // 50 ms: re-check the signal flag
+  } else {
+    timespec next{};
+    clock_gettime(CLOCK_MONOTONIC, &next);
+    timespec now{};
+    while (!g_stop && !core->finished()) {
+      add_ns(next, 1'000'000);
+      if (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr) == EINTR) continue;
+      core->realtime_step();
+      // Overrun by more than 20 ms (debugger, suspended VM): re-base rather than catch up in a burst.
+      clock_gettime(CLOCK_MONOTONIC, &now);
+      if (now.tv_sec > next.tv_sec + 1 || (now.tv_sec - next.tv_sec) * 1000000000L + (now.tv_nsec - next.tv_nsec) > 20000000L)
+        next = now;
+    }
+  }
+
+  if (log.is_open()) log.flush();
+  std::printf("%s\n", core->summary().c_str());
+  std::fflush(stdout);
+  return 0;
+}
