@@ -264,6 +264,26 @@ TEST(SocketCan, ErrorFramesAreDeliveredAndDecoded) {
   EXPECT_EQ(got[0], data);
 }
 
+TEST(SocketCan, SendsErrorFramesMarkedWithTheErrorFlag) {
+  // The HIL sim injects bus-off this way: Frame::id = kErrorFrameFlag | CAN_ERR_* class bits.
+  auto tx = open_or_die(can_name());
+  auto rx = open_or_die(can_name());
+  ASSERT_TRUE(tx && rx);
+  Frame busoff;
+  busoff.id = lancio::can::kErrorFrameFlag | CAN_ERR_BUSOFF;
+  busoff.len = CAN_ERR_DLC;
+  ASSERT_EQ(tx->send(std::span(&busoff, 1)).value(), 1u);
+  std::vector<Frame> got;
+  std::vector<RxMeta> meta;
+  ASSERT_EQ(receive_n(*rx, got, meta, 1), 1u);
+  ASSERT_TRUE(meta[0].error_frame);
+  EXPECT_EQ(got[0].id, static_cast<std::uint32_t>(CAN_ERR_BUSOFF));
+  EXPECT_TRUE(lancio::socketcan::decode_error_frame(got[0]).bus_off);
+  // An extended id without the error flag is still refused.
+  Frame extended = make(0x12345, 1, 0);
+  EXPECT_EQ(tx->send(std::span(&extended, 1)).error(), Errc::invalid_argument);
+}
+
 TEST(SocketCan, DownInterfaceAtOpen) {
   OwnInterface own;
   if (!own.ok()) GTEST_SKIP() << "cannot create a vcan interface here (not root?)";

@@ -246,7 +246,9 @@ Status SocketCanBus::set_error_mask(std::uint32_t mask) {
 
 Result<std::size_t> SocketCanBus::send(std::span<const can::Frame> frames) {
   for (const can::Frame& f : frames) {
-    if (f.id > CAN_SFF_MASK || f.len > CAN_MAX_DLEN) return Errc::invalid_argument;
+    // Standard ids only; an id carrying CAN_ERR_FLAG is an error frame (the HIL sim injects bus-off this way).
+    const bool error_frame = (f.id & CAN_ERR_FLAG) != 0 && (f.id & ~(CAN_ERR_FLAG | CAN_ERR_MASK)) == 0;
+    if ((f.id > CAN_SFF_MASK && !error_frame) || f.len > CAN_MAX_DLEN) return Errc::invalid_argument;
   }
   Buffers& b = *bufs_;
   std::size_t sent = 0;

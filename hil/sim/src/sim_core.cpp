@@ -342,7 +342,7 @@ void SimCore::flush() {
     std::span<const can::Frame> chunk(tx_.data() + done, n);
     if (tx_err_[done]) {
       err_frame = tx_[done];
-      err_frame.id |= 0x20000000u;  // CAN_ERR_FLAG
+      err_frame.id |= can::kErrorFrameFlag;
       chunk = std::span<const can::Frame>(&err_frame, 1);
     }
     const auto r = bus_.send(chunk);

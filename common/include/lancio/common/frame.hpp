@@ -5,8 +5,12 @@
 
 namespace lancio::can {
 
+// Marks a frame to send as a CAN error frame (SocketCAN's CAN_ERR_FLAG); used only by HIL fault injection.
+inline constexpr std::uint32_t kErrorFrameFlag = 0x20000000u;
+
 struct Frame {
-  std::uint32_t id = 0;       // 11-bit standard id (bits above 10 must be zero)
+  std::uint32_t id = 0;       // 11-bit standard id; on send only, kErrorFrameFlag | CAN_ERR_* bits = error frame
+
   std::uint8_t len = 0;       // data length code, 0..8
   std::array<std::uint8_t, 8> data{};
   bool operator==(const Frame&) const = default;
