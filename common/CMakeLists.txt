@@ -1,5 +1,7 @@
 # lancio::common — the CAN protocol, units and errors (later: plan/model formats, inference kernels).
-add_library(lancio_common src/protocol.cpp)
+add_library(lancio_common src/protocol.cpp src/candump_log.cpp src/crc32.cpp src/plan.cpp)
 add_library(lancio::common ALIAS lancio_common)
 target_include_directories(lancio_common PUBLIC include)
 target_link_libraries(lancio_common PUBLIC Eigen3::Eigen)
+# The DBC describing every frame of common/include/lancio/common/protocol.hpp (checked by tests/common).
+set(LANCIO_DBC_FILE ${CMAKE_CURRENT_SOURCE_DIR}/lancio.dbc CACHE INTERNAL "lancio DBC file")

@@ -1,1 +1,25 @@
-# (filled in by its module)
+# Unit tests of lancio::common: protocol (units, golden frames, round trips, decode errors, random frames),
+# candump log lines, and the DBC checked against the C++ definitions.
+add_executable(common_test
+  protocol_test.cpp
+  candump_log_test.cpp
+  dbc_test.cpp
+  plan_test.cpp
+  alloc_counter.cpp)
+target_link_libraries(common_test PRIVATE lancio::common GTest::gtest_main)
+# The DBC under test: the one in the source tree (set by common/CMakeLists.txt).
+target_compile_definitions(common_test PRIVATE LANCIO_DBC_FILE="${LANCIO_DBC_FILE}")
+# Prefixed so that `ctest -R common` selects exactly these.
+gtest_discover_tests(common_test TEST_PREFIX "common." PROPERTIES LABELS common)
+
+# The committed DBC is what common/tools/gen_dbc.py writes (so nobody hand-edits one board and not the others).
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(Python3_Interpreter_FOUND)
+  cmake_path(GET LANCIO_DBC_FILE PARENT_PATH lancio_common_dir)
+  add_test(NAME common.dbc_is_generated
+           COMMAND ${CMAKE_COMMAND} -DPYTHON=${Python3_EXECUTABLE}
+                   -DGEN=${lancio_common_dir}/tools/gen_dbc.py -DDBC=${LANCIO_DBC_FILE}
+                   -DOUT=${CMAKE_CURRENT_BINARY_DIR}/lancio.generated.dbc
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/check_dbc_generated.cmake)
+  set_tests_properties(common.dbc_is_generated PROPERTIES LABELS common)
+endif()

@@ -96,17 +96,24 @@ inline constexpr double kVelocityFeedbackScale = 1000.0 / 32.0;  // VELOCITY fra
 inline constexpr double kPalmUnitsPerMetre = 10000.0;       // 0.1 mm
 inline constexpr double kTorqueMaxNm[8] = {8, 8, 8, 8, 2, 2, 2, 2};  // joints 0-3: 8 Nm, 4-7: 2 Nm
 
-// Conversions saturate at the wire type's bounds (a command never wraps around).
+// Conversions round to nearest (half away from zero) and saturate at the wire type's bounds (a command never
+// wraps around); NaN gives 0 (acceleration: 1). All real-time safe: no allocation, no exceptions.
 std::int32_t degrees_to_ticks(double deg);
 double ticks_to_degrees(std::int32_t ticks);
 std::int16_t velocity_move_raw(double ticks_per_s);   // 2^shift * ticks/s / 1000
 double velocity_move_from_raw(std::int16_t raw);
-std::int16_t acceleration_move_raw(double ticks_per_s2);  // 2^shift * ticks/s^2 / 1e6, at least 1
+std::int16_t acceleration_move_raw(double ticks_per_s2);  // 2^shift * ticks/s^2 / 1e6, at least 1 (a magnitude)
 double acceleration_move_from_raw(std::int16_t raw);
-std::int32_t torque_raw(int joint, double newton_metres);  // Nm * 32768 / TorqueMax(joint); joint 0..7
-double torque_from_raw(int joint, std::int32_t raw);
+std::int32_t torque_raw(int joint, double newton_metres);  // Nm * 32768 / TorqueMax(joint); joint 0..7, else 0
+double torque_from_raw(int joint, std::int32_t raw);       // joint 0..7, else 0
 std::int16_t palm_units(double metres);
 double palm_metres(std::int16_t units);
+// POSITION_MOVE average speed field, 0.1 deg/s units.
+std::int16_t position_move_speed_raw(double deg_per_s);
+double position_move_speed_from_raw(std::int16_t raw);
+// VELOCITY periodic frame: raw = ticks/s * 32 / 1000 (the sim encodes, the firmware decodes).
+std::int16_t velocity_feedback_raw(double ticks_per_s);
+double velocity_feedback_from_raw(std::int16_t raw);  // ticks/s
 
 // ---- messages -------------------------------------------------------------------------------------------
 // Host -> board polling commands. `board` is the destination address 1..8, `axis` 0 or 1.
@@ -170,11 +177,16 @@ using Message = std::variant<GetControlMode, SetControlMode, GetEncoderPosition,
                              BallFrame, TruthFrame, BoardInfoRequest, PingRequest, BoardInfoReply, PingReply>;
 
 // Encodes any message into its frame. Host commands are sent from kHostAddress; replies and periodic
-// frames from the board address they carry. Real-time safe.
+// frames from the board address they carry. Never fails and does not validate: board and axis are masked to
+// their wire widths (4 bits, 1 bit), so pass addresses 1..8 and axes 0..1 (decode() rejects boards 0, 9..15).
+// Bytes from len to 8 are zero. Real-time safe.
 Frame encode(const Message& msg);
 
 // Decodes a frame into the message it carries. Errors: bad_length (DLC does not match), bad_address
-// (board outside 1..8 where a board is required), unknown_command, unknown_message. Real-time safe.
+// (board outside 1..8 where a board is required, a polling/bootloader frame neither from nor to the host),
+// unknown_command, unknown_message, out_of_range (a mode, board-type or ball-state byte lancio does not know,
+// or SET_CONTROL_MODE to the report-only hwFault). Total on every input: reads only data[0..len). Real-time safe.
+// For every frame that decodes, encode(decoded) reproduces its id, len and first len bytes.
 Result<Message> decode(const Frame& frame);
 
 }  // namespace lancio::can
