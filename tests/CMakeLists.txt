@@ -1,7 +1,22 @@
 # Unit tests (gtest, one folder per module) and HIL tests (ctest label `hil`, run through hil/with-vcan).
 add_subdirectory(common)
 add_subdirectory(socketcan)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/firmware/CMakeLists.txt)
+  add_subdirectory(firmware)  # rt_core, rt_telemetry, lancio-rt
+endif()
 if(LANCIO_BUILD_HIL)
   add_subdirectory(sim)
   add_subdirectory(hil)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt AND TARGET lancio_rt_server)
+  add_subdirectory(server)  # command message format + command server (fake loop)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND LANCIO_BUILD_HOST)
+  add_subdirectory(host)  # lancio CLI: plan import, inspect, client against a server
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)
+  add_subdirectory(fuzz)  # libFuzzer targets (LANCIO_FUZZ, clang only)
+endif()
+if(LANCIO_BUILD_BENCHMARKS)
+  add_subdirectory(bench)  # Google Benchmark targets (figures in docs/performance.md)
 endif()

@@ -75,13 +75,29 @@ bool valid_mode(std::uint8_t b) {
     case ControlMode::velocity:
     case ControlMode::torque:
     case ControlMode::force_idle:
+    case ControlMode::current:
+    case ControlMode::mixed:
+    case ControlMode::direct:
+    case ControlMode::open_loop:
+    case ControlMode::calibration:
     case ControlMode::hw_fault:
+    case ControlMode::not_configured:
       return true;
   }
   return false;
 }
+// The modes lancio commands; the others are only ever reported by a board.
 bool settable_mode(std::uint8_t b) {
-  return valid_mode(b) && static_cast<ControlMode>(b) != ControlMode::hw_fault;
+  switch (static_cast<ControlMode>(b)) {
+    case ControlMode::idle:
+    case ControlMode::position:
+    case ControlMode::velocity:
+    case ControlMode::torque:
+    case ControlMode::force_idle:
+      return true;
+    default:
+      return false;
+  }
 }
 
 bool valid_board_type(std::uint8_t b) {

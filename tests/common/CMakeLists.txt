@@ -5,6 +5,7 @@ add_executable(common_test
   candump_log_test.cpp
   dbc_test.cpp
   plan_test.cpp
+  model_test.cpp
   alloc_counter.cpp)
 target_link_libraries(common_test PRIVATE lancio::common GTest::gtest_main)
 # The DBC under test: the one in the source tree (set by common/CMakeLists.txt).
@@ -23,3 +24,9 @@ if(Python3_Interpreter_FOUND)
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/check_dbc_generated.cmake)
   set_tests_properties(common.dbc_is_generated PROPERTIES LABELS common)
 endif()
+
+# Own binary: it replaces operator new and malloc/calloc/realloc/free and defines eigen_assert +
+# EIGEN_RUNTIME_NO_MALLOC, so it must not be linked with alloc_counter.cpp.
+add_executable(inference_test inference_test.cpp)
+target_link_libraries(inference_test PRIVATE lancio::common GTest::gtest_main)
+gtest_discover_tests(inference_test TEST_PREFIX "common." PROPERTIES LABELS common)

@@ -450,11 +450,14 @@ TEST(DecodeErrors, OutOfRangeEnumBytes) {
   EXPECT_EQ(decode_error(make_frame(0x001, {0x09, 0x55})), Errc::out_of_range);  // no such mode
   EXPECT_EQ(decode_error(make_frame(0x001, {0x09, 0x06})), Errc::out_of_range);  // current: not lancio's
   EXPECT_EQ(decode_error(make_frame(0x001, {0x09, 0xA0})), Errc::out_of_range);  // hwFault is reported only
-  EXPECT_EQ(decode_error(make_frame(0x010, {0x07, 0xB0})), Errc::out_of_range);  // notConfigured reply
-  EXPECT_EQ(decode_error(make_frame(0x113, {0, 0x02, 0, 0x07, 0, 0, 0, 0})), Errc::out_of_range);
-  EXPECT_EQ(decode_error(make_frame(0x113, {0, 0x50, 0, 0x01, 0, 0, 0, 0})), Errc::out_of_range);
+  EXPECT_EQ(decode_error(make_frame(0x001, {0x09, 0xB0})), Errc::out_of_range);  // notConfigured: report only
+  EXPECT_EQ(decode_error(make_frame(0x113, {0, 0x02, 0, 0x44, 0, 0, 0, 0})), Errc::out_of_range);
   EXPECT_EQ(decode_error(make_frame(0x6F3, {0, 0, 0, 0, 0, 0, 3})), Errc::out_of_range);
   EXPECT_EQ(decode_error(make_frame(0x710, {0xFF, 5, 1, 2, 3})), Errc::out_of_range);  // unknown board type
+  // Every iCub mode is fine where a board reports it: a real board may be found calibrating or unconfigured.
+  EXPECT_TRUE(decode(make_frame(0x010, {0x07, 0xB0})).ok());
+  EXPECT_TRUE(decode(make_frame(0x113, {0, 0x07, 0, 0x60, 0, 0, 0, 0})).ok());
+  EXPECT_TRUE(decode(make_frame(0x113, {0, 0x50, 0, 0x01, 0, 0, 0, 0})).ok());
   // hwFault is fine where it is reported.
   EXPECT_TRUE(decode(make_frame(0x010, {0x07, 0xA0})).ok());
   EXPECT_TRUE(decode(make_frame(0x113, {0, 0xA0, 0, 0xA0, 0, 0, 0, 0})).ok());

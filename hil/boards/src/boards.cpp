@@ -381,6 +381,7 @@ void Boards::step(Plant& plant, double now, double dt) {
       case ControlMode::idle:
       case ControlMode::force_idle:
       case ControlMode::hw_fault:
+      default:  // report-only modes: never entered (SET_CONTROL_MODE refuses them), treated as idle
         a.setpoint = q;
         a.vel_ref = 0;
         break;

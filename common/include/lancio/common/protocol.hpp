@@ -69,7 +69,14 @@ enum class ControlMode : std::uint8_t {
   velocity = 0x02,
   torque = 0x03,
   force_idle = 0x09,
-  hw_fault = 0xA0,  // reported only
+  // Reported only: a real board may be found in these (lancio never sets them; the sim never enters them).
+  current = 0x06,
+  mixed = 0x07,
+  direct = 0x08,
+  open_loop = 0x50,
+  calibration = 0x60,
+  hw_fault = 0xA0,
+  not_configured = 0xB0,
 };
 
 // ---- class 1: periodic motor control (board -> all) --------------------------------------------------------

@@ -1,0 +1,202 @@
+#pragma once
+// The model format (DESIGN.md "Plans, models, datasets"): a learned forward model commands -> palm position,
+// NARX or LSTM, as the host trains it and lancio-rt runs it. Versioned, little-endian binary ("LNCM"), CRC-32
+// checked, size-bounded. Parsing and checking never allocate and report the first field that is wrong; a
+// failed parse leaves the output model untouched. The inference kernels are in inference.hpp.
+//
+// Byte layout (version 1, all little-endian):
+//   0  magic "LNCM"          4  version u16 (1)        6  kind u8 (1 narx, 2 lstm)   7  reserved u8 (0)
+//   8  inputs u16 (7)        10 outputs u16 (3)        12 hidden u16
+//   14 output_delays u16 (NARX ny in 1..8, LSTM 0)     16 input_delays u16 (NARX nu in 1..8, LSTM 0)
+//   18 reserved u16 (0)      20 dt_us u32 (model step) 24 weight_count u32 (must match the dimensions)
+//   28 normalisation f64: input_offset[7], input_scale[7], output_offset[3], output_scale[3]
+//   188 weights f64 [weight_count] in the layout below, then the CRC-32 (u32) of every byte before it.
+//
+// Normalisation: x_n = (x - offset) / scale per channel (scale > 0), for commands on the way in and for the
+// palm on the way out (y = y_n * scale + offset) and on the way back in (NARX feedback).
+//
+// Weight layout (f64, matrices row-major, i.e. PyTorch's tensor memory order):
+//   NARX: W1 (hidden x R), b1 (hidden), W2 (3 x hidden), b2 (3), with R = 3*ny + 7*nu regressors in the order
+//         [y(t) xyz, y(t-1) xyz, ..., y(t-ny+1) xyz, u(t) 7, u(t-1) 7, ..., u(t-nu+1) 7] (normalised);
+//         y(t+1) = W2 tanh(W1 r + b1) + b2.
+//   LSTM: W_ih (4*hidden x 7), W_hh (4*hidden x hidden), b (4*hidden), W_out (3 x hidden), b_out (3).
+//         Gate blocks in PyTorch (and Keras) order: input i, forget f, cell candidate g, output o.
+//         From PyTorch nn.LSTM: W_ih = weight_ih_l0, W_hh = weight_hh_l0, b = bias_ih_l0 + bias_hh_l0;
+//         from Keras LSTM: W_ih = kernel^T, W_hh = recurrent_kernel^T, b = bias. Head: nn.Linear(hidden, 3).
+#include <Eigen/Core>
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string_view>
+
+namespace lancio::model {
+
+inline constexpr int kInputs = 7;   // commands: the 7 arm joints (deg/s or Nm)
+inline constexpr int kOutputs = 3;  // palm position xyz (m, world frame)
+inline constexpr int kMaxNarxHidden = 64;
+inline constexpr int kMaxLstmHidden = 128;
+inline constexpr int kMaxDelays = 8;  // NARX output and input delays
+inline constexpr int kMaxNarxRegressors = kOutputs * kMaxDelays + kInputs * kMaxDelays;
+inline constexpr std::uint16_t kVersion = 1;
+inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'M'};
+inline constexpr std::size_t kHeaderBytes = 28;
+inline constexpr std::size_t kNormBytes = 2 * (kInputs + kOutputs) * 8;
+
+enum class Kind : std::uint8_t { narx = 1, lstm = 2 };
+
+// Offsets (in doubles, into Model::weights) and sizes of a NARX model's parameters.
+struct NarxLayout {
+  int hidden = 0, regressors = 0;
+  std::size_t w1 = 0, b1 = 0, w2 = 0, b2 = 0, count = 0;
+};
+constexpr NarxLayout narx_layout(int hidden, int output_delays, int input_delays) {
+  NarxLayout l;
+  l.hidden = hidden;
+  l.regressors = kOutputs * output_delays + kInputs * input_delays;
+  const auto h = static_cast<std::size_t>(hidden);
+  l.w1 = 0;
+  l.b1 = l.w1 + h * static_cast<std::size_t>(l.regressors);
+  l.w2 = l.b1 + h;
+  l.b2 = l.w2 + kOutputs * h;
+  l.count = l.b2 + kOutputs;
+  return l;
+}
+
+// Offsets (in doubles, into Model::weights) and sizes of an LSTM model's parameters.
+struct LstmLayout {
+  int hidden = 0;
+  std::size_t w_ih = 0, w_hh = 0, b = 0, w_out = 0, b_out = 0, count = 0;
+};
+constexpr LstmLayout lstm_layout(int hidden) {
+  LstmLayout l;
+  l.hidden = hidden;
+  const auto h = static_cast<std::size_t>(hidden);
+  l.w_ih = 0;
+  l.w_hh = l.w_ih + 4 * h * kInputs;
+  l.b = l.w_hh + 4 * h * h;
+  l.w_out = l.b + 4 * h;
+  l.b_out = l.w_out + kOutputs * h;
+  l.count = l.b_out + kOutputs;
+  return l;
+}
+
+inline constexpr std::size_t kMaxWeights = lstm_layout(kMaxLstmHidden).count >
+                                                   narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays).count
+                                               ? lstm_layout(kMaxLstmHidden).count
+                                               : narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays).count;
+inline constexpr std::size_t kMaxBytes = kHeaderBytes + kNormBytes + kMaxWeights * 8 + 4;
+
+// Per-channel affine normalisation: x_n = (x - offset) / scale.
+template <int N>
+struct Normalisation {
+  std::array<double, N> offset{};
+  std::array<double, N> scale{};
+  constexpr Normalisation() { scale.fill(1.0); }
+};
+
+// A model in memory. Fixed capacity (about 560 KB, the weights of an LSTM-128): keep one in static or
+// caller-owned storage, never on a real-time thread's stack.
+struct Model {
+  Kind kind = Kind::narx;
+  std::uint16_t hidden = 0;
+  std::uint16_t output_delays = 0;  // NARX ny (0 for LSTM)
+  std::uint16_t input_delays = 0;   // NARX nu (0 for LSTM)
+  std::uint32_t dt_us = 10000;      // the step the model was trained at
+  Normalisation<kInputs> input_norm;
+  Normalisation<kOutputs> output_norm;
+  std::array<double, kMaxWeights> weights{};  // the first weight_count() are used, layout above
+
+  // Weights the dimensions call for (0 if the kind is unknown). Real-time safe: no allocation.
+  std::size_t weight_count() const;
+  // The parameter layout for this model's dimensions (meaningful for its kind). Real-time safe: no
+  // allocation.
+  NarxLayout narx() const { return narx_layout(hidden, output_delays, input_delays); }
+  LstmLayout lstm() const { return lstm_layout(hidden); }
+};
+
+// Why a model was refused: the field at fault and a short human-readable reason.
+struct ModelError {
+  std::string_view field;   // e.g. "kind", "hidden", "weights", "crc"
+  std::string_view reason;  // e.g. "exceeds 128 for an LSTM"
+  int index = -1;           // the channel or weight index (or -1) the field refers to
+};
+
+// Checks an in-memory model: kind, dimensions within the maxima, dt, finite normalisation with positive
+// scales, finite weights. Real-time safe: no allocation (reads weight_count() doubles).
+bool check(const Model& model, ModelError& error);
+
+// Bytes that serialize(model) writes (0 if the dimensions are invalid). Real-time safe: no allocation.
+std::size_t serialized_size(const Model& model);
+
+// Writes the model into out (at least serialized_size bytes) with its CRC; returns the bytes written, or 0 if
+// the model does not pass check() or out is too small. Real-time safe: no allocation.
+std::size_t serialize(const Model& model, std::span<std::uint8_t> out);
+
+// Parses and checks the format (size, magic, version, kind, dimensions, weight count, CRC, dt, finite
+// normalisation with positive scales, finite weights). On success writes `out`; on failure fills `error` and
+// leaves `out` untouched. Real-time safe: a first pass checks every field in the bytes, a second decodes.
+bool parse(std::span<const std::uint8_t> bytes, Model& out, ModelError& error);
+
+// FNV-1a 64 over the serialized bytes (CRC included): the fingerprint a plan records. Never 0 (0 means "no
+// model" in a plan; a hash of 0 is reported as 1). Both overloads agree for a model and its bytes.
+// Real-time safe: no allocation (the model is hashed as it would be serialized). Returns 0 for a model that
+// does not pass check().
+std::uint64_t fingerprint(const Model& model);
+std::uint64_t fingerprint(std::span<const std::uint8_t> serialized);
+
+// Views of the weights with the documented shapes (Eigen maps over Model::weights, no copy). The caller
+// guarantees the model's kind. Real-time safe: no allocation.
+using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+struct NarxWeights {
+  Eigen::Map<const RowMajorMatrix> w1, w2;
+  Eigen::Map<const Eigen::VectorXd> b1, b2;
+};
+struct NarxWeightsMut {
+  Eigen::Map<RowMajorMatrix> w1, w2;
+  Eigen::Map<Eigen::VectorXd> b1, b2;
+};
+struct LstmWeights {
+  Eigen::Map<const RowMajorMatrix> w_ih, w_hh, w_out;
+  Eigen::Map<const Eigen::VectorXd> b, b_out;
+};
+struct LstmWeightsMut {
+  Eigen::Map<RowMajorMatrix> w_ih, w_hh, w_out;
+  Eigen::Map<Eigen::VectorXd> b, b_out;
+};
+inline NarxWeights narx_weights(const Model& m) {
+  const NarxLayout l = m.narx();
+  const double* w = m.weights.data();
+  return {{w + l.w1, l.hidden, l.regressors},
+          {w + l.w2, kOutputs, l.hidden},
+          {w + l.b1, l.hidden},
+          {w + l.b2, kOutputs}};
+}
+inline NarxWeightsMut narx_weights(Model& m) {
+  const NarxLayout l = m.narx();
+  double* w = m.weights.data();
+  return {{w + l.w1, l.hidden, l.regressors},
+          {w + l.w2, kOutputs, l.hidden},
+          {w + l.b1, l.hidden},
+          {w + l.b2, kOutputs}};
+}
+inline LstmWeights lstm_weights(const Model& m) {
+  const LstmLayout l = m.lstm();
+  const double* w = m.weights.data();
+  return {{w + l.w_ih, 4 * l.hidden, kInputs},
+          {w + l.w_hh, 4 * l.hidden, l.hidden},
+          {w + l.w_out, kOutputs, l.hidden},
+          {w + l.b, 4 * l.hidden},
+          {w + l.b_out, kOutputs}};
+}
+inline LstmWeightsMut lstm_weights(Model& m) {
+  const LstmLayout l = m.lstm();
+  double* w = m.weights.data();
+  return {{w + l.w_ih, 4 * l.hidden, kInputs},
+          {w + l.w_hh, 4 * l.hidden, l.hidden},
+          {w + l.w_out, kOutputs, l.hidden},
+          {w + l.b, 4 * l.hidden},
+          {w + l.b_out, kOutputs}};
+}
+
+}  // namespace lancio::model
