@@ -1,5 +1,5 @@
 # lancio::common — the CAN protocol, units, errors, candump lines, plan and model formats, inference kernels.
-add_library(lancio_common src/protocol.cpp src/candump_log.cpp src/crc32.cpp src/plan.cpp src/model.cpp)
+add_library(lancio_common src/protocol.cpp src/candump_log.cpp src/crc32.cpp src/plan.cpp src/model.cpp src/command.cpp)
 add_library(lancio::common ALIAS lancio_common)
 target_include_directories(lancio_common PUBLIC include)
 target_link_libraries(lancio_common PUBLIC Eigen3::Eigen)

@@ -1,0 +1,113 @@
+#pragma once
+// Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox, execute,
+// infer, transmit, record. Time and the bus are passed in; the app owns the clock (realtime deadlines or lockstep).
+// Configuration apart from workspace: everything is sized at construction; configure() binds, tick() never
+// allocates or resizes.
+//
+//   Controller c(bus, store, &mailbox, &telemetry, &can_log);   // big: static storage or one heap allocation
+//   c.configure(config);                                         // configure time
+//   if (!c.discover(why)) ...                                    // start-up: boards 1..8
+//   c.begin(now);                                                // sends the board configuration
+//   for (;;) { (void)c.tick(now); ... }                          // the loop
+#include <array>
+#include <cstdint>
+#include <span>
+
+#include "lancio/common/bus.hpp"
+#include "lancio/common/error.hpp"
+#include "lancio/common/inference.hpp"
+#include "lancio/rt/board_manager.hpp"
+#include "lancio/rt/can_log.hpp"
+#include "lancio/rt/config.hpp"
+#include "lancio/rt/mailbox.hpp"
+#include "lancio/rt/plan_executor.hpp"
+#include "lancio/rt/supervisor.hpp"
+#include "lancio/rt/telemetry.hpp"
+
+namespace lancio::rt {
+
+class Controller {
+ public:
+  // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log).
+  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log);
+
+  // Configure time.
+  void configure(const RtConfig& config);
+  const RtConfig& config() const { return config_; }
+
+  // Start-up, not real-time (waits for replies). See BoardManager::discover. State discovering during the call.
+  Status discover(std::span<char> why);
+  // Configure time. Sends every board its configuration (limits, velocity timeout, broadcast policy, position
+  // mode); state configuring until every board streams POSITION and STATUS in position mode, then the move to
+  // the setup posture, then ready. Errors: the bus refused the frames.
+  [[nodiscard]] Status begin(std::int64_t now_ns);
+
+  // Real-time safe. One tick at loop time now_ns (the app's clock; only recorded). Never blocks.
+  // Returns the bus send error of this tick, if any (the supervisor already acts on it).
+  [[nodiscard]] Status tick(std::int64_t now_ns, bool overrun = false);
+
+  // Real-time safe. Receives pending frames between ticks (lockstep: while waiting for TICK_DONE).
+  void drain() { boards_.drain(bus_, can_log_); }
+  // Real-time safe. Handles one request as the mailbox's would be, on the loop thread between ticks (the app's
+  // --plan path and tests). Upload expects the store's staged slot filled and posted.
+  Response handle(const Request& request);
+  // Real-time safe. Latches a fault from outside the tick (the app: lockstep timeout); reacts in the next tick.
+  void latch_fault(FaultCode code, const char* reason);
+  // Real-time safe. Safe stop (SIGINT/SIGTERM): zero velocity, hold position, state stopped. Sends at once.
+  [[nodiscard]] Status safe_stop();
+  // Real-time safe. Deadlines the app missed (reported in status).
+  void add_overruns(std::uint64_t n) { overruns_ += n; }
+
+  // Real-time safe accessors.
+  State state() const { return state_; }
+  Phase phase() const { return executor_.phase(); }
+  std::uint64_t ticks() const { return tick_; }
+  const Supervisor& supervisor() const { return supervisor_; }
+  const BoardManager& boards() const { return boards_; }
+  const PlanExecutor& executor() const { return executor_; }
+  std::uint64_t overruns() const { return overruns_; }
+  bool hand_opened() const { return hand_opened_; }
+  // Ticks whose plan ended (the tick the hold went out), 0 if none since the last start.
+  std::uint64_t plan_done_tick() const { return plan_done_tick_; }
+  void fill_status(StatusReport& out) const;
+
+ private:
+  void respond_refused(Response& r, const char* fmt, ...) __attribute__((format(printf, 3, 4)));
+  Response handle_upload(const Request& request);
+  Status transmit();
+  void record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now);
+  bool boards_streaming() const;
+
+  can::Bus& bus_;
+  PlanStore& plans_;
+  Mailbox* mailbox_;
+  TelemetryRing* telemetry_;
+  CanLogRing* can_log_;
+
+  RtConfig config_{};
+  BoardManager boards_;
+  Supervisor supervisor_;
+  PlanExecutor executor_;
+  model::Predictor predictor_;
+  bool predictor_ready_ = false;
+  TxBuffer tx_;
+
+  State state_ = State::boot;
+  bool after_reset_ = false;
+  std::uint64_t tick_ = 0;
+  std::uint64_t configure_tick_ = 0;
+  std::int64_t start_ns_ = 0;
+  std::uint64_t overruns_ = 0;
+  int tx_failures_ = 0;
+  Errc last_tx_error_ = Errc::ok;
+  bool hand_opened_ = false;
+  std::uint64_t plan_done_tick_ = 0;
+  // Predictions made last tick for the palm measured this tick.
+  bool model_palm_valid_ = false, plan_palm_valid_ = false;
+  std::array<double, 3> model_palm_{}, plan_palm_{};
+  std::array<double, 3> last_model_palm_{};  // the newest model output (status)
+  std::array<double, 7> last_commands_{};
+  std::array<plan::JointMode, 7> modes_{};
+};
+
+}  // namespace lancio::rt

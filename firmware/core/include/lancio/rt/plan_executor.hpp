@@ -1,0 +1,69 @@
+#pragma once
+// PlanExecutor: the move to the setup posture (POSITION_MOVE, then wait until settled), the plan's per-step
+// commands (VELOCITY_MOVE for velocity joints, SET_DESIRED_TORQUE for torque joints), the hand-open POSITION_MOVE
+// at step release_step - round(lead / dt), the hold at the end, and the fault reaction. It only encodes frames into
+// a TxBuffer; the controller checks and sends them. Every per-tick function is real-time safe.
+#include <array>
+#include <cstdint>
+
+#include "lancio/common/plan.hpp"
+#include "lancio/common/protocol.hpp"
+#include "lancio/rt/board_manager.hpp"
+#include "lancio/rt/config.hpp"
+#include "lancio/rt/mailbox.hpp"
+
+namespace lancio::rt {
+
+struct ExecStep {
+  Phase phase = Phase::none;   // the phase this tick ran in
+  int step = -1;               // the plan step whose commands go out this tick (execute), else -1
+  std::array<double, 7> commands{};
+  bool first = false;          // the first execute tick (control modes switch)
+  bool hand_open = false;      // the hand-open command goes out this tick
+  bool settled = false;        // the setup move settled this tick
+  bool done = false;           // the plan's last step went out last tick: hold now
+  bool timed_out = false;      // the setup move did not settle in config.setup_timeout_s
+};
+
+class PlanExecutor {
+ public:
+  // Configure time.
+  void configure(const RtConfig& config);
+
+  // Real-time safe. Switches the arm joints to position mode and starts POSITION_MOVEs to the setup posture
+  // (synchronised: every joint arrives together, the one that moves most at config.setup_speed_deg_s). With a
+  // plan, execution starts once settled; without one (start-up, reset) the executor then idles.
+  void start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
+  // Real-time safe. Advances the active motion by one tick and says what this tick is (no frames).
+  ExecStep advance(const BoardManager& boards, std::uint64_t tick);
+  // Real-time safe. Encodes an execute step's frames: control modes on the first step, the commands, the hand-open.
+  void emit(const ExecStep& step, TxBuffer& tx);
+  // Real-time safe. Holds every arm joint where it is: zero velocity to velocity-mode joints, then position mode
+  // and POSITION_MOVE to the measured position. Ends any motion (phase final_hold when a plan was running).
+  void hold(const BoardManager& boards, TxBuffer& tx);
+  // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called), position
+  // mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion.
+  void fault_reaction(const BoardManager& boards, TxBuffer& tx);
+
+  Phase phase() const { return phase_; }
+  const plan::Plan* plan() const { return plan_; }
+  int hand_open_step() const { return open_step_; }
+  can::ControlMode commanded_mode(int joint) const { return modes_[joint]; }
+  // Real-time safe. The step at which the hand-open goes out for a plan (-1: no release).
+  int hand_open_step_for(const plan::Plan& plan) const;
+
+ private:
+  void position_hold(int joint, const BoardManager& boards, TxBuffer& tx);
+
+  RtConfig config_{};
+  const plan::Plan* plan_ = nullptr;
+  Phase phase_ = Phase::none;
+  std::uint64_t setup_start_tick_ = 0;
+  int settle_count_ = 0;
+  int next_step_ = 0;
+  int open_step_ = -1;
+  std::int16_t acc_raw_ = 1;
+  std::array<can::ControlMode, 7> modes_{};  // what we last commanded per arm joint
+};
+
+}  // namespace lancio::rt

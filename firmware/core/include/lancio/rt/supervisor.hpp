@@ -1,0 +1,66 @@
+#pragma once
+// Supervisor (DESIGN.md "Safety"): joint soft limits, command limits, the Cartesian safety zone (measured and
+// predicted), board silence, CAN error frames / bus-off / interface down, board faults, tracker silence, model
+// deviation. The first fault latches with a reason code and text; the controller reacts in the same tick (zero
+// velocity to velocity-mode joints, hold position) and refuses plans until reset(). Every check is real-time safe.
+#include <array>
+#include <cstdint>
+
+#include "lancio/common/error.hpp"
+#include "lancio/common/plan.hpp"
+#include "lancio/rt/board_manager.hpp"
+#include "lancio/rt/config.hpp"
+#include "lancio/rt/mailbox.hpp"
+
+namespace lancio::rt {
+
+struct Fault {
+  FaultCode code = FaultCode::none;
+  char reason[96] = {};
+  std::uint64_t tick = 0;
+};
+
+class Supervisor {
+ public:
+  // Configure time.
+  void configure(const RtConfig& config) { config_ = config; }
+
+  bool faulted() const { return fault_.code != FaultCode::none; }
+  const Fault& fault() const { return fault_; }
+  std::uint64_t later_faults() const { return later_faults_; }  // violations seen after the first, while latched
+
+  // Real-time safe. Latches `code` with a printf-style reason; the first fault wins (later ones are counted).
+  // Returns true if this call latched.
+  bool latch(FaultCode code, std::uint64_t tick, const char* fmt, ...) __attribute__((format(printf, 4, 5)));
+  // Real-time safe. Clears the latched fault.
+  void reset() { fault_ = {}; }
+
+  // The checks: each returns true when everything is fine, else latches and returns false. Real-time safe.
+
+  // Joint soft limits of the arm (measured), board STATUS faults (hwFault or fault bits, board-reported bus-off),
+  // and board silence (no POSITION frame for config.silence_ticks ticks).
+  bool check_boards(const BoardManager& boards, std::uint64_t tick);
+  // CAN error frames, receive errors (interface down / missing, bus-off), and tx_failures consecutive ticks of
+  // frames the bus would not queue (tx_error: the last send error).
+  bool check_bus(const BusEvents& events, int tx_failures, Errc tx_error, std::uint64_t tick);
+  // The measured palm inside the safety zone (when the tracker has reported); with `need_tracker`, PALM frames
+  // not older than config.tracker_silence_ticks.
+  bool check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick);
+  // This tick's commands inside the command limits (finite, |deg/s| or |Nm| per the joint's mode).
+  bool check_commands(const std::array<double, 7>& commands, const std::array<plan::JointMode, 7>& modes,
+                      std::uint64_t tick);
+  // A predicted palm (`what`: "plan" or "model") inside the safety zone (NaN counts as outside).
+  bool check_predicted(const std::array<double, 3>& palm, const char* what, std::uint64_t tick);
+  // |measured - predicted| <= config.model_deviation_m (off when that is <= 0).
+  bool check_deviation(const std::array<double, 3>& measured, const std::array<double, 3>& predicted, std::uint64_t tick);
+
+  // Real-time safe. Whether p is inside the configured safety zone.
+  bool in_zone(const std::array<double, 3>& p) const;
+
+ private:
+  RtConfig config_{};
+  Fault fault_{};
+  std::uint64_t later_faults_ = 0;
+};
+
+}  // namespace lancio::rt

@@ -1,0 +1,136 @@
+#include "lancio/rt/plan_executor.hpp"
+
+#include <cmath>
+
+namespace lancio::rt {
+
+namespace {
+can::Axis axis(int j) { return {can::board_of_joint(j), can::axis_of_joint(j)}; }
+}  // namespace
+
+void PlanExecutor::configure(const RtConfig& config) {
+  config_ = config;
+  acc_raw_ = can::acceleration_move_raw(config.acceleration_deg_s2 * can::kTicksPerDegree);
+  modes_.fill(can::ControlMode::position);
+  phase_ = Phase::none;
+  plan_ = nullptr;
+}
+
+int PlanExecutor::hand_open_step_for(const plan::Plan& p) const {
+  if (!p.has_release()) return -1;
+  const long lead_steps = std::lround(static_cast<double>(p.hand_open_lead_us) / static_cast<double>(p.dt_us));
+  const long s = p.release_step - lead_steps;
+  return s < 0 ? 0 : static_cast<int>(s);
+}
+
+void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick) {
+  plan_ = plan;
+  phase_ = Phase::setup_move;
+  setup_start_tick_ = tick;
+  settle_count_ = 0;
+  next_step_ = 0;
+  open_step_ = plan ? hand_open_step_for(*plan) : -1;
+  double longest = 0;
+  for (int j = 0; j < can::kArmJoints; ++j)
+    longest = std::fmax(longest, std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg));
+  const double duration = longest / config_.setup_speed_deg_s;  // s
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    const double dist = std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg);
+    const double speed = duration > 0 ? std::fmax(dist / duration, 0.5) : config_.setup_speed_deg_s;
+    if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
+    modes_[j] = can::ControlMode::position;
+    tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]), can::position_move_speed_raw(speed)});
+  }
+}
+
+ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
+  ExecStep s;
+  s.phase = phase_;
+  switch (phase_) {
+    case Phase::none:
+    case Phase::final_hold:
+      return s;
+    case Phase::setup_move: {
+      bool near = true;
+      for (int j = 0; j < can::kArmJoints; ++j) {
+        const JointState& js = boards.joint(j);
+        near = near && js.position_known && std::fabs(js.position_deg - config_.setup_deg[j]) <= config_.settle_tolerance_deg;
+      }
+      settle_count_ = near ? settle_count_ + 1 : 0;
+      if (settle_count_ < config_.settle_ticks) {
+        if (tick - setup_start_tick_ > static_cast<std::uint64_t>(config_.steps_for(config_.setup_timeout_s))) s.timed_out = true;
+        return s;
+      }
+      s.settled = true;
+      if (plan_ == nullptr || plan_->steps == 0) {
+        phase_ = Phase::none;
+        return s;
+      }
+      phase_ = Phase::execute;
+      s.first = true;
+      [[fallthrough]];
+    }
+    case Phase::execute: {
+      if (next_step_ >= plan_->steps) {
+        s.phase = Phase::final_hold;
+        s.done = true;
+        return s;
+      }
+      s.phase = Phase::execute;
+      s.step = next_step_++;
+      s.commands = plan_->commands[s.step];
+      s.hand_open = s.step == open_step_;
+      return s;
+    }
+  }
+  return s;
+}
+
+void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
+  if (s.step < 0 || plan_ == nullptr) return;
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    const bool torque = plan_->modes[j] == plan::JointMode::torque;
+    const can::ControlMode want = torque ? can::ControlMode::torque : can::ControlMode::velocity;
+    if (s.first || modes_[j] != want) {
+      tx.push(can::SetControlMode{axis(j), want});
+      modes_[j] = want;
+    }
+    if (torque)
+      tx.push(can::SetDesiredTorque{axis(j), can::torque_raw(j, s.commands[j])});
+    else
+      tx.push(can::VelocityMove{axis(j), can::velocity_move_raw(s.commands[j] * can::kTicksPerDegree), acc_raw_});
+  }
+  if (s.hand_open) {
+    for (int h = 0; h < kHandJoints; ++h)
+      tx.push(can::PositionMove{axis(7 + h), can::degrees_to_ticks(config_.hand_open_deg[h]),
+                                can::position_move_speed_raw(config_.hand_open_speed_deg_s)});
+  }
+}
+
+void PlanExecutor::position_hold(int j, const BoardManager& boards, TxBuffer& tx) {
+  tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
+  modes_[j] = can::ControlMode::position;
+  if (boards.joint(j).position_known)
+    tx.push(can::PositionMove{axis(j), boards.joint(j).position_ticks, can::position_move_speed_raw(10.0)});
+}
+
+void PlanExecutor::hold(const BoardManager& boards, TxBuffer& tx) {
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    position_hold(j, boards, tx);
+  }
+  phase_ = phase_ == Phase::execute || phase_ == Phase::final_hold ? Phase::final_hold : Phase::none;
+}
+
+void PlanExecutor::fault_reaction(const BoardManager& boards, TxBuffer& tx) {
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    if (modes_[j] == can::ControlMode::velocity)
+      tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    else if (modes_[j] == can::ControlMode::torque)
+      position_hold(j, boards, tx);
+  }
+  phase_ = Phase::none;
+}
+
+}  // namespace lancio::rt

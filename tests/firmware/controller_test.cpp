@@ -1,0 +1,470 @@
+// rt_core: discovery, configuration, setup, plan execution, hand-open timing, mailbox, every fault.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <string>
+
+#include "rig.hpp"
+
+using namespace lancio;
+using lancio::test::make_plan;
+using lancio::test::Rig;
+
+namespace {
+
+void expect_fault(Rig& rig, rt::FaultCode code) {
+  EXPECT_EQ(rig.c->state(), rt::State::fault);
+  EXPECT_EQ(rig.c->supervisor().fault().code, code) << rig.c->supervisor().fault().reason;
+  EXPECT_GT(std::strlen(rig.c->supervisor().fault().reason), 0u);
+  // Refuses plans and starts until reset.
+  const rt::Response up = rig.upload(make_plan(50));
+  EXPECT_FALSE(up.accepted);
+  EXPECT_NE(std::string(up.reason).find("reset first"), std::string::npos) << up.reason << " / " << rig.c->supervisor().fault().reason;
+  EXPECT_NE(rig.store->acquire_staged(), nullptr);  // the staged slot is free again
+  rig.store->release_staged();
+  EXPECT_FALSE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.request(rt::RequestType::status).status.fault, code);
+}
+
+// Starts a plan and runs into its execution, then returns with the robot mid-plan.
+void start_plan(Rig& rig, const plan::Plan& p, const model::Model* m = nullptr) {
+  ASSERT_TRUE(rig.upload(p, m).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  rig.ticks(3);
+}
+
+// The fault reaction went out in the very tick it latched: zero velocity to every velocity joint.
+void expect_zero_velocity_sent(Rig& rig) {
+  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->last_velocity_raw_[j], 0) << "joint " << j;
+}
+
+}  // namespace
+
+TEST(Discovery, FindsEightBoards) {
+  Rig rig;
+  char why[256];
+  ASSERT_TRUE(rig.c->discover(why).ok()) << why;
+  EXPECT_TRUE(rig.c->boards().board(8).discovered);
+}
+
+TEST(Discovery, MissingBoardIsNamed) {
+  Rig rig;
+  rig.robot->answers_discovery_[2] = false;
+  char why[256];
+  EXPECT_FALSE(rig.c->discover(why).ok());
+  EXPECT_NE(std::string(why).find("board 3 (4DC, joints 4-5) did not answer"), std::string::npos) << why;
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::discovery);
+}
+
+TEST(Discovery, WrongBoardTypeIsNamed) {
+  Rig rig;
+  rig.robot->types_[1] = can::BoardType::dc4;
+  char why[256];
+  EXPECT_FALSE(rig.c->discover(why).ok());
+  EXPECT_NE(std::string(why).find("board 2 answered as 4DC (type 3), expected BLL (type 4)"), std::string::npos) << why;
+}
+
+TEST(Lifecycle, ConfiguresAndHoldsAtSetup) {
+  Rig rig;
+  char why[256];
+  ASSERT_TRUE(rig.c->discover(why).ok());
+  rig.robot->clear_sent();
+  ASSERT_TRUE(rig.c->begin(0).ok());
+  EXPECT_EQ(rig.robot->count_sent<can::SetVelTimeout>(), 7);
+  EXPECT_EQ(rig.robot->count_sent<can::SetBcastPolicy>(), 8);
+  EXPECT_EQ(rig.robot->count_sent<can::SetControlMode>(), 16);
+  EXPECT_EQ(rig.robot->count_sent<can::SetMinPosition>(), 7);
+  EXPECT_EQ(rig.c->state(), rt::State::configuring);
+  rig.robot->q_[3] = 40;  // the arm is away from setup: the start-up move brings it there
+  rig.robot->step(0.01);
+  for (int i = 0; i < 500 && rig.c->state() != rt::State::ready; ++i) rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::ready);
+  EXPECT_NEAR(rig.robot->q_[3], 50, 0.5);
+}
+
+TEST(Lifecycle, ConfigurationFailureNamesTheBoard) {
+  Rig rig;
+  rig.robot->report_mode_override_ = true;
+  rig.robot->override_board_ = 6;
+  char why[256];
+  ASSERT_TRUE(rig.c->discover(why).ok());
+  ASSERT_TRUE(rig.c->begin(0).ok());
+  rig.robot->step(0.01);
+  rig.ticks(200);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::configuration);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("board 6"), std::string::npos);
+}
+
+TEST(Executor, RunsAPlanWithHandOpenAndHolds) {
+  Rig rig;
+  rig.to_ready();
+  plan::Plan p = make_plan(120, 80);
+  p.modes[5] = plan::JointMode::torque;
+  for (int k = 0; k < 120; ++k) p.commands[k][5] = 0.25;
+  ASSERT_TRUE(rig.upload(p).accepted);
+  EXPECT_TRUE(rig.store->has_active());
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.c->state(), rt::State::running);
+  rig.run_until_execute();
+  // Hand-open step: release 80 - round(0.46 s / 10 ms) = 34.
+  EXPECT_EQ(rig.c->executor().hand_open_step(), 34);
+  int hand_open_step = -1, steps_seen = rig.last.plan_step == 0 ? 1 : 0;  // step 0 goes out as it settles
+  for (int i = 0; i < 200 && rig.c->state() == rt::State::running; ++i) {
+    const auto before = rig.robot->position_moves_hand_;
+    rig.tick();
+    if (rig.last.plan_step >= 0) {
+      ++steps_seen;
+      // The commands of this step went out as VELOCITY_MOVE raw values / SET_DESIRED_TORQUE.
+      const int k = rig.last.plan_step;
+      EXPECT_EQ(rig.robot->last_velocity_raw_[0], can::velocity_move_raw(p.commands[k][0] * can::kTicksPerDegree));
+      EXPECT_EQ(rig.robot->last_torque_raw_[5], can::torque_raw(5, 0.25));
+      EXPECT_EQ(rig.robot->modes_[5], can::ControlMode::torque);
+    }
+    if (rig.last.flags & rt::telemetry_flags::hand_open_sent) {
+      hand_open_step = rig.last.plan_step;
+      EXPECT_EQ(rig.robot->position_moves_hand_ - before, 9u);  // joints 7..15
+      EXPECT_NEAR(can::ticks_to_degrees(can::degrees_to_ticks(10)), 10, 0.01);
+    }
+  }
+  EXPECT_EQ(steps_seen, 120);
+  EXPECT_EQ(hand_open_step, 34);
+  EXPECT_EQ(rig.c->state(), rt::State::holding);
+  EXPECT_EQ(rig.c->phase(), rt::Phase::final_hold);
+  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+  for (int j = 8; j < 16; ++j) EXPECT_NEAR(rig.robot->target_[j], 10, 0.01);
+  // A second run is accepted from holding.
+  EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+}
+
+TEST(Executor, AbortHolds) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(200));
+  EXPECT_TRUE(rig.request(rt::RequestType::abort).accepted);
+  EXPECT_EQ(rig.c->state(), rt::State::holding);
+  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+}
+
+TEST(Mailbox, RefusedUploadLeavesActivePlanAndFreesSlot) {
+  Rig rig;
+  rig.to_ready();
+  ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
+  plan::Plan bad = make_plan(60);
+  bad.commands[12][3] = 500;  // beyond 100 deg/s
+  const rt::Response r = rig.upload(bad);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_NE(std::string(r.reason).find("commands"), std::string::npos) << r.reason;
+  EXPECT_EQ(rig.store->active().plan.steps, 50);
+  EXPECT_EQ(r.status.plan_steps, 50);
+  rt::LoadedPlan* slot = rig.store->acquire_staged();
+  EXPECT_NE(slot, nullptr);
+  EXPECT_EQ(rig.store->acquire_staged(), nullptr);  // acquired once only
+  rig.store->release_staged();
+}
+
+TEST(Mailbox, UploadRefusedWhileRunningAndOnePending) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  EXPECT_FALSE(rig.upload(make_plan(20)).accepted);
+  EXPECT_TRUE(rig.mailbox->post({rt::RequestType::status, 1}));
+  EXPECT_FALSE(rig.mailbox->post({rt::RequestType::status, 2}));  // one in flight
+  rig.tick();
+  rt::Response resp;
+  EXPECT_TRUE(rig.mailbox->wait_response(resp, std::chrono::nanoseconds(0)));
+  EXPECT_EQ(resp.id, 1u);
+  EXPECT_EQ(resp.status.state, rt::State::running);
+}
+
+TEST(Mailbox, ModelFingerprintMustMatch) {
+  Rig rig;
+  rig.to_ready();
+  model::Model m;
+  test::make_constant_model(m, {0.1141, 0.5582, 0.2639});
+  plan::Plan p = make_plan(50);
+  p.model_fingerprint = model::fingerprint(m) ^ 1;
+  EXPECT_FALSE(rig.upload(p, &m).accepted);
+  p.model_fingerprint = model::fingerprint(m);
+  EXPECT_TRUE(rig.upload(p, &m).accepted);
+}
+
+// ---- every fault ---------------------------------------------------------------------------------------
+
+TEST(Faults, JointLimit) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->q_[3] = 105;  // soft max 104
+  rig.robot->step(0);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::joint_limit);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, CommandLimitIsCheckedBeforeSending) {
+  rt::RtConfig cfg;
+  Rig rig(cfg);
+  rig.to_ready();
+  plan::Plan p = make_plan(300, -1, 5);
+  ASSERT_TRUE(rig.upload(p).accepted);
+  // The plan passed validation; a plan corrupted in memory afterwards is still caught per tick.
+  rig.store->active_mutable().plan.commands[5][2] = 1000;
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  for (int i = 0; i < 10 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  EXPECT_NE(rig.robot->last_velocity_raw_[2], can::velocity_move_raw(1000 * can::kTicksPerDegree));
+  expect_fault(rig, rt::FaultCode::command_limit);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, SafetyZoneMeasured) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->palm_[1] = 0.40;
+  rig.ticks(2);
+  expect_fault(rig, rt::FaultCode::safety_zone_measured);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, SafetyZonePredictedByTheModel) {
+  Rig rig;
+  rig.to_ready();
+  model::Model m;
+  test::make_constant_model(m, {0.1141, 0.30, 0.2639});  // below the zone
+  plan::Plan p = make_plan(300);
+  p.model_fingerprint = model::fingerprint(m);
+  ASSERT_TRUE(rig.upload(p, &m).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  for (int i = 0; i < 1000 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  expect_fault(rig, rt::FaultCode::safety_zone_predicted);
+  EXPECT_EQ(rig.last.plan_step, -1);  // the step's commands never went out
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, SafetyZonePredictedByThePlan) {
+  Rig rig;
+  rig.to_ready();
+  ASSERT_TRUE(rig.upload(make_plan(300)).accepted);
+  rig.store->active_mutable().plan.predicted_palm[4] = {0.1, 0.9, 0.2};  // corrupted after validation
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  rig.ticks(6);
+  expect_fault(rig, rt::FaultCode::safety_zone_predicted);
+}
+
+TEST(Faults, BoardSilence) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->muted_[4] = true;  // board 5: its frames of this tick still arrive, then none
+  rig.ticks(3);
+  EXPECT_EQ(rig.c->state(), rt::State::running);  // 2 ticks without: not yet
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::board_silent);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("board 5"), std::string::npos);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, CanErrorFrame) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->push_error_frame(0x004, 0x20);  // controller: TX error-passive
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::can_error);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, LostArbitrationAloneIsNoFault) {
+  Rig rig;
+  rig.to_ready();
+  rig.robot->push_error_frame(0x002);
+  rig.ticks(2);
+  EXPECT_EQ(rig.c->state(), rt::State::ready);
+}
+
+TEST(Faults, BusOff) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->push_error_frame(0x040);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::bus_off);
+}
+
+TEST(Faults, BoardReportsBusOff) {
+  Rig rig;
+  rig.to_ready();
+  rig.robot->can_status_ = 0x04;
+  rig.ticks(2);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::bus_off);
+}
+
+TEST(Faults, InterfaceDown) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->receive_error_ = Errc::interface_down;
+  rig.tick();
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::interface_down);
+  rig.robot->receive_error_ = Errc::ok;
+  expect_fault(rig, rt::FaultCode::interface_down);
+}
+
+TEST(Faults, SendFailuresBecomeCanError) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->send_error_ = Errc::would_block;
+  rig.ticks(5);
+  rig.robot->send_error_ = Errc::ok;
+  expect_fault(rig, rt::FaultCode::can_error);
+}
+
+TEST(Faults, ModelDeviation) {
+  Rig rig;
+  rig.to_ready();
+  model::Model m;
+  test::make_constant_model(m, {0.1141 + 0.08, 0.5582, 0.2639});  // in the zone, 8 cm off the measured palm
+  plan::Plan p = make_plan(300);
+  p.model_fingerprint = model::fingerprint(m);
+  ASSERT_TRUE(rig.upload(p, &m).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  rig.ticks(2);
+  expect_fault(rig, rt::FaultCode::model_deviation);
+}
+
+TEST(Faults, ModelWithinThresholdRunsAndRecordsPredictions) {
+  Rig rig;
+  rig.to_ready();
+  model::Model m;
+  test::make_constant_model(m, {0.1141 + 0.01, 0.5582, 0.2639});
+  plan::Plan p = make_plan(100);
+  p.model_fingerprint = model::fingerprint(m);
+  ASSERT_TRUE(rig.upload(p, &m).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  rig.ticks(3);
+  EXPECT_TRUE(rig.last.flags & rt::telemetry_flags::predicted_valid);
+  EXPECT_NEAR(rig.last.predicted_palm[0], 0.1241, 1e-9);
+  EXPECT_NEAR(rig.last.measured_palm[0], 0.1141, 1e-4);
+  EXPECT_NEAR(rig.last.plan_palm[1], 0.5582, 1e-9);
+  for (int i = 0; i < 200 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::holding);
+}
+
+TEST(Faults, BoardFault) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->fault_bits_[4] = 0x01;
+  rig.ticks(2);
+  expect_fault(rig, rt::FaultCode::board_fault);
+}
+
+TEST(Faults, SetupTimeout) {
+  rt::RtConfig cfg;
+  cfg.setup_timeout_s = 1;
+  Rig rig(cfg);
+  rig.to_ready();
+  rig.robot->q_[0] = -40;  // away from setup, and stuck
+  rig.robot->frozen_ = true;
+  ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.ticks(150);
+  expect_fault(rig, rt::FaultCode::setup_timeout);
+}
+
+TEST(Faults, TrackerSilentDuringPlan) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->tracker_on_ = false;
+  rig.ticks(12);
+  expect_fault(rig, rt::FaultCode::tracker_silent);
+}
+
+TEST(Faults, LockstepTimeoutFromTheApp) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.c->latch_fault(rt::FaultCode::lockstep_timeout, "no TICK_DONE for tick 9 within 1000 ms");
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::lockstep_timeout);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, TorqueJointsHoldPositionOnFault) {
+  Rig rig;
+  rig.to_ready();
+  plan::Plan p = make_plan(300);
+  p.modes[6] = plan::JointMode::torque;
+  for (int k = 0; k < 300; ++k) p.commands[k][6] = 0.1;
+  start_plan(rig, p);
+  EXPECT_EQ(rig.robot->modes_[6], can::ControlMode::torque);
+  rig.robot->palm_[1] = 0.9;
+  rig.ticks(2);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::safety_zone_measured);
+  EXPECT_EQ(rig.robot->modes_[6], can::ControlMode::position);
+  EXPECT_EQ(rig.robot->modes_[0], can::ControlMode::velocity);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Faults, ResetClearsAndAcceptsPlansAgain) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->muted_[0] = true;
+  rig.ticks(4);
+  ASSERT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::board_silent);
+  rig.robot->muted_[0] = false;
+  const rt::Response r = rig.request(rt::RequestType::reset);
+  EXPECT_TRUE(r.accepted);
+  rig.ticks(20);
+  EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_TRUE(rig.upload(make_plan(50)).accepted);
+  EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+}
+
+TEST(Faults, FirstFaultWins) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->palm_[1] = 0.3;
+  rig.robot->muted_[7] = true;
+  rig.ticks(6);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::safety_zone_measured);
+  EXPECT_GT(rig.c->supervisor().later_faults(), 0u);
+}
+
+TEST(Lifecycle, SafeStopHolds) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  ASSERT_TRUE(rig.c->safe_stop().ok());
+  EXPECT_EQ(rig.c->state(), rt::State::stopped);
+  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Supervisor, CommandLimitsCatchNaN) {
+  rt::Supervisor s;
+  s.configure({});
+  std::array<double, 7> u{};
+  std::array<plan::JointMode, 7> modes{};
+  modes.fill(plan::JointMode::velocity);
+  EXPECT_TRUE(s.check_commands(u, modes, 1));
+  u[3] = std::nan("");
+  EXPECT_FALSE(s.check_commands(u, modes, 2));
+  EXPECT_EQ(s.fault().code, rt::FaultCode::command_limit);
+}
+
+TEST(Supervisor, ZoneTreatsNaNAsOutside) {
+  rt::Supervisor s;
+  s.configure({});
+  EXPECT_TRUE(s.check_predicted({0.1, 0.5, 0.2}, "model", 1));
+  EXPECT_FALSE(s.check_predicted({0.1, std::nan(""), 0.2}, "model", 2));
+}
