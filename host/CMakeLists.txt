@@ -1,1 +1,17 @@
-# host/: the `lancio` workstation CLI. Its first commands arrive with issue 3 (upload, start, run, inspect).
+# host/: the `lancio` workstation CLI (issue 3: upload, start, abort, status, reset, run, inspect, plan import).
+# One module per folder: client (command protocol over UNIX/TCP, HMAC), planio (CSV import, inspect), cli.
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LANCIO_HOST_SODIUM REQUIRED IMPORTED_TARGET libsodium)
+
+add_subdirectory(client)
+add_subdirectory(planio)
+add_subdirectory(cli)
+# Learning (issue 4): datasets, NARX training, evaluation.
+foreach(_lancio_learning_dir dataset narx eval)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_lancio_learning_dir}/CMakeLists.txt)
+    add_subdirectory(${_lancio_learning_dir})
+  endif()
+endforeach()

@@ -11,8 +11,8 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt AND TARGET lancio_rt_server)
   add_subdirectory(server)  # command message format + command server (fake loop)
 endif()
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND LANCIO_BUILD_HOST)
-  add_subdirectory(host)  # lancio CLI: plan import, inspect, client against a server
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND TARGET lancio_host_cli AND TARGET lancio_rt_server)
+  add_subdirectory(host)  # lancio CLI: plan import, inspect, commands against a server
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)
   add_subdirectory(fuzz)  # libFuzzer targets (LANCIO_FUZZ, clang only)

@@ -20,7 +20,8 @@
 //              none: nothing | inline: the model bytes (common/model format), to the end | reference: u64
 //              fingerprint of a model the controller already holds (model::fingerprint).
 //   start, abort, status, reset, subscribe: empty.
-//   result     request u8 (the Type answered), code u8 (ResultCode, 0 = accepted), reason_length u16,
+//   result     request u8 (the Type answered; status when the header itself was unreadable, sequence 0
+//              then), code u8 (ResultCode, 0 = accepted), reason_length u16,
 //              reason [reason_length <= kMaxReasonBytes] (printable ASCII, no NUL).
 //   status_report  kStatusBytes, layout at StatusInfo below (answers `status`, and follows every `result`
 //              of start/abort/reset/upload so the host sees the state the request left).

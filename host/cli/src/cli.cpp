@@ -1,0 +1,467 @@
+#include "lancio/host/cli.hpp"
+
+#include <CLI/CLI.hpp>
+#include <fmt/core.h>
+#include <fmt/ostream.h>
+
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <ostream>
+#include <string>
+#include <thread>
+
+#include "lancio/host/client.hpp"
+#include "lancio/host/planio.hpp"
+
+namespace lancio::host {
+
+namespace {
+
+using nlohmann::json;
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_sigint(int) { g_interrupted.store(true); }
+
+constexpr double kSuccessToleranceM = 0.009;  // DESIGN.md: final palm error <= 9 mm
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct Globals {
+  std::string socket = "/run/lancio/lancio-rt.sock";
+  std::string tcp;
+  std::string key_path;
+  std::string state_dir;
+  double timeout_s = 5.0;
+  bool json = false;
+};
+
+Endpoint endpoint_of(const Globals& g) {
+  Endpoint e;
+  e.unix_path = g.socket;
+  e.tcp = g.tcp;
+  if (!g.key_path.empty()) e.key = load_key_file(g.key_path);
+  if (!g.tcp.empty() && !e.key) throw UsageError("--tcp needs --key (every TCP message is signed)");
+  e.state_dir = g.state_dir;
+  e.timeout = std::chrono::milliseconds(static_cast<long>(g.timeout_s * 1000));
+  return e;
+}
+
+json vec3_or_null(bool valid, const std::array<double, 3>& v) {
+  if (!valid) return nullptr;
+  return json::array({v[0], v[1], v[2]});
+}
+
+json status_json(const command::StatusInfo& s) {
+  json j;
+  j["state"] = std::string(command::text_of(s.state_name));
+  j["phase"] = std::string(command::text_of(s.phase_name));
+  j["fault"] = s.fault ? json(std::string(command::text_of(s.fault_name))) : json(nullptr);
+  j["fault_code"] = s.fault;
+  j["fault_reason"] = std::string(command::text_of(s.fault_reason));
+  j["tick"] = s.tick;
+  j["has_plan"] = s.has_plan;
+  j["plan_step"] = s.plan_step;
+  j["plan_steps"] = s.plan_steps;
+  j["plan_fingerprint"] = s.plan_fingerprint ? json(hex64(s.plan_fingerprint)) : json(nullptr);
+  j["model_fingerprint"] = s.model_fingerprint ? json(hex64(s.model_fingerprint)) : json(nullptr);
+  j["overruns"] = s.overruns;
+  j["telemetry_drops"] = s.telemetry_drops;
+  j["can_log_drops"] = s.can_log_drops;
+  j["measured_palm"] = vec3_or_null(s.palm_valid, s.measured_palm);
+  j["predicted_palm"] = vec3_or_null(s.predicted_valid, s.predicted_palm);
+  static const char* ball_states[] = {"held", "flying", "landed"};
+  j["ball"] = s.ball_known ? json{{"state", s.ball_state < 3 ? ball_states[s.ball_state] : "unknown"},
+                                  {"position", vec3_or_null(true, s.ball)}}
+                           : json(nullptr);
+  return j;
+}
+
+json answer_json(const Answer& a) {
+  return json{{"request", std::string(command::to_string(a.request))},
+              {"accepted", a.accepted()},
+              {"code", std::string(command::to_string(a.code))},
+              {"reason", a.reason},
+              {"status", status_json(a.status)}};
+}
+
+std::string vec_text(const std::array<double, 3>& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f}) m", v[0], v[1], v[2]); }
+
+void print_status_text(std::ostream& out, const command::StatusInfo& s) {
+  fmt::print(out, "state: {} ({})", command::text_of(s.state_name), command::text_of(s.phase_name));
+  if (s.fault) fmt::print(out, "  fault: {}: {}", command::text_of(s.fault_name), command::text_of(s.fault_reason));
+  fmt::print(out, "\n");
+  if (s.has_plan) {
+    fmt::print(out, "plan: {:016x}, {} steps", s.plan_fingerprint, s.plan_steps);
+    if (s.plan_step >= 0) fmt::print(out, ", at step {}", s.plan_step);
+    fmt::print(out, "\n");
+  } else {
+    fmt::print(out, "plan: none\n");
+  }
+  if (s.palm_valid) fmt::print(out, "palm: {}\n", vec_text(s.measured_palm));
+  fmt::print(out, "tick: {}, overruns: {}, telemetry drops: {}\n", s.tick, s.overruns, s.telemetry_drops);
+}
+
+// Prints one answer; returns the exit code for it.
+int report(const Globals& g, std::ostream& out, std::ostream& err, const Answer& a) {
+  if (g.json) {
+    out << answer_json(a).dump(2) << "\n";
+  } else if (a.accepted()) {
+    fmt::print(out, "{}: accepted\n", command::to_string(a.request));
+    print_status_text(out, a.status);
+  } else {
+    fmt::print(err, "{}: refused ({}): {}\n", command::to_string(a.request), command::to_string(a.code), a.reason);
+  }
+  return a.accepted() ? kExitOk : kExitRejected;
+}
+
+struct ModelArgs {
+  std::string model_path;
+  std::string model_ref;
+};
+
+// Reads the plan and model files for an upload. Throws.
+struct UploadInput {
+  std::vector<std::uint8_t> plan_bytes, model_bytes;
+  std::unique_ptr<plan::Plan> plan = std::make_unique<plan::Plan>();
+  command::ModelSource source = command::ModelSource::none;
+  std::uint64_t reference = 0;
+};
+UploadInput read_upload(const std::string& plan_path, const ModelArgs& m) {
+  UploadInput in;
+  in.plan_bytes = read_file(plan_path);
+  plan::PlanError e;
+  if (!plan::parse(in.plan_bytes, *in.plan, e)) {
+    std::string field(e.field);
+    if (e.index >= 0) field += "[" + std::to_string(e.index) + "]";
+    if (e.joint >= 0) field += "[" + std::to_string(e.joint) + "]";
+    throw std::runtime_error(plan_path + ": not a valid plan: " + field + ": " + std::string(e.reason));
+  }
+  if (!m.model_path.empty()) {
+    in.model_bytes = read_file(m.model_path);
+    in.source = command::ModelSource::inline_bytes;
+  } else if (!m.model_ref.empty()) {
+    in.source = command::ModelSource::reference;
+    in.reference = m.model_ref == "plan" ? in.plan->model_fingerprint : std::strtoull(m.model_ref.c_str(), nullptr, 16);
+    if (in.reference == 0) throw UsageError("--model-ref: a 16-hex-digit fingerprint, or 'plan' (the plan's model)");
+  }
+  return in;
+}
+
+// The telemetry recorder of `run`: a second connection subscribed to the stream, written as CSV (the columns of
+// lancio-rt's own telemetry CSV export).
+class TelemetryRecorder {
+ public:
+  TelemetryRecorder(const Endpoint& endpoint, const std::string& path) : path_(path) {
+    file_ = std::fopen(path.c_str(), "w");
+    if (!file_) throw std::runtime_error(path + ": cannot open for writing");
+    std::string h = "tick,time_s,state,phase,fault,plan_step,flags,ball_state";
+    for (int j = 0; j < 7; ++j) h += fmt::format(",cmd{}", j);
+    for (int j = 0; j < 7; ++j) h += fmt::format(",q{}_deg", j);
+    for (const char* name : {"palm", "pred", "plan", "ball"})
+      for (const char* a : {"x", "y", "z"}) h += fmt::format(",{}_{}", name, a);
+    std::fprintf(file_, "%s\n", h.c_str());
+    connection_ = std::make_unique<Connection>(endpoint);
+    const auto a = connection_->request(command::Type::subscribe);
+    if (!a.accepted()) throw std::runtime_error("telemetry subscription refused: " + a.reason);
+    thread_ = std::thread([this] { run(); });
+  }
+  ~TelemetryRecorder() { stop(); }
+  void stop() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+    if (file_) std::fclose(file_);
+    file_ = nullptr;
+  }
+  std::uint64_t records() const { return records_.load(); }
+  std::uint64_t dropped() const { return dropped_.load(); }
+  const std::string& error() const { return error_; }
+
+ private:
+  void run() {
+    try {
+      while (!stop_.load()) {
+        auto t = connection_->next_telemetry(std::chrono::milliseconds(50));
+        if (!t) continue;
+        write(*t);
+      }
+      // Drain what already arrived.
+      while (auto t = connection_->next_telemetry(std::chrono::milliseconds(0))) write(*t);
+    } catch (const std::exception& e) {
+      error_ = e.what();
+    }
+  }
+  void write(const command::TelemetrySample& t) {
+    auto num = [](double v) { return std::isnan(v) ? std::string("nan") : fmt::format("{:.9g}", v); };
+    std::string s = fmt::format("{},{:.6f},{},{},{},{},{},{}", t.tick, static_cast<double>(t.time_ns) * 1e-9, t.state,
+                                t.phase, t.fault, t.plan_step, t.flags, t.ball_state);
+    for (double v : t.commands) { s += ','; s += num(v); }
+    for (double v : t.joint_deg) { s += ','; s += num(v); }
+    for (const auto* v3 : {&t.measured_palm, &t.predicted_palm, &t.plan_palm, &t.ball})
+      for (double v : *v3) { s += ','; s += num(v); }
+    std::fprintf(file_, "%s\n", s.c_str());
+    records_.fetch_add(1);
+    dropped_.store(t.dropped);
+  }
+  std::string path_;
+  std::FILE* file_ = nullptr;
+  std::unique_ptr<Connection> connection_;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  std::atomic<std::uint64_t> records_{0}, dropped_{0};
+  std::string error_;
+};
+
+int cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::string& plan_path, const ModelArgs& m,
+            const std::string& telemetry_path, double run_timeout_s, double poll_s) {
+  auto in = read_upload(plan_path, m);
+  const Endpoint endpoint = endpoint_of(g);
+  Connection c(endpoint);
+  std::unique_ptr<TelemetryRecorder> recorder;
+  if (!telemetry_path.empty()) recorder = std::make_unique<TelemetryRecorder>(endpoint, telemetry_path);
+
+  auto refused = [&](const Answer& a) {
+    if (recorder) recorder->stop();
+    return report(g, out, err, a);
+  };
+  const Answer up = c.upload(in.plan_bytes, in.source, in.model_bytes, in.reference);
+  if (!up.accepted()) return refused(up);
+  const Answer st = c.request(command::Type::start);
+  if (!st.accepted()) return refused(st);
+
+  const double duration = in.plan->steps * in.plan->dt_us * 1e-6;
+  const double limit = run_timeout_s > 0 ? run_timeout_s : duration + 60.0;
+  const auto t0 = std::chrono::steady_clock::now();
+  g_interrupted.store(false);
+  auto old_handler = std::signal(SIGINT, on_sigint);
+  std::string outcome;
+  command::StatusInfo s = st.status;
+  bool seen_running = std::string_view(command::text_of(s.state_name)) == "running";
+  const std::uint64_t start_tick = s.tick;
+  for (;;) {
+    const std::string_view state = command::text_of(s.state_name);
+    if (state == "running") seen_running = true;
+    if (state == "fault") {
+      outcome = "fault";
+      break;
+    }
+    if (state == "stopped") {
+      outcome = "stopped";
+      break;
+    }
+    // Done once the plan has run: seen running, or (should the start answer predate the loop's switch to
+    // running) half a second of ticks later still not running.
+    if ((state == "holding" || state == "ready") && (seen_running || s.tick >= start_tick + 50)) {
+      outcome = "done";
+      break;
+    }
+    if (g_interrupted.load()) {
+      outcome = "interrupted";
+      s = c.request(command::Type::abort).status;
+      break;
+    }
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > limit) {
+      outcome = "timeout";
+      s = c.request(command::Type::abort).status;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(poll_s));
+    s = c.request(command::Type::status).status;
+  }
+  std::signal(SIGINT, old_handler);
+  if (recorder) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the writer's last batch
+    recorder->stop();
+  }
+
+  // The result: the final palm against the target (reach), or the landed ball against it (throw, HIL).
+  const auto& target = in.plan->target;
+  auto dist = [&](const std::array<double, 3>& p) {
+    return std::hypot(p[0] - target[0], p[1] - target[1], p[2] - target[2]);
+  };
+  std::optional<double> error_m;
+  std::string measured;
+  if (in.plan->has_release()) {
+    if (s.ball_known && s.ball_state == 2) error_m = dist(s.ball), measured = "ball";
+  } else if (s.palm_valid) {
+    error_m = dist(s.measured_palm), measured = "palm";
+  }
+  const bool ok = outcome == "done";
+  if (g.json) {
+    json j;
+    j["outcome"] = outcome;
+    j["plan"] = plan_path;
+    j["plan_fingerprint"] = hex64(plan_fingerprint(in.plan_bytes));
+    j["steps"] = in.plan->steps;
+    j["ticks"] = s.tick - start_tick;
+    j["target"] = json::array({target[0], target[1], target[2]});
+    j["final_palm"] = vec3_or_null(s.palm_valid, s.measured_palm);
+    j["ball"] = vec3_or_null(s.ball_known, s.ball);
+    j["measured"] = measured.empty() ? json(nullptr) : json(measured);
+    j["error_mm"] = error_m ? json(*error_m * 1000.0) : json(nullptr);
+    j["success"] = error_m ? json(ok && *error_m <= kSuccessToleranceM) : json(nullptr);
+    j["fault"] = s.fault ? json(std::string(command::text_of(s.fault_name))) : json(nullptr);
+    j["fault_reason"] = std::string(command::text_of(s.fault_reason));
+    if (recorder)
+      j["telemetry"] = {{"file", telemetry_path}, {"records", recorder->records()}, {"dropped", recorder->dropped()},
+                        {"error", recorder->error().empty() ? json(nullptr) : json(recorder->error())}};
+    j["status"] = status_json(s);
+    out << j.dump(2) << "\n";
+  } else {
+    fmt::print(out, "{}: {} ({} steps, {} ticks)\n", plan_path, outcome, in.plan->steps, s.tick - start_tick);
+    if (s.fault) fmt::print(out, "fault: {}: {}\n", command::text_of(s.fault_name), command::text_of(s.fault_reason));
+    fmt::print(out, "target: {}\n", vec_text(target));
+    if (s.palm_valid) fmt::print(out, "final palm: {}\n", vec_text(s.measured_palm));
+    if (s.ball_known) fmt::print(out, "ball: {}\n", vec_text(s.ball));
+    if (error_m)
+      fmt::print(out, "error ({}): {:.1f} mm ({})\n", measured, *error_m * 1000.0,
+                 *error_m <= kSuccessToleranceM ? "within 9 mm" : "beyond 9 mm");
+    if (recorder) {
+      fmt::print(out, "telemetry: {} records to {}", recorder->records(), telemetry_path);
+      if (recorder->dropped()) fmt::print(out, " ({} dropped)", recorder->dropped());
+      fmt::print(out, "\n");
+      if (!recorder->error().empty()) fmt::print(err, "telemetry: {}\n", recorder->error());
+    }
+  }
+  return ok ? kExitOk : kExitRejected;
+}
+
+}  // namespace
+
+int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{"lancio: the workstation CLI of the lancio controller (plans, models, lancio-rt)", "lancio"};
+  app.require_subcommand(1);
+  app.fallthrough();
+  app.footer(
+      "Exit codes: 0 ok, 1 refused / fault / bad input file, 2 usage, 3 cannot connect.\n"
+      "The controller: --socket PATH (default /run/lancio/lancio-rt.sock, $LANCIO_SOCKET), or --tcp HOST:PORT with\n"
+      "--key FILE ($LANCIO_TCP, $LANCIO_KEY).");
+  Globals g;
+  app.add_option("--socket", g.socket, "lancio-rt's UNIX socket")->envname("LANCIO_SOCKET");
+  app.add_option("--tcp", g.tcp, "HOST:PORT: talk to lancio-rt over TCP (needs --key)")->envname("LANCIO_TCP");
+  app.add_option("--key", g.key_path, "key file (32 raw bytes or 64 hex chars, not readable by others)")
+      ->envname("LANCIO_KEY");
+  app.add_option("--state-dir", g.state_dir, "where sequence counters live (default ~/.local/state/lancio)");
+  app.add_option("--timeout", g.timeout_s, "seconds to wait for each answer")->check(CLI::PositiveNumber);
+  app.add_flag("--json", g.json, "print results as JSON");
+
+  ModelArgs model_args;
+  std::string plan_path;
+  auto* upload = app.add_subcommand("upload", "upload a plan (and its model) to lancio-rt");
+  upload->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
+  auto* model_opt = upload->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
+  upload->add_option("--model-ref", model_args.model_ref, "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
+      ->excludes(model_opt);
+
+  auto* start = app.add_subcommand("start", "run the uploaded plan");
+  auto* abort = app.add_subcommand("abort", "stop the running plan (hold position)");
+  auto* status = app.add_subcommand("status", "print lancio-rt's state");
+  auto* reset = app.add_subcommand("reset", "clear a latched fault");
+
+  std::string telemetry_path;
+  double run_timeout = 0, poll_s = 0.05;
+  auto* run = app.add_subcommand("run", "upload PLAN, start it, wait for the end, print the outcome");
+  run->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
+  auto* run_model = run->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
+  run->add_option("--model-ref", model_args.model_ref, "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
+      ->excludes(run_model);
+  run->add_option("--telemetry", telemetry_path, "save the run's telemetry as CSV");
+  run->add_option("--run-timeout", run_timeout, "seconds before aborting (default: plan duration + 60)");
+  run->add_option("--poll", poll_s, "status poll period, s")->check(CLI::Range(0.001, 10.0));
+
+  std::string inspect_path;
+  bool full = false;
+  auto* inspect = app.add_subcommand("inspect", "print a plan or model file as JSON");
+  inspect->add_option("FILE", inspect_path, "plan (LNCP) or model (LNCM) file")->required()->check(CLI::ExistingFile);
+  inspect->add_flag("--full", full, "also every step (plan) or weight (model)");
+
+  auto* plan_cmd = app.add_subcommand("plan", "plan files");
+  plan_cmd->require_subcommand(1);
+  std::string csv_path, out_path, modes_text, target_text;
+  ImportOptions import_options;
+  auto* import = plan_cmd->add_subcommand("import", "build a plan from per-step commands in a CSV (plans made elsewhere)");
+  import->add_option("CSV", csv_path, "rows: step,c0..c6[,px,py,pz]")->required()->check(CLI::ExistingFile);
+  import->add_option("--out", out_path, "plan file to write")->required();
+  import->add_option("--modes", modes_text, "7 joint modes, v (velocity, deg/s) or t (torque, Nm); default all v");
+  import->add_option("--release-step", import_options.release_step, "step at which the ball leaves the hand");
+  import->add_option("--lead", import_options.lead_s, "hand-open lead before the release step, s (default 0.46)");
+  import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
+  import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e, out, err) == 0 ? kExitOk : kExitUsage;
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e, out, err) == 0 ? kExitOk : kExitUsage;
+  } catch (const CLI::ParseError& e) {
+    app.exit(e, out, err);
+    return kExitUsage;
+  }
+
+  try {
+    if (*inspect) {
+      const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);
+      out << j.dump(2) << "\n";
+      return kExitOk;
+    }
+    if (*import) {
+      try {
+        if (!modes_text.empty()) import_options.modes = parse_modes(modes_text);
+        if (!target_text.empty()) import_options.target = parse_vector3(target_text, "--target");
+      } catch (const ImportError& e) {
+        throw UsageError(e.what());
+      }
+      const auto bytes = read_file(csv_path);
+      const auto p = import_csv(std::string(bytes.begin(), bytes.end()), csv_path, import_options);
+      const auto plan_bytes = serialize_plan(*p);
+      write_file(out_path, plan_bytes);
+      if (g.json) {
+        out << inspect_bytes(plan_bytes, out_path).dump(2) << "\n";
+      } else {
+        fmt::print(out, "{}: {} steps, dt {} s, {} -> {}\n", out_path, p->steps, p->dt_us * 1e-6,
+                   p->has_release() ? fmt::format("release at step {}", p->release_step) : std::string("no release"),
+                   hex64(plan_fingerprint(plan_bytes)));
+      }
+      return kExitOk;
+    }
+    if (*upload) {
+      auto in = read_upload(plan_path, model_args);
+      Connection c(endpoint_of(g));
+      return report(g, out, err, c.upload(in.plan_bytes, in.source, in.model_bytes, in.reference));
+    }
+    if (*run) return cmd_run(g, out, err, plan_path, model_args, telemetry_path, run_timeout, poll_s);
+    const std::pair<CLI::App*, command::Type> simple[] = {
+        {start, command::Type::start}, {abort, command::Type::abort}, {status, command::Type::status}, {reset, command::Type::reset}};
+    for (const auto& [sub, type] : simple) {
+      if (!*sub) continue;
+      Connection c(endpoint_of(g));
+      return report(g, out, err, c.request(type));
+    }
+    return kExitUsage;
+  } catch (const UsageError& e) {
+    fmt::print(err, "lancio: {}\n", e.what());
+    return kExitUsage;
+  } catch (const std::invalid_argument& e) {
+    fmt::print(err, "lancio: {}\n", e.what());
+    return kExitUsage;
+  } catch (const ConnectError& e) {
+    fmt::print(err, "lancio: {}\n", e.what());
+    return kExitConnect;
+  } catch (const ProtocolError& e) {
+    fmt::print(err, "lancio: {}\n", e.what());
+    return kExitConnect;
+  } catch (const std::exception& e) {
+    fmt::print(err, "lancio: {}\n", e.what());
+    return kExitRejected;
+  }
+}
+
+}  // namespace lancio::host
