@@ -3,45 +3,22 @@
 #include <cmath>
 #include <cstring>
 
+#include "lancio/common/little_endian.hpp"
+
 #include "lancio/common/crc32.hpp"
 
 namespace lancio::model {
 namespace {
 
 // Little-endian field access on byte spans (the format is LE on every host).
-void put_u16(std::uint8_t* p, std::uint16_t v) {
-  p[0] = static_cast<std::uint8_t>(v), p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void put_u32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-void put_u64(std::uint8_t* p, std::uint64_t v) {
-  for (int i = 0; i < 8; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-void put_f64(std::uint8_t* p, double v) {
-  std::uint64_t bits;
-  std::memcpy(&bits, &v, sizeof bits);
-  put_u64(p, bits);
-}
-std::uint16_t get_u16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | p[1] << 8);
-}
-std::uint32_t get_u32(const std::uint8_t* p) {
-  std::uint32_t v = 0;
-  for (int i = 0; i < 4; ++i) v |= static_cast<std::uint32_t>(p[i]) << (8 * i);
-  return v;
-}
-std::uint64_t get_u64(const std::uint8_t* p) {
-  std::uint64_t v = 0;
-  for (int i = 0; i < 8; ++i) v |= static_cast<std::uint64_t>(p[i]) << (8 * i);
-  return v;
-}
-double get_f64(const std::uint8_t* p) {
-  const std::uint64_t bits = get_u64(p);
-  double v;
-  std::memcpy(&v, &bits, sizeof v);
-  return v;
-}
+using le::get_f64;
+using le::get_u16;
+using le::get_u32;
+using le::get_u64;
+using le::put_f64;
+using le::put_u16;
+using le::put_u32;
+using le::put_u64;
 
 // Header layout (byte offsets).
 constexpr std::size_t kOffMagic = 0, kOffVersion = 4, kOffKind = 6, kOffReserved8 = 7, kOffInputs = 8,
