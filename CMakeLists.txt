@@ -26,7 +26,11 @@ find_package(Threads REQUIRED)
 
 if(LANCIO_BUILD_TESTS)
   enable_testing()
-  find_package(GTest REQUIRED)
+  if(CMAKE_CROSSCOMPILING)
+    include(${CMAKE_SOURCE_DIR}/toolchain/googletest-from-source.cmake)  # the target's GoogleTest
+  else()
+    find_package(GTest REQUIRED)
+  endif()
   include(GoogleTest)
   if(EXISTS ${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)
     include(${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)  # lancio_add_hil_test(): runs a test through hil/with-vcan

@@ -1,15 +1,63 @@
 # lancio-rt — main: flags + TOML config, lifecycle, the loop, threads. Header-only CLI11 and toml++ only.
 find_path(LANCIO_CLI11_INCLUDE CLI/CLI.hpp)
 find_path(LANCIO_TOMLPP_INCLUDE toml++/toml.h)
-if(NOT LANCIO_CLI11_INCLUDE OR NOT LANCIO_TOMLPP_INCLUDE OR NOT TARGET lancio_socketcan)
-  message(WARNING "lancio-rt not built: needs CLI11 (libcli11-dev), toml++ (libtomlplusplus-dev) and lancio::socketcan")
-  return()
+if(NOT LANCIO_CLI11_INCLUDE OR NOT LANCIO_TOMLPP_INCLUDE)
+  # lancio-rt is the product: a missing header library is an install step to fix (make deps), never a silent skip.
+  message(FATAL_ERROR "lancio-rt needs CLI11 (libcli11-dev) and toml++ (libtomlplusplus-dev): run `make deps`")
 endif()
 add_executable(lancio-rt src/main.cpp)
 target_include_directories(lancio-rt SYSTEM PRIVATE ${LANCIO_CLI11_INCLUDE} ${LANCIO_TOMLPP_INCLUDE})
+target_include_directories(lancio-rt PRIVATE include)  # lancio/rt/periodic_timer.hpp (also used by tests/bench)
 target_link_libraries(lancio-rt PRIVATE lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
 if(TARGET lancio_rt_server)
   target_link_libraries(lancio-rt PRIVATE lancio::rt_server)
   target_compile_definitions(lancio-rt PRIVATE LANCIO_RT_HAVE_SERVER=1)
 endif()
-install(TARGETS lancio-rt lancio-rt-telemetry RUNTIME DESTINATION bin)
+
+# ---- Installation: `cmake --install BUILD [--prefix STAGE]` (README.md "Running on a robot") ----------------------
+#   bin/lancio-rt, bin/lancio-rt-telemetry
+#   lib/systemd/system/lancio-rt.service   the unit (real-time limits, capabilities, user lancio, /run/lancio)
+#   lib/sysusers.d/lancio.conf             the user and group lancio (systemd-sysusers)
+#   etc/lancio/lancio-rt.toml              the example config for a robot (bus can = LANCIO_RT_CAN), the template of
+#                                          the robot's own LANCIO_RT_CONFIG_FILE (/etc/lancio/lancio-rt.toml), which
+#                                          the unit reads; copied there once by hand, so a reinstall never replaces it
+# Paths inside the unit are the configure-time ones (CMAKE_INSTALL_PREFIX, default /usr/local): stage with
+# --prefix or DESTDIR, then copy the tree to that prefix on the robot.
+include(GNUInstallDirs)
+set(LANCIO_RT_CAN can0 CACHE STRING "CAN interface of the installed service and config")
+set(LANCIO_RT_CONFIG_FILE /etc/lancio/lancio-rt.toml CACHE FILEPATH "Config file the installed service reads")
+set(LANCIO_RT_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})
+
+set(_lancio_rt_tools lancio-rt)
+if(TARGET lancio-rt-telemetry)
+  list(APPEND _lancio_rt_tools lancio-rt-telemetry)
+endif()
+install(TARGETS ${_lancio_rt_tools} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+configure_file(lancio-rt.service.in lancio-rt.service @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.service DESTINATION lib/systemd/system)
+install(FILES lancio.sysusers.conf DESTINATION lib/sysusers.d RENAME lancio.conf)
+
+# The robot's config: the example with the bus set to LANCIO_RT_CAN (checked below and by `--check-config` tests).
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS lancio-rt.example.toml)
+file(READ lancio-rt.example.toml _lancio_rt_toml)
+set(_lancio_rt_can_line "can = \"vcan0\"")
+string(FIND "${_lancio_rt_toml}" "${_lancio_rt_can_line}" _at)
+if(_at EQUAL -1)
+  message(FATAL_ERROR "firmware/app: lancio-rt.example.toml has no line '${_lancio_rt_can_line}' to set the bus of the installed config")
+endif()
+string(REPLACE "${_lancio_rt_can_line}" "can = \"${LANCIO_RT_CAN}\"" _lancio_rt_toml "${_lancio_rt_toml}")
+string(REPLACE "# lancio-rt example configuration" "# lancio-rt configuration for a robot (firmware/app/lancio-rt.example.toml with bus.can = ${LANCIO_RT_CAN})"
+       _lancio_rt_toml "${_lancio_rt_toml}")
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml "${_lancio_rt_toml}")
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/lancio)
+
+# Both configs must load and validate (runs under the emulator in a cross build).
+if(LANCIO_BUILD_TESTS)
+  add_test(NAME lancio_rt.example_config_is_valid
+           COMMAND lancio-rt --config ${CMAKE_CURRENT_SOURCE_DIR}/lancio-rt.example.toml --check-config)
+  add_test(NAME lancio_rt.installed_config_is_valid
+           COMMAND lancio-rt --config ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml --check-config)
+  set_tests_properties(lancio_rt.example_config_is_valid lancio_rt.installed_config_is_valid
+                       PROPERTIES LABELS packaging)
+endif()

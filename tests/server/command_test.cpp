@@ -45,6 +45,7 @@ TEST(CommandFormat, HeaderRoundTrip) {
 }
 
 TEST(CommandFormat, UploadRoundTripWithInlineModelAndReference) {
+  LANCIO_REQUIRE_HMAC();
   const auto plan = bytes_of(*sample_plan());
   const auto model = bytes_of(*sample_model());
   for (auto source : {ModelSource::none, ModelSource::inline_bytes, ModelSource::reference}) {
@@ -214,6 +215,7 @@ TEST(CommandFormat, MalformedMessagesAreRefusedByName) {
 }
 
 TEST(CommandFormat, NeededBytesFramesAStream) {
+  LANCIO_REQUIRE_HMAC();
   const auto payload = upload_payload(bytes_of(*sample_plan(3)));
   const auto msg = message(Type::upload, 1, payload, true);
   CommandError e;
@@ -227,6 +229,7 @@ TEST(CommandFormat, NeededBytesFramesAStream) {
 }
 
 TEST(CommandFormat, TagCoversHeaderAndPayload) {
+  LANCIO_REQUIRE_HMAC();
   const auto payload = upload_payload(bytes_of(*sample_plan(3)));
   const auto msg = message(Type::upload, 77, payload, true);
   // Any single flipped bit in the signed part breaks the tag.

@@ -295,6 +295,7 @@ TEST_F(ServerTest, TcpIsRefusedWithoutAKey) {
 }
 
 TEST_F(ServerTest, KeyFileProblemsAreClearErrors) {
+  LANCIO_REQUIRE_HMAC();
   config.tcp_listen = "127.0.0.1:0";
   auto expect_error = [&](const std::string& needle) {
     try {
@@ -327,6 +328,7 @@ TEST_F(ServerTest, KeyFileProblemsAreClearErrors) {
 }
 
 TEST_F(ServerTest, TcpSignedRequestsAcceptedAndAnswersSigned) {
+  LANCIO_REQUIRE_HMAC();
   config.tcp_listen = "tcp:127.0.0.1:0";  // lancio-rt's --listen form
   config.key_path = key_file();
   start_server();
@@ -342,6 +344,7 @@ TEST_F(ServerTest, TcpSignedRequestsAcceptedAndAnswersSigned) {
 }
 
 TEST_F(ServerTest, TcpWrongTagAndUnsignedAreRefused) {
+  LANCIO_REQUIRE_HMAC();
   config.tcp_listen = "127.0.0.1:0";
   config.key_path = key_file();
   start_server();
@@ -374,6 +377,7 @@ TEST_F(ServerTest, TcpWrongTagAndUnsignedAreRefused) {
 }
 
 TEST_F(ServerTest, ReplayedAndOldSequencesAreRefusedAcrossConnections) {
+  LANCIO_REQUIRE_HMAC();
   config.tcp_listen = "127.0.0.1:0";
   config.key_path = key_file();
   start_server();
@@ -405,6 +409,7 @@ TEST_F(ServerTest, ReplayedAndOldSequencesAreRefusedAcrossConnections) {
 }
 
 TEST_F(ServerTest, InitialSequenceRefusesMessagesFromBeforeARestart) {
+  LANCIO_REQUIRE_HMAC();
   config.tcp_listen = "127.0.0.1:0";
   config.key_path = key_file();
   config.initial_sequence = 1'000'000;
@@ -415,6 +420,7 @@ TEST_F(ServerTest, InitialSequenceRefusesMessagesFromBeforeARestart) {
 }
 
 TEST_F(ServerTest, UnixClientMaySignWhenTheServerHasAKey) {
+  LANCIO_REQUIRE_HMAC();
   config.key_path = key_file();
   start_server();
   auto c = unix_client();

@@ -29,6 +29,13 @@
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/telemetry.hpp"
 
+// Tests of keys, signing and TCP need the HMAC (libsodium); a build without it (the aarch64 cross build) refuses
+// them at start, which other tests check, so these are skipped there rather than failed.
+#define LANCIO_REQUIRE_HMAC() \
+  do {                                                                                       \
+    if (!::lancio::rt::auth::available()) GTEST_SKIP() << "built without libsodium: no HMAC"; \
+  } while (0)
+
 namespace lancio::test {
 
 inline plan::PlanLimits test_limits() {

@@ -5,7 +5,7 @@
 if(NOT TARGET lancio::socketcan)
   return()
 endif()
-if(NOT COMMAND lancio_add_hil_test)
+if(NOT COMMAND lancio_add_hil_test AND NOT CMAKE_CROSSCOMPILING)
   include(${PROJECT_SOURCE_DIR}/cmake/LancioHil.cmake)
 endif()
 
@@ -16,8 +16,11 @@ gtest_discover_tests(socketcan_error_frame_test TEST_PREFIX "socketcan." PROPERT
 add_executable(socketcan_test socketcan_test.cpp)
 target_link_libraries(socketcan_test PRIVATE lancio::socketcan GTest::gtest_main)
 # All cases in one guest (a user-mode Linux boot costs seconds); --gtest_output keeps per-case results.
-lancio_add_hil_test(NAME socketcan.hil COMMAND socketcan_test
-  --gtest_output=xml:${CMAKE_CURRENT_BINARY_DIR}/socketcan_test.xml TIMEOUT 120 LABELS socketcan)
+# Not in a cross build: the binary is built (it must compile for the target) but needs a vcan bus to run.
+if(NOT CMAKE_CROSSCOMPILING)
+  lancio_add_hil_test(NAME socketcan.hil COMMAND socketcan_test
+    --gtest_output=xml:${CMAKE_CURRENT_BINARY_DIR}/socketcan_test.xml TIMEOUT 120 LABELS socketcan)
+endif()
 
 if(LANCIO_BUILD_BENCHMARKS)
   find_package(benchmark QUIET)

@@ -30,6 +30,7 @@
 #include "lancio/rt/config.hpp"
 #include "lancio/rt/controller.hpp"
 #include "lancio/rt/mailbox.hpp"
+#include "lancio/rt/periodic_timer.hpp"
 #include "lancio/rt/spsc_ring.hpp"
 #include "lancio/rt/telemetry.hpp"
 #include "lancio/socketcan/socketcan_bus.hpp"
@@ -89,6 +90,7 @@ struct AppOptions {
   double hold_after_plan_s = 0.5;
   std::uint64_t max_ticks = 0;
   bool exit_when_ready = false;
+  bool check_config = false;
 };
 
 [[noreturn]] void fail(const std::string& msg) { throw std::runtime_error(msg); }
@@ -282,35 +284,19 @@ void stage_plan(const AppOptions& o) {
   g_store.mark_posted();
 }
 
+// mlockall, SCHED_FIFO, affinity (lancio/rt/periodic_timer.hpp), with a warning for each step refused.
 void setup_realtime(const AppOptions& o) {
   if (o.no_realtime) return;
-  if (o.lock_memory && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
-    std::fprintf(stderr, "lancio-rt: warning: mlockall failed (%s): page faults may delay ticks\n", std::strerror(errno));
-  sched_param sp{};
-  sp.sched_priority = o.rt_priority;
-  if (pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0)
+  const rt::RealtimeSetup r = rt::setup_realtime(o.rt_priority, o.cpu, o.lock_memory);
+  if (r.mlock_errno != 0)
+    std::fprintf(stderr, "lancio-rt: warning: mlockall failed (%s): page faults may delay ticks\n", std::strerror(r.mlock_errno));
+  if (!r.fifo)
     std::fprintf(stderr, "lancio-rt: warning: SCHED_FIFO priority %d not permitted: running with normal scheduling\n",
                  o.rt_priority);
-  if (o.cpu >= 0) {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(o.cpu, &set);
-    if (pthread_setaffinity_np(pthread_self(), sizeof set, &set) != 0)
-      std::fprintf(stderr, "lancio-rt: warning: cannot pin the loop to CPU %d\n", o.cpu);
-  }
+  if (o.cpu >= 0 && !r.pinned) std::fprintf(stderr, "lancio-rt: warning: cannot pin the loop to CPU %d\n", o.cpu);
 }
 
-std::int64_t mono_ns() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
-}
-timespec to_timespec(std::int64_t ns) {
-  timespec ts{};
-  ts.tv_sec = static_cast<time_t>(ns / 1000000000);
-  ts.tv_nsec = static_cast<long>(ns % 1000000000);
-  return ts;
-}
+using rt::mono_ns;
 
 // Lockstep: TICK for the tick just run, then receive until its TICK_DONE (bounded). Real-time safe.
 bool lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std::uint32_t dt_us, int timeout_ms,
@@ -318,7 +304,13 @@ bool lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std
   const can::Frame f = can::encode(can::TickFrame{tick, dt_us});
   const auto sent = bus.send(std::span<const can::Frame>(&f, 1));
   if (log && sent.ok() && sent.value() == 1) (void)log->push({rt::realtime_now_ns(), f, true, false});
-  if (!sent.ok() || sent.value() != 1) return false;
+  if (!sent.ok() || sent.value() != 1) {
+    // No TICK went out (interface down, queue full), so no TICK_DONE will come: wait one period before the
+    // next tick instead of spinning (the loop would otherwise tick as fast as the CPU allows).
+    const timespec period{0, static_cast<long>(dt_us) * 1000};
+    (void)clock_nanosleep(CLOCK_MONOTONIC, 0, &period, nullptr);
+    return false;
+  }
   const std::int64_t deadline = mono_ns() + static_cast<std::int64_t>(timeout_ms) * 1000000;
   for (;;) {
     c.drain();
@@ -402,8 +394,8 @@ int run(const AppOptions& o, rt::RtConfig config) {
   setup_realtime(o);
 
   const std::int64_t period_ns = static_cast<std::int64_t>(config.dt_us) * 1000;
-  std::int64_t next = mono_ns();
-  const std::int64_t t0 = next;
+  rt::PeriodicTimer timer(period_ns, mono_ns());  // absolute deadlines (realtime mode)
+  const std::int64_t t0 = timer.deadline_ns();
   if (!controller->begin(0)) {
     std::fprintf(stderr, "lancio-rt: could not send the board configuration on %s\n", o.can.c_str());
   }
@@ -422,10 +414,8 @@ int run(const AppOptions& o, rt::RtConfig config) {
       now = static_cast<std::int64_t>(controller->ticks()) * period_ns;
     } else {
       now = mono_ns();
-      if (now > next + period_ns) {  // missed deadlines: count and skip, never burst
-        const std::int64_t missed = (now - next) / period_ns;
+      if (const std::int64_t missed = timer.skip_missed(now); missed > 0) {  // count and skip, never burst
         controller->add_overruns(static_cast<std::uint64_t>(missed));
-        next += missed * period_ns;
         overrun = true;
       }
       now -= t0;
@@ -481,10 +471,7 @@ int run(const AppOptions& o, rt::RtConfig config) {
         controller->latch_fault(rt::FaultCode::lockstep_timeout, reason);
       }
     } else {
-      next += period_ns;
-      const timespec ts = to_timespec(next);
-      while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR && !g_stop.load()) {
-      }
+      timer.sleep_to_next([] { return g_stop.load(); });
     }
   }
 
@@ -537,6 +524,8 @@ int main(int argc, char** argv) {
   app.add_option("--priority", o.rt_priority, "SCHED_FIFO priority of the loop")->capture_default_str();
   app.add_option("--cpu", o.cpu, "pin the loop to this CPU (-1: no affinity)")->capture_default_str();
   app.add_flag("--no-realtime", o.no_realtime, "do not try SCHED_FIFO / mlockall / affinity");
+  app.add_flag("--check-config", o.check_config,
+               "load and validate --config and the flags, print the result, exit (0 = valid); touches no bus");
   auto* dev = "Development / tests";
   app.add_option("--plan", o.plan_path, "run this plan file once ready (as an upload + start would)")->group(dev);
   app.add_option("--model", o.model_path, "the model file of --plan (in-loop prediction)")->group(dev);
@@ -576,10 +565,18 @@ int main(int argc, char** argv) {
       o.max_ticks = flags.max_ticks;
       o.exit_when_ready = flags.exit_when_ready;
       o.no_realtime = flags.no_realtime;
+      o.check_config = flags.check_config;
     }
     if (o.listen.rfind("tcp:", 0) == 0) o.listen = o.listen.substr(4);
     config.dt_us = static_cast<std::uint32_t>(o.period_ms * 1000 + 0.5);
     validate_config(o, config);
+    if (o.check_config) {
+      std::printf("lancio-rt: configuration %s is valid: can %s, %s mode, period %g ms, socket '%s'%s%s, telemetry '%s'\n",
+                  o.config_path.empty() ? "(defaults + flags)" : o.config_path.c_str(), o.can.c_str(), o.mode.c_str(),
+                  o.period_ms, o.socket_path.c_str(), o.listen.empty() ? "" : ", listen ", o.listen.c_str(),
+                  o.telemetry_path.c_str());
+      return 0;
+    }
     return run(o, config);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lancio-rt: %s\n", e.what());
