@@ -364,6 +364,12 @@ int run(const AppOptions& o, rt::RtConfig config) {
     sc.tcp_listen = o.listen;
     sc.key_path = o.key_path;
     sc.limits = config.plan_limits();
+    // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from our
+    // own wall clock refuses any signed message recorded before this start (a host whose clock is behind is told
+    // so by the "replayed sequence" reason: keep both clocks on NTP).
+    if (!o.key_path.empty()) sc.initial_sequence = static_cast<std::uint64_t>(rt::realtime_now_ns());
+    // In lockstep under user-mode Linux a loop answer may take longer than on a robot.
+    if (lockstep) sc.loop_timeout = std::chrono::milliseconds(10000);
     server = std::make_unique<rt::CommandServer>(sc, g_mailbox, g_store);
     server->start();
     telemetry.set_subscriber([s = server.get()](std::span<const rt::TelemetryRecord> r) { return s->publish(r); });
