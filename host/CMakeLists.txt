@@ -8,10 +8,18 @@ pkg_check_modules(LANCIO_HOST_SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 add_subdirectory(client)
 add_subdirectory(planio)
-add_subdirectory(cli)
 # Learning (issue 4): datasets, NARX training, evaluation.
 foreach(_lancio_learning_dir dataset narx eval)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_lancio_learning_dir}/CMakeLists.txt)
     add_subdirectory(${_lancio_learning_dir})
   endif()
 endforeach()
+# LSTM training and model selection (issue 4, L2).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/lstm/CMakeLists.txt AND TARGET lancio::dataset)
+  add_subdirectory(lstm)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/select/CMakeLists.txt)
+    add_subdirectory(select)
+  endif()
+endif()
+# The CLI last: it links the learning modules' subcommands.
+add_subdirectory(cli)

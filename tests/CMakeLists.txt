@@ -14,9 +14,18 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND TARGET lancio_host_cli AND TARGET lancio_rt_server)
   add_subdirectory(host)  # lancio CLI: plan import, inspect, commands against a server
 endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/rt_hil/CMakeLists.txt AND TARGET lancio-rt AND TARGET lancio AND TARGET lancio-sim)
+  add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim (issue 3, section 4)
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)
   add_subdirectory(fuzz)  # libFuzzer targets (LANCIO_FUZZ, clang only)
 endif()
 if(LANCIO_BUILD_BENCHMARKS)
   add_subdirectory(bench)  # Google Benchmark targets (figures in docs/performance.md)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host_lstm/CMakeLists.txt AND TARGET lancio_host_lstm)
+  add_subdirectory(host_lstm)  # host LSTM: gradients, kernel agreement, training, selection
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host_learning/CMakeLists.txt AND TARGET lancio_narx AND TARGET lancio_eval)
+  add_subdirectory(host_learning)  # datasets (crash safety, split), NARX gradients / kernel agreement / LM, eval
 endif()

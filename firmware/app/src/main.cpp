@@ -299,7 +299,8 @@ void setup_realtime(const AppOptions& o) {
 using rt::mono_ns;
 
 // Lockstep: TICK for the tick just run, then receive until its TICK_DONE (bounded). Real-time safe.
-bool lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std::uint32_t dt_us, int timeout_ms,
+// Returns ok, timeout (no TICK_DONE in time), or the bus error that kept the TICK from going out.
+Errc lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std::uint32_t dt_us, int timeout_ms,
                        rt::CanLogRing* log) {
   const can::Frame f = can::encode(can::TickFrame{tick, dt_us});
   const auto sent = bus.send(std::span<const can::Frame>(&f, 1));
@@ -309,14 +310,14 @@ bool lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std
     // next tick instead of spinning (the loop would otherwise tick as fast as the CPU allows).
     const timespec period{0, static_cast<long>(dt_us) * 1000};
     (void)clock_nanosleep(CLOCK_MONOTONIC, 0, &period, nullptr);
-    return false;
+    return sent.ok() ? Errc::would_block : sent.error();
   }
   const std::int64_t deadline = mono_ns() + static_cast<std::int64_t>(timeout_ms) * 1000000;
   for (;;) {
     c.drain();
-    if (c.boards().tick_done_seen(tick)) return true;
+    if (c.boards().tick_done_seen(tick)) return Errc::ok;
     const std::int64_t left = deadline - mono_ns();
-    if (left <= 0 || g_stop.load()) return false;
+    if (left <= 0 || g_stop.load()) return Errc::timeout;
     (void)bus.wait_readable(left);
   }
 }
@@ -469,12 +470,22 @@ int run(const AppOptions& o, rt::RtConfig config) {
     if (o.max_ticks != 0 && controller->ticks() >= o.max_ticks) break;
 
     if (lockstep) {
-      if (!lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks()), config.dt_us,
-                             o.lockstep_timeout_ms, can_log) && !g_stop.load()) {
+      const Errc ls = lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks()), config.dt_us,
+                                        o.lockstep_timeout_ms, can_log);
+      if (ls != Errc::ok && !g_stop.load()) {
         char reason[96];
-        std::snprintf(reason, sizeof reason, "no TICK_DONE for tick %llu within %d ms",
-                      static_cast<unsigned long long>(controller->ticks()), o.lockstep_timeout_ms);
-        controller->latch_fault(rt::FaultCode::lockstep_timeout, reason);
+        const auto tick = static_cast<unsigned long long>(controller->ticks());
+        if (ls == Errc::timeout) {
+          std::snprintf(reason, sizeof reason, "no TICK_DONE for tick %llu within %d ms", tick, o.lockstep_timeout_ms);
+          controller->latch_fault(rt::FaultCode::lockstep_timeout, reason);
+        } else {
+          // The TICK itself could not be sent: say why (an interface down is that fault, not a timeout).
+          std::snprintf(reason, sizeof reason, "TICK for tick %llu not sent: %s", tick, std::string(to_string(ls)).c_str());
+          controller->latch_fault(ls == Errc::interface_down || ls == Errc::interface_missing ? rt::FaultCode::interface_down
+                                  : ls == Errc::bus_off                                     ? rt::FaultCode::bus_off
+                                                                                            : rt::FaultCode::lockstep_timeout,
+                                  reason);
+        }
       }
     } else {
       timer.sleep_to_next([] { return g_stop.load(); });

@@ -362,7 +362,7 @@ void Controller::fill_status(StatusReport& s) const {
   s.tick = tick_;
   s.has_plan = plans_.has_active();
   s.plan_steps = s.has_plan ? plans_.active().plan.steps : 0;
-  s.plan_step = -1;
+  s.plan_step = state_ == State::running ? executor_.current_step() : -1;
   s.fault = supervisor_.fault().code;
   copy_text(s.fault_reason, supervisor_.fault().reason);
   s.plan_fingerprint = s.has_plan ? plans_.active().plan_fingerprint : 0;

@@ -1,3 +1,6 @@
+#include "lancio/host/learning_cli.hpp"
+#include "lancio/host/lstm_cli.hpp"
+#include "lancio/host/select.hpp"
 #include "lancio/host/cli.hpp"
 
 #include <CLI/CLI.hpp>
@@ -395,6 +398,13 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
   import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
 
+  // Learning (issue 4): dataset, train, eval — defined in host/eval/learning_cli.
+  LearningCommands learning(app);
+  lstm::TrainLstmArgs train_lstm_args;
+  auto* train_lstm = lstm::add_train_lstm(learning.train_command(), train_lstm_args);
+  select::SelectArgs select_args;
+  auto* select_cmd = select::add_select(app, select_args);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -407,6 +417,9 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   }
 
   try {
+    if (*train_lstm) return lstm::run_train_lstm(train_lstm_args, g.json, out, err);
+    if (*select_cmd) return select::run_select(select_args, g.json, out, err);
+    if (auto rc = learning.run(g.json, out, err)) return *rc;
     if (*inspect) {
       const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);
       out << j.dump(2) << "\n";

@@ -48,6 +48,8 @@ class PlanExecutor {
   Phase phase() const { return phase_; }
   const plan::Plan* plan() const { return plan_; }
   int hand_open_step() const { return open_step_; }
+  // The plan step whose commands went out last (execute phase), else -1.
+  int current_step() const { return phase_ == Phase::execute ? next_step_ - 1 : -1; }
   can::ControlMode commanded_mode(int joint) const { return modes_[joint]; }
   // Real-time safe. The step at which the hand-open goes out for a plan (-1: no release).
   int hand_open_step_for(const plan::Plan& plan) const;

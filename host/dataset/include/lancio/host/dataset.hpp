@@ -1,0 +1,175 @@
+#pragma once
+// Babbling datasets (DESIGN.md "Plans, models, datasets"; issue 4): trials of (command, joint positions, palm)
+// at the model step (10 ms), appended trial by trial, crash-safe and resumable, exportable to CSV.
+//
+// Time alignment of a trial with N steps (the same convention as the plan and the NARX kernel):
+//   steps[k].command  u(k): applied during tick k, i.e. over [t_k, t_k + dt) (deg/s or Nm, per meta.modes);
+//   steps[k].joints   q(k): the arm's 7 joint positions (deg) measured at t_k, when u(k) starts;
+//   steps[k].palm     y(k): the palm centre (m, world frame) measured at t_k.
+// So y(k+1) is the first palm u(k) influenced; a forward model predicts steps[k+1].palm from steps[<=k].
+// steps[0] is the setup posture (the trial start) and steps[0].command the first command.
+//
+// Both kept and discarded trials can be stored: a discarded trial (interrupted for leaving the safety zone
+// or nearing a joint limit) has meta.kept = false, a reason, and the steps recorded up to the interruption.
+// DatasetReader::trials() returns the kept trials only (what training and evaluation use); all_trials()
+// returns every record.
+//
+// File format (little-endian), version 1:
+//   header: magic "LNCD" | version u16 (1) | reserved u16 (0) | dt_us u32 | description_len u32 |
+//           description bytes (UTF-8, free text, typically JSON: profile, babbling parameters) |
+//           CRC-32 u32 of every header byte before it.
+//   then records, one per trial, each written with one write() and fsync()ed:
+//           magic "TRL1" | payload_len u32 | payload | CRC-32 u32 of (payload_len, payload)
+//   payload: index u32 | seed u64 | sinusoids u8 | kept u8 | modes u8[7] (plan::JointMode bytes) |
+//            reserved u8 | reason_len u16 | reason bytes | steps u32 | steps x 17 f64
+//            (command[7], joints[7], palm[3] per step).
+// A reader stops at the first record that is incomplete (torn by a crash mid-write), has a bad magic, an
+// impossible length or a bad CRC: every complete record before it is returned, the rest is reported in
+// ReadReport (warning text, byte offset of the valid end, bytes dropped). DatasetWriter::resume() truncates
+// the file at that offset before appending.
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <iosfwd>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "lancio/common/plan.hpp"
+
+namespace lancio::dataset {
+
+inline constexpr int kJoints = 7;   // arm joints: commands and joint positions
+inline constexpr int kOutputs = 3;  // palm xyz
+inline constexpr std::uint16_t kVersion = 1;
+inline constexpr std::uint32_t kDefaultDtUs = 10000;
+inline constexpr std::uint32_t kMaxStepsPerTrial = 1u << 20;       // sanity bound on a record
+inline constexpr std::uint32_t kMaxDescriptionBytes = 1u << 20;    // sanity bound on the header
+
+using Vec7 = std::array<double, kJoints>;
+using Vec3 = std::array<double, kOutputs>;
+
+// Thrown for a file that cannot be opened/created, a bad header, or an I/O failure while writing.
+struct DatasetError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct Step {
+  Vec7 command{};  // u(k): deg/s (velocity joints) or Nm (torque joints), applied during tick k
+  Vec7 joints{};   // q(k): deg, measured at the start of tick k
+  Vec3 palm{};     // y(k): m, world frame, measured at the start of tick k
+};
+
+struct TrialMeta {
+  std::uint32_t index = 0;     // trial number in the babbling session (0-based)
+  std::uint64_t seed = 0;      // seed of the trial's random references
+  std::uint8_t sinusoids = 0;  // sinusoids per joint reference (1..5 in the thesis)
+  std::array<plan::JointMode, kJoints> modes{};
+  bool kept = true;
+  std::string reason;  // why a discarded trial was interrupted (empty when kept)
+  TrialMeta() { modes.fill(plan::JointMode::velocity); }
+};
+
+struct Trial {
+  TrialMeta meta;
+  std::vector<Step> steps;
+};
+
+struct DatasetInfo {
+  std::uint32_t dt_us = kDefaultDtUs;
+  std::string description;  // free text (JSON by convention): sim profile, babbling parameters, ...
+};
+
+// What reading found at the end of the file.
+struct ReadReport {
+  std::size_t records = 0;      // complete, CRC-valid records (kept + discarded)
+  std::uint64_t valid_bytes = 0;  // offset just past the last complete record (header included)
+  std::uint64_t file_bytes = 0;
+  std::uint64_t dropped_bytes() const { return file_bytes - valid_bytes; }
+  std::string warning;          // empty if the file ended cleanly on a record boundary
+};
+
+// Reads a whole dataset file. Throws DatasetError if the file cannot be read or its header is bad; a torn or
+// corrupt tail is not an error (see ReadReport).
+class DatasetReader {
+ public:
+  explicit DatasetReader(const std::filesystem::path& path);
+
+  const DatasetInfo& info() const { return info_; }
+  const std::vector<Trial>& trials() const { return kept_; }      // kept trials, file order
+  const std::vector<Trial>& all_trials() const { return all_; }   // every record, file order
+  const ReadReport& report() const { return report_; }
+
+ private:
+  DatasetInfo info_;
+  std::vector<Trial> all_, kept_;
+  ReadReport report_;
+};
+
+// Appends trials to a dataset file, one write() + fsync() per trial (the header is fsynced on creation).
+class DatasetWriter {
+ public:
+  // Creates a new file (fails if it exists unless overwrite) and writes the header.
+  static DatasetWriter create(const std::filesystem::path& path, const DatasetInfo& info, bool overwrite = false);
+  // Opens an existing file for appending: reads it, truncates a torn/corrupt tail (report->warning says so),
+  // and positions at the end. trials_in_file() then says how many complete records exist.
+  static DatasetWriter resume(const std::filesystem::path& path, ReadReport* report = nullptr);
+
+  DatasetWriter(DatasetWriter&& other) noexcept;
+  DatasetWriter& operator=(DatasetWriter&& other) noexcept;
+  DatasetWriter(const DatasetWriter&) = delete;
+  DatasetWriter& operator=(const DatasetWriter&) = delete;
+  ~DatasetWriter();
+
+  // Writes one record and fsyncs it. Throws DatasetError on I/O failure or an invalid trial (too many steps,
+  // non-finite values are allowed and stored as they are).
+  void append(const Trial& trial);
+  // Complete records in the file (those found on resume plus those appended).
+  std::size_t trials_in_file() const { return records_; }
+  // Indices already present (resume: which trials to skip).
+  const std::vector<std::uint32_t>& indices() const { return indices_; }
+  const DatasetInfo& info() const { return info_; }
+  void close();
+
+ private:
+  DatasetWriter() = default;
+  int fd_ = -1;
+  std::size_t records_ = 0;
+  std::vector<std::uint32_t> indices_;
+  DatasetInfo info_;
+};
+
+// Writes a whole dataset (header + every trial) to path (overwriting).
+void write_dataset(const std::filesystem::path& path, const DatasetInfo& info, const std::vector<Trial>& trials);
+
+// Seeded split by trial: a random permutation of the trials (std::mt19937_64(seed), Fisher-Yates), the first
+// round(ratio * n) go to train (at least 1 and at most n-1 when n >= 2), the rest to test; each part keeps
+// file order. Deterministic for a given seed and input.
+struct Split {
+  std::vector<Trial> train, test;
+};
+Split split(const std::vector<Trial>& trials, double ratio, std::uint64_t seed);
+
+// CSV, one row per step: trial,index,step,t,kept,u0..u6,q0..q6,x,y,z (header row first). `trial` is the
+// position in the given vector, `index` the meta index.
+void export_csv(const std::vector<Trial>& trials, std::uint32_t dt_us, std::ostream& out);
+
+// Summary statistics (for `lancio dataset info`).
+struct Summary {
+  std::size_t kept = 0, discarded = 0, steps_kept = 0;
+  std::vector<std::pair<std::string, std::size_t>> discard_reasons;  // reason -> count
+  Vec3 palm_min{}, palm_max{};        // over kept steps
+  Vec7 command_min{}, command_max{};  // over kept steps
+};
+Summary summarise(const std::vector<Trial>& all_trials);
+
+// Command-line entry points (`lancio dataset ...`). Return the process exit status; messages go to out/err.
+int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err);
+int cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv, std::ostream& out,
+                   std::ostream& err);
+int cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
+              const std::filesystem::path& test, double ratio, std::uint64_t seed, std::ostream& out,
+              std::ostream& err);
+
+}  // namespace lancio::dataset

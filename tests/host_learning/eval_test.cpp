@@ -1,0 +1,92 @@
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "lancio/common/model.hpp"
+#include "lancio/host/eval.hpp"
+#include "synthetic.hpp"
+
+namespace ev = lancio::eval;
+namespace nx = lancio::narx;
+
+TEST(Eval, StatsNearestRank) {
+  std::vector<double> v;
+  for (int i = 100; i >= 1; --i) v.push_back(i);
+  const auto s = ev::stats_of(v);
+  EXPECT_EQ(s.samples, 100u);
+  EXPECT_DOUBLE_EQ(s.mean_mm, 50.5);
+  EXPECT_DOUBLE_EQ(s.p95_mm, 95);
+  EXPECT_DOUBLE_EQ(s.max_mm, 100);
+}
+
+TEST(Eval, PerfectModelHasZeroError) {
+  const nx::NarxNet teacher = lancio::testing::make_teacher(6, 2, 2, 4);
+  const auto trials = lancio::testing::teacher_trials(teacher, 5, 300, 1);
+  const auto m = teacher.to_model_ptr();
+  const auto r = ev::evaluate(*m, trials);
+  EXPECT_EQ(r.kind, "narx");
+  EXPECT_EQ(r.trials, 5u);
+  EXPECT_EQ(r.predictions, 5u * 299);
+  ASSERT_TRUE(r.one_step);
+  EXPECT_LT(r.one_step->max_mm, 1e-9);
+  ASSERT_EQ(r.free_run.size(), 4u);
+  for (const auto& w : r.free_run) {
+    EXPECT_EQ(w.pooled.max_mm, 0.0) << w.name;  // the same kernel made the data: bit-exact
+    EXPECT_EQ(w.at_end.max_mm, 0.0) << w.name;
+  }
+  EXPECT_EQ(r.free_run[0].pooled.samples, 5u * 50);
+  EXPECT_EQ(r.free_run[1].pooled.samples, 5u * 100);
+  EXPECT_EQ(r.free_run[2].pooled.samples, 5u * 200);
+  EXPECT_EQ(r.free_run[3].pooled.samples, 5u * 299);
+  EXPECT_EQ(r.free_run[2].at_end.samples, 5u);
+}
+
+TEST(Eval, OffsetModelHasTheOffsetAsError) {
+  // Without output feedback the prediction depends on the commands only, so an output offset of d shifts every
+  // prediction (one step and free run) by exactly d.
+  const nx::NarxNet teacher = lancio::testing::make_teacher(5, 2, 2, 6, /*output_feedback=*/false);
+  const auto trials = lancio::testing::teacher_trials(teacher, 4, 250, 3);
+  nx::NarxNet shifted = teacher;
+  const double d[3] = {0.003, -0.004, 0.0};  // 5 mm
+  const auto l = lancio::model::narx_layout(5, 2, 2);
+  for (int a = 0; a < 3; ++a)
+    shifted.parameters()[static_cast<Eigen::Index>(l.b2) + a] += d[a] / shifted.output_norm.scale[a];
+  const auto m = shifted.to_model_ptr();
+  const auto r = ev::evaluate(*m, trials);
+  ASSERT_TRUE(r.one_step);
+  EXPECT_NEAR(r.one_step->mean_mm, 5.0, 1e-9);
+  EXPECT_NEAR(r.one_step->max_mm, 5.0, 1e-9);
+  for (const auto& w : r.free_run) {
+    EXPECT_NEAR(w.pooled.mean_mm, 5.0, 1e-9) << w.name;
+    EXPECT_NEAR(w.pooled.p95_mm, 5.0, 1e-9) << w.name;
+    EXPECT_NEAR(w.pooled.max_mm, 5.0, 1e-9) << w.name;
+  }
+  EXPECT_EQ(r.free_run[2].at_end.samples, 4u);  // 250 steps >= 2 s
+}
+
+TEST(Eval, CliWritesJsonAndSvgPlots) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("lancio_eval_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const nx::NarxNet teacher = lancio::testing::make_teacher(4, 2, 2, 2);
+  const auto trials = lancio::testing::teacher_trials(teacher, 3, 120, 4);
+  lancio::dataset::write_dataset(dir / "d.lncd", {}, trials);
+  const auto m = teacher.to_model_ptr();
+  std::vector<std::uint8_t> bytes(lancio::model::serialized_size(*m));
+  ASSERT_EQ(lancio::model::serialize(*m, bytes), bytes.size());
+  std::ofstream(dir / "m.lncm", std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()),
+                                                        static_cast<std::streamsize>(bytes.size()));
+  std::ostringstream out, err;
+  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {1, 2, 9}, dir / "plots", out, err), 0) << err.str();
+  EXPECT_NE(out.str().find("\"free_run\""), std::string::npos);
+  EXPECT_NE(err.str().find("no kept trial with index 9"), std::string::npos);
+  std::ifstream svg(dir / "plots" / "trial_1.svg");
+  std::string text((std::istreambuf_iterator<char>(svg)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(text.rfind("<svg", 0), 0u);
+  EXPECT_NE(text.find("<polyline"), std::string::npos);
+  EXPECT_TRUE(fs::exists(dir / "plots" / "trial_2.svg"));
+  EXPECT_EQ(ev::cli_eval(dir / "d.lncd", dir / "d.lncd", false, {}, {}, out, err), 1);  // not a model
+}

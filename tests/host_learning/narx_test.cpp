@@ -1,0 +1,255 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <memory>
+#include <sstream>
+
+#include "lancio/common/inference.hpp"
+#include "lancio/host/eval.hpp"
+#include "lancio/host/narx.hpp"
+#include "synthetic.hpp"
+
+namespace nx = lancio::narx;
+namespace ds = lancio::dataset;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+namespace {
+
+// Norm-wise relative error of a gradient against its finite-difference estimate.
+double rel_error(const VectorXd& analytic, const VectorXd& fd) {
+  const double scale = std::max({analytic.norm(), fd.norm(), 1e-12});
+  return (analytic - fd).norm() / scale;
+}
+
+nx::NarxNet random_net(int hidden, int ny, int nu, std::uint64_t seed) {
+  nx::NarxNet n = lancio::testing::make_teacher(hidden, ny, nu, seed);
+  std::mt19937_64 rng(seed + 17);
+  for (Eigen::Index i = 0; i < n.parameters().size(); ++i) n.parameters()[i] += lancio::testing::unif(rng, -0.3, 0.3);
+  for (int j = 0; j < 7; ++j) n.input_norm.offset[j] = lancio::testing::unif(rng, -2, 2);
+  // Keep the output feedback weak enough for a stable (non-chaotic) closed loop: in a chaotic one, rounding
+  // differences of 1 ulp grow without bound and no finite-difference or cross-implementation check means much.
+  const auto l = lancio::model::narx_layout(hidden, ny, nu);
+  for (int h = 0; h < hidden; ++h)
+    for (int i = 0; i < 3 * ny; ++i) n.parameters()[static_cast<Eigen::Index>(l.w1) + h * l.regressors + i] *= 0.5;
+  return n;
+}
+
+VectorXd random_vector(Eigen::Index n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  VectorXd v(n);
+  for (Eigen::Index i = 0; i < n; ++i) v[i] = lancio::testing::unif(rng, -1.5, 1.5);
+  return v;
+}
+
+// Loss of a trajectory: distance to a target at the end plus a weighted sum of all positions.
+double traj_loss(const std::vector<nx::Vec3>& palm, std::vector<nx::Vec3>& grad) {
+  const nx::Vec3 target = {0.15, 0.60, 0.30};
+  double l = 0;
+  grad.assign(palm.size(), nx::Vec3{});
+  for (std::size_t k = 0; k < palm.size(); ++k)
+    for (int a = 0; a < 3; ++a) {
+      const double w = 0.1 * std::sin(static_cast<double>(k + 3 * a));
+      l += w * (palm[k][a] - target[a]);  // relative to the target: keeps the loss small, FD accurate
+      grad[k][a] += w;
+    }
+  const auto& y = palm.back();
+  for (int a = 0; a < 3; ++a) {
+    l += 100.0 * (y[a] - target[a]) * (y[a] - target[a]);
+    grad.back()[a] += 200.0 * (y[a] - target[a]);
+  }
+  return l;
+}
+
+}  // namespace
+
+TEST(Narx, WeightJacobianMatchesFiniteDifferences) {
+  nx::NarxNet net = random_net(6, 2, 3, 1);
+  const VectorXd r = random_vector(net.regressors(), 2);
+  MatrixXd J(3, net.parameter_count());
+  net.jacobian_params(r, J);
+  const double h = 1e-6;
+  MatrixXd F(3, net.parameter_count());
+  for (int p = 0; p < net.parameter_count(); ++p) {
+    nx::NarxNet a = net, b = net;
+    a.parameters()[p] += h;
+    b.parameters()[p] -= h;
+    F.col(p) = (a.forward(r) - b.forward(r)) / (2 * h);
+  }
+  for (int o = 0; o < 3; ++o) EXPECT_LE(rel_error(J.row(o).transpose(), F.row(o).transpose()), 1e-5) << "output " << o;
+  const MatrixXd Jr = net.jacobian_regressor(r);
+  for (int i = 0; i < net.regressors(); ++i) {
+    VectorXd ra = r, rb = r;
+    ra[i] += h;
+    rb[i] -= h;
+    const Eigen::Vector3d fd = (net.forward(ra) - net.forward(rb)) / (2 * h);
+    EXPECT_LE(rel_error(Jr.col(i), fd), 1e-5) << "regressor " << i;
+  }
+}
+
+TEST(Narx, RolloutCommandGradientMatchesFiniteDifferences) {
+  nx::NarxNet net = random_net(8, 2, 2, 3);
+  const std::size_t K = 40;
+  const auto u = lancio::testing::babble_commands(K, 3, 9);
+  const nx::Vec3 y0 = {0.1141, 0.5582, 0.2639};
+  std::vector<nx::Vec7> grad;
+  std::vector<nx::Vec3> traj;
+  nx::rollout_loss_and_gradient(net, y0, u, traj_loss, &grad, &traj);
+  ASSERT_EQ(grad.size(), K);
+  ASSERT_EQ(traj.size(), K);
+  VectorXd g(static_cast<Eigen::Index>(7 * K)), fd(static_cast<Eigen::Index>(7 * K));
+  const double h = 1e-2;  // deg/s: commands are O(10) deg/s, and the gradients are small next to the loss
+  for (std::size_t k = 0; k < K; ++k)
+    for (int j = 0; j < 7; ++j) {
+      auto up = u, um = u;
+      up[k][j] += h;
+      um[k][j] -= h;
+      const double lp = nx::rollout_loss_and_gradient(net, y0, up, traj_loss, nullptr);
+      const double lm = nx::rollout_loss_and_gradient(net, y0, um, traj_loss, nullptr);
+      g[static_cast<Eigen::Index>(7 * k) + j] = grad[k][j];
+      fd[static_cast<Eigen::Index>(7 * k) + j] = (lp - lm) / (2 * h);
+    }
+  EXPECT_LE(rel_error(g, fd), 1e-5);
+  // Per command too (those that matter): every u_k influences the final position.
+  for (std::size_t k = 0; k < K; ++k) {
+    const auto seg = static_cast<Eigen::Index>(7 * k);
+    EXPECT_LE(rel_error(g.segment(seg, 7), fd.segment(seg, 7)), 1e-5) << "step " << k;
+  }
+}
+
+TEST(Narx, RolloutWeightGradientsBpttAndForwardSensitivityMatchFiniteDifferences) {
+  nx::NarxNet net = random_net(5, 3, 2, 5);
+  const std::size_t K = 30;
+  const auto u = lancio::testing::babble_commands(K, 2, 11);
+  nx::RolloutState start = nx::rest_state(net, {0.12, 0.55, 0.27});
+  start.y_history[1] = {0.121, 0.551, 0.271};  // a measured history, not only the rest state
+  start.u_history[0] = {1, -2, 3, 0, 0.5, 0, 1};
+  auto loss_of = [&](const nx::NarxNet& n) {
+    std::vector<nx::Vec3> dl;
+    return traj_loss(nx::rollout(n, start, u).palm, dl);
+  };
+  const nx::Rollout ro = nx::rollout(net, start, u);
+  std::vector<nx::Vec3> dl;
+  traj_loss(ro.palm, dl);
+  VectorXd g = VectorXd::Zero(net.parameter_count());
+  nx::rollout_backward(net, ro, dl, &g);
+  const MatrixXd S = nx::rollout_jacobian_params(net, start, u);  // d palm_n / d theta
+  VectorXd fd(net.parameter_count());
+  MatrixXd Sfd(S.rows(), S.cols());
+  const double h = 1e-6;
+  for (int p = 0; p < net.parameter_count(); ++p) {
+    nx::NarxNet a = net, b = net;
+    a.parameters()[p] += h;
+    b.parameters()[p] -= h;
+    fd[p] = (loss_of(a) - loss_of(b)) / (2 * h);
+    const auto ra = nx::rollout(a, start, u), rb = nx::rollout(b, start, u);
+    for (std::size_t k = 0; k < K; ++k)
+      for (int c = 0; c < 3; ++c)
+        Sfd(static_cast<Eigen::Index>(3 * k) + c, p) =
+            (ra.palm[k][c] - rb.palm[k][c]) / (2 * h) / net.output_norm.scale[c];
+  }
+  EXPECT_LE(rel_error(g, fd), 1e-5);
+  for (Eigen::Index row = 0; row < S.rows(); ++row)
+    EXPECT_LE(rel_error(S.row(row).transpose(), Sfd.row(row).transpose()), 1e-5) << "row " << row;
+}
+
+TEST(Narx, HostForwardPassMatchesFirmwareKernel) {
+  for (auto [hidden, ny, nu] : {std::tuple{20, 2, 2}, std::tuple{7, 1, 1}, std::tuple{33, 4, 3}, std::tuple{64, 8, 8}}) {
+    nx::NarxNet net = random_net(hidden, ny, nu, static_cast<std::uint64_t>(hidden));
+    // Through the file format, as the controller gets it.
+    const auto m = net.to_model_ptr();
+    std::vector<std::uint8_t> bytes(lancio::model::serialized_size(*m));
+    ASSERT_EQ(lancio::model::serialize(*m, bytes), bytes.size());
+    auto parsed = std::make_unique<lancio::model::Model>();
+    lancio::model::ModelError e;
+    ASSERT_TRUE(lancio::model::parse(bytes, *parsed, e)) << e.field << " " << e.reason;
+    auto kernel = std::make_unique<lancio::model::NarxKernel<>>();
+    ASSERT_TRUE(kernel->configure(*parsed));
+    const nx::NarxNet back = nx::NarxNet::from_model(*parsed);
+    EXPECT_EQ(back.parameters(), net.parameters());
+
+    const std::size_t K = 500;
+    const auto u = lancio::testing::babble_commands(K, 4, 77);
+    const nx::Vec3 y0 = {0.1141, 0.5582, 0.2639};
+    // Closed loop.
+    const nx::Rollout ro = nx::rollout(net, nx::rest_state(net, y0), u);
+    kernel->reset(y0, lancio::model::Command{});
+    double worst = 0;
+    for (std::size_t k = 0; k < K; ++k) {
+      const auto y = kernel->step(u[k]);
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, std::abs(y[a] - ro.palm[k][a]) / std::max(std::abs(ro.palm[k][a]), 1e-12));
+    }
+    EXPECT_LE(worst, 1e-6) << "closed loop, hidden " << hidden;
+    // Open loop (series-parallel) on a trial: host regressor from the data vs kernel step(u, y_measured).
+    ds::Trial t;
+    for (std::size_t k = 0; k < K; ++k) {
+      ds::Step s;
+      s.command = u[k];
+      s.palm = ro.palm[(k + 7) % K];
+      t.steps.push_back(s);
+    }
+    kernel->reset(t.steps[0].palm, lancio::model::Command{});
+    worst = 0;
+    for (std::size_t k = 0; k + 1 < K; ++k) {
+      const auto y = kernel->step(t.steps[k].command, t.steps[k].palm);
+      const auto yh = net.denormalise_palm(net.forward(net.open_loop_regressor(t, k)));
+      for (int a = 0; a < 3; ++a) worst = std::max(worst, std::abs(y[a] - yh[a]) / std::max(std::abs(yh[a]), 1e-12));
+    }
+    EXPECT_LE(worst, 1e-6) << "open loop, hidden " << hidden;
+  }
+}
+
+TEST(Narx, LevenbergMarquardtLearnsATeacherToNearZeroError) {
+  const nx::NarxNet teacher = lancio::testing::make_teacher(4, 2, 2, 21);
+  const auto trials = lancio::testing::teacher_trials(teacher, 12, 300, 5);
+  nx::TrainOptions o;
+  o.hidden = 8;  // a student larger than the teacher (hidden 4 students stall in local minima for some seeds)
+  o.ny = 2;
+  o.nu = 2;
+  o.epochs = 400;
+  o.goal = 1e-10;  // normalised MSE: stop there
+  o.cl_epochs = 5;
+  o.cl_horizon = 100;
+  o.val_ratio = 0.25;
+  o.patience = 10;
+  o.seed = 3;
+  o.threads = 2;
+  std::ostringstream progress;
+  o.progress = &progress;
+  nx::TrainReport rep;
+  const nx::NarxNet student = nx::train_narx(trials, o, &rep);
+  // A real assertion on the achieved error, in physical units through the firmware kernel.
+  const auto m = student.to_model_ptr();
+  const auto r = lancio::eval::evaluate(*m, trials);
+  ASSERT_TRUE(r.one_step.has_value());
+  EXPECT_LT(r.one_step->mean_mm, 0.002) << progress.str();
+  EXPECT_LT(r.one_step->max_mm, 0.05) << progress.str();
+  EXPECT_LT(r.free_run[1].pooled.max_mm, 0.05) << progress.str();  // free run, first second
+  EXPECT_LT(r.free_run[3].pooled.mean_mm, 0.01) << progress.str();  // free run, whole trials
+  EXPECT_LT(rep.open_train_mse, 1e-9);
+  EXPECT_NE(progress.str().find("ETA"), std::string::npos);
+  // The untrained initialisation is far from that.
+  nx::NarxNet init(8, 2, 2);
+  init.set_normalisation(trials);
+  init.initialise(3);
+  EXPECT_GT(nx::open_loop_mse(init, trials), 1e3 * rep.open_train_mse);
+}
+
+TEST(Narx, TrainingIsDeterministicForASeedAndThreadCount) {
+  const nx::NarxNet teacher = lancio::testing::make_teacher(3, 2, 1, 8);
+  const auto trials = lancio::testing::teacher_trials(teacher, 6, 120, 2);
+  nx::TrainOptions o;
+  o.hidden = 3;
+  o.ny = 2;
+  o.nu = 1;
+  o.epochs = 15;
+  o.cl_epochs = 3;
+  o.threads = 2;
+  o.seed = 99;
+  const nx::NarxNet a = nx::train_narx(trials, o), b = nx::train_narx(trials, o);
+  EXPECT_EQ(a.parameters(), b.parameters());
+  o.seed = 100;
+  const nx::NarxNet c = nx::train_narx(trials, o);
+  EXPECT_NE(a.parameters(), c.parameters());
+}
