@@ -2,7 +2,7 @@
 add_library(lancio_hil_client STATIC src/client.cpp src/sim_process.cpp)
 add_library(lancio::hil_client ALIAS lancio_hil_client)
 target_include_directories(lancio_hil_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(lancio_hil_client PUBLIC lancio::common)
+target_link_libraries(lancio_hil_client PUBLIC lancio::common PRIVATE lancio::socketcan)
 target_compile_features(lancio_hil_client PUBLIC cxx_std_20)
 
 # Where SimProcess finds lancio-sim by default ($LANCIO_SIM overrides at run time). Deferred to the end

@@ -10,32 +10,14 @@
 #include <exception>
 #include <memory>
 #include <string>
-#include <type_traits>
 
 #include <CLI/CLI.hpp>
 #include <fmt/core.h>
 
 #include "lancio/hil/client.hpp"
 #include "lancio/hil/sim_process.hpp"
-#include "lancio/socketcan/socketcan_bus.hpp"
 
 namespace {
-
-// Opens the SocketCAN bus whatever lancio::socketcan's open() returns (the bus, or a pointer to it).
-template <typename SocketBus = lancio::socketcan::SocketCanBus>
-std::unique_ptr<lancio::can::Bus> open_socketcan(const std::string& iface) {
-  auto opened = SocketBus::open(iface);
-  if (!opened.ok()) {
-    throw lancio::hil::HilError("cannot open CAN interface " + iface + ": " +
-                                std::string(lancio::to_string(opened.error())) + " (run it through hil/with-vcan)");
-  }
-  using T = std::decay_t<decltype(opened.value())>;
-  if constexpr (std::is_base_of_v<lancio::can::Bus, T>) {
-    return std::make_unique<T>(std::move(opened.value()));
-  } else {
-    return std::unique_ptr<lancio::can::Bus>(std::move(opened.value()));
-  }
-}
 
 using lancio::can::ControlMode;
 using lancio::hil::Vec3;
@@ -53,7 +35,7 @@ constexpr Step kScript[] = {
 };
 
 int run(const std::string& iface, const std::string& sim_path, const std::string& profile, unsigned seed) {
-  auto bus = open_socketcan(iface);
+  auto bus = lancio::hil::open_socketcan(iface);
   lancio::hil::Master master(*bus);
 
   lancio::hil::SimOptions options;

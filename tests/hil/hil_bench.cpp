@@ -11,7 +11,6 @@
 
 #include "lancio/hil/client.hpp"
 #include "lancio/hil/sim_process.hpp"
-#include "open_bus.hpp"
 
 namespace {
 
@@ -60,7 +59,7 @@ int main(int argc, char** argv) {
   const int ticks = argc > 1 ? std::atoi(argv[1]) : 2000;
   try {
     const std::string iface = lancio::hil::default_can_interface();
-    auto bus = open_socketcan(iface);
+    auto bus = lancio::hil::open_socketcan(iface);
     lancio::hil::Master m(*bus);
     lancio::hil::SimOptions o;
     lancio::hil::SimProcess sim(o);

@@ -10,7 +10,6 @@
 
 #include "lancio/hil/client.hpp"
 #include "lancio/hil/sim_process.hpp"
-#include "open_bus.hpp"
 
 namespace lancio::hil::test {
 
@@ -26,7 +25,7 @@ struct Session {
   std::unique_ptr<SimProcess> sim;
 
   explicit Session(SimOptions options = {}) {
-    bus = open_socketcan(options.can);
+    bus = lancio::hil::open_socketcan(options.can);
     master = std::make_unique<Master>(*bus);
     sim = std::make_unique<SimProcess>(std::move(options));
     sim->wait_ready(*master);

@@ -1,5 +1,7 @@
 #include "lancio/hil/client.hpp"
 
+#include "lancio/socketcan/socketcan_bus.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -40,6 +42,15 @@ double distance(const Vec3& a, const Vec3& b) {
 std::string default_can_interface() {
   const char* env = std::getenv("LANCIO_CAN");
   return env != nullptr && *env != '\0' ? std::string(env) : std::string("vcan0");
+}
+
+std::unique_ptr<can::Bus> open_socketcan(const std::string& iface) {
+  auto opened = socketcan::SocketCanBus::open(iface);
+  if (!opened.ok()) {
+    throw HilError("cannot open CAN interface " + iface + ": " + std::string(socketcan::SocketCanBus::last_open_error()) +
+                   " (run it through hil/with-vcan)");
+  }
+  return std::move(opened.value());
 }
 
 // What receive_until waits for.

@@ -8,6 +8,7 @@
 // Not real-time safe (allocates, throws HilError): host-side test tooling only.
 #include <array>
 #include <chrono>
+#include <memory>
 #include <cstdint>
 #include <optional>
 #include <stdexcept>
@@ -135,5 +136,9 @@ class Master {
 
 // Environment defaults: $LANCIO_CAN or "vcan0".
 std::string default_can_interface();
+
+// Opens a SocketCAN bus on iface for a HIL master; throws HilError naming the interface (and the hint to run
+// under hil/with-vcan) when it cannot.
+std::unique_ptr<can::Bus> open_socketcan(const std::string& iface);
 
 }  // namespace lancio::hil
