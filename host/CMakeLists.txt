@@ -21,5 +21,9 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/lstm/CMakeLists.txt AND TARGET lancio::dat
     add_subdirectory(select)
   endif()
 endif()
+# Motor babbling (issue 4, section 1): plans run by lancio-rt, telemetry recorded into a dataset.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio::dataset)
+  add_subdirectory(babble)
+endif()
 # The CLI last: it links the learning modules' subcommands.
 add_subdirectory(cli)

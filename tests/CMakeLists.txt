@@ -29,3 +29,6 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host_learning/CMakeLists.txt AND TARGET lancio_narx AND TARGET lancio_eval)
   add_subdirectory(host_learning)  # datasets (crash safety, split), NARX gradients / kernel agreement / LM, eval
 endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio_babble)
+  add_subdirectory(babble)  # lancio babble: trial generator, telemetry -> Trial; HIL sessions, kill -9 + --resume
+endif()

@@ -1,3 +1,4 @@
+#include "lancio/host/babble.hpp"
 #include "lancio/host/learning_cli.hpp"
 #include "lancio/host/lstm_cli.hpp"
 #include "lancio/host/select.hpp"
@@ -404,6 +405,8 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   auto* train_lstm = lstm::add_train_lstm(learning.train_command(), train_lstm_args);
   select::SelectArgs select_args;
   auto* select_cmd = select::add_select(app, select_args);
+  babble::BabbleArgs babble_args;
+  auto* babble_cmd = babble::add_babble(app, babble_args);
 
   try {
     app.parse(argc, argv);
@@ -419,6 +422,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   try {
     if (*train_lstm) return lstm::run_train_lstm(train_lstm_args, g.json, out, err);
     if (*select_cmd) return select::run_select(select_args, g.json, out, err);
+    if (*babble_cmd) return babble::run_babble(babble_args, endpoint_of(g), g.json, out, err);
     if (auto rc = learning.run(g.json, out, err)) return *rc;
     if (*inspect) {
       const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);

@@ -1,0 +1,547 @@
+// `lancio babble`: the session against lancio-rt and the subcommand (babble.hpp).
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <iostream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <fmt/core.h>
+#include <fmt/ostream.h>
+#include <nlohmann/json.hpp>
+
+#include "lancio/host/babble.hpp"
+#include "lancio/host/planio.hpp"
+
+namespace lancio::babble {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using command::Type;
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+std::string_view state_of(const command::StatusInfo& s) { return command::text_of(s.state_name); }
+
+// Why a session stops (exit 1) with the dataset kept as it is.
+struct Stop : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+class Session {
+ public:
+  Session(const SessionOptions& o, const host::Endpoint& endpoint, const std::function<bool()>& interrupted)
+      : o_(o), cfg_(o.generator), limits_(limits_of(o.generator, o.zone_margin_m, o.lookahead_s)), interrupted_(interrupted),
+        c_(endpoint) {}
+
+  SessionResult run(dataset::DatasetWriter& writer, std::size_t kept0, std::size_t discarded0,
+                    std::map<std::string, std::size_t> reasons) {
+    SessionResult r;
+    r.kept = kept0;
+    r.discarded = discarded0;
+    const auto subscribed = c_.request(Type::subscribe);
+    if (!subscribed.accepted()) throw Stop("telemetry subscription refused: " + subscribed.reason);
+
+    std::set<std::uint32_t> present(writer.indices().begin(), writer.indices().end());
+    std::vector<std::uint32_t> todo;
+    for (std::uint32_t i = 0; i < cfg_.trials; ++i)
+      if (!present.count(i)) todo.push_back(i);
+    total_ = cfg_.trials;
+    done_ = cfg_.trials - todo.size();
+    kept_ = kept0;
+    discarded_ = discarded0;
+    t0_ = Clock::now();
+    first_tick_ = last_tick_ = subscribed.status.tick;
+    auto finish = [&](int code, std::string message) {
+      r.exit_code = code;
+      r.message = std::move(message);
+      r.trials_in_file = writer.trials_in_file();
+      r.kept = kept_;
+      r.discarded = discarded_;
+      r.run_kept = run_kept_;
+      r.run_discarded = run_discarded_;
+      r.retried = retried_;
+      r.wall_s = seconds_since(t0_);
+      r.plan_s = static_cast<double>(simulated_ticks_) * cfg_.dt_us * 1e-6;
+      r.simulated_s = static_cast<double>(last_tick_ - first_tick_) * cfg_.dt_us * 1e-6;
+      r.discard_reasons.assign(reasons.begin(), reasons.end());
+      end_progress();
+      return r;
+    };
+    progress(nullptr);
+    try {
+      for (const std::uint32_t i : todo) {
+        int attempts = 0;
+        for (;;) {
+          Outcome out = run_trial(i);
+          if (out.kind == Outcome::interrupted) return finish(130, "interrupted");
+          if (out.kind == Outcome::retry) {
+            ++retried_;
+            line(fmt::format("trial {}: {}: running it again", i, out.why));
+            if (++attempts > o_.retries) throw Stop(fmt::format("trial {}: {} ({} runs)", i, out.why, attempts));
+            continue;
+          }
+          auto& t = out.assembler->trial();
+          if (out.kind == Outcome::discard) {
+            t.meta.kept = false;
+            t.meta.reason = out.why;
+          }
+          writer.append(t);
+          ++done_;
+          if (t.meta.kept) {
+            ++kept_, ++run_kept_;
+          } else {
+            ++discarded_, ++run_discarded_;
+            ++reasons[t.meta.reason];
+          }
+          progress(&t);
+          break;
+        }
+      }
+    } catch (const Stop& e) {
+      return finish(1, e.what());
+    }
+    return finish(0, "");
+  }
+
+ private:
+  struct Outcome {
+    enum Kind { keep, discard, retry, interrupted } kind = keep;
+    std::string why;
+    std::unique_ptr<TrialAssembler> assembler;
+  };
+
+  // lancio-rt ready or holding, no fault latched; a fault is reset. Throws Stop when it cannot be.
+  command::StatusInfo make_ready() {
+    const auto t0 = Clock::now();
+    bool reset_sent = false, waiting_said = false;
+    std::uint64_t last_tick = 0;
+    auto tick_seen = Clock::now();
+    for (;;) {
+      const auto a = c_.request(Type::status);
+      const auto& s = a.status;
+      const std::string_view state = state_of(s);
+      if (state == "ready" || state == "holding") {
+        first_ready_ = false;
+        return s;
+      }
+      if (s.tick != last_tick) last_tick = s.tick, tick_seen = Clock::now();
+      if (seconds_since(tick_seen) > o_.stall_timeout_s)
+        throw Stop(fmt::format("lancio-rt's loop is not ticking (state {}, tick {})", state, s.tick));
+      if (state == "stopped") throw Stop("lancio-rt is stopping");
+      if (state == "fault") {
+        if (reset_sent && seconds_since(t0) > 1.0) {
+          // Reset re-latched the fault: the cause persists (e.g. the arm held outside the safety zone).
+          throw Stop(fmt::format("lancio-rt faults again after reset: {}: {} (bring the arm back, restart lancio-rt, "
+                                 "then `lancio babble --resume`)",
+                                 command::text_of(s.fault_name), command::text_of(s.fault_reason)));
+        }
+        if (!reset_sent) {
+          line(fmt::format("lancio-rt fault {}: {}: reset", command::text_of(s.fault_name), command::text_of(s.fault_reason)));
+          const auto rr = c_.request(Type::reset);
+          if (!rr.accepted()) throw Stop("reset refused: " + rr.reason);
+          reset_sent = true;
+        }
+      } else if (state == "running" && !waiting_said && (first_ready_ || seconds_since(t0) > 2.0)) {
+        line("lancio-rt is running a plan: waiting for it to end");
+        waiting_said = true;
+      }
+      if (interrupted_()) return s;
+      drain(std::chrono::milliseconds(20));
+    }
+  }
+
+  // Consumes the telemetry that arrived (waiting up to `wait` for the first), keeping the latest dropped count.
+  void drain(std::chrono::milliseconds wait) {
+    auto t = c_.next_telemetry(wait);
+    while (t) {
+      dropped_ = t->dropped;
+      last_tick_ = t->tick;
+      t = c_.next_telemetry(std::chrono::milliseconds(0));
+    }
+  }
+
+  Outcome run_trial(std::uint32_t index) {
+    Outcome out;
+    const TrialReference ref = make_reference(cfg_, index);
+    const auto p = make_plan(cfg_, ref);
+    const auto bytes = host::serialize_plan(*p);
+    make_ready();
+    if (interrupted_()) {
+      out.kind = Outcome::interrupted;
+      return out;
+    }
+    drain(std::chrono::milliseconds(1));
+    const auto up = c_.upload(bytes);
+    if (!up.accepted()) {
+      if (state_of(up.status) == "fault" || state_of(up.status) == "running") {
+        out.kind = Outcome::retry;
+        out.why = "upload refused: " + up.reason;
+        return out;
+      }
+      throw Stop(fmt::format("trial {}: lancio-rt refused the plan: {}", index, up.reason));
+    }
+    const auto st = c_.request(Type::start);
+    if (!st.accepted()) {
+      out.kind = Outcome::retry;
+      out.why = "start refused: " + st.reason;
+      return out;
+    }
+    dataset::TrialMeta meta;
+    meta.index = index;
+    meta.seed = ref.seed;
+    meta.sinusoids = static_cast<std::uint8_t>(ref.sinusoids);
+    meta.modes = p->modes;
+    out.assembler = std::make_unique<TrialAssembler>(meta, cfg_.steps, limits_, st.status.tick, dropped_);
+    TrialAssembler& a = *out.assembler;
+
+    auto last_record = Clock::now();
+    auto abort_plan = [&] {
+      const auto ab = c_.request(Type::abort);
+      (void)ab;
+    };
+    auto account = [&] {
+      if (a.first_tick() != 0) simulated_ticks_ += a.last_tick() - a.first_tick() + 1;
+    };
+    for (;;) {
+      if (interrupted_()) {
+        abort_plan();
+        out.kind = Outcome::interrupted;
+        return out;
+      }
+      const auto t = c_.next_telemetry(std::chrono::milliseconds(50));
+      if (!t) {
+        if (seconds_since(last_record) > o_.stall_timeout_s)
+          throw Stop(fmt::format("no telemetry from lancio-rt for {:.0f} s", o_.stall_timeout_s));
+        continue;
+      }
+      last_record = Clock::now();
+      last_tick_ = t->tick;
+      const auto v = a.feed(*t);
+      dropped_ = t->dropped;
+      switch (v) {
+        case TrialAssembler::Verdict::pending:
+          continue;
+        case TrialAssembler::Verdict::complete:
+          account();
+          out.kind = Outcome::keep;
+          return out;
+        case TrialAssembler::Verdict::discard:
+          abort_plan();
+          account();
+          out.kind = Outcome::discard;
+          out.why = a.reason();
+          return out;
+        case TrialAssembler::Verdict::lost:
+        case TrialAssembler::Verdict::ended_early:
+          abort_plan();
+          out.kind = Outcome::retry;
+          out.why = a.reason();
+          return out;
+        case TrialAssembler::Verdict::fault: {
+          const auto s = c_.request(Type::status).status;
+          const std::string name(command::text_of(s.fault_name));
+          const std::string why(command::text_of(s.fault_reason));
+          account();
+          if (auto reason = classify_fault(name, why, s.measured_palm, limits_)) {
+            out.kind = Outcome::discard;
+            out.why = *reason;
+            line(fmt::format("trial {}: lancio-rt fault {}: {}", index, name, why));
+            return out;
+          }
+          out.kind = Outcome::retry;
+          out.why = fmt::format("lancio-rt fault {}: {}", name, why);
+          return out;
+        }
+      }
+    }
+  }
+
+  // ---- progress ----
+  void line(const std::string& text) {
+    if (!o_.progress) return;
+    if (o_.progress_tty && bar_shown_) *o_.progress << "\r\033[K";
+    *o_.progress << "babble: " << text << '\n';
+    bar_shown_ = false;
+    if (o_.progress_tty) draw_bar();
+    o_.progress->flush();
+  }
+  std::string rate_text() const {
+    const double wall = seconds_since(t0_);
+    const std::size_t run = run_kept_ + run_discarded_;
+    const double per_min = wall > 0 ? 60.0 * static_cast<double>(run) / wall : 0.0;
+    std::string eta = "--:--";
+    if (run > 0 && done_ < total_) {
+      const double left = (static_cast<double>(total_ - done_)) * wall / static_cast<double>(run);
+      const long s = std::lround(left);
+      eta = s >= 3600 ? fmt::format("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60) : fmt::format("{:02}:{:02}", s / 60, s % 60);
+    } else if (done_ >= total_) {
+      eta = "00:00";
+    }
+    return fmt::format("{:.1f} trials/min, ETA {}", per_min, eta);
+  }
+  void draw_bar() {
+    constexpr int kWidth = 30;
+    const int filled = total_ ? static_cast<int>(kWidth * done_ / total_) : kWidth;
+    *o_.progress << fmt::format("\r\033[K[{}{}] {}/{}  kept {}  discarded {}  {}", std::string(static_cast<std::size_t>(filled), '#'),
+                                std::string(static_cast<std::size_t>(kWidth - filled), '.'), done_, total_, kept_,
+                                discarded_, rate_text());
+    bar_shown_ = true;
+  }
+  void progress(const dataset::Trial* t) {
+    if (!o_.progress) return;
+    if (o_.progress_tty) {
+      if (t && !t->meta.kept) {
+        line(fmt::format("trial {} discarded after {} steps: {}", t->meta.index, t->steps.size(), t->meta.reason));
+        return;
+      }
+      draw_bar();
+    } else if (t) {
+      *o_.progress << fmt::format("babble: trial {}/{} (index {}, {} sinusoids) {}: kept {}, discarded {}, {}\n", done_,
+                                  total_, t->meta.index, static_cast<int>(t->meta.sinusoids),
+                                  t->meta.kept ? "kept" : fmt::format("discarded after {} steps: {}", t->steps.size(), t->meta.reason),
+                                  kept_, discarded_, rate_text());
+    } else {
+      *o_.progress << fmt::format("babble: {} of {} trials to run ({} in the file)\n", total_ - done_, total_, done_);
+    }
+    o_.progress->flush();
+  }
+  void end_progress() {
+    if (o_.progress && o_.progress_tty && bar_shown_) {
+      *o_.progress << '\n';
+      o_.progress->flush();
+      bar_shown_ = false;
+    }
+  }
+
+  const SessionOptions& o_;
+  const GeneratorConfig& cfg_;
+  Limits limits_;
+  const std::function<bool()>& interrupted_;
+  host::Connection c_;
+  std::uint64_t dropped_ = 0;
+  std::uint64_t simulated_ticks_ = 0;            // ticks of plan steps recorded this run
+  std::uint64_t first_tick_ = 0, last_tick_ = 0;  // lancio-rt's ticks at the start and the last record
+  std::size_t total_ = 0, done_ = 0, kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0, retried_ = 0;
+  Clock::time_point t0_;
+  bool bar_shown_ = false;
+  bool first_ready_ = true;  // the session's first make_ready: a running plan there is someone else's
+};
+
+}  // namespace
+
+SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoint, const std::function<bool()>& interrupted) {
+  check(o.generator);
+  if (!(o.zone_margin_m >= 0)) throw std::invalid_argument("--zone-margin-m: must be >= 0");
+  if (!(o.lookahead_s >= 0)) throw std::invalid_argument("--lookahead: must be >= 0");
+  std::unique_ptr<dataset::DatasetWriter> writer;
+  std::size_t kept = 0, discarded = 0;
+  std::map<std::string, std::size_t> reasons;
+  if (o.resume) {
+    // The writer cuts a torn tail first; then count what the file holds.
+    dataset::ReadReport rep;
+    writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::resume(o.out, &rep));
+    if (!rep.warning.empty() && o.progress) *o.progress << "babble: " << o.out << ": " << rep.warning << '\n';
+    const dataset::DatasetReader reader(o.out);
+    for (const auto& t : reader.all_trials()) {
+      if (t.meta.kept) {
+        ++kept;
+      } else {
+        ++discarded;
+        ++reasons[t.meta.reason];
+      }
+    }
+  } else {
+    dataset::DatasetInfo info;
+    info.dt_us = o.generator.dt_us;
+    info.description = describe(o.generator);
+    writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::create(o.out, info, false));
+  }
+  Session s(o, endpoint, interrupted);
+  return s.run(*writer, kept, discarded, std::move(reasons));
+}
+
+// ---- CLI ----------------------------------------------------------------------------------------------------------
+
+namespace {
+std::atomic<bool> g_sigint{false};
+extern "C" void babble_on_sigint(int) { g_sigint.store(true); }
+
+std::array<double, kTorqueShoulderJoints> parse_offsets(const std::string& text) {
+  std::array<double, kTorqueShoulderJoints> v{};
+  std::stringstream ss(text);
+  std::string item;
+  int n = 0;
+  while (std::getline(ss, item, ',')) {
+    if (n >= kTorqueShoulderJoints) throw std::invalid_argument("--torque-offset-nm: 3 values (joints 0,1,2)");
+    std::size_t used = 0;
+    try {
+      v[static_cast<std::size_t>(n)] = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0) throw std::invalid_argument("--torque-offset-nm: not a number: '" + item + "'");
+    ++n;
+  }
+  if (n != kTorqueShoulderJoints) throw std::invalid_argument("--torque-offset-nm: 3 values (joints 0,1,2)");
+  return v;
+}
+}  // namespace
+
+CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
+  SessionOptions& s = a.session;
+  GeneratorConfig& g = s.generator;
+  auto* b = app.add_subcommand(
+      "babble",
+      "motor babbling: one plan per trial run by lancio-rt (sums of n random sinusoids per joint), the telemetry "
+      "recorded into a crash-safe dataset; trials that leave the safety zone or near a joint limit are discarded");
+  b->add_option("--out", s.out, "dataset file to write (LNCD)")->required();
+  auto gen = [&](CLI::Option* opt, const char* field) {
+    a.generator_options.emplace_back(opt, field);
+    return opt;
+  };
+  gen(b->add_option("--trials", g.trials, "trials in the session (default 500)")->check(CLI::Range(1, 1000000)), "trials");
+  gen(b->add_option("--seed", g.seed, "session seed: trial i's plan depends on (seed, i) only (default 1)"), "seed");
+  gen(b->add_option("--steps", g.steps, "steps of 10 ms per trial (default 500 = 5 s)")->check(CLI::Range(1, plan::kMaxSteps)),
+      "steps");
+  gen(b->add_option("--max-amplitude-deg-s", g.max_amplitude_deg_s,
+                    "velocity joints: bound of the sum of the sinusoids' amplitudes, deg/s (default 30)")
+          ->check(CLI::Range(0.001, 100.0)),
+      "max_amplitude_deg_s");
+  gen(b->add_option("--max-amplitude-nm", g.max_amplitude_nm, "torque joints: bound of the sum of the amplitudes, Nm (default 1)")
+          ->check(CLI::Range(0.001, 8.0)),
+      "max_amplitude_nm");
+  gen(b->add_option("--freq-min", g.freq_min_hz, "lowest sinusoid frequency, Hz (default 0.5)")->check(CLI::PositiveNumber),
+      "freq_min_hz");
+  gen(b->add_option("--freq-max", g.freq_max_hz, "highest sinusoid frequency, Hz (default 2)")->check(CLI::PositiveNumber),
+      "freq_max_hz");
+  gen(b->add_flag("--torque-shoulders", g.torque_shoulders,
+                  "torque mode (Nm) on the shoulder joints 0-2, velocity on 3-6 (the thesis's mixed mode)"),
+      "torque_shoulders");
+  gen(b->add_option("--torque-offset-nm", a.torque_offset_text,
+                    "with --torque-shoulders: the holding torques of joints 0,1,2 added to their references (default 0,0,0)"),
+      "torque_offset_nm");
+  gen(b->add_option("--joint-margin-deg", g.joint_margin_deg,
+                    "interrupt a trial when a joint comes this close to its soft limit, deg (default 5)")
+          ->check(CLI::Range(0.0, 45.0)),
+      "joint_margin_deg");
+  b->add_option("--zone-margin-m", s.zone_margin_m,
+                "interrupt a trial when the palm comes this close to the safety zone's Y bounds, m (default 0.02)")
+      ->check(CLI::Range(0.0, 0.1));
+  b->add_option("--lookahead", s.lookahead_s,
+                "the palm and joints extrapolated this far (s) by their velocity must stay out of the margins too "
+                "(default 0.2)")
+      ->check(CLI::Range(0.0, 1.0));
+  b->add_option("--retries", s.retries, "runs of a trial again after a fault that is not its doing (default 2)")
+      ->check(CLI::Range(0, 100));
+  b->add_flag("--resume", s.resume, "continue the dataset's session (its parameters) up to --trials");
+  b->add_flag("--quiet", a.quiet, "no progress on stderr");
+  return b;
+}
+
+namespace {
+// On --resume: the file's generator parameters, checked against the options given explicitly.
+GeneratorConfig resumed_config(const BabbleArgs& a, const GeneratorConfig& given) {
+  const dataset::DatasetReader reader(a.session.out);
+  GeneratorConfig file = parse_description(reader.info().description);
+  for (const auto& [opt, field] : a.generator_options) {
+    if (opt->count() == 0) continue;
+    bool same = true;
+    if (field == "trials") same = given.trials == file.trials;
+    else if (field == "seed") same = given.seed == file.seed;
+    else if (field == "steps") same = given.steps == file.steps;
+    else if (field == "max_amplitude_deg_s") same = given.max_amplitude_deg_s == file.max_amplitude_deg_s;
+    else if (field == "max_amplitude_nm") same = given.max_amplitude_nm == file.max_amplitude_nm;
+    else if (field == "freq_min_hz") same = given.freq_min_hz == file.freq_min_hz;
+    else if (field == "freq_max_hz") same = given.freq_max_hz == file.freq_max_hz;
+    else if (field == "torque_shoulders") same = given.torque_shoulders == file.torque_shoulders;
+    else if (field == "torque_offset_nm") same = given.torque_offset_nm == file.torque_offset_nm;
+    else if (field == "joint_margin_deg") same = given.joint_margin_deg == file.joint_margin_deg;
+    if (!same)
+      throw std::invalid_argument(fmt::format("--resume: {} differs from the dataset's session ({}): resume continues "
+                                              "that session; start a new dataset to change it",
+                                              opt->get_name(), nlohmann::json::parse(describe(file)).at(field).dump()));
+  }
+  return file;
+}
+}  // namespace
+
+int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out, std::ostream& err) {
+  SessionOptions o = a.session;
+  try {
+    if (!a.torque_offset_text.empty()) o.generator.torque_offset_nm = parse_offsets(a.torque_offset_text);
+    if (o.resume) {
+      o.generator = resumed_config(a, o.generator);
+    } else if (std::filesystem::exists(o.out)) {
+      throw std::invalid_argument(o.out + ": exists (--resume continues it; remove it to start again)");
+    }
+    check(o.generator);
+  } catch (const std::invalid_argument& e) {
+    fmt::print(err, "lancio: babble: {}\n", e.what());
+    return 2;
+  } catch (const dataset::DatasetError& e) {
+    fmt::print(err, "lancio: babble: {}\n", e.what());
+    return 1;
+  }
+  o.progress = a.quiet ? nullptr : &err;
+  o.progress_tty = &err == &std::cerr && ::isatty(STDERR_FILENO) == 1;
+
+  g_sigint.store(false);
+  struct sigaction sa {}, old {};
+  sa.sa_handler = babble_on_sigint;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = 0;
+  ::sigaction(SIGINT, &sa, &old);
+  struct Restore {
+    struct sigaction* old;
+    ~Restore() { ::sigaction(SIGINT, old, nullptr); }
+  } restore{&old};
+
+  SessionResult r;
+  try {
+    r = run_session(o, endpoint, [] { return g_sigint.load(); });
+  } catch (const dataset::DatasetError& e) {
+    fmt::print(err, "lancio: babble: {}\n", e.what());
+    return 1;
+  }
+  const double speed = r.wall_s > 0 ? r.simulated_s / r.wall_s : 0.0;  // controller (simulated) s per wall s
+  if (json) {
+    nlohmann::json j;
+    j["out"] = o.out;
+    j["outcome"] = r.exit_code == 0 ? "done" : r.exit_code == 130 ? "interrupted" : "stopped";
+    j["message"] = r.message;
+    j["trials_requested"] = o.generator.trials;
+    j["trials_in_file"] = r.trials_in_file;
+    j["kept"] = r.kept;
+    j["discarded"] = r.discarded;
+    j["discard_reasons"] = nlohmann::json::object();
+    for (const auto& [k, v] : r.discard_reasons) j["discard_reasons"][k] = v;
+    j["this_run"] = {{"kept", r.run_kept}, {"discarded", r.run_discarded}, {"retried", r.retried},
+                     {"wall_s", r.wall_s}, {"controller_s", r.simulated_s}, {"plan_steps_s", r.plan_s},
+                     {"controller_s_per_wall_s", speed}};
+    out << j.dump(2) << '\n';
+  } else {
+    fmt::print(out, "{}: {} of {} trials: {} kept, {} discarded\n", o.out, r.trials_in_file, o.generator.trials, r.kept,
+               r.discarded);
+    for (const auto& [k, v] : r.discard_reasons) fmt::print(out, "  discarded: {}: {}\n", k, v);
+    fmt::print(out,
+               "this run: {} kept, {} discarded, {} re-run; {:.1f} s wall, {:.1f} s of controller time ({:.1f} s of "
+               "plan steps, the rest setup moves): {:.2f} controller s per wall s\n",
+               r.run_kept, r.run_discarded, r.retried, r.wall_s, r.simulated_s, r.plan_s, speed);
+  }
+  if (r.exit_code == 130) fmt::print(err, "lancio: babble: interrupted: the plan was aborted, {} trials kept in {}\n",
+                                     r.trials_in_file, o.out);
+  if (r.exit_code == 1) fmt::print(err, "lancio: babble: stopped: {}\n", r.message);
+  return r.exit_code;
+}
+
+}  // namespace lancio::babble
