@@ -228,6 +228,26 @@ TEST(Faults, SafetyZoneMeasured) {
   expect_zero_velocity_sent(rig);
 }
 
+TEST(Faults, ArmHeldOutsideTheZoneCanBeResetAndBroughtBack) {
+  // After a zone fault the arm is held where it stopped, just outside the zone. A reset must not re-latch the
+  // fault on the measured palm, or the arm could never be brought back by the next plan's setup move.
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->palm_[1] = 0.40;
+  rig.ticks(2);
+  expect_fault(rig, rt::FaultCode::safety_zone_measured);
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(20);
+  EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_FALSE(rig.c->supervisor().faulted());
+  EXPECT_TRUE(rig.upload(make_plan(50)).accepted);
+  EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::running);
+  EXPECT_EQ(rig.c->executor().phase(), rt::Phase::setup_move);
+}
+
 TEST(Faults, SafetyZonePredictedByTheModel) {
   Rig rig;
   rig.to_ready();

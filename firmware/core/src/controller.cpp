@@ -66,7 +66,10 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
   if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_);
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
-  (void)supervisor_.check_measured_palm(boards_, executing, tick_);
+  // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or configuring: an
+  // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
+  // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
+  if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
   if (executing && model_palm_valid_ && boards_.palm_valid()) (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
 
   // 3. requests
