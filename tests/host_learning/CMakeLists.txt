@@ -5,9 +5,9 @@ target_link_libraries(host_learning_test PRIVATE lancio::dataset lancio::narx la
 gtest_discover_tests(host_learning_test TEST_PREFIX "host_learning." PROPERTIES LABELS host)
 
 # Test utility: a synthetic babbling dataset from the simulated arm (ArmWorld + boards in velocity mode).
-if(TARGET lancio_sim_arm AND TARGET lancio_sim_boards)
+if(TARGET lancio_sim_core)
   find_package(CLI11 REQUIRED)
   add_executable(lancio-sim-babble sim_babble.cpp)
-  target_link_libraries(lancio-sim-babble PRIVATE lancio::dataset lancio::sim_arm lancio::sim_boards lancio::common
+  target_link_libraries(lancio-sim-babble PRIVATE lancio::dataset lancio::sim_core lancio::common
     CLI11::CLI11)
 endif()

@@ -16,22 +16,13 @@
 #include "lancio/host/dataset.hpp"
 #include "lancio/sim/arm_world.hpp"
 #include "lancio/sim/boards.hpp"
+#include "lancio/sim/world_plant.hpp"
 
 namespace {
 using namespace lancio;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-class WorldPlant : public sim::Plant {
- public:
-  explicit WorldPlant(sim::ArmWorld& w) : w_(w) {}
-  double joint_position(int j) const override { return w_.position(j); }
-  double joint_velocity(int j) const override { return w_.velocity(j); }
-  void apply_torque(int j, double nm) override { w_.set_torque(j, nm); }
-  void set_hand_joint(int j, double rad) override { w_.set_hand_position(j, rad); }
-
- private:
-  sim::ArmWorld& w_;
-};
+using sim::WorldPlant;
 
 can::Axis axis_of(int joint) { return {can::board_of_joint(joint), can::axis_of_joint(joint)}; }
 
