@@ -25,5 +25,13 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio::dataset)
   add_subdirectory(babble)
 endif()
+# Planning and experiments (issue 5): reach / throw by NLopt through the learned models, experiments on lancio-sim.
+find_package(NLopt REQUIRED)
+if(TARGET lancio::narx AND TARGET lancio::host_lstm)
+  add_subdirectory(planner)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/experiment/CMakeLists.txt)
+    add_subdirectory(experiment)
+  endif()
+endif()
 # The CLI last: it links the learning modules' subcommands.
 add_subdirectory(cli)

@@ -1,4 +1,5 @@
 #include "lancio/host/babble.hpp"
+#include "lancio/host/planner.hpp"
 #include "lancio/host/learning_cli.hpp"
 #include "lancio/host/lstm_cli.hpp"
 #include "lancio/host/select.hpp"
@@ -399,6 +400,47 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
   import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
 
+  // Planning (issue 5): reach / throw through a learned model, and the planners' benchmark.
+  planner::CliArgs pa;
+  std::string bench_targets, bench_knots = "0,10";
+  auto add_common = [&](CLI::App* c, const char* default_steps) {
+    c->add_option("--model", pa.model_path, "model file (LNCM, narx or lstm)")->required()->check(CLI::ExistingFile);
+    c->add_option("--config", pa.config_path, "lancio-rt's TOML configuration: command bounds, limits, safety zone");
+    c->add_option("--horizon", pa.horizon_s, std::string("horizon, s (default ") + default_steps + " steps)");
+    c->add_option("--steps", pa.steps, "horizon in 10 ms steps (instead of --horizon)");
+    c->add_option("--beta", pa.beta, "weight of the command variation (default 0.005 NARX, 0.001 LSTM)");
+    c->add_option("--algorithm", pa.algorithm, "slsqp | ccsaq | mma | lbfgs")->capture_default_str();
+    c->add_option("--knots", pa.knots, "command knots per joint, linearly interpolated (0: one per step; default 10)");
+    c->add_option("--joints", pa.joints, "joints the plan moves, e.g. 0,1,3")->capture_default_str();
+    c->add_option("--max-command-deg-s", pa.max_command_deg_s, "also bound every command by this, deg/s");
+    c->add_option("--model-range", pa.model_range_sigma,
+                  "bound commands to |offset| + this * scale of the model's input normalisation (0: off)")
+        ->capture_default_str();
+    c->add_option("--max-evaluations", pa.max_evaluations, "objective evaluations (default 400)");
+    c->add_flag("--rest-ends", pa.rest_ends,
+                "the command variation also counts the steps from rest and back to rest (default: eq. 2.15 as written)");
+    c->add_flag("--quiet", pa.quiet, "no progress lines");
+  };
+  auto* reach_cmd = plan_cmd->add_subcommand("reach", "plan a reach: the palm at TARGET at the end of the horizon");
+  add_common(reach_cmd, "100");
+  reach_cmd->add_option("--target", pa.target, "x,y,z, m (world frame)")->required();
+  reach_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
+  reach_cmd->add_option("--tolerance", pa.tolerance_m, "refuse above this predicted final error, m (default 0.009)");
+  reach_cmd->add_flag("--force", pa.force, "write the plan even if the target is refused");
+  auto* throw_cmd = plan_cmd->add_subcommand("throw", "plan a throw: release the ball so that it flies to TARGET");
+  add_common(throw_cmd, "100");
+  throw_cmd->add_option("--target", pa.target, "x,y,z, m (world frame; Y = 0 is the floor)")->required();
+  throw_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
+  throw_cmd->add_option("--ball-offset", pa.ball_offset, "ball centre - palm centre while held, x,y,z m (default 0)");
+  throw_cmd->add_option("--lead", pa.lead_s, "hand-open lead before the release step, s")->capture_default_str();
+  throw_cmd->add_option("--delay", pa.delay_s, "expected hand-open command to ball release, s")->capture_default_str();
+  throw_cmd->add_option("--tolerance", pa.tolerance_m, "refuse above this predicted miss, m (default 0.05)");
+  throw_cmd->add_flag("--force", pa.force, "write the plan even if the target is refused");
+  auto* bench_cmd = plan_cmd->add_subcommand("bench", "reach plan wall time per horizon, algorithm and parametrisation");
+  add_common(bench_cmd, "50, 100 and 200");
+  bench_cmd->add_option("--targets", bench_targets, "CSV name,x,y,z (default: the thesis's ten)")->check(CLI::ExistingFile);
+  bench_cmd->add_option("--knots-list", bench_knots, "parametrisations to compare (0 = per step)")->capture_default_str();
+
   // Learning (issue 4): dataset, train, eval — defined in host/eval/learning_cli.
   LearningCommands learning(app);
   lstm::TrainLstmArgs train_lstm_args;
@@ -424,6 +466,9 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (*select_cmd) return select::run_select(select_args, g.json, out, err);
     if (*babble_cmd) return babble::run_babble(babble_args, endpoint_of(g), g.json, out, err);
     if (auto rc = learning.run(g.json, out, err)) return *rc;
+    if (*reach_cmd) return planner::cli_plan_reach(pa, g.json, out, err);
+    if (*throw_cmd) return planner::cli_plan_throw(pa, g.json, out, err);
+    if (*bench_cmd) return planner::cli_plan_bench(pa, bench_targets, bench_knots, g.json, out, err);
     if (*inspect) {
       const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);
       out << j.dump(2) << "\n";

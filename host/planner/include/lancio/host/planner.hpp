@@ -1,0 +1,242 @@
+#pragma once
+// lancio::planner — reach and throw plans by optimisation through a learned forward model (issue 5; DESIGN.md
+// "Method: Reach / Throw"; thesis sections 2.5, 4.4-4.7). Host only: allocates, throws.
+//
+// Decision variables. The commands u(k), k = 0..K-1 (K = horizon steps at dt = 10 ms) of the planned joints
+// (the others stay 0), either one value per step and joint (the thesis's formulation, `knots = 0`) or `knots`
+// values per joint at evenly spaced steps 0 = s_0 < ... < s_{n-1} = K-1, linearly interpolated in between
+// (u = B c with a fixed K x n interpolation matrix B, so dL/dc = B^T dL/du). Bounds |u_j| <= max_command[j].
+//
+// The model. ForwardModel runs the same equations as the firmware kernel (host/narx NarxNet rollout, host/lstm
+// Rollout; both agree with common/inference.hpp to ~1e-15) from the setup posture at rest; row k of the
+// predicted trajectory Y (K x 3, m) is the palm after u(k). The gradient of the whole rollout w.r.t. every
+// command is back-propagation through time (the adjoint), never finite differences.
+//
+// Costs (units: metres for positions, rad/s for velocity commands, Nm for torque ones inside the cost):
+//   reach:  ||Y(K-1) - x_des||^2 + beta * ||U(1:K-1) - U(0:K-2)||_2              (thesis eq. 2.15-2.16)
+//   throw:  min_k D_k + beta * ||U(1:K-1) - U(0:K-2)||_2, D_k = min_T>=0 ||P_k(T) - x_des||^2      (eq. 2.18-2.22)
+// where ||.||_2 is the 2-norm of the whole stacked difference vector as in eq. 2.15 (smoothed near 0 as
+// sqrt(s^2 + eps^2) so the gradient exists at the all-zero start), and P_k(T) = b_k + v_k T - g T^2/2 e_Y is the
+// ball's parabola from the ball centre b_k = Y(k) + ball_offset and the velocity v_k = (Y(k) - Y(k-1)) / dt.
+// With `rest_ends` (off by default) the differences also include u(-1) = 0 -> u(0) and u(K-1) -> u(K) = 0 (the arm
+// is at rest before the plan and lancio-rt stops it after). Measured on lancio-sim with the thesis's beta that
+// variant trades 10-16 mm of final error for the gentler start, so the default is eq. 2.15 as written: the boards'
+// acceleration limit (5000 deg/s^2) shapes the first step, and the models predict it (see docs/performance.md).
+// Command bounds: lancio-rt's max_velocity_deg_s, and `max_command_deg_s` if given, and by default the range the
+// model was trained on, |offset| + model_range_sigma * scale of its input normalisation per joint (babbling with a
+// 30 deg/s amplitude gives ~11 deg/s scale, so ~28 deg/s): outside it the model extrapolates.
+// Both costs add penalties (weight 1e3, quadratic in the violation) that keep the predicted palm inside the
+// safety zone minus a margin and the integrated joint excursion q_setup + dt * cumsum(u) inside the soft joint
+// limits minus a margin: lancio-rt would refuse or fault on either.
+//
+// Release timing (throw). lancio-rt fires the hand-open command `hand_open_lead_s` (0.46 s, the thesis's
+// bound: the hand needs at most 0.425 s) before the plan's release step. The simulated (and the thesis's
+// measured) hand lets the ball go `hand_open_delay_s` (0.37 s mean) after the command, ballistically with the
+// palm's velocity at that instant. The throw cost therefore scores the parabola of the step the ball is expected
+// to leave at, k_leave, and the plan's release_step is k_leave + round((lead - delay) / dt): the step by which
+// the hand is surely open, the thesis's "release point" the 0.46 s lead counts back from. k_leave ranges over
+// [round(delay / dt), K-1 - round((lead - delay) / dt)], so the hand-open command is never before step 0.
+#include <Eigen/Core>
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <iosfwd>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "lancio/common/model.hpp"
+#include "lancio/common/plan.hpp"
+
+namespace lancio::planner {
+
+using Vec3 = std::array<double, 3>;
+using Vec7 = std::array<double, 7>;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+inline constexpr double kSuccessToleranceM = 0.009;  // thesis: final palm error <= 9 mm
+inline constexpr double kGravity = 9.81;             // m/s^2, along -Y (the world frame's Y is up)
+inline constexpr double kDt = 0.01;                  // s, plan and model step
+
+// A target the planner refuses (outside the safety zone, beyond the model's reach, no release window) or bad
+// options. The message names what is wrong and the numbers; nothing is written. `lancio` exits with 1.
+struct PlanRefused : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// ---- the model ------------------------------------------------------------------------------------------
+// Trajectory loss: Y (K x 3) -> loss; fills dL/dY (K x 3, pre-sized, zeroed).
+using TrajectoryLoss = std::function<double(const RowMatrix& Y, RowMatrix& dL_dY)>;
+
+class ForwardModel {
+ public:
+  // NARX or LSTM (throws std::invalid_argument naming the problem for anything else or a model that does not
+  // bind to the kernels). setup_palm: the rest output a NARX starts from (lancio-rt resets its predictor with
+  // the setup palm and a zero command); an LSTM starts from h = c = 0.
+  static std::unique_ptr<ForwardModel> create(const model::Model& m, const Vec3& setup_palm);
+  virtual ~ForwardModel() = default;
+
+  virtual model::Kind kind() const = 0;
+  std::uint64_t fingerprint() const { return fingerprint_; }
+  const model::Normalisation<7>& input_normalisation() const { return input_norm_; }
+
+  // U: K x 7 commands (deg/s or Nm, as the plan stores them) -> Y: K x 3 palm (m).
+  virtual RowMatrix predict(const RowMatrix& U) = 0;
+  // forward + loss + backward: returns loss(Y); writes dL/dU (K x 7, per deg/s or Nm) and Y if asked.
+  virtual double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU,
+                                   RowMatrix* Y = nullptr) = 0;
+
+ protected:
+  std::uint64_t fingerprint_ = 0;
+  model::Normalisation<7> input_norm_{};
+};
+
+// ---- options ---------------------------------------------------------------------------------------------
+enum class Algorithm { slsqp, ccsaq, mma, lbfgs };
+Algorithm parse_algorithm(const std::string& name);  // throws PlanRefused listing the valid names
+std::string to_string(Algorithm a);
+
+// What the controller allows (lancio-rt's [arm] and [safety] configuration; defaults = its defaults).
+struct Limits {
+  Vec7 max_command{100, 100, 100, 100, 100, 100, 100};  // deg/s (velocity joints)
+  Vec7 setup_deg{-30, 30, 20, 50, 0, 0, 0};
+  Vec7 soft_min_deg{-93.5, 11, -30, 17, -58, -78, -18};
+  Vec7 soft_max_deg{6, 158, 78, 104, 58, 23, 23};
+  Vec3 setup_palm{0.1141, 0.5582, 0.2639};
+  double zone_y_min = 0.47, zone_y_max = 0.80;
+  double zone_margin_m = 0.01;      // the predicted palm is kept this far inside the zone
+  double joint_margin_deg = 3.0;    // and the integrated joints this far inside the soft limits
+};
+// Reads lancio-rt's TOML configuration ([arm] max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg,
+// setup_palm; [safety] zone_y). Throws PlanRefused naming the file, the key and the problem.
+Limits limits_from_config(const std::string& toml_path);
+
+struct CommonOptions {
+  int steps = 100;                    // horizon K (<= plan::kMaxSteps)
+  double beta = -1;                   // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
+  Algorithm algorithm = Algorithm::slsqp;
+  int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
+  std::array<bool, 7> joints{true, true, true, true, true, true, true};  // which joints the plan moves
+  double max_command_deg_s = -1;      // < 0: Limits::max_command only; else also |u| <= this
+  double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
+  bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
+  int max_evaluations = 400;          // objective + gradient evaluations (NLopt maxeval)
+  double ftol_rel = 1e-10, xtol_rel = 1e-8;
+  double max_seconds = 120;           // NLopt maxtime
+  bool force = false;                 // plan even when the target is refused (the message becomes a warning)
+  Limits limits;
+  std::ostream* progress = nullptr;   // one line per 50 evaluations: evaluation, cost, predicted error
+};
+
+struct ReachOptions : CommonOptions {
+  Vec3 target{};
+  double tolerance_m = kSuccessToleranceM;  // refuse if the predicted final error is above (unless force)
+};
+
+struct ThrowOptions : CommonOptions {
+  ThrowOptions() { steps = 100; }
+  Vec3 target{};
+  Vec3 ball_offset{0, 0, 0};          // ball centre - palm centre (m, world frame) while held
+  double hand_open_lead_s = 0.46;     // written into the plan; lancio-rt fires the hand-open this early
+  double hand_open_delay_s = 0.37;    // expected command-to-release time of the hand
+  double gravity = kGravity;
+  double tolerance_m = 0.05;          // refuse if the predicted miss (closest approach) is above (unless force)
+};
+
+// ---- results ---------------------------------------------------------------------------------------------
+struct Solve {
+  std::string algorithm;          // "slsqp", ...
+  int variables = 0, evaluations = 0;
+  double seconds = 0;             // wall time of the optimisation
+  double cost = 0;                // final objective
+  double smoothness = 0;          // ||dU||_2 term before beta (rad/s)
+  std::string nlopt_result;       // e.g. "FTOL_REACHED", "MAXEVAL_REACHED"
+  std::vector<std::string> warnings;  // refusals overridden by --force, penalties left active
+};
+
+struct ReachResult {
+  RowMatrix commands;   // K x 7 (deg/s)
+  RowMatrix predicted;  // K x 3 (m)
+  Vec3 target{};
+  double predicted_error_m = 0;  // |Y(K-1) - target|
+  double beta = 0;
+  Solve solve;
+};
+
+struct ThrowResult {
+  RowMatrix commands, predicted;
+  Vec3 target{};
+  int leave_step = -1;            // the step the ball is expected to leave at (its parabola was scored)
+  int release_step = -1;          // the plan's release step (leave_step + (lead - delay) / dt)
+  Vec3 release_point{};           // ball centre at leave_step (m)
+  Vec3 release_velocity{};        // m/s at leave_step
+  Vec3 predicted_landing{};       // where the parabola crosses the target's height (Y = target Y)
+  double flight_time_s = 0;       // to the closest approach
+  double predicted_miss_m = 0;    // sqrt(D_throw): closest approach of the best parabola to the target
+  double hand_open_lead_s = 0.46;
+  double beta = 0;
+  Solve solve;
+};
+
+// Throws PlanRefused: target outside the safety zone (reach), predicted error above tolerance, bad options.
+ReachResult plan_reach(ForwardModel& model, const ReachOptions& options);
+ThrowResult plan_throw(ForwardModel& model, const ThrowOptions& options);
+
+// The plan files lancio-rt runs (all joints in velocity mode; predicted palm = the rollout; fingerprint of the
+// model; reach: no release; throw: release_step and hand_open_lead). The plan format has no field for the
+// throw's release point, velocity and predicted landing: those go into the JSON beside the plan (to_json).
+std::unique_ptr<plan::Plan> to_plan(const ReachResult& r, std::uint64_t model_fingerprint);
+std::unique_ptr<plan::Plan> to_plan(const ThrowResult& r, std::uint64_t model_fingerprint);
+std::string to_json(const ReachResult& r);  // summary (no per-step arrays)
+std::string to_json(const ThrowResult& r);
+
+// ---- cost pieces (exposed for the unit tests) ----------------------------------------------------------------
+// Closest approach of the parabola b + v T - g T^2/2 e_Y (T >= 0) to x: returns min_T ||P(T) - x||^2 and writes
+// T* and the gradients w.r.t. b and v (envelope theorem: dD/dT = 0 at an interior T*, T* = 0 at the boundary).
+double parabola_distance2(const Vec3& b, const Vec3& v, const Vec3& x, double g, double* t_star = nullptr,
+                          Vec3* d_b = nullptr, Vec3* d_v = nullptr);
+// The smoothed 2-norm of the stacked differences of U's rows (in rad/s for velocity commands) and its gradient
+// w.r.t. U (per deg/s). eps in rad/s.
+// rest_ends: also the differences u(0) - 0 and 0 - u(K-1).
+double smoothness(const RowMatrix& U_deg, RowMatrix* dU = nullptr, double eps = 1e-6, bool rest_ends = false);
+// The command bound per joint the options give for this model (deg/s).
+Vec7 command_bounds(const ForwardModel& model, const CommonOptions& options);
+// Linear interpolation matrix (K x n) of the knot parametrisation; n = 0 or n >= K gives the identity.
+Eigen::MatrixXd knot_basis(int steps, int knots);
+
+// Objective of reach / throw as the optimiser sees it (variables x = knot or per-step values of the planned
+// joints, in deg/s, joint-major: x[j * n + i]): cost and gradient. Exposed so tests compare the analytic
+// gradient with finite differences of the same function.
+class Objective {
+ public:
+  virtual ~Objective() = default;
+  virtual int variables() const = 0;
+  virtual double evaluate(const std::vector<double>& x, std::vector<double>* grad) = 0;
+  virtual RowMatrix commands_of(const std::vector<double>& x) const = 0;  // K x 7
+};
+std::unique_ptr<Objective> reach_objective(ForwardModel& model, const ReachOptions& options);
+std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptions& options);
+
+// ---- CLI -------------------------------------------------------------------------------------------------
+// `lancio plan reach --model M --target X,Y,Z [--horizon S | --steps K] --out PLAN [...]` and
+// `lancio plan throw ...`: write PLAN (LNCP) and PLAN.json (to_json), print the summary (JSON with --json).
+// Exit 0; 1 refused / bad file (message on err, nothing written); 2 bad option.
+struct CliArgs {
+  std::string model_path, out_path, config_path;
+  std::string target, algorithm = "slsqp", joints = "0,1,2,3,4,5,6", ball_offset;
+  double horizon_s = -1;
+  int steps = -1, knots = -1, max_evaluations = -1;
+  double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = 0.46, delay_s = 0.37, tolerance_m = -1;
+  bool force = false, quiet = false, rest_ends = false;
+};
+int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
+int cli_plan_throw(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
+// `lancio plan bench --model M`: reach plan wall time for 50/100/200 steps x every algorithm x {per-step, knots}
+// on the ten thesis targets (or --targets), a Markdown table on out (JSON with --json).
+int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::string& knots_list, bool json,
+                   std::ostream& out, std::ostream& err);
+
+}  // namespace lancio::planner

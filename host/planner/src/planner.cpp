@@ -1,0 +1,361 @@
+// plan_reach / plan_throw: NLopt over the knot (or per-step) commands, the refusals, the plan files.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <nlopt.hpp>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "costs.hpp"
+
+namespace lancio::planner {
+namespace {
+
+using json = nlohmann::json;
+
+double default_beta(model::Kind kind) { return kind == model::Kind::lstm ? 0.001 : 0.005; }
+
+
+void check_common(const CommonOptions& o, const Vec3& target) {
+  if (o.steps < 2 || o.steps > plan::kMaxSteps)
+    throw PlanRefused(fmt::format("steps: {} is outside 2..{} (the plan format's bound)", o.steps, plan::kMaxSteps));
+  if (o.knots < 0 || o.knots == 1)
+    throw PlanRefused(fmt::format("knots: {} (0 = one variable per step, or at least 2)", o.knots));
+  if (std::none_of(o.joints.begin(), o.joints.end(), [](bool b) { return b; }))
+    throw PlanRefused("joints: no joint to plan");
+  for (double v : target)
+    if (!std::isfinite(v)) throw PlanRefused("target: not a finite point");
+  for (int j = 0; j < 7; ++j)
+    if (!(o.limits.max_command[static_cast<std::size_t>(j)] > 0))
+      throw PlanRefused(fmt::format("max_command[{}]: must be > 0", j));
+  if (o.max_evaluations < 1) throw PlanRefused("max_evaluations: must be >= 1");
+}
+
+nlopt::algorithm nlopt_of(Algorithm a) {
+  switch (a) {
+    case Algorithm::slsqp: return nlopt::LD_SLSQP;
+    case Algorithm::ccsaq: return nlopt::LD_CCSAQ;
+    case Algorithm::mma: return nlopt::LD_MMA;
+    case Algorithm::lbfgs: return nlopt::LD_LBFGS;
+  }
+  return nlopt::LD_SLSQP;
+}
+
+std::string result_name(nlopt::result r) {
+  switch (r) {
+    case nlopt::SUCCESS: return "SUCCESS";
+    case nlopt::STOPVAL_REACHED: return "STOPVAL_REACHED";
+    case nlopt::FTOL_REACHED: return "FTOL_REACHED";
+    case nlopt::XTOL_REACHED: return "XTOL_REACHED";
+    case nlopt::MAXEVAL_REACHED: return "MAXEVAL_REACHED";
+    case nlopt::MAXTIME_REACHED: return "MAXTIME_REACHED";
+    case nlopt::ROUNDOFF_LIMITED: return "ROUNDOFF_LIMITED";
+    case nlopt::FORCED_STOP: return "FORCED_STOP";
+    default: return fmt::format("NLOPT_{}", static_cast<int>(r));
+  }
+}
+
+struct Run {
+  std::vector<double> x;
+  Solve solve;
+};
+
+// Minimises the objective from x = 0 (the arm at rest) within the command bounds. The best point seen is kept
+// (NLopt returns it; on a roundoff stop or an exception from the library we keep our own copy).
+Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what) {
+  const int n = obj.variables();
+  Run run;
+  run.x.assign(static_cast<std::size_t>(n), 0.0);
+  std::vector<double> lo(static_cast<std::size_t>(n)), hi(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    hi[static_cast<std::size_t>(i)] = obj.parametrisation().bound_of_variable(i);
+    lo[static_cast<std::size_t>(i)] = -hi[static_cast<std::size_t>(i)];
+  }
+  nlopt::opt opt(nlopt_of(o.algorithm), static_cast<unsigned>(n));
+  opt.set_lower_bounds(lo);
+  opt.set_upper_bounds(hi);
+  opt.set_maxeval(o.max_evaluations);
+  opt.set_ftol_rel(o.ftol_rel);
+  opt.set_xtol_rel(o.xtol_rel);
+  opt.set_maxtime(o.max_seconds);
+  struct Ctx {
+    PlanObjective* obj;
+    std::ostream* progress;
+    std::string what;
+    double best = std::numeric_limits<double>::infinity();
+    std::vector<double> best_x;
+  } ctx{&obj, o.progress, what, std::numeric_limits<double>::infinity(), run.x};
+  opt.set_min_objective(
+      [](unsigned, const double* x, double* grad, void* data) -> double {
+        auto& c = *static_cast<Ctx*>(data);
+        std::vector<double> xv(x, x + c.obj->variables()), g;
+        const double f = c.obj->evaluate(xv, grad ? &g : nullptr);
+        if (grad) std::copy(g.begin(), g.end(), grad);
+        if (f < c.best) c.best = f, c.best_x = xv;
+        if (c.progress && c.obj->evaluations() % 50 == 0)
+          *c.progress << fmt::format("{}: evaluation {}, cost {:.6g}, task {:.3g}\n", c.what, c.obj->evaluations(),
+                                     f, c.obj->last_parts().task);
+        return f;
+      },
+      &ctx);
+  const auto t0 = std::chrono::steady_clock::now();
+  double f = 0;
+  try {
+    const nlopt::result r = opt.optimize(run.x, f);
+    run.solve.nlopt_result = result_name(r);
+  } catch (const nlopt::roundoff_limited&) {
+    run.solve.nlopt_result = "ROUNDOFF_LIMITED";
+  } catch (const std::runtime_error& e) {  // nlopt's generic failure (e.g. SLSQP's "more than iter iterations")
+    run.solve.nlopt_result = std::string("FAILURE: ") + e.what();
+  }
+  if (ctx.best < std::numeric_limits<double>::infinity()) run.x = ctx.best_x;
+  run.solve.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  run.solve.evaluations = obj.evaluations();
+  run.solve.variables = n;
+  run.solve.algorithm = to_string(o.algorithm);
+  run.solve.cost = obj.evaluate(run.x, nullptr);  // also refreshes last_parts() at the returned point
+  run.solve.smoothness = obj.last_parts().smoothness;
+  if (obj.last_parts().zone > 1e-9)
+    run.solve.warnings.push_back(fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
+                                             o.limits.zone_margin_m, obj.last_parts().zone));
+  if (obj.last_parts().joint > 1e-9)
+    run.solve.warnings.push_back(fmt::format("a joint's integrated command nears its soft limit (penalty {:.3g})",
+                                             obj.last_parts().joint));
+  return run;
+}
+
+Vec3 row3(const RowMatrix& Y, Eigen::Index k) { return {Y(k, 0), Y(k, 1), Y(k, 2)}; }
+double dist(const Vec3& a, const Vec3& b) { return std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]); }
+std::string vec_text(const Vec3& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f})", v[0], v[1], v[2]); }
+
+// A refusal, or with force a warning in the result.
+void refuse_or_warn(bool force, const std::string& message, Solve& solve) {
+  if (!force) throw PlanRefused(message);
+  solve.warnings.push_back(message + " (planned anyway: --force)");
+}
+
+json solve_json(const Solve& s) {
+  return {{"algorithm", s.algorithm}, {"variables", s.variables}, {"evaluations", s.evaluations},
+          {"seconds", s.seconds},     {"cost", s.cost},           {"smoothness_rad_s", s.smoothness},
+          {"nlopt_result", s.nlopt_result}, {"warnings", s.warnings}};
+}
+
+std::array<double, 3> arr(const Vec3& v) { return v; }
+
+}  // namespace
+
+Vec7 command_bounds(const ForwardModel& model, const CommonOptions& o) {
+  Vec7 b = o.limits.max_command;
+  for (std::size_t j = 0; j < 7; ++j) {
+    if (o.max_command_deg_s > 0) b[j] = std::min(b[j], o.max_command_deg_s);
+    if (o.model_range_sigma > 0) {
+      const auto& n = model.input_normalisation();
+      b[j] = std::min(b[j], std::abs(n.offset[j]) + o.model_range_sigma * n.scale[j]);
+    }
+  }
+  return b;
+}
+
+Algorithm parse_algorithm(const std::string& name) {
+  if (name == "slsqp") return Algorithm::slsqp;
+  if (name == "ccsaq") return Algorithm::ccsaq;
+  if (name == "mma") return Algorithm::mma;
+  if (name == "lbfgs") return Algorithm::lbfgs;
+  throw PlanRefused("algorithm: '" + name + "' is not one of slsqp, ccsaq, mma, lbfgs");
+}
+
+std::string to_string(Algorithm a) {
+  switch (a) {
+    case Algorithm::slsqp: return "slsqp";
+    case Algorithm::ccsaq: return "ccsaq";
+    case Algorithm::mma: return "mma";
+    case Algorithm::lbfgs: return "lbfgs";
+  }
+  return "?";
+}
+
+std::unique_ptr<Objective> reach_objective(ForwardModel& model, const ReachOptions& o) {
+  check_common(o, o.target);
+  return std::make_unique<ReachObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()), command_bounds(model, o));
+}
+
+std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptions& o) {
+  check_common(o, o.target);
+  auto obj =
+      std::make_unique<ThrowObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()), command_bounds(model, o));
+  if (obj->last_leave_step() < obj->first_leave_step())
+    throw PlanRefused(fmt::format(
+        "steps: {} leave no release window: the ball leaves {:.2f} s after the hand-open command, which goes "
+        "{:.2f} s before the release step; use at least {} steps",
+        o.steps, o.hand_open_delay_s, o.hand_open_lead_s, obj->first_leave_step() + obj->shift_steps() + 1));
+  if (!(o.hand_open_lead_s >= o.hand_open_delay_s))
+    throw PlanRefused(fmt::format("lead: {:.3f} s is shorter than the hand's opening delay {:.3f} s",
+                                  o.hand_open_lead_s, o.hand_open_delay_s));
+  return obj;
+}
+
+ReachResult plan_reach(ForwardModel& model, const ReachOptions& o) {
+  ReachResult r;
+  auto base = reach_objective(model, o);
+  auto& obj = static_cast<ReachObjective&>(*base);
+  r.target = o.target;
+  r.beta = o.beta >= 0 ? o.beta : default_beta(model.kind());
+  Solve pre;
+  if (o.target[1] < o.limits.zone_y_min || o.target[1] > o.limits.zone_y_max)
+    refuse_or_warn(o.force,
+                   fmt::format("target {}: Y = {:.4f} m is outside the safety zone Y in [{:.2f}, {:.2f}] m",
+                               vec_text(o.target), o.target[1], o.limits.zone_y_min, o.limits.zone_y_max),
+                   pre);
+  Run run = optimise(obj, o, "reach");
+  r.solve = std::move(run.solve);
+  r.solve.warnings.insert(r.solve.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
+  r.commands = obj.commands_of(run.x);
+  r.predicted = model.predict(r.commands);
+  r.predicted_error_m = dist(row3(r.predicted, r.predicted.rows() - 1), o.target);
+  if (r.predicted_error_m > o.tolerance_m)
+    refuse_or_warn(o.force,
+                   fmt::format("target {}: the model cannot reach it in {} steps: predicted final error {:.1f} mm "
+                               "> tolerance {:.1f} mm",
+                               vec_text(o.target), o.steps, r.predicted_error_m * 1e3, o.tolerance_m * 1e3),
+                   r.solve);
+  return r;
+}
+
+ThrowResult plan_throw(ForwardModel& model, const ThrowOptions& o) {
+  ThrowResult r;
+  auto base = throw_objective(model, o);
+  auto& obj = static_cast<ThrowObjective&>(*base);
+  r.target = o.target;
+  r.beta = o.beta >= 0 ? o.beta : default_beta(model.kind());
+  r.hand_open_lead_s = o.hand_open_lead_s;
+  Run run = optimise(obj, o, "throw");
+  r.solve = std::move(run.solve);
+  r.commands = obj.commands_of(run.x);
+  r.predicted = model.predict(r.commands);
+  const auto best = obj.best_step(r.predicted);
+  r.leave_step = best.step;
+  r.release_step = best.step + obj.shift_steps();
+  r.release_point = best.b;
+  r.release_velocity = best.v;
+  r.flight_time_s = best.t;
+  r.predicted_miss_m = std::sqrt(best.d2);
+  // Where the parabola comes down through the target's height (the later root).
+  const double a = -o.gravity / 2, bq = best.v[1], c = best.b[1] - o.target[1];
+  const double disc = bq * bq - 4 * a * c;
+  const double t_land = disc >= 0 ? (-bq - std::sqrt(disc)) / (2 * a) : best.t;
+  for (int i = 0; i < 3; ++i) {
+    const auto is = static_cast<std::size_t>(i);
+    r.predicted_landing[is] = best.b[is] + best.v[is] * t_land + (i == 1 ? a * t_land * t_land : 0.0);
+  }
+  if (r.predicted_miss_m > o.tolerance_m)
+    refuse_or_warn(o.force,
+                   fmt::format("target {}: no throw within the commands' bounds reaches it: the best parabola "
+                               "passes {:.1f} mm from it (tolerance {:.1f} mm)",
+                               vec_text(o.target), r.predicted_miss_m * 1e3, o.tolerance_m * 1e3),
+                   r.solve);
+  return r;
+}
+
+namespace {
+std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, const Vec3& target,
+                                    std::uint64_t fingerprint) {
+  auto p = std::make_unique<plan::Plan>();
+  p->dt_us = 10000;
+  p->steps = static_cast<std::uint16_t>(U.rows());
+  p->modes.fill(plan::JointMode::velocity);
+  for (Eigen::Index k = 0; k < U.rows(); ++k) {
+    for (int j = 0; j < 7; ++j) p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
+    for (int a = 0; a < 3; ++a) p->predicted_palm[static_cast<std::size_t>(k)][static_cast<std::size_t>(a)] = Y(k, a);
+  }
+  p->target = target;
+  p->model_fingerprint = fingerprint;
+  return p;
+}
+}  // namespace
+
+std::unique_ptr<plan::Plan> to_plan(const ReachResult& r, std::uint64_t fp) {
+  return plan_of(r.commands, r.predicted, r.target, fp);
+}
+
+std::unique_ptr<plan::Plan> to_plan(const ThrowResult& r, std::uint64_t fp) {
+  auto p = plan_of(r.commands, r.predicted, r.target, fp);
+  p->release_step = r.release_step;
+  p->hand_open_lead_us = static_cast<std::uint32_t>(std::lround(r.hand_open_lead_s * 1e6));
+  return p;
+}
+
+std::string to_json(const ReachResult& r) {
+  const Eigen::Index K = r.predicted.rows();
+  json j = {{"task", "reach"},
+            {"steps", K},
+            {"horizon_s", static_cast<double>(K) * kDt},
+            {"target", arr(r.target)},
+            {"predicted_final", K > 0 ? json(arr(row3(r.predicted, K - 1))) : json(nullptr)},
+            {"predicted_error_m", r.predicted_error_m},
+            {"beta", r.beta},
+            {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
+            {"solve", solve_json(r.solve)}};
+  return j.dump(2);
+}
+
+std::string to_json(const ThrowResult& r) {
+  json j = {{"task", "throw"},
+            {"steps", r.predicted.rows()},
+            {"target", arr(r.target)},
+            {"leave_step", r.leave_step},
+            {"release_step", r.release_step},
+            {"hand_open_lead_s", r.hand_open_lead_s},
+            {"hand_open_step", r.release_step - static_cast<int>(std::lround(r.hand_open_lead_s / kDt))},
+            {"release_point", arr(r.release_point)},
+            {"release_velocity", arr(r.release_velocity)},
+            {"release_speed_m_s", std::hypot(r.release_velocity[0], r.release_velocity[1], r.release_velocity[2])},
+            {"flight_time_s", r.flight_time_s},
+            {"predicted_landing", arr(r.predicted_landing)},
+            {"predicted_miss_m", r.predicted_miss_m},
+            {"beta", r.beta},
+            {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
+            {"solve", solve_json(r.solve)}};
+  return j.dump(2);
+}
+
+Limits limits_from_config(const std::string& path) {
+  Limits lim;
+  toml::table t;
+  try {
+    t = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    throw PlanRefused(fmt::format("{}: {} (line {})", path, std::string(e.description()),
+                                  e.source().begin.line));
+  }
+  auto vec = [&](const char* table, const char* key, auto& out) {
+    const auto* node = t[table][key].node();
+    if (!node) return;
+    const auto* a = node->as_array();
+    if (!a || a->size() != out.size())
+      throw PlanRefused(fmt::format("{}: [{}] {} must be an array of {} numbers", path, table, key, out.size()));
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const auto v = (*a)[i].value<double>();
+      if (!v || !std::isfinite(*v))
+        throw PlanRefused(fmt::format("{}: [{}] {}[{}] is not a number", path, table, key, i));
+      out[i] = *v;
+    }
+  };
+  vec("arm", "max_velocity_deg_s", lim.max_command);
+  vec("arm", "setup_deg", lim.setup_deg);
+  vec("arm", "soft_min_deg", lim.soft_min_deg);
+  vec("arm", "soft_max_deg", lim.soft_max_deg);
+  vec("arm", "setup_palm", lim.setup_palm);
+  std::array<double, 2> zone{lim.zone_y_min, lim.zone_y_max};
+  vec("safety", "zone_y", zone);
+  if (!(zone[0] < zone[1])) throw PlanRefused(fmt::format("{}: [safety] zone_y must be increasing", path));
+  lim.zone_y_min = zone[0], lim.zone_y_max = zone[1];
+  for (int j = 0; j < 7; ++j)
+    if (!(lim.max_command[static_cast<std::size_t>(j)] > 0))
+      throw PlanRefused(fmt::format("{}: [arm] max_velocity_deg_s[{}] must be > 0", path, j));
+  return lim;
+}
+
+}  // namespace lancio::planner
