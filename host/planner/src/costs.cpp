@@ -91,13 +91,18 @@ Eigen::MatrixXd knot_basis(int steps, int knots) {
     B.setOnes();
     return B;
   }
-  const double span = static_cast<double>(steps - 1) / (knots - 1);  // steps between knots
-  for (int k = 0; k < steps; ++k) {
-    const double s = k / span;
-    const int i = std::min(static_cast<int>(std::floor(s)), knots - 2);
-    const double w = s - i;
-    B(k, i) += 1 - w;
-    B(k, i + 1) += w;
+  // Knot i sits at the whole step s_i = round(i (K-1) / (n-1)); steps between two knots interpolate linearly.
+  std::vector<int> at(static_cast<std::size_t>(knots));
+  for (int i = 0; i < knots; ++i)
+    at[static_cast<std::size_t>(i)] =
+        static_cast<int>(std::lround(static_cast<double>(i) * (steps - 1) / (knots - 1)));
+  for (int i = 0; i + 1 < knots; ++i) {
+    const int a = at[static_cast<std::size_t>(i)], b = at[static_cast<std::size_t>(i + 1)];
+    for (int k = a; k <= b; ++k) {
+      const double w = b > a ? static_cast<double>(k - a) / (b - a) : 0.0;
+      B(k, i) = 1 - w;
+      B(k, i + 1) = w;
+    }
   }
   return B;
 }

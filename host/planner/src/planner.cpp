@@ -16,6 +16,8 @@ namespace {
 
 using json = nlohmann::json;
 
+constexpr double kObjectiveScale = 1e4;
+
 double default_beta(model::Kind kind) { return kind == model::Kind::lstm ? 0.001 : 0.005; }
 
 
@@ -93,12 +95,14 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
         auto& c = *static_cast<Ctx*>(data);
         std::vector<double> xv(x, x + c.obj->variables()), g;
         const double f = c.obj->evaluate(xv, grad ? &g : nullptr);
-        if (grad) std::copy(g.begin(), g.end(), grad);
+        // NLopt sees the cost in cm^2 (x 1e4): the same optimum, but SLSQP's line search and the relative
+        // tolerances behave better than on m^2 values of 1e-4..1e-6.
+        if (grad) std::transform(g.begin(), g.end(), grad, [](double v) { return v * kObjectiveScale; });
         if (f < c.best) c.best = f, c.best_x = xv;
         if (c.progress && c.obj->evaluations() % 50 == 0)
           *c.progress << fmt::format("{}: evaluation {}, cost {:.6g}, task {:.3g}\n", c.what, c.obj->evaluations(),
                                      f, c.obj->last_parts().task);
-        return f;
+        return f * kObjectiveScale;
       },
       &ctx);
   const auto t0 = std::chrono::steady_clock::now();

@@ -4,7 +4,8 @@
 //
 // Decision variables. The commands u(k), k = 0..K-1 (K = horizon steps at dt = 10 ms) of the planned joints
 // (the others stay 0), either one value per step and joint (the thesis's formulation, `knots = 0`) or `knots`
-// values per joint at evenly spaced steps 0 = s_0 < ... < s_{n-1} = K-1, linearly interpolated in between
+// values per joint at evenly spaced whole steps s_i = round(i (K-1) / (n-1)), 0 = s_0 < ... < s_{n-1} = K-1,
+// linearly interpolated in between
 // (u = B c with a fixed K x n interpolation matrix B, so dL/dc = B^T dL/du). Bounds |u_j| <= max_command[j].
 //
 // The model. ForwardModel runs the same equations as the firmware kernel (host/narx NarxNet rollout, host/lstm
@@ -120,7 +121,7 @@ struct CommonOptions {
   Algorithm algorithm = Algorithm::slsqp;
   int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
   std::array<bool, 7> joints{true, true, true, true, true, true, true};  // which joints the plan moves
-  double max_command_deg_s = -1;      // < 0: Limits::max_command only; else also |u| <= this
+  double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
   double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
   bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
   int max_evaluations = 400;          // objective + gradient evaluations (NLopt maxeval)
