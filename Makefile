@@ -16,7 +16,7 @@ FUZZ_DEPS := clang libclang-rt-14-dev cmake ninja-build make libeigen3-dev
 CROSS_DEPS := g++-aarch64-linux-gnu qemu-user googletest cmake ninja-build pkg-config make \
               libeigen3-dev libcli11-dev libtomlplusplus-dev
 
-.PHONY: all deps deps-cross deps-fuzz fuzz configure build test unit hil asan cross cross-test demo format format-check clean
+.PHONY: all deps deps-cross deps-fuzz fuzz configure build test unit hil asan cross cross-test demo hil-demo format format-check clean
 
 all: build
 
@@ -65,7 +65,12 @@ cross-test: cross
 	ctest --preset aarch64 -j $(JOBS)
 
 # The main job on the HIL simulator (for now: a scripted arm motion through the protocol, in lockstep).
+# The whole job on lancio-sim (babble, train, reach, throw, report): hil/demo/demo.sh, outputs in out/demo/.
 demo: build
+	hil/demo/demo.sh $(BUILD)
+
+# The bus smoke demo of issue 2: a scripted motion through the board protocol, the palm path printed.
+hil-demo: build
 	hil/with-vcan $(BUILD)/hil/demo/lancio-hil-demo --sim $(BUILD)/hil/sim/lancio-sim
 
 format:

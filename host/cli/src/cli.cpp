@@ -1,4 +1,5 @@
 #include "lancio/host/babble.hpp"
+#include "lancio/host/experiment.hpp"
 #include "lancio/host/planner.hpp"
 #include "lancio/host/learning_cli.hpp"
 #include "lancio/host/lstm_cli.hpp"
@@ -417,6 +418,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
                   "bound commands to |offset| + this * scale of the model's input normalisation (0: off)")
         ->capture_default_str();
     c->add_option("--max-evaluations", pa.max_evaluations, "objective evaluations (default 400)");
+    c->add_option("--max-seconds", pa.max_seconds, "wall-time limit of the optimisation (default 120)");
     c->add_flag("--rest-ends", pa.rest_ends,
                 "the command variation also counts the steps from rest and back to rest (default: eq. 2.15 as written)");
     c->add_flag("--quiet", pa.quiet, "no progress lines");
@@ -449,6 +451,8 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   auto* select_cmd = select::add_select(app, select_args);
   babble::BabbleArgs babble_args;
   auto* babble_cmd = babble::add_babble(app, babble_args);
+  experiment::ExperimentArgs experiment_args;
+  auto* experiment_cmd = experiment::add_experiment(app, experiment_args);
 
   try {
     app.parse(argc, argv);
@@ -465,6 +469,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (*train_lstm) return lstm::run_train_lstm(train_lstm_args, g.json, out, err);
     if (*select_cmd) return select::run_select(select_args, g.json, out, err);
     if (*babble_cmd) return babble::run_babble(babble_args, endpoint_of(g), g.json, out, err);
+    if (*experiment_cmd) return experiment::run_experiment(experiment_args, endpoint_of(g), g.json, out, err);
     if (auto rc = learning.run(g.json, out, err)) return *rc;
     if (*reach_cmd) return planner::cli_plan_reach(pa, g.json, out, err);
     if (*throw_cmd) return planner::cli_plan_throw(pa, g.json, out, err);

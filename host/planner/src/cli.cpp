@@ -67,6 +67,7 @@ void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
   o.max_command_deg_s = a.max_command_deg_s;
   o.model_range_sigma = a.model_range_sigma;
   o.rest_ends = a.rest_ends;
+  if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
   if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
   o.force = a.force;
 }
@@ -230,6 +231,7 @@ int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::
             o.max_command_deg_s = a.max_command_deg_s;
             o.model_range_sigma = a.model_range_sigma;
             o.rest_ends = a.rest_ends;
+            if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
             if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
             o.target = xyz;
             const auto r = plan_reach(*fm, o);

@@ -230,6 +230,7 @@ struct CliArgs {
   std::string target, algorithm = "slsqp", joints = "0,1,2,3,4,5,6", ball_offset;
   double horizon_s = -1;
   int steps = -1, knots = -1, max_evaluations = -1;
+  double max_seconds = -1;
   double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = 0.46, delay_s = 0.37, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
 };

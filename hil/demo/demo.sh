@@ -1,0 +1,85 @@
+#!/bin/bash
+# The whole job on lancio-sim (`make demo`, issue 5 section 5): babble -> split -> train NARX and LSTM -> held-out
+# evaluation -> reach the thesis's ten targets at three horizons -> throw at five floor targets -> out/demo/report.md
+# and a one-screen summary. Every stage keeps its output in $OUT and is skipped when that output exists, so a
+# second run reuses the dataset and the models (DEMO_FRESH=1 starts over).
+#
+# The bus parts (babbling, experiments) run inside hil/with-vcan; training runs on the host, with every core
+# (a user-mode Linux guest has one CPU).
+#
+# Configuration (environment): DEMO_TRIALS (default 250 babbling trials: the thesis's 500 would not fit the
+# 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
+# (out/demo), DEMO_THREADS (2).
+set -euo pipefail
+HERE=$(cd "$(dirname "$0")" && pwd)
+ROOT=$(cd "$HERE/../.." && pwd)
+BUILD=${1:-$ROOT/build/default}
+BUILD=$(cd "$BUILD" && pwd)
+CLI=$BUILD/host/cli/lancio
+OUT=${DEMO_OUT:-$ROOT/out/demo}
+TRIALS=${DEMO_TRIALS:-250}
+AMPLITUDE=${DEMO_AMPLITUDE:-60}
+FREQ=${DEMO_FREQ:-0.1,1.5}
+PROFILE=${DEMO_PROFILE:-ideal}
+THREADS=${DEMO_THREADS:-2}
+WITH_VCAN=$ROOT/hil/with-vcan
+export LANCIO_VCAN_TIMEOUT=${LANCIO_VCAN_TIMEOUT:-3600}  # with-vcan kills its command after 600 s by default
+[[ "${DEMO_FRESH:-0}" == 1 ]] && rm -rf "$OUT"
+mkdir -p "$OUT/logs"
+T0=$SECONDS
+declare -A STAGE_S
+stage() { printf '\n== %s ==\n' "$*"; STAGE_T=$SECONDS; }
+done_stage() { STAGE_S[$1]=$((SECONDS - STAGE_T)); }
+
+stage "1/6 babbling: $TRIALS trials of 5 s, amplitude $AMPLITUDE deg/s, ${FREQ/,/-} Hz, lancio-rt on lancio-sim ($PROFILE)"
+if [[ -f "$OUT/babble.done" ]]; then
+  echo "reusing $OUT/babble.lncd"
+else
+  resume=()
+  [[ -f "$OUT/babble.lncd" ]] && resume=(--resume)
+  LANCIO_PROFILE=$PROFILE LANCIO_STACK_LOGS=$OUT/logs/babble "$WITH_VCAN" "$HERE/with-stack" "$BUILD" -- \
+    babble --out "$OUT/babble.lncd" --trials "$TRIALS" --max-amplitude-deg-s "$AMPLITUDE" \
+    --freq-min "${FREQ%,*}" --freq-max "${FREQ#*,}" --seed 1 "${resume[@]}"
+  touch "$OUT/babble.done"
+fi
+"$CLI" --json dataset info "$OUT/babble.lncd" >"$OUT/babble-info.json"
+done_stage babble
+
+stage "2/6 split 70:30 by trial and train NARX-20 (LM open loop, then closed loop) and LSTM-41 (thesis defaults)"
+[[ -f "$OUT/test.lncd" ]] || "$CLI" dataset split "$OUT/babble.lncd" --train "$OUT/train.lncd" --test "$OUT/test.lncd" \
+  --ratio 0.7 --seed 1
+if [[ ! -f "$OUT/narx.lncm" ]]; then
+  "$CLI" train narx --data "$OUT/train.lncd" --out "$OUT/narx-ol.lncm" --hidden 20 --ny 2 --nu 2 --epochs 40 \
+    --cl-epochs 0 --max-samples 30000 --threads "$THREADS" --seed 1
+  "$CLI" train narx --data "$OUT/train.lncd" --init "$OUT/narx-ol.lncm" --out "$OUT/narx.lncm.tmp" --epochs 0 \
+    --cl-epochs 10 --cl-horizon 100 --cl-stride 100 --threads "$THREADS" --seed 1
+  mv "$OUT/narx.lncm.tmp" "$OUT/narx.lncm"
+fi
+if [[ ! -f "$OUT/lstm.lncm" ]]; then
+  "$CLI" train lstm --data "$OUT/train.lncd" --out "$OUT/lstm.lncm.tmp" --threads "$THREADS" --max-epochs 60 --quiet
+  mv "$OUT/lstm.lncm.tmp" "$OUT/lstm.lncm"
+fi
+done_stage train
+
+stage "3/6 held-out free run of both models (the firmware kernel)"
+"$CLI" --json eval --model "$OUT/narx.lncm" --data "$OUT/test.lncd" >"$OUT/eval-narx.json"
+"$CLI" --json eval --model "$OUT/lstm.lncm" --data "$OUT/test.lncd" >"$OUT/eval-lstm.json"
+done_stage eval
+
+stage "4/6 reach: the thesis's ten targets x 50/100/200 steps x both models, run by lancio-rt on lancio-sim"
+resume=()
+[[ -f "$OUT/reach/results.json" ]] && resume=(--resume)
+"$WITH_VCAN" "$CLI" --json experiment reach --model "$OUT/narx.lncm" --model "$OUT/lstm.lncm" --out "$OUT/reach" \
+  --profile "$PROFILE" "${resume[@]}" >"$OUT/reach-summary.json"
+done_stage reach
+
+stage "5/6 throw: five floor targets 0.3-0.7 m ahead of the setup palm, both models"
+resume=()
+[[ -f "$OUT/throw/results.json" ]] && resume=(--resume)
+"$WITH_VCAN" "$CLI" --json experiment throw --model "$OUT/narx.lncm" --model "$OUT/lstm.lncm" --out "$OUT/throw" \
+  --profile "$PROFILE" "${resume[@]}" >"$OUT/throw-summary.json"
+done_stage throw
+
+stage "6/6 report"
+python3 "$HERE/summary.py" "$OUT" "$TRIALS" "$AMPLITUDE" "$FREQ" "$PROFILE" "$((SECONDS - T0))" \
+  "babble=${STAGE_S[babble]} train=${STAGE_S[train]} eval=${STAGE_S[eval]} reach=${STAGE_S[reach]} throw=${STAGE_S[throw]}"

@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""`make demo`'s last stage: out/demo/report.md (the stages' figures, then the reach and throw experiments'
+reports with their tables and plots) and a one-screen summary on stdout. Reads only what the stages wrote.
+Args: OUT TRIALS AMPLITUDE FREQ PROFILE TOTAL_SECONDS STAGE_TIMES."""
+import json
+import os
+import re
+import sys
+
+out, trials, amplitude, freq, profile, total_s, stage_times = sys.argv[1:8]
+
+
+def load(name):
+    with open(os.path.join(out, name)) as f:
+        return json.load(f)
+
+
+def mm(v):
+    return "n/a" if v is None else f"{v * 1e3:.1f}"
+
+
+info = load("babble-info.json")
+evals = {k: load(f"eval-{k}.json") for k in ("narx", "lstm")}
+reach = load("reach-summary.json")
+throw = load("throw-summary.json")
+
+lines = []
+lines.append(f"lancio demo on lancio-sim ({profile}): {total_s} s wall ({stage_times})")
+note = "" if int(trials) >= 500 else f" (fewer than the thesis's 500, to fit the 15-minute budget)"
+lines.append(f"babbling: {trials} trials{note}, amplitude {amplitude} deg/s, {freq.replace(',', '-')} Hz: "
+             f"{info['kept']} kept, {info['discarded']} discarded")
+for kind, e in evals.items():
+    fr = e["free_run"]
+    lines.append(f"{kind.upper():5} held-out free run, mean palm error: "
+                 + ", ".join(f"{w} {fr[w]['pooled']['mean_mm']:.1f} mm" for w in ("0.5s", "1s", "2s") if w in fr))
+lines.append("reach (success = final palm error <= 9 mm, from TRUTH frames):")
+for m in reach["models"]:
+    cells = []
+    for h in m["horizons"]:
+        rate = "n/a" if h["success_rate"] is None else f"{h['success_rate'] * 100:.0f} %"
+        cells.append(f"{h['steps']} steps {h['successes']}/{h['runs']} ({rate}, median {mm(h['median_error_m'])} mm, "
+                     f"max {mm(h['max_error_m'])} mm)")
+    lines.append(f"  {m['kind'].upper():5} " + "; ".join(cells))
+lines.append("throw (landing error of the ball, from BALL frames):")
+for m in throw["models"]:
+    cells = [f"{t['target']} {mm(t['landing_error_m'])} mm" for t in m["targets"]]
+    lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median {mm(m['median_landing_error_m'])} mm)")
+lines.append(f"report: {os.path.join(out, 'report.md')}")
+summary = "\n".join(lines)
+
+
+def section(sub):
+    """A sub-report with its relative links (plots) rebased onto out/demo."""
+    path = os.path.join(out, sub, "report.md")
+    if not os.path.exists(path):
+        return f"\n_{sub}/report.md is missing._\n"
+    with open(path) as f:
+        text = f.read()
+    text = re.sub(r"\]\((?!https?:|/)([^)]+)\)", lambda m: f"]({sub}/{m.group(1)})", text)
+    return re.sub(r"^#", "##", text, flags=re.M)
+
+
+with open(os.path.join(out, "report.md"), "w") as f:
+    f.write("# lancio demo report\n\n```\n" + summary + "\n```\n\n")
+    f.write("Datasets, models, plans and logs are in this directory for reuse: babble.lncd (train.lncd / test.lncd), "
+            "narx.lncm, lstm.lncm, reach/ and throw/ (results.json, plans/, runs/ with the CAN logs, plots/).\n")
+    f.write(section("reach"))
+    f.write(section("throw"))
+print(summary)

@@ -1,0 +1,325 @@
+#pragma once
+// lancio::experiment — `lancio experiment reach|throw` (issue 5, sections 3 and 4; DESIGN.md "Method"; thesis
+// sections 4.4-4.7, Tables 4.1-4.13, Figures 4.12-4.13). Host only: allocates, throws.
+//
+// What an experiment does. For each model (--model, repeatable), each target and (reach) each horizon:
+//   1. plan (lancio::planner, force = true: the experiment runs what the optimiser gives, as the thesis did;
+//   the
+//      refusal the planner would have made without force is recorded as `refused`), write OUT/plans/ID.lncp +
+//      .json;
+//   2. run the plan on lancio-rt (upload with the model inline, so lancio-rt predicts in the loop; start; the
+//      telemetry stream gives the tick of every plan step), while a recorder thread of this process listens
+//      on the CAN interface and writes the run's frames to OUT/runs/ID/can.log (candump -l);
+//   3. measure by reading that log back: ground truth from lancio-sim's TRUTH (true palm) and BALL frames,
+//   the
+//      hand-open POSITION_MOVEs lancio-rt sent, aligned by tick (below);
+//   4. append the run to OUT/results.json (atomically, after every run), plot it (OUT/plots/ID-palm.svg,
+//      ID-diff.svg), and at the end write OUT/report.md.
+// All plans are made first, then all are run: the lockstep stack ticks as fast as the CPU allows even while
+// it only holds the arm, so planning while it runs would both slow the optimiser (two cores) and fill
+// lancio-sim's and lancio-rt's CAN logs with idle ticks.
+//
+// Tick alignment (tests/rt_hil/canlog.py). lancio-rt's tick N: it sends that tick's commands, then TICK(N);
+// the simulator applies what it received before TICK(N), advances 10 ms, sends its state frames (TRUTH, BALL,
+// ...) and TICK_DONE(N). So in the log a command frame after TICK(N-1) belongs to tick N (its "tx tick"), a
+// state frame after TICK(N) is the state at the end of tick N. Telemetry record N carries the plan step whose
+// commands went out in tick N, so the planner's predicted row k (the palm after u(k)) compares with TRUTH
+// after TICK(tick of step k).
+//
+// The stack. If the endpoint (`lancio --socket PATH` / `--tcp`) answers a status request, that lancio-rt is
+// used and the CAN interface is only listened to (where the host is not on the robot's bus, the measured palm
+// of the telemetry is used instead: `source` says which). Otherwise lancio-sim and lancio-rt are started as
+// child processes in lockstep on --can (default $LANCIO_CAN, else vcan0), in their own process group (a
+// Ctrl-C reaches only `lancio`, which aborts the plan and then stops them in order), niced (the lockstep loop
+// would otherwise starve this process's recorder on one CPU), with PR_SET_PDEATHSIG so that they die with
+// `lancio` even when it is killed. They are terminated (SIGTERM, SIGKILL after 2 s) and reaped on every exit
+// path. lancio-sim frees its ball once per process ("one open per run"), so a throw with our own stack
+// restarts both first (sim seed = --seed + the run's index, so every throw has its own noise on `icub` and a
+// resumed experiment reproduces it).
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <iosfwd>
+#include <map>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "lancio/common/protocol.hpp"
+#include "lancio/host/client.hpp"
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace lancio::experiment {
+
+using Vec3 = std::array<double, 3>;
+inline constexpr double kToleranceM = 0.009;  // thesis: a reach succeeds when the final palm error is <= 9 mm
+inline constexpr double kTickS = 0.01;        // lancio-rt's tick = plan step
+inline constexpr int kReachSettleTicks = 30;  // the "settled" error is read this long (0.3 s) after the plan
+inline constexpr int kThrowWaitTicks =
+    300;  // a throw waits this long (3 s) after the plan for the ball to land
+
+// A bad targets file or results file: the message names FILE:LINE (or the field). `lancio` exits with 1.
+struct InputError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// ---- targets ----------------------------------------------------------------------------------------------
+struct ReachTarget {
+  std::string name;  // letters, digits, '_', '-', '.' (it names files), at most 32 characters
+  Vec3 xyz{};        // m, world frame (Y up)
+};
+
+// Table 4.1 of the thesis: SETUP, 02 .. 10, exact values.
+std::vector<ReachTarget> thesis_targets();
+// CSV `name,x,y,z` (m): '#' comments and blank lines skipped, an optional header row (x not a number) on the
+// first data line. Errors (InputError) name FILE:LINE and the field: a missing or extra field, a number that
+// does not parse or is not finite, a bad or duplicate name, no target at all.
+std::vector<ReachTarget> parse_targets_csv(std::string_view text, const std::string& file);
+std::vector<ReachTarget> read_targets_csv(const std::string& path);
+// The five floor targets of a throw experiment (issue 5 section 4): Y = 0, Z = setup Z + 0.3 .. 0.7 m, X =
+// setup X
+// + (-0.1, -0.05, 0, 0.05, 0.1) m; names T1 .. T5.
+std::vector<ReachTarget> default_throw_targets(const Vec3& setup_palm);
+// "50,100,200" -> {50, 100, 200}: each 2..1000 steps, no duplicates. Throws std::invalid_argument naming the
+// item.
+std::vector<int> parse_horizons(const std::string& text);
+
+// ---- the thesis's results (Tables 4.1-4.13)
+// -----------------------------------------------------------------
+struct ThesisResult {
+  Vec3 reached{};        // final palm, m (Tables 4.2-4.11)
+  double d_xyz = 0;      // m
+  double d_yz = 0;       // m
+  bool success = false;  // the ✓ of Tables 4.12 / 4.13 as printed
+};
+// Table 4.1's number of a target (1 = SETUP .. 10), 0 if it is not one of them (name and coordinates within
+// 0.05 mm).
+int thesis_number(const ReachTarget& target);
+// The thesis's result for (kind "narx"/"lstm", a Table 4.1 target, 50/100/200 steps), or nullopt. Table 4.10
+// prints its NARX 200 row as "100": it is read as the 200 row it is.
+std::optional<ThesisResult> thesis_result(std::string_view kind, const ReachTarget& target, int steps);
+
+// ---- results
+// -------------------------------------------------------------------------------------------------
+struct ModelInfo {
+  std::string label;  // "narx", "lstm"; "narx2" ... when several models share a kind
+  std::string file;
+  std::string kind;               // "narx" | "lstm"
+  std::uint64_t fingerprint = 0;  // model::fingerprint of the file
+};
+
+// Per plan step k: the planner's predicted palm and the true one at the end of step k; `actual` goes on past
+// the plan (reach: the settling window; throw: until the ball landed), so actual.size() >= predicted.size().
+struct Trajectory {
+  std::vector<Vec3> predicted;
+  std::vector<std::optional<Vec3>> actual;
+};
+
+// What the planner said (both tasks).
+struct Planned {
+  std::string plan_file;
+  double seconds = 0;
+  int evaluations = 0;
+  std::string nlopt_result;
+  double cost = 0, beta = 0;
+  std::vector<std::string> warnings;  // every warning of the solve
+  std::string refused;                // the refusal without --force ("" = it would have planned it)
+};
+
+// How the run went on the controller (both tasks).
+struct Executed {
+  // done | fault | upload_refused | start_refused | timeout | ended_early (lancio-rt left the plan, no fault)
+  // | lost (the connection or our stack went away) | not_run
+  std::string outcome = "not_run";
+  std::string message;                                    // the reason of a refusal / timeout / loss
+  std::string fault, fault_reason;                        // lancio-rt's fault, if one latched during the run
+  std::uint64_t first_step_tick = 0, last_step_tick = 0;  // ticks of plan steps 0 and K-1 (0: not seen)
+  int steps_seen = 0;                                     // plan steps recorded in the telemetry
+  std::uint64_t telemetry_dropped = 0, can_frames = 0, can_dropped = 0;
+  std::string can_log;         // OUT/runs/ID/can.log ("" when the CAN interface was not available)
+  std::uint64_t sim_seed = 0;  // the lancio-sim seed of the run (own stack), 0 otherwise
+  double wall_s = 0;
+};
+
+struct ReachRun {
+  std::string id;  // "<model label>-<target>-<steps>"
+  std::string model;
+  std::uint64_t model_fingerprint = 0;
+  ReachTarget target;
+  int steps = 0;
+  Planned planned;
+  double predicted_error_m = 0;
+  Vec3 predicted_final{};
+  Executed executed;
+  std::string source;           // "truth" (TRUTH frames) | "measured" (lancio-rt's palm) | "" (none)
+  std::optional<Vec3> reached;  // at the end of the plan's last step
+  std::optional<double> error_m, error_yz_m;
+  bool success = false;         // error_m <= 9 mm
+  std::optional<Vec3> settled;  // 0.3 s after the plan's end
+  std::optional<double> settled_error_m;
+  Trajectory trajectory;
+};
+
+struct ThrowRun {
+  std::string id;  // "<model label>-<target>-<steps>"
+  std::string model;
+  std::uint64_t model_fingerprint = 0;
+  ReachTarget target;
+  int steps = 0;
+  Planned planned;
+  int leave_step = -1, release_step = -1;
+  Vec3 release_point{}, release_velocity{}, predicted_landing{};
+  double predicted_miss_m = 0, flight_time_s = 0, lead_s = 0.46;
+  Executed executed;
+  // From the CAN log (ticks are lancio-rt's; "tick of step k" from the telemetry).
+  std::optional<std::uint64_t> hand_open_tick;  // the tick lancio-rt sent the hand-open POSITION_MOVEs in
+  int hand_open_frames = 0;                     // how many of joints 7..15 got one in that tick
+  std::optional<std::uint64_t> release_step_tick, flying_tick, landed_tick;
+  std::optional<int> lead_ticks;   // release-step tick - hand-open tick (lancio-rt's lead, 46 expected)
+  std::optional<int> delay_ticks;  // flying tick + 1 - hand-open tick: the hand-open acts from the start of
+                                   // its tick, the BALL state is the one at the end of the flying tick
+  std::optional<Vec3> ball_release_point;  // BALL position in the first flying frame
+  std::optional<Vec3> landing;             // BALL position in the first landed frame
+  std::optional<double> landing_error_m;   // |landing - target|
+  std::string source;                      // "ball" (BALL frames) | "" (none)
+  Trajectory trajectory;
+};
+
+struct Results {
+  std::vector<ModelInfo> models;
+  // Settings the runs of each task were made with (compared on --resume): name -> value as text.
+  std::map<std::string, std::string> reach_settings, throw_settings;
+  std::string reach_stack, throw_stack;  // how the controller was reached
+  std::vector<ReachRun> reach;
+  std::vector<ThrowRun> throws;
+};
+
+std::string to_json(const Results& results);  // the text of results.json
+// Parses results.json text. Throws InputError naming the file and the field at fault.
+Results results_from_json(std::string_view text, const std::string& file);
+// Writes path via path.tmp + fsync + rename + fsync of the directory: a crash leaves the old or the new file.
+void write_file_atomic(const std::string& path, std::string_view text);
+
+// ---- report
+// --------------------------------------------------------------------------------------------------- The
+// Markdown report: reach (per model, the success table laid out like Tables 4.12/4.13 with the thesis's rows
+// labelled "thesis" beside ours, median and max error per horizon, per-target tables like Tables 4.2-4.11
+// with the thesis's rows) and throw (per target landing point, error, predicted landing, release step,
+// measured hand-open lead and delay). plots_dir: the plots' directory relative to the report ("" = no plot
+// links).
+std::string render_report(const Results& results, const std::string& plots_dir = "plots");
+// The summary `lancio experiment --json` prints for task "reach" or "throw".
+std::string summary_json(const Results& results, std::string_view task);
+// A short human table of the same.
+std::string summary_text(const Results& results, std::string_view task);
+
+// ---- SVG line plots
+// --------------------------------------------------------------------------------------------
+struct PlotSeries {
+  std::string label, color;
+  bool dashed = false;
+  std::vector<double> x, y;  // same length; non-finite points are left out of the line
+};
+struct PlotPanel {
+  std::string y_label;
+  std::vector<PlotSeries> series;
+};
+// A self-contained SVG: panels stacked vertically over a shared x axis, one <polyline> per series that has at
+// least one finite point (the legend draws <line>s, so the polylines are exactly the data).
+std::string render_svg(const std::string& title, const std::string& x_label,
+                       const std::vector<PlotPanel>& panels);
+// OUT/plots/ID-palm.svg (predicted vs actual palm X, Y, Z over time, Figure 4.12) and ID-diff.svg (actual -
+// predicted per axis, Figure 4.13). Returns the two paths. Throws std::runtime_error if they cannot be
+// written.
+std::array<std::string, 2> write_run_plots(const std::string& plots_dir, const std::string& id,
+                                           const std::string& title, const Trajectory& trajectory);
+
+// ---- the CAN log of a run
+// ------------------------------------------------------------------------------------
+struct BallSample {
+  std::uint64_t tick = 0;  // the state at the end of this tick
+  Vec3 xyz{};
+  can::BallState state = can::BallState::held;
+};
+struct HandCommand {
+  std::uint64_t tick = 0;  // tx tick: the tick lancio-rt sent it in
+  int joint = 0;           // 7..15
+  double target_deg = 0;
+};
+
+// A run's candump log read back (lancio::can::parse_candump_line, lancio::can::decode) and cut at the TICK
+// frames. Frames before the first TICK cannot be placed and are ignored; lines that do not parse are errors.
+class RunLog {
+ public:
+  static RunLog parse(std::string_view text, const std::string& file);  // throws InputError naming FILE:LINE
+  static RunLog read(const std::string& path);
+
+  bool has_ticks() const { return ticks_ > 0; }
+  std::size_t ticks() const { return ticks_; }
+  std::optional<Vec3> truth_at(std::uint64_t tick) const;  // TRUTH at the end of tick
+  std::optional<Vec3> palm_at(std::uint64_t tick) const;   // the tracker's PALM at the end of tick
+  const std::vector<BallSample>& ball() const { return ball_; }
+  // The first BALL sample in `state` at or after from_tick.
+  std::optional<BallSample> first_ball(can::BallState state, std::uint64_t from_tick) const;
+  // POSITION_MOVEs to the hand joints 7..15 sent in ticks [from_tick, to_tick].
+  std::vector<HandCommand> hand_commands(std::uint64_t from_tick, std::uint64_t to_tick) const;
+
+ private:
+  std::size_t ticks_ = 0;
+  std::map<std::uint64_t, Vec3> truth_, palm_;
+  std::vector<BallSample> ball_;
+  std::vector<HandCommand> hand_;
+};
+
+// The measurements of a run from its log and the telemetry's step ticks (step_ticks[k] = tick of plan step k,
+// 0 if not seen; missing ticks are filled from the seen ones: in lockstep step k runs in tick first + k).
+struct ReachMeasurement {
+  std::optional<Vec3> reached, settled;
+  std::vector<std::optional<Vec3>> actual;  // per step, then the settling window
+};
+ReachMeasurement measure_reach(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
+                               int settle_ticks);
+
+struct ThrowMeasurement {
+  std::optional<std::uint64_t> hand_open_tick, release_step_tick, flying_tick, landed_tick;
+  int hand_open_frames = 0;
+  std::optional<Vec3> ball_release_point, landing;
+  std::vector<std::optional<Vec3>> actual;  // TRUTH per step, then until landing (or wait_ticks)
+};
+ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
+                               int release_step, int wait_ticks);
+
+// ---- the `lancio experiment` subcommand
+// -----------------------------------------------------------------------
+struct ExperimentArgs {
+  std::vector<std::string> models;
+  std::string out, targets_file, horizons = "50,100,200", profile = "ideal";
+  std::uint64_t seed = 1;
+  std::string algorithm = "slsqp";
+  int knots = -1, max_evaluations = -1;  // < 0: the planner's defaults
+  double beta = -1, max_command_deg_s = -1;
+  std::string config, sim_path, rt_path, can;
+  bool resume = false, quiet = false;
+  // throw
+  int steps = 100;
+  std::string ball_offset;
+  double lead_s = 0.46, delay_s = 0.37;
+  // set by add_experiment
+  CLI::App* reach_cmd = nullptr;
+  CLI::App* throw_cmd = nullptr;
+};
+// Adds `experiment` with its `reach` and `throw` subcommands and every option; returns `experiment`.
+CLI::App* add_experiment(CLI::App& app, ExperimentArgs& args);
+// Runs the parsed one. Progress on err (one line per run), the summary on out (JSON if json). Exit codes: 0
+// done, 1 refused / bad file / the experiment stopped (results.json keeps every finished run), 2 bad option,
+// 3 cannot reach or start a controller, 130 SIGINT (the running plan aborted, results.json kept).
+int run_experiment(ExperimentArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                   std::ostream& err);
+
+}  // namespace lancio::experiment

@@ -1,0 +1,162 @@
+// A run's candump log read back and the measurements taken from it (experiment.hpp "Tick alignment").
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+#include <variant>
+
+#include "internal.hpp"
+#include "lancio/common/candump_log.hpp"
+#include "lancio/host/experiment.hpp"
+
+namespace lancio::experiment {
+
+namespace {
+
+Vec3 metres(std::int16_t x, std::int16_t y, std::int16_t z) {
+  return {can::palm_metres(x), can::palm_metres(y), can::palm_metres(z)};
+}
+
+}  // namespace
+
+// Fills the ticks the telemetry did not report: in lockstep (and on a robot, where every tick runs) step k
+// runs in the tick of a seen step j plus k - j. Returns an empty vector if no step was seen.
+std::vector<std::uint64_t> detail::complete_ticks(const std::vector<std::uint64_t>& step_ticks) {
+  std::vector<std::uint64_t> t = step_ticks;
+  const auto seen = std::find_if(t.begin(), t.end(), [](std::uint64_t v) { return v != 0; });
+  if (seen == t.end()) return {};
+  const auto j = static_cast<std::uint64_t>(seen - t.begin());
+  const std::uint64_t base = *seen - j;  // the tick step 0 ran in
+  for (std::size_t k = 0; k < t.size(); ++k)
+    if (t[k] == 0) t[k] = base + k;
+  return t;
+}
+
+RunLog RunLog::parse(std::string_view text, const std::string& file) {
+  RunLog r;
+  std::optional<std::uint64_t> last_tick;  // the last TICK frame's tick
+  int line_no = 0;
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    const std::size_t nl = text.find('\n', pos);
+    const std::string_view line =
+        text.substr(pos, nl == std::string_view::npos ? std::string_view::npos : nl - pos);
+    pos = nl == std::string_view::npos ? text.size() : nl + 1;
+    ++line_no;
+    if (line.empty() || line == "\r") continue;
+    const auto parsed = can::parse_candump_line(line);
+    if (!parsed) {
+      throw InputError(fmt::format("{}:{}: not a candump -l line ({}): '{}'", file, line_no,
+                                   to_string(parsed.error()), std::string(line.substr(0, 80))));
+    }
+    if (parsed->error_frame) continue;
+    const auto msg = can::decode(parsed->frame);
+    if (!msg) continue;  // a frame lancio does not know: kept in the log, not measured
+    if (const auto* t = std::get_if<can::TickFrame>(&msg.value())) {
+      last_tick = t->tick;
+      ++r.ticks_;
+      continue;
+    }
+    if (!last_tick) continue;                      // before the first TICK: cannot be placed in time
+    const std::uint64_t state_tick = *last_tick;   // a state frame after TICK(N): the end of tick N
+    const std::uint64_t tx_tick = *last_tick + 1;  // a command after TICK(N): sent in tick N + 1
+    if (const auto* t = std::get_if<can::TruthFrame>(&msg.value())) {
+      r.truth_[state_tick] = metres(t->x, t->y, t->z);
+    } else if (const auto* p = std::get_if<can::PalmFrame>(&msg.value())) {
+      r.palm_[state_tick] = metres(p->x, p->y, p->z);
+    } else if (const auto* b = std::get_if<can::BallFrame>(&msg.value())) {
+      r.ball_.push_back({state_tick, metres(b->x, b->y, b->z), b->state});
+    } else if (const auto* m = std::get_if<can::PositionMove>(&msg.value())) {
+      const int joint = can::joint_of(m->to.board, m->to.axis);
+      if (joint >= 7 && joint < can::kAllJoints)
+        r.hand_.push_back({tx_tick, joint, can::ticks_to_degrees(m->position)});
+    }
+  }
+  return r;
+}
+
+RunLog RunLog::read(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError(path + ": cannot open the CAN log");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return parse(ss.str(), path);
+}
+
+std::optional<Vec3> RunLog::truth_at(std::uint64_t tick) const {
+  const auto it = truth_.find(tick);
+  if (it == truth_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<Vec3> RunLog::palm_at(std::uint64_t tick) const {
+  const auto it = palm_.find(tick);
+  if (it == palm_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<BallSample> RunLog::first_ball(can::BallState state, std::uint64_t from_tick) const {
+  for (const auto& b : ball_)
+    if (b.tick >= from_tick && b.state == state) return b;
+  return std::nullopt;
+}
+
+std::vector<HandCommand> RunLog::hand_commands(std::uint64_t from_tick, std::uint64_t to_tick) const {
+  std::vector<HandCommand> out;
+  for (const auto& h : hand_)
+    if (h.tick >= from_tick && h.tick <= to_tick) out.push_back(h);
+  return out;
+}
+
+ReachMeasurement measure_reach(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
+                               int settle_ticks) {
+  ReachMeasurement m;
+  const auto ticks = detail::complete_ticks(step_ticks);
+  if (ticks.empty()) return m;
+  for (const std::uint64_t t : ticks) m.actual.push_back(log.truth_at(t));
+  const std::uint64_t last = ticks.back();
+  for (int i = 1; i <= settle_ticks; ++i)
+    m.actual.push_back(log.truth_at(last + static_cast<std::uint64_t>(i)));
+  m.reached = log.truth_at(last);
+  m.settled = log.truth_at(last + static_cast<std::uint64_t>(settle_ticks));
+  return m;
+}
+
+ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
+                               int release_step, int wait_ticks) {
+  ThrowMeasurement m;
+  const auto ticks = detail::complete_ticks(step_ticks);
+  if (ticks.empty()) return m;
+  const std::uint64_t first = ticks.front(), last = ticks.back();
+  if (release_step >= 0 && static_cast<std::size_t>(release_step) < ticks.size())
+    m.release_step_tick = ticks[static_cast<std::size_t>(release_step)];
+
+  // The hand-open: lancio-rt sends one POSITION_MOVE to each hand joint in one tick of the plan. The setup
+  // move before the plan also moves the hand (closing it on the ball), so only the plan's ticks count.
+  const auto hand = log.hand_commands(first, last);
+  if (!hand.empty()) {
+    m.hand_open_tick = hand.front().tick;
+    std::vector<int> joints;
+    for (const auto& h : hand)
+      if (h.tick == *m.hand_open_tick && std::find(joints.begin(), joints.end(), h.joint) == joints.end())
+        joints.push_back(h.joint);
+    m.hand_open_frames = static_cast<int>(joints.size());
+  }
+  const std::uint64_t from = m.hand_open_tick.value_or(first);
+  if (const auto flying = log.first_ball(can::BallState::flying, from)) {
+    m.flying_tick = flying->tick;
+    m.ball_release_point = flying->xyz;
+  }
+  // The landed state after the flight (a ball already on the floor before the plan would be a stale one).
+  if (const auto landed = log.first_ball(can::BallState::landed, m.flying_tick.value_or(from))) {
+    m.landed_tick = landed->tick;
+    m.landing = landed->xyz;
+  }
+  std::uint64_t end = last + static_cast<std::uint64_t>(wait_ticks);
+  if (m.landed_tick) end = std::max(last, *m.landed_tick);
+  for (std::uint64_t t = first; t <= end; ++t) m.actual.push_back(log.truth_at(t));
+  return m;
+}
+
+}  // namespace lancio::experiment

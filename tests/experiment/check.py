@@ -1,0 +1,204 @@
+#!/usr/bin/env python3
+"""Assertions of the experiment HIL tests on what `lancio experiment` wrote, with each run's CAN log re-read here
+independently of the C++ analysis (the same tick rule as tests/rt_hil/canlog.py: a state frame after TICK(t) is the
+state at the end of tick t, a command after TICK(t - 1) goes out in tick t). Prints what it measured; exits 1 with
+the failed assertions.
+
+  check.py reach DIR   (DIR/summary.json, DIR/out/{results.json,report.md,plots,runs,logs})
+  check.py throw DIR
+"""
+import json
+import math
+import os
+import re
+import struct
+import sys
+
+FAILURES = []
+TICK, TRUTH, BALL = 0x601, 0x6F4, 0x6F3
+POSITION_MOVE = 27
+
+
+def check(ok, what):
+    print(("ok    " if ok else "FAIL  ") + what)
+    if not ok:
+        FAILURES.append(what)
+    return ok
+
+
+def dist(a, b):
+    return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
+
+
+def close(a, b, tol=1e-9):
+    return a is not None and b is not None and all(abs(x - y) <= tol for x, y in zip(a, b))
+
+
+def read_log(path):
+    """TRUTH by tick, BALL samples (tick, xyz, state), hand POSITION_MOVEs (tx tick, joint)."""
+    truth, ball, hand, ticks = {}, [], [], 0
+    last = None
+    with open(path) as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) != 3 or '#' not in parts[2]:
+                continue
+            ident, _, hexdata = parts[2].partition('#')
+            if len(ident) != 3:  # error frames have 8-digit ids
+                continue
+            ident, d = int(ident, 16), bytes.fromhex(hexdata)
+            if ident == TICK and len(d) == 8:
+                last = struct.unpack_from('<I', d, 0)[0]
+                ticks += 1
+            elif last is None:
+                continue
+            elif ident == TRUTH and len(d) >= 6:
+                truth[last] = tuple(v * 1e-4 for v in struct.unpack_from('<hhh', d, 0))
+            elif ident == BALL and len(d) >= 7:
+                ball.append((last, tuple(v * 1e-4 for v in struct.unpack_from('<hhh', d, 0)), d[6]))
+            elif (ident >> 8) == 0 and ((ident >> 4) & 0xF) == 0 and len(d) >= 1 and (d[0] & 0x7F) == POSITION_MOVE:
+                joint = ((ident & 0xF) - 1) * 2 + (d[0] >> 7)
+                if joint >= 7:
+                    hand.append((last + 1, joint))
+    return truth, ball, hand, ticks
+
+
+def polylines(path):
+    with open(path) as f:
+        return len(re.findall(r'<polyline ', f.read()))
+
+
+def load(d):
+    out = os.path.join(d, 'out')
+    results = json.load(open(os.path.join(out, 'results.json')))
+    summary = json.load(open(os.path.join(d, 'summary.json')))
+    report = open(os.path.join(out, 'report.md')).read()
+    return out, results, summary, report
+
+
+def common_run_checks(out, run, steps):
+    ex = run['execution']
+    check(ex['outcome'] == 'done', f"{run['id']}: outcome {ex['outcome']} ({ex['message']}; fault {ex['fault']})")
+    check(ex['steps_seen'] == steps, f"{run['id']}: telemetry saw {ex['steps_seen']} of {steps} plan steps")
+    check(ex['last_step_tick'] - ex['first_step_tick'] == steps - 1,
+          f"{run['id']}: steps in consecutive ticks {ex['first_step_tick']}..{ex['last_step_tick']}")
+    check(os.path.isfile(run['plan']['file']) and os.path.isfile(run['plan']['file'][:-5] + '.json'),
+          f"{run['id']}: plan file {run['plan']['file']} and its .json")
+    check(len(run['trajectory']['predicted']) == steps, f"{run['id']}: {steps} predicted steps")
+    for kind, n in (('palm', 6), ('diff', 3)):
+        p = os.path.join(out, 'plots', f"{run['id']}-{kind}.svg")
+        check(os.path.isfile(p) and polylines(p) == n, f"{run['id']}: {kind} plot with {n} polylines")
+    log = ex['can_log']
+    if not check(log is not None and os.path.isfile(log), f"{run['id']}: CAN log {log}"):
+        return None
+    truth, ball, hand, ticks = read_log(log)
+    print(f"      {run['id']}: CAN log: {ticks} TICKs, {len(truth)} TRUTH, {len(ball)} BALL, {len(hand)} hand commands, "
+          f"{ex['can_frames']} frames recorded, {ex['can_dropped']} dropped")
+    check(ex['can_dropped'] == 0, f"{run['id']}: no CAN frame dropped by the recorder's socket")
+    return truth, ball, hand
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def case_reach(d):
+    out, results, summary, report = load(d)
+    runs = results['reach']['runs']
+    check(len(runs) == 2 and [r['id'] for r in runs] == ['narx-SETUP-50', 'narx-02-50'],
+          f"results.json: 2 reach runs ({[r['id'] for r in runs]})")
+    check('started by lancio experiment' in results['reach']['stack'], f"own stack: {results['reach']['stack']}")
+    for f in ('sim.out', 'rt.out', 'sim-can.log', 'rt-can.log'):
+        check(os.path.isfile(os.path.join(out, 'logs', f)), f"logs/{f}")
+    cells = []
+    for run in runs:
+        err, target = run['error_m'], run['target']['xyz']
+        print(f"      {run['id']}: planned {run['predicted_error_m'] * 1e3:.1f} mm, reached {run['reached']}, "
+              f"error {err if err is None else round(err * 1e3, 2)} mm, settled {run['settled_error_m']}")
+        check(err is not None and math.isfinite(err) and err < 0.5, f"{run['id']}: finite error_m ({err})")
+        check(run['source'] == 'truth', f"{run['id']}: reached point from TRUTH frames (source {run['source']})")
+        if err is None:
+            continue
+        check(abs(err - dist(run['reached'], target)) < 1e-12, f"{run['id']}: error_m = |reached - target|")
+        yz = math.hypot(run['reached'][1] - target[1], run['reached'][2] - target[2])
+        check(abs(run['error_yz_m'] - yz) < 1e-12, f"{run['id']}: error_yz_m = the Y-Z distance")
+        check(run['success'] == (err <= 0.009), f"{run['id']}: success {run['success']} at 9 mm")
+        cells.append('✓' if run['success'] else '×')
+        check(close(run['predicted_final'], run['trajectory']['predicted'][-1]), f"{run['id']}: predicted_final = last row")
+        check(len(run['trajectory']['actual']) == 50 + 30, f"{run['id']}: actual palm for 50 steps + 0.3 s")
+        logs = common_run_checks(out, run, 50)
+        if logs:
+            truth = logs[0]
+            last = run['execution']['last_step_tick']
+            first = run['execution']['first_step_tick']
+            check(close(truth.get(last), run['reached']),
+                  f"{run['id']}: reached = TRUTH after TICK({last}) in the CAN log ({truth.get(last)})")
+            check(close(truth.get(last + 30), run['settled']), f"{run['id']}: settled = TRUTH 30 ticks later")
+            check(all(close(truth.get(first + k), run['trajectory']['actual'][k]) for k in range(50)),
+                  f"{run['id']}: the per-step actual palm is the CAN log's TRUTH at each step's tick")
+    h = summary['models'][0]['horizons'] if summary.get('models') else []
+    check(summary.get('task') == 'reach' and len(h) == 1 and h[0]['steps'] == 50 and h[0]['runs'] == 2,
+          f"--json summary: 1 model, 50 steps, 2 runs ({h})")
+    if h:
+        check(h[0]['successes'] == cells.count('✓'), f"--json summary: {h[0]['successes']} successes")
+    # Table 4.12's layout, ours and the thesis's (NARX, SETUP and 02 at 50 steps: both ✓).
+    check('| NARX | 1 | 2 | % Succ |' in report, "report.md: the success table's header (targets 1, 2)")
+    if len(cells) == 2:
+        pct = round(100 * cells.count('✓') / 2)
+        row = f"| 50 | {cells[0]} | {cells[1]} | {pct} |"
+        check(row in report, f"report.md: our row {row}")
+    check('| 50 thesis | ✓ | ✓ | 100 |' in report, "report.md: the thesis's row beside it")
+    check('| NARX thesis | 50 | 0.1183 | 0.5562 | 0.2619 | 0.0051 | 0.0028 |' in report,
+          "report.md: Table 4.2's NARX 50 row in the per-target table")
+    check('**2: 02**' in report and '(plots/narx-02-50-palm.svg)' in report, "report.md: target 02 with its plots")
+
+
+def case_throw(d):
+    out, results, summary, report = load(d)
+    runs = results['throw']['runs']
+    if not check(len(runs) == 1 and runs[0]['id'] == 'narx-T3-100', f"results.json: 1 throw run"):
+        return
+    run = runs[0]
+    ex = run['execution']
+    print(f"      {run['id']}: release step {run['release_step']} (leave {run['leave_step']}), predicted landing "
+          f"{run['predicted_landing']}, landing {run['landing']}, error {run['landing_error_m']}, hand-open tick "
+          f"{run['hand_open_tick']}, release-step tick {run['release_step_tick']}, flying {run['flying_tick']}, landed "
+          f"{run['landed_tick']}, lead {run['lead_ticks']}, delay {run['delay_ticks']}")
+    logs = common_run_checks(out, run, 100)
+    check(run['source'] == 'ball' and run['landing'] is not None, f"landing point from BALL frames ({run['landing']})")
+    check(run['hand_open_frames'] == 9, f"hand-open: a POSITION_MOVE to each of joints 7..15 in one tick "
+          f"({run['hand_open_frames']})")
+    check(run['lead_ticks'] == 46, f"measured hand-open lead {run['lead_ticks']} ticks = 46 (0.46 s)")
+    check(run['delay_ticks'] is not None and 36 <= run['delay_ticks'] <= 38,
+          f"measured hand delay {run['delay_ticks']} ticks (ideal hand: 0.37 s)")
+    if run['landing'] is not None:
+        check(abs(run['landing'][1]) <= 0.05, f"the ball landed on the floor (Y = {run['landing'][1]:.4f} m)")
+        check(abs(run['landing_error_m'] - dist(run['landing'], run['target']['xyz'])) < 1e-12,
+              "landing_error_m = |landing - target|")
+    if logs:
+        truth, ball, hand = logs
+        first, last = ex['first_step_tick'], ex['last_step_tick']
+        opens = sorted({t for t, _ in hand if first <= t <= last})
+        check(bool(opens) and opens[0] == run['hand_open_tick'],
+              f"CAN log re-read: hand-open in tick {opens[0] if opens else None}")
+        check(run['release_step_tick'] == first + run['release_step'], "release-step tick = step 0's tick + release step")
+        flying = [b for b in ball if b[2] == 1 and b[0] >= (opens[0] if opens else first)]
+        landed = [b for b in ball if b[2] == 2 and flying and b[0] >= flying[0][0]]
+        check(bool(flying) and flying[0][0] == run['flying_tick'] and close(flying[0][1], run['ball_release_point']),
+              "CAN log re-read: the first flying BALL frame")
+        check(bool(landed) and landed[0][0] == run['landed_tick'] and close(landed[0][1], run['landing']),
+              "CAN log re-read: the first landed BALL frame is the landing point")
+    t = summary['models'][0]['targets'] if summary.get('models') else []
+    check(summary.get('task') == 'throw' and len(t) == 1 and t[0]['lead_ticks'] == 46,
+          f"--json summary: 1 throw, lead 46 ({t})")
+    check('## Throw' in report and re.search(r'^\| T3 \|.*\| 46 \|', report, re.M) is not None,
+          "report.md: the throw table's T3 row with lead 46")
+
+
+def main():
+    case, d = sys.argv[1], sys.argv[2]
+    {'reach': case_reach, 'throw': case_throw}[case](d)
+    if FAILURES:
+        print(f"{len(FAILURES)} check(s) failed", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == '__main__':
+    main()
