@@ -399,6 +399,7 @@ class ObjectiveTest : public ::testing::TestWithParam<ObjCase> {
 TEST_P(ObjectiveTest, ReachGradientMatchesFiniteDifferences) {
   const int K = 40;
   ReachOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = K;
   o.knots = GetParam().knots;
   o.joints = kPlanned;
@@ -454,11 +455,36 @@ TEST_P(ObjectiveTest, ReachGradientMatchesFiniteDifferences) {
   EXPECT_NEAR(vr, d2(test::row3(Yx, K - 1), o.target) + o.beta * smoothness(Ux, nullptr, 1e-6, true),
               1e-10 * vr);
   EXPECT_LT(test::relative_error(gr, fd_gradient(*objr, x, 1e-4)), 1e-4);
+
+  // 6. The palm speed bound: active at x (a bound below the fastest predicted step), it raises the cost by the
+  // documented penalty and its gradient is right.
+  const RowMatrix Ys = fm_->predict(obj->commands_of(x));
+  double fastest = 0;
+  for (Eigen::Index k = 0; k < Ys.rows(); ++k) {
+    const Vec3 prev = k > 0 ? test::row3(Ys, k - 1) : o.limits.setup_palm;
+    fastest = std::max(fastest, test::dist(test::row3(Ys, k), prev) / 0.01);
+  }
+  ASSERT_GT(fastest, 0.0);
+  ReachOptions ospeed = o;
+  ospeed.max_palm_speed_m_s = 0.5 * fastest;
+  auto objs = reach_objective(*fm_, ospeed);
+  double vs = 0;
+  const Eigen::VectorXd gs = analytic_gradient(*objs, x, &vs);
+  double expected_penalty = 0;
+  for (Eigen::Index k = 0; k < Ys.rows(); ++k) {
+    const Vec3 prev = k > 0 ? test::row3(Ys, k - 1) : o.limits.setup_palm;
+    const double over = test::dist(test::row3(Ys, k), prev) / 0.01 - ospeed.max_palm_speed_m_s;
+    if (over > 0) expected_penalty += 1e3 * over * over;
+  }
+  EXPECT_GT(expected_penalty, 0.0);
+  EXPECT_NEAR(vs, value + expected_penalty, 1e-9 * (value + expected_penalty));
+  EXPECT_LT(test::relative_error(gs, fd_gradient(*objs, x, 1e-4)), 1e-4);
 }
 
 TEST_P(ObjectiveTest, ThrowGradientMatchesFiniteDifferences) {
   const int K = 60;
   ThrowOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = K;
   o.knots = GetParam().knots;
   o.joints = kPlanned;

@@ -137,6 +137,8 @@ TEST_P(PlanReachTest, ReachesATargetReachableByConstruction) {
       << "the target should be away from where the arm rests";
 
   ReachOptions o;
+
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = K;
   o.algorithm = GetParam().algorithm;
   o.knots = 10;
@@ -207,6 +209,7 @@ TEST(CommandBounds, LimitsOptionAndModelRange) {
   auto m = make_model(false);  // input scale 20 + j deg/s, offset 0.5 j - 1 deg/s
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ReachOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.limits.max_command[4] = 30;
   auto expect_bounds = [&](const char* what) {
     SCOPED_TRACE(what);
@@ -234,6 +237,7 @@ TEST(CommandBounds, NonPositiveMaxCommandIsOff) {
   auto m = make_model(false);
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ReachOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.model_range_sigma = 0;
   for (double off : {0.0, -1.0}) {
     o.max_command_deg_s = off;
@@ -251,6 +255,7 @@ TEST(PlanReach, RefusesATargetOutsideTheSafetyZone) {
   auto fm = ForwardModel::create(*m, kSetupPalm);
   for (double y : {0.30, 0.465, 0.805, 0.95}) {
     ReachOptions o;
+    o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
     o.steps = 50;
     o.target = {0.11, y, 0.26};
     o.max_evaluations = 20;
@@ -263,6 +268,7 @@ TEST(PlanReach, RefusesAnUnreachableTargetUnlessForced) {
   auto m = make_model(false);
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ReachOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = 50;
   o.target = {kSetupPalm[0] + 1.0, kSetupPalm[1], kSetupPalm[2]};  // 1 m to the side: far beyond the model
   o.max_evaluations = 40;
@@ -291,6 +297,7 @@ TEST(PlanReach, ForcedOutOfZoneTargetWarnsAndKeepsThePalmInside) {
   auto m = make_model(true);
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ReachOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = 60;
   o.target = {0.11, 0.40, 0.26};
   o.force = true;
@@ -310,6 +317,7 @@ TEST(PlanReach, RefusesBadStepCounts) {
   for (int steps : {1001, 5000, 1, 0, -3}) {
     SCOPED_TRACE("steps = " + std::to_string(steps));
     ReachOptions o;
+    o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
     o.steps = steps;
     o.target = {0.11, 0.56, 0.27};
     expect_refused([&] { (void)plan_reach(*fm, o); }, {"steps"});
@@ -354,6 +362,7 @@ TEST_P(PlanThrowTest, FloorTargetInFront) {
   auto fm = ForwardModel::create(*m, kSetupPalm);
   const int K = 100;
   ThrowOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = K;
   o.knots = 10;
   o.beta = 1e-5;
@@ -431,6 +440,7 @@ TEST(PlanThrow, OtherLeadAndDelayMoveTheReleaseWindow) {
   auto m = make_model(false);
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ThrowOptions o;
+  o.max_palm_speed_m_s = 0;  // these random models move fast; the speed penalty has its own test
   o.steps = 80;
   o.hand_open_lead_s = 0.50;
   o.hand_open_delay_s = 0.30;

@@ -418,6 +418,9 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
                   "bound commands to |offset| + this * scale of the model's input normalisation (0: off)")
         ->capture_default_str();
     c->add_option("--max-evaluations", pa.max_evaluations, "objective evaluations (default 400)");
+    c->add_option("--max-palm-speed", pa.max_palm_speed_m_s,
+                  "keep the predicted palm slower than this, m/s (0: off): the model is only right where it was trained")
+        ->capture_default_str();
     c->add_option("--max-seconds", pa.max_seconds, "wall-time limit of the optimisation (default 120)");
     c->add_flag("--rest-ends", pa.rest_ends,
                 "the command variation also counts the steps from rest and back to rest (default: eq. 2.15 as written)");

@@ -252,6 +252,7 @@ class Experiment {
                  {"knots", a_.knots < 0 ? "default" : std::to_string(a_.knots)},
                  {"beta", a_.beta < 0 ? "default" : num_text(a_.beta)},
                  {"max_command_deg_s", a_.max_command_deg_s < 0 ? "default" : num_text(a_.max_command_deg_s)},
+                 {"max_palm_speed_m_s", a_.max_palm_speed_m_s < 0 ? "default" : num_text(a_.max_palm_speed_m_s)},
                  {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
                  {"config", a_.config.empty() ? "default" : a_.config}};
     if (!is_reach_) {
@@ -364,6 +365,7 @@ class Experiment {
     o.algorithm = algorithm_;
     if (a_.knots >= 0) o.knots = a_.knots;
     o.max_command_deg_s = a_.max_command_deg_s;
+    if (a_.max_palm_speed_m_s >= 0) o.max_palm_speed_m_s = a_.max_palm_speed_m_s;
     if (a_.max_evaluations > 0) o.max_evaluations = a_.max_evaluations;
     o.force = true;  // the experiment runs what the optimiser gives (the thesis did); the refusal is recorded
     o.limits = limits_;
@@ -759,6 +761,9 @@ void add_common(CLI::App* c, ExperimentArgs& a) {
       ->check(CLI::NonNegativeNumber);
   c->add_option("--max-command-deg-s", a.max_command_deg_s, "also bound |command| by this (deg/s)")
       ->check(CLI::PositiveNumber);
+  c->add_option("--max-palm-speed", a.max_palm_speed_m_s,
+                "keep the predicted palm slower than this, m/s (0: off; default: the planner's)")
+      ->check(CLI::NonNegativeNumber);
   c->add_option("--max-evaluations", a.max_evaluations,
                 "optimiser evaluations per plan (default: the planner's)")
       ->check(CLI::PositiveNumber);

@@ -68,6 +68,7 @@ void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
   o.model_range_sigma = a.model_range_sigma;
   o.rest_ends = a.rest_ends;
   if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
+  o.max_palm_speed_m_s = a.max_palm_speed_m_s;
   if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
   o.force = a.force;
 }
@@ -232,6 +233,7 @@ int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::
             o.model_range_sigma = a.model_range_sigma;
             o.rest_ends = a.rest_ends;
             if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
+            o.max_palm_speed_m_s = a.max_palm_speed_m_s;
             if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
             o.target = xyz;
             const auto r = plan_reach(*fm, o);
@@ -260,7 +262,51 @@ int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::
                        median(evals), ok, targets.size(), median(errs));
           out.flush();
         }
-    if (json_out) out << rows.dump(2) << "\n";
+    // Throw plan time: the five default floor targets (experiment throw's), 100 steps, each algorithm.
+    const Vec3 sp = base.limits.setup_palm;
+    const double dx[5] = {-0.1, -0.05, 0, 0.05, 0.1};
+    json throw_rows = json::array();
+    if (!json_out)
+      fmt::print(out, "\n| throw | algorithm | knots | variables | median s | max s | median evals | median predicted miss mm |\n"
+                      "|---|---|---|---|---|---|---|---|\n");
+    for (int kn : knots)
+      for (const auto& alg : algorithms) {
+        std::vector<double> secs, evals, miss;
+        int vars = 0;
+        for (int i = 0; i < 5; ++i) {
+          ThrowOptions o;
+          o.limits = base.limits;
+          o.knots = kn;
+          o.algorithm = parse_algorithm(alg);
+          o.beta = a.beta;
+          o.force = true;
+          o.max_command_deg_s = a.max_command_deg_s;
+          o.model_range_sigma = a.model_range_sigma;
+          o.max_palm_speed_m_s = a.max_palm_speed_m_s;
+          if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
+          if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
+          o.target = {sp[0] + dx[i], 0.0, sp[2] + 0.3 + 0.1 * i};
+          const auto r = plan_throw(*fm, o);
+          secs.push_back(r.solve.seconds);
+          evals.push_back(r.solve.evaluations);
+          miss.push_back(r.predicted_miss_m * 1e3);
+          vars = r.solve.variables;
+        }
+        auto median = [](std::vector<double> v) {
+          std::sort(v.begin(), v.end());
+          return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
+        };
+        const double max_s = *std::max_element(secs.begin(), secs.end());
+        throw_rows.push_back({{"task", "throw"}, {"steps", 100}, {"algorithm", alg}, {"knots", kn}, {"variables", vars},
+                              {"median_s", median(secs)}, {"max_s", max_s}, {"median_evaluations", median(evals)},
+                              {"median_predicted_miss_mm", median(miss)}});
+        if (!json_out)
+          fmt::print(out, "| 100 steps | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {:.1f} |\n", alg,
+                     kn == 0 ? std::string("per step") : std::to_string(kn), vars, median(secs), max_s, median(evals),
+                     median(miss));
+        out.flush();
+      }
+    if (json_out) out << json{{"reach", rows}, {"throw", throw_rows}}.dump(2) << "\n";
     return kExitOk;
   });
 }

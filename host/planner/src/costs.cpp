@@ -176,6 +176,26 @@ double zone_penalty(const RowMatrix& Y, const Limits& lim, RowMatrix& dY) {
   return p;
 }
 
+double speed_penalty(const RowMatrix& Y, const Vec3& start, double max_speed, RowMatrix& dY) {
+  if (max_speed <= 0) return 0;
+  double p = 0;
+  for (Eigen::Index k = 0; k < Y.rows(); ++k) {
+    Eigen::Vector3d v;
+    for (int a = 0; a < 3; ++a)
+      v[a] = (Y(k, a) - (k > 0 ? Y(k - 1, a) : start[static_cast<std::size_t>(a)])) / kDt;
+    const double speed = v.norm();
+    if (speed <= max_speed) continue;
+    const double over = speed - max_speed;
+    p += kPenaltyWeight * over * over;
+    const Eigen::Vector3d g = (2 * kPenaltyWeight * over / (speed * kDt)) * v;  // dP/dY(k); -g for Y(k-1)
+    for (int a = 0; a < 3; ++a) {
+      dY(k, a) += g[a];
+      if (k > 0) dY(k - 1, a) -= g[a];
+    }
+  }
+  return p;
+}
+
 // ---- objectives ------------------------------------------------------------------------------------------
 PlanObjective::PlanObjective(ForwardModel& model, const CommonOptions& o, double beta, const Vec7& bound)
     : model_(model), options_(o), beta_(beta), param_(o.steps, o.knots, o.joints, bound) {}
@@ -183,17 +203,18 @@ PlanObjective::PlanObjective(ForwardModel& model, const CommonOptions& o, double
 double PlanObjective::evaluate(const std::vector<double>& x, std::vector<double>* grad) {
   const RowMatrix U = param_.commands(x);
   RowMatrix dU_model, dU_smooth, dU_joint;
-  double task = 0, zone = 0;
+  double task = 0, zone = 0, speed = 0;
   const TrajectoryLoss loss = [&](const RowMatrix& Y, RowMatrix& dY) {
     task = task_cost(Y, dY);
     zone = zone_penalty(Y, options_.limits, dY);
-    return task + zone;
+    speed = speed_penalty(Y, options_.limits.setup_palm, options_.max_palm_speed_m_s, dY);
+    return task + zone + speed;
   };
   RowMatrix Y;
   const double model_part = model_.loss_and_gradient(U, loss, grad ? &dU_model : nullptr, &Y);
   const double s = smoothness(U, grad ? &dU_smooth : nullptr, 1e-6, options_.rest_ends);
   const double joint = joint_penalty(U, options_.limits, grad ? &dU_joint : nullptr);
-  last_ = {task, zone, joint, s};
+  last_ = {task, zone, joint, s, speed};
   if (grad) param_.pull_back(dU_model + beta_ * dU_smooth + dU_joint, *grad);
   ++evaluations_;
   return model_part + beta_ * s + joint;

@@ -29,9 +29,11 @@ class Parametrisation {
 // the predicted palm's Y outside the safety zone minus the margin. zone_penalty adds into dY.
 double joint_penalty(const RowMatrix& U, const Limits& limits, RowMatrix* dU);
 double zone_penalty(const RowMatrix& Y, const Limits& limits, RowMatrix& dY);
+// Penalty on the predicted palm speed above max_speed (m/s), Y(-1) = start (the setup palm); adds into dY.
+double speed_penalty(const RowMatrix& Y, const Vec3& start, double max_speed, RowMatrix& dY);
 
 struct CostParts {
-  double task = 0, zone = 0, joint = 0, smoothness = 0;
+  double task = 0, zone = 0, joint = 0, smoothness = 0, speed = 0;
 };
 
 class PlanObjective : public Objective {

@@ -125,6 +125,9 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
   if (obj.last_parts().zone > 1e-9)
     run.solve.warnings.push_back(fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
                                              o.limits.zone_margin_m, obj.last_parts().zone));
+  if (obj.last_parts().speed > 1e-9)
+    run.solve.warnings.push_back(fmt::format("the predicted palm is faster than {:.2f} m/s (penalty {:.3g})",
+                                             o.max_palm_speed_m_s, obj.last_parts().speed));
   if (obj.last_parts().joint > 1e-9)
     run.solve.warnings.push_back(fmt::format("a joint's integrated command nears its soft limit (penalty {:.3g})",
                                              obj.last_parts().joint));

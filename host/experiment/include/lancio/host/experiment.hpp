@@ -303,7 +303,7 @@ struct ExperimentArgs {
   std::uint64_t seed = 1;
   std::string algorithm = "slsqp";
   int knots = -1, max_evaluations = -1;  // < 0: the planner's defaults
-  double beta = -1, max_command_deg_s = -1;
+  double beta = -1, max_command_deg_s = -1, max_palm_speed_m_s = -1;  // < 0: the planner's defaults
   std::string config, sim_path, rt_path, can;
   bool resume = false, quiet = false;
   // throw

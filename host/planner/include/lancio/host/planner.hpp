@@ -28,7 +28,10 @@
 // 30 deg/s amplitude gives ~11 deg/s scale, so ~28 deg/s): outside it the model extrapolates.
 // Both costs add penalties (weight 1e3, quadratic in the violation) that keep the predicted palm inside the
 // safety zone minus a margin and the integrated joint excursion q_setup + dt * cumsum(u) inside the soft joint
-// limits minus a margin: lancio-rt would refuse or fault on either.
+// limits minus a margin (lancio-rt would refuse or fault on either), and the predicted palm speed
+// |Y(k) - Y(k-1)| / dt below max_palm_speed_m_s: a learned model is only right where its babbling went, and an
+// optimiser finds the model's errors first. Measured: a throw planned without this bound through a NARX trained on
+// palm speeds up to 0.49 m/s asked for 2-4 m/s and lancio-rt stopped every one on model deviation.
 //
 // Release timing (throw). lancio-rt fires the hand-open command `hand_open_lead_s` (0.46 s, the thesis's
 // bound: the hand needs at most 0.425 s) before the plan's release step. The simulated (and the thesis's
@@ -124,6 +127,8 @@ struct CommonOptions {
   double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
   double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
   bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
+  double max_palm_speed_m_s = 0.5;    // predicted palm speed bound (penalty); <= 0: off. Default: about the fastest
+                                      // palm motion of `make demo`'s babbling (0.49 m/s); raise it with faster data
   int max_evaluations = 400;          // objective + gradient evaluations (NLopt maxeval)
   double ftol_rel = 1e-10, xtol_rel = 1e-8;
   double max_seconds = 120;           // NLopt maxtime
@@ -230,7 +235,7 @@ struct CliArgs {
   std::string target, algorithm = "slsqp", joints = "0,1,2,3,4,5,6", ball_offset;
   double horizon_s = -1;
   int steps = -1, knots = -1, max_evaluations = -1;
-  double max_seconds = -1;
+  double max_seconds = -1, max_palm_speed_m_s = 0.5;
   double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = 0.46, delay_s = 0.37, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
 };
