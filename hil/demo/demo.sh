@@ -7,7 +7,7 @@
 # The bus parts (babbling, experiments) run inside hil/with-vcan; training runs on the host, with every core
 # (a user-mode Linux guest has one CPU).
 #
-# Configuration (environment): DEMO_TRIALS (default 250 babbling trials: the thesis's 500 would not fit the
+# Configuration (environment): DEMO_TRIALS (default 350 babbling trials: the thesis's 500 would not fit the
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
 # (out/demo), DEMO_THREADS (2).
 set -euo pipefail
@@ -17,7 +17,7 @@ BUILD=${1:-$ROOT/build/default}
 BUILD=$(cd "$BUILD" && pwd)
 CLI=$BUILD/host/cli/lancio
 OUT=${DEMO_OUT:-$ROOT/out/demo}
-TRIALS=${DEMO_TRIALS:-250}
+TRIALS=${DEMO_TRIALS:-350}
 AMPLITUDE=${DEMO_AMPLITUDE:-60}
 FREQ=${DEMO_FREQ:-0.1,1.5}
 PROFILE=${DEMO_PROFILE:-ideal}
@@ -45,14 +45,14 @@ fi
 "$CLI" --json dataset info "$OUT/babble.lncd" >"$OUT/babble-info.json"
 done_stage babble
 
-stage "2/6 split 70:30 by trial and train NARX-20 (LM open loop, then closed loop) and LSTM-41 (thesis defaults)"
+stage "2/6 split 70:30 by trial and train NARX-32 (3 delays; LM open loop, then closed loop) and LSTM-41 (thesis defaults)"
 [[ -f "$OUT/test.lncd" ]] || "$CLI" dataset split "$OUT/babble.lncd" --train "$OUT/train.lncd" --test "$OUT/test.lncd" \
   --ratio 0.7 --seed 1
 if [[ ! -f "$OUT/narx.lncm" ]]; then
-  "$CLI" train narx --data "$OUT/train.lncd" --out "$OUT/narx-ol.lncm" --hidden 20 --ny 2 --nu 2 --epochs 40 \
-    --cl-epochs 0 --max-samples 30000 --threads "$THREADS" --seed 1
+  "$CLI" train narx --data "$OUT/train.lncd" --out "$OUT/narx-ol.lncm" --hidden 32 --ny 3 --nu 3 --epochs 30 \
+    --cl-epochs 0 --max-samples 30000 --threads "$THREADS" --seed 2
   "$CLI" train narx --data "$OUT/train.lncd" --init "$OUT/narx-ol.lncm" --out "$OUT/narx.lncm.tmp" --epochs 0 \
-    --cl-epochs 10 --cl-horizon 100 --cl-stride 100 --threads "$THREADS" --seed 1
+    --cl-epochs 10 --cl-horizon 50 --cl-stride 50 --threads "$THREADS" --seed 2
   mv "$OUT/narx.lncm.tmp" "$OUT/narx.lncm"
 fi
 if [[ ! -f "$OUT/lstm.lncm" ]]; then

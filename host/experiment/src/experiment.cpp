@@ -731,7 +731,7 @@ class Experiment {
   std::ostream& err_;
   bool is_reach_ = true;
   std::string task_;
-  planner::Algorithm algorithm_ = planner::Algorithm::slsqp;
+  planner::Algorithm algorithm_ = planner::Algorithm::lbfgs;
   std::vector<int> horizons_;
   Vec3 ball_offset_{};
   planner::Limits limits_;
@@ -753,7 +753,7 @@ void add_common(CLI::App* c, ExperimentArgs& a) {
                 "lancio-sim's profile when the experiment starts it: ideal | icub (default ideal)")
       ->check(CLI::IsMember({"ideal", "icub"}));
   c->add_option("--seed", a.seed, "lancio-sim's seed (a throw uses seed + the run's index; default 1)");
-  c->add_option("--algorithm", a.algorithm, "NLopt algorithm: slsqp | ccsaq | mma | lbfgs (default slsqp)");
+  c->add_option("--algorithm", a.algorithm, "NLopt algorithm: slsqp | ccsaq | mma | lbfgs (default lbfgs, chosen by `lancio plan bench`)");
   c->add_option(
       "--knots", a.knots,
       "command knots per joint (0: one per step, the thesis's formulation; default: the planner's)");

@@ -301,7 +301,7 @@ struct ExperimentArgs {
   std::vector<std::string> models;
   std::string out, targets_file, horizons = "50,100,200", profile = "ideal";
   std::uint64_t seed = 1;
-  std::string algorithm = "slsqp";
+  std::string algorithm = "lbfgs";
   int knots = -1, max_evaluations = -1;  // < 0: the planner's defaults
   double beta = -1, max_command_deg_s = -1, max_palm_speed_m_s = -1;  // < 0: the planner's defaults
   std::string config, sim_path, rt_path, can;

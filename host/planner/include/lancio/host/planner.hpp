@@ -121,7 +121,7 @@ Limits limits_from_config(const std::string& toml_path);
 struct CommonOptions {
   int steps = 100;                    // horizon K (<= plan::kMaxSteps)
   double beta = -1;                   // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
-  Algorithm algorithm = Algorithm::slsqp;
+  Algorithm algorithm = Algorithm::lbfgs;  // measured fastest and most accurate (docs/performance.md "Planning")
   int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
   std::array<bool, 7> joints{true, true, true, true, true, true, true};  // which joints the plan moves
   double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
@@ -232,7 +232,7 @@ std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptio
 // Exit 0; 1 refused / bad file (message on err, nothing written); 2 bad option.
 struct CliArgs {
   std::string model_path, out_path, config_path;
-  std::string target, algorithm = "slsqp", joints = "0,1,2,3,4,5,6", ball_offset;
+  std::string target, algorithm = "lbfgs", joints = "0,1,2,3,4,5,6", ball_offset;
   double horizon_s = -1;
   int steps = -1, knots = -1, max_evaluations = -1;
   double max_seconds = -1, max_palm_speed_m_s = 0.5;
