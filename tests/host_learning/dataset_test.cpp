@@ -214,3 +214,32 @@ TEST(Dataset, CliSplitInfoAndCsv) {
   EXPECT_EQ(rows, 150u);
   EXPECT_EQ(ds::cli_info(temp_path("missing.lncd"), false, out, err), 1);
 }
+
+TEST(Dataset, CliMergeConcatenatesAndRefusesWhatItCannotDo) {
+  const fs::path a = write_three("merge-a.lncd"), b = write_three("merge-b.lncd");
+  const fs::path m = temp_path("merged.lncd");
+  std::ostringstream out, err;
+  ASSERT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), 0) << err.str();
+  ds::DatasetReader r(m);
+  ASSERT_EQ(r.all_trials().size(), 6u);  // kept and discarded, in input order
+  EXPECT_EQ(r.trials().size(), 4u);
+  expect_same(r.all_trials()[3], make_trial(0, 50));
+  expect_same(r.all_trials()[4], make_trial(1, 40, false));
+  EXPECT_NE(r.info().description.find(R"(\"profile\":\"ideal\")"), std::string::npos) << r.info().description;
+  EXPECT_NE(r.info().description.find("merge-b.lncd"), std::string::npos);
+  // An existing output is refused and left as it was.
+  const auto size = fs::file_size(m);
+  EXPECT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), 1);
+  EXPECT_NE(err.str().find("exists"), std::string::npos) << err.str();
+  EXPECT_EQ(fs::file_size(m), size);
+  // A different step is refused, nothing written.
+  const fs::path c = temp_path("merge-c.lncd"), m2 = temp_path("merged2.lncd");
+  {
+    auto w = ds::DatasetWriter::create(c, {20000, "{}"});
+    w.append(make_trial(0, 10));
+  }
+  std::ostringstream err2;
+  EXPECT_EQ(ds::cli_merge({a.string(), c.string()}, m2, out, err2), 1);
+  EXPECT_NE(err2.str().find("20000"), std::string::npos) << err2.str();
+  EXPECT_FALSE(fs::exists(m2));
+}

@@ -466,3 +466,38 @@ int cli_split(const std::filesystem::path& file, const std::filesystem::path& tr
 }
 
 }  // namespace lancio::dataset
+
+namespace lancio::dataset {
+
+int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path, std::ostream& out,
+              std::ostream& err) {
+  try {
+    if (std::filesystem::exists(out_path))
+      throw DatasetError(out_path.string() + ": exists (merge writes a new file; nothing was changed)");
+    std::vector<Trial> all;
+    DatasetInfo info;
+    nlohmann::json inputs_json = nlohmann::json::array();
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < inputs.size(); ++i) {
+      DatasetReader r(inputs[i]);
+      if (!r.report().warning.empty()) err << "warning: " << inputs[i] << ": " << r.report().warning << '\n';
+      if (i == 0) info.dt_us = r.info().dt_us;
+      if (r.info().dt_us != info.dt_us)
+        throw DatasetError(fmt::format("{}: step {} us differs from {}'s {} us", inputs[i], r.info().dt_us,
+                                       inputs[0], info.dt_us));
+      inputs_json.push_back({{"file", inputs[i]}, {"trials", r.all_trials().size()}, {"description", r.info().description}});
+      all.insert(all.end(), r.all_trials().begin(), r.all_trials().end());
+      kept += r.trials().size();
+    }
+    info.description = nlohmann::json{{"source", "lancio dataset merge"}, {"inputs", inputs_json}}.dump();
+    write_dataset(out_path, info, all);
+    out << fmt::format("merged {} datasets: {} trials ({} kept) -> {}\n", inputs.size(), all.size(), kept,
+                       out_path.string());
+    return 0;
+  } catch (const std::exception& e) {
+    err << "error: " << e.what() << '\n';
+    return 1;
+  }
+}
+
+}  // namespace lancio::dataset

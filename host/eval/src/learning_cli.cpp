@@ -8,7 +8,7 @@
 namespace lancio::host {
 
 LearningCommands::LearningCommands(CLI::App& app) {
-  dataset_ = app.add_subcommand("dataset", "babbling datasets: info, CSV export, train/test split");
+  dataset_ = app.add_subcommand("dataset", "babbling datasets: info, CSV export, train/test split, merge");
   dataset_->require_subcommand(1);
   info_ = dataset_->add_subcommand("info", "summarise a dataset (trials kept/discarded, ranges, torn tail)");
   info_->add_option("FILE", file_, "dataset file")->required()->check(CLI::ExistingFile);
@@ -21,6 +21,9 @@ LearningCommands::LearningCommands(CLI::App& app) {
   split_->add_option("--test", test_path_, "test dataset to write")->required();
   split_->add_option("--ratio", ratio_, "fraction of trials for training")->check(CLI::Range(0.0, 1.0));
   split_->add_option("--seed", seed_, "shuffle seed");
+  merge_ = dataset_->add_subcommand("merge", "concatenate datasets of the same step (e.g. babbling sessions with other settings)");
+  merge_->add_option("FILES", merge_inputs_, "dataset files, in order")->required()->expected(2, -1)->check(CLI::ExistingFile);
+  merge_->add_option("--out", merge_out_, "dataset to write (must not exist)")->required();
 
   train_ = app.add_subcommand("train", "train a forward model from a dataset");
   train_->require_subcommand(1);
@@ -57,6 +60,7 @@ LearningCommands::LearningCommands(CLI::App& app) {
 std::optional<int> LearningCommands::run(bool json, std::ostream& out, std::ostream& err) {
   if (*info_) return dataset::cli_info(file_, json, out, err);
   if (*export_) return dataset::cli_export_csv(file_, csv_, out, err);
+  if (*merge_) return dataset::cli_merge(merge_inputs_, merge_out_, out, err);
   if (*split_) return dataset::cli_split(file_, train_path_, test_path_, ratio_, seed_, out, err);
   if (*train_narx_) return narx::cli_train(data_, out_, train_options_, json, out, err, init_);
   if (*eval_) return eval::cli_eval(model_, data_, json, plot_trials_, plot_dir_, out, err);

@@ -168,6 +168,11 @@ Summary summarise(const std::vector<Trial>& all_trials);
 int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err);
 int cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv, std::ostream& out,
                    std::ostream& err);
+// `lancio dataset merge A B ... --out C`: every record (kept and discarded) of the inputs in order into a new
+// file; the inputs must share dt_us; the description records each input's name and description. Trial indices
+// are kept as they were (they may repeat across inputs: a merged file is for training, not for --resume).
+int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path, std::ostream& out,
+              std::ostream& err);
 int cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
               const std::filesystem::path& test, double ratio, std::uint64_t seed, std::ostream& out,
               std::ostream& err);

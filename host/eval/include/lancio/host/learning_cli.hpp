@@ -30,7 +30,9 @@ class LearningCommands {
   CLI::App& train_command() { return *train_; }
 
  private:
-  CLI::App *dataset_ = nullptr, *info_ = nullptr, *export_ = nullptr, *split_ = nullptr;
+  CLI::App *dataset_ = nullptr, *info_ = nullptr, *export_ = nullptr, *split_ = nullptr, *merge_ = nullptr;
+  std::vector<std::string> merge_inputs_;
+  std::string merge_out_;
   CLI::App *train_ = nullptr, *train_narx_ = nullptr, *eval_ = nullptr;
   std::string file_, csv_, train_path_, test_path_, data_, out_, model_, plot_dir_, init_;
   double ratio_ = 0.7;
