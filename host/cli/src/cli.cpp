@@ -476,7 +476,21 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (auto rc = learning.run(g.json, out, err)) return *rc;
     if (*reach_cmd) return planner::cli_plan_reach(pa, g.json, out, err);
     if (*throw_cmd) return planner::cli_plan_throw(pa, g.json, out, err);
-    if (*bench_cmd) return planner::cli_plan_bench(pa, bench_targets, bench_knots, g.json, out, err);
+    if (*bench_cmd) {
+      // The same targets as the experiments: Table 4.1 (or --targets, read and checked by host/experiment) and the
+      // five floor targets of a throw experiment.
+      auto named = [](const std::vector<experiment::ReachTarget>& ts) {
+        std::vector<planner::NamedPoint> v;
+        for (const auto& t : ts) v.push_back({t.name, t.xyz});
+        return v;
+      };
+      const auto reach = named(bench_targets.empty() ? experiment::thesis_targets()
+                                                     : experiment::read_targets_csv(bench_targets));
+      const planner::Vec3 setup = pa.config_path.empty() ? planner::Limits{}.setup_palm
+                                                : planner::limits_from_config(pa.config_path).setup_palm;
+      return planner::cli_plan_bench(pa, reach, named(experiment::default_throw_targets(setup)), bench_knots, g.json,
+                                     out, err);
+    }
     if (*inspect) {
       const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);
       out << j.dump(2) << "\n";

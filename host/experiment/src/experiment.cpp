@@ -816,35 +816,26 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
   return e;
 }
 
+namespace {
+// The exit status of an error that ended an experiment (the codes of experiment.hpp).
+int exit_code_of(const std::exception& e) {
+  if (dynamic_cast<const UsageError*>(&e) || dynamic_cast<const std::invalid_argument*>(&e))
+    return kExitUsage;  // parse_horizons and friends throw invalid_argument
+  if (dynamic_cast<const StackError*>(&e) || dynamic_cast<const host::ConnectError*>(&e) ||
+      dynamic_cast<const host::ProtocolError*>(&e))
+    return kExitConnect;
+  return kExitRefused;  // InputError, planner::PlanRefused, anything else
+}
+}  // namespace
+
 int run_experiment(ExperimentArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
                    std::ostream& err) {
   try {
     Experiment x(a, endpoint, json, out, err);
     return x.run();
-  } catch (const UsageError& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitUsage;
-  } catch (const std::invalid_argument& e) {  // parse_horizons and friends
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitUsage;
-  } catch (const InputError& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitRefused;
-  } catch (const planner::PlanRefused& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitRefused;
-  } catch (const StackError& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitConnect;
-  } catch (const host::ConnectError& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitConnect;
-  } catch (const host::ProtocolError& e) {
-    fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitConnect;
   } catch (const std::exception& e) {
     fmt::print(err, "lancio: experiment: {}\n", e.what());
-    return kExitRefused;
+    return exit_code_of(e);
   }
 }
 

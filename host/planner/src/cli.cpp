@@ -3,8 +3,6 @@
 #include <cmath>
 #include <fmt/format.h>
 #include <fmt/ostream.h>
-#include <fstream>
-#include <map>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <sstream>
@@ -54,14 +52,9 @@ Vec3 parse3(const std::string& text, const std::string& what) {
   }
 }
 
-// Fills the options shared by reach and throw; default_steps when neither --steps nor --horizon is given.
-void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
-  if (!a.config_path.empty()) o.limits = limits_from_config(a.config_path);
-  if (a.steps > 0 && a.horizon_s > 0) throw Usage("give --steps or --horizon, not both");
-  o.steps = a.steps > 0 ? a.steps
-                        : (a.horizon_s > 0 ? static_cast<int>(std::lround(a.horizon_s / kDt)) : default_steps);
+// The tuning options every planning command shares (not the horizon, the algorithm or the limits).
+void apply_tuning(const CliArgs& a, CommonOptions& o) {
   o.beta = a.beta;
-  o.algorithm = parse_algorithm(a.algorithm);
   if (a.knots >= 0) o.knots = a.knots;
   o.joints = parse_joints(a.joints);
   o.max_command_deg_s = a.max_command_deg_s;
@@ -72,6 +65,53 @@ void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
   if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
   o.force = a.force;
 }
+
+// Fills the options of reach and throw; default_steps when neither --steps nor --horizon is given.
+void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
+  if (!a.config_path.empty()) o.limits = limits_from_config(a.config_path);
+  if (a.steps > 0 && a.horizon_s > 0) throw Usage("give --steps or --horizon, not both");
+  o.steps = a.steps > 0 ? a.steps
+                        : (a.horizon_s > 0 ? static_cast<int>(std::lround(a.horizon_s / kDt)) : default_steps);
+  o.algorithm = parse_algorithm(a.algorithm);
+  apply_tuning(a, o);
+}
+
+std::vector<int> parse_knots_list(const std::string& text) {
+  std::vector<int> knots;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const long k = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || k < 0 || k == 1 || k > plan::kMaxSteps)
+      throw Usage(fmt::format("--knots-list: '{}' is not 0 (per step) or a knot count of at least 2", item));
+    knots.push_back(static_cast<int>(k));
+  }
+  if (knots.empty()) throw Usage("--knots-list: empty");
+  return knots;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
+}
+
+// Wall time, evaluations and the planner's own error over one row of the benchmark.
+struct BenchRow {
+  std::vector<double> seconds, evaluations, error_mm;
+  int variables = 0, reached = 0;
+  void add(const Solve& s, double error_m) {
+    seconds.push_back(s.seconds);
+    evaluations.push_back(s.evaluations);
+    error_mm.push_back(error_m * 1e3);
+    variables = s.variables;
+    reached += error_m <= kSuccessToleranceM;
+  }
+  double max_seconds() const { return seconds.empty() ? 0 : *std::max_element(seconds.begin(), seconds.end()); }
+};
+
+std::string knots_text(int k) { return k == 0 ? std::string("per step") : std::to_string(k); }
 
 void write_outputs(const std::string& out_path, const plan::Plan& p, const std::string& summary) {
   if (out_path.empty()) throw Usage("--out is required");
@@ -168,142 +208,81 @@ int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
   });
 }
 
-int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::string& knots_list, bool json_out,
+int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
+                   const std::vector<NamedPoint>& throw_targets, const std::string& knots_list, bool json_out,
                    std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);
-    // The ten targets of the thesis's Table 4.1 unless --targets (CSV name,x,y,z).
-    std::vector<std::pair<std::string, Vec3>> targets = {
-        {"SETUP", {0.1141, 0.5582, 0.2639}}, {"02", {0.1172, 0.5698, 0.2724}}, {"03", {0.1155, 0.5792, 0.2783}},
-        {"04", {0.1212, 0.5846, 0.2806}},    {"05", {0.1024, 0.6130, 0.2991}}, {"06", {0.1300, 0.6322, 0.2893}},
-        {"07", {0.0972, 0.6572, 0.3188}},    {"08", {0.1080, 0.6752, 0.3041}}, {"09", {0.1110, 0.6919, 0.3090}},
-        {"10", {0.1284, 0.7003, 0.2972}}};
-    if (!targets_csv.empty()) {
-      targets.clear();
-      std::ifstream f(targets_csv);
-      if (!f) throw std::runtime_error(targets_csv + ": cannot open");
-      std::string line;
-      int n = 0;
-      while (std::getline(f, line)) {
-        ++n;
-        if (line.empty() || line[0] == '#') continue;
-        std::stringstream ss(line);
-        std::string name, x, y, z;
-        std::getline(ss, name, ',');
-        std::getline(ss, x, ',');
-        std::getline(ss, y, ',');
-        std::getline(ss, z, ',');
-        try {
-          targets.push_back({name, {std::stod(x), std::stod(y), std::stod(z)}});
-        } catch (const std::exception&) {
-          if (targets.empty() && n == 1) continue;  // a header row
-          throw std::runtime_error(fmt::format("{}:{}: expected name,x,y,z", targets_csv, n));
-        }
-      }
-    }
-    std::vector<int> knots;
-    {
-      std::stringstream ss(knots_list);
-      std::string item;
-      while (std::getline(ss, item, ',')) knots.push_back(std::stoi(item));
-    }
+    const std::vector<int> knots = parse_knots_list(knots_list);
     const std::vector<int> horizons = a.steps > 0 ? std::vector<int>{a.steps} : std::vector<int>{50, 100, 200};
     const std::vector<std::string> algorithms = {"slsqp", "ccsaq", "mma", "lbfgs"};
+    Limits limits;
+    if (!a.config_path.empty()) limits = limits_from_config(a.config_path);
+    auto fm = ForwardModel::create(*m, limits.setup_palm);
+    // One row's options: the command line's tuning, then the row's horizon, parametrisation and algorithm.
+    auto options_for = [&](CommonOptions& o, int steps, int kn, const std::string& alg) {
+      o.limits = limits;
+      apply_tuning(a, o);
+      o.steps = steps;
+      o.knots = kn;
+      o.algorithm = parse_algorithm(alg);
+      o.force = true;  // a benchmark times every target, reachable or not
+    };
+
     json rows = json::array();
-    CommonOptions base;
-    if (!a.config_path.empty()) base.limits = limits_from_config(a.config_path);
-    auto fm = ForwardModel::create(*m, base.limits.setup_palm);
     if (!json_out)
       fmt::print(out, "| steps | algorithm | knots | variables | median s | max s | median evals | reached (pred. <= 9 mm) | median pred. error mm |\n"
                       "|---|---|---|---|---|---|---|---|---|\n");
     for (int steps : horizons)
       for (int kn : knots)
         for (const auto& alg : algorithms) {
-          std::vector<double> secs, evals, errs;
-          int ok = 0, vars = 0;
-          for (const auto& [name, xyz] : targets) {
+          BenchRow row;
+          for (const auto& t : reach_targets) {
             ReachOptions o;
-            o.limits = base.limits;
-            o.steps = steps;
-            o.knots = kn;
-            o.algorithm = parse_algorithm(alg);
-            o.beta = a.beta;
-            o.force = true;
-            o.max_command_deg_s = a.max_command_deg_s;
-            o.model_range_sigma = a.model_range_sigma;
-            o.rest_ends = a.rest_ends;
-            if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
-            o.max_palm_speed_m_s = a.max_palm_speed_m_s;
-            if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
-            o.target = xyz;
+            options_for(o, steps, kn, alg);
+            o.target = t.xyz;
             const auto r = plan_reach(*fm, o);
-            secs.push_back(r.solve.seconds);
-            evals.push_back(r.solve.evaluations);
-            errs.push_back(r.predicted_error_m * 1e3);
-            vars = r.solve.variables;
-            ok += r.predicted_error_m <= kSuccessToleranceM;
+            row.add(r.solve, r.predicted_error_m);
             if (!a.quiet)
               err << fmt::format("bench: {} steps, {} knots, {}, target {}: {:.3f} s, {} evaluations, {:.2f} mm\n",
-                                 steps, kn, alg, name, r.solve.seconds, r.solve.evaluations,
+                                 steps, kn, alg, t.name, r.solve.seconds, r.solve.evaluations,
                                  r.predicted_error_m * 1e3);
           }
-          auto median = [](std::vector<double> v) {
-            std::sort(v.begin(), v.end());
-            const std::size_t n = v.size();
-            return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
-          };
-          const double max_s = secs.empty() ? 0 : *std::max_element(secs.begin(), secs.end());
-          rows.push_back({{"steps", steps}, {"algorithm", alg}, {"knots", kn}, {"variables", vars},
-                          {"median_s", median(secs)}, {"max_s", max_s}, {"median_evaluations", median(evals)},
-                          {"reached", ok}, {"targets", targets.size()}, {"median_predicted_error_mm", median(errs)}});
+          rows.push_back({{"steps", steps}, {"algorithm", alg}, {"knots", kn}, {"variables", row.variables},
+                          {"median_s", median(row.seconds)}, {"max_s", row.max_seconds()},
+                          {"median_evaluations", median(row.evaluations)}, {"reached", row.reached},
+                          {"targets", reach_targets.size()}, {"median_predicted_error_mm", median(row.error_mm)}});
           if (!json_out)
             fmt::print(out, "| {} | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {}/{} | {:.2f} |\n", steps, alg,
-                       kn == 0 ? std::string("per step") : std::to_string(kn), vars, median(secs), max_s,
-                       median(evals), ok, targets.size(), median(errs));
+                       knots_text(kn), row.variables, median(row.seconds), row.max_seconds(),
+                       median(row.evaluations), row.reached, reach_targets.size(), median(row.error_mm));
           out.flush();
         }
-    // Throw plan time: the five default floor targets (experiment throw's), 100 steps, each algorithm.
-    const Vec3 sp = base.limits.setup_palm;
-    const double dx[5] = {-0.1, -0.05, 0, 0.05, 0.1};
+
+    // Throw plan time at 100 steps (the throw experiment's default horizon), each algorithm and parametrisation.
     json throw_rows = json::array();
-    if (!json_out)
+    if (!json_out && !throw_targets.empty())
       fmt::print(out, "\n| throw | algorithm | knots | variables | median s | max s | median evals | median predicted miss mm |\n"
                       "|---|---|---|---|---|---|---|---|\n");
     for (int kn : knots)
       for (const auto& alg : algorithms) {
-        std::vector<double> secs, evals, miss;
-        int vars = 0;
-        for (int i = 0; i < 5; ++i) {
+        if (throw_targets.empty()) break;
+        BenchRow row;
+        for (const auto& t : throw_targets) {
           ThrowOptions o;
-          o.limits = base.limits;
-          o.knots = kn;
-          o.algorithm = parse_algorithm(alg);
-          o.beta = a.beta;
-          o.force = true;
-          o.max_command_deg_s = a.max_command_deg_s;
-          o.model_range_sigma = a.model_range_sigma;
-          o.max_palm_speed_m_s = a.max_palm_speed_m_s;
-          if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
-          if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
-          o.target = {sp[0] + dx[i], 0.0, sp[2] + 0.3 + 0.1 * i};
+          options_for(o, 100, kn, alg);
+          o.target = t.xyz;
           const auto r = plan_throw(*fm, o);
-          secs.push_back(r.solve.seconds);
-          evals.push_back(r.solve.evaluations);
-          miss.push_back(r.predicted_miss_m * 1e3);
-          vars = r.solve.variables;
+          row.add(r.solve, r.predicted_miss_m);
         }
-        auto median = [](std::vector<double> v) {
-          std::sort(v.begin(), v.end());
-          return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-        };
-        const double max_s = *std::max_element(secs.begin(), secs.end());
-        throw_rows.push_back({{"task", "throw"}, {"steps", 100}, {"algorithm", alg}, {"knots", kn}, {"variables", vars},
-                              {"median_s", median(secs)}, {"max_s", max_s}, {"median_evaluations", median(evals)},
-                              {"median_predicted_miss_mm", median(miss)}});
+        throw_rows.push_back({{"task", "throw"}, {"steps", 100}, {"algorithm", alg}, {"knots", kn},
+                              {"variables", row.variables}, {"median_s", median(row.seconds)},
+                              {"max_s", row.max_seconds()}, {"median_evaluations", median(row.evaluations)},
+                              {"median_predicted_miss_mm", median(row.error_mm)}});
         if (!json_out)
-          fmt::print(out, "| 100 steps | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {:.1f} |\n", alg,
-                     kn == 0 ? std::string("per step") : std::to_string(kn), vars, median(secs), max_s, median(evals),
-                     median(miss));
+          fmt::print(out, "| 100 steps | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {:.1f} |\n", alg, knots_text(kn),
+                     row.variables, median(row.seconds), row.max_seconds(), median(row.evaluations),
+                     median(row.error_mm));
         out.flush();
       }
     if (json_out) out << json{{"reach", rows}, {"throw", throw_rows}}.dump(2) << "\n";

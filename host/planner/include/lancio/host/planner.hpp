@@ -241,9 +241,16 @@ struct CliArgs {
 };
 int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
 int cli_plan_throw(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
-// `lancio plan bench --model M`: reach plan wall time for 50/100/200 steps x every algorithm x {per-step, knots}
-// on the ten thesis targets (or --targets), a Markdown table on out (JSON with --json).
-int cli_plan_bench(const CliArgs& a, const std::string& targets_csv, const std::string& knots_list, bool json,
+// `lancio plan bench --model M`: reach plan wall time for 50/100/200 steps (or --steps) x every algorithm x the
+// parametrisations of knots_list ("0,10": per step and 10 knots) over reach_targets, then throw plan time at 100
+// steps over throw_targets (none: no throw rows); a Markdown table on out (JSON with --json). The caller supplies
+// the targets (`lancio` passes the experiments' defaults: host/experiment's Table 4.1 and floor targets).
+struct NamedPoint {
+  std::string name;
+  Vec3 xyz{};
+};
+int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
+                   const std::vector<NamedPoint>& throw_targets, const std::string& knots_list, bool json,
                    std::ostream& out, std::ostream& err);
 
 }  // namespace lancio::planner
