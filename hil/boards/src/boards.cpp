@@ -107,6 +107,17 @@ BoardsConfig BoardsConfig::defaults() {
     c.upper_rad[j] = hi[j] * kDeg;
     c.max_velocity_rad_s[j] = (is_arm(j) ? 100.0 : 300.0) * kDeg;
   }
+  // Motor speed ceiling (icub-facts.md "Joint speed"): back-EMF 0.041 V s/rad, 100:1 reduction, and the velocity
+  // loop's PWM limit (motorPwmLimit 10000 of fullscalePWM 32000 on a 48 V supply: 15 V) give a no-load joint speed
+  // of 15 / (0.041 * 100) = 3.66 rad/s = 210 deg/s, the ~200 deg/s plateau users saw on shoulder pitch. The winding
+  // resistance is not public: the stall torque at that PWM is taken as 2 x TorqueMax (a few-ohm winding gives
+  // 14-20 Nm joint side), so a joint holds TorqueMax up to half the no-load speed and, lifting the shoulder's
+  // ~2.4 Nm gravity load, tops out near 180 deg/s. The wrists' motors have no public data: the same line is
+  // assumed (it only matters above their 100 deg/s command limit).
+  for (int j = 0; j < kArmJointCount; ++j) {
+    c.no_load_speed_rad_s[j] = 15.0 / (0.041 * 100.0);
+    c.stall_torque_nm[j] = 2.0 * c.torque_max_nm[j];
+  }
   // PID gains tuned against lancio::sim::ArmWorld (see hil/sim/README.md): stiff enough that a velocity move
   // is tracked within a few percent, stable at the 1 ms loop with the small wrist inertias.
   c.gains = {{
@@ -407,9 +418,20 @@ void Boards::step(Plant& plant, double now, double dt) {
       u = std::clamp(a.torque_ref, -tmax, tmax);
       if ((q >= a.max_pos && u > 0) || (q <= a.min_pos && u < 0)) u = 0;  // soft limits hold in torque mode too
     }
+    u = motor_limited(u, qd, j);
     a.torque_out = u;
     plant.apply_torque(j, u);
   }
+}
+
+double Boards::motor_limited(double torque, double joint_velocity, int joint) const {
+  const double w0 = config_.no_load_speed_rad_s[joint];
+  if (!(w0 > 0)) return torque;
+  const double stall = config_.stall_torque_nm[joint];
+  // Full PWM either way: hi > lo always (by 2 x stall); beyond the no-load speed the motor can only brake.
+  const double hi = stall * (1 - joint_velocity / w0);
+  const double lo = -stall * (1 + joint_velocity / w0);
+  return std::clamp(torque, lo, hi);
 }
 
 can::StatusFrame Boards::status_of(std::uint8_t board) const {

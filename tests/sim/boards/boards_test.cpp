@@ -204,6 +204,40 @@ INSTANTIATE_TEST_SUITE_P(ArmJoints, VelocityTracking,
                                            VelCase{4, 20}, VelCase{5, -20}, VelCase{6, 20}, VelCase{0, 10},
                                            VelCase{3, -10}));
 
+// The motor's speed ceiling (PWM saturation against back-EMF): shoulder pitch asked for 300 deg/s while lifting
+// the arm against gravity tops out below the 210 deg/s no-load speed and lags the reference; the elbow at 150 deg/s,
+// below the line, still tracks within 5 %.
+// Drives one joint in velocity mode (acceleration 5000 deg/s^2) for `ticks` control ticks; returns the fastest
+// and the last measured speed (deg/s).
+std::pair<double, double> velocity_burst(Rig& r, int joint, double deg_s, int ticks) {
+  EXPECT_TRUE(r.send(can::SetMaxVelocity{axis_of(joint), 400}));
+  EXPECT_TRUE(r.send(can::SetControlMode{axis_of(joint), can::ControlMode::velocity}));
+  const auto vm = can::VelocityMove{axis_of(joint), can::velocity_move_raw(deg_s * can::kTicksPerDegree),
+                                    can::acceleration_move_raw(5000 * can::kTicksPerDegree)};
+  double top = 0, last = 0;
+  for (int tick = 0; tick < ticks; ++tick) {
+    EXPECT_TRUE(r.send(vm));
+    r.step(10);
+    last = std::abs(r.world.velocity(joint) / kDeg);
+    top = std::max(top, last);
+  }
+  return {top, last};
+}
+
+TEST(Boards, MotorSpeedCeilingUnderLoad) {
+  Rig pitch;
+  pitch.settle();
+  const auto [top_pitch, last_pitch] = velocity_burst(pitch, 0, -300, 12);  // negative pitch lifts the arm
+  EXPECT_GT(top_pitch, 150);
+  EXPECT_LT(top_pitch, 210);
+  EXPECT_LT(pitch.boards.setpoint(0) - pitch.world.position(0), -5 * kDeg) << "the reference ran ahead: it lags";
+  Rig elbow;
+  elbow.settle();
+  const auto [top_elbow, last_elbow] = velocity_burst(elbow, 3, 150, 12);
+  EXPECT_NEAR(last_elbow, 150, 7.5);
+  EXPECT_LT(top_elbow, 160);
+}
+
 TEST(Boards, VelocityWatchdogStopsJoint) {
   Rig r;
   r.settle();

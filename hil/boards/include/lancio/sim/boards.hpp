@@ -72,6 +72,12 @@ struct BoardsConfig {
   std::array<double, kJointCount> max_velocity_rad_s{};  // SET_MAX_VELOCITY default
   std::array<AxisGains, kArmJointCount> gains{};
   std::array<double, kArmJointCount> torque_max_nm{8, 8, 8, 8, 2, 2, 2};  // PID saturation = TorqueMax
+  // The motor's speed ceiling (PWM saturation against back-EMF). With the PWM duty at its limit the motor gives
+  // at most stall * (1 - w / no_load) of torque in the direction of motion w (and at most stall * (1 + w / no_load)
+  // against it), joint side: a joint asked for more speed than that line allows under its load lags. TorqueMax
+  // (the current limit) still bounds both. See hil/sim/README.md "Motor speed ceiling" for the figures.
+  std::array<double, kArmJointCount> no_load_speed_rad_s{};  // 0: no ceiling (the PID output is torque as is)
+  std::array<double, kArmJointCount> stall_torque_nm{};      // at the PWM limit, joint side
   double vel_timeout_s = 0.1;               // SET_VEL_TIMEOUT default (shipped configs: 100 ms)
   std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
                              can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
@@ -166,6 +172,8 @@ class Boards {
   void switch_mode(int joint, can::ControlMode mode, const Plant& plant);
   bool apply(const can::Message& msg, const Plant& plant, double now, std::vector<can::Frame>& out);
   can::StatusFrame status_of(std::uint8_t board) const;
+  // The torque the motor can give for the demand `torque` at joint_velocity (rad/s): the speed ceiling above.
+  double motor_limited(double torque, double joint_velocity, int joint) const;
 
   BoardsConfig config_;
   std::array<Axis, kJointCount> axes_{};
