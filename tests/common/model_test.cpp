@@ -80,7 +80,8 @@ void expect_refused(const std::vector<std::uint8_t>& bytes, std::string_view fie
 
 TEST(ModelFormat, CapacityMatchesTheLargestLstm) {
   EXPECT_EQ(kMaxWeights, 4u * 128 * (7 + 128 + 1) + 3 * 128 + 3);
-  EXPECT_EQ(kMaxBytes, 188 + kMaxWeights * 8 + 4);
+  EXPECT_EQ(kMaxNetworkBytes, 188 + 2 * 7 * 8 + kMaxWeights * 8 + 4);  // with the integral normalisation
+  EXPECT_EQ(kMaxBytes, kMaxNetworkBytes + 12 + 64 * 1024);             // and the largest attachment
   EXPECT_EQ(narx_layout(64, 8, 8).count, 64u * 80 + 64 + 3 * 64 + 3);
   EXPECT_LT(narx_layout(64, 8, 8).count, kMaxWeights);
 }
@@ -109,7 +110,7 @@ TEST(ModelFormat, NarxRoundTripKeepsEveryField) {
 TEST(ModelFormat, LstmRoundTripAtMaximumSize) {
   const auto m = sample_model(Kind::lstm, kMaxLstmHidden);
   const auto bytes = bytes_of(*m);
-  EXPECT_EQ(bytes.size(), kMaxBytes);
+  EXPECT_EQ(bytes.size(), 188 + kMaxWeights * 8 + 4);
   auto back = std::make_unique<Model>();
   ModelError error;
   ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
@@ -190,10 +191,11 @@ TEST(ModelFormat, RefusesEachBadHeaderFieldByNameAndLeavesTheOutputUntouched) {
   };
   const Case cases[] = {
       {"magic", &narx, 3, 'P', true, "magic"},
-      {"version", &narx, 4, 2, false, "version"},
+      {"version 0", &narx, 4, 0, false, "version"},
+      {"version 3", &narx, 4, 3, false, "version"},
       {"kind 0", &narx, kOffKind, 0, true, "kind"},
       {"kind 3", &narx, kOffKind, 3, true, "kind"},
-      {"reserved u8", &narx, 7, 1, true, "reserved"},
+      {"flags in a version 1 model", &narx, 7, 1, true, "flags"},
       {"reserved u16", &lstm, 18, 0x100, false, "reserved"},
       {"inputs", &narx, 8, 6, false, "inputs"},
       {"outputs", &lstm, 10, 2, false, "outputs"},
@@ -221,6 +223,86 @@ TEST(ModelFormat, RefusesEachBadHeaderFieldByNameAndLeavesTheOutputUntouched) {
     reseal(bytes);
     expect_refused(bytes, c.field, c.what);
   }
+}
+
+// Version 2: the command-integral flag (NARX only) and its normalisation, and the host attachment.
+TEST(ModelFormat, CommandIntegralRoundTripsAsVersionTwo) {
+  auto m = sample_model(Kind::narx, 16, 3, 2);
+  const auto plain = bytes_of(*m);
+  EXPECT_EQ(plain[4], 1) << "a model without version-2 features is written as version 1";
+  m->command_integral = true;
+  for (int j = 0; j < kInputs; ++j) {
+    m->integral_norm.offset[j] = 0.5 * j;
+    m->integral_norm.scale[j] = 3.0 + j;
+  }
+  for (std::size_t i = 0; i < m->weight_count(); ++i) m->weights[i] = std::cos(0.11 * static_cast<double>(i));
+  EXPECT_EQ(m->weight_count(), narx_layout(16, 3, 2).count + 16 * 7);
+  const auto bytes = bytes_of(*m);
+  EXPECT_EQ(bytes[4], 2);
+  EXPECT_EQ(bytes[7], kFlagCommandIntegral);
+  EXPECT_EQ(bytes.size(), kOffWeights + 112 + m->weight_count() * 8 + 4);
+  auto back = std::make_unique<Model>();
+  ModelError error;
+  ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
+  EXPECT_TRUE(back->command_integral);
+  EXPECT_EQ(back->integral_norm.offset, m->integral_norm.offset);
+  EXPECT_EQ(back->integral_norm.scale, m->integral_norm.scale);
+  EXPECT_EQ(bytes_of(*back), bytes);
+  EXPECT_EQ(fingerprint(*back), fingerprint(bytes));
+  EXPECT_NE(fingerprint(*back), fingerprint(plain));
+
+  auto bad = bytes;
+  put_f64(bad, kOffWeights + 7 * 8, 0.0);  // the first integral scale
+  reseal(bad);
+  expect_refused(bad, "integral_scale", "integral scale 0", 0);
+  bad = bytes;
+  bad[7] = 0x03;
+  reseal(bad);
+  expect_refused(bad, "flags", "unknown flag bit");
+  auto lstm = bytes_of(*sample_model(Kind::lstm, 8));
+  put_u16(lstm, 4, 2);
+  lstm[7] = kFlagCommandIntegral;
+  reseal(lstm);
+  expect_refused(lstm, "flags", "an LSTM with the command integral");
+}
+
+TEST(ModelFormat, AttachmentRoundTripsAndIsNotPartOfTheFingerprint) {
+  const auto m = sample_model(Kind::narx, 10, 2, 2);
+  const auto plain = bytes_of(*m);
+  const std::string text = R"({"throw_calibration":{"w":[1,2,3]}})";
+  const std::span<const std::uint8_t> att(reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+  std::vector<std::uint8_t> bytes(serialized_size(*m, att));
+  ASSERT_EQ(bytes.size(), plain.size() + 12 + text.size());
+  ASSERT_EQ(serialize(*m, bytes, att), bytes.size());
+  EXPECT_EQ(bytes[4], 2) << "an attachment needs version 2";
+  auto back = std::make_unique<Model>();
+  ModelError error;
+  std::span<const std::uint8_t> got;
+  ASSERT_TRUE(parse(bytes, *back, error, &got)) << error.field << ": " << error.reason;
+  EXPECT_EQ(std::string(got.begin(), got.end()), text);
+  EXPECT_EQ(fingerprint(*back), fingerprint(*m));  // calibrating a model keeps its identity
+  EXPECT_EQ(fingerprint(*back), fingerprint(plain));
+  ASSERT_TRUE(parse(plain, *back, error, &got));
+  EXPECT_TRUE(got.empty());
+
+  auto bad = bytes;
+  bad[bad.size() - 6] ^= 0x01;  // inside the attachment's text
+  expect_refused(bad, "attachment", "attachment CRC");
+  bad = bytes;
+  bad.push_back(0);
+  expect_refused(bad, "attachment", "a byte after the attachment");
+  bad = plain;
+  put_u16(bad, 4, 2);
+  reseal(bad);
+  bad.insert(bad.end(), {'J', 'U', 'N', 'K', 0, 0, 0, 0, 0, 0, 0, 0});
+  expect_refused(bad, "attachment", "bytes after the model that are no attachment");
+  bad = plain;
+  bad.insert(bad.end(), bytes.begin() + static_cast<std::ptrdiff_t>(plain.size()), bytes.end());
+  expect_refused(bad, "size", "an attachment on a version 1 model");
+  const std::vector<std::uint8_t> huge(kMaxAttachmentBytes + 1, 'x');
+  EXPECT_EQ(serialized_size(*m, huge), 0u);
+  std::vector<std::uint8_t> out(plain.size() + huge.size() + 12);
+  EXPECT_EQ(serialize(*m, out, huge), 0u);
 }
 
 TEST(ModelFormat, RefusesBadSizesAndCorruption) {

@@ -7,6 +7,7 @@
 #include "lancio/common/inference.hpp"
 #include "lancio/host/eval.hpp"
 #include "lancio/host/narx.hpp"
+#include "lancio/host/narx_train.hpp"
 #include "synthetic.hpp"
 
 namespace nx = lancio::narx;
@@ -22,14 +23,15 @@ double rel_error(const VectorXd& analytic, const VectorXd& fd) {
   return (analytic - fd).norm() / scale;
 }
 
-nx::NarxNet random_net(int hidden, int ny, int nu, std::uint64_t seed) {
-  nx::NarxNet n = lancio::testing::make_teacher(hidden, ny, nu, seed);
+nx::NarxNet random_net(int hidden, int ny, int nu, std::uint64_t seed, bool command_integral = false) {
+  nx::NarxNet n = lancio::testing::make_teacher(hidden, ny, nu, seed, true, command_integral);
   std::mt19937_64 rng(seed + 17);
   for (Eigen::Index i = 0; i < n.parameters().size(); ++i) n.parameters()[i] += lancio::testing::unif(rng, -0.3, 0.3);
   for (int j = 0; j < 7; ++j) n.input_norm.offset[j] = lancio::testing::unif(rng, -2, 2);
   // Keep the output feedback weak enough for a stable (non-chaotic) closed loop: in a chaotic one, rounding
   // differences of 1 ulp grow without bound and no finite-difference or cross-implementation check means much.
-  const auto l = lancio::model::narx_layout(hidden, ny, nu);
+  for (int j = 0; j < 7 && command_integral; ++j) n.integral_norm.offset[j] = lancio::testing::unif(rng, -1, 1);
+  const auto l = n.layout();
   for (int h = 0; h < hidden; ++h)
     for (int i = 0; i < 3 * ny; ++i) n.parameters()[static_cast<Eigen::Index>(l.w1) + h * l.regressors + i] *= 0.5;
   return n;
@@ -87,8 +89,12 @@ TEST(Narx, WeightJacobianMatchesFiniteDifferences) {
   }
 }
 
-TEST(Narx, RolloutCommandGradientMatchesFiniteDifferences) {
-  nx::NarxNet net = random_net(8, 2, 2, 3);
+class NarxBoth : public ::testing::TestWithParam<bool> {};  // without / with the command integral
+INSTANTIATE_TEST_SUITE_P(Regressors, NarxBoth, ::testing::Values(false, true),
+                         [](const ::testing::TestParamInfo<bool>& p) { return p.param ? "command_integral" : "plain"; });
+
+TEST_P(NarxBoth, RolloutCommandGradientMatchesFiniteDifferences) {
+  nx::NarxNet net = random_net(8, 2, 2, 3, GetParam());
   const std::size_t K = 40;
   const auto u = lancio::testing::babble_commands(K, 3, 9);
   const nx::Vec3 y0 = {0.1141, 0.5582, 0.2639};
@@ -117,13 +123,14 @@ TEST(Narx, RolloutCommandGradientMatchesFiniteDifferences) {
   }
 }
 
-TEST(Narx, RolloutWeightGradientsBpttAndForwardSensitivityMatchFiniteDifferences) {
-  nx::NarxNet net = random_net(5, 3, 2, 5);
+TEST_P(NarxBoth, RolloutWeightGradientsBpttAndForwardSensitivityMatchFiniteDifferences) {
+  nx::NarxNet net = random_net(5, 3, 2, 5, GetParam());
   const std::size_t K = 30;
   const auto u = lancio::testing::babble_commands(K, 2, 11);
   nx::RolloutState start = nx::rest_state(net, {0.12, 0.55, 0.27});
   start.y_history[1] = {0.121, 0.551, 0.271};  // a measured history, not only the rest state
   start.u_history[0] = {1, -2, 3, 0, 0.5, 0, 1};
+  start.command_integral = {0.5, -1, 2, 0, 0, 0.3, 0};  // a window that starts mid-trial
   auto loss_of = [&](const nx::NarxNet& n) {
     std::vector<nx::Vec3> dl;
     return traj_loss(nx::rollout(n, start, u).palm, dl);
@@ -153,9 +160,9 @@ TEST(Narx, RolloutWeightGradientsBpttAndForwardSensitivityMatchFiniteDifferences
     EXPECT_LE(rel_error(S.row(row).transpose(), Sfd.row(row).transpose()), 1e-5) << "row " << row;
 }
 
-TEST(Narx, HostForwardPassMatchesFirmwareKernel) {
+TEST_P(NarxBoth, HostForwardPassMatchesFirmwareKernel) {
   for (auto [hidden, ny, nu] : {std::tuple{20, 2, 2}, std::tuple{7, 1, 1}, std::tuple{33, 4, 3}, std::tuple{64, 8, 8}}) {
-    nx::NarxNet net = random_net(hidden, ny, nu, static_cast<std::uint64_t>(hidden));
+    nx::NarxNet net = random_net(hidden, ny, nu, static_cast<std::uint64_t>(hidden), GetParam());
     // Through the file format, as the controller gets it.
     const auto m = net.to_model_ptr();
     std::vector<std::uint8_t> bytes(lancio::model::serialized_size(*m));
@@ -163,6 +170,7 @@ TEST(Narx, HostForwardPassMatchesFirmwareKernel) {
     auto parsed = std::make_unique<lancio::model::Model>();
     lancio::model::ModelError e;
     ASSERT_TRUE(lancio::model::parse(bytes, *parsed, e)) << e.field << " " << e.reason;
+    EXPECT_EQ(parsed->command_integral, GetParam());
     auto kernel = std::make_unique<lancio::model::NarxKernel<>>();
     ASSERT_TRUE(kernel->configure(*parsed));
     const nx::NarxNet back = nx::NarxNet::from_model(*parsed);
@@ -236,7 +244,7 @@ TEST(Narx, LevenbergMarquardtLearnsATeacherToNearZeroError) {
   EXPECT_GT(nx::open_loop_mse(init, trials), 1e3 * rep.open_train_mse);
 }
 
-TEST(Narx, TrainingIsDeterministicForASeedAndThreadCount) {
+TEST(Narx, TrainingIsDeterministicForASeedWhateverTheThreadCount) {
   const nx::NarxNet teacher = lancio::testing::make_teacher(3, 2, 1, 8);
   const auto trials = lancio::testing::teacher_trials(teacher, 6, 120, 2);
   nx::TrainOptions o;
@@ -249,7 +257,39 @@ TEST(Narx, TrainingIsDeterministicForASeedAndThreadCount) {
   o.seed = 99;
   const nx::NarxNet a = nx::train_narx(trials, o), b = nx::train_narx(trials, o);
   EXPECT_EQ(a.parameters(), b.parameters());
+  // Bit-identical on 1, 3 and more threads than parts too: the work is split into fixed parts, reduced in order.
+  for (int threads : {1, 3, 2 * nx::kTrainParts}) {
+    o.threads = threads;
+    EXPECT_EQ(nx::train_narx(trials, o).parameters(), a.parameters()) << threads << " threads";
+  }
+  o.threads = 2;
   o.seed = 100;
   const nx::NarxNet c = nx::train_narx(trials, o);
   EXPECT_NE(a.parameters(), c.parameters());
+}
+
+// A teacher that sees the command integral (a posture-dependent response, like an arm far from the setup
+// posture): a student with the integral learns it; one without it cannot.
+TEST(Narx, TheCommandIntegralIsLearnedWhereThePostureMatters) {
+  const nx::NarxNet teacher = lancio::testing::make_teacher(4, 2, 2, 31, true, true);
+  const auto trials = lancio::testing::teacher_trials(teacher, 8, 200, 7);
+  nx::TrainOptions o;
+  o.hidden = 8;
+  o.ny = 2;
+  o.nu = 2;
+  o.epochs = 100;
+  o.goal = 1e-10;
+  o.cl_epochs = 0;
+  o.val_ratio = 0;
+  o.seed = 3;
+  o.threads = 2;
+  o.command_integral = true;
+  const nx::NarxNet with = nx::train_narx(trials, o);
+  o.command_integral = false;
+  const nx::NarxNet without = nx::train_narx(trials, o);
+  const auto rw = lancio::eval::evaluate(*with.to_model_ptr(), trials);
+  const auto rn = lancio::eval::evaluate(*without.to_model_ptr(), trials);
+  ASSERT_TRUE(rw.one_step && rn.one_step);
+  EXPECT_LT(rw.free_run[3].pooled.mean_mm, 0.1);                            // whole trials, free run
+  EXPECT_GT(rn.free_run[3].pooled.mean_mm, 10 * rw.free_run[3].pooled.mean_mm);
 }

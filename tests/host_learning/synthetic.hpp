@@ -37,16 +37,19 @@ inline std::vector<dataset::Vec7> babble_commands(std::size_t steps, int sinusoi
 }
 
 // A small random teacher NARX in physical units around the setup posture.
-inline narx::NarxNet make_teacher(int hidden, int ny, int nu, std::uint64_t seed, bool output_feedback = true) {
-  narx::NarxNet t(hidden, ny, nu);
+// With command_integral, its integral regressors see the commanded joint displacement (deg) on a 10 deg scale.
+inline narx::NarxNet make_teacher(int hidden, int ny, int nu, std::uint64_t seed, bool output_feedback = true,
+                                  bool command_integral = false) {
+  narx::NarxNet t(hidden, ny, nu, command_integral);
   t.initialise(seed);
   for (int j = 0; j < 7; ++j) t.input_norm.scale[j] = 15.0;
+  for (int j = 0; j < 7; ++j) t.integral_norm.scale[j] = 10.0;
   const double setup[3] = {0.1141, 0.5582, 0.2639};
   for (int a = 0; a < 3; ++a) {
     t.output_norm.offset[a] = setup[a];
     t.output_norm.scale[a] = 0.05;
   }
-  const model::NarxLayout l = model::narx_layout(hidden, ny, nu);
+  const model::NarxLayout l = t.layout();
   auto& th = t.parameters();
   // Make the output feedback mostly "integrating": y(t+1) ~ y(t) + g(u) keeps trajectories babbling-like.
   for (int h = 0; h < hidden; ++h)

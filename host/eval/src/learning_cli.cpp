@@ -47,7 +47,10 @@ LearningCommands::LearningCommands(CLI::App& app) {
   train_narx_->add_option("--seed", o.seed, "initialisation / validation split seed");
   train_narx_->add_option("--init", init_, "start from this NARX model (e.g. --epochs 0: closed loop only)")
       ->check(CLI::ExistingFile);
-  train_narx_->add_option("--threads", o.threads, "worker threads (0: all cores); results depend on it")
+  train_narx_->add_flag("--command-integral", o.command_integral,
+                        "add the command integral (the commanded joint displacement) to the regressors: needed when "
+                        "the arm moves far from the setup posture, e.g. throws");
+  train_narx_->add_option("--threads", o.threads, "worker threads (0: all cores); the results do not depend on it")
       ->check(CLI::NonNegativeNumber);
 
   eval_ = app.add_subcommand("eval", "one-step and free-run palm error of a model on a dataset (firmware kernel)");

@@ -21,6 +21,7 @@
 #include "lancio/host/lstm_train.hpp"
 #if LANCIO_SELECT_HAVE_NARX
 #include "lancio/host/narx.hpp"
+#include "lancio/host/narx_train.hpp"
 #endif
 
 namespace lancio::select {

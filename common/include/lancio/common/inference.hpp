@@ -43,12 +43,12 @@ inline Status check_for_kernel(const Model& model, Kind kind, ModelError* why) {
 }
 }  // namespace detail
 
-// NARX: y(t+1) = W2 tanh(W1 r(t) + b1) + b2, r(t) = [y(t), ..., y(t-ny+1), u(t), ..., u(t-nu+1)]
-// (normalised), with tapped delay lines as fixed ring buffers.
+// NARX: y(t+1) = W2 tanh(W1 r(t) + b1) + b2, r(t) = [y(t), ..., y(t-ny+1), u(t), ..., u(t-nu+1)] and, with
+// the command integral, s(t) = sum_{i<=t} u(i) dt (normalised), with tapped delay lines as fixed ring buffers.
 template <int MaxHidden = kMaxNarxHidden, int MaxOutputDelays = kMaxDelays, int MaxInputDelays = kMaxDelays>
 class NarxKernel {
  public:
-  static constexpr int kMaxRegressors = kOutputs * MaxOutputDelays + kInputs * MaxInputDelays;
+  static constexpr int kMaxRegressors = kOutputs * MaxOutputDelays + kInputs * MaxInputDelays + kInputs;
 
   // Binds the kernel to a NARX model and resets it to the model's zero (normalised offsets). Refuses
   // (invalid_argument) a model that fails check() or is not a NARX, and (out_of_range) one larger than this
@@ -68,7 +68,9 @@ class NarxKernel {
     hidden_ = model.hidden;
     ny_ = model.output_delays;
     nu_ = model.input_delays;
-    regressor_.setZero(kOutputs * ny_ + kInputs * nu_);
+    integral_ = model.command_integral;
+    dt_s_ = static_cast<double>(model.dt_us) * 1e-6;
+    regressor_.setZero(kOutputs * ny_ + kInputs * nu_ + (integral_ ? kInputs : 0));
     hidden_act_.setZero(hidden_);
     reset(model.output_norm.offset, model.input_norm.offset);
     return {};
@@ -77,10 +79,11 @@ class NarxKernel {
   bool configured() const { return model_ != nullptr; }
   const Model* model() const { return model_; }
 
-  // Fills every delay with the initial palm position y0 (m) and command u0 (the setup posture at rest).
-  // Real-time safe: no allocation.
+  // Fills every delay with the initial palm position y0 (m) and command u0 (the setup posture at rest), and
+  // zeroes the command integral (the plan starts at the setup posture). Real-time safe: no allocation.
   void reset(const Palm& y0, const Command& u0) {
     if (!model_) return;
+    command_sum_.fill(0.0);
     const Palm yn = normalise_palm(y0);
     const Command un = normalise_command(u0);
     for (int k = 0; k < ny_; ++k) y_line_[k] = yn;
@@ -128,6 +131,12 @@ class NarxKernel {
       for (int a = 0; a < kOutputs; ++a) regressor_[r++] = y_line_[s][a];
     for (int k = 0, s = u_head_; k < nu_; ++k, s = s == 0 ? nu_ - 1 : s - 1)
       for (int j = 0; j < kInputs; ++j) regressor_[r++] = u_line_[s][j];
+    if (integral_) {
+      for (int j = 0; j < kInputs; ++j) {
+        command_sum_[j] += u[j] * dt_s_;
+        regressor_[r++] = (command_sum_[j] - model_->integral_norm.offset[j]) / model_->integral_norm.scale[j];
+      }
+    }
 
     const NarxWeights w = narx_weights(*model_);
     hidden_act_.noalias() = w.w1 * regressor_;
@@ -146,6 +155,9 @@ class NarxKernel {
 
   const Model* model_ = nullptr;
   int hidden_ = 0, ny_ = 0, nu_ = 0;
+  bool integral_ = false;
+  double dt_s_ = 0.01;
+  Command command_sum_{};  // s(t), physical units (deg for velocity joints)
   std::array<Palm, MaxOutputDelays> y_line_{};    // normalised outputs; y_line_[y_head_] = y(t)
   std::array<Command, MaxInputDelays> u_line_{};  // normalised inputs; u_line_[u_head_] = u(t) after a step
   int y_head_ = 0, u_head_ = 0;

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "lancio/host/narx.hpp"
+#include "lancio/host/narx_train.hpp"
 
 namespace lancio::host {
 
