@@ -133,8 +133,27 @@ TEST(Executor, RunsAPlanWithHandOpenAndHolds) {
   EXPECT_EQ(rig.c->phase(), rt::Phase::final_hold);
   for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
   for (int j = 8; j < 16; ++j) EXPECT_NEAR(rig.robot->target_[j], 10, 0.01);
-  // A second run is accepted from holding.
+  // A second run is accepted from holding; its setup move closes the hand first (the next ball is put in it) and
+  // the plan starts only once the hand is closed.
+  const auto hand_moves = rig.robot->position_moves_hand_;
   EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.robot->position_moves_hand_ - hand_moves, 9u);
+  const rt::RtConfig cfg;
+  for (int h = 0; h < 9; ++h) EXPECT_NEAR(rig.robot->target_[7 + h], cfg.hand_closed_deg[h], 0.01) << "hand joint " << h;
+  rig.run_until_execute();
+  for (int h = 0; h < 9; ++h)
+    EXPECT_NEAR(rig.robot->q_[7 + h], cfg.hand_closed_deg[h], cfg.settle_tolerance_deg) << "closed before the plan";
+  EXPECT_FALSE(rig.c->executor().hand_open());
+}
+
+TEST(Executor, APlanAfterOneWithoutReleaseLeavesTheHandAlone) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(30));
+  for (int i = 0; i < 100 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  const auto hand_moves = rig.robot->position_moves_hand_;
+  EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.robot->position_moves_hand_, hand_moves);
 }
 
 TEST(Executor, AbortHolds) {

@@ -87,7 +87,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   t_allocs = 0;
   {
     Armed armed;
-    for (int round = 0; round < 30 && rig.c->ticks() < 11000; ++round) {
+    for (int round = 0; round < 30 && rig.c->ticks() < 14000; ++round) {  // each run also closes the hand
       // Upload through the mailbox (the loop validates, configures the predictor and swaps: no allocation).
       rt::LoadedPlan* slot = rig.store->acquire_staged();
       ASSERT_NE(slot, nullptr);

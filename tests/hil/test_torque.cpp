@@ -12,7 +12,7 @@ namespace {
 struct Outcome {
   double dq = 0;        // deg, change of shoulder pitch
   double dy = 0;        // m, change of the palm height (TRUTH)
-  double torque = 0;    // Nm, what the TORQUE frame reported at the end
+  double torque = 0;    // Nm, what the TORQUE frame reported after the first tick (slow enough for the motor to give it)
 };
 
 // From the setup posture: joint 0 in torque mode at `nm` for `ticks`; the other joints keep holding.
@@ -20,13 +20,16 @@ Outcome push(double nm, int ticks) {
   Session s(options());
   const TickState start = s.m().tick();
   s.m().set_mode(0, can::ControlMode::torque);
+  double early = 0;
   for (int i = 0; i < ticks; ++i) {
     s.m().torque(0, nm);
     s.m().tick();
+    // Later the joint is fast and the motor's speed ceiling (hil/sim/README.md) gives it less than asked.
+    if (i == 0) early = s.m().state().joints[0].torque_nm;
   }
   const auto& end = s.m().state();
   EXPECT_EQ(end.joints[0].mode, can::ControlMode::torque) << "STATUS should report torque mode";
-  return {end.position(0) - start.position(0), end.truth.y - start.truth.y, end.joints[0].torque_nm};
+  return {end.position(0) - start.position(0), end.truth.y - start.truth.y, early};
 }
 
 TEST(HilTorque, ShoulderPitchMovesTheWayTheTorquePushes) {

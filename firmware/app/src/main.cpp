@@ -185,9 +185,11 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     c.velocity_timeout_ms = static_cast<std::int16_t>(v);
   }
   if (const auto* t = section(root, "hand")) {
-    check_keys(*t, "hand", {"open_deg", "open_speed_deg_s"});
+    check_keys(*t, "hand", {"open_deg", "open_speed_deg_s", "closed_deg", "close_speed_deg_s"});
     read_array(*t, "open_deg", c.hand_open_deg, "hand");
     read_value(*t, "open_speed_deg_s", c.hand_open_speed_deg_s, "hand");
+    read_array(*t, "closed_deg", c.hand_closed_deg, "hand");
+    read_value(*t, "close_speed_deg_s", c.hand_close_speed_deg_s, "hand");
   }
   if (const auto* t = section(root, "safety")) {
     check_keys(*t, "safety", {"zone_x", "zone_y", "zone_z", "silence_ticks", "model_deviation_m", "require_tracker",

@@ -192,7 +192,11 @@ Status Controller::transmit() {
     const std::int64_t ts = realtime_now_ns();
     for (std::size_t i = 0; i < done; ++i) (void)can_log_->push({ts, tx_.frames[i], true, false});
   }
-  if (done < tx_.size || tx_.overflow > 0) {
+  // Sent (or given up on): a later transmit() in the same tick must not send these frames again (a request
+  // handled mid-tick transmits its frames at once, then the tick transmits its own).
+  const bool short_of = done < tx_.size || tx_.overflow > 0;
+  tx_.clear();
+  if (short_of) {
     ++tx_failures_;
     last_tx_error_ = err == Errc::ok ? Errc::would_block : err;
     // Interface gone: no point waiting for more ticks.

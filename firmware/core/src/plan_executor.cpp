@@ -42,6 +42,12 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
     modes_[j] = can::ControlMode::position;
     tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]), can::position_move_speed_raw(speed)});
   }
+  closing_hand_ = hand_open_sent_;
+  if (closing_hand_) {
+    for (int h = 0; h < kHandJoints; ++h)
+      tx.push(can::PositionMove{axis(7 + h), can::degrees_to_ticks(config_.hand_closed_deg[h]),
+                                can::position_move_speed_raw(config_.hand_close_speed_deg_s)});
+  }
 }
 
 ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
@@ -57,12 +63,18 @@ ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
         const JointState& js = boards.joint(j);
         near = near && js.position_known && std::fabs(js.position_deg - config_.setup_deg[j]) <= config_.settle_tolerance_deg;
       }
+      for (int h = 0; closing_hand_ && h < kHandJoints; ++h) {
+        const JointState& js = boards.joint(7 + h);
+        near = near && js.position_known &&
+               std::fabs(js.position_deg - config_.hand_closed_deg[h]) <= config_.settle_tolerance_deg;
+      }
       settle_count_ = near ? settle_count_ + 1 : 0;
       if (settle_count_ < config_.settle_ticks) {
         if (tick - setup_start_tick_ > static_cast<std::uint64_t>(config_.steps_for(config_.setup_timeout_s))) s.timed_out = true;
         return s;
       }
       s.settled = true;
+      if (closing_hand_) hand_open_sent_ = closing_hand_ = false;
       if (plan_ == nullptr || plan_->steps == 0) {
         phase_ = Phase::none;
         return s;
@@ -102,6 +114,7 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
       tx.push(can::VelocityMove{axis(j), can::velocity_move_raw(s.commands[j] * can::kTicksPerDegree), acc_raw_});
   }
   if (s.hand_open) {
+    hand_open_sent_ = true;
     for (int h = 0; h < kHandJoints; ++h)
       tx.push(can::PositionMove{axis(7 + h), can::degrees_to_ticks(config_.hand_open_deg[h]),
                                 can::position_move_speed_raw(config_.hand_open_speed_deg_s)});

@@ -328,6 +328,8 @@ void ArmWorld::release_ball() {
   s.ball_pos = s.release_pos;
 }
 
+void ArmWorld::grip_ball() { impl_->grab_ball(); }
+
 void ArmWorld::step() {
   Impl& s = *impl_;
   // Stops. ODE engages a stop only once the joint is past it, so a fast joint would sink in by about v * dt.

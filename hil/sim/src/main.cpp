@@ -53,6 +53,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> mutes;
   double bus_off_at = -1, duration = -1;
   bool quiet = false;
+  bool no_reload = false;
 
   CLI::App app{
       "lancio-sim: HIL simulator of the iCub-like left arm. Emulates motor boards 1-8 (MC4/BLL firmware behaviour)\n"
@@ -91,6 +92,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   app.add_option("--duration", duration, "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
+  app.add_flag("--no-reload-ball", no_reload,
+               "one ball per run: do not hand the ball back when the hand closes again after a landing");
   app.add_flag("--quiet", quiet, "print only errors and the exit summary");
   CLI11_PARSE(app, argc, argv);
 
@@ -101,6 +104,7 @@ int main(int argc, char** argv) {
   config.drop = drop;
   config.delay_ms = delay_ms;
   config.corrupt = corrupt;
+  config.reload_ball = !no_reload;
   for (const std::string& m : mutes) {
     const auto at = m.find('@');
     char* end = nullptr;

@@ -221,6 +221,26 @@ void SimCore::check_hand_open() {
   event(buf);
 }
 
+bool SimCore::fingers_closed() const {
+  const double thr = config_.hand_open_threshold_deg * kDeg;
+  for (const auto& finger : kGripFingers)
+    if (world_->position(finger[0]) < thr && world_->position(finger[1]) < thr) return false;
+  return true;
+}
+
+void SimCore::check_reload() {
+  if (!config_.reload_ball || world_->ball_state() != BallState::landed || !fingers_closed()) return;
+  world_->grip_ball();
+  open_time_.reset();
+  release_time_.reset();
+  release_due_ms_.reset();
+  landing_reported_ = false;
+  ++stats_.reloads;
+  char buf[80];
+  std::snprintf(buf, sizeof buf, "ball back in the hand at t=%.3f s", time());
+  event(buf);
+}
+
 void SimCore::on_tick(const can::Frame& frame) {
   const auto decoded = can::decode(frame);
   if (!decoded || !std::holds_alternative<can::TickFrame>(decoded.value())) {
@@ -258,6 +278,7 @@ void SimCore::advance_ms(int n) {
         event(buf);
       }
     }
+    check_reload();
     if (!landing_reported_) {
       if (const auto p = world_->landing_point()) {
         landing_reported_ = true;
@@ -448,6 +469,7 @@ std::string SimCore::summary() const {
     s += buf;
   }
   if (stats_.error_frames_refused) s += " error_frames_refused=" + std::to_string(stats_.error_frames_refused);
+  if (stats_.reloads) s += " reloads=" + std::to_string(stats_.reloads);
   if (stats_.tx_overflow || stats_.bus_errors) {
     std::snprintf(buf, sizeof buf, " tx_overflow=%llu bus_errors=%llu", static_cast<unsigned long long>(stats_.tx_overflow),
                   static_cast<unsigned long long>(stats_.bus_errors));

@@ -332,6 +332,31 @@ TEST(SimCore, HandOpenReleaseDelayStatisticsIcub) {
   EXPECT_LE(mx, 0.425 + 1e-9);
 }
 
+// The operator hands the ball back: after a landing, closing the hand holds a new ball, and the next open throws
+// it; with reload_ball off the hand closes on nothing.
+TEST(SimCore, ClosingTheHandAfterALandingReloadsTheBall) {
+  for (const bool reload : {true, false}) {
+    sim::SimConfig c = config(sim::Profile::ideal, 1);
+    c.reload_ball = reload;
+    Harness h(c);
+    h.run_tick();
+    push_open_hand(h);
+    while (!h.core.landing_point() && h.core.time() < 3) h.run_tick();
+    ASSERT_TRUE(h.core.landing_point());
+    static constexpr double kClosed[9] = {0, 90, 50, 50, 50, 60, 50, 70, 150};
+    for (int j = 7; j <= 15; ++j) h.bus.push(can::PositionMove{axis_of(j), can::degrees_to_ticks(kClosed[j - 7]), 1000});
+    for (int t = 0; t < 200; ++t) h.run_tick();
+    EXPECT_EQ(h.core.world().ball_state() == sim::BallState::held, reload);
+    EXPECT_EQ(h.core.stats().reloads, reload ? 1u : 0u);
+    if (!reload) continue;
+    EXPECT_LT((h.core.world().ball_position() - h.core.world().palm()).norm(), 1e-6);
+    EXPECT_FALSE(h.core.open_command_time());
+    push_open_hand(h);
+    while (!h.core.landing_point() && h.core.time() < 8) h.run_tick();
+    EXPECT_TRUE(h.core.landing_point()) << "the reloaded ball is thrown by the next hand-open";
+  }
+}
+
 TEST(SimCore, PartialHandOpenDoesNotRelease) {
   Harness h(config(sim::Profile::ideal, 1));
   h.bus.push(can::PositionMove{axis_of(9), can::degrees_to_ticks(10), 1000});   // thumb only

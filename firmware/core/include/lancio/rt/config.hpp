@@ -20,6 +20,9 @@ struct RtConfig {
   std::array<double, 3> setup_palm = {0.1141, 0.5582, 0.2639};
   std::array<double, kHandJoints> hand_open_deg = {20, 10, 10, 10, 10, 10, 10, 10, 10};
   double hand_open_speed_deg_s = 100;
+  // The grasp the next plan starts with after a hand-open (icub-facts.md "Hand": hand_sequences.ini's close).
+  std::array<double, kHandJoints> hand_closed_deg = {0, 90, 50, 50, 50, 60, 50, 70, 150};
+  double hand_close_speed_deg_s = 100;
 
   // Joint soft limits (deg): the supervisor's and the boards' SET_MIN/MAX_POSITION. Defaults: 2 deg inside the
   // iCub left arm's stops (-95.5/8, 9/160, -32/80, 15/106, -60/60, -80/25, -20/25).

@@ -31,8 +31,10 @@ class PlanExecutor {
   void configure(const RtConfig& config);
 
   // Real-time safe. Switches the arm joints to position mode and starts POSITION_MOVEs to the setup posture
-  // (synchronised: every joint arrives together, the one that moves most at config.setup_speed_deg_s). With a
-  // plan, execution starts once settled; without one (start-up, reset) the executor then idles.
+  // (synchronised: every joint arrives together, the one that moves most at config.setup_speed_deg_s). If the
+  // hand was opened since it last closed, it closes again (config.hand_closed_deg: the operator puts the ball
+  // back during the move) and the move settles only once it is closed. With a plan, execution starts once
+  // settled; without one (start-up, reset) the executor then idles.
   void start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
   // Real-time safe. Advances the active motion by one tick and says what this tick is (no frames).
   ExecStep advance(const BoardManager& boards, std::uint64_t tick);
@@ -48,6 +50,8 @@ class PlanExecutor {
   Phase phase() const { return phase_; }
   const plan::Plan* plan() const { return plan_; }
   int hand_open_step() const { return open_step_; }
+  // Whether the hand-open went out and the hand has not been closed since.
+  bool hand_open() const { return hand_open_sent_; }
   // The plan step whose commands went out last (execute phase), else -1.
   int current_step() const { return phase_ == Phase::execute ? next_step_ - 1 : -1; }
   can::ControlMode commanded_mode(int joint) const { return modes_[joint]; }
@@ -64,6 +68,8 @@ class PlanExecutor {
   int settle_count_ = 0;
   int next_step_ = 0;
   int open_step_ = -1;
+  bool hand_open_sent_ = false;  // a hand-open went out since the last close
+  bool closing_hand_ = false;    // this setup move closes the hand
   std::int16_t acc_raw_ = 1;
   std::array<can::ControlMode, 7> modes_{};  // what we last commanded per arm joint
 };

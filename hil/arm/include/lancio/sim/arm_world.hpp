@@ -53,6 +53,7 @@ class ArmWorld {
   void set_hand_position(
       int joint, double rad);    // joints 7..15; kinematic target reached at once (the boards do the profile)
   void release_ball();           // frees the ball: from now on ballistic with the palm's velocity
+  void grip_ball();              // puts the ball back in the palm, held (the operator hands it back)
   void step();                   // advance kStep
   double time() const;           // s since reset
   Eigen::Vector3d palm() const;  // palm centre, world frame (Y up), from the simulated bodies

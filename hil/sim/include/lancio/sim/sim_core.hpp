@@ -63,6 +63,9 @@ struct SimConfig {
   std::optional<double> duration;    // s of simulated time; finished() afterwards
   NoiseModel noise;                  // used by the icub profile
   double hand_open_threshold_deg = 30;  // see kGripFingers
+  // The operator hands the ball back: once it has landed, the hand closing again (every gripping finger at or
+  // above the threshold) holds a new ball in the palm, and the next hand-open throws it.
+  bool reload_ball = true;
   double ideal_release_s = 0.37;
   double settle_s = 1.0;  // hold the setup posture this long before time 0 (preloads the PID integrators)
   BoardsConfig boards = BoardsConfig::defaults();
@@ -77,7 +80,8 @@ struct SimStats {
   std::uint64_t suppressed_out = 0;      // not sent: muted board / bus-off
   std::uint64_t tx_overflow = 0;         // the bus would not take them
   std::uint64_t bus_errors = 0;
-  std::uint64_t error_frames_refused = 0;  // the bus refused the bus-off error frame (SocketCanBus sends data frames only)
+  std::uint64_t error_frames_refused = 0;
+  std::uint64_t reloads = 0;             // balls handed back after a landing (SimConfig::reload_ball)  // the bus refused the bus-off error frame (SocketCanBus sends data frames only)
 };
 
 enum class Direction : std::uint8_t { received, sent };
@@ -147,6 +151,8 @@ class SimCore {
   void flush();
   void apply_timed_events();
   void check_hand_open();
+  void check_reload();
+  bool fingers_closed() const;
   void event(const std::string& message);
 
   SimConfig config_;
