@@ -8,6 +8,7 @@ pkg_check_modules(LANCIO_HOST_SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 add_subdirectory(client)
 add_subdirectory(planio)
+add_subdirectory(throwing)
 # Learning (issue 4): datasets, NARX training, evaluation.
 foreach(_lancio_learning_dir dataset narx eval)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_lancio_learning_dir}/CMakeLists.txt)

@@ -32,6 +32,9 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio_babble)
   add_subdirectory(babble)  # lancio babble: trial generator, telemetry -> Trial; HIL sessions, kill -9 + --resume
 endif()
+if(TARGET lancio_throwing)
+  add_subdirectory(throwing)  # primitive, ballistics, release-delay quadrature, calibration fit, envelope
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/planner/CMakeLists.txt AND TARGET lancio_planner)
   add_subdirectory(planner)  # reach / throw costs, analytic gradients vs finite differences, refusals
 endif()

@@ -1,9 +1,9 @@
 # Unit tests of the planner (host/planner, issue 5): the forward models against the firmware kernel, BPTT and
 # objective gradients against finite differences, the cost pieces, plan_reach / plan_throw on small in-memory
 # models, refusals, plan files, lancio-rt configuration.
-add_executable(planner_test model_test.cpp costs_test.cpp plan_test.cpp)
+add_executable(planner_test model_test.cpp costs_test.cpp plan_test.cpp throw_primitive_test.cpp)
 target_link_libraries(planner_test PRIVATE lancio::planner lancio::narx lancio::host_lstm lancio::common
-  GTest::gtest_main)
+  lancio::sim_arm GTest::gtest_main)
 target_compile_definitions(planner_test PRIVATE
   LANCIO_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/firmware/app/lancio-rt.example.toml")
 gtest_discover_tests(planner_test TEST_PREFIX "planner." PROPERTIES LABELS "unit;host" DISCOVERY_TIMEOUT 60)

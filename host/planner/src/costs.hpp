@@ -1,10 +1,22 @@
 #pragma once
 // Internal to lancio::planner: the objectives behind reach_objective / throw_objective.
+#include <memory>
+#include <string>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "lancio/host/planner.hpp"
 
 namespace lancio::planner {
+
+// Shared by the planners (planner.cpp).
+// A refusal (PlanRefused), or with force a warning in the result.
+void refuse_or_warn(bool force, const std::string& message, Solve& solve);
+nlohmann::json solve_json(const Solve& s);
+std::string nlopt_result_name(int nlopt_result);
+// A velocity-mode plan of the commands U and the predicted palm Y (no release).
+std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, const Vec3& target, std::uint64_t fingerprint);
 
 // Variables x (joint-major, knot or per-step values in deg/s) <-> commands U (K x 7).
 class Parametrisation {

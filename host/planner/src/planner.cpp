@@ -46,7 +46,10 @@ nlopt::algorithm nlopt_of(Algorithm a) {
   return nlopt::LD_SLSQP;
 }
 
-std::string result_name(nlopt::result r) {
+}  // namespace
+
+std::string nlopt_result_name(int code) {
+  const auto r = static_cast<nlopt::result>(code);
   switch (r) {
     case nlopt::SUCCESS: return "SUCCESS";
     case nlopt::STOPVAL_REACHED: return "STOPVAL_REACHED";
@@ -59,6 +62,8 @@ std::string result_name(nlopt::result r) {
     default: return fmt::format("NLOPT_{}", static_cast<int>(r));
   }
 }
+
+namespace {
 
 struct Run {
   std::vector<double> x;
@@ -109,7 +114,7 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
   double f = 0;
   try {
     const nlopt::result r = opt.optimize(run.x, f);
-    run.solve.nlopt_result = result_name(r);
+    run.solve.nlopt_result = nlopt_result_name(static_cast<int>(r));
   } catch (const nlopt::roundoff_limited&) {
     run.solve.nlopt_result = "ROUNDOFF_LIMITED";
   } catch (const std::runtime_error& e) {  // nlopt's generic failure (e.g. SLSQP's "more than iter iterations")
@@ -138,7 +143,10 @@ Vec3 row3(const RowMatrix& Y, Eigen::Index k) { return {Y(k, 0), Y(k, 1), Y(k, 2
 double dist(const Vec3& a, const Vec3& b) { return std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]); }
 std::string vec_text(const Vec3& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f})", v[0], v[1], v[2]); }
 
-// A refusal, or with force a warning in the result.
+std::array<double, 3> arr(const Vec3& v) { return v; }
+
+}  // namespace
+
 void refuse_or_warn(bool force, const std::string& message, Solve& solve) {
   if (!force) throw PlanRefused(message);
   solve.warnings.push_back(message + " (planned anyway: --force)");
@@ -149,10 +157,6 @@ json solve_json(const Solve& s) {
           {"seconds", s.seconds},     {"cost", s.cost},           {"smoothness_rad_s", s.smoothness},
           {"nlopt_result", s.nlopt_result}, {"warnings", s.warnings}};
 }
-
-std::array<double, 3> arr(const Vec3& v) { return v; }
-
-}  // namespace
 
 Vec7 command_bounds(const ForwardModel& model, const CommonOptions& o) {
   Vec7 b = o.limits.max_command;
@@ -266,7 +270,6 @@ ThrowResult plan_throw(ForwardModel& model, const ThrowOptions& o) {
   return r;
 }
 
-namespace {
 std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, const Vec3& target,
                                     std::uint64_t fingerprint) {
   auto p = std::make_unique<plan::Plan>();
@@ -281,7 +284,6 @@ std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, cons
   p->model_fingerprint = fingerprint;
   return p;
 }
-}  // namespace
 
 std::unique_ptr<plan::Plan> to_plan(const ReachResult& r, std::uint64_t fp) {
   return plan_of(r.commands, r.predicted, r.target, fp);

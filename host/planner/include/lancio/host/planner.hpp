@@ -54,6 +54,7 @@
 
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/host/throwing.hpp"
 
 namespace lancio::planner {
 
@@ -225,6 +226,58 @@ class Objective {
 };
 std::unique_ptr<Objective> reach_objective(ForwardModel& model, const ReachOptions& options);
 std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptions& options);
+
+// ---- throws by primitive (the default throw planner) ---------------------------------------------------------
+// The plan is a throw primitive (lancio/host/throwing.hpp): run-up displacement and burst peak per planned joint,
+// 14 variables at most, its step counts those of the initial guess. The cost is the expected squared landing miss
+// (X and Z on the target's plane) over the hand's release-delay distribution (quadrature of `delay`), the ball
+// leaving at h dt + delay with the palm's state at that instant (throwing::palm_at of the model's predicted
+// trajectory), the landing corrected by the calibration if one is given; plus the safety-zone and joint-limit
+// penalties of the knot planner. The hand-open step h is searched around the initial guess's (or, when it has
+// none, so that the mean release falls at the burst's peak): screened at the guess, the best three optimised by
+// L-BFGS with the analytic gradient (BPTT through the model, the primitive's linear bases), the best polished
+// at its neighbours. The plan's release_step is h + round(lead / dt), so lancio-rt sends the hand-open in tick h.
+struct PrimitiveThrowOptions {
+  Vec3 target{};
+  throwing::Primitive initial;          // the guess (e.g. the nearest envelope primitive)
+  throwing::ReleaseDelay delay;          // the hand (robot description)
+  int delay_nodes = 9;
+  double hand_open_lead_s = 0.46;        // must cover the longest delay
+  int hand_open_search = 8;              // hand-open steps screened: the guess's +- this
+  Vec7 max_burst_deg_s{200, 200, 200, 200, 100, 100, 100};  // also bounded by limits.max_command
+  double max_runup_deg = 40;             // per joint, and inside the soft limits minus limits.joint_margin_deg
+  std::array<bool, 7> joints{true, true, true, true, true, true, true};
+  const throwing::Calibration* calibration = nullptr;
+  const throwing::Envelope* envelope = nullptr;  // a target outside it is refused (unless force)
+  Limits limits;
+  int max_evaluations = 200;             // per optimisation
+  double max_seconds = 30;
+  double tolerance_m = 0.05;             // refuse when the expected miss is larger (unless force)
+  bool force = false;
+};
+struct PrimitiveThrowResult {
+  throwing::Primitive primitive;         // with its hand_open_step
+  RowMatrix commands, predicted;         // K x 7 (deg/s), K x 3 (m)
+  Vec3 target{};
+  int release_step = -1;                 // hand_open_step + round(lead / dt)
+  double hand_open_lead_s = 0.46;
+  Vec3 release_point{}, release_velocity{};  // the palm at the mean delay
+  Vec3 predicted_landing{};              // from them (calibrated if a calibration was given)
+  double flight_time_s = 0;
+  double expected_miss_m = 0;            // sqrt of the expected squared miss over the delay distribution
+  double nominal_miss_m = 0;             // at the mean delay
+  double landing_spread_m = 0;           // sd of the landing over the delay distribution (release timing)
+  bool calibrated = false;
+  std::optional<double> envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
+  Solve solve;
+};
+PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveThrowOptions& options);
+// The objective plan_throw_primitive minimises at a fixed hand-open step (variables: run-up then burst of the
+// planned joints; the cost in m^2, not scaled), for tests that compare its gradient with finite differences.
+std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model, const PrimitiveThrowOptions& options,
+                                                     int hand_open_step);
+std::unique_ptr<plan::Plan> to_plan(const PrimitiveThrowResult& r, std::uint64_t model_fingerprint);
+std::string to_json(const PrimitiveThrowResult& r);
 
 // ---- CLI -------------------------------------------------------------------------------------------------
 // `lancio plan reach --model M --target X,Y,Z [--horizon S | --steps K] --out PLAN [...]` and

@@ -1,0 +1,125 @@
+#pragma once
+// lancio::throwing — what every throwing tool shares (host only: allocates, throws):
+//   * the throw primitive: the plan family lancio throws with (and babbles throws with): from the setup
+//     posture a raised-cosine move to a run-up posture, a pause at rest, a raised-cosine velocity burst of every
+//     joint, and a tail at rest; the commands are linear in its 14 parameters (run-up displacement, burst peak);
+//   * ballistics: the landing on a horizontal plane from a release point and velocity, with its Jacobian;
+//   * the palm's state at any instant of a predicted trajectory (the hand lets go between ticks);
+//   * the release-delay distribution of the hand (from the robot description) and its quadrature;
+//   * the landing calibration learned from practice throws (stored in the model file's attachment);
+//   * the throwing envelope: the measured region of the floor the arm reaches, as a polygon.
+//
+// Frames and time. World frame, Y up (gravity along -Y), metres. A plan's step k spans [k dt, (k+1) dt); the
+// predicted palm Y(k) is the palm at the end of step k, i.e. at time (k+1) dt; the palm at time 0 is the setup
+// palm. lancio-rt sends the hand-open command at the start of step h (time h dt); the ball is free delay seconds
+// later, with the palm's position and velocity at that instant.
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace lancio::throwing {
+
+using Vec2 = std::array<double, 2>;  // a point of the floor: (X, Z)
+using Vec3 = std::array<double, 3>;
+using Vec7 = std::array<double, 7>;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+inline constexpr double kGravity = 9.81;  // m/s^2, along -Y
+
+// ---- the throw primitive -----------------------------------------------------------------------------------
+struct Primitive {
+  Vec7 runup_deg{};           // joint displacement from the setup posture to the run-up posture
+  Vec7 burst_deg_s{};         // peak joint velocity of the burst (its sign is its direction)
+  int runup_steps = 100;      // raised-cosine move to the run-up posture
+  int pause_steps = 15;       // at rest in the run-up posture
+  int burst_steps = 30;       // raised-cosine burst: accelerates, peaks at the middle, brakes to rest
+  int tail_steps = 30;        // at rest after the burst (the ball flies; the plan ends, lancio-rt holds)
+  int hand_open_step = -1;    // the step whose tick sends the hand-open command (-1: no release)
+
+  int steps() const { return runup_steps + pause_steps + burst_steps + tail_steps; }
+  int burst_start() const { return runup_steps + pause_steps; }
+  // The plan's commands (steps() x 7, deg/s).
+  RowMatrix commands() const;
+  // d commands / d parameters: commands = runup_basis * runup_deg^T + burst_basis * burst_deg_s^T per joint, both
+  // steps() long (the same shape for every joint).
+  Eigen::VectorXd runup_basis() const;
+  Eigen::VectorXd burst_basis() const;
+  // Joint excursion from the setup posture at the end of each step (deg), for the limit checks.
+  RowMatrix excursion() const;
+};
+// Throws std::invalid_argument naming the field for step counts outside their ranges or a plan too long.
+void check(const Primitive& p, int max_steps = 1000);
+// JSON object (every field by name) and back (throws std::invalid_argument naming the field; checks).
+std::string to_json(const Primitive& p);
+Primitive primitive_from_json(const std::string& text);
+
+// ---- ballistics -------------------------------------------------------------------------------------------
+struct Landing {
+  Vec3 point{};              // where the ball centre crosses the plane (Y = plane_y)
+  double flight_s = 0;
+  bool reaches = true;       // false: the parabola never reaches the plane (it starts below it, going down)
+  Eigen::Matrix<double, 3, 6> jacobian = Eigen::Matrix<double, 3, 6>::Zero();  // d point / d (p, v)
+};
+// The later crossing of Y = plane_y by p + v T - g T^2 / 2 e_Y (the descending branch).
+Landing land(const Vec3& p, const Vec3& v, double plane_y, double g = kGravity);
+
+// The palm at time t (s) of a trajectory Y (K x 3, Y(k) at (k+1) dt, the setup palm y0 at time 0) by the
+// quadratic through the three samples around t: position, velocity, and the weights of the samples used
+// (index -1 is y0), so a cost can push its gradient back onto Y.
+struct PalmAt {
+  Vec3 p{}, v{};
+  std::array<int, 3> index{};   // sample indices (-1: y0)
+  std::array<double, 3> wp{}, wv{};  // p = sum wp[i] Y(index[i]), v = sum wv[i] Y(index[i])
+};
+PalmAt palm_at(const RowMatrix& Y, const Vec3& y0, double t, double dt);
+
+// ---- the hand's release delay -----------------------------------------------------------------------------
+// A truncated normal (the thesis: 0.37 +- 0.05 s, at most 0.425 s; lancio-sim's icub hand: sd 0.025 s in
+// [0.32, 0.425] s). sd 0 is a fixed delay.
+struct ReleaseDelay {
+  double mean_s = 0.37, sd_s = 0.025, min_s = 0.32, max_s = 0.425;
+  // Nodes (s) and weights (summing to 1) of an n-point quadrature of the distribution (1 node when sd is 0).
+  std::vector<std::pair<double, double>> nodes(int n = 9) const;
+};
+
+// ---- landing calibration ----------------------------------------------------------------------------------
+// A residual learned from practice throws: landing = ballistic landing from the predicted release state +
+// W phi, phi = (p - p_ref, v, 1), fitted by ridge regression on the practice landings' misses in X and Z.
+// Stored as JSON in the model file's attachment under "throw_calibration".
+struct Calibration {
+  Eigen::Matrix<double, 2, 7> w = Eigen::Matrix<double, 2, 7>::Zero();  // rows: X, Z
+  Vec3 p_ref{};                      // the mean release point of the practice throws
+  int throws = 0;                    // practice throws it was fitted on
+  double rms_before_m = 0, rms_after_m = 0;  // their landing misses before / after (in the fit)
+  std::string fitted_with;           // provenance (free text)
+  bool empty() const { return throws == 0; }
+  // The correction (dX, dZ) at a release state, and its Jacobian w.r.t. (p, v).
+  Vec2 correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double, 2, 6>* jacobian = nullptr) const;
+};
+struct PracticeThrow {
+  Vec3 release_p{}, release_v{};  // the planner's predicted release state (nominal delay)
+  Vec3 predicted_landing{};       // ballistic from it
+  Vec3 landing{};                 // measured
+};
+// Ridge regression (lambda on W, not on the bias). Throws std::invalid_argument for no throws.
+Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda = 1e-3);
+std::string to_json(const Calibration& c);
+Calibration calibration_from_json(const std::string& text);  // throws std::invalid_argument naming the field
+
+// ---- the envelope ------------------------------------------------------------------------------------------
+struct Envelope {
+  std::vector<Vec2> boundary;  // polygon (X, Z) counter-clockwise, not closed
+  double plane_y = 0;          // the floor it was measured on
+  // Whether a floor point is inside, and its signed distance to the boundary (> 0 inside, m).
+  bool contains(const Vec2& x) const;
+  double signed_distance(const Vec2& x) const;
+};
+// The convex hull of points (X, Z), counter-clockwise (Andrew's monotone chain). Fewer than 3 distinct
+// points give what there is.
+std::vector<Vec2> convex_hull(std::vector<Vec2> points);
+
+}  // namespace lancio::throwing

@@ -1,0 +1,311 @@
+#include "lancio/host/throwing.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+namespace lancio::throwing {
+namespace {
+
+constexpr double kDt = 0.01;  // s: the plan step (the primitive's excursion is integrated with it)
+
+// Raised cosine over n steps sampled at the step middles: 0.5 (1 - cos(2 pi (i + 0.5) / n)); sums to n / 2.
+double raised_cosine(int i, int n) { return 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (i + 0.5) / n)); }
+
+}  // namespace
+
+// ---- primitive ----
+void check(const Primitive& p, int max_steps) {
+  auto range = [](const char* field, int v, int lo, int hi) {
+    if (v < lo || v > hi) throw std::invalid_argument(fmt::format("primitive {}: {} is outside {}..{}", field, v, lo, hi));
+  };
+  range("runup_steps", p.runup_steps, 10, 500);
+  range("pause_steps", p.pause_steps, 0, 200);
+  range("burst_steps", p.burst_steps, 4, 200);
+  range("tail_steps", p.tail_steps, 0, 300);
+  if (p.steps() > max_steps)
+    throw std::invalid_argument(fmt::format("primitive: {} steps, more than a plan holds ({})", p.steps(), max_steps));
+  if (p.hand_open_step >= p.steps())
+    throw std::invalid_argument(fmt::format("primitive hand_open_step: {} is beyond its {} steps", p.hand_open_step, p.steps()));
+  for (int j = 0; j < 7; ++j)
+    if (!std::isfinite(p.runup_deg[j]) || !std::isfinite(p.burst_deg_s[j]))
+      throw std::invalid_argument(fmt::format("primitive: joint {} has a non-finite parameter", j));
+}
+
+std::string to_json(const Primitive& p) {
+  nlohmann::json j = {{"runup_deg", p.runup_deg},     {"burst_deg_s", p.burst_deg_s}, {"runup_steps", p.runup_steps},
+                      {"pause_steps", p.pause_steps}, {"burst_steps", p.burst_steps}, {"tail_steps", p.tail_steps},
+                      {"hand_open_step", p.hand_open_step}};
+  return j.dump();
+}
+
+Primitive primitive_from_json(const std::string& text) {
+  Primitive p;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    p.runup_deg = j.at("runup_deg").get<Vec7>();
+    p.burst_deg_s = j.at("burst_deg_s").get<Vec7>();
+    p.runup_steps = j.at("runup_steps").get<int>();
+    p.pause_steps = j.at("pause_steps").get<int>();
+    p.burst_steps = j.at("burst_steps").get<int>();
+    p.tail_steps = j.at("tail_steps").get<int>();
+    p.hand_open_step = j.value("hand_open_step", -1);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("throw primitive: ") + e.what());
+  }
+  check(p);
+  return p;
+}
+
+Eigen::VectorXd Primitive::runup_basis() const {
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(steps());
+  for (int k = 0; k < runup_steps; ++k) b[k] = 2.0 / (runup_steps * kDt) * raised_cosine(k, runup_steps);
+  return b;
+}
+
+Eigen::VectorXd Primitive::burst_basis() const {
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(steps());
+  for (int i = 0; i < burst_steps; ++i) b[burst_start() + i] = raised_cosine(i, burst_steps);
+  return b;
+}
+
+RowMatrix Primitive::commands() const {
+  const Eigen::VectorXd r = runup_basis(), b = burst_basis();
+  RowMatrix u(steps(), 7);
+  for (int j = 0; j < 7; ++j) u.col(j) = r * runup_deg[j] + b * burst_deg_s[j];
+  return u;
+}
+
+RowMatrix Primitive::excursion() const {
+  const RowMatrix u = commands();
+  RowMatrix q(u.rows(), 7);
+  Eigen::Matrix<double, 1, 7> sum = Eigen::Matrix<double, 1, 7>::Zero();
+  for (Eigen::Index k = 0; k < u.rows(); ++k) {
+    sum += u.row(k) * kDt;
+    q.row(k) = sum;
+  }
+  return q;
+}
+
+// ---- ballistics ----
+Landing land(const Vec3& p, const Vec3& v, double plane_y, double g) {
+  Landing l;
+  const double dy = p[1] - plane_y;
+  const double disc = v[1] * v[1] + 2.0 * g * dy;
+  double t = 0, dt_dpy = 0, dt_dvy = 0;
+  if (disc > 1e-12) {
+    const double s = std::sqrt(disc);
+    t = (v[1] + s) / g;
+    dt_dpy = 1.0 / s;
+    dt_dvy = (1.0 + v[1] / s) / g;
+    if (t < 0) {  // it starts below the plane going down: no crossing ahead
+      l.reaches = false;
+      t = 0;
+      dt_dpy = dt_dvy = 0;
+    }
+  } else {  // the apex is below the plane: take the apex
+    l.reaches = false;
+    t = std::max(0.0, v[1] / g);
+    dt_dvy = v[1] > 0 ? 1.0 / g : 0.0;
+  }
+  l.flight_s = t;
+  l.point = {p[0] + v[0] * t, l.reaches ? plane_y : p[1] + v[1] * t - 0.5 * g * t * t, p[2] + v[2] * t};
+  for (int a : {0, 2}) {
+    l.jacobian(a, a) = 1.0;          // d/dp_a
+    l.jacobian(a, 3 + a) = t;        // d/dv_a
+    l.jacobian(a, 1) = v[a] * dt_dpy;
+    l.jacobian(a, 4) = v[a] * dt_dvy;
+  }
+  if (!l.reaches) {
+    l.jacobian(1, 1) = 1.0;
+    l.jacobian(1, 4) = t;
+  }
+  return l;
+}
+
+PalmAt palm_at(const RowMatrix& Y, const Vec3& y0, double t, double dt) {
+  const auto K = static_cast<int>(Y.rows());
+  if (K < 2) throw std::invalid_argument("palm_at: a trajectory of at least 2 steps is needed");
+  const double c = t / dt - 1.0;  // Y(c) is the palm at time t
+  const int centre = std::clamp(static_cast<int>(std::lround(c)), 0, K - 2);
+  const double s = c - centre;
+  PalmAt out;
+  out.index = {centre - 1, centre, centre + 1};
+  out.wp = {0.5 * s * (s - 1.0), (1.0 - s) * (1.0 + s), 0.5 * s * (s + 1.0)};
+  out.wv = {(s - 0.5) / dt, -2.0 * s / dt, (s + 0.5) / dt};
+  for (int a = 0; a < 3; ++a) {
+    double p = 0, v = 0;
+    for (int i = 0; i < 3; ++i) {
+      const double y = out.index[i] < 0 ? y0[a] : Y(out.index[i], a);
+      p += out.wp[i] * y;
+      v += out.wv[i] * y;
+    }
+    out.p[a] = p;
+    out.v[a] = v;
+  }
+  return out;
+}
+
+// ---- release delay ----
+std::vector<std::pair<double, double>> ReleaseDelay::nodes(int n) const {
+  if (!(sd_s > 0) || n <= 1 || !(max_s > min_s)) return {{std::clamp(mean_s, min_s, max_s), 1.0}};
+  std::vector<std::pair<double, double>> out;
+  double sum = 0;
+  const double h = (max_s - min_s) / n;
+  for (int i = 0; i < n; ++i) {
+    const double x = min_s + (i + 0.5) * h;
+    const double z = (x - mean_s) / sd_s;
+    const double w = std::exp(-0.5 * z * z);
+    out.emplace_back(x, w);
+    sum += w;
+  }
+  for (auto& [x, w] : out) w /= sum;
+  return out;
+}
+
+// ---- calibration ----
+Vec2 Calibration::correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double, 2, 6>* jacobian) const {
+  Eigen::Matrix<double, 7, 1> phi;
+  phi << p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2], v[0], v[1], v[2], 1.0;
+  const Eigen::Vector2d c = w * phi;
+  if (jacobian) *jacobian = w.leftCols<6>();
+  return {c[0], c[1]};
+}
+
+Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda) {
+  if (throws.empty()) throw std::invalid_argument("fit_calibration: no practice throws");
+  const auto n = static_cast<Eigen::Index>(throws.size());
+  Calibration c;
+  for (const auto& t : throws)
+    for (int a = 0; a < 3; ++a) c.p_ref[a] += t.release_p[a] / static_cast<double>(n);
+  Eigen::MatrixXd phi(n, 7);
+  Eigen::MatrixXd r(n, 2);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto& t = throws[static_cast<std::size_t>(i)];
+    phi.row(i) << t.release_p[0] - c.p_ref[0], t.release_p[1] - c.p_ref[1], t.release_p[2] - c.p_ref[2],
+        t.release_v[0], t.release_v[1], t.release_v[2], 1.0;
+    r(i, 0) = t.landing[0] - t.predicted_landing[0];
+    r(i, 1) = t.landing[2] - t.predicted_landing[2];
+  }
+  // Standardise the six state features so one lambda suits metres and metres per second alike.
+  Eigen::Matrix<double, 7, 1> scale = Eigen::Matrix<double, 7, 1>::Ones();
+  for (int f = 0; f < 6; ++f) {
+    const double mean = phi.col(f).mean();
+    const double sd = std::sqrt((phi.col(f).array() - mean).square().mean());
+    scale[f] = sd > 1e-9 ? sd : 1.0;
+  }
+  const Eigen::MatrixXd z = phi * scale.cwiseInverse().asDiagonal();
+  Eigen::MatrixXd a = z.transpose() * z;
+  for (int f = 0; f < 6; ++f) a(f, f) += lambda * static_cast<double>(n);
+  a(6, 6) += 1e-12;
+  const Eigen::MatrixXd coef = a.ldlt().solve(z.transpose() * r);  // 7 x 2, standardised
+  c.w = (scale.cwiseInverse().asDiagonal() * coef).transpose();
+  c.throws = static_cast<int>(n);
+  double before = 0, after = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    before += r.row(i).squaredNorm();
+    after += (r.row(i) - (c.w * phi.row(i).transpose()).transpose()).squaredNorm();
+  }
+  c.rms_before_m = std::sqrt(before / static_cast<double>(n));
+  c.rms_after_m = std::sqrt(after / static_cast<double>(n));
+  return c;
+}
+
+std::string to_json(const Calibration& c) {
+  nlohmann::json j;
+  for (int r = 0; r < 2; ++r) {
+    std::vector<double> row(7);
+    for (int f = 0; f < 7; ++f) row[static_cast<std::size_t>(f)] = c.w(r, f);
+    j["w"].push_back(row);
+  }
+  j["p_ref"] = c.p_ref;
+  j["throws"] = c.throws;
+  j["rms_before_m"] = c.rms_before_m;
+  j["rms_after_m"] = c.rms_after_m;
+  j["fitted_with"] = c.fitted_with;
+  j["features"] = "landing (X, Z) += w * (p - p_ref, v, 1)";
+  return j.dump();
+}
+
+Calibration calibration_from_json(const std::string& text) {
+  Calibration c;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    const auto& w = j.at("w");
+    if (!w.is_array() || w.size() != 2) throw std::invalid_argument("throw calibration w: expected 2 rows");
+    for (int r = 0; r < 2; ++r) {
+      const auto& row = w.at(static_cast<std::size_t>(r));
+      if (!row.is_array() || row.size() != 7) throw std::invalid_argument("throw calibration w: expected 7 columns");
+      for (int f = 0; f < 7; ++f) {
+        c.w(r, f) = row.at(static_cast<std::size_t>(f)).get<double>();
+        if (!std::isfinite(c.w(r, f))) throw std::invalid_argument("throw calibration w: not finite");
+      }
+    }
+    c.p_ref = j.at("p_ref").get<Vec3>();
+    c.throws = j.at("throws").get<int>();
+    c.rms_before_m = j.value("rms_before_m", 0.0);
+    c.rms_after_m = j.value("rms_after_m", 0.0);
+    c.fitted_with = j.value("fitted_with", std::string());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("throw calibration: ") + e.what());
+  }
+  if (c.throws < 1) throw std::invalid_argument("throw calibration throws: must be >= 1");
+  return c;
+}
+
+// ---- envelope ----
+namespace {
+double cross(const Vec2& o, const Vec2& a, const Vec2& b) {
+  return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+double segment_distance(const Vec2& p, const Vec2& a, const Vec2& b) {
+  const double dx = b[0] - a[0], dz = b[1] - a[1];
+  const double len2 = dx * dx + dz * dz;
+  const double t = len2 > 0 ? std::clamp(((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / len2, 0.0, 1.0) : 0.0;
+  return std::hypot(p[0] - (a[0] + t * dx), p[1] - (a[1] + t * dz));
+}
+}  // namespace
+
+std::vector<Vec2> convex_hull(std::vector<Vec2> pts) {
+  std::sort(pts.begin(), pts.end());
+  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  if (pts.size() < 3) return pts;
+  std::vector<Vec2> h(2 * pts.size());
+  std::size_t k = 0;
+  for (const auto& p : pts) {
+    while (k >= 2 && cross(h[k - 2], h[k - 1], p) <= 0) --k;
+    h[k++] = p;
+  }
+  for (std::size_t i = pts.size() - 1, t = k + 1; i-- > 0;) {
+    while (k >= t && cross(h[k - 2], h[k - 1], pts[i]) <= 0) --k;
+    h[k++] = pts[i];
+  }
+  h.resize(k - 1);
+  return h;
+}
+
+bool Envelope::contains(const Vec2& x) const {
+  if (boundary.size() < 3) return false;
+  bool inside = false;
+  for (std::size_t i = 0, j = boundary.size() - 1; i < boundary.size(); j = i++) {
+    const Vec2& a = boundary[i];
+    const Vec2& b = boundary[j];
+    if ((a[1] > x[1]) != (b[1] > x[1]) && x[0] < (b[0] - a[0]) * (x[1] - a[1]) / (b[1] - a[1]) + a[0]) inside = !inside;
+  }
+  return inside;
+}
+
+double Envelope::signed_distance(const Vec2& x) const {
+  if (boundary.empty()) return -1e9;
+  double d = 1e300;
+  for (std::size_t i = 0; i < boundary.size(); ++i)
+    d = std::min(d, segment_distance(x, boundary[i], boundary[(i + 1) % boundary.size()]));
+  return contains(x) ? d : -d;
+}
+
+}  // namespace lancio::throwing

@@ -1,0 +1,165 @@
+// plan_throw_primitive: the objective's gradient against finite differences, throws through a kinematic model
+// (the palm = forward kinematics of the integrated commands: what a perfect learned model of a stiff arm would
+// predict) that land on their targets, the release-time robustness, the calibration's effect, refusals.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "lancio/host/planner.hpp"
+#include "lancio/sim/arm_world.hpp"
+#include "models.hpp"
+
+namespace lancio::planner::test {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Y(k) = FK(setup + dt sum_{i<=k} u(i)): the arm tracks its commands perfectly.
+class KinematicModel final : public ForwardModel {
+ public:
+  model::Kind kind() const override { return model::Kind::narx; }
+  RowMatrix predict(const RowMatrix& U) override {
+    RowMatrix Y(U.rows(), 3);
+    std::array<double, 7> q = setup();
+    for (Eigen::Index k = 0; k < U.rows(); ++k) {
+      for (int j = 0; j < 7; ++j) q[j] += kDt * U(k, j) * kDeg;
+      const Eigen::Vector3d p = sim::palm_forward_kinematics(q);
+      Y.row(k) = p.transpose();
+    }
+    return Y;
+  }
+  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU, RowMatrix* Y_out) override {
+    const RowMatrix Y = predict(U);
+    RowMatrix dY = RowMatrix::Zero(Y.rows(), 3);
+    const double value = loss(Y, dY);
+    if (dL_dU) {
+      // dL/du(m) = dt sum_{k>=m} J(q_k)^T dL/dY(k), J by central differences of the forward kinematics.
+      dL_dU->setZero(U.rows(), 7);
+      std::array<double, 7> q = setup();
+      std::vector<Eigen::Matrix<double, 1, 7>> g(static_cast<std::size_t>(U.rows()));
+      for (Eigen::Index k = 0; k < U.rows(); ++k) {
+        for (int j = 0; j < 7; ++j) q[j] += kDt * U(k, j) * kDeg;
+        for (int j = 0; j < 7; ++j) {
+          auto a = q, b = q;
+          a[j] += 1e-6;
+          b[j] -= 1e-6;
+          const Eigen::Vector3d d = (sim::palm_forward_kinematics(a) - sim::palm_forward_kinematics(b)) / 2e-6;
+          g[static_cast<std::size_t>(k)][j] = dY.row(k).dot(d.transpose()) * kDeg * kDt;
+        }
+      }
+      Eigen::Matrix<double, 1, 7> acc = Eigen::Matrix<double, 1, 7>::Zero();
+      for (Eigen::Index k = U.rows() - 1; k >= 0; --k) {
+        acc += g[static_cast<std::size_t>(k)];
+        dL_dU->row(k) = acc;
+      }
+    }
+    if (Y_out) *Y_out = Y;
+    return value;
+  }
+
+ private:
+  static std::array<double, 7> setup() {
+    std::array<double, 7> q{-30, 30, 20, 50, 0, 0, 0};
+    for (auto& v : q) v *= kDeg;
+    return q;
+  }
+};
+
+throwing::Primitive guess() {
+  throwing::Primitive p;
+  p.runup_deg = {30, 38.7, 12.5, -23.7, -2.5, 17, 9.4};
+  p.burst_deg_s = {-120, 120, -120, 120, 60, -60, -60};
+  p.runup_steps = 100;
+  p.pause_steps = 15;
+  p.burst_steps = 30;
+  p.tail_steps = 40;
+  return p;
+}
+
+PrimitiveThrowOptions options(const Vec3& target, double sd) {
+  PrimitiveThrowOptions o;
+  o.target = target;
+  o.initial = guess();
+  o.delay = {0.37, sd, 0.32, 0.425};
+  o.max_evaluations = 150;
+  o.limits.max_command = {200, 200, 200, 200, 100, 100, 100};
+  return o;
+}
+
+TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
+  KinematicModel m;
+  PrimitiveThrowOptions o = options({0.2, 0.0, 0.6}, 0.025);
+  throwing::Calibration c;
+  c.throws = 3;
+  c.w << 0.01, 0.02, -0.03, 0.04, 0.01, 0.05, 0.002, -0.02, 0.01, 0.03, -0.01, 0.02, 0.06, -0.001;
+  c.p_ref = {0.3, 0.6, 0.1};
+  o.calibration = &c;
+  const int h = o.initial.burst_start() + o.initial.burst_steps / 2 - 37;
+  auto obj = primitive_throw_objective(m, o, h);
+  ASSERT_EQ(obj->variables(), 14);
+  std::vector<double> x(14);
+  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = o.initial.burst_deg_s[j];
+  std::vector<double> g;
+  obj->evaluate(x, &g);
+  for (int i = 0; i < 14; ++i) {
+    auto a = x, b = x;
+    const double step = i < 7 ? 1e-4 : 1e-3;
+    a[static_cast<std::size_t>(i)] += step;
+    b[static_cast<std::size_t>(i)] -= step;
+    const double fd = (obj->evaluate(a, nullptr) - obj->evaluate(b, nullptr)) / (2 * step);
+    EXPECT_NEAR(g[static_cast<std::size_t>(i)], fd, 1e-4 * std::max(1.0, std::abs(fd))) << "variable " << i;
+  }
+}
+
+TEST(PrimitiveThrow, LandsOnTargetsThroughAKinematicModel) {
+  KinematicModel m;
+  for (const Vec3 target : {Vec3{0.22, 0.0, 0.55}, Vec3{0.15, 0.0, 0.65}, Vec3{0.30, 0.0, 0.50}}) {
+    const PrimitiveThrowResult r = plan_throw_primitive(m, options(target, 0.0));
+    EXPECT_LT(r.nominal_miss_m, 0.01) << "target z " << target[2];
+    EXPECT_EQ(r.release_step, r.primitive.hand_open_step + 46);
+    EXPECT_EQ(r.commands.rows(), r.primitive.steps());
+    // The plan file carries the release step and lead.
+    const auto plan = to_plan(r, 7);
+    EXPECT_EQ(plan->release_step, r.release_step);
+    EXPECT_EQ(plan->hand_open_lead_us, 460000u);
+  }
+}
+
+TEST(PrimitiveThrow, TheRobustPlanMissesLessOverTheReleaseDelay) {
+  KinematicModel m;
+  const Vec3 target{0.2, 0.0, 0.6};
+  const PrimitiveThrowResult nominal = plan_throw_primitive(m, options(target, 0.0));
+  const PrimitiveThrowResult robust = plan_throw_primitive(m, options(target, 0.025));
+  // Score the nominal plan under the spread delay.
+  PrimitiveThrowOptions o = options(target, 0.025);
+  auto obj = primitive_throw_objective(m, o, nominal.primitive.hand_open_step);
+  std::vector<double> x(14);
+  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = nominal.primitive.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = nominal.primitive.burst_deg_s[j];
+  const double nominal_expected = std::sqrt(obj->evaluate(x, nullptr));
+  std::printf("expected miss over the delay (sd 25 ms): nominal plan %.1f mm, robust plan %.1f mm (spread %.1f mm)\n",
+              nominal_expected * 1e3, robust.expected_miss_m * 1e3, robust.landing_spread_m * 1e3);
+  EXPECT_LT(robust.expected_miss_m, nominal_expected);
+  EXPECT_LT(robust.expected_miss_m, 0.05);
+}
+
+TEST(PrimitiveThrow, RefusesATargetOutsideTheEnvelopeNamingTheDistance) {
+  KinematicModel m;
+  throwing::Envelope e;
+  e.boundary = {{0.0, 0.4}, {0.4, 0.4}, {0.4, 0.9}, {0.0, 0.9}};
+  PrimitiveThrowOptions o = options({0.2, 0.0, 1.1}, 0.0);
+  o.envelope = &e;
+  try {
+    (void)plan_throw_primitive(m, o);
+    FAIL() << "not refused";
+  } catch (const PlanRefused& err) {
+    EXPECT_NE(std::string(err.what()).find("outside the throwing envelope, 200 mm beyond its edge"), std::string::npos)
+        << err.what();
+  }
+  o.force = true;
+  const auto r = plan_throw_primitive(m, o);
+  ASSERT_TRUE(r.envelope_distance_m);
+  EXPECT_NEAR(*r.envelope_distance_m, -0.2, 1e-9);
+}
+
+}  // namespace
+}  // namespace lancio::planner::test

@@ -1,0 +1,4 @@
+# Unit tests of lancio::throwing (host/throwing).
+add_executable(throwing_test throwing_test.cpp)
+target_link_libraries(throwing_test PRIVATE lancio::throwing GTest::gtest_main)
+gtest_discover_tests(throwing_test TEST_PREFIX "throwing." PROPERTIES LABELS "unit;host" DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,167 @@
+// lancio::throwing: the primitive's commands, ballistics and its Jacobian, the palm between ticks, the release-delay
+// quadrature, the landing calibration's fit, the envelope geometry.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "lancio/host/throwing.hpp"
+
+namespace lancio::throwing {
+namespace {
+
+Primitive sample_primitive() {
+  Primitive p;
+  p.runup_deg = {30, 38.7, 12.5, -23.7, -2.5, 17, 9.4};
+  p.burst_deg_s = {-150, 150, -150, 150, 80, -80, -80};
+  p.runup_steps = 100;
+  p.pause_steps = 15;
+  p.burst_steps = 30;
+  p.tail_steps = 40;
+  return p;
+}
+
+TEST(Primitive, RunUpEndsAtItsPostureAndTheBurstStartsAndEndsAtRest) {
+  const Primitive p = sample_primitive();
+  const RowMatrix u = p.commands();
+  ASSERT_EQ(u.rows(), p.steps());
+  const RowMatrix q = p.excursion();
+  for (int j = 0; j < 7; ++j) {
+    EXPECT_NEAR(q(p.runup_steps - 1, j), p.runup_deg[j], 1e-9) << "joint " << j;
+    EXPECT_NEAR(q(p.burst_start() - 1, j), p.runup_deg[j], 1e-9) << "the pause is at rest";
+    // The burst moves the joint by peak x duration / 2.
+    EXPECT_NEAR(q(p.steps() - 1, j) - p.runup_deg[j], p.burst_deg_s[j] * p.burst_steps * 0.01 / 2, 1e-9);
+    EXPECT_LT(std::abs(u(p.burst_start(), j)), 0.02 * std::abs(p.burst_deg_s[j]) + 1e-12) << "starts near rest";
+    EXPECT_NEAR(std::abs(u(p.burst_start() + p.burst_steps / 2, j)), std::abs(p.burst_deg_s[j]), 0.01 * std::abs(p.burst_deg_s[j]));
+    EXPECT_EQ(u(p.steps() - 1, j), 0.0);
+  }
+  const Primitive back = primitive_from_json(to_json(p));
+  EXPECT_EQ(back.runup_deg, p.runup_deg);
+  EXPECT_EQ(back.burst_deg_s, p.burst_deg_s);
+  EXPECT_EQ(back.steps(), p.steps());
+  Primitive bad = p;
+  bad.burst_steps = 2;
+  EXPECT_THROW(check(bad), std::invalid_argument);
+  bad = p;
+  bad.tail_steps = 900;
+  EXPECT_THROW(check(bad), std::invalid_argument);
+  EXPECT_THROW(primitive_from_json(R"({"runup_deg":[1,2]})"), std::invalid_argument);
+}
+
+TEST(Ballistics, LandingMatchesAStepwiseFlightAndItsJacobianFiniteDifferences) {
+  const Vec3 p{0.3, 0.6, 0.15}, v{-0.2, 1.3, 1.1};
+  const Landing l = land(p, v, 0.0);
+  ASSERT_TRUE(l.reaches);
+  // Stepwise integration of the same flight (1 us steps).
+  Vec3 x = p, w = v;
+  double t = 0;
+  while (x[1] > 0) {
+    const double h = 1e-6;
+    for (int a = 0; a < 3; ++a) x[a] += w[a] * h - (a == 1 ? 0.5 * kGravity * h * h : 0.0);
+    w[1] -= kGravity * h;
+    t += h;
+  }
+  EXPECT_NEAR(l.point[0], x[0], 1e-5);
+  EXPECT_NEAR(l.point[2], x[2], 1e-5);
+  EXPECT_NEAR(l.flight_s, t, 1e-5);
+  EXPECT_EQ(l.point[1], 0.0);
+  const double h = 1e-7;
+  for (int c = 0; c < 6; ++c) {
+    Vec3 pa = p, va = v, pb = p, vb = v;
+    (c < 3 ? pa[c] : va[c - 3]) += h;
+    (c < 3 ? pb[c] : vb[c - 3]) -= h;
+    const Landing a = land(pa, va, 0.0), b = land(pb, vb, 0.0);
+    for (int r : {0, 2}) EXPECT_NEAR(l.jacobian(r, c), (a.point[r] - b.point[r]) / (2 * h), 1e-6) << r << "," << c;
+  }
+  // Below the plane and going down: no crossing ahead.
+  EXPECT_FALSE(land({0, -0.1, 0}, {0, -1, 0}, 0.0).reaches);
+}
+
+TEST(PalmAt, ExactOnAQuadraticTrajectoryBetweenTicks) {
+  const double dt = 0.01;
+  auto y_of = [](double t) { return Vec3{0.1 + 0.3 * t - 2.0 * t * t, 0.5 + 1.1 * t + 4.0 * t * t, 0.2 - 0.7 * t}; };
+  RowMatrix Y(50, 3);
+  for (int k = 0; k < 50; ++k) {
+    const Vec3 y = y_of((k + 1) * dt);
+    for (int a = 0; a < 3; ++a) Y(k, a) = y[a];
+  }
+  const Vec3 y0 = y_of(0);
+  for (double t : {0.004, 0.0123, 0.2, 0.2057, 0.4321}) {
+    const PalmAt s = palm_at(Y, y0, t, dt);
+    const Vec3 e = y_of(t);
+    const Vec3 ev{0.3 - 4.0 * t, 1.1 + 8.0 * t, -0.7};
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(s.p[a], e[a], 1e-12) << t;
+      EXPECT_NEAR(s.v[a], ev[a], 1e-9) << t;
+    }
+  }
+}
+
+TEST(ReleaseDelay, NodesAreAWeightedTruncatedNormal) {
+  const ReleaseDelay d{0.37, 0.025, 0.32, 0.425};
+  const auto nodes = d.nodes(15);
+  ASSERT_EQ(nodes.size(), 15u);
+  double sum = 0, mean = 0;
+  for (const auto& [x, w] : nodes) {
+    EXPECT_GE(x, 0.32);
+    EXPECT_LE(x, 0.425);
+    sum += w;
+    mean += w * x;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-12);
+  EXPECT_NEAR(mean, 0.3712, 0.002);  // the truncation at 0.32 / 0.425 moves the mean up a little
+  const ReleaseDelay fixed{0.37, 0, 0.32, 0.425};
+  ASSERT_EQ(fixed.nodes(9).size(), 1u);
+  EXPECT_EQ(fixed.nodes(9)[0].first, 0.37);
+}
+
+TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<PracticeThrow> throws;
+  for (int i = 0; i < 20; ++i) {
+    PracticeThrow t;
+    t.release_p = {0.3 + 0.02 * u(rng), 0.6 + 0.02 * u(rng), 0.15 + 0.02 * u(rng)};
+    t.release_v = {0.2 * u(rng), 1.2 + 0.2 * u(rng), 1.0 + 0.3 * u(rng)};
+    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+    // The truth: the ball flies 8 % faster forward than predicted, plus a 2 cm lateral offset.
+    Vec3 v = t.release_v;
+    v[2] *= 1.08;
+    t.landing = land(t.release_p, v, 0.0).point;
+    t.landing[0] += 0.02;
+    throws.push_back(t);
+  }
+  const Calibration c = fit_calibration(throws, 1e-6);
+  EXPECT_EQ(c.throws, 20);
+  EXPECT_GT(c.rms_before_m, 0.04);
+  EXPECT_LT(c.rms_after_m, 0.005);
+  // On a throw it was not fitted on.
+  const Vec3 p{0.31, 0.61, 0.14}, v{0.05, 1.25, 1.1};
+  Vec3 vt = v;
+  vt[2] *= 1.08;
+  const Vec3 truth = land(p, vt, 0.0).point;
+  const Vec2 corr = c.correction(p, v);
+  const Vec3 pred = land(p, v, 0.0).point;
+  EXPECT_NEAR(pred[0] + corr[0], truth[0] + 0.02, 0.005);
+  EXPECT_NEAR(pred[2] + corr[1], truth[2], 0.005);
+  const Calibration back = calibration_from_json(to_json(c));
+  EXPECT_EQ(back.throws, c.throws);
+  EXPECT_TRUE(back.w.isApprox(c.w));
+  EXPECT_THROW(calibration_from_json(R"({"w":[[1]],"p_ref":[0,0,0],"throws":1})"), std::invalid_argument);
+  EXPECT_THROW(fit_calibration({}), std::invalid_argument);
+}
+
+TEST(Envelope, HullContainsAndSignedDistance) {
+  const std::vector<Vec2> pts{{0, 0}, {1, 0}, {1, 1}, {0, 1}, {0.5, 0.5}, {0.2, 0.9}};
+  const auto hull = convex_hull(pts);
+  ASSERT_EQ(hull.size(), 4u);
+  Envelope e;
+  e.boundary = hull;
+  EXPECT_TRUE(e.contains({0.5, 0.5}));
+  EXPECT_FALSE(e.contains({1.5, 0.5}));
+  EXPECT_NEAR(e.signed_distance({0.5, 0.4}), 0.4, 1e-12);
+  EXPECT_NEAR(e.signed_distance({1.3, 0.5}), -0.3, 1e-12);
+}
+
+}  // namespace
+}  // namespace lancio::throwing
