@@ -46,8 +46,8 @@ bool check_dimensions(std::uint8_t kind, int hidden, int output_delays, int inpu
   if (kind == static_cast<std::uint8_t>(Kind::narx)) {
     if (hidden < 1) return fail(error, "hidden", "is zero");
     if (hidden > kMaxNarxHidden) return fail(error, "hidden", "exceeds 64 for a NARX");
-    if (output_delays < 1 || output_delays > kMaxDelays)
-      return fail(error, "output_delays", "must be in 1..8 for a NARX");
+    if (output_delays > kMaxDelays || (output_delays < 1 && !integral))
+      return fail(error, "output_delays", "must be in 1..8 for a NARX (0 only with the command integral)");
     if (input_delays < 1 || input_delays > kMaxDelays)
       return fail(error, "input_delays", "must be in 1..8 for a NARX");
     return true;

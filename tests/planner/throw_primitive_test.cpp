@@ -68,7 +68,7 @@ class KinematicModel final : public ForwardModel {
 throwing::Primitive guess() {
   throwing::Primitive p;
   p.runup_deg = {30, 38.7, 12.5, -23.7, -2.5, 17, 9.4};
-  p.burst_deg_s = {-120, 120, -120, 120, 60, -60, -60};
+  p.burst = {{-120, 120, -120, 120, 60, -60, -60}};
   p.runup_steps = 100;
   p.pause_steps = 15;
   p.burst_steps = 30;
@@ -98,7 +98,7 @@ TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
   auto obj = primitive_throw_objective(m, o, h);
   ASSERT_EQ(obj->variables(), 14);
   std::vector<double> x(14);
-  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = o.initial.burst_deg_s[j];
+  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = o.initial.burst[0][j];
   std::vector<double> g;
   obj->evaluate(x, &g);
   for (int i = 0; i < 14; ++i) {
@@ -134,7 +134,7 @@ TEST(PrimitiveThrow, TheRobustPlanMissesLessOverTheReleaseDelay) {
   PrimitiveThrowOptions o = options(target, 0.025);
   auto obj = primitive_throw_objective(m, o, nominal.primitive.hand_open_step);
   std::vector<double> x(14);
-  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = nominal.primitive.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = nominal.primitive.burst_deg_s[j];
+  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = nominal.primitive.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = nominal.primitive.burst[0][j];
   const double nominal_expected = std::sqrt(obj->evaluate(x, nullptr));
   std::printf("expected miss over the delay (sd 25 ms): nominal plan %.1f mm, robust plan %.1f mm (spread %.1f mm)\n",
               nominal_expected * 1e3, robust.expected_miss_m * 1e3, robust.landing_spread_m * 1e3);

@@ -13,7 +13,7 @@ namespace {
 Primitive sample_primitive() {
   Primitive p;
   p.runup_deg = {30, 38.7, 12.5, -23.7, -2.5, 17, 9.4};
-  p.burst_deg_s = {-150, 150, -150, 150, 80, -80, -80};
+  p.burst = {{-150, 150, -150, 150, 80, -80, -80}};
   p.runup_steps = 100;
   p.pause_steps = 15;
   p.burst_steps = 30;
@@ -30,15 +30,22 @@ TEST(Primitive, RunUpEndsAtItsPostureAndTheBurstStartsAndEndsAtRest) {
     EXPECT_NEAR(q(p.runup_steps - 1, j), p.runup_deg[j], 1e-9) << "joint " << j;
     EXPECT_NEAR(q(p.burst_start() - 1, j), p.runup_deg[j], 1e-9) << "the pause is at rest";
     // The burst moves the joint by peak x duration / 2.
-    EXPECT_NEAR(q(p.steps() - 1, j) - p.runup_deg[j], p.burst_deg_s[j] * p.burst_steps * 0.01 / 2, 1e-9);
-    EXPECT_LT(std::abs(u(p.burst_start(), j)), 0.02 * std::abs(p.burst_deg_s[j]) + 1e-12) << "starts near rest";
-    EXPECT_NEAR(std::abs(u(p.burst_start() + p.burst_steps / 2, j)), std::abs(p.burst_deg_s[j]), 0.01 * std::abs(p.burst_deg_s[j]));
+    EXPECT_NEAR(q(p.steps() - 1, j) - p.runup_deg[j], p.burst[0][j] * p.burst_steps * 0.01 / 2, 1e-9);
+    EXPECT_LT(std::abs(u(p.burst_start(), j)), 0.02 * std::abs(p.burst[0][j]) + 1e-12) << "starts near rest";
+    EXPECT_NEAR(std::abs(u(p.burst_start() + p.burst_steps / 2, j)), std::abs(p.burst[0][j]), 0.01 * std::abs(p.burst[0][j]));
     EXPECT_EQ(u(p.steps() - 1, j), 0.0);
   }
-  const Primitive back = primitive_from_json(to_json(p));
-  EXPECT_EQ(back.runup_deg, p.runup_deg);
-  EXPECT_EQ(back.burst_deg_s, p.burst_deg_s);
-  EXPECT_EQ(back.steps(), p.steps());
+  // Two shapes: the second starts half a shape later and adds its own displacement.
+  Primitive two = p;
+  two.burst.push_back({10, 0, 0, 0, 0, 0, -20});
+  EXPECT_EQ(two.burst_span(), p.burst_steps + p.burst_steps / 2);
+  EXPECT_EQ(two.steps(), p.steps() + p.burst_steps / 2);
+  const RowMatrix q2 = two.excursion();
+  EXPECT_NEAR(q2(two.steps() - 1, 6) - q(p.steps() - 1, 6), -20 * p.burst_steps * 0.01 / 2, 1e-9);
+  const Primitive back = primitive_from_json(to_json(two));
+  EXPECT_EQ(back.runup_deg, two.runup_deg);
+  EXPECT_EQ(back.burst, two.burst);
+  EXPECT_EQ(back.steps(), two.steps());
   Primitive bad = p;
   bad.burst_steps = 2;
   EXPECT_THROW(check(bad), std::invalid_argument);

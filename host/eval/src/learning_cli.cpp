@@ -32,7 +32,8 @@ LearningCommands::LearningCommands(CLI::App& app) {
   train_narx_->add_option("--data", data_, "training dataset")->required()->check(CLI::ExistingFile);
   train_narx_->add_option("--out", out_, "model file to write (LNCM)")->required();
   train_narx_->add_option("--hidden", o.hidden, "hidden units")->check(CLI::Range(1, 64));
-  train_narx_->add_option("--ny", o.ny, "output delays")->check(CLI::Range(1, 8));
+  train_narx_->add_option("--ny", o.ny, "output delays (0: no output feedback; needs --command-integral)")
+      ->check(CLI::Range(0, 8));
   train_narx_->add_option("--nu", o.nu, "input delays")->check(CLI::Range(1, 8));
   train_narx_->add_option("--epochs", o.epochs, "open-loop LM epochs (max)")->check(CLI::NonNegativeNumber);
   train_narx_->add_option("--cl-epochs", o.cl_epochs, "closed-loop LM epochs (max), 0 to skip")

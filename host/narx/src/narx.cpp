@@ -48,10 +48,11 @@ struct Moments {
 // ---- NarxNet ----
 NarxNet::NarxNet(int hidden, int ny, int nu, bool command_integral, double dt_s)
     : hidden_(hidden), ny_(ny), nu_(nu), integral_(command_integral), dt_s_(dt_s) {
-  if (hidden < 1 || hidden > model::kMaxNarxHidden || ny < 1 || ny > model::kMaxDelays || nu < 1 ||
-      nu > model::kMaxDelays)
-    throw std::invalid_argument(fmt::format("NARX dimensions out of range: hidden {} (1..{}), ny {} and nu {} (1..{})",
-                                            hidden, model::kMaxNarxHidden, ny, nu, model::kMaxDelays));
+  if (hidden < 1 || hidden > model::kMaxNarxHidden || ny < (command_integral ? 0 : 1) || ny > model::kMaxDelays ||
+      nu < 1 || nu > model::kMaxDelays)
+    throw std::invalid_argument(fmt::format(
+        "NARX dimensions out of range: hidden {} (1..{}), ny {} (1..{}, or 0 with the command integral), nu {} (1..{})",
+        hidden, model::kMaxNarxHidden, ny, model::kMaxDelays, nu, model::kMaxDelays));
   if (!(dt_s > 0)) throw std::invalid_argument("NARX step must be > 0 s");
   theta_.setZero(static_cast<Eigen::Index>(layout().count));
 }
@@ -237,6 +238,7 @@ void DelayLines::regressor(Eigen::Ref<VectorXd> r) const {
 }
 
 void DelayLines::push_output(const Eigen::Vector3d& yn) {
+  if (y_.empty()) return;  // no output feedback (ny = 0)
   for (std::size_t i = y_.size() - 1; i > 0; --i) y_[i] = y_[i - 1];
   y_[0] = yn;
 }
@@ -339,7 +341,7 @@ MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, 
     const MatrixXd jr = net.jacobian_regressor(r);
     for (int i = 0; i < ny; ++i) jd.noalias() += jr.block(0, 3 * i, 3, 3) * sens[static_cast<std::size_t>(i)];
     for (int i = ny - 1; i > 0; --i) std::swap(sens[static_cast<std::size_t>(i)], sens[static_cast<std::size_t>(i - 1)]);
-    sens[0] = jd;
+    if (ny > 0) sens[0] = jd;
     out.middleRows(3 * static_cast<Eigen::Index>(k), 3) = jd;
     lines.push_output(y);
   }

@@ -243,7 +243,7 @@ void window_normal(const NarxNet& net, const Window& w, Normal* nm, double& sse)
       const MatrixXd jr = net.jacobian_regressor(r);
       for (int i = 0; i < ny; ++i) jd.noalias() += jr.block(0, 3 * i, 3, 3) * sens[static_cast<std::size_t>(i)];
       for (int i = ny - 1; i > 0; --i) std::swap(sens[static_cast<std::size_t>(i)], sens[static_cast<std::size_t>(i - 1)]);
-      sens[0] = jd;
+      if (ny > 0) sens[0] = jd;
       jc.middleRows(fill, 3) = jd;
       ec.segment<3>(fill) = e;
       fill += 3;

@@ -79,21 +79,25 @@ struct LandingCost {
 class PrimitiveObjective {
  public:
   PrimitiveObjective(ForwardModel& model, const PrimitiveThrowOptions& o)
-      : model_(model), o_(o), base_(o.initial), runup_(o.initial.runup_basis()), burst_(o.initial.burst_basis()) {
+      : model_(model), o_(o), base_(o.initial), runup_(o.initial.runup_basis()) {
+    for (int i = 0; i < o.initial.shapes(); ++i) bursts_.push_back(o.initial.burst_basis(i));
     for (int j = 0; j < 7; ++j)
       if (o.joints[static_cast<std::size_t>(j)]) joints_.push_back(j);
+    x0_ = x_of(o.initial);
     cost_.o = &o_;
     cost_.nodes = o.delay.nodes(o.delay_nodes);
     cost_.y0 = o.limits.setup_palm;
   }
-  int variables() const { return 2 * static_cast<int>(joints_.size()); }
-  // x = (run-up of the planned joints, burst of the planned joints); the others keep the initial primitive's.
+  int variables() const { return static_cast<int>(joints_.size() * (1 + bursts_.size())); }
+  // x = (run-up of the planned joints, then each burst shape's peaks of the planned joints); the other joints keep
+  // the initial primitive's.
   Primitive primitive_of(const std::vector<double>& x, int hand_open_step) const {
     Primitive p = base_;
     const std::size_t n = joints_.size();
     for (std::size_t i = 0; i < n; ++i) {
-      p.runup_deg[static_cast<std::size_t>(joints_[i])] = x[i];
-      p.burst_deg_s[static_cast<std::size_t>(joints_[i])] = x[n + i];
+      const auto j = static_cast<std::size_t>(joints_[i]);
+      p.runup_deg[j] = x[i];
+      for (std::size_t s = 0; s < bursts_.size(); ++s) p.burst[s][j] = x[(1 + s) * n + i];
     }
     p.hand_open_step = hand_open_step;
     return p;
@@ -102,24 +106,30 @@ class PrimitiveObjective {
     std::vector<double> x(static_cast<std::size_t>(variables()));
     const std::size_t n = joints_.size();
     for (std::size_t i = 0; i < n; ++i) {
-      x[i] = p.runup_deg[static_cast<std::size_t>(joints_[i])];
-      x[n + i] = p.burst_deg_s[static_cast<std::size_t>(joints_[i])];
+      const auto j = static_cast<std::size_t>(joints_[i]);
+      x[i] = p.runup_deg[j];
+      for (std::size_t s = 0; s < bursts_.size(); ++s) x[(1 + s) * n + i] = p.burst[s][j];
     }
     return x;
   }
   void bounds(std::vector<double>& lo, std::vector<double>& hi) const {
     const std::size_t n = joints_.size();
-    lo.resize(2 * n);
-    hi.resize(2 * n);
+    lo.resize(static_cast<std::size_t>(variables()));
+    hi.resize(static_cast<std::size_t>(variables()));
     for (std::size_t i = 0; i < n; ++i) {
       const auto j = static_cast<std::size_t>(joints_[i]);
       // Run-up: within max_runup_deg and inside the soft limits minus the margin (from the setup posture).
       lo[i] = std::max(-o_.max_runup_deg, o_.limits.soft_min_deg[j] + o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
       hi[i] = std::min(o_.max_runup_deg, o_.limits.soft_max_deg[j] - o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
       if (lo[i] > hi[i]) lo[i] = hi[i] = 0;
+      if (!o_.plan_runup) lo[i] = hi[i] = std::clamp(o_.initial.runup_deg[j], lo[i], hi[i]);
+      // Each shape within the bound; where shapes overlap their sum may exceed it, which the joint-speed check of
+      // the commands (lancio-rt's limit) catches in plan validation.
       const double b = std::min(o_.max_burst_deg_s[j], o_.limits.max_command[j]);
-      lo[n + i] = -b;
-      hi[n + i] = b;
+      for (std::size_t s = 0; s < bursts_.size(); ++s) {
+        lo[(1 + s) * n + i] = -b;
+        hi[(1 + s) * n + i] = b;
+      }
     }
   }
 
@@ -145,16 +155,27 @@ class PrimitiveObjective {
       grad->assign(x.size(), 0.0);
       for (std::size_t i = 0; i < n; ++i) {
         (*grad)[i] = dU.col(joints_[i]).dot(runup_);
-        (*grad)[n + i] = dU.col(joints_[i]).dot(burst_);
+        for (std::size_t s = 0; s < bursts_.size(); ++s) (*grad)[(1 + s) * n + i] = dU.col(joints_[i]).dot(bursts_[s]);
       }
     }
+    // Regularisation toward the guess (planner.hpp).
+    double reg = 0;
+    const std::size_t n = joints_.size();
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      const double scale = i < n ? 10.0 : 50.0;
+      const double d = (x[i] - x0_[i]) / scale;
+      reg += o_.regularisation * d * d;
+      if (grad) (*grad)[i] += 2 * o_.regularisation * d / scale;
+    }
+    last_reg_ = reg;
     if (Y_out) *Y_out = Y;
     ++evaluations_;
-    return model_part + joint;
+    return model_part + joint + reg;
   }
   double last_zone() const { return last_zone_; }
   double last_joint() const { return last_joint_; }
   double last_task() const { return last_task_; }
+  double last_regularisation() const { return last_reg_; }
   int evaluations() const { return evaluations_; }
   const PrimitiveThrowOptions& options() const { return o_; }
 
@@ -162,10 +183,12 @@ class PrimitiveObjective {
   ForwardModel& model_;
   PrimitiveThrowOptions o_;
   Primitive base_;
-  Eigen::VectorXd runup_, burst_;
+  Eigen::VectorXd runup_;
+  std::vector<Eigen::VectorXd> bursts_;
   std::vector<int> joints_;
+  std::vector<double> x0_;
   LandingCost cost_;
-  double last_zone_ = 0, last_joint_ = 0, last_task_ = 0;
+  double last_zone_ = 0, last_joint_ = 0, last_task_ = 0, last_reg_ = 0;
   int evaluations_ = 0;
 };
 
@@ -267,7 +290,7 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   if (h_last < h_first)
     throw PlanRefused(fmt::format("primitive: {} steps leave no room for the {:.2f} s hand-open lead", K, o.hand_open_lead_s));
   const int h0 = o.initial.hand_open_step >= 0 ? o.initial.hand_open_step
-                                               : o.initial.burst_start() + o.initial.burst_steps / 2 -
+                                               : o.initial.burst_start() + o.initial.burst_span() / 2 -
                                                      static_cast<int>(std::lround(o.delay.mean_s / kDt));
   const auto t0 = std::chrono::steady_clock::now();
   const std::vector<double> x0 = obj.x_of(o.initial);

@@ -27,18 +27,21 @@ void check(const Primitive& p, int max_steps) {
   range("runup_steps", p.runup_steps, 10, 500);
   range("pause_steps", p.pause_steps, 0, 200);
   range("burst_steps", p.burst_steps, 4, 200);
+  range("burst shapes", p.shapes(), 1, 4);
   range("tail_steps", p.tail_steps, 0, 300);
   if (p.steps() > max_steps)
     throw std::invalid_argument(fmt::format("primitive: {} steps, more than a plan holds ({})", p.steps(), max_steps));
   if (p.hand_open_step >= p.steps())
     throw std::invalid_argument(fmt::format("primitive hand_open_step: {} is beyond its {} steps", p.hand_open_step, p.steps()));
-  for (int j = 0; j < 7; ++j)
-    if (!std::isfinite(p.runup_deg[j]) || !std::isfinite(p.burst_deg_s[j]))
-      throw std::invalid_argument(fmt::format("primitive: joint {} has a non-finite parameter", j));
+  for (int j = 0; j < 7; ++j) {
+    bool finite = std::isfinite(p.runup_deg[j]);
+    for (const Vec7& b : p.burst) finite = finite && std::isfinite(b[j]);
+    if (!finite) throw std::invalid_argument(fmt::format("primitive: joint {} has a non-finite parameter", j));
+  }
 }
 
 std::string to_json(const Primitive& p) {
-  nlohmann::json j = {{"runup_deg", p.runup_deg},     {"burst_deg_s", p.burst_deg_s}, {"runup_steps", p.runup_steps},
+  nlohmann::json j = {{"runup_deg", p.runup_deg},     {"burst_deg_s", p.burst},       {"runup_steps", p.runup_steps},
                       {"pause_steps", p.pause_steps}, {"burst_steps", p.burst_steps}, {"tail_steps", p.tail_steps},
                       {"hand_open_step", p.hand_open_step}};
   return j.dump();
@@ -49,7 +52,7 @@ Primitive primitive_from_json(const std::string& text) {
   try {
     const auto j = nlohmann::json::parse(text);
     p.runup_deg = j.at("runup_deg").get<Vec7>();
-    p.burst_deg_s = j.at("burst_deg_s").get<Vec7>();
+    p.burst = j.at("burst_deg_s").get<std::vector<Vec7>>();
     p.runup_steps = j.at("runup_steps").get<int>();
     p.pause_steps = j.at("pause_steps").get<int>();
     p.burst_steps = j.at("burst_steps").get<int>();
@@ -68,16 +71,20 @@ Eigen::VectorXd Primitive::runup_basis() const {
   return b;
 }
 
-Eigen::VectorXd Primitive::burst_basis() const {
+Eigen::VectorXd Primitive::burst_basis(int shape) const {
   Eigen::VectorXd b = Eigen::VectorXd::Zero(steps());
-  for (int i = 0; i < burst_steps; ++i) b[burst_start() + i] = raised_cosine(i, burst_steps);
+  for (int i = 0; i < burst_steps; ++i) b[shape_start(shape) + i] = raised_cosine(i, burst_steps);
   return b;
 }
 
 RowMatrix Primitive::commands() const {
-  const Eigen::VectorXd r = runup_basis(), b = burst_basis();
+  const Eigen::VectorXd r = runup_basis();
   RowMatrix u(steps(), 7);
-  for (int j = 0; j < 7; ++j) u.col(j) = r * runup_deg[j] + b * burst_deg_s[j];
+  for (int j = 0; j < 7; ++j) u.col(j) = r * runup_deg[j];
+  for (int i = 0; i < shapes(); ++i) {
+    const Eigen::VectorXd b = burst_basis(i);
+    for (int j = 0; j < 7; ++j) u.col(j) += b * burst[static_cast<std::size_t>(i)][j];
+  }
   return u;
 }
 

@@ -104,7 +104,7 @@ class NarxKernel {
   // two overloads can be mixed. Real-time safe: no allocation.
   Palm step(const Command& u, const Palm& y_now) {
     if (!model_) return detail::nan_palm();
-    y_line_[y_head_] = normalise_palm(y_now);
+    if (ny_ > 0) y_line_[y_head_] = normalise_palm(y_now);
     return advance(u);
   }
 
@@ -144,12 +144,12 @@ class NarxKernel {
     Eigen::Matrix<double, kOutputs, 1> yn = w.b2;
     yn.noalias() += w.w2 * hidden_act_;
 
-    y_head_ = y_head_ + 1 == ny_ ? 0 : y_head_ + 1;
     Palm y;
-    for (int a = 0; a < kOutputs; ++a) {
-      y_line_[y_head_][a] = yn[a];
-      y[a] = yn[a] * model_->output_norm.scale[a] + model_->output_norm.offset[a];
+    if (ny_ > 0) {
+      y_head_ = y_head_ + 1 == ny_ ? 0 : y_head_ + 1;
+      for (int a = 0; a < kOutputs; ++a) y_line_[y_head_][a] = yn[a];
     }
+    for (int a = 0; a < kOutputs; ++a) y[a] = yn[a] * model_->output_norm.scale[a] + model_->output_norm.offset[a];
     return y;
   }
 

@@ -7,7 +7,8 @@
 // Byte layout (all little-endian):
 //   0  magic "LNCM"          4  version u16 (1 or 2)   6  kind u8 (1 narx, 2 lstm)   7  flags u8 (v1: 0)
 //   8  inputs u16 (7)        10 outputs u16 (3)        12 hidden u16
-//   14 output_delays u16 (NARX ny in 1..8, LSTM 0)     16 input_delays u16 (NARX nu in 1..8, LSTM 0)
+//   14 output_delays u16 (NARX ny in 1..8, or 0 with the command integral; LSTM 0)
+//   16 input_delays u16 (NARX nu in 1..8, LSTM 0)
 //   18 reserved u16 (0)      20 dt_us u32 (model step) 24 weight_count u32 (must match the dimensions)
 //   28 normalisation f64: input_offset[7], input_scale[7], output_offset[3], output_scale[3]
 //   (flags & kFlagCommandIntegral) integral_offset[7], integral_scale[7]
@@ -26,7 +27,9 @@
 // the commands integrated since the plan start (deg for velocity joints: the commanded joint displacement from
 // the setup posture). With them the network knows where the arm is, not only where the palm is: the palm alone
 // (3 values) does not tell the 7-joint posture, and so not how a command will move the palm once the arm has
-// left the neighbourhood of the setup posture (throws do).
+// left the neighbourhood of the setup posture (throws do). With it a NARX may have no output delay at all
+// (ny = 0): the palm is then a function of where the commands put the arm and of their recent history only, and
+// no prediction error is fed back and accumulated over a long plan.
 //
 // Weight layout (f64, matrices row-major, i.e. PyTorch's tensor memory order):
 //   NARX: W1 (hidden x R), b1 (hidden), W2 (3 x hidden), b2 (3), with R = 3*ny + 7*nu (+ 7 with the command

@@ -246,6 +246,12 @@ struct PrimitiveThrowOptions {
   int hand_open_search = 8;              // hand-open steps screened: the guess's +- this
   Vec7 max_burst_deg_s{200, 200, 200, 200, 100, 100, 100};  // also bounded by limits.max_command
   double max_runup_deg = 40;             // per joint, and inside the soft limits minus limits.joint_margin_deg
+  // Stay near the guess: regularisation * sum_j ((runup_j - guess_j) / 10 deg)^2 + ((burst_j - guess_j) / 50 deg/s)^2
+  // (m^2, added to the expected squared miss). Throws have more joints than the landing has coordinates; without
+  // it the optimiser wanders along the directions that do not move the landing, following the model's errors, and
+  // neighbouring targets get unrelated plans (whose errors a calibration cannot learn).
+  double regularisation = 1e-5;
+  bool plan_runup = true;                // false: keep the guess's run-up posture, plan the burst only
   std::array<bool, 7> joints{true, true, true, true, true, true, true};
   const throwing::Calibration* calibration = nullptr;
   const throwing::Envelope* envelope = nullptr;  // a target outside it is refused (unless force)

@@ -31,23 +31,29 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 inline constexpr double kGravity = 9.81;  // m/s^2, along -Y
 
 // ---- the throw primitive -----------------------------------------------------------------------------------
+// The burst is a sum of raised cosines ("shapes"), each burst_steps long, shape i starting i * burst_steps / 2
+// after the first: one shape is a plain accelerate-peak-brake; more let the velocity profile be shaped (e.g. held,
+// or slowed down gently), which is what keeps a landing steady while the hand lets go at an uncertain instant.
 struct Primitive {
-  Vec7 runup_deg{};           // joint displacement from the setup posture to the run-up posture
-  Vec7 burst_deg_s{};         // peak joint velocity of the burst (its sign is its direction)
-  int runup_steps = 100;      // raised-cosine move to the run-up posture
-  int pause_steps = 15;       // at rest in the run-up posture
-  int burst_steps = 30;       // raised-cosine burst: accelerates, peaks at the middle, brakes to rest
-  int tail_steps = 30;        // at rest after the burst (the ball flies; the plan ends, lancio-rt holds)
-  int hand_open_step = -1;    // the step whose tick sends the hand-open command (-1: no release)
+  Vec7 runup_deg{};                        // joint displacement from the setup posture to the run-up posture
+  std::vector<Vec7> burst{Vec7{}};         // per shape, the peak joint velocity (deg/s; its sign its direction)
+  int runup_steps = 100;                   // raised-cosine move to the run-up posture
+  int pause_steps = 15;                    // at rest in the run-up posture
+  int burst_steps = 30;                    // each shape's length
+  int tail_steps = 30;                     // at rest after the burst (the ball flies; the plan ends)
+  int hand_open_step = -1;                 // the step whose tick sends the hand-open command (-1: no release)
 
-  int steps() const { return runup_steps + pause_steps + burst_steps + tail_steps; }
+  int shapes() const { return static_cast<int>(burst.size()); }
+  int shape_start(int i) const { return burst_start() + i * (burst_steps / 2); }
+  int burst_span() const { return burst_steps + (shapes() - 1) * (burst_steps / 2); }
+  int steps() const { return runup_steps + pause_steps + burst_span() + tail_steps; }
   int burst_start() const { return runup_steps + pause_steps; }
   // The plan's commands (steps() x 7, deg/s).
   RowMatrix commands() const;
-  // d commands / d parameters: commands = runup_basis * runup_deg^T + burst_basis * burst_deg_s^T per joint, both
-  // steps() long (the same shape for every joint).
+  // d commands / d parameters: commands(:, j) = runup_basis * runup_deg[j] + sum_i burst_basis(i) * burst[i][j],
+  // each steps() long (the same shape for every joint).
   Eigen::VectorXd runup_basis() const;
-  Eigen::VectorXd burst_basis() const;
+  Eigen::VectorXd burst_basis(int shape) const;
   // Joint excursion from the setup posture at the end of each step (deg), for the limit checks.
   RowMatrix excursion() const;
 };
