@@ -90,3 +90,50 @@ TEST(Eval, CliWritesJsonAndSvgPlots) {
   EXPECT_TRUE(fs::exists(dir / "plots" / "trial_2.svg"));
   EXPECT_EQ(ev::cli_eval(dir / "d.lncd", dir / "d.lncd", false, {}, {}, out, err), 1);  // not a model
 }
+
+// Zero usable trials is an error, not "0.000 mm"; an unreadable record is said loudly and the rest evaluated.
+TEST(Eval, CliRefusesZeroTrialsAndWarnsOfSkippedRecords) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("lancio_eval_zero_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const nx::NarxNet teacher = lancio::testing::make_teacher(4, 2, 2, 2);
+  const auto m = teacher.to_model_ptr();
+  std::vector<std::uint8_t> bytes(lancio::model::serialized_size(*m));
+  ASSERT_EQ(lancio::model::serialize(*m, bytes), bytes.size());
+  std::ofstream(dir / "m.lncm", std::ios::binary)
+      .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  lancio::dataset::write_dataset(dir / "empty.lncd", {}, {});
+  std::ostringstream out, err;
+  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "empty.lncd", true, {}, {}, out, err), 1);
+  EXPECT_NE(err.str().find("no readable kept trial"), std::string::npos) << err.str();
+  EXPECT_EQ(out.str(), "");
+  // One-step trials: no later palm to predict.
+  auto short_trials = lancio::testing::teacher_trials(teacher, 2, 1, 4);
+  lancio::dataset::write_dataset(dir / "short.lncd", {}, short_trials);
+  std::ostringstream out2, err2;
+  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "short.lncd", false, {}, {}, out2, err2), 1);
+  EXPECT_NE(err2.str().find("nothing to evaluate"), std::string::npos) << err2.str();
+  // The same for training.
+  std::ostringstream out3, err3;
+  EXPECT_EQ(nx::cli_train((dir / "empty.lncd").string(), (dir / "t.lncm").string(), {}, false, out3, err3),
+            1);
+  EXPECT_NE(err3.str().find("no readable kept trial"), std::string::npos) << err3.str();
+  EXPECT_FALSE(fs::exists(dir / "t.lncm"));
+  // One damaged record of three: a WARNING naming it, the other two evaluated.
+  const auto trials = lancio::testing::teacher_trials(teacher, 3, 120, 4);
+  lancio::dataset::write_dataset(dir / "d.lncd", {}, trials);
+  {
+    std::fstream f(dir / "d.lncd", std::ios::in | std::ios::out | std::ios::binary);
+    const auto middle =
+        static_cast<std::streamoff>(fs::file_size(dir / "d.lncd") / 2);  // inside the 2nd trial
+    f.seekg(middle);
+    const char c = static_cast<char>(f.get());
+    f.seekp(middle);
+    f.put(static_cast<char>(c ^ 0x20));
+  }
+  std::ostringstream out4, err4;
+  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {}, {}, out4, err4), 0) << err4.str();
+  EXPECT_NE(err4.str().find("WARNING"), std::string::npos) << err4.str();
+  EXPECT_NE(err4.str().find("1 unreadable record"), std::string::npos) << err4.str();
+  EXPECT_NE(out4.str().find("\"trials\": 2"), std::string::npos) << out4.str();
+}

@@ -347,10 +347,11 @@ SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoin
   std::size_t kept = 0, discarded = 0;
   std::map<std::string, std::size_t> reasons;
   if (o.resume) {
-    // The writer cuts a torn tail first; then count what the file holds.
+    // The writer cuts a torn last record (only that: unreadable records stay, every readable one is kept, and
+    // the trials that were in unreadable records are run again); then count what the file holds.
     dataset::ReadReport rep;
     writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::resume(o.out, &rep));
-    if (!rep.warning.empty() && o.progress) *o.progress << "babble: " << o.out << ": " << rep.warning << '\n';
+    if (o.progress) *o.progress << rep.warning;
     const dataset::DatasetReader reader(o.out);
     for (const auto& t : reader.all_trials()) {
       if (t.meta.kept) {

@@ -24,9 +24,14 @@ namespace lancio::dataset {
 namespace {
 
 constexpr std::array<char, 4> kFileMagic = {'L', 'N', 'C', 'D'};
-constexpr std::array<char, 4> kRecordMagic = {'T', 'R', 'L', '1'};
+constexpr std::array<char, 4> kRecordMagicV1 = {'T', 'R', 'L', '1'};
+constexpr std::array<char, 4> kRecordMagicV2 = {'T', 'R', 'L', '2'};
+constexpr std::size_t kHeaderV1 = 8;   // magic, payload_len
+constexpr std::size_t kHeaderV2 = 12;  // magic, payload_len, header CRC
 constexpr std::size_t kValuesPerStep = 2 * kJoints + kOutputs;
 constexpr std::size_t kFixedPayload = 4 + 8 + 1 + 1 + kJoints + 1 + 2 + 4;  // before reason/steps: see header
+constexpr std::size_t kMaxPayload =
+    kFixedPayload + 65535 + std::size_t{kMaxStepsPerTrial} * kValuesPerStep * 8;
 
 // Little-endian byte buffer helpers.
 struct Out {
@@ -62,7 +67,7 @@ std::vector<std::uint8_t> encode_header(const DatasetInfo& info) {
   if (info.description.size() > kMaxDescriptionBytes) throw DatasetError("dataset description too long");
   Out o;
   o.bytes(kFileMagic.data(), 4);
-  o.put<std::uint16_t>(kVersion);
+  o.put<std::uint16_t>(kVersion);  // new files are always written in the current version
   o.put<std::uint16_t>(0);
   o.put<std::uint32_t>(info.dt_us);
   o.put<std::uint32_t>(static_cast<std::uint32_t>(info.description.size()));
@@ -71,7 +76,7 @@ std::vector<std::uint8_t> encode_header(const DatasetInfo& info) {
   return o.b;
 }
 
-std::vector<std::uint8_t> encode_record(const Trial& t) {
+std::vector<std::uint8_t> encode_record(const Trial& t, std::uint16_t version) {
   if (t.steps.size() > kMaxStepsPerTrial) throw DatasetError("trial has too many steps");
   if (t.meta.reason.size() > 65535) throw DatasetError("discard reason too long");
   Out pl;
@@ -91,12 +96,19 @@ std::vector<std::uint8_t> encode_record(const Trial& t) {
     for (double v : s.palm) pl.put(v);
   }
   Out r;
-  r.b.reserve(pl.b.size() + 12);
-  r.bytes(kRecordMagic.data(), 4);
+  r.b.reserve(pl.b.size() + 16);
+  if (version == 1) {
+    r.bytes(kRecordMagicV1.data(), 4);
+    r.put<std::uint32_t>(static_cast<std::uint32_t>(pl.b.size()));
+    r.bytes(pl.b.data(), pl.b.size());
+    r.put<std::uint32_t>(crc32(std::span<const std::uint8_t>(r.b).subspan(4)));
+    return r.b;
+  }
+  r.bytes(kRecordMagicV2.data(), 4);
   r.put<std::uint32_t>(static_cast<std::uint32_t>(pl.b.size()));
+  r.put<std::uint32_t>(crc32(r.b));
   r.bytes(pl.b.data(), pl.b.size());
-  const std::uint32_t c = crc32(std::span<const std::uint8_t>(r.b).subspan(4));
-  r.put<std::uint32_t>(c);
+  r.put<std::uint32_t>(crc32(pl.b));
   return r.b;
 }
 
@@ -155,10 +167,104 @@ void write_all(int fd, const std::vector<std::uint8_t>& b, const std::string& wh
   if (::fsync(fd) != 0) throw DatasetError(fmt::format("fsync {}: {}", what, std::strerror(errno)));
 }
 
+// Writes bytes to a new file (refuses to replace one) and fsyncs it.
+void save_bytes(const std::filesystem::path& path, std::span<const std::uint8_t> bytes) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) throw DatasetError(fmt::format("cannot create {}: {}", path.string(), std::strerror(errno)));
+  try {
+    write_all(fd, std::vector<std::uint8_t>(bytes.begin(), bytes.end()), path.string());
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);
+}
+
 struct Parsed {
   DatasetInfo info;
   std::vector<Trial> trials;
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> extents;  // [offset, end) of each readable record
+  std::uint64_t header_bytes = 0;
   ReadReport report;
+};
+
+// The records of one format version: how to recognise, check and bound one at an offset.
+class RecordScanner {
+ public:
+  RecordScanner(const std::vector<std::uint8_t>& b, std::uint16_t version) : b_(b), v2_(version >= 2) {}
+
+  enum class Kind { good, bad, torn, none };
+  struct Result {
+    Kind kind = Kind::none;
+    std::uint64_t end = 0;  // good / bad: the end of the record (bad: only when its extent is known, else 0)
+    const char* why = "";
+  };
+
+  // What is at offset p (p < file size).
+  Result at(std::size_t p, Trial& t) const {
+    const std::size_t left = b_.size() - p;
+    const std::size_t header = v2_ ? kHeaderV2 : kHeaderV1;
+    if (left < header) {
+      // Too short for a header: the start of a record cut short, or not a record at all.
+      const std::size_t k = std::min<std::size_t>(left, 4);
+      return {std::memcmp(b_.data() + p, magic(), k) == 0 ? Kind::torn : Kind::none, 0, "torn record header"};
+    }
+    if (std::memcmp(b_.data() + p, magic(), 4) != 0) return {Kind::none, 0, "bad record magic"};
+    std::uint32_t len = 0;
+    std::memcpy(&len, b_.data() + p + 4, 4);
+    if (v2_) {
+      std::uint32_t hcrc = 0;
+      std::memcpy(&hcrc, b_.data() + p + 8, 4);
+      if (hcrc != crc32(std::span<const std::uint8_t>(b_.data() + p, 8)))
+        return {Kind::none, 0, "record header CRC mismatch"};
+      if (len < kFixedPayload || len > kMaxPayload) return {Kind::none, 0, "impossible record length"};
+      const std::uint64_t end = p + kHeaderV2 + std::uint64_t{len} + 4;
+      if (end > b_.size()) return {Kind::torn, 0, "torn record (the file ends inside it)"};
+      std::uint32_t pcrc = 0;
+      std::memcpy(&pcrc, b_.data() + end - 4, 4);
+      if (pcrc != crc32(std::span<const std::uint8_t>(b_.data() + p + kHeaderV2, len)))
+        return {Kind::bad, end, "record payload CRC mismatch"};
+      if (!decode_payload(b_.data() + p + kHeaderV2, len, t))
+        return {Kind::bad, end, "inconsistent record payload"};
+      return {Kind::good, end, ""};
+    }
+    // Version 1: the length is only covered by the CRC at the record's end.
+    if (len < kFixedPayload || len > kMaxPayload) return {Kind::none, 0, "impossible record length"};
+    const std::uint64_t end = p + kHeaderV1 + std::uint64_t{len} + 4;
+    if (end > b_.size()) return {Kind::torn, 0, "torn record (the file ends inside it)"};
+    std::uint32_t c = 0;
+    std::memcpy(&c, b_.data() + end - 4, 4);
+    if (c != crc32(std::span<const std::uint8_t>(b_.data() + p + 4, std::size_t{len} + 4)))
+      return {Kind::none, 0, "record CRC mismatch"};
+    if (!decode_payload(b_.data() + p + kHeaderV1, len, t))
+      return {Kind::none, 0, "inconsistent record payload"};
+    return {Kind::good, end, ""};
+  }
+
+  // The place to resynchronise after a bad stretch at p: the first later offset where a record starts whose
+  // start is proven (version 2: a valid header check; version 1: a whole valid record); the file size if
+  // none.
+  std::size_t next_record(std::size_t p) const {
+    const auto* m = reinterpret_cast<const std::uint8_t*>(magic());
+    for (auto it = b_.begin() + static_cast<std::ptrdiff_t>(p) + 1;;) {
+      it = std::search(it, b_.end(), m, m + 4);
+      if (it == b_.end()) break;
+      const auto q = static_cast<std::size_t>(it - b_.begin());
+      Trial scratch;
+      const Result r = at(q, scratch);
+      const bool proven = v2_ ? r.kind == Kind::good || r.kind == Kind::bad ||
+                                    (r.kind == Kind::torn && b_.size() - q >= kHeaderV2)
+                              : r.kind == Kind::good;
+      if (proven) return q;
+      ++it;
+    }
+    return b_.size();
+  }
+
+ private:
+  const char* magic() const { return v2_ ? kRecordMagicV2.data() : kRecordMagicV1.data(); }
+  const std::vector<std::uint8_t>& b_;
+  bool v2_;
 };
 
 Parsed parse(const std::vector<std::uint8_t>& b, const std::string& name) {
@@ -169,8 +275,11 @@ Parsed parse(const std::vector<std::uint8_t>& b, const std::string& name) {
     throw DatasetError(fmt::format("{}: not a lancio dataset (bad magic or too short)", name));
   in.pos = 4;
   const auto version = in.get<std::uint16_t>();
-  if (version != kVersion)
-    throw DatasetError(fmt::format("{}: dataset version {} not supported (expected {})", name, version, kVersion));
+  if (version < kOldestVersion || version > kVersion)
+    throw DatasetError(fmt::format(
+        "{}: dataset version {} not supported (this lancio reads versions {} to {}{})", name, version,
+        kOldestVersion, kVersion, version > kVersion ? "; a newer lancio wrote it" : ""));
+  out.report.version = version;
   (void)in.get<std::uint16_t>();
   out.info.dt_us = in.get<std::uint32_t>();
   const auto dl = in.get<std::uint32_t>();
@@ -179,49 +288,38 @@ Parsed parse(const std::vector<std::uint8_t>& b, const std::string& name) {
   out.info.description.assign(reinterpret_cast<const char*>(b.data() + in.pos), dl);
   in.pos += dl;
   const std::uint32_t want = crc32(std::span<const std::uint8_t>(b.data(), in.pos));
-  if (in.get<std::uint32_t>() != want) throw DatasetError(fmt::format("{}: header CRC mismatch", name));
+  if (in.get<std::uint32_t>() != want)
+    throw DatasetError(
+        fmt::format("{}: header CRC mismatch (the file header is damaged: its step and description "
+                    "cannot be trusted; nothing was changed)",
+                    name));
+  out.header_bytes = in.pos;
   out.report.valid_bytes = in.pos;
 
-  while (in.pos < in.n) {
-    const std::size_t start = in.pos;
-    auto stop = [&](const std::string& why) {
-      out.report.warning = fmt::format(
-          "{}: {} at byte {} ({} trailing bytes dropped); the {} complete trial(s) before it are kept", name, why,
-          start, b.size() - start, out.trials.size());
-    };
-    if (!in.ok(8)) {
-      stop("torn record header");
-      break;
-    }
-    if (std::memcmp(b.data() + start, kRecordMagic.data(), 4) != 0) {
-      stop("bad record magic");
-      break;
-    }
-    in.pos += 4;
-    const auto len = in.get<std::uint32_t>();
-    if (len < kFixedPayload || len > kFixedPayload + 65535 + std::size_t{kMaxStepsPerTrial} * kValuesPerStep * 8) {
-      stop("impossible record length");
-      break;
-    }
-    if (!in.ok(std::size_t{len} + 4)) {
-      stop("torn record (file ends inside it)");
-      break;
-    }
-    const std::uint32_t c = crc32(std::span<const std::uint8_t>(b.data() + start + 4, std::size_t{len} + 4));
-    in.pos += len;
-    if (in.get<std::uint32_t>() != c) {
-      stop("record CRC mismatch");
-      break;
-    }
+  const RecordScanner scan(b, version);
+  std::size_t p = in.pos;
+  while (p < b.size()) {
     Trial t;
-    if (!decode_payload(b.data() + start + 8, len, t)) {
-      stop("inconsistent record payload");
+    const RecordScanner::Result r = scan.at(p, t);
+    if (r.kind == RecordScanner::Kind::good) {
+      out.trials.push_back(std::move(t));
+      out.extents.emplace_back(p, r.end);
+      out.report.valid_bytes = r.end;
+      p = r.end;
+      continue;
+    }
+    // Unreadable: skip to the end of the record if its checked header says where, else to the next record.
+    const std::size_t next = r.kind == RecordScanner::Kind::bad ? r.end : scan.next_record(p);
+    if (r.kind == RecordScanner::Kind::torn && next == b.size()) {  // nothing readable after it: a torn tail
+      out.report.torn_bytes = b.size() - p;
       break;
     }
-    out.trials.push_back(std::move(t));
-    out.report.valid_bytes = in.pos;
+    out.report.skipped.push_back(
+        {p, next - p, r.kind == RecordScanner::Kind::torn ? "record length beyond a later record" : r.why});
+    p = next;
   }
   out.report.records = out.trials.size();
+  out.report.warning = describe_problems(out.report, name);
   return out;
 }
 
@@ -236,7 +334,38 @@ DatasetReader::DatasetReader(const std::filesystem::path& path) {
     if (t.meta.kept) kept_.push_back(t);
 }
 
-DatasetWriter DatasetWriter::create(const std::filesystem::path& path, const DatasetInfo& info, bool overwrite) {
+std::uint64_t ReadReport::skipped_bytes() const {
+  std::uint64_t n = 0;
+  for (const SkippedRecord& r : skipped) n += r.bytes;
+  return n;
+}
+
+std::string describe_problems(const ReadReport& r, const std::string& file) {
+  std::string s;
+  if (!r.skipped.empty()) {
+    s += fmt::format(
+        "WARNING: {}: {} unreadable record(s) skipped ({} bytes): the trials in them are missing; {} "
+        "readable record(s) kept\n",
+        file, r.skipped.size(), r.skipped_bytes(), r.records);
+    constexpr std::size_t kListed = 20;
+    for (std::size_t i = 0; i < r.skipped.size() && i < kListed; ++i)
+      s += fmt::format("WARNING:   at byte {}, {} bytes: {}\n", r.skipped[i].offset, r.skipped[i].bytes,
+                       r.skipped[i].why);
+    if (r.skipped.size() > kListed)
+      s += fmt::format("WARNING:   ... and {} more\n", r.skipped.size() - kListed);
+    s += fmt::format("WARNING:   the file is left as it is; `lancio dataset repair {}` moves them aside\n",
+                     file);
+  }
+  if (r.torn_bytes > 0)
+    s += fmt::format(
+        "warning: {}: the last record is torn ({} bytes at byte {}: a write cut short, e.g. by a crash); "
+        "it is ignored, and `lancio babble --resume` cuts it\n",
+        file, r.torn_bytes, r.file_bytes - r.torn_bytes);
+  return s;
+}
+
+DatasetWriter DatasetWriter::create(const std::filesystem::path& path, const DatasetInfo& info,
+                                    bool overwrite) {
   const int flags = O_WRONLY | O_CREAT | O_CLOEXEC | (overwrite ? O_TRUNC : O_EXCL);
   DatasetWriter w;
   w.fd_ = ::open(path.c_str(), flags, 0644);
@@ -247,18 +376,29 @@ DatasetWriter DatasetWriter::create(const std::filesystem::path& path, const Dat
 }
 
 DatasetWriter DatasetWriter::resume(const std::filesystem::path& path, ReadReport* report) {
-  Parsed p = parse(read_file(path), path.string());
+  const std::vector<std::uint8_t> bytes = read_file(path);
+  Parsed p = parse(bytes, path.string());
   DatasetWriter w;
   w.fd_ = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
   if (w.fd_ < 0) throw DatasetError(fmt::format("cannot open {}: {}", path.string(), std::strerror(errno)));
-  if (p.report.valid_bytes != p.report.file_bytes) {
-    if (::ftruncate(w.fd_, static_cast<off_t>(p.report.valid_bytes)) != 0 || ::fsync(w.fd_) != 0)
+  const std::uint64_t append_at = p.report.file_bytes - p.report.torn_bytes;
+  if (p.report.torn_bytes > 0) {
+    if (p.report.version == 1) {
+      // Version 1 cannot prove the record torn (its length is unchecked): keep the bytes before cutting them.
+      const std::filesystem::path aside = path.string() + fmt::format(".torn-at-{}", append_at);
+      save_bytes(aside, std::span<const std::uint8_t>(bytes).subspan(append_at));
+      p.report.warning +=
+          fmt::format("warning: {}: the cut bytes were saved to {}\n", path.string(), aside.string());
+    }
+    if (::ftruncate(w.fd_, static_cast<off_t>(append_at)) != 0 || ::fsync(w.fd_) != 0)
       throw DatasetError(fmt::format("cannot truncate {}: {}", path.string(), std::strerror(errno)));
-    p.report.warning += " (truncated for resume)";
+    p.report.warning += fmt::format("warning: {}: the torn last record was cut for resume ({} bytes)\n",
+                                    path.string(), p.report.torn_bytes);
   }
-  if (::lseek(w.fd_, static_cast<off_t>(p.report.valid_bytes), SEEK_SET) < 0)
+  if (::lseek(w.fd_, static_cast<off_t>(append_at), SEEK_SET) < 0)
     throw DatasetError(fmt::format("cannot seek {}: {}", path.string(), std::strerror(errno)));
   w.info_ = p.info;
+  w.version_ = p.report.version;
   w.records_ = p.trials.size();
   for (const Trial& t : p.trials) w.indices_.push_back(t.meta.index);
   if (report) *report = p.report;
@@ -266,7 +406,11 @@ DatasetWriter DatasetWriter::resume(const std::filesystem::path& path, ReadRepor
 }
 
 DatasetWriter::DatasetWriter(DatasetWriter&& o) noexcept
-    : fd_(o.fd_), records_(o.records_), indices_(std::move(o.indices_)), info_(std::move(o.info_)) {
+    : fd_(o.fd_),
+      records_(o.records_),
+      indices_(std::move(o.indices_)),
+      info_(std::move(o.info_)),
+      version_(o.version_) {
   o.fd_ = -1;
 }
 DatasetWriter& DatasetWriter::operator=(DatasetWriter&& o) noexcept {
@@ -276,11 +420,14 @@ DatasetWriter& DatasetWriter::operator=(DatasetWriter&& o) noexcept {
     records_ = o.records_;
     indices_ = std::move(o.indices_);
     info_ = std::move(o.info_);
+    version_ = o.version_;
     o.fd_ = -1;
   }
   return *this;
 }
-DatasetWriter::~DatasetWriter() { close(); }
+DatasetWriter::~DatasetWriter() {
+  close();
+}
 void DatasetWriter::close() {
   if (fd_ >= 0) ::close(fd_);
   fd_ = -1;
@@ -288,12 +435,13 @@ void DatasetWriter::close() {
 
 void DatasetWriter::append(const Trial& trial) {
   if (fd_ < 0) throw DatasetError("dataset writer is closed");
-  write_all(fd_, encode_record(trial), "dataset record");
+  write_all(fd_, encode_record(trial, version_), "dataset record");
   ++records_;
   indices_.push_back(trial.meta.index);
 }
 
-void write_dataset(const std::filesystem::path& path, const DatasetInfo& info, const std::vector<Trial>& trials) {
+void write_dataset(const std::filesystem::path& path, const DatasetInfo& info,
+                   const std::vector<Trial>& trials) {
   DatasetWriter w = DatasetWriter::create(path, info, true);
   for (const Trial& t : trials) w.append(t);
 }
@@ -367,15 +515,17 @@ Summary summarise(const std::vector<Trial>& all) {
   return s;
 }
 
-int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err) {
+int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
+             bool allow_skipped) {
   try {
     DatasetReader r(file);
     const Summary s = summarise(r.all_trials());
-    if (!r.report().warning.empty()) err << "warning: " << r.report().warning << '\n';
+    const ReadReport& rep = r.report();
+    err << rep.warning;
     if (json) {
       nlohmann::json j;
       j["file"] = file.string();
-      j["version"] = kVersion;
+      j["version"] = rep.version;
       j["dt_us"] = r.info().dt_us;
       j["description"] = r.info().description;
       j["records"] = r.all_trials().size();
@@ -390,10 +540,17 @@ int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, st
         j["command_min"] = s.command_min;
         j["command_max"] = s.command_max;
       }
-      j["file_bytes"] = r.report().file_bytes;
-      j["valid_bytes"] = r.report().valid_bytes;
-      j["dropped_bytes"] = r.report().dropped_bytes();
-      j["warning"] = r.report().warning;
+      j["file_bytes"] = rep.file_bytes;
+      j["valid_bytes"] = rep.valid_bytes;
+      j["dropped_bytes"] = rep.dropped_bytes();
+      j["skipped_records"] = rep.skipped.size();
+      j["skipped_bytes"] = rep.skipped_bytes();
+      nlohmann::json skipped = nlohmann::json::array();
+      for (const SkippedRecord& k : rep.skipped)
+        skipped.push_back({{"offset", k.offset}, {"bytes", k.bytes}, {"why", k.why}});
+      j["skipped"] = skipped;
+      j["torn_bytes"] = rep.torn_bytes;
+      j["warning"] = rep.warning;
       nlohmann::json trials = nlohmann::json::array();
       for (const Trial& t : r.all_trials()) {
         nlohmann::json tj;
@@ -411,16 +568,70 @@ int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, st
       j["trials"] = trials;
       out << j.dump(2) << '\n';
     } else {
-      out << fmt::format("{}: lancio dataset v{}, dt {} us\n", file.string(), kVersion, r.info().dt_us);
+      out << fmt::format("{}: lancio dataset v{}, dt {} us\n", file.string(), rep.version, r.info().dt_us);
       if (!r.info().description.empty()) out << "description: " << r.info().description << '\n';
       out << fmt::format("trials: {} kept, {} discarded ({} kept steps, {:.1f} s)\n", s.kept, s.discarded,
                          s.steps_kept, static_cast<double>(s.steps_kept) * r.info().dt_us * 1e-6);
       for (const auto& [k, v] : s.discard_reasons) out << fmt::format("  discarded ({}): {}\n", k, v);
       if (s.kept > 0)
-        out << fmt::format("palm range: x [{:.4f}, {:.4f}] y [{:.4f}, {:.4f}] z [{:.4f}, {:.4f}] m\n", s.palm_min[0],
-                           s.palm_max[0], s.palm_min[1], s.palm_max[1], s.palm_min[2], s.palm_max[2]);
-      out << fmt::format("bytes: {} ({} valid)\n", r.report().file_bytes, r.report().valid_bytes);
+        out << fmt::format("palm range: x [{:.4f}, {:.4f}] y [{:.4f}, {:.4f}] z [{:.4f}, {:.4f}] m\n",
+                           s.palm_min[0], s.palm_max[0], s.palm_min[1], s.palm_max[1], s.palm_min[2],
+                           s.palm_max[2]);
+      out << fmt::format("records: {} readable, {} unreadable ({} bytes skipped), torn tail {} bytes\n",
+                         r.all_trials().size(), rep.skipped.size(), rep.skipped_bytes(), rep.torn_bytes);
+      out << fmt::format("bytes: {} ({} valid)\n", rep.file_bytes, rep.valid_bytes);
     }
+    if (!rep.skipped.empty() && !allow_skipped) {
+      err << fmt::format(
+          "error: {}: {} unreadable record(s): the dataset holds fewer trials than were recorded "
+          "(--allow-skipped accepts that)\n",
+          file.string(), rep.skipped.size());
+      return 1;
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    err << "error: " << e.what() << '\n';
+    return 1;
+  }
+}
+
+int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err) {
+  try {
+    const std::vector<std::uint8_t> bytes = read_file(file);
+    const Parsed p = parse(bytes, file.string());
+    const ReadReport& rep = p.report;
+    if (rep.skipped.empty() && rep.torn_bytes == 0) {
+      out << fmt::format("{}: nothing to repair ({} readable records)\n", file.string(), rep.records);
+      return 0;
+    }
+    err << rep.warning;
+    // The bad stretches first, each to its own new file: if anything fails from here on, FILE is unchanged.
+    std::vector<std::pair<std::uint64_t, std::uint64_t>> bad;
+    for (const SkippedRecord& k : rep.skipped) bad.emplace_back(k.offset, k.bytes);
+    if (rep.torn_bytes > 0) bad.emplace_back(rep.file_bytes - rep.torn_bytes, rep.torn_bytes);
+    for (const auto& [offset, n] : bad) {
+      const std::filesystem::path aside = file.string() + fmt::format(".unreadable-at-{}", offset);
+      save_bytes(aside, std::span<const std::uint8_t>(bytes).subspan(offset, n));
+      out << fmt::format("moved {} bytes at byte {} to {}\n", n, offset, aside.string());
+    }
+    // The header and every readable record, byte for byte, into a new file that then replaces FILE.
+    std::vector<std::uint8_t> clean(bytes.begin(),
+                                    bytes.begin() + static_cast<std::ptrdiff_t>(p.header_bytes));
+    for (const auto& [from, to] : p.extents)
+      clean.insert(clean.end(), bytes.begin() + static_cast<std::ptrdiff_t>(from),
+                   bytes.begin() + static_cast<std::ptrdiff_t>(to));
+    const std::filesystem::path tmp = file.string() + ".repair-tmp";
+    std::filesystem::remove(tmp);
+    save_bytes(tmp, clean);
+    std::filesystem::rename(tmp, file);
+    const std::filesystem::path dir =
+        file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
+    if (const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dfd >= 0) {
+      (void)::fsync(dfd);
+      ::close(dfd);
+    }
+    out << fmt::format("{}: {} readable records kept, {} bytes moved aside\n", file.string(), rep.records,
+                       rep.dropped_bytes());
     return 0;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
@@ -432,7 +643,7 @@ int cli_export_csv(const std::filesystem::path& file, const std::filesystem::pat
                    std::ostream& err) {
   try {
     DatasetReader r(file);
-    if (!r.report().warning.empty()) err << "warning: " << r.report().warning << '\n';
+    err << r.report().warning;
     std::ofstream f(csv);
     if (!f) throw DatasetError(fmt::format("cannot write {}", csv.string()));
     export_csv(r.all_trials(), r.info().dt_us, f);
@@ -451,13 +662,16 @@ int cli_split(const std::filesystem::path& file, const std::filesystem::path& tr
               std::ostream& err) {
   try {
     DatasetReader r(file);
-    if (!r.report().warning.empty()) err << "warning: " << r.report().warning << '\n';
+    err << r.report().warning;
+    if (r.trials().size() < 2)
+      throw DatasetError(fmt::format("{}: {} readable kept trial(s): a split needs at least 2 (one per part)",
+                                     file.string(), r.trials().size()));
     const Split s = split(r.trials(), ratio, seed);
     DatasetInfo info = r.info();
     write_dataset(train, info, s.train);
     write_dataset(test, info, s.test);
-    out << fmt::format("split {} kept trials (seed {}, ratio {}): {} -> {}, {} -> {}\n", r.trials().size(), seed,
-                       ratio, s.train.size(), train.string(), s.test.size(), test.string());
+    out << fmt::format("split {} kept trials (seed {}, ratio {}): {} -> {}, {} -> {}\n", r.trials().size(),
+                       seed, ratio, s.train.size(), train.string(), s.test.size(), test.string());
     return 0;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
@@ -469,8 +683,8 @@ int cli_split(const std::filesystem::path& file, const std::filesystem::path& tr
 
 namespace lancio::dataset {
 
-int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path, std::ostream& out,
-              std::ostream& err) {
+int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
+              std::ostream& out, std::ostream& err) {
   try {
     if (std::filesystem::exists(out_path))
       throw DatasetError(out_path.string() + ": exists (merge writes a new file; nothing was changed)");
@@ -480,12 +694,13 @@ int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::pat
     std::size_t kept = 0;
     for (std::size_t i = 0; i < inputs.size(); ++i) {
       DatasetReader r(inputs[i]);
-      if (!r.report().warning.empty()) err << "warning: " << inputs[i] << ": " << r.report().warning << '\n';
+      err << r.report().warning;
       if (i == 0) info.dt_us = r.info().dt_us;
       if (r.info().dt_us != info.dt_us)
         throw DatasetError(fmt::format("{}: step {} us differs from {}'s {} us", inputs[i], r.info().dt_us,
                                        inputs[0], info.dt_us));
-      inputs_json.push_back({{"file", inputs[i]}, {"trials", r.all_trials().size()}, {"description", r.info().description}});
+      inputs_json.push_back(
+          {{"file", inputs[i]}, {"trials", r.all_trials().size()}, {"description", r.info().description}});
       all.insert(all.end(), r.all_trials().begin(), r.all_trials().end());
       kept += r.trials().size();
     }

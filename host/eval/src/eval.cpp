@@ -216,11 +216,18 @@ int cli_eval(const std::filesystem::path& model_path, const std::filesystem::pat
   try {
     const auto m = load_model(model_path);
     dataset::DatasetReader reader(data);
-    if (!reader.report().warning.empty()) err << "warning: " << reader.report().warning << '\n';
+    err << reader.report().warning;
+    if (reader.trials().empty())
+      throw std::runtime_error(fmt::format("{}: no readable kept trial to evaluate on", data.string()));
     if (m->dt_us != reader.info().dt_us)
       err << fmt::format("warning: model step {} us differs from the dataset's {} us\n", m->dt_us,
                          reader.info().dt_us);
     const EvalResult r = evaluate(*m, reader.trials(), reader.info().dt_us);
+    if (r.predictions == 0)
+      throw std::runtime_error(
+          fmt::format("{}: none of its {} kept trials is longer than the model's delays: nothing "
+                      "to evaluate",
+                      data.string(), reader.trials().size()));
     out << (json ? to_json(r) : to_text(r));
     if (json) out << '\n';
     if (!plot_trials.empty()) {

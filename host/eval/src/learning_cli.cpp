@@ -8,10 +8,19 @@
 namespace lancio::host {
 
 LearningCommands::LearningCommands(CLI::App& app) {
-  dataset_ = app.add_subcommand("dataset", "babbling datasets: info, CSV export, train/test split, merge");
+  dataset_ =
+      app.add_subcommand("dataset", "babbling datasets: info, CSV export, train/test split, merge, repair");
   dataset_->require_subcommand(1);
-  info_ = dataset_->add_subcommand("info", "summarise a dataset (trials kept/discarded, ranges, torn tail)");
+  info_ =
+      dataset_->add_subcommand("info",
+                               "summarise a dataset (trials kept/discarded, ranges, unreadable records, torn "
+                               "tail); exit 1 if records had to be skipped");
   info_->add_option("FILE", file_, "dataset file")->required()->check(CLI::ExistingFile);
+  info_->add_flag("--allow-skipped", allow_skipped_, "exit 0 even when unreadable records were skipped");
+  repair_ = dataset_->add_subcommand(
+      "repair",
+      "move unreadable records and a torn tail aside (FILE.unreadable-at-OFFSET), keep every readable one");
+  repair_->add_option("FILE", file_, "dataset file")->required()->check(CLI::ExistingFile);
   export_ = dataset_->add_subcommand("export-csv", "one CSV row per step: trial,index,step,t,kept,u0..u6,q0..q6,x,y,z");
   export_->add_option("FILE", file_, "dataset file")->required()->check(CLI::ExistingFile);
   export_->add_option("--out", csv_, "CSV file to write")->required();
@@ -58,7 +67,8 @@ LearningCommands::LearningCommands(CLI::App& app) {
 }
 
 std::optional<int> LearningCommands::run(bool json, std::ostream& out, std::ostream& err) {
-  if (*info_) return dataset::cli_info(file_, json, out, err);
+  if (*info_) return dataset::cli_info(file_, json, out, err, allow_skipped_);
+  if (*repair_) return dataset::cli_repair(file_, out, err);
   if (*export_) return dataset::cli_export_csv(file_, csv_, out, err);
   if (*merge_) return dataset::cli_merge(merge_inputs_, merge_out_, out, err);
   if (*split_) return dataset::cli_split(file_, train_path_, test_path_, ratio_, seed_, out, err);

@@ -51,7 +51,7 @@ int run_train_lstm(const TrainLstmArgs& a, bool json, std::ostream& out, std::os
   std::uint32_t dt_us = 10000;
   try {
     dataset::DatasetReader reader(a.data);
-    if (!reader.report().warning.empty()) fmt::print(err, "{}: {}\n", a.data, reader.report().warning);
+    err << reader.report().warning;
     trials = reader.trials();
     dt_us = reader.info().dt_us;
   } catch (const std::exception& e) {
@@ -59,7 +59,8 @@ int run_train_lstm(const TrainLstmArgs& a, bool json, std::ostream& out, std::os
     return 1;
   }
   if (trials.size() < 2) {
-    fmt::print(err, "lancio: {} has {} kept trials; training needs at least 2\n", a.data, trials.size());
+    fmt::print(err, "lancio: {} has {} readable kept trials; training needs at least 2\n", a.data,
+               trials.size());
     return 1;
   }
   o.dt_us = dt_us;

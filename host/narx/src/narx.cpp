@@ -757,7 +757,9 @@ int cli_train(const std::string& data, const std::string& out_path, const TrainO
               std::ostream& out, std::ostream& err, const std::string& init_model) {
   try {
     dataset::DatasetReader reader(data);
-    if (!reader.report().warning.empty()) err << "warning: " << reader.report().warning << '\n';
+    err << reader.report().warning;
+    if (reader.trials().empty())
+      throw std::runtime_error(fmt::format("{}: no readable kept trial to train on", data));
     TrainOptions o = options;
     if (!init_model.empty()) {
       std::ifstream f(init_model, std::ios::binary);

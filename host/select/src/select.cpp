@@ -382,14 +382,15 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
   std::vector<dataset::Trial> trials;
   try {
     dataset::DatasetReader reader(a.data);
-    if (!reader.report().warning.empty()) fmt::print(err, "{}: {}\n", a.data, reader.report().warning);
+    err << reader.report().warning;
     trials = reader.trials();
   } catch (const std::exception& e) {
     fmt::print(err, "lancio: {}\n", e.what());
     return 1;
   }
   if (trials.size() < 2) {
-    fmt::print(err, "lancio: {} has {} kept trials; selection needs at least 2\n", a.data, trials.size());
+    fmt::print(err, "lancio: {} has {} readable kept trials; selection needs at least 2\n", a.data,
+               trials.size());
     return 1;
   }
   const dataset::Split sp = dataset::split(trials, o.ratio, o.split_seed);

@@ -1,6 +1,6 @@
 #pragma once
-// Babbling datasets (DESIGN.md "Plans, models, datasets"; issue 4): trials of (command, joint positions, palm)
-// at the model step (10 ms), appended trial by trial, crash-safe and resumable, exportable to CSV.
+// Babbling datasets (DESIGN.md "Plans, models, datasets"; issue 4): trials of (command, joint positions,
+// palm) at the model step (10 ms), appended trial by trial, crash-safe and resumable, exportable to CSV.
 //
 // Time alignment of a trial with N steps (the same convention as the plan and the NARX kernel):
 //   steps[k].command  u(k): applied during tick k, i.e. over [t_k, t_k + dt) (deg/s or Nm, per meta.modes);
@@ -14,19 +14,27 @@
 // DatasetReader::trials() returns the kept trials only (what training and evaluation use); all_trials()
 // returns every record.
 //
-// File format (little-endian), version 1:
-//   header: magic "LNCD" | version u16 (1) | reserved u16 (0) | dt_us u32 | description_len u32 |
+// File format (little-endian), version 2 (version 1 files are read and resumed too):
+//   header: magic "LNCD" | version u16 (2) | reserved u16 (0) | dt_us u32 | description_len u32 |
 //           description bytes (UTF-8, free text, typically JSON: profile, babbling parameters) |
 //           CRC-32 u32 of every header byte before it.
 //   then records, one per trial, each written with one write() and fsync()ed:
-//           magic "TRL1" | payload_len u32 | payload | CRC-32 u32 of (payload_len, payload)
+//           magic "TRL2" | payload_len u32 | CRC-32 u32 of (magic, payload_len) | payload | CRC-32 u32 of
+//           payload
 //   payload: index u32 | seed u64 | sinusoids u8 | kept u8 | modes u8[7] (plan::JointMode bytes) |
 //            reserved u8 | reason_len u16 | reason bytes | steps u32 | steps x 17 f64
 //            (command[7], joints[7], palm[3] per step).
-// A reader stops at the first record that is incomplete (torn by a crash mid-write), has a bad magic, an
-// impossible length or a bad CRC: every complete record before it is returned, the rest is reported in
-// ReadReport (warning text, byte offset of the valid end, bytes dropped). DatasetWriter::resume() truncates
-// the file at that offset before appending.
+//   Version 1 records: magic "TRL1" | payload_len u32 | payload | CRC-32 u32 of (payload_len, payload);
+//   without a check of the length alone, a torn last record cannot be told from a complete one with a damaged
+//   length.
+//
+// Every record is checked on its own. A reader skips a bad one and resynchronises on the next good record
+// (the next record magic with a valid header check), so one damaged record costs that record only:
+//   - skipped: a stretch that is not a readable record (bad magic, header check, payload CRC, inconsistent
+//     payload). It stays in the file as it is; ReadReport::skipped says where, how long and why.
+//   - torn: the last record is incomplete (its checked header says it is longer than what the file holds):
+//     a write cut short by a crash. DatasetWriter::resume() cuts it (and only it) before appending.
+// A bad file header is an error (DatasetError): without it the step and the description are unknown.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -40,12 +48,13 @@
 
 namespace lancio::dataset {
 
-inline constexpr int kJoints = 7;   // arm joints: commands and joint positions
-inline constexpr int kOutputs = 3;  // palm xyz
-inline constexpr std::uint16_t kVersion = 1;
+inline constexpr int kJoints = 7;                   // arm joints: commands and joint positions
+inline constexpr int kOutputs = 3;                  // palm xyz
+inline constexpr std::uint16_t kVersion = 2;        // what the writer creates
+inline constexpr std::uint16_t kOldestVersion = 1;  // the oldest it reads and resumes
 inline constexpr std::uint32_t kDefaultDtUs = 10000;
-inline constexpr std::uint32_t kMaxStepsPerTrial = 1u << 20;       // sanity bound on a record
-inline constexpr std::uint32_t kMaxDescriptionBytes = 1u << 20;    // sanity bound on the header
+inline constexpr std::uint32_t kMaxStepsPerTrial = 1u << 20;     // sanity bound on a record
+inline constexpr std::uint32_t kMaxDescriptionBytes = 1u << 20;  // sanity bound on the header
 
 using Vec7 = std::array<double, kJoints>;
 using Vec3 = std::array<double, kOutputs>;
@@ -81,24 +90,42 @@ struct DatasetInfo {
   std::string description;  // free text (JSON by convention): sim profile, babbling parameters, ...
 };
 
-// What reading found at the end of the file.
-struct ReadReport {
-  std::size_t records = 0;      // complete, CRC-valid records (kept + discarded)
-  std::uint64_t valid_bytes = 0;  // offset just past the last complete record (header included)
-  std::uint64_t file_bytes = 0;
-  std::uint64_t dropped_bytes() const { return file_bytes - valid_bytes; }
-  std::string warning;          // empty if the file ended cleanly on a record boundary
+// A stretch of the file that is not a readable record (left in the file as it is).
+struct SkippedRecord {
+  std::uint64_t offset = 0;  // byte offset in the file
+  std::uint64_t bytes = 0;   // up to the next readable record (or the end of the file)
+  std::string why;           // e.g. "payload CRC mismatch"
 };
 
-// Reads a whole dataset file. Throws DatasetError if the file cannot be read or its header is bad; a torn or
-// corrupt tail is not an error (see ReadReport).
+// What reading found besides the readable records.
+struct ReadReport {
+  std::uint16_t version = kVersion;  // the file's format version
+  std::size_t records = 0;           // readable, CRC-valid records (kept + discarded)
+  std::uint64_t valid_bytes = 0;     // offset just past the last readable record (header included)
+  std::uint64_t file_bytes = 0;
+  std::vector<SkippedRecord> skipped;  // unreadable records, in file order
+  std::uint64_t torn_bytes = 0;  // incomplete last record (a crash mid-write), at file_bytes - torn_bytes
+  std::uint64_t skipped_bytes() const;
+  std::uint64_t dropped_bytes() const {
+    return skipped_bytes() + torn_bytes;
+  }                     // bytes no trial was read from
+  std::string warning;  // empty if every byte after the header belongs to a readable record
+};
+
+// The lines to print for a report: "" when the file is clean, else one "warning:" line for a torn tail and a
+// WARNING block naming every skipped record and what it means (the trials a user has are fewer than
+// recorded).
+std::string describe_problems(const ReadReport& report, const std::string& file);
+
+// Reads a whole dataset file. Throws DatasetError if the file cannot be read or its header is bad; torn and
+// skipped records are not errors (see ReadReport): the caller decides what to tell the user.
 class DatasetReader {
  public:
   explicit DatasetReader(const std::filesystem::path& path);
 
   const DatasetInfo& info() const { return info_; }
-  const std::vector<Trial>& trials() const { return kept_; }      // kept trials, file order
-  const std::vector<Trial>& all_trials() const { return all_; }   // every record, file order
+  const std::vector<Trial>& trials() const { return kept_; }     // kept trials, file order
+  const std::vector<Trial>& all_trials() const { return all_; }  // every record, file order
   const ReadReport& report() const { return report_; }
 
  private:
@@ -111,9 +138,12 @@ class DatasetReader {
 class DatasetWriter {
  public:
   // Creates a new file (fails if it exists unless overwrite) and writes the header.
-  static DatasetWriter create(const std::filesystem::path& path, const DatasetInfo& info, bool overwrite = false);
-  // Opens an existing file for appending: reads it, truncates a torn/corrupt tail (report->warning says so),
-  // and positions at the end. trials_in_file() then says how many complete records exist.
+  static DatasetWriter create(const std::filesystem::path& path, const DatasetInfo& info,
+                              bool overwrite = false);
+  // Opens an existing file for appending: reads it, cuts a torn last record (report->warning says so; in a
+  // version 1 file, where a torn record cannot be told from a damaged one, the cut bytes are first saved to
+  // PATH.torn-at-OFFSET), and appends at the end: skipped records stay where they are, and every readable
+  // record is kept. New records are written in the file's version. trials_in_file() counts readable records.
   static DatasetWriter resume(const std::filesystem::path& path, ReadReport* report = nullptr);
 
   DatasetWriter(DatasetWriter&& other) noexcept;
@@ -138,10 +168,12 @@ class DatasetWriter {
   std::size_t records_ = 0;
   std::vector<std::uint32_t> indices_;
   DatasetInfo info_;
+  std::uint16_t version_ = kVersion;
 };
 
 // Writes a whole dataset (header + every trial) to path (overwriting).
-void write_dataset(const std::filesystem::path& path, const DatasetInfo& info, const std::vector<Trial>& trials);
+void write_dataset(const std::filesystem::path& path, const DatasetInfo& info,
+                   const std::vector<Trial>& trials);
 
 // Seeded split by trial: a random permutation of the trials (std::mt19937_64(seed), Fisher-Yates), the first
 // round(ratio * n) go to train (at least 1 and at most n-1 when n >= 2), the rest to test; each part keeps
@@ -159,20 +191,28 @@ void export_csv(const std::vector<Trial>& trials, std::uint32_t dt_us, std::ostr
 struct Summary {
   std::size_t kept = 0, discarded = 0, steps_kept = 0;
   std::vector<std::pair<std::string, std::size_t>> discard_reasons;  // reason -> count
-  Vec3 palm_min{}, palm_max{};        // over kept steps
-  Vec7 command_min{}, command_max{};  // over kept steps
+  Vec3 palm_min{}, palm_max{};                                       // over kept steps
+  Vec7 command_min{}, command_max{};                                 // over kept steps
 };
 Summary summarise(const std::vector<Trial>& all_trials);
 
 // Command-line entry points (`lancio dataset ...`). Return the process exit status; messages go to out/err.
-int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err);
+// Every one prints describe_problems() of its input(s) on err.
+// `info`: exit 1 when records were skipped (the counts and places are printed) unless allow_skipped.
+int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
+             bool allow_skipped = false);
 int cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv, std::ostream& out,
                    std::ostream& err);
 // `lancio dataset merge A B ... --out C`: every record (kept and discarded) of the inputs in order into a new
 // file; the inputs must share dt_us; the description records each input's name and description. Trial indices
 // are kept as they were (they may repeat across inputs: a merged file is for training, not for --resume).
-int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path, std::ostream& out,
-              std::ostream& err);
+int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
+              std::ostream& out, std::ostream& err);
+// `repair FILE`: moves every skipped record and a torn tail aside, each to FILE.unreadable-at-OFFSET (raw
+// bytes), then replaces FILE (atomically: a new file, fsync, rename) by its header and readable records,
+// unchanged. Nothing to repair: exit 0, FILE untouched.
+int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err);
+// `split`: an error (exit 1) when fewer than 2 kept trials can be read.
 int cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
               const std::filesystem::path& test, double ratio, std::uint64_t seed, std::ostream& out,
               std::ostream& err);

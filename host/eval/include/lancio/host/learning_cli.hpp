@@ -30,7 +30,8 @@ class LearningCommands {
   CLI::App& train_command() { return *train_; }
 
  private:
-  CLI::App *dataset_ = nullptr, *info_ = nullptr, *export_ = nullptr, *split_ = nullptr, *merge_ = nullptr;
+  CLI::App *dataset_ = nullptr, *info_ = nullptr, *export_ = nullptr, *split_ = nullptr, *merge_ = nullptr,
+           *repair_ = nullptr;
   std::vector<std::string> merge_inputs_;
   std::string merge_out_;
   CLI::App *train_ = nullptr, *train_narx_ = nullptr, *eval_ = nullptr;
@@ -38,6 +39,7 @@ class LearningCommands {
   double ratio_ = 0.7;
   std::uint64_t seed_ = 1;
   bool json_local_ = false;
+  bool allow_skipped_ = false;
   narx::TrainOptions train_options_;
   std::vector<std::uint32_t> plot_trials_;
 };
