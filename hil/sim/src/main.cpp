@@ -5,6 +5,7 @@
 #include <time.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -50,6 +51,7 @@ int main(int argc, char** argv) {
   std::string mode = "lockstep", profile = "ideal", log_path;
   std::uint64_t seed = 1;
   double drop = 0, delay_ms = 0, corrupt = 0;
+  int delay_ticks = 0;
   std::vector<std::string> mutes;
   double bus_off_at = -1, duration = -1;
   bool quiet = false;
@@ -78,8 +80,18 @@ int main(int argc, char** argv) {
   app.add_option("--drop", drop, "probability to lose each robot frame, received or sent (0..1)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
-  app.add_option("--delay-ms", delay_ms, "extra latency of every sent robot frame, ms of simulated time (1 ms steps)")
+  app.add_option(
+         "--delay-ms", delay_ms,
+         "realtime mode: extra latency of every sent robot frame, ms of simulated time (1 ms steps); in "
+         "lockstep use --delay-ticks")
       ->check(CLI::Range(0.0, 10000.0))
+      ->capture_default_str();
+  app.add_option(
+         "--delay-ticks", delay_ticks,
+         "lockstep mode: every robot frame sent during or after TICK k leaves at TICK k+N (before that "
+         "tick's own state), so lancio-rt sees the state N ticks late; replies before the first TICK "
+         "(discovery) leave at once")
+      ->check(CLI::Range(0, 1000))
       ->capture_default_str();
   app.add_option("--mute-board", mutes,
                  "ADDR@SECONDS: from that simulated time board ADDR (1-8, or 14 = tracker) is silent: no replies, no "
@@ -100,6 +112,19 @@ int main(int argc, char** argv) {
   config.seed = seed;
   config.drop = drop;
   config.delay_ms = delay_ms;
+  config.delay_ticks = delay_ticks;
+  if (config.mode == RunMode::lockstep && delay_ms > 0) {
+    std::fprintf(
+        stderr,
+        "lancio-sim: --delay-ms is a delay in time, which only passes with TICKs in lockstep: use "
+        "--delay-ticks N (a frame leaves N ticks later; %g ms at 10 ms per tick is --delay-ticks %d)\n",
+        delay_ms, static_cast<int>(std::ceil(delay_ms / 10.0 - 1e-9)));
+    return 2;
+  }
+  if (config.mode == RunMode::realtime && delay_ticks > 0) {
+    std::fprintf(stderr, "lancio-sim: --delay-ticks is for --mode lockstep; in realtime use --delay-ms D\n");
+    return 2;
+  }
   config.corrupt = corrupt;
   for (const std::string& m : mutes) {
     const auto at = m.find('@');

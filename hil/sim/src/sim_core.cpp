@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <numbers>
 #include <span>
+#include <stdexcept>
 #include <utility>
 
 #include "lancio/common/protocol.hpp"
@@ -95,6 +96,14 @@ SimCore::SimCore(const SimConfig& config, can::Bus& bus)
       fault_rng_(stream_seed(config.seed, 3)),
       release_rng_(stream_seed(config.seed, 4)),
       tracker_rng_(stream_seed(config.seed, 5)) {
+  if (config_.delay_ms < 0 || config_.delay_ticks < 0) throw std::invalid_argument("a delay must be >= 0");
+  if (config_.mode == RunMode::lockstep && config_.delay_ms > 0)
+    throw std::invalid_argument(
+        "a delay in ms needs realtime mode; in lockstep, time advances by TICKs: use a delay in "
+        "ticks (lancio-sim --delay-ticks N)");
+  if (config_.mode == RunMode::realtime && config_.delay_ticks > 0)
+    throw std::invalid_argument(
+        "a delay in ticks needs lockstep mode; in realtime use a delay in ms (lancio-sim --delay-ms D)");
   world_ = std::make_unique<ArmWorld>(draw_params(config_));
   plant_ = std::make_unique<ArmPlant>(*world_, config_);
   boards_.reset(*plant_, 0.0);
@@ -233,7 +242,9 @@ void SimCore::on_tick(const can::Frame& frame) {
     return;
   }
   const can::TickFrame tick = std::get<can::TickFrame>(decoded.value());
+  ++ticks_seen_;
   advance_ms(static_cast<int>(std::lround(tick.dt_us / 1000.0)));
+  release_delayed(ticks_seen_);
   send_state();
   can::TickDoneFrame done;
   done.tick = tick.tick;
@@ -266,10 +277,14 @@ void SimCore::advance_ms(int n) {
         event(buf);
       }
     }
-    while (!delayed_.empty() && delayed_.front().due_ms <= ms_) {
-      put(delayed_.front().frame);
-      delayed_.pop_front();
-    }
+    if (config_.mode == RunMode::realtime) release_delayed(ms_);
+  }
+}
+
+void SimCore::release_delayed(std::int64_t now) {
+  while (!delayed_.empty() && delayed_.front().due <= now) {
+    put(delayed_.front().frame);
+    delayed_.pop_front();
   }
 }
 
@@ -316,6 +331,13 @@ void SimCore::emit(const can::Frame& frame) {
   }
   if (config_.delay_ms > 0) {
     delayed_.push_back({ms_ + static_cast<std::int64_t>(std::ceil(config_.delay_ms - 1e-9)), f});
+    ++stats_.delayed_out;
+    return;
+  }
+  // Lockstep: before the first TICK no time passes, so a delay in ticks would hold discovery's replies
+  // forever.
+  if (config_.delay_ticks > 0 && ticks_seen_ > 0) {
+    delayed_.push_back({ticks_seen_ + config_.delay_ticks, f});
     ++stats_.delayed_out;
     return;
   }

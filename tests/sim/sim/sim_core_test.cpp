@@ -2,6 +2,7 @@
 // injection, hand release, and the icub profile's repeatability calibration.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <deque>
@@ -214,6 +215,44 @@ TEST(SimCore, BusOffSendsErrorFrameThenSilence) {
   EXPECT_TRUE(h.core.bus_off());
 }
 
+// Lockstep with a delay in ticks: polling replies before the first TICK (lancio-rt's discovery, which comes
+// before any TICK) leave at once; after it, every robot frame leaves N TICKs later.
+TEST(SimCore, LockstepDelayInTicksDoesNotHoldDiscovery) {
+  SimConfig c = config(sim::Profile::ideal, 1);
+  c.delay_ticks = 3;
+  Harness h(c);
+  h.bus.push(can::BoardInfoRequest{1});
+  h.bus.push(can::GetControlMode{axis_of(0)});
+  h.core.pump(0);
+  ASSERT_EQ(h.bus.tx.size(), 2u) << "replies before the first TICK were held back";
+  EXPECT_EQ(h.bus.tx[0].id, 0x710u);  // board 1 -> host, bootloader class
+  // After TICK 1 a reply and the state leave 3 TICKs later, in order, before that tick's own HIL frames.
+  h.run_tick();
+  h.bus.push(can::GetControlMode{axis_of(0)});
+  h.bus.tx.clear();
+  h.core.pump(0);
+  EXPECT_TRUE(h.bus.tx.empty());
+  EXPECT_EQ(h.run_tick().size(), 3u);  // TICK 2: TRUTH, BALL, TICK_DONE only
+  EXPECT_EQ(h.run_tick().size(), 3u);  // TICK 3
+  const auto f4 = h.run_tick();        // TICK 4: TICK 1's state, then the reply, then TICK 4's HIL frames
+  ASSERT_GT(f4.size(), 4u);
+  EXPECT_EQ(f4.front().id, 0x111u);
+  EXPECT_EQ(f4.back().id, can::kTickDoneId);
+  const auto reply = std::find_if(f4.begin(), f4.end(), [](const can::Frame& f) { return f.id == 0x010u; });
+  EXPECT_NE(reply, f4.end()) << "the reply sent after TICK 1 did not come with TICK 4";
+}
+
+TEST(SimCore, EachModeRefusesTheOthersDelay) {
+  SimConfig lock = config(sim::Profile::ideal, 1);
+  lock.delay_ms = 20;
+  FakeBus bus;
+  EXPECT_THROW(SimCore(lock, bus), std::invalid_argument);
+  SimConfig rt = config(sim::Profile::ideal, 1);
+  rt.mode = sim::RunMode::realtime;
+  rt.delay_ticks = 2;
+  EXPECT_THROW(SimCore(rt, bus), std::invalid_argument);
+}
+
 TEST(SimCore, DropDelayCorrupt) {
   {
     SimConfig c = config(sim::Profile::ideal, 1);
@@ -226,13 +265,14 @@ TEST(SimCore, DropDelayCorrupt) {
   }
   {
     SimConfig c = config(sim::Profile::ideal, 1);
-    c.delay_ms = 20;
+    c.delay_ticks = 2;
     Harness h(c);
     auto f0 = h.run_tick();
     EXPECT_EQ(f0.size(), 3u);
     h.run_tick();
-    auto f2 = h.run_tick();  // tick 0's frames come out during tick 2 (20 ms later)
+    auto f2 = h.run_tick();  // tick 0's frames come out during tick 2, before tick 2's HIL frames
     EXPECT_EQ(f2.front().id, 0x111u);
+    EXPECT_EQ(f2.back().id, can::kTickDoneId);
   }
   {
     SimConfig plain = config(sim::Profile::ideal, 1);

@@ -56,7 +56,12 @@ struct SimConfig {
   Profile profile = Profile::ideal;
   std::uint64_t seed = 1;
   double drop = 0;        // probability to lose a robot frame (either direction)
-  double delay_ms = 0;    // added latency of outgoing robot frames (simulated time)
+  // Added latency of outgoing robot frames. Realtime: delay_ms of simulated time (1 ms steps). Lockstep:
+  // delay_ticks TICKs (a frame sent during or after TICK k leaves at TICK k + delay_ticks, before that tick's
+  // own state); frames sent before the first TICK (discovery replies) leave at once, since no time passes
+  // before it. Each mode refuses the other's delay (std::invalid_argument at construction).
+  double delay_ms = 0;
+  int delay_ticks = 0;
   double corrupt = 0;     // probability to flip one data bit of an outgoing robot frame
   std::vector<MuteSpec> mutes;
   std::optional<double> bus_off_at;  // s of simulated time
@@ -133,13 +138,15 @@ class SimCore {
  private:
   class ArmPlant;
   struct Delayed {
-    std::int64_t due_ms;
+    std::int64_t due;  // realtime: simulated ms; lockstep: TICK number
     can::Frame frame;
   };
 
   void handle(const can::Frame& frame, bool error_frame);
   void on_tick(const can::Frame& frame);
   void advance_ms(int n);
+  void release_delayed(
+      std::int64_t now);  // sends the delayed frames due at or before now (ms or TICK number)
   void send_state();
   void emit(const can::Frame& frame);      // robot frame: fault injection, then out
   void emit_hil(const can::Frame& frame);  // class-6 frame: never faulted
@@ -160,6 +167,7 @@ class SimCore {
 
   std::mt19937_64 fault_rng_, release_rng_, tracker_rng_;
   std::int64_t ms_ = 0;
+  std::int64_t ticks_seen_ = 0;  // lockstep: TICKs handled, the current one included
   std::uint16_t palm_seq_ = 0;
   Eigen::Vector3d last_palm_ = Eigen::Vector3d::Zero();
   bool tracker_muted_ = false;
