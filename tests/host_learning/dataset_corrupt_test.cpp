@@ -364,3 +364,21 @@ TEST(DatasetCorrupt, Version1FileWrittenByTheOldCodeStillReadsAndResumes) {
   EXPECT_EQ(bytes_of(aside), std::vector<std::uint8_t>(b.begin() + static_cast<long>(size_v1), b.end()));
   EXPECT_NE(rep.warning.find(aside.string()), std::string::npos) << rep.warning;
 }
+
+// A create that fails before its header is whole leaves nothing at PATH (the header is linked into place), so
+// a new session and --resume both stay possible.
+TEST(DatasetCorrupt, FailedCreateLeavesNoHeaderlessFile) {
+  const fs::path p = temp_path("failed_create.lncd");
+  ds::DatasetInfo info;
+  info.description.assign(ds::kMaxDescriptionBytes + 1, 'x');
+  EXPECT_THROW(ds::DatasetWriter::create(p, info), ds::DatasetError);
+  EXPECT_FALSE(fs::exists(p)) << "a file without a header was left at the dataset's path";
+  for (const auto& e : fs::directory_iterator(p.parent_path()))
+    EXPECT_EQ(e.path().filename().string().find("failed_create.lncd.creating"), std::string::npos)
+        << e.path();
+  // The path is free: the session can start.
+  auto w = ds::DatasetWriter::create(p, {});
+  w.close();
+  EXPECT_EQ(ds::DatasetReader(p).all_trials().size(), 0u);
+  EXPECT_THROW(ds::DatasetWriter::create(p, {}), ds::DatasetError);  // and an existing one is still refused
+}

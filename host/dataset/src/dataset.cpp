@@ -180,6 +180,16 @@ void save_bytes(const std::filesystem::path& path, std::span<const std::uint8_t>
   ::close(fd);
 }
 
+// Makes a new, renamed or removed directory entry durable. Best effort: a directory that cannot be opened is
+// left.
+void sync_directory_of(const std::filesystem::path& file) {
+  const std::filesystem::path dir = file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
+  if (const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dfd >= 0) {
+    (void)::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
 struct Parsed {
   DatasetInfo info;
   std::vector<Trial> trials;
@@ -366,12 +376,23 @@ std::string describe_problems(const ReadReport& r, const std::string& file) {
 
 DatasetWriter DatasetWriter::create(const std::filesystem::path& path, const DatasetInfo& info,
                                     bool overwrite) {
-  const int flags = O_WRONLY | O_CREAT | O_CLOEXEC | (overwrite ? O_TRUNC : O_EXCL);
+  // The header goes to a temporary file that is then linked (or renamed) into place: a crash never leaves
+  // PATH without a whole header (which neither a new session nor --resume could use).
+  const std::filesystem::path tmp = path.string() + fmt::format(".creating-{}", ::getpid());
   DatasetWriter w;
-  w.fd_ = ::open(path.c_str(), flags, 0644);
-  if (w.fd_ < 0) throw DatasetError(fmt::format("cannot create {}: {}", path.string(), std::strerror(errno)));
+  w.fd_ = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (w.fd_ < 0) throw DatasetError(fmt::format("cannot create {}: {}", tmp.string(), std::strerror(errno)));
   w.info_ = info;
-  write_all(w.fd_, encode_header(info), path.string());
+  try {
+    write_all(w.fd_, encode_header(info), path.string());
+    if (overwrite ? ::rename(tmp.c_str(), path.c_str()) != 0 : ::link(tmp.c_str(), path.c_str()) != 0)
+      throw DatasetError(fmt::format("cannot create {}: {}", path.string(), std::strerror(errno)));
+  } catch (...) {
+    ::unlink(tmp.c_str());
+    throw;
+  }
+  if (!overwrite) ::unlink(tmp.c_str());
+  sync_directory_of(path);
   return w;
 }
 
@@ -624,12 +645,7 @@ int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostrea
     std::filesystem::remove(tmp);
     save_bytes(tmp, clean);
     std::filesystem::rename(tmp, file);
-    const std::filesystem::path dir =
-        file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
-    if (const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); dfd >= 0) {
-      (void)::fsync(dfd);
-      ::close(dfd);
-    }
+    sync_directory_of(file);
     out << fmt::format("{}: {} readable records kept, {} bytes moved aside\n", file.string(), rep.records,
                        rep.dropped_bytes());
     return 0;

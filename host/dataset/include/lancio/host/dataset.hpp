@@ -137,7 +137,8 @@ class DatasetReader {
 // Appends trials to a dataset file, one write() + fsync() per trial (the header is fsynced on creation).
 class DatasetWriter {
  public:
-  // Creates a new file (fails if it exists unless overwrite) and writes the header.
+  // Creates a new file (fails if it exists unless overwrite) with its header; the header is written to
+  // PATH.creating-PID first and linked into place, so PATH never exists without a whole header.
   static DatasetWriter create(const std::filesystem::path& path, const DatasetInfo& info,
                               bool overwrite = false);
   // Opens an existing file for appending: reads it, cuts a torn last record (report->warning says so; in a
