@@ -4,7 +4,10 @@
   check.py delay A.csv B.csv N     B ran the same plan as A with lancio-sim --delay-ticks N: while the plan runs,
                                    B's measured joints at plan step s are A's at step s - N (the state comes N
                                    ticks late), and not A's at step s (the delay is real)
-  check.py realtime RT.csv STEPS   a realtime run: the plan's STEPS steps ran, in order, one per tick, no fault
+  check.py realtime RT.csv STEPS OVERRUNS
+                                   a realtime run: the plan's STEPS steps ran, in order, one per tick, no fault,
+                                   at the wall clock's pace: (STEPS - 2) x 10 ms <= duration <=
+                                   (STEPS + OVERRUNS) x 10 ms (a tick wakes less than a period late)
 """
 import csv
 import sys
@@ -42,7 +45,7 @@ def case_delay(a_path, b_path, n):
     check(now > 10 * late and now > 0.1, f"B's joints at step s differ from A's at step s by up to {now:.3f} deg")
 
 
-def case_realtime(path, steps):
+def case_realtime(path, steps, overruns):
     rows = telemetry(path)
     run = [r for r in rows if r['plan_step'] >= 0]
     idx = [r['plan_step'] for r in run]
@@ -50,6 +53,12 @@ def case_realtime(path, steps):
     ticks = [r['tick'] for r in run]
     check(all(t2 - t1 == 1 for t1, t2 in zip(ticks, ticks[1:])), "one plan step per tick")
     check(all(r['fault'] == 0 for r in rows), f"no fault in {len(rows)} telemetry rows")
+    if len(run) == steps:
+        took = run[-1]['time_s'] - run[0]['time_s']
+        # Each tick wakes less than one period after its deadline (later counts as an overrun and is skipped).
+        low, high = (steps - 2) * 0.010 - 0.0005, (steps + overruns) * 0.010 + 0.0005
+        check(low <= took <= high, f"the plan took {took:.3f} s of wall time, within [{low:.3f}, {high:.3f}] "
+                                   f"({overruns} overruns)")
 
 
 def main():
@@ -57,7 +66,7 @@ def main():
     if case == 'delay':
         case_delay(sys.argv[2], sys.argv[3], int(sys.argv[4]))
     elif case == 'realtime':
-        case_realtime(sys.argv[2], int(sys.argv[3]))
+        case_realtime(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))
     else:
         sys.exit(f"unknown case {case}")
     if FAILURES:

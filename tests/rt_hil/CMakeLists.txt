@@ -25,6 +25,10 @@ lancio_add_hil_test(NAME rt_hil_mute_board TIMEOUT 60 LABELS rt_hil COMMAND bash
 # ip link set vcan0 down mid-plan for 0.5 s: a fault, no crash, no spinning; up + lancio reset: a new plan runs.
 lancio_add_hil_test(NAME rt_hil_interface_down TIMEOUT 60 LABELS rt_hil COMMAND bash ${_dir}/ifdown.sh ${_args})
 
+# Realtime mode (no lockstep): a 200-step plan on absolute deadlines against lancio-sim --mode realtime, at the
+# wall clock's pace (inside user-mode Linux with the silence tolerance of realtime_uml.toml).
+lancio_add_hil_test(NAME rt_hil_realtime TIMEOUT 60 LABELS rt_hil realtime COMMAND bash ${_dir}/realtime.sh ${_args})
+
 # Refused uploads, each with its reason, the loaded plan kept (reject.sh). rt_hil_msg crafts the messages the CLI
 # would never send (a CRC-broken plan, a wrong key, a replay, an old sequence); it needs libsodium.
 find_package(PkgConfig QUIET)

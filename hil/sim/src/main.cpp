@@ -4,6 +4,7 @@
 #include <signal.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -32,12 +33,10 @@ std::int64_t realtime_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 
-void add_ns(timespec& t, long ns) {
-  t.tv_nsec += ns;
-  while (t.tv_nsec >= 1000000000L) {
-    t.tv_nsec -= 1000000000L;
-    ++t.tv_sec;
-  }
+std::int64_t mono_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 
 }  // namespace
@@ -57,15 +56,19 @@ int main(int argc, char** argv) {
   bool quiet = false;
 
   CLI::App app{
-      "lancio-sim: HIL simulator of the iCub-like left arm. Emulates motor boards 1-8 (MC4/BLL firmware behaviour)\n"
+      "lancio-sim: HIL simulator of the iCub-like left arm. Emulates motor boards 1-8 (MC4/BLL firmware "
+      "behaviour)\n"
       "and the palm tracker (address 14) on a CAN interface, with an ODE arm, a kinematic hand and a ball.\n"
-      "Lockstep: lancio-rt sends TICK 0x601 [tick,dt_us]; the sim applies the commands received before it, advances\n"
+      "Lockstep: lancio-rt sends TICK 0x601 [tick,dt_us]; the sim applies the commands received before it, "
+      "advances\n"
       "dt, sends the boards' periodic frames, PALM 0x3E1, TRUTH 0x6F4, BALL 0x6F3 and last TICK_DONE 0x6F2.\n"
-      "Realtime: free-runs at 1 ms, state frames every 10 ms, TICKs ignored. Polling requests are always answered\n"
+      "Realtime: follows the wall clock in 1 ms steps, state frames every 10 ms, TICKs ignored. Polling "
+      "requests are always answered\n"
       "at once. Fault injection never touches class-6 HIL frames. See hil/sim/README.md.",
       "lancio-sim"};
   app.add_option("--can", iface, "CAN interface (default: $LANCIO_CAN, else vcan0)")->capture_default_str();
-  app.add_option("--mode", mode, "lockstep (advance on TICK frames) | realtime (free-run on 1 ms deadlines)")
+  app.add_option("--mode", mode,
+                 "lockstep (advance on TICK frames) | realtime (1 ms steps on the wall clock)")
       ->check(CLI::IsMember({"lockstep", "realtime"}))
       ->capture_default_str();
   app.add_option("--profile", profile,
@@ -198,25 +201,53 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   }
 
+  // Realtime: how late the state frames went out against their 10 ms boundaries (wall clock), and the times
+  // the clock was re-based after falling more than kRebaseMs behind (that simulated time is lost).
+  struct {
+    unsigned long long wakeups = 0, states_late = 0, rebases = 0;
+    std::int64_t max_late_ns = 0, lost_ms = 0;
+  } clock_stats;
   if (lockstep) {
     while (!g_stop && !core->finished()) core->pump(50'000'000);  // 50 ms: re-check the signal flag
   } else {
-    timespec next{};
-    clock_gettime(CLOCK_MONOTONIC, &next);
-    timespec now{};
+    // Sleeps until a frame comes or the next thing to send is due, then brings the world up to now: about two
+    // wake-ups per 10 ms instead of one per 1 ms step (a system call costs ~0.15 ms in user-mode Linux, where
+    // a 1 ms loop fell behind by tens of ms under load).
+    constexpr std::int64_t kRebaseMs = 1000;  // a debugger or a suspended VM: skip, do not simulate the gap
+    const std::int64_t start = mono_ns();
+    auto wall_of = [&](std::int64_t sim_ms) { return start + (sim_ms + clock_stats.lost_ms) * 1'000'000; };
     while (!g_stop && !core->finished()) {
-      add_ns(next, 1'000'000);
-      if (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr) == EINTR) continue;
-      core->realtime_step();
-      // Overrun by more than 20 ms (debugger, suspended VM): re-base rather than catch up in a burst.
-      clock_gettime(CLOCK_MONOTONIC, &now);
-      if (now.tv_sec > next.tv_sec + 1 || (now.tv_sec - next.tv_sec) * 1000000000L + (now.tv_nsec - next.tv_nsec) > 20000000L)
-        next = now;
+      const std::int64_t now = mono_ns();
+      std::int64_t due = (now - start) / 1'000'000 - clock_stats.lost_ms;
+      if (due - core->time_ms() > kRebaseMs) {
+        ++clock_stats.rebases;
+        clock_stats.lost_ms += due - core->time_ms();
+        due = core->time_ms();
+      }
+      const std::int64_t first_due =
+          (core->time_ms() / 10 + 1) * 10;  // the oldest state boundary not sent yet
+      if (due >= first_due) {
+        const std::int64_t late = now - wall_of(first_due);
+        clock_stats.max_late_ns = std::max(clock_stats.max_late_ns, late);
+        if (late > 5'000'000) ++clock_stats.states_late;
+      }
+      ++clock_stats.wakeups;
+      core->realtime_advance(due);
+      const std::int64_t wait = wall_of(core->next_wakeup_ms()) - now;
+      if (wait > 0) (void)bus.wait_readable(wait);
     }
   }
 
   if (log.is_open()) log.flush();
-  std::printf("%s\n", core->summary().c_str());
+  std::printf("%s", core->summary().c_str());
+  if (!lockstep)
+    std::printf(
+        " clock={wakeups=%llu,states_late_5ms=%llu,max_late_ms=%.1f,states_skipped=%llu,rebases=%llu,lost_ms="
+        "%lld}",
+        clock_stats.wakeups, clock_stats.states_late, static_cast<double>(clock_stats.max_late_ns) * 1e-6,
+        static_cast<unsigned long long>(core->stats().states_skipped), clock_stats.rebases,
+        static_cast<long long>(clock_stats.lost_ms));
+  std::printf("\n");
   std::fflush(stdout);
   return 0;
 }

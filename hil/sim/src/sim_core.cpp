@@ -420,7 +420,16 @@ void SimCore::pump(std::int64_t timeout_ns) {
   flush();
 }
 
-void SimCore::realtime_step() {
+void SimCore::realtime_advance(std::int64_t due_ms) {
+  // The world up to the last state boundary within reach, its state (once), then the rest.
+  const std::int64_t boundary = due_ms / kControlTickMs * kControlTickMs;
+  if (boundary > ms_) {
+    stats_.states_skipped += static_cast<std::uint64_t>((boundary - ms_ - 1) / kControlTickMs);
+    advance_ms(static_cast<int>(boundary - ms_));
+    send_state();
+    ++stats_.ticks;
+  }
+  if (due_ms > ms_) advance_ms(static_cast<int>(due_ms - ms_));
   for (;;) {
     const auto r = bus_.receive(rx_, rx_meta_);
     if (!r) {
@@ -430,12 +439,12 @@ void SimCore::realtime_step() {
     for (std::size_t i = 0; i < r.value(); ++i) handle(rx_[i], rx_meta_[i].error_frame);
     if (r.value() < rx_.size()) break;
   }
-  advance_ms(1);
-  if (ms_ % kControlTickMs == 0) {
-    send_state();
-    ++stats_.ticks;
-  }
   flush();
+}
+
+std::int64_t SimCore::next_wakeup_ms() const {
+  const std::int64_t next_state = (ms_ / kControlTickMs + 1) * kControlTickMs;
+  return delayed_.empty() ? next_state : std::min(next_state, std::max(delayed_.front().due, ms_ + 1));
 }
 
 void SimCore::receive(const can::Frame& frame, bool error_frame) {

@@ -300,12 +300,31 @@ TEST(SimCore, RealtimeIgnoresTicksAndSendsStateEvery10ms) {
   FakeBus bus;
   SimCore core(c, bus);
   bus.push(can::TickFrame{0, 10000});
-  for (int i = 0; i < 9; ++i) core.realtime_step();
+  for (int i = 1; i <= 9; ++i) core.realtime_advance(i);
   EXPECT_TRUE(bus.tx.empty());
-  core.realtime_step();
+  EXPECT_EQ(core.next_wakeup_ms(), 10);
+  core.realtime_advance(10);
   EXPECT_EQ(bus.tx.size(), 8u * 4 + 3);  // no TICK_DONE in realtime
   EXPECT_EQ(core.stats().ticks_ignored, 1u);
   EXPECT_EQ(core.time_ms(), 10);
+}
+
+// After a stall the world catches up in one go and sends the newest state once, not one per 10 ms missed.
+TEST(SimCore, RealtimeCatchUpSendsOneStateNotABurst) {
+  SimConfig c = config(sim::Profile::ideal, 1);
+  c.mode = sim::RunMode::realtime;
+  FakeBus bus;
+  SimCore core(c, bus);
+  core.realtime_advance(10);
+  bus.tx.clear();
+  core.realtime_advance(57);  // 47 ms late: boundaries 20, 30, 40, 50 passed
+  EXPECT_EQ(core.time_ms(), 57);
+  EXPECT_EQ(std::count_if(bus.tx.begin(), bus.tx.end(), [](const can::Frame& f) { return f.id == 0x111u; }),
+            1)
+      << "one state (at 50 ms), not four";
+  EXPECT_EQ(core.stats().states_skipped, 3u);
+  EXPECT_EQ(core.stats().ticks, 2u);
+  EXPECT_EQ(core.next_wakeup_ms(), 60);
 }
 
 TEST(SimCore, MalformedFramesCountedNeverCrash) {

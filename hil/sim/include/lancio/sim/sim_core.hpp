@@ -2,8 +2,9 @@
 // through any lancio::can::Bus (SocketCAN in the lancio-sim binary, an in-memory bus in tests).
 // See hil/sim/README.md for the behaviour, the noise model and its calibration.
 //
-// Not real-time safe to construct (builds the ODE world). pump()/realtime_step() avoid allocation in steady state
-// (buffers are reserved at construction; the delay queue and the logger are the exceptions). Single-threaded.
+// Not real-time safe to construct (builds the ODE world). pump()/realtime_advance() avoid allocation in
+// steady state (buffers are reserved at construction; the delay queue and the logger are the exceptions).
+// Single-threaded.
 #pragma once
 
 #include <array>
@@ -77,6 +78,7 @@ struct SimStats {
   std::uint64_t ticks = 0;
   std::uint64_t frames_in = 0, frames_out = 0;
   std::uint64_t ticks_ignored = 0;       // TICK frames in realtime mode
+  std::uint64_t states_skipped = 0;      // realtime: state boundaries passed in a catch-up, not sent
   std::uint64_t bad_ticks = 0;           // TICK frames with a wrong length
   std::uint64_t dropped_out = 0, corrupted_out = 0, delayed_out = 0;
   std::uint64_t suppressed_out = 0;      // not sent: muted board / bus-off
@@ -109,9 +111,15 @@ class SimCore {
   // Lockstep main loop body (also fine in tests): waits up to timeout_ns for frames and handles every frame
   // that is waiting, in arrival order; a TICK advances the world and sends that tick's state and TICK_DONE.
   void pump(std::int64_t timeout_ns);
-  // Realtime main loop body, called every 1 ms by the caller's clock: handles waiting frames (TICKs are
-  // counted and ignored), advances 1 ms, and every 10 ms sends the state frames.
-  void realtime_step();
+  // Realtime main loop body, called by the caller's clock whenever it wakes (a frame came, or
+  // next_wakeup_ms() was reached): advances the world in 1 ms steps to due_ms of simulated time, sending the
+  // state frames at the 10 ms boundaries it reaches, except that a catch-up over several boundaries sends
+  // only the last one (no burst of stale states; the others are counted in SimStats::states_skipped); then
+  // handles every frame waiting (TICKs are counted and ignored), acting from due_ms on, and flushes.
+  void realtime_advance(std::int64_t due_ms);
+  // Realtime: the simulated ms at which realtime_advance() has something to send without a frame coming in
+  // (the next 10 ms state boundary, or an earlier delayed frame).
+  std::int64_t next_wakeup_ms() const;
   // Handles one received frame as if it came from the bus (and flushes what it produced).
   void receive(const can::Frame& frame, bool error_frame = false);
 
