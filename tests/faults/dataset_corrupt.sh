@@ -62,8 +62,8 @@ log "babble --resume: the $(stat -c %s "$DIR/damaged.lncd") recorded bytes kept,
 
 # repair: the damaged record aside, byte for byte.
 "$CLI" dataset repair "$F" >"$DIR/repair.out" 2>/dev/null || fail "dataset repair failed"
-tail -c +$((start + 1)) "$DIR/damaged.lncd" | head -c $((end - start)) >"$DIR/record2.bin"
-cmp "$F.unreadable-at-$start" "$DIR/record2.bin" ||
+[[ $(stat -c %s "$F.unreadable-at-$start") -eq $((end - start)) ]] &&
+  cmp -n $((end - start)) -i 0:$start "$F.unreadable-at-$start" "$DIR/damaged.lncd" ||
   fail "the bytes moved aside are not the damaged record"
 "$CLI" --json dataset info "$F" >"$DIR/info4.json" 2>"$DIR/info4.err" || fail "dataset info after repair exited non-zero"
 [[ "$(json_get "$DIR/info4.json" records)" == 6 && "$(json_get "$DIR/info4.json" skipped_records)" == 0 ]] || fail "after repair"
