@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <numbers>
 #include <span>
+#include <stdexcept>
 #include <utility>
 
 #include "lancio/common/protocol.hpp"
@@ -95,6 +96,14 @@ SimCore::SimCore(const SimConfig& config, can::Bus& bus)
       fault_rng_(stream_seed(config.seed, 3)),
       release_rng_(stream_seed(config.seed, 4)),
       tracker_rng_(stream_seed(config.seed, 5)) {
+  if (config_.delay_ms < 0 || config_.delay_ticks < 0) throw std::invalid_argument("a delay must be >= 0");
+  if (config_.mode == RunMode::lockstep && config_.delay_ms > 0)
+    throw std::invalid_argument(
+        "a delay in ms needs realtime mode; in lockstep, time advances by TICKs: use a delay in "
+        "ticks (lancio-sim --delay-ticks N)");
+  if (config_.mode == RunMode::realtime && config_.delay_ticks > 0)
+    throw std::invalid_argument(
+        "a delay in ticks needs lockstep mode; in realtime use a delay in ms (lancio-sim --delay-ms D)");
   world_ = std::make_unique<ArmWorld>(draw_params(config_));
   plant_ = std::make_unique<ArmPlant>(*world_, config_);
   boards_.reset(*plant_, 0.0);
@@ -253,7 +262,9 @@ void SimCore::on_tick(const can::Frame& frame) {
     return;
   }
   const can::TickFrame tick = std::get<can::TickFrame>(decoded.value());
+  ++ticks_seen_;
   advance_ms(static_cast<int>(std::lround(tick.dt_us / 1000.0)));
+  release_delayed(ticks_seen_);
   send_state();
   can::TickDoneFrame done;
   done.tick = tick.tick;
@@ -287,10 +298,14 @@ void SimCore::advance_ms(int n) {
         event(buf);
       }
     }
-    while (!delayed_.empty() && delayed_.front().due_ms <= ms_) {
-      put(delayed_.front().frame);
-      delayed_.pop_front();
-    }
+    if (config_.mode == RunMode::realtime) release_delayed(ms_);
+  }
+}
+
+void SimCore::release_delayed(std::int64_t now) {
+  while (!delayed_.empty() && delayed_.front().due <= now) {
+    put(delayed_.front().frame);
+    delayed_.pop_front();
   }
 }
 
@@ -337,6 +352,13 @@ void SimCore::emit(const can::Frame& frame) {
   }
   if (config_.delay_ms > 0) {
     delayed_.push_back({ms_ + static_cast<std::int64_t>(std::ceil(config_.delay_ms - 1e-9)), f});
+    ++stats_.delayed_out;
+    return;
+  }
+  // Lockstep: before the first TICK no time passes, so a delay in ticks would hold discovery's replies
+  // forever.
+  if (config_.delay_ticks > 0 && ticks_seen_ > 0) {
+    delayed_.push_back({ticks_seen_ + config_.delay_ticks, f});
     ++stats_.delayed_out;
     return;
   }
@@ -419,7 +441,16 @@ void SimCore::pump(std::int64_t timeout_ns) {
   flush();
 }
 
-void SimCore::realtime_step() {
+void SimCore::realtime_advance(std::int64_t due_ms) {
+  // The world up to the last state boundary within reach, its state (once), then the rest.
+  const std::int64_t boundary = due_ms / kControlTickMs * kControlTickMs;
+  if (boundary > ms_) {
+    stats_.states_skipped += static_cast<std::uint64_t>((boundary - ms_ - 1) / kControlTickMs);
+    advance_ms(static_cast<int>(boundary - ms_));
+    send_state();
+    ++stats_.ticks;
+  }
+  if (due_ms > ms_) advance_ms(static_cast<int>(due_ms - ms_));
   for (;;) {
     const auto r = bus_.receive(rx_, rx_meta_);
     if (!r) {
@@ -429,12 +460,12 @@ void SimCore::realtime_step() {
     for (std::size_t i = 0; i < r.value(); ++i) handle(rx_[i], rx_meta_[i].error_frame);
     if (r.value() < rx_.size()) break;
   }
-  advance_ms(1);
-  if (ms_ % kControlTickMs == 0) {
-    send_state();
-    ++stats_.ticks;
-  }
   flush();
+}
+
+std::int64_t SimCore::next_wakeup_ms() const {
+  const std::int64_t next_state = (ms_ / kControlTickMs + 1) * kControlTickMs;
+  return delayed_.empty() ? next_state : std::min(next_state, std::max(delayed_.front().due, ms_ + 1));
 }
 
 void SimCore::receive(const can::Frame& frame, bool error_frame) {

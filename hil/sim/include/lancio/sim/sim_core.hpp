@@ -2,8 +2,9 @@
 // through any lancio::can::Bus (SocketCAN in the lancio-sim binary, an in-memory bus in tests).
 // See hil/sim/README.md for the behaviour, the noise model and its calibration.
 //
-// Not real-time safe to construct (builds the ODE world). pump()/realtime_step() avoid allocation in steady state
-// (buffers are reserved at construction; the delay queue and the logger are the exceptions). Single-threaded.
+// Not real-time safe to construct (builds the ODE world). pump()/realtime_advance() avoid allocation in
+// steady state (buffers are reserved at construction; the delay queue and the logger are the exceptions).
+// Single-threaded.
 #pragma once
 
 #include <array>
@@ -56,7 +57,12 @@ struct SimConfig {
   Profile profile = Profile::ideal;
   std::uint64_t seed = 1;
   double drop = 0;        // probability to lose a robot frame (either direction)
-  double delay_ms = 0;    // added latency of outgoing robot frames (simulated time)
+  // Added latency of outgoing robot frames. Realtime: delay_ms of simulated time (1 ms steps). Lockstep:
+  // delay_ticks TICKs (a frame sent during or after TICK k leaves at TICK k + delay_ticks, before that tick's
+  // own state); frames sent before the first TICK (discovery replies) leave at once, since no time passes
+  // before it. Each mode refuses the other's delay (std::invalid_argument at construction).
+  double delay_ms = 0;
+  int delay_ticks = 0;
   double corrupt = 0;     // probability to flip one data bit of an outgoing robot frame
   std::vector<MuteSpec> mutes;
   std::optional<double> bus_off_at;  // s of simulated time
@@ -75,6 +81,7 @@ struct SimStats {
   std::uint64_t ticks = 0;
   std::uint64_t frames_in = 0, frames_out = 0;
   std::uint64_t ticks_ignored = 0;       // TICK frames in realtime mode
+  std::uint64_t states_skipped = 0;      // realtime: state boundaries passed in a catch-up, not sent
   std::uint64_t bad_ticks = 0;           // TICK frames with a wrong length
   std::uint64_t dropped_out = 0, corrupted_out = 0, delayed_out = 0;
   std::uint64_t suppressed_out = 0;      // not sent: muted board / bus-off
@@ -108,9 +115,15 @@ class SimCore {
   // Lockstep main loop body (also fine in tests): waits up to timeout_ns for frames and handles every frame
   // that is waiting, in arrival order; a TICK advances the world and sends that tick's state and TICK_DONE.
   void pump(std::int64_t timeout_ns);
-  // Realtime main loop body, called every 1 ms by the caller's clock: handles waiting frames (TICKs are
-  // counted and ignored), advances 1 ms, and every 10 ms sends the state frames.
-  void realtime_step();
+  // Realtime main loop body, called by the caller's clock whenever it wakes (a frame came, or
+  // next_wakeup_ms() was reached): advances the world in 1 ms steps to due_ms of simulated time, sending the
+  // state frames at the 10 ms boundaries it reaches, except that a catch-up over several boundaries sends
+  // only the last one (no burst of stale states; the others are counted in SimStats::states_skipped); then
+  // handles every frame waiting (TICKs are counted and ignored), acting from due_ms on, and flushes.
+  void realtime_advance(std::int64_t due_ms);
+  // Realtime: the simulated ms at which realtime_advance() has something to send without a frame coming in
+  // (the next 10 ms state boundary, or an earlier delayed frame).
+  std::int64_t next_wakeup_ms() const;
   // Handles one received frame as if it came from the bus (and flushes what it produced).
   void receive(const can::Frame& frame, bool error_frame = false);
 
@@ -137,13 +150,15 @@ class SimCore {
  private:
   class ArmPlant;
   struct Delayed {
-    std::int64_t due_ms;
+    std::int64_t due;  // realtime: simulated ms; lockstep: TICK number
     can::Frame frame;
   };
 
   void handle(const can::Frame& frame, bool error_frame);
   void on_tick(const can::Frame& frame);
   void advance_ms(int n);
+  void release_delayed(
+      std::int64_t now);  // sends the delayed frames due at or before now (ms or TICK number)
   void send_state();
   void emit(const can::Frame& frame);      // robot frame: fault injection, then out
   void emit_hil(const can::Frame& frame);  // class-6 frame: never faulted
@@ -166,6 +181,7 @@ class SimCore {
 
   std::mt19937_64 fault_rng_, release_rng_, tracker_rng_;
   std::int64_t ms_ = 0;
+  std::int64_t ticks_seen_ = 0;  // lockstep: TICKs handled, the current one included
   std::uint16_t palm_seq_ = 0;
   Eigen::Vector3d last_palm_ = Eigen::Vector3d::Zero();
   bool tracker_muted_ = false;
