@@ -7,6 +7,7 @@
 
 #include "lancio/common/model.hpp"
 #include "lancio/host/eval.hpp"
+#include "lancio/host/narx_train.hpp"
 #include "synthetic.hpp"
 
 namespace ev = lancio::eval;
