@@ -5,3 +5,5 @@ target_include_directories(lancio_common PUBLIC include)
 target_link_libraries(lancio_common PUBLIC Eigen3::Eigen)
 # The DBC describing every frame of common/include/lancio/common/protocol.hpp (checked by tests/common).
 set(LANCIO_DBC_FILE ${CMAKE_CURRENT_SOURCE_DIR}/lancio.dbc CACHE INTERNAL "lancio DBC file")
+
+add_subdirectory(config)  # lancio::config: lancio-rt's TOML file, loaded and validated (needs toml++)

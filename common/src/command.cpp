@@ -1,5 +1,11 @@
 #include "lancio/common/command.hpp"
 
+#include <fcntl.h>
+#include <string.h>  // explicit_bzero
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstring>
 
 #include "lancio/common/little_endian.hpp"
@@ -477,6 +483,40 @@ bool parse_key(std::span<const std::uint8_t> contents, Key& out, CommandError& e
 
 std::string_view key_mode_problem(std::uint32_t st_mode) {
   if ((st_mode & 0007u) != 0) return "is accessible by other users (chmod 600, or 640 for a group)";
+  return {};
+}
+
+std::string read_key_file(const std::string& path, Key& out) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return std::string("cannot open: ") + std::strerror(errno);
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return "is not a regular file";
+  }
+  if (const auto problem = key_mode_problem(static_cast<std::uint32_t>(st.st_mode)); !problem.empty()) {
+    ::close(fd);
+    return std::string(problem);
+  }
+  std::uint8_t buf[256];
+  std::size_t n = 0;
+  int read_errno = 0;
+  while (n < sizeof buf) {
+    const ssize_t r = ::read(fd, buf + n, sizeof buf - n);
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) read_errno = errno;
+    if (r <= 0) break;
+    n += static_cast<std::size_t>(r);
+  }
+  ::close(fd);
+  Key key{};
+  CommandError error;
+  const bool ok = read_errno == 0 && parse_key(std::span<const std::uint8_t>(buf, n), key, error);
+  explicit_bzero(buf, sizeof buf);
+  if (read_errno != 0) return std::string("cannot read: ") + std::strerror(read_errno);
+  if (!ok) return std::string(error.reason);
+  out = key;
+  explicit_bzero(key.data(), key.size());
   return {};
 }
 

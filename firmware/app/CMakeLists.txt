@@ -1,14 +1,14 @@
-# lancio-rt — main: flags + TOML config, lifecycle, the loop, threads. Header-only CLI11 and toml++ only.
+# lancio-rt — main: flags + TOML config (read and validated by lancio::config), lifecycle, the loop, threads.
+# Header-only CLI11 (and toml++ through lancio::config) only.
 find_path(LANCIO_CLI11_INCLUDE CLI/CLI.hpp)
-find_path(LANCIO_TOMLPP_INCLUDE toml++/toml.h)
-if(NOT LANCIO_CLI11_INCLUDE OR NOT LANCIO_TOMLPP_INCLUDE)
+if(NOT LANCIO_CLI11_INCLUDE)
   # lancio-rt is the product: a missing header library is an install step to fix (make deps), never a silent skip.
-  message(FATAL_ERROR "lancio-rt needs CLI11 (libcli11-dev) and toml++ (libtomlplusplus-dev): run `make deps`")
+  message(FATAL_ERROR "lancio-rt needs CLI11 (libcli11-dev): run `make deps`")
 endif()
 add_executable(lancio-rt src/main.cpp)
-target_include_directories(lancio-rt SYSTEM PRIVATE ${LANCIO_CLI11_INCLUDE} ${LANCIO_TOMLPP_INCLUDE})
+target_include_directories(lancio-rt SYSTEM PRIVATE ${LANCIO_CLI11_INCLUDE})
 target_include_directories(lancio-rt PRIVATE include)  # lancio/rt/periodic_timer.hpp (also used by tests/bench)
-target_link_libraries(lancio-rt PRIVATE lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
+target_link_libraries(lancio-rt PRIVATE lancio::config lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
 if(TARGET lancio_rt_server)
   target_link_libraries(lancio-rt PRIVATE lancio::rt_server)
   target_compile_definitions(lancio-rt PRIVATE LANCIO_RT_HAVE_SERVER=1)

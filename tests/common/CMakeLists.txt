@@ -30,3 +30,11 @@ endif()
 add_executable(inference_test inference_test.cpp)
 target_link_libraries(inference_test PRIVATE lancio::common GTest::gtest_main)
 gtest_discover_tests(inference_test TEST_PREFIX "common." PROPERTIES LABELS common)
+
+# lancio::config: lancio-rt's TOML file, loaded and validated (the refusal table is shared with the planner's
+# parity test, tests/planner/config_parity_test.cpp).
+add_executable(config_test rt_config_file_test.cpp)
+target_link_libraries(config_test PRIVATE lancio::config GTest::gtest_main)
+target_compile_definitions(config_test PRIVATE
+  LANCIO_EXAMPLE_CONFIG="${PROJECT_SOURCE_DIR}/firmware/app/lancio-rt.example.toml")
+gtest_discover_tests(config_test TEST_PREFIX "common." PROPERTIES LABELS common)

@@ -151,7 +151,7 @@ TEST(Mailbox, RefusedUploadLeavesActivePlanAndFreesSlot) {
   rig.to_ready();
   ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
   plan::Plan bad = make_plan(60);
-  bad.commands[12][3] = 500;  // beyond 100 deg/s
+  bad.commands[12][3] = 500;  // beyond 200 deg/s
   const rt::Response r = rig.upload(bad);
   EXPECT_FALSE(r.accepted);
   EXPECT_NE(std::string(r.reason).find("commands"), std::string::npos) << r.reason;

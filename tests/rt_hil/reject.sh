@@ -3,7 +3,7 @@
 # the server's answer), after which `lancio status --json` still shows the previous plan's fingerprint.
 # lancio-rt runs in lockstep with lancio-sim, its command server on a UNIX socket (and, for `auth`, on TCP with
 # a key file of mode 0600).
-#   plan: a plan over the velocity limit (joint 3 at 150 deg/s > 100), one leaving the safety zone (predicted
+#   plan: a plan over the velocity limit (joint 3, the elbow, at 250 deg/s > 200), one leaving the safety zone (predicted
 #         py = 0.46 < 0.47 at step 25), one with a flipped byte (the CLI refuses it before sending; rt_hil_msg
 #         sends it anyway: the server refuses it on its CRC)
 #   auth: the CLI over TCP with the wrong key (HMAC; the server's own answer via rt_hil_msg), a recorded signed
@@ -43,7 +43,7 @@ fingerprint_of() {
 write_plan_csv "$DIR/a.csv" 50 0 0 0 5 0 0 0
 write_plan_csv "$DIR/b.csv" 50 0 0 0 -5 0 0 0
 if [[ $MODE == plan ]]; then
-  write_plan_csv "$DIR/vel.csv" 50 0 0 0 150 0 0 0
+  write_plan_csv "$DIR/vel.csv" 50 0 0 0 250 0 0 0
   write_plan_csv "$DIR/zone.csv" 50 0 0 0 5 0 0 0 25 0.46
   plans=(a b vel zone)
 else

@@ -1,9 +1,7 @@
-// lancio-rt: the real-time controller (firmware/README.md). Flags + TOML config, lifecycle (discover, configure,
-// hold at setup, plans, hold, fault, reset), the loop (absolute deadlines or HIL lockstep), the threads
-// (telemetry writer, CAN log writer, command server, a logger), SIGINT/SIGTERM safe stop.
-#define TOML_HEADER_ONLY 1
+// lancio-rt: the real-time controller (firmware/README.md). Flags + TOML config, lifecycle (discover,
+// configure, hold at setup, plans, hold, fault, reset), the loop (absolute deadlines or HIL lockstep), the
+// threads (telemetry writer, CAN log writer, command server, a logger), SIGINT/SIGTERM safe stop.
 #include <CLI/CLI.hpp>
-#include <toml++/toml.h>
 
 #include <pthread.h>
 #include <sched.h>
@@ -26,8 +24,9 @@
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/rt_config.hpp"
+#include "lancio/config/rt_config_file.hpp"
 #include "lancio/rt/can_log.hpp"
-#include "lancio/rt/config.hpp"
 #include "lancio/rt/controller.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/periodic_timer.hpp"
@@ -69,20 +68,9 @@ void print_log() {
 
 struct AppOptions {
   std::string config_path;
-  std::string can = "vcan0";
-  std::string mode = "realtime";
-  double period_ms = 10;
-  std::string socket_path;
-  std::string listen;
-  std::string key_path;
-  std::string telemetry_path;
-  std::string telemetry_csv;
-  std::string log_can;
-  int lockstep_timeout_ms = 1000;
-  int rt_priority = 80;
-  int cpu = -1;
-  bool lock_memory = true;
+  config::RtConfigFile cfg;  // the file (or the defaults), then the flags given
   bool no_realtime = false;
+  bool check_config = false;
   // Dev / tests.
   std::string plan_path;
   std::string model_path;
@@ -90,167 +78,64 @@ struct AppOptions {
   double hold_after_plan_s = 0.5;
   std::uint64_t max_ticks = 0;
   bool exit_when_ready = false;
-  bool check_config = false;
 };
 
 [[noreturn]] void fail(const std::string& msg) { throw std::runtime_error(msg); }
 
-template <std::size_t N>
-void read_array(const toml::table& t, const char* key, std::array<double, N>& out, const std::string& where) {
-  const toml::node* n = t.get(key);
-  if (!n) return;
-  const toml::array* a = n->as_array();
-  if (!a || a->size() != N) fail(where + "." + key + ": expected an array of " + std::to_string(N) + " numbers");
-  for (std::size_t i = 0; i < N; ++i) {
-    const auto v = (*a)[i].value<double>();
-    if (!v) fail(where + "." + key + "[" + std::to_string(i) + "]: not a number");
-    out[i] = *v;
-  }
-}
-template <typename T>
-void read_value(const toml::table& t, const char* key, T& out, const std::string& where) {
-  const toml::node* n = t.get(key);
-  if (!n) return;
-  const auto v = n->value<T>();
-  if (!v) fail(where + "." + key + ": wrong type");
-  out = *v;
-}
-void check_keys(const toml::table& t, const std::string& where, std::initializer_list<const char*> known) {
-  for (const auto& [k, v] : t) {
-    bool ok = false;
-    for (const char* name : known) ok = ok || k.str() == name;
-    if (!ok) fail("config: unknown key " + where + (where.empty() ? "" : ".") + std::string(k.str()));
-  }
-}
-const toml::table* section(const toml::table& root, const char* name) {
-  const toml::node* n = root.get(name);
-  if (!n) return nullptr;
-  if (!n->as_table()) fail(std::string("config: [") + name + "] must be a table");
-  return n->as_table();
-}
+// The flags that set a key of the configuration file: given on the command line, they win over the file.
+struct Override {
+  const char* flag;
+  const char* key;
+  void (*copy)(config::RtConfigFile& to, const config::RtConfigFile& from);
+};
+constexpr Override kOverrides[] = {
+    {"--can", "bus.can",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.bus.can = f.bus.can; }},
+    {"--mode", "bus.mode",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.bus.mode = f.bus.mode; }},
+    {"--period-ms", "bus.period_ms",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.bus.period_ms = f.bus.period_ms; }},
+    {"--log-can", "bus.log_can",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.bus.log_can = f.bus.log_can; }},
+    {"--lockstep-timeout-ms", "bus.lockstep_timeout_ms",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) {
+       t.bus.lockstep_timeout_ms = f.bus.lockstep_timeout_ms;
+     }},
+    {"--socket", "server.socket",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.server.socket = f.server.socket; }},
+    {"--listen", "server.listen",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.server.listen = f.server.listen; }},
+    {"--key", "server.key",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.server.key = f.server.key; }},
+    {"--telemetry", "telemetry.file",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.telemetry.file = f.telemetry.file; }},
+    {"--telemetry-csv", "telemetry.csv",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.telemetry.csv = f.telemetry.csv; }},
+    {"--priority", "realtime.priority",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) {
+       t.realtime.priority = f.realtime.priority;
+     }},
+    {"--cpu", "realtime.cpu",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.realtime.cpu = f.realtime.cpu; }},
+};
 
-void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
-  toml::table root;
+// The file (if any), the flags given over it, then the one validation (lancio/config/rt_config_file.hpp). A
+// refusal names the file and the key, or the flag that set the value.
+void configure(const CLI::App& app, const config::RtConfigFile& flags, AppOptions& o) {
+  if (!o.config_path.empty()) o.cfg = config::read_file(o.config_path);
+  for (const Override& ov : kOverrides)
+    if (app.get_option(ov.flag)->count() > 0) ov.copy(o.cfg, flags);
+  o.cfg.sync_tick();
   try {
-    root = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    fail("config " + path + ": " + std::string(e.description()) + " at line " +
-         std::to_string(e.source().begin.line));
+    config::validate(o.cfg);
+  } catch (const config::ConfigError& e) {
+    // Name the flag when it set the value, or when there is no file to name.
+    for (const Override& ov : kOverrides)
+      if (e.key() == ov.key && (app.get_option(ov.flag)->count() > 0 || o.config_path.empty()))
+        throw config::ConfigError("", std::string(ov.flag) + " (" + ov.key + ")", e.reason());
+    throw config::ConfigError(o.config_path, e.key(), e.reason());
   }
-  check_keys(root, "", {"bus", "server", "telemetry", "realtime", "arm", "hand", "safety", "setup", "discovery"});
-  if (const auto* t = section(root, "bus")) {
-    check_keys(*t, "bus", {"can", "mode", "period_ms", "log_can", "lockstep_timeout_ms"});
-    read_value(*t, "can", o.can, "bus");
-    read_value(*t, "mode", o.mode, "bus");
-    read_value(*t, "period_ms", o.period_ms, "bus");
-    read_value(*t, "log_can", o.log_can, "bus");
-    std::int64_t v = o.lockstep_timeout_ms;
-    read_value(*t, "lockstep_timeout_ms", v, "bus");
-    o.lockstep_timeout_ms = static_cast<int>(v);
-  }
-  if (const auto* t = section(root, "server")) {
-    check_keys(*t, "server", {"socket", "listen", "key"});
-    read_value(*t, "socket", o.socket_path, "server");
-    read_value(*t, "listen", o.listen, "server");
-    read_value(*t, "key", o.key_path, "server");
-  }
-  if (const auto* t = section(root, "telemetry")) {
-    check_keys(*t, "telemetry", {"file", "csv"});
-    read_value(*t, "file", o.telemetry_path, "telemetry");
-    read_value(*t, "csv", o.telemetry_csv, "telemetry");
-  }
-  if (const auto* t = section(root, "realtime")) {
-    check_keys(*t, "realtime", {"priority", "cpu", "lock_memory"});
-    std::int64_t v = o.rt_priority;
-    read_value(*t, "priority", v, "realtime");
-    o.rt_priority = static_cast<int>(v);
-    v = o.cpu;
-    read_value(*t, "cpu", v, "realtime");
-    o.cpu = static_cast<int>(v);
-    read_value(*t, "lock_memory", o.lock_memory, "realtime");
-  }
-  if (const auto* t = section(root, "arm")) {
-    check_keys(*t, "arm", {"setup_deg", "setup_palm", "soft_min_deg", "soft_max_deg", "max_velocity_deg_s",
-                           "max_torque_nm", "acceleration_deg_s2", "velocity_timeout_ms"});
-    read_array(*t, "setup_deg", c.setup_deg, "arm");
-    read_array(*t, "setup_palm", c.setup_palm, "arm");
-    read_array(*t, "soft_min_deg", c.soft_min_deg, "arm");
-    read_array(*t, "soft_max_deg", c.soft_max_deg, "arm");
-    read_array(*t, "max_velocity_deg_s", c.max_velocity_deg_s, "arm");
-    read_array(*t, "max_torque_nm", c.max_torque_nm, "arm");
-    read_value(*t, "acceleration_deg_s2", c.acceleration_deg_s2, "arm");
-    std::int64_t v = c.velocity_timeout_ms;
-    read_value(*t, "velocity_timeout_ms", v, "arm");
-    if (v < 1 || v > 32767) fail("arm.velocity_timeout_ms: must be 1..32767");
-    c.velocity_timeout_ms = static_cast<std::int16_t>(v);
-  }
-  if (const auto* t = section(root, "hand")) {
-    check_keys(*t, "hand", {"open_deg", "open_speed_deg_s"});
-    read_array(*t, "open_deg", c.hand_open_deg, "hand");
-    read_value(*t, "open_speed_deg_s", c.hand_open_speed_deg_s, "hand");
-  }
-  if (const auto* t = section(root, "safety")) {
-    check_keys(*t, "safety", {"zone_x", "zone_y", "zone_z", "silence_ticks", "model_deviation_m", "require_tracker",
-                              "tracker_silence_ticks", "fault_on_error_warning", "tx_fail_ticks"});
-    std::array<double, 2> z{c.zone_x_min, c.zone_x_max};
-    read_array(*t, "zone_x", z, "safety");
-    c.zone_x_min = z[0], c.zone_x_max = z[1];
-    z = {c.zone_y_min, c.zone_y_max};
-    read_array(*t, "zone_y", z, "safety");
-    c.zone_y_min = z[0], c.zone_y_max = z[1];
-    z = {c.zone_z_min, c.zone_z_max};
-    read_array(*t, "zone_z", z, "safety");
-    c.zone_z_min = z[0], c.zone_z_max = z[1];
-    std::int64_t v = c.silence_ticks;
-    read_value(*t, "silence_ticks", v, "safety");
-    c.silence_ticks = static_cast<int>(v);
-    read_value(*t, "model_deviation_m", c.model_deviation_m, "safety");
-    read_value(*t, "require_tracker", c.require_tracker, "safety");
-    v = c.tracker_silence_ticks;
-    read_value(*t, "tracker_silence_ticks", v, "safety");
-    c.tracker_silence_ticks = static_cast<int>(v);
-    read_value(*t, "fault_on_error_warning", c.fault_on_error_warning, "safety");
-    v = c.tx_fail_ticks;
-    read_value(*t, "tx_fail_ticks", v, "safety");
-    c.tx_fail_ticks = static_cast<int>(v);
-  }
-  if (const auto* t = section(root, "setup")) {
-    check_keys(*t, "setup", {"speed_deg_s", "tolerance_deg", "settle_ticks", "timeout_s", "configure_timeout_s"});
-    read_value(*t, "speed_deg_s", c.setup_speed_deg_s, "setup");
-    read_value(*t, "tolerance_deg", c.settle_tolerance_deg, "setup");
-    std::int64_t v = c.settle_ticks;
-    read_value(*t, "settle_ticks", v, "setup");
-    c.settle_ticks = static_cast<int>(v);
-    read_value(*t, "timeout_s", c.setup_timeout_s, "setup");
-    read_value(*t, "configure_timeout_s", c.configure_timeout_s, "setup");
-  }
-  if (const auto* t = section(root, "discovery")) {
-    check_keys(*t, "discovery", {"timeout_ms", "tries", "check_board_types"});
-    std::int64_t v = c.discovery_timeout_ms;
-    read_value(*t, "timeout_ms", v, "discovery");
-    c.discovery_timeout_ms = static_cast<int>(v);
-    v = c.discovery_tries;
-    read_value(*t, "tries", v, "discovery");
-    c.discovery_tries = static_cast<int>(v);
-    read_value(*t, "check_board_types", c.check_board_types, "discovery");
-  }
-}
-
-void validate_config(const AppOptions& o, const rt::RtConfig& c) {
-  if (o.mode != "realtime" && o.mode != "lockstep") fail("--mode: '" + o.mode + "' is neither realtime nor lockstep");
-  if (!(o.period_ms >= 1 && o.period_ms <= 100)) fail("--period-ms: must be within 1..100 ms");
-  for (int j = 0; j < 7; ++j) {
-    if (!(c.soft_min_deg[j] < c.soft_max_deg[j]))
-      fail("arm.soft_min_deg/soft_max_deg: joint " + std::to_string(j) + " has min >= max");
-    if (c.setup_deg[j] < c.soft_min_deg[j] || c.setup_deg[j] > c.soft_max_deg[j])
-      fail("arm.setup_deg: joint " + std::to_string(j) + " outside its soft limits");
-    if (!(c.max_velocity_deg_s[j] > 0) || !(c.max_torque_nm[j] > 0))
-      fail("arm.max_velocity_deg_s / max_torque_nm: joint " + std::to_string(j) + " must be > 0");
-  }
-  if (!(c.zone_y_min < c.zone_y_max)) fail("safety.zone_y: min must be below max");
-  if (c.silence_ticks < 1) fail("safety.silence_ticks: must be >= 1");
-  if (!(c.setup_speed_deg_s > 0)) fail("setup.speed_deg_s: must be > 0");
-  if (!o.listen.empty() && o.key_path.empty()) fail("--listen needs --key FILE (TCP is signed with HMAC)");
+  if (o.cfg.server.listen.rfind("tcp:", 0) == 0) o.cfg.server.listen = o.cfg.server.listen.substr(4);
   if (o.exit_after_plan && o.plan_path.empty()) fail("--exit-after-plan needs --plan FILE");
 }
 
@@ -287,13 +172,16 @@ void stage_plan(const AppOptions& o) {
 // mlockall, SCHED_FIFO, affinity (lancio/rt/periodic_timer.hpp), with a warning for each step refused.
 void setup_realtime(const AppOptions& o) {
   if (o.no_realtime) return;
-  const rt::RealtimeSetup r = rt::setup_realtime(o.rt_priority, o.cpu, o.lock_memory);
+  const rt::RealtimeSetup r =
+      rt::setup_realtime(o.cfg.realtime.priority, o.cfg.realtime.cpu, o.cfg.realtime.lock_memory);
   if (r.mlock_errno != 0)
     std::fprintf(stderr, "lancio-rt: warning: mlockall failed (%s): page faults may delay ticks\n", std::strerror(r.mlock_errno));
   if (!r.fifo)
-    std::fprintf(stderr, "lancio-rt: warning: SCHED_FIFO priority %d not permitted: running with normal scheduling\n",
-                 o.rt_priority);
-  if (o.cpu >= 0 && !r.pinned) std::fprintf(stderr, "lancio-rt: warning: cannot pin the loop to CPU %d\n", o.cpu);
+    std::fprintf(stderr,
+                 "lancio-rt: warning: SCHED_FIFO priority %d not permitted: running with normal scheduling\n",
+                 o.cfg.realtime.priority);
+  if (o.cfg.realtime.cpu >= 0 && !r.pinned)
+    std::fprintf(stderr, "lancio-rt: warning: cannot pin the loop to CPU %d\n", o.cfg.realtime.cpu);
 }
 
 using rt::mono_ns;
@@ -322,10 +210,11 @@ Errc lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std
   }
 }
 
-int run(const AppOptions& o, rt::RtConfig config) {
-  const bool lockstep = o.mode == "lockstep";
+int run(const AppOptions& o) {
+  const rt::RtConfig& config = o.cfg.controller;
+  const bool lockstep = o.cfg.bus.mode == "lockstep";
   socketcan::Options bus_opts;
-  auto opened = socketcan::SocketCanBus::open(o.can, bus_opts);
+  auto opened = socketcan::SocketCanBus::open(o.cfg.bus.can, bus_opts);
   if (!opened) {
     std::fprintf(stderr, "lancio-rt: %s\n", std::string(socketcan::SocketCanBus::last_open_error()).c_str());
     return 1;
@@ -333,20 +222,21 @@ int run(const AppOptions& o, rt::RtConfig config) {
   can::Bus& bus = *opened.value();
 
   rt::TelemetryWriter telemetry(g_telemetry);
-  telemetry.start({o.telemetry_path, o.telemetry_csv, 20});
+  telemetry.start({o.cfg.telemetry.file, o.cfg.telemetry.csv, 20});
   rt::CanLogWriter can_writer(g_can_log);
   rt::CanLogRing* can_log = nullptr;
-  if (!o.log_can.empty()) {
-    can_writer.start(o.log_can, o.can);
+  if (!o.cfg.bus.log_can.empty()) {
+    can_writer.start(o.cfg.bus.log_can, o.cfg.bus.can);
     can_log = &g_can_log;
   }
 
   auto controller = std::make_unique<rt::Controller>(bus, g_store, &g_mailbox, &g_telemetry, can_log);
   controller->configure(config);
   char why[512];
-  std::fprintf(stderr, "lancio-rt: discovering boards 1-8 on %s (%s mode)\n", o.can.c_str(), o.mode.c_str());
+  std::fprintf(stderr, "lancio-rt: discovering boards 1-8 on %s (%s mode)\n", o.cfg.bus.can.c_str(),
+               o.cfg.bus.mode.c_str());
   if (!controller->discover(why)) {
-    std::fprintf(stderr, "lancio-rt: discovery failed on %s: %s\n", o.can.c_str(), why);
+    std::fprintf(stderr, "lancio-rt: discovery failed on %s: %s\n", o.cfg.bus.can.c_str(), why);
     telemetry.stop();
     can_writer.stop();
     return 1;
@@ -359,26 +249,27 @@ int run(const AppOptions& o, rt::RtConfig config) {
 
 #ifdef LANCIO_RT_HAVE_SERVER
   std::unique_ptr<rt::CommandServer> server;
-  if (!o.socket_path.empty() || !o.listen.empty()) {
+  if (!o.cfg.server.socket.empty() || !o.cfg.server.listen.empty()) {
     rt::CommandServerConfig sc;
-    sc.unix_path = o.socket_path;
-    sc.tcp_listen = o.listen;
-    sc.key_path = o.key_path;
+    sc.unix_path = o.cfg.server.socket;
+    sc.tcp_listen = o.cfg.server.listen;
+    sc.key_path = o.cfg.server.key;
     sc.limits = config.plan_limits();
     // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from our
     // own wall clock refuses any signed message recorded before this start (a host whose clock is behind is told
     // so by the "replayed sequence" reason: keep both clocks on NTP).
-    if (!o.key_path.empty()) sc.initial_sequence = static_cast<std::uint64_t>(rt::realtime_now_ns());
+    if (!o.cfg.server.key.empty()) sc.initial_sequence = static_cast<std::uint64_t>(rt::realtime_now_ns());
     // In lockstep under user-mode Linux a loop answer may take longer than on a robot.
     if (lockstep) sc.loop_timeout = std::chrono::milliseconds(10000);
     server = std::make_unique<rt::CommandServer>(sc, g_mailbox, g_store);
     server->start();
     telemetry.set_subscriber([s = server.get()](std::span<const rt::TelemetryRecord> r) { return s->publish(r); });
-    std::fprintf(stderr, "lancio-rt: command server on %s%s%s\n", o.socket_path.c_str(),
-                 o.socket_path.empty() || o.listen.empty() ? "" : " and ", o.listen.c_str());
+    std::fprintf(stderr, "lancio-rt: command server on %s%s%s\n", o.cfg.server.socket.c_str(),
+                 o.cfg.server.socket.empty() || o.cfg.server.listen.empty() ? "" : " and ",
+                 o.cfg.server.listen.c_str());
   }
 #else
-  if (!o.socket_path.empty() || !o.listen.empty())
+  if (!o.cfg.server.socket.empty() || !o.cfg.server.listen.empty())
     std::fprintf(stderr, "lancio-rt: warning: built without the command server (firmware/server): --socket/--listen ignored\n");
 #endif
 
@@ -404,9 +295,10 @@ int run(const AppOptions& o, rt::RtConfig config) {
   rt::PeriodicTimer timer(period_ns, mono_ns());  // absolute deadlines (realtime mode)
   const std::int64_t t0 = timer.deadline_ns();
   if (!controller->begin(0)) {
-    std::fprintf(stderr, "lancio-rt: could not send the board configuration on %s\n", o.can.c_str());
+    std::fprintf(stderr, "lancio-rt: could not send the board configuration on %s\n", o.cfg.bus.can.c_str());
   }
-  if (lockstep) (void)lockstep_exchange(bus, *controller, 0, config.dt_us, o.lockstep_timeout_ms, can_log);
+  if (lockstep)
+    (void)lockstep_exchange(bus, *controller, 0, config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
 
   rt::State last_state = controller->state();
   rt::FaultCode last_fault = rt::FaultCode::none;
@@ -470,13 +362,14 @@ int run(const AppOptions& o, rt::RtConfig config) {
     if (o.max_ticks != 0 && controller->ticks() >= o.max_ticks) break;
 
     if (lockstep) {
-      const Errc ls = lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks()), config.dt_us,
-                                        o.lockstep_timeout_ms, can_log);
+      const Errc ls = lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks()),
+                                        config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
       if (ls != Errc::ok && !g_stop.load()) {
         char reason[96];
         const auto tick = static_cast<unsigned long long>(controller->ticks());
         if (ls == Errc::timeout) {
-          std::snprintf(reason, sizeof reason, "no TICK_DONE for tick %llu within %d ms", tick, o.lockstep_timeout_ms);
+          std::snprintf(reason, sizeof reason, "no TICK_DONE for tick %llu within %d ms", tick,
+                        o.cfg.bus.lockstep_timeout_ms);
           controller->latch_fault(rt::FaultCode::lockstep_timeout, reason);
         } else {
           // The TICK itself could not be sent: say why (an interface down is that fault, not a timeout).
@@ -495,8 +388,8 @@ int run(const AppOptions& o, rt::RtConfig config) {
   // Safe stop: zero velocities, hold; in lockstep one more TICK so the simulator applies it.
   (void)controller->safe_stop();
   if (lockstep)
-    (void)lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks() + 1), config.dt_us,
-                            o.lockstep_timeout_ms, can_log);
+    (void)lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks() + 1),
+                            config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
   logger_run.store(false);
   logger.join();
   print_log();
@@ -524,22 +417,29 @@ int run(const AppOptions& o, rt::RtConfig config) {
 
 int main(int argc, char** argv) {
   AppOptions o;
-  rt::RtConfig config;
+  config::RtConfigFile flags;  // the values of the flags given (the defaults otherwise)
   CLI::App app{"lancio-rt: the real-time controller of the lancio arm (bus master on SocketCAN)"};
   app.add_option("--config", o.config_path, "TOML configuration file (flags override it)");
-  app.add_option("--can", o.can, "CAN interface")->capture_default_str();
-  app.add_option("--mode", o.mode, "realtime (absolute deadlines) | lockstep (HIL: TICK / TICK_DONE with lancio-sim)")
+  app.add_option("--can", flags.bus.can, "CAN interface")->capture_default_str();
+  app.add_option("--mode", flags.bus.mode,
+                 "realtime (absolute deadlines) | lockstep (HIL: TICK / TICK_DONE with lancio-sim)")
       ->capture_default_str();
-  app.add_option("--period-ms", o.period_ms, "control period in ms (plans must use the same dt)")->capture_default_str();
-  app.add_option("--socket", o.socket_path, "UNIX socket of the command server (mode 0660)");
-  app.add_option("--listen", o.listen, "TCP listen address tcp:HOST:PORT (needs --key)");
-  app.add_option("--key", o.key_path, "HMAC key file for TCP (32 raw bytes or 64 hex chars)");
-  app.add_option("--telemetry", o.telemetry_path, "binary telemetry file (convert with lancio-rt-telemetry)");
-  app.add_option("--telemetry-csv", o.telemetry_csv, "telemetry as CSV, written live");
-  app.add_option("--log-can", o.log_can, "log every frame sent and received in candump -l format");
-  app.add_option("--lockstep-timeout-ms", o.lockstep_timeout_ms, "lockstep: wait this long for TICK_DONE")->capture_default_str();
-  app.add_option("--priority", o.rt_priority, "SCHED_FIFO priority of the loop")->capture_default_str();
-  app.add_option("--cpu", o.cpu, "pin the loop to this CPU (-1: no affinity)")->capture_default_str();
+  app.add_option("--period-ms", flags.bus.period_ms, "control period, whole ms (plans must use the same dt)")
+      ->capture_default_str();
+  app.add_option("--socket", flags.server.socket, "UNIX socket of the command server (mode 0660)");
+  app.add_option("--listen", flags.server.listen, "TCP listen address tcp:HOST:PORT (needs --key)");
+  app.add_option("--key", flags.server.key, "HMAC key file for TCP (32 raw bytes or 64 hex chars)");
+  app.add_option("--telemetry", flags.telemetry.file,
+                 "binary telemetry file (convert with lancio-rt-telemetry)");
+  app.add_option("--telemetry-csv", flags.telemetry.csv, "telemetry as CSV, written live");
+  app.add_option("--log-can", flags.bus.log_can, "log every frame sent and received in candump -l format");
+  app.add_option("--lockstep-timeout-ms", flags.bus.lockstep_timeout_ms,
+                 "lockstep: wait this long for TICK_DONE")
+      ->capture_default_str();
+  app.add_option("--priority", flags.realtime.priority, "SCHED_FIFO priority of the loop")
+      ->capture_default_str();
+  app.add_option("--cpu", flags.realtime.cpu, "pin the loop to this CPU (-1: no affinity)")
+      ->capture_default_str();
   app.add_flag("--no-realtime", o.no_realtime, "do not try SCHED_FIFO / mlockall / affinity");
   app.add_flag("--check-config", o.check_config,
                "load and validate --config and the flags, print the result, exit (0 = valid); touches no bus");
@@ -553,48 +453,18 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    // The config file first, then the flags given on the command line win.
-    if (!o.config_path.empty()) {
-      AppOptions from_file = o;
-      load_config(o.config_path, from_file, config);
-      AppOptions flags = o;
-      o = from_file;
-      for (const auto* opt : app.get_options()) {
-        if (opt->count() == 0) continue;
-        const std::string& n = opt->get_name();
-        if (n == "--can") o.can = flags.can;
-        else if (n == "--mode") o.mode = flags.mode;
-        else if (n == "--period-ms") o.period_ms = flags.period_ms;
-        else if (n == "--socket") o.socket_path = flags.socket_path;
-        else if (n == "--listen") o.listen = flags.listen;
-        else if (n == "--key") o.key_path = flags.key_path;
-        else if (n == "--telemetry") o.telemetry_path = flags.telemetry_path;
-        else if (n == "--telemetry-csv") o.telemetry_csv = flags.telemetry_csv;
-        else if (n == "--log-can") o.log_can = flags.log_can;
-        else if (n == "--lockstep-timeout-ms") o.lockstep_timeout_ms = flags.lockstep_timeout_ms;
-        else if (n == "--priority") o.rt_priority = flags.rt_priority;
-        else if (n == "--cpu") o.cpu = flags.cpu;
-      }
-      o.plan_path = flags.plan_path;
-      o.model_path = flags.model_path;
-      o.exit_after_plan = flags.exit_after_plan;
-      o.hold_after_plan_s = flags.hold_after_plan_s;
-      o.max_ticks = flags.max_ticks;
-      o.exit_when_ready = flags.exit_when_ready;
-      o.no_realtime = flags.no_realtime;
-      o.check_config = flags.check_config;
-    }
-    if (o.listen.rfind("tcp:", 0) == 0) o.listen = o.listen.substr(4);
-    config.dt_us = static_cast<std::uint32_t>(o.period_ms * 1000 + 0.5);
-    validate_config(o, config);
+    configure(app, flags, o);
     if (o.check_config) {
-      std::printf("lancio-rt: configuration %s is valid: can %s, %s mode, period %g ms, socket '%s'%s%s, telemetry '%s'\n",
-                  o.config_path.empty() ? "(defaults + flags)" : o.config_path.c_str(), o.can.c_str(), o.mode.c_str(),
-                  o.period_ms, o.socket_path.c_str(), o.listen.empty() ? "" : ", listen ", o.listen.c_str(),
-                  o.telemetry_path.c_str());
+      const config::RtConfigFile& c = o.cfg;
+      std::printf(
+          "lancio-rt: configuration %s is valid: can %s, %s mode, period %g ms, socket '%s'%s%s, telemetry "
+          "'%s'\n",
+          o.config_path.empty() ? "(defaults + flags)" : o.config_path.c_str(), c.bus.can.c_str(),
+          c.bus.mode.c_str(), c.bus.period_ms, c.server.socket.c_str(),
+          c.server.listen.empty() ? "" : ", listen ", c.server.listen.c_str(), c.telemetry.file.c_str());
       return 0;
     }
-    return run(o, config);
+    return run(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lancio-rt: %s\n", e.what());
     return 1;

@@ -30,6 +30,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
 #include <string_view>
 
 namespace lancio::command {
@@ -228,6 +229,10 @@ bool parse_key(std::span<const std::uint8_t> contents, Key& out, CommandError& e
 // Why a key file's permission bits (st_mode) are not acceptable, or "" if they are: the file must not be
 // readable, writable or executable by others (0600 or 0640 are fine).
 std::string_view key_mode_problem(std::uint32_t st_mode);
+// Reads a key file: a regular file, permissions as key_mode_problem, contents as parse_key. Returns "" and
+// fills out, or why the file is not a key ("cannot open: No such file or directory", "too short: ..."); out
+// is then untouched. The bytes read are wiped. Start-up only: opens and reads a file.
+std::string read_key_file(const std::string& path, Key& out);
 
 // ---- sequence ----
 // Last sequence seen for one key: accepts strictly increasing sequences only. Real-time safe.

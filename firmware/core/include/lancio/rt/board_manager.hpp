@@ -11,8 +11,8 @@
 #include "lancio/common/error.hpp"
 #include "lancio/common/frame.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/rt_config.hpp"
 #include "lancio/rt/can_log.hpp"
-#include "lancio/rt/config.hpp"
 
 namespace lancio::rt {
 

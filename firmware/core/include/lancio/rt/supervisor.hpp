@@ -8,8 +8,8 @@
 
 #include "lancio/common/error.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
-#include "lancio/rt/config.hpp"
 #include "lancio/rt/mailbox.hpp"
 
 namespace lancio::rt {

@@ -1,42 +1,42 @@
 #pragma once
-// lancio-rt's configuration (the app fills it from TOML and flags; tests build it directly). Plain values, set
-// once at configure time, never changed by the loop.
+// lancio-rt's configuration: the controller's part of its TOML file, which common/config loads and validates for
+// lancio-rt and for the host (tests build it directly). Plain values, set once at configure time, never changed by
+// the loop. Defaults: the arm's description (lancio/common/robot.hpp).
 #include <array>
 #include <cstdint>
-#include <limits>
 
 #include "lancio/common/plan.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::rt {
 
-inline constexpr int kHandJoints = 9;  // joints 7..15: hand_finger + the 8 hand joints
+inline constexpr int kHandJoints = robot::kHandJoints;  // joints 7..15: hand_finger + the 8 hand joints
 
 struct RtConfig {
   std::uint32_t dt_us = 10000;  // the control tick (= plan and model step)
 
   // Postures (deg) and the palm at the setup posture (m, world frame; the in-loop model starts there).
-  std::array<double, 7> setup_deg = {-30, 30, 20, 50, 0, 0, 0};
-  std::array<double, 3> setup_palm = {0.1141, 0.5582, 0.2639};
-  std::array<double, kHandJoints> hand_open_deg = {20, 10, 10, 10, 10, 10, 10, 10, 10};
-  double hand_open_speed_deg_s = 100;
+  robot::PerArmJoint<double> setup_deg = robot::kSetupDeg;
+  std::array<double, 3> setup_palm = robot::kSetupPalm;
+  robot::PerHandJoint<double> hand_open_deg = robot::kHandOpenDeg;
+  double hand_open_speed_deg_s = robot::kHandOpenSpeedDegS;
 
-  // Joint soft limits (deg): the supervisor's and the boards' SET_MIN/MAX_POSITION. Defaults: 2 deg inside the
-  // iCub left arm's stops (-95.5/8, 9/160, -32/80, 15/106, -60/60, -80/25, -20/25).
-  std::array<double, 7> soft_min_deg = {-93.5, 11, -30, 17, -58, -78, -18};
-  std::array<double, 7> soft_max_deg = {6, 158, 78, 104, 58, 23, 23};
+  // Joint soft limits (deg): the supervisor's and the boards' SET_MIN/MAX_POSITION.
+  robot::PerArmJoint<double> soft_min_deg = robot::kSoftMinDeg;
+  robot::PerArmJoint<double> soft_max_deg = robot::kSoftMaxDeg;
   // Command limits: |deg/s| of velocity joints (also the boards' SET_MAX_VELOCITY), |Nm| of torque joints.
-  std::array<double, 7> max_velocity_deg_s = {100, 100, 100, 100, 100, 100, 100};
-  std::array<double, 7> max_torque_nm = {8, 8, 8, 8, 2, 2, 2};
-  double acceleration_deg_s2 = 5000;  // VELOCITY_MOVE acceleration field
-  std::int16_t velocity_timeout_ms = 100;  // SET_VEL_TIMEOUT: the boards' own second line of defence
+  robot::PerArmJoint<double> max_velocity_deg_s = robot::kMaxVelocityDegS;
+  robot::PerArmJoint<double> max_torque_nm = robot::kTorqueMaxNm;
+  double acceleration_deg_s2 = robot::kAccelerationDegS2;  // VELOCITY_MOVE acceleration field
+  std::int16_t velocity_timeout_ms = robot::kVelocityTimeoutMs;  // SET_VEL_TIMEOUT: the boards' own second line
   std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
                              can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
 
-  // Cartesian safety zone (m, world frame, Y up). DESIGN.md: Y in [0.47, 0.80]; X and Z unbounded by default.
-  double zone_y_min = 0.47, zone_y_max = 0.80;
-  double zone_x_min = -std::numeric_limits<double>::infinity(), zone_x_max = std::numeric_limits<double>::infinity();
-  double zone_z_min = -std::numeric_limits<double>::infinity(), zone_z_max = std::numeric_limits<double>::infinity();
+  // Cartesian safety zone (m, world frame, Y up): by default Y in [0.47, 0.80], X and Z unbounded.
+  double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
+  double zone_x_min = robot::kZone.x_min, zone_x_max = robot::kZone.x_max;
+  double zone_z_min = robot::kZone.z_min, zone_z_max = robot::kZone.z_max;
 
   // Supervision.
   int silence_ticks = 3;              // no POSITION frame from a board for this many ticks: board_silent
