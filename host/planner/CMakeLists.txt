@@ -1,13 +1,8 @@
 # lancio::planner — reach and throw plans by NLopt through the learned models (analytic BPTT gradients),
 # `lancio plan reach|throw|bench` (issue 5).
-find_path(LANCIO_PLANNER_TOMLPP_INCLUDE toml++/toml.h)
-if(NOT LANCIO_PLANNER_TOMLPP_INCLUDE)
-  message(FATAL_ERROR "host/planner needs toml++ (libtomlplusplus-dev): run `make deps`")
-endif()
 add_library(lancio_planner STATIC src/model.cpp src/costs.cpp src/planner.cpp src/cli.cpp)
 add_library(lancio::planner ALIAS lancio_planner)
 target_include_directories(lancio_planner PUBLIC include)
-target_include_directories(lancio_planner SYSTEM PRIVATE ${LANCIO_PLANNER_TOMLPP_INCLUDE})
 target_link_libraries(lancio_planner PUBLIC lancio::common Eigen3::Eigen
-  PRIVATE lancio::narx lancio::host_lstm lancio::host_planio NLopt::nlopt fmt::fmt nlohmann_json::nlohmann_json)
+  PRIVATE lancio::config lancio::narx lancio::host_lstm lancio::host_planio NLopt::nlopt fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_features(lancio_planner PUBLIC cxx_std_20)

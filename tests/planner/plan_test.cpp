@@ -222,7 +222,7 @@ TEST(CommandBounds, LimitsOptionAndModelRange) {
   EXPECT_NEAR(command_bounds(*fm, o)[4], 30.0, 1e-12);
   o.model_range_sigma = 0;
   expect_bounds("sigma 0: lancio-rt's limits only");
-  EXPECT_EQ(command_bounds(*fm, o)[0], 100.0);
+  EXPECT_EQ(command_bounds(*fm, o)[0], robot::kMaxVelocityDegS[0]);
   o.max_command_deg_s = 25;
   expect_bounds("max_command_deg_s 25");
   EXPECT_EQ(command_bounds(*fm, o)[6], 25.0);

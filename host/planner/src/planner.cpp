@@ -1,15 +1,15 @@
 // plan_reach / plan_throw: NLopt over the knot (or per-step) commands, the refusals, the plan files.
+#include <fmt/format.h>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
-#include <nlopt.hpp>
 #include <nlohmann/json.hpp>
+#include <nlopt.hpp>
 #include <ostream>
-#include <fmt/format.h>
-#include <toml++/toml.h>
 
 #include "costs.hpp"
+#include "lancio/config/rt_config_file.hpp"
 
 namespace lancio::planner {
 namespace {
@@ -329,39 +329,21 @@ std::string to_json(const ThrowResult& r) {
 }
 
 Limits limits_from_config(const std::string& path) {
-  Limits lim;
-  toml::table t;
+  config::RtConfigFile file;
   try {
-    t = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    throw PlanRefused(fmt::format("{}: {} (line {})", path, std::string(e.description()),
-                                  e.source().begin.line));
+    file = config::load(path);  // lancio-rt's own loader and validation: what it would refuse, we refuse
+  } catch (const config::ConfigError& e) {
+    throw PlanRefused(std::string("config ") + e.what());
   }
-  auto vec = [&](const char* table, const char* key, auto& out) {
-    const auto* node = t[table][key].node();
-    if (!node) return;
-    const auto* a = node->as_array();
-    if (!a || a->size() != out.size())
-      throw PlanRefused(fmt::format("{}: [{}] {} must be an array of {} numbers", path, table, key, out.size()));
-    for (std::size_t i = 0; i < out.size(); ++i) {
-      const auto v = (*a)[i].value<double>();
-      if (!v || !std::isfinite(*v))
-        throw PlanRefused(fmt::format("{}: [{}] {}[{}] is not a number", path, table, key, i));
-      out[i] = *v;
-    }
-  };
-  vec("arm", "max_velocity_deg_s", lim.max_command);
-  vec("arm", "setup_deg", lim.setup_deg);
-  vec("arm", "soft_min_deg", lim.soft_min_deg);
-  vec("arm", "soft_max_deg", lim.soft_max_deg);
-  vec("arm", "setup_palm", lim.setup_palm);
-  std::array<double, 2> zone{lim.zone_y_min, lim.zone_y_max};
-  vec("safety", "zone_y", zone);
-  if (!(zone[0] < zone[1])) throw PlanRefused(fmt::format("{}: [safety] zone_y must be increasing", path));
-  lim.zone_y_min = zone[0], lim.zone_y_max = zone[1];
-  for (int j = 0; j < 7; ++j)
-    if (!(lim.max_command[static_cast<std::size_t>(j)] > 0))
-      throw PlanRefused(fmt::format("{}: [arm] max_velocity_deg_s[{}] must be > 0", path, j));
+  const rt::RtConfig& c = file.controller;
+  Limits lim;
+  lim.max_command = c.max_velocity_deg_s;
+  lim.setup_deg = c.setup_deg;
+  lim.soft_min_deg = c.soft_min_deg;
+  lim.soft_max_deg = c.soft_max_deg;
+  lim.setup_palm = c.setup_palm;
+  lim.zone_y_min = c.zone_y_min;
+  lim.zone_y_max = c.zone_y_max;
   return lim;
 }
 

@@ -54,11 +54,12 @@
 
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::planner {
 
 using Vec3 = std::array<double, 3>;
-using Vec7 = std::array<double, 7>;
+using Vec7 = robot::PerArmJoint<double>;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 inline constexpr double kSuccessToleranceM = 0.009;  // thesis: final palm error <= 9 mm
@@ -103,19 +104,22 @@ enum class Algorithm { slsqp, ccsaq, mma, lbfgs };
 Algorithm parse_algorithm(const std::string& name);  // throws PlanRefused listing the valid names
 std::string to_string(Algorithm a);
 
-// What the controller allows (lancio-rt's [arm] and [safety] configuration; defaults = its defaults).
+// What the controller allows (lancio-rt's [arm] and [safety] configuration; defaults = the arm's description,
+// lancio/common/robot.hpp, which are lancio-rt's defaults).
 struct Limits {
-  Vec7 max_command{100, 100, 100, 100, 100, 100, 100};  // deg/s (velocity joints)
-  Vec7 setup_deg{-30, 30, 20, 50, 0, 0, 0};
-  Vec7 soft_min_deg{-93.5, 11, -30, 17, -58, -78, -18};
-  Vec7 soft_max_deg{6, 158, 78, 104, 58, 23, 23};
-  Vec3 setup_palm{0.1141, 0.5582, 0.2639};
-  double zone_y_min = 0.47, zone_y_max = 0.80;
+  Vec7 max_command = robot::kMaxVelocityDegS;  // deg/s (velocity joints)
+  Vec7 setup_deg = robot::kSetupDeg;
+  Vec7 soft_min_deg = robot::kSoftMinDeg;
+  Vec7 soft_max_deg = robot::kSoftMaxDeg;
+  Vec3 setup_palm = robot::kSetupPalm;
+  double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
   double zone_margin_m = 0.01;      // the predicted palm is kept this far inside the zone
   double joint_margin_deg = 3.0;    // and the integrated joints this far inside the soft limits
 };
-// Reads lancio-rt's TOML configuration ([arm] max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg,
-// setup_palm; [safety] zone_y). Throws PlanRefused naming the file, the key and the problem.
+// Reads lancio-rt's TOML configuration with lancio-rt's own loader and validation
+// (lancio/config/rt_config_file.hpp), so a file lancio-rt refuses is refused here too, and takes [arm]
+// max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg, setup_palm and [safety] zone_y. Throws
+// PlanRefused naming the file, the key and the problem.
 Limits limits_from_config(const std::string& toml_path);
 
 struct CommonOptions {
