@@ -2,9 +2,14 @@
 // determinism in (seed, i), velocity vs torque modes, the plans it makes.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <numbers>
 #include <set>
+#include <sstream>
 
 #include "lancio/common/plan.hpp"
 #include "lancio/host/babble.hpp"
@@ -171,6 +176,48 @@ TEST(Generator, DescriptionRoundTripAndChecks) {
   bad = {};
   bad.freq_max_hz = 60;  // above Nyquist of 10 ms
   EXPECT_THROW(babble::check(bad), std::invalid_argument);
+}
+
+// `lancio babble --config FILE`: lancio-rt's file, validated as lancio-rt does, and the session's commands
+// held to its command limits; both refused before anything connects or is written.
+struct BabbleRun {
+  int code = 0;
+  std::string err;
+};
+BabbleRun babble_with(const std::string& config_text, double amplitude_deg_s) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("lancio-babble-config-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  babble::BabbleArgs a;
+  a.session.out = (dir / "never-written.lncd").string();
+  a.session.generator.max_amplitude_deg_s = amplitude_deg_s;
+  a.quiet = true;
+  if (!config_text.empty()) {
+    a.config_path = (dir / "rt.toml").string();
+    std::ofstream(a.config_path) << config_text;
+  }
+  host::Endpoint nowhere;
+  nowhere.unix_path = (dir / "no.sock").string();
+  std::ostringstream out, err;
+  BabbleRun r;
+  r.code = babble::run_babble(a, nowhere, false, out, err);
+  r.err = err.str();
+  EXPECT_FALSE(std::filesystem::exists(a.session.out));
+  std::filesystem::remove_all(dir);
+  return r;
+}
+
+TEST(BabbleConfig, ABadConfigFileIsRefusedNamingTheKey) {
+  const BabbleRun r = babble_with("[server]\nlisten = \"tcp:0.0.0.0:99999\"\n", 30);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("server.listen"), std::string::npos) << r.err;
+}
+
+TEST(BabbleConfig, AmplitudesAboveTheConfiguredCommandLimitsAreRefused) {
+  const BabbleRun r = babble_with("[arm]\nmax_velocity_deg_s = [200, 200, 200, 200, 40, 100, 100]\n", 60);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("joint 4's command limit 40 deg/s (arm.max_velocity_deg_s)"), std::string::npos)
+      << r.err;
 }
 
 }  // namespace

@@ -270,8 +270,8 @@ ArmWorld::~ArmWorld() = default;
 
 void ArmWorld::reset() {
   Impl& s = *impl_;
-  std::array<double, 7> q = setup_posture();
-  for (int k = 0; k < 7; ++k) q[k] += s.params.initial_offset_rad[k];
+  std::array<double, 7> q{};
+  for (int k = 0; k < 7; ++k) q[k] = s.params.start_deg[k] * kDeg + s.params.initial_offset_rad[k];
   s.torque = {};
   for (int h = 0; h < 9; ++h) s.hand[h] = kHandClosedDeg[h] * kDeg;
   s.hand_prev = s.hand;

@@ -17,6 +17,7 @@
 #include <CLI/CLI.hpp>
 
 #include "lancio/common/candump_log.hpp"
+#include "lancio/config/rt_config_file.hpp"
 #include "lancio/sim/sim_core.hpp"
 #include "lancio/socketcan/socketcan_bus.hpp"
 
@@ -47,7 +48,7 @@ int main(int argc, char** argv) {
 
   const char* env_can = std::getenv("LANCIO_CAN");
   std::string iface = env_can && *env_can ? env_can : "vcan0";
-  std::string mode = "lockstep", profile = "ideal", log_path;
+  std::string mode = "lockstep", profile = "ideal", log_path, config_path;
   std::uint64_t seed = 1;
   double drop = 0, delay_ms = 0, corrupt = 0;
   std::vector<std::string> mutes;
@@ -91,6 +92,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   app.add_option("--duration", duration, "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
+  app.add_option(
+      "--config", config_path,
+      "lancio-rt's TOML configuration (validated as lancio-rt does): the arm starts at its setup posture "
+      "([arm] setup_deg); the physics stays the simulator's");
   app.add_flag("--quiet", quiet, "print only errors and the exit summary");
   CLI11_PARSE(app, argc, argv);
 
@@ -119,6 +124,14 @@ int main(int argc, char** argv) {
       return 2;
     }
     config.mutes.push_back(spec);
+  }
+  if (!config_path.empty()) {
+    try {
+      config.setup_deg = lancio::config::load(config_path).controller.setup_deg;
+    } catch (const lancio::config::ConfigError& e) {
+      std::fprintf(stderr, "lancio-sim: config %s\n", e.what());
+      return 2;
+    }
   }
   if (bus_off_at >= 0) config.bus_off_at = bus_off_at;
   if (duration >= 0) config.duration = duration;

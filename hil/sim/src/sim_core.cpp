@@ -29,6 +29,7 @@ std::uint64_t stream_seed(std::uint64_t seed, std::uint64_t stream) {
 
 ArmParams draw_params(const SimConfig& c) {
   ArmParams p;
+  p.start_deg = c.setup_deg;
   if (c.profile != Profile::icub) return p;
   std::mt19937_64 rng(stream_seed(c.seed, 1));
   std::normal_distribution<double> n01(0.0, 1.0);

@@ -19,6 +19,8 @@
 #include <nlohmann/json.hpp>
 
 #include "lancio/host/babble.hpp"
+
+#include "lancio/config/rt_config_file.hpp"
 #include "lancio/host/planio.hpp"
 
 namespace lancio::babble {
@@ -40,8 +42,14 @@ struct Stop : std::runtime_error {
 class Session {
  public:
   Session(const SessionOptions& o, const host::Endpoint& endpoint, const std::function<bool()>& interrupted)
-      : o_(o), cfg_(o.generator), limits_(limits_of(o.generator, o.zone_margin_m, o.lookahead_s)), interrupted_(interrupted),
-        c_(endpoint) {}
+      : o_(o),
+        cfg_(o.generator),
+        limits_(limits_of(o.generator, o.zone_margin_m, o.lookahead_s)),
+        interrupted_(interrupted),
+        c_(endpoint) {
+    limits_.zone_y_min = o.zone_y_min;
+    limits_.zone_y_max = o.zone_y_max;
+  }
 
   SessionResult run(dataset::DatasetWriter& writer, std::size_t kept0, std::size_t discarded0,
                     std::map<std::string, std::size_t> reasons) {
@@ -434,6 +442,10 @@ CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
                     "interrupt a trial when a joint comes this close to its soft limit, deg (default 5)")
           ->check(CLI::Range(0.0, 45.0)),
       "joint_margin_deg");
+  b->add_option(
+      "--config", a.config_path,
+      "lancio-rt's TOML configuration (validated as lancio-rt does): the setup posture, soft limits, command "
+      "limits and safety zone the trials are made for (default: lancio-rt's defaults)");
   b->add_option("--zone-margin-m", s.zone_margin_m,
                 "interrupt a trial when the palm comes this close to the safety zone's Y bounds, m (default 0.02)")
       ->check(CLI::Range(0.0, 0.1));
@@ -449,6 +461,26 @@ CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
 }
 
 namespace {
+// The trials' commands stay within lancio-rt's command limits, or it would refuse every plan: the amplitudes'
+// sum (velocity joints) or the offset plus it (torque joints) bound |command|.
+void check_command_limits(const GeneratorConfig& g, const rt::RtConfig& c) {
+  for (int j = 0; j < kJoints; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    if (g.mode(j) == plan::JointMode::velocity && g.max_amplitude_deg_s > c.max_velocity_deg_s[js])
+      throw std::invalid_argument(
+          fmt::format("--max-amplitude-deg-s {} exceeds joint {}'s command limit {} deg/s "
+                      "(arm.max_velocity_deg_s): lancio-rt "
+                      "would refuse the plans",
+                      g.max_amplitude_deg_s, j, c.max_velocity_deg_s[js]));
+    if (g.mode(j) == plan::JointMode::torque &&
+        g.max_amplitude_nm + std::fabs(g.torque_offset_nm[js]) > c.max_torque_nm[js])
+      throw std::invalid_argument(fmt::format(
+          "--max-amplitude-nm {} with --torque-offset-nm {} exceeds joint {}'s command limit {} Nm "
+          "(arm.max_torque_nm): lancio-rt would refuse the plans",
+          g.max_amplitude_nm, g.torque_offset_nm[js], j, c.max_torque_nm[js]));
+  }
+}
+
 // On --resume: the file's generator parameters, checked against the options given explicitly.
 GeneratorConfig resumed_config(const BabbleArgs& a, const GeneratorConfig& given) {
   const dataset::DatasetReader reader(a.session.out);
@@ -477,17 +509,36 @@ GeneratorConfig resumed_config(const BabbleArgs& a, const GeneratorConfig& given
 
 int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out, std::ostream& err) {
   SessionOptions o = a.session;
+  rt::RtConfig controller;  // what lancio-rt enforces: its --config file, or its defaults
   try {
+    if (!a.config_path.empty()) controller = config::load(a.config_path).controller;
+    o.generator.setup_deg = controller.setup_deg;
+    o.generator.soft_min_deg = controller.soft_min_deg;
+    o.generator.soft_max_deg = controller.soft_max_deg;
+    o.zone_y_min = controller.zone_y_min;
+    o.zone_y_max = controller.zone_y_max;
     if (!a.torque_offset_text.empty()) o.generator.torque_offset_nm = parse_offsets(a.torque_offset_text);
     if (o.resume) {
+      const GeneratorConfig given = o.generator;
       o.generator = resumed_config(a, o.generator);
+      if (!a.config_path.empty() &&
+          (o.generator.setup_deg != given.setup_deg || o.generator.soft_min_deg != given.soft_min_deg ||
+           o.generator.soft_max_deg != given.soft_max_deg))
+        throw std::invalid_argument(
+            "--config " + a.config_path +
+            ": its setup posture or soft limits differ from the dataset's session: resume "
+            "continues that session; start a new dataset to change them");
     } else if (std::filesystem::exists(o.out)) {
       throw std::invalid_argument(o.out + ": exists (--resume continues it; remove it to start again)");
     }
     check(o.generator);
+    check_command_limits(o.generator, controller);
   } catch (const std::invalid_argument& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
     return 2;
+  } catch (const config::ConfigError& e) {
+    fmt::print(err, "lancio: babble: config {}\n", e.what());
+    return 1;
   } catch (const dataset::DatasetError& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
     return 1;

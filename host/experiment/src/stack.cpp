@@ -142,7 +142,7 @@ void Stack::start_own(std::uint64_t seed) {
   const std::string rt_out = (fs::path(o_.logs_dir) / "rt.out").string();
   // No --quiet: lancio-sim prints "lockstep on IF" (the sign it is on the bus) only without it, and its
   // events (hand-open command, release, landing point) are worth having in sim.out.
-  const std::vector<std::string> sim_argv = {
+  std::vector<std::string> sim_argv = {
       sim_bin_,
       "--can",
       o_.can,
@@ -154,6 +154,8 @@ void Stack::start_own(std::uint64_t seed) {
       std::to_string(seed),
       "--log",
       (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string()};
+  // The arm starts at lancio-rt's setup posture.
+  if (!o_.config.empty()) sim_argv.insert(sim_argv.end(), {"--config", o_.config});
   std::vector<std::string> rt_argv = {rt_bin_};
   if (!o_.config.empty()) rt_argv.insert(rt_argv.end(), {"--config", o_.config});
   rt_argv.insert(rt_argv.end(),

@@ -374,4 +374,17 @@ TEST(SimCore, IcubRepeatabilityCalibration) {
   EXPECT_NEAR(sd, 2.4, 1.0);
 }
 
+// lancio-sim --config: the arm starts (and settles) at lancio-rt's configured setup posture.
+TEST(SimCore, StartsAtTheConfiguredSetupPosture) {
+  SimConfig c = config(sim::Profile::ideal, 1);
+  c.setup_deg = {-20, 40, 25, 60, 5, -5, 3};
+  Harness h(c);
+  (void)h.run_tick();
+  for (int j = 0; j < robot::kArmJoints; ++j)
+    EXPECT_NEAR(h.core.world().position(j) / kDeg, c.setup_deg[static_cast<std::size_t>(j)], 0.05) << j;
+  Harness d(config(sim::Profile::ideal, 1));
+  (void)d.run_tick();
+  EXPECT_NEAR(d.core.world().position(3) / kDeg, robot::kSetupDeg[3], 0.05);
+}
+
 }  // namespace

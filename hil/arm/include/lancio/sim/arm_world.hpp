@@ -13,6 +13,8 @@
 
 #include <Eigen/Core>
 
+#include "lancio/common/robot.hpp"
+
 namespace lancio::sim {
 
 enum class BallState : std::uint8_t { held = 0, flying = 1, landed = 2 };
@@ -22,7 +24,10 @@ struct ArmParams {  // physical variations; defaults are the nominal arm
   std::array<double, 7> viscous_friction{0.1, 0.1, 0.08, 0.08, 0.02, 0.02, 0.02};    // Nm s/rad per arm joint
   std::array<double, 7> coulomb_friction{0.05, 0.05, 0.03, 0.03, 0.01, 0.01, 0.01};  // Nm
   double mass_scale = 1.0;                     // multiplies every link mass
-  std::array<double, 7> initial_offset_rad{};  // added to the setup posture by reset()
+  // The posture reset() puts the arm in (deg): lancio-rt's setup posture (lancio-sim --config), by default
+  // the arm description's. The world placement is calibrated on the description's, whatever this is.
+  robot::PerArmJoint<double> start_deg = robot::kSetupDeg;
+  std::array<double, 7> initial_offset_rad{};  // added to start_deg by reset()
   // Addition: reflected rotor + gearbox inertia (armature) per joint, kg m^2, added to the moving link's
   // inertia about its joint axis. Harmonic-drive joints (100:1) reflect a large share of their inertia.
   std::array<double, 7> armature{0.02, 0.02, 0.01, 0.01, 0.002, 0.002, 0.002};

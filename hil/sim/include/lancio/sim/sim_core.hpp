@@ -65,6 +65,9 @@ struct SimConfig {
   double hand_open_threshold_deg = 30;  // see kGripFingers
   double ideal_release_s = 0.37;
   double settle_s = 1.0;  // hold the setup posture this long before time 0 (preloads the PID integrators)
+  // Where the arm starts and settles: lancio-rt's setup posture (lancio-sim --config FILE reads it from
+  // lancio-rt's configuration), deg.
+  robot::PerArmJoint<double> setup_deg = robot::kSetupDeg;
   BoardsConfig boards = BoardsConfig::defaults();
 };
 

@@ -59,6 +59,7 @@
 
 #include "lancio/common/command.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/client.hpp"
 #include "lancio/host/dataset.hpp"
 
@@ -84,10 +85,11 @@ struct GeneratorConfig {
   double fade_in_s = 0.2;
   bool torque_shoulders = false;
   std::array<double, kTorqueShoulderJoints> torque_offset_nm{};  // holding torque of joints 0..2
-  // lancio-rt's defaults (firmware/app/lancio-rt.example.toml [arm]): the setup posture and the soft limits.
-  std::array<double, kJoints> setup_deg = {-30, 30, 20, 50, 0, 0, 0};
-  std::array<double, kJoints> soft_min_deg = {-93.5, 11, -30, 17, -58, -78, -18};
-  std::array<double, kJoints> soft_max_deg = {6, 158, 78, 104, 58, 23, 23};
+  // The setup posture and the soft limits: lancio-rt's (its --config file, given to `lancio babble --config`;
+  // by default the arm's description, lancio/common/robot.hpp).
+  std::array<double, kJoints> setup_deg = robot::kSetupDeg;
+  std::array<double, kJoints> soft_min_deg = robot::kSoftMinDeg;
+  std::array<double, kJoints> soft_max_deg = robot::kSoftMaxDeg;
   double joint_margin_deg = 5;
   double tracking_slack_deg = 2;  // room kept free for tracking error when bounding a velocity joint's excursion
 
@@ -137,7 +139,7 @@ GeneratorConfig parse_description(const std::string& description);
 struct Limits {
   std::array<double, kJoints> soft_min_deg{}, soft_max_deg{};
   double joint_margin_deg = 5;
-  double zone_y_min = 0.47, zone_y_max = 0.80;
+  double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
   double zone_margin_m = 0.02;
   // The interruption looks ahead: the palm's Y and each joint extrapolated by their last step's velocity over
   // this time must stay out of the margins too. The host sees the telemetry some ticks late (lancio-rt's
@@ -189,6 +191,8 @@ struct SessionOptions {
   std::string out;
   GeneratorConfig generator;
   bool resume = false;
+  double zone_y_min = robot::kZone.y_min,
+         zone_y_max = robot::kZone.y_max;  // lancio-rt's safety zone (--config)
   double zone_margin_m = 0.02;
   double lookahead_s = 0.2;
   int retries = 2;              // runs of the same trial after a fault that is not the trial's doing
@@ -217,6 +221,8 @@ SessionResult run_session(const SessionOptions& options, const host::Endpoint& e
 // ---- the `lancio babble` subcommand ----------------------------------------------------------------------------
 struct BabbleArgs {
   SessionOptions session;
+  std::string
+      config_path;  // lancio-rt's TOML: the setup posture, soft limits, command limits and safety zone
   std::string torque_offset_text;  // "a,b,c"
   bool quiet = false;
   // Options whose values must match the dataset's on --resume when given explicitly.
