@@ -42,7 +42,7 @@ std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out) {
   put_u16(p + kOffVersion, kVersion);
   put_u16(p + kOffSteps, plan.steps);
   put_u32(p + kOffDt, plan.dt_us);
-  for (int j = 0; j < kJoints; ++j) p[kOffModes + j] = static_cast<std::uint8_t>(plan.modes[j]);
+  for (int j = 0; j < robot::kArmJoints; ++j) p[kOffModes + j] = static_cast<std::uint8_t>(plan.modes[j]);
   p[kOffHasRelease] = plan.has_release() ? 1 : 0;
   put_u32(p + kOffRelease, static_cast<std::uint32_t>(plan.has_release() ? plan.release_step : 0));
   put_u32(p + kOffLead, plan.hand_open_lead_us);
@@ -50,7 +50,7 @@ std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out) {
   for (int a = 0; a < 3; ++a) put_f64(p + kOffTarget + 8 * a, plan.target[a]);
   std::uint8_t* q = p + kHeaderBytes;
   for (int k = 0; k < plan.steps; ++k)
-    for (int j = 0; j < kJoints; ++j, q += 8) put_f64(q, plan.commands[k][j]);
+    for (int j = 0; j < robot::kArmJoints; ++j, q += 8) put_f64(q, plan.commands[k][j]);
   for (int k = 0; k < plan.steps; ++k)
     for (int a = 0; a < 3; ++a, q += 8) put_f64(q, plan.predicted_palm[k][a]);
   put_u32(q, crc32(std::span<const std::uint8_t>(p, size - 4)));
@@ -72,7 +72,7 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   if (crc32(bytes.first(body)) != get_u32(p + body)) return fail(error, "crc", "does not match the contents");
   const std::uint32_t dt_us = get_u32(p + kOffDt);
   if (dt_us == 0 || dt_us > 1000000) return fail(error, "dt_us", "must be in 1..1000000 us");
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const std::uint8_t m = p[kOffModes + j];
     if (m != static_cast<std::uint8_t>(JointMode::velocity) && m != static_cast<std::uint8_t>(JointMode::torque))
       return fail(error, "modes", "must be velocity (2) or torque (3)", -1, j);
@@ -90,7 +90,7 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
     if (!std::isfinite(get_f64(p + kOffTarget + 8 * a))) return fail(error, "target", "is not a finite number", -1, a);
   const std::uint8_t* q = p + kHeaderBytes;
   for (int k = 0; k < steps; ++k)
-    for (int j = 0; j < kJoints; ++j, q += 8)
+    for (int j = 0; j < robot::kArmJoints; ++j, q += 8)
       if (!std::isfinite(get_f64(q))) return fail(error, "commands", "is not a finite number", k, j);
   for (int k = 0; k < steps; ++k)
     for (int a = 0; a < 3; ++a, q += 8)
@@ -99,14 +99,14 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   // Pass 2: decode.
   out.dt_us = dt_us;
   out.steps = steps;
-  for (int j = 0; j < kJoints; ++j) out.modes[j] = static_cast<JointMode>(p[kOffModes + j]);
+  for (int j = 0; j < robot::kArmJoints; ++j) out.modes[j] = static_cast<JointMode>(p[kOffModes + j]);
   out.release_step = has_release ? release : -1;
   out.hand_open_lead_us = lead_us;
   out.model_fingerprint = get_u64(p + kOffFingerprint);
   for (int a = 0; a < 3; ++a) out.target[a] = get_f64(p + kOffTarget + 8 * a);
   q = p + kHeaderBytes;
   for (int k = 0; k < steps; ++k)
-    for (int j = 0; j < kJoints; ++j, q += 8) out.commands[k][j] = get_f64(q);
+    for (int j = 0; j < robot::kArmJoints; ++j, q += 8) out.commands[k][j] = get_f64(q);
   for (int k = 0; k < steps; ++k)
     for (int a = 0; a < 3; ++a, q += 8) out.predicted_palm[k][a] = get_f64(q);
   return true;
@@ -115,7 +115,7 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
 bool validate(const Plan& plan, const PlanLimits& limits, PlanError& error) {
   if (plan.dt_us != limits.dt_us) return fail(error, "dt_us", "differs from the controller's tick");
   for (int k = 0; k < plan.steps; ++k) {
-    for (int j = 0; j < kJoints; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       const double c = std::fabs(plan.commands[k][j]);
       if (plan.modes[j] == JointMode::velocity && c > limits.max_velocity_deg_s[j])
         return fail(error, "commands", "velocity above the joint's limit", k, j);

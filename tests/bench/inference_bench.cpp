@@ -17,7 +17,7 @@ namespace {
 
 using namespace lancio::model;
 
-constexpr Palm kSetup = {0.1141, 0.5582, 0.2639};
+constexpr Palm kSetup = lancio::robot::kSetupPalm;
 constexpr int kSequence = 200;
 
 std::unique_ptr<Model> random_model(Kind kind, int hidden, int ny, int nu) {

@@ -16,6 +16,7 @@
 #include "../firmware/fake_robot.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/rt/controller.hpp"
 
 namespace lancio::bench {
@@ -26,7 +27,7 @@ inline const char* to_string(ModelChoice m) {
   return m == ModelChoice::narx ? "narx" : m == ModelChoice::lstm ? "lstm" : "none";
 }
 
-constexpr model::Palm kSetupPalm = {0.1141, 0.5582, 0.2639};
+constexpr model::Palm kSetupPalm = robot::kSetupPalm;
 
 // Random weights as in inference_bench (gain 1/sqrt(hidden)), commands normalised by 20 deg/s, palm by 1 mm.
 inline std::unique_ptr<model::Model> random_model(model::Kind kind, int hidden, int delays) {
@@ -52,7 +53,7 @@ inline std::unique_ptr<plan::Plan> make_plan(int steps, int release_step) {
   p->dt_us = 10000;
   p->steps = static_cast<std::uint16_t>(steps);
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < 7; ++j) p->commands[k][j] = 10.0 * std::sin(2 * M_PI * k / 100.0 + j);
+    for (int j = 0; j < robot::kArmJoints; ++j) p->commands[k][j] = 10.0 * std::sin(2 * M_PI * k / 100.0 + j);
     p->predicted_palm[k] = kSetupPalm;
   }
   p->target = {0.5, 0.0, 1.0};

@@ -147,7 +147,7 @@ class AllocationWatch {
   long news_, mallocs_, eigen_;
 };
 
-constexpr Palm kSetup = {0.1141, 0.5582, 0.2639};
+constexpr Palm kSetup = robot::kSetupPalm;
 
 void randomise_norm(Model& m, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> off(-2.0, 2.0), sc(5.0, 30.0), poff(-0.01, 0.01), psc(0.03, 0.1);

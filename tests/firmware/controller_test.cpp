@@ -36,7 +36,7 @@ void start_plan(Rig& rig, const plan::Plan& p, const model::Model* m = nullptr) 
 
 // The fault reaction went out in the very tick it latched: zero velocity to every velocity joint.
 void expect_zero_velocity_sent(Rig& rig) {
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->last_velocity_raw_[j], 0) << "joint " << j;
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(rig.robot->last_velocity_raw_[j], 0) << "joint " << j;
 }
 
 }  // namespace
@@ -131,7 +131,7 @@ TEST(Executor, RunsAPlanWithHandOpenAndHolds) {
   EXPECT_EQ(hand_open_step, 34);
   EXPECT_EQ(rig.c->state(), rt::State::holding);
   EXPECT_EQ(rig.c->phase(), rt::Phase::final_hold);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
   for (int j = 8; j < 16; ++j) EXPECT_NEAR(rig.robot->target_[j], 10, 0.01);
   // A second run is accepted from holding.
   EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
@@ -143,7 +143,7 @@ TEST(Executor, AbortHolds) {
   start_plan(rig, make_plan(200));
   EXPECT_TRUE(rig.request(rt::RequestType::abort).accepted);
   EXPECT_EQ(rig.c->state(), rt::State::holding);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
 }
 
 TEST(Mailbox, RefusedUploadLeavesActivePlanAndFreesSlot) {
@@ -181,7 +181,7 @@ TEST(Mailbox, ModelFingerprintMustMatch) {
   Rig rig;
   rig.to_ready();
   model::Model m;
-  test::make_constant_model(m, {0.1141, 0.5582, 0.2639});
+  test::make_constant_model(m, robot::kSetupPalm);
   plan::Plan p = make_plan(50);
   p.model_fingerprint = model::fingerprint(m) ^ 1;
   EXPECT_FALSE(rig.upload(p, &m).accepted);
@@ -466,15 +466,15 @@ TEST(Lifecycle, SafeStopHolds) {
   start_plan(rig, make_plan(300));
   ASSERT_TRUE(rig.c->safe_stop().ok());
   EXPECT_EQ(rig.c->state(), rt::State::stopped);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
   expect_zero_velocity_sent(rig);
 }
 
 TEST(Supervisor, CommandLimitsCatchNaN) {
   rt::Supervisor s;
   s.configure({});
-  std::array<double, 7> u{};
-  std::array<plan::JointMode, 7> modes{};
+  robot::PerArmJoint<double> u{};
+  robot::PerArmJoint<plan::JointMode> modes{};
   modes.fill(plan::JointMode::velocity);
   EXPECT_TRUE(s.check_commands(u, modes, 1));
   u[3] = std::nan("");

@@ -10,6 +10,7 @@
 
 #include "lancio/common/bus.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::test {
 
@@ -20,11 +21,11 @@ class FakeRobot final : public can::Bus {
 
   FakeRobot() {
     const double setup[7] = {-30, 30, 20, 50, 0, 0, 0};
-    for (int j = 0; j < 7; ++j) q_[j] = setup[j];
+    for (int j = 0; j < robot::kArmJoints; ++j) q_[j] = setup[j];
     for (int j = 7; j < 16; ++j) q_[j] = 50;
     modes_.fill(can::ControlMode::position);
     target_ = q_;
-    palm_ = {0.1141, 0.5582, 0.2639};
+    palm_ = robot::kSetupPalm;
   }
 
   // ---- Bus ----

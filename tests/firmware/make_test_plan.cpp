@@ -18,8 +18,9 @@ int main(int argc, char** argv) {
   static lancio::plan::Plan p;
   p.steps = static_cast<std::uint16_t>(steps);
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < 7; ++j) p.commands[k][j] = amp * std::sin(2 * M_PI * k / steps) * (j % 2 ? 1 : -1);
-    p.predicted_palm[k] = {0.1141, 0.5582, 0.2639};
+    for (int j = 0; j < lancio::robot::kArmJoints; ++j)
+      p.commands[k][j] = amp * std::sin(2 * M_PI * k / steps) * (j % 2 ? 1 : -1);
+    p.predicted_palm[k] = lancio::robot::kSetupPalm;
   }
   p.release_step = release;
   p.target = {0.3, 0.0, 1.0};

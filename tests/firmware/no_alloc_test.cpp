@@ -79,7 +79,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   rig.to_ready();
   // Prepared outside the measured region (configure time): plans and a model.
   auto m = std::make_unique<model::Model>();
-  test::make_constant_model(*m, {0.1141, 0.5582, 0.2639});
+  test::make_constant_model(*m, robot::kSetupPalm);
   auto p = std::make_unique<plan::Plan>(test::make_plan(400, 300));
   p->model_fingerprint = model::fingerprint(*m);
   std::size_t records = 0, hand_opens = 0, faults = 0, runs = 0;

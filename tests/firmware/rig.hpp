@@ -8,6 +8,7 @@
 #include "fake_robot.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/rt/controller.hpp"
 
 namespace lancio::test {
@@ -17,8 +18,9 @@ inline plan::Plan make_plan(int steps, int release_step = -1, double amp_deg_s =
   p.dt_us = 10000;
   p.steps = static_cast<std::uint16_t>(steps);
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < 7; ++j) p.commands[k][j] = amp_deg_s * std::sin(2 * M_PI * k / 100.0 + j);
-    p.predicted_palm[k] = {0.1141, 0.5582, 0.2639};
+    for (int j = 0; j < robot::kArmJoints; ++j)
+      p.commands[k][j] = amp_deg_s * std::sin(2 * M_PI * k / 100.0 + j);
+    p.predicted_palm[k] = robot::kSetupPalm;
   }
   p.target = {0.5, 0.0, 1.0};
   p.release_step = release_step;

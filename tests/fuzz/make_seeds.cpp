@@ -24,8 +24,8 @@ static std::vector<std::uint8_t> plan_bytes(int steps, bool release) {
   p->steps = static_cast<std::uint16_t>(steps);
   p->modes[1] = plan::JointMode::torque;
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < plan::kJoints; ++j) p->commands[k][j] = 0.5 * j - k;
-    p->predicted_palm[k] = {0.1141, 0.5582, 0.2639};
+    for (int j = 0; j < robot::kArmJoints; ++j) p->commands[k][j] = 0.5 * j - k;
+    p->predicted_palm[k] = robot::kSetupPalm;
   }
   p->target = {0.2, 0.6, 0.3};
   if (release) {

@@ -25,6 +25,7 @@
 #include "lancio/common/command.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/rt/auth.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/telemetry.hpp"
@@ -49,7 +50,7 @@ inline std::unique_ptr<plan::Plan> sample_plan(int steps = 50, double command = 
   auto p = std::make_unique<plan::Plan>();
   p->steps = static_cast<std::uint16_t>(steps);
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < plan::kJoints; ++j) p->commands[k][j] = command * ((j % 2) ? 1 : -1);
+    for (int j = 0; j < robot::kArmJoints; ++j) p->commands[k][j] = command * ((j % 2) ? 1 : -1);
     p->predicted_palm[k] = {0.1141, 0.5582 + 0.0005 * k, 0.2639};
   }
   p->target = {0.2, 0.6, 0.3};
@@ -369,7 +370,7 @@ class FakeLoop {
   }
   // The palm: 1 mm beside the active plan's target (the SETUP point without a plan).
   std::array<double, 3> palm() const {
-    if (!store_.has_active()) return {0.1141, 0.5582, 0.2639};
+    if (!store_.has_active()) return robot::kSetupPalm;
     const auto& t = store_.active().plan.target;
     return {t[0] + 0.001, t[1], t[2]};
   }

@@ -78,7 +78,7 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
 }
 
 void BoardManager::append_configuration(TxBuffer& tx) const {
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const can::Axis a{can::board_of_joint(j), can::axis_of_joint(j)};
     tx.push(can::SetMinPosition{a, can::degrees_to_ticks(config_.soft_min_deg[j])});
     tx.push(can::SetMaxPosition{a, can::degrees_to_ticks(config_.soft_max_deg[j])});

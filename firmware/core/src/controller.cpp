@@ -226,7 +226,7 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (sent) f |= telemetry_flags::commands_sent;
   r.flags = f;
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     r.commands[j] = sent ? step.commands[j] : 0.0;
     r.joint_deg[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
   }

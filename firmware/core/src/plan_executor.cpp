@@ -31,10 +31,10 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
   next_step_ = 0;
   open_step_ = plan ? hand_open_step_for(*plan) : -1;
   double longest = 0;
-  for (int j = 0; j < can::kArmJoints; ++j)
+  for (int j = 0; j < robot::kArmJoints; ++j)
     longest = std::fmax(longest, std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg));
   const double duration = longest / config_.setup_speed_deg_s;  // s
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const double dist = std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg);
     const double speed = duration > 0 ? std::fmax(dist / duration, 0.5) : config_.setup_speed_deg_s;
     if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
@@ -53,7 +53,7 @@ ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
       return s;
     case Phase::setup_move: {
       bool near = true;
-      for (int j = 0; j < can::kArmJoints; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         const JointState& js = boards.joint(j);
         near = near && js.position_known && std::fabs(js.position_deg - config_.setup_deg[j]) <= config_.settle_tolerance_deg;
       }
@@ -89,7 +89,7 @@ ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
 
 void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
   if (s.step < 0 || plan_ == nullptr) return;
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const bool torque = plan_->modes[j] == plan::JointMode::torque;
     const can::ControlMode want = torque ? can::ControlMode::torque : can::ControlMode::velocity;
     if (s.first || modes_[j] != want) {
@@ -102,8 +102,9 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
       tx.push(can::VelocityMove{axis(j), can::velocity_move_raw(s.commands[j] * can::kTicksPerDegree), acc_raw_});
   }
   if (s.hand_open) {
-    for (int h = 0; h < kHandJoints; ++h)
-      tx.push(can::PositionMove{axis(7 + h), can::degrees_to_ticks(config_.hand_open_deg[h]),
+    for (int h = 0; h < robot::kHandJoints; ++h)
+      tx.push(can::PositionMove{axis(robot::kHandFirstJoint + h),
+                                can::degrees_to_ticks(config_.hand_open_deg[h]),
                                 can::position_move_speed_raw(config_.hand_open_speed_deg_s)});
   }
 }
@@ -116,7 +117,7 @@ void PlanExecutor::position_hold(int j, const BoardManager& boards, TxBuffer& tx
 }
 
 void PlanExecutor::hold(const BoardManager& boards, TxBuffer& tx) {
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     position_hold(j, boards, tx);
   }
@@ -124,7 +125,7 @@ void PlanExecutor::hold(const BoardManager& boards, TxBuffer& tx) {
 }
 
 void PlanExecutor::fault_reaction(const BoardManager& boards, TxBuffer& tx) {
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     if (modes_[j] == can::ControlMode::velocity)
       tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     else if (modes_[j] == can::ControlMode::torque)

@@ -37,7 +37,7 @@ bool Supervisor::in_zone(const std::array<double, 3>& p) const {
 
 bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick) {
   bool ok = true;
-  for (int j = 0; j < can::kArmJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const JointState& js = boards.joint(j);
     if (js.position_known && (js.position_deg < config_.soft_min_deg[j] || js.position_deg > config_.soft_max_deg[j])) {
       latch(FaultCode::joint_limit, tick, "joint %d at %.2f deg, outside its soft limits [%.1f, %.1f]", j,
@@ -131,9 +131,9 @@ bool Supervisor::check_measured_palm(const BoardManager& boards, bool need_track
   return true;
 }
 
-bool Supervisor::check_commands(const std::array<double, 7>& commands, const std::array<plan::JointMode, 7>& modes,
-                                std::uint64_t tick) {
-  for (int j = 0; j < 7; ++j) {
+bool Supervisor::check_commands(const robot::PerArmJoint<double>& commands,
+                                const robot::PerArmJoint<plan::JointMode>& modes, std::uint64_t tick) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const bool torque = modes[j] == plan::JointMode::torque;
     const double bound = torque ? config_.max_torque_nm[j] : config_.max_velocity_deg_s[j];
     if (!(std::fabs(commands[j]) <= bound)) {

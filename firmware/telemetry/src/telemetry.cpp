@@ -28,8 +28,8 @@ void append_double(std::string& s, double v) {
 
 std::string telemetry_csv_header() {
   std::string h = "tick,time_s,state,phase,fault,plan_step,flags,ball_state";
-  for (int j = 0; j < 7; ++j) h += ",cmd" + std::to_string(j);
-  for (int j = 0; j < 7; ++j) h += ",q" + std::to_string(j) + "_deg";
+  for (int j = 0; j < robot::kArmJoints; ++j) h += ",cmd" + std::to_string(j);
+  for (int j = 0; j < robot::kArmJoints; ++j) h += ",q" + std::to_string(j) + "_deg";
   for (const char* name : {"palm", "pred", "plan", "ball"})
     for (const char* a : {"x", "y", "z"}) h += std::string(",") + name + "_" + a;
   return h;

@@ -33,6 +33,8 @@
 #include <string>
 #include <string_view>
 
+#include "lancio/common/robot.hpp"
+
 namespace lancio::command {
 
 inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'C'};
@@ -201,7 +203,7 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 //   40 commands f64[7], 96 joint_deg f64[7], 152 measured_palm f64[3], 176 predicted_palm f64[3],
 //   200 plan_palm f64[3], 224 ball f64[3]. Unknown values are NaN.
 inline constexpr std::size_t kTelemetryBytes = 248;
-inline constexpr int kTelemetryJoints = 7;
+inline constexpr int kTelemetryJoints = robot::kArmJoints;
 namespace telemetry_flag {
 inline constexpr std::uint32_t hand_open_sent = 1u << 0, hand_opened = 1u << 1, palm_valid = 1u << 2,
                                predicted_valid = 1u << 3, plan_palm_valid = 1u << 4, ball_known = 1u << 5,

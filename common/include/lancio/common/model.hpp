@@ -30,9 +30,11 @@
 #include <span>
 #include <string_view>
 
+#include "lancio/common/robot.hpp"
+
 namespace lancio::model {
 
-inline constexpr int kInputs = 7;   // commands: the 7 arm joints (deg/s or Nm)
+inline constexpr int kInputs = robot::kArmJoints;  // commands: the 7 arm joints (deg/s or Nm)
 inline constexpr int kOutputs = 3;  // palm position xyz (m, world frame)
 inline constexpr int kMaxNarxHidden = 64;
 inline constexpr int kMaxLstmHidden = 128;

@@ -9,17 +9,20 @@
 #include <string_view>
 
 #include "lancio/common/error.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::plan {
 
 inline constexpr int kMaxSteps = 1000;
-inline constexpr int kJoints = 7;
+inline constexpr int kJoints = robot::kArmJoints;
 inline constexpr std::uint16_t kVersion = 1;
 inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'P'};
 inline constexpr std::size_t kHeaderBytes = 60;
-inline constexpr std::size_t kBytesPerStep = (kJoints + 3) * 8;
+inline constexpr std::size_t kBytesPerStep = (robot::kArmJoints + 3) * 8;
 inline constexpr std::size_t kMaxBytes = kHeaderBytes + kMaxSteps * kBytesPerStep + 4;
-inline constexpr std::uint32_t kDefaultLeadUs = 460000;  // hand-open lead: 0.46 s (the hand needs <= 0.425 s)
+// The hand-open lead: 0.46 s (the hand needs at most 0.425 s), in microseconds.
+inline constexpr std::uint32_t kDefaultLeadUs = static_cast<std::uint32_t>(robot::kHandOpenLeadS * 1e6 + 0.5);
+static_assert(kDefaultLeadUs == 460000);
 
 // Values are the ControlMode bytes of the protocol.
 enum class JointMode : std::uint8_t { velocity = 0x02, torque = 0x03 };
@@ -28,9 +31,9 @@ enum class JointMode : std::uint8_t { velocity = 0x02, torque = 0x03 };
 struct Plan {
   std::uint32_t dt_us = 10000;
   std::uint16_t steps = 0;
-  std::array<JointMode, kJoints> modes{};  // per arm joint
+  robot::PerArmJoint<JointMode> modes{};
   // commands[k][j]: deg/s for a velocity joint, Nm for a torque joint, applied during step k.
-  std::array<std::array<double, kJoints>, kMaxSteps> commands{};
+  std::array<robot::PerArmJoint<double>, kMaxSteps> commands{};
   // predicted_palm[k]: the model's palm position (world frame, m) at the end of step k.
   std::array<std::array<double, 3>, kMaxSteps> predicted_palm{};
   std::array<double, 3> target{};  // m, world frame (reach: the final palm; throw: the landing target)
@@ -64,9 +67,10 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error);
 
 // Physical bounds a controller checks a plan against before accepting it.
 struct PlanLimits {
-  std::array<double, kJoints> max_velocity_deg_s{};  // |command| bound of velocity joints
-  std::array<double, kJoints> max_torque_nm{};       // |command| bound of torque joints
-  double safety_y_min = 0.47, safety_y_max = 0.80;   // m: the Cartesian safety zone (DESIGN.md)
+  robot::PerArmJoint<double> max_velocity_deg_s{};  // |command| bound of velocity joints
+  robot::PerArmJoint<double> max_torque_nm{};       // |command| bound of torque joints
+  double safety_y_min = robot::kZone.y_min,
+         safety_y_max = robot::kZone.y_max;           // m: the Cartesian safety zone
   std::uint32_t dt_us = 10000;                        // the controller's tick
 };
 

@@ -8,6 +8,7 @@
 
 #include "lancio/common/error.hpp"
 #include "lancio/common/frame.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::can {
 
@@ -33,7 +34,7 @@ constexpr std::uint8_t id_low(std::uint32_t id) { return static_cast<std::uint8_
 inline constexpr std::uint8_t kHostAddress = 0;     // lancio-rt, the only bus master
 inline constexpr std::uint8_t kTrackerAddress = 14;  // palm tracker (class 3)
 inline constexpr std::uint8_t kSimAddress = 15;      // the HIL simulator (class 6)
-inline constexpr int kArmJoints = 7;                 // joints 0..6
+inline constexpr int kArmJoints = robot::kArmJoints;  // joints 0..6
 inline constexpr int kAllJoints = 16;                // 0..6 arm, 7 hand_finger, 8..15 hand
 inline constexpr std::uint8_t kFirstBoard = 1;
 inline constexpr std::uint8_t kLastBoard = 8;
@@ -102,6 +103,13 @@ inline constexpr int kVelocityShift = 8;                    // VELOCITY_MOVE shi
 inline constexpr double kVelocityFeedbackScale = 1000.0 / 32.0;  // VELOCITY frame: ticks/s per raw unit
 inline constexpr double kPalmUnitsPerMetre = 10000.0;       // 0.1 mm
 inline constexpr double kTorqueMaxNm[8] = {8, 8, 8, 8, 2, 2, 2, 2};  // joints 0-3: 8 Nm, 4-7: 2 Nm
+static_assert(
+    [] {
+      for (int j = 0; j < robot::kArmJoints; ++j)
+        if (kTorqueMaxNm[j] != robot::kTorqueMaxNm[j]) return false;
+      return true;
+    }(),
+    "the SET_DESIRED_TORQUE scale is the arm's TorqueMax (lancio/common/robot.hpp)");
 
 // Conversions round to nearest (half away from zero) and saturate at the wire type's bounds (a command never
 // wraps around); NaN gives 0 (acceleration: 1). All real-time safe: no allocation, no exceptions.

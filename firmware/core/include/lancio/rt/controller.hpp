@@ -16,6 +16,7 @@
 #include "lancio/common/bus.hpp"
 #include "lancio/common/error.hpp"
 #include "lancio/common/inference.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/can_log.hpp"
@@ -106,8 +107,8 @@ class Controller {
   bool model_palm_valid_ = false, plan_palm_valid_ = false;
   std::array<double, 3> model_palm_{}, plan_palm_{};
   std::array<double, 3> last_model_palm_{};  // the newest model output (status)
-  std::array<double, 7> last_commands_{};
-  std::array<plan::JointMode, 7> modes_{};
+  robot::PerArmJoint<double> last_commands_{};
+  robot::PerArmJoint<plan::JointMode> modes_{};
 };
 
 }  // namespace lancio::rt

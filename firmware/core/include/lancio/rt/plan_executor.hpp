@@ -8,6 +8,7 @@
 
 #include "lancio/common/plan.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/mailbox.hpp"
@@ -17,7 +18,7 @@ namespace lancio::rt {
 struct ExecStep {
   Phase phase = Phase::none;   // the phase this tick ran in
   int step = -1;               // the plan step whose commands go out this tick (execute), else -1
-  std::array<double, 7> commands{};
+  robot::PerArmJoint<double> commands{};
   bool first = false;          // the first execute tick (control modes switch)
   bool hand_open = false;      // the hand-open command goes out this tick
   bool settled = false;        // the setup move settled this tick

@@ -8,6 +8,7 @@
 
 #include "lancio/common/error.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/mailbox.hpp"
@@ -47,8 +48,8 @@ class Supervisor {
   // not older than config.tracker_silence_ticks.
   bool check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick);
   // This tick's commands inside the command limits (finite, |deg/s| or |Nm| per the joint's mode).
-  bool check_commands(const std::array<double, 7>& commands, const std::array<plan::JointMode, 7>& modes,
-                      std::uint64_t tick);
+  bool check_commands(const robot::PerArmJoint<double>& commands,
+                      const robot::PerArmJoint<plan::JointMode>& modes, std::uint64_t tick);
   // A predicted palm (`what`: "plan" or "model") inside the safety zone (NaN counts as outside).
   bool check_predicted(const std::array<double, 3>& palm, const char* what, std::uint64_t tick);
   // |measured - predicted| <= config.model_deviation_m (off when that is <= 0).

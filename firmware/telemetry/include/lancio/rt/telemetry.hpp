@@ -19,6 +19,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "lancio/common/robot.hpp"
 #include "lancio/rt/spsc_ring.hpp"
 
 namespace lancio::rt {
@@ -48,8 +49,8 @@ struct TelemetryRecord {
   std::uint32_t flags = 0;      // telemetry_flags
   std::uint8_t ball_state = 0;  // can::BallState
   std::uint8_t reserved[3] = {0, 0, 0};
-  std::array<double, 7> commands{};       // deg/s (velocity joints) or Nm (torque joints)
-  std::array<double, 7> joint_deg{};      // measured arm joint positions
+  robot::PerArmJoint<double> commands{};   // deg/s (velocity joints) or Nm (torque joints)
+  robot::PerArmJoint<double> joint_deg{};  // measured arm joint positions
   std::array<double, 3> measured_palm{};  // tracker
   std::array<double, 3> predicted_palm{}; // in-loop model
   std::array<double, 3> plan_palm{};      // the plan's predicted palm
