@@ -26,7 +26,7 @@ struct Step {
   double until_s;          // this segment ends at
   double v[3];             // deg/s for shoulder pitch (0), elbow (3), wrist pitch (5)
 };
-constexpr int kJoints[3] = {0, 3, 5};
+constexpr int kMovedJoints[3] = {0, 3, 5};
 constexpr Step kScript[] = {
     {0.6, {-15.0, 20.0, -10.0}},  // raise the forearm, bend the elbow, tilt the hand
     {1.2, {10.0, -20.0, 10.0}},   // come back part of the way
@@ -73,8 +73,8 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
   const lancio::hil::TickState first = master.tick();  // a copy: master.state() changes every tick
   const Vec3 start = first.palm;
   double q0[3];
-  for (int i = 0; i < 3; ++i) q0[i] = first.position(kJoints[i]);
-  for (int j : kJoints) master.set_mode(j, ControlMode::velocity);
+  for (int i = 0; i < 3; ++i) q0[i] = first.position(kMovedJoints[i]);
+  for (int j : kMovedJoints) master.set_mode(j, ControlMode::velocity);
 
   fmt::print("\npalm path (tracker PALM frames, world frame, Y up)\n{:>6} {:>8} {:>8} {:>8}\n", "t [s]", "x [m]",
              "y [m]", "z [m]");
@@ -87,7 +87,7 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
     const bool silent = &step == &kScript[3];
     while (t < step.until_s - 1e-9) {
       if (!silent)
-        for (int i = 0; i < 3; ++i) master.velocity_move(kJoints[i], step.v[i], 200.0);
+        for (int i = 0; i < 3; ++i) master.velocity_move(kMovedJoints[i], step.v[i], 200.0);
       const auto& st = master.tick();
       ++ticks;
       frames += st.frames;
@@ -107,9 +107,10 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
   double creep = 0;
   {
     double q[3];
-    for (int i = 0; i < 3; ++i) q[i] = end.position(kJoints[i]);
+    for (int i = 0; i < 3; ++i) q[i] = end.position(kMovedJoints[i]);
     master.run(10);
-    for (int i = 0; i < 3; ++i) creep = std::max(creep, std::abs(master.state().position(kJoints[i]) - q[i]));
+    for (int i = 0; i < 3; ++i)
+      creep = std::max(creep, std::abs(master.state().position(kMovedJoints[i]) - q[i]));
   }
 
   const int status = sim.stop();
@@ -122,7 +123,7 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
   fmt::print("  palm path length {:.4f} m, farthest from start {:.4f} m, end-start {:.4f} m\n", path, farthest,
              lancio::hil::distance(start, end.palm));
   for (int i = 0; i < 3; ++i)
-    fmt::print("  joint {}: {:8.3f} -> {:8.3f} deg\n", kJoints[i], q0[i], end.position(kJoints[i]));
+    fmt::print("  joint {}: {:8.3f} -> {:8.3f} deg\n", kMovedJoints[i], q0[i], end.position(kMovedJoints[i]));
   fmt::print("  joints moved at most {:.4f} deg in 0.1 s after the stop\n", creep);
   fmt::print("  lancio-sim exit status {}\n", status);
   const std::string sim_out = sim.output();

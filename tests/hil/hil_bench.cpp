@@ -67,7 +67,7 @@ int main(int argc, char** argv) {
     sim.wait_ready(m);
     std::printf("lancio-sim up and answering in %.3f s: %s\n",
                 std::chrono::duration<double>(Clock::now() - s0).count(), sim.command_line().c_str());
-    for (int j = 0; j < 7; ++j) m.set_mode(j, lancio::can::ControlMode::velocity);
+    for (int j = 0; j < lancio::robot::kArmJoints; ++j) m.set_mode(j, lancio::can::ControlMode::velocity);
     m.run(10);  // warm up
     report("TICK only (arm holding)", measure(m, ticks, 0));
     report("7 VELOCITY_MOVE + TICK per tick", measure(m, ticks, 7));

@@ -8,15 +8,16 @@
 #include <string>
 #include <vector>
 
+#include "lancio/common/robot.hpp"
 #include "lancio/hil/client.hpp"
 #include "lancio/hil/sim_process.hpp"
 
 namespace lancio::hil::test {
 
-// Real left-arm joint limits in degrees (reference/icub-facts.md, robots-configuration iCubGenova02).
-inline constexpr std::array<double, 7> kLowerDeg{-95.5, 9, -32, 15, -60, -80, -20};
-inline constexpr std::array<double, 7> kUpperDeg{8, 160, 80, 106, 60, 25, 25};
-inline constexpr std::array<double, 9> kHandOpenDeg{20, 10, 10, 10, 10, 10, 10, 10, 10};  // joints 7..15
+// Real left-arm joint limits in degrees, and the hand's open posture (joints 7..15): lancio/common/robot.hpp.
+inline constexpr const robot::PerArmJoint<double>& kLowerDeg = robot::kHardwareMinDeg;
+inline constexpr const robot::PerArmJoint<double>& kUpperDeg = robot::kHardwareMaxDeg;
+inline constexpr const robot::PerHandJoint<double>& kHandOpenDeg = robot::kHandOpenDeg;
 
 // One bus + master + simulator. The simulator is started and answering when the constructor returns.
 struct Session {

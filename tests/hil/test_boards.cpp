@@ -25,15 +25,15 @@ TEST(HilBoards, EveryBoardAnswersBoardInfoWithItsType) {
     EXPECT_EQ(*mode, can::ControlMode::position) << "joint " << j << " should start holding the setup posture";
   }
   // The encoder reply agrees with the POSITION frames of the next tick (nothing moves while holding).
-  std::array<double, 7> encoder{};
-  for (int j = 0; j < 7; ++j) {
+  robot::PerArmJoint<double> encoder{};
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const auto enc = s.m().get_encoder_position(j);
     ASSERT_TRUE(enc.has_value()) << "joint " << j;
     encoder[j] = enc->first;
   }
   const auto& st = s.m().tick();
   EXPECT_EQ(st.position_frames, 8);
-  for (int j = 0; j < 7; ++j) EXPECT_NEAR(st.position(j), encoder[j], 0.2) << "joint " << j;
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_NEAR(st.position(j), encoder[j], 0.2) << "joint " << j;
   // A board that does not exist stays silent.
   EXPECT_FALSE(s.m().board_info(9, std::chrono::milliseconds(100)).has_value());
 }

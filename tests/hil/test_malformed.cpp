@@ -48,11 +48,11 @@ TEST(HilMalformed, CountedIgnoredAndTheSimKeepsAnswering) {
 
   // Still answering polling requests and ticks.
   for (std::uint8_t b = 1; b <= 8; ++b) EXPECT_TRUE(m.board_info(b).has_value()) << "board " << int(b);
-  std::array<double, 7> q0{};
-  for (int j = 0; j < 7; ++j) q0[j] = m.tick().position(j);
+  robot::PerArmJoint<double> q0{};
+  for (int j = 0; j < robot::kArmJoints; ++j) q0[j] = m.tick().position(j);
   for (int i = 0; i < 20; ++i) m.tick();
   // Nothing the garbage said happened: joint 3 got no velocity, no mode changed.
-  for (int j = 0; j < 7; ++j) EXPECT_NEAR(m.state().position(j), q0[j], 0.2) << "joint " << j;
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_NEAR(m.state().position(j), q0[j], 0.2) << "joint " << j;
   EXPECT_EQ(m.get_control_mode(2), can::ControlMode::position);
   EXPECT_EQ(m.get_control_mode(3), can::ControlMode::velocity);
   // A good command after the garbage still works.

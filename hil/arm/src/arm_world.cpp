@@ -14,18 +14,18 @@ namespace {
 
 using detail::kDeg;
 
-constexpr std::array<double, 7> kArmLowerDeg{-95.5, 9.0, -32.0, 15.0, -60.0, -80.0, -20.0};
-constexpr std::array<double, 7> kArmUpperDeg{8.0, 160.0, 80.0, 106.0, 60.0, 25.0, 25.0};
-constexpr std::array<double, 9> kHandLowerDeg{0, 10, 0, 0, 0, 0, 0, 0, 0};
-constexpr std::array<double, 9> kHandUpperDeg{60, 90, 90, 180, 90, 180, 90, 180, 270};
-constexpr std::array<double, 9> kHandClosedDeg{0, 90, 50, 50, 50, 60, 50, 70, 150};
-constexpr std::array<double, 7> kSetupDeg{-30.0, 30.0, 20.0, 50.0, 0.0, 0.0, 0.0};
+// The arm's and the hand's stops, the hand's closed posture and the setup posture: lancio/common/robot.hpp.
+constexpr const robot::PerArmJoint<double>& kArmLowerDeg = robot::kHardwareMinDeg;
+constexpr const robot::PerArmJoint<double>& kArmUpperDeg = robot::kHardwareMaxDeg;
+constexpr const robot::PerHandJoint<double>& kHandLowerDeg = robot::kHandMinDeg;
+constexpr const robot::PerHandJoint<double>& kHandUpperDeg = robot::kHandMaxDeg;
+constexpr const robot::PerHandJoint<double>& kHandClosedDeg = robot::kHandClosedDeg;
 
 // Body k is moved by arm joint k and rigidly attached to DH frame k + 3. URDF masses (kg), mapped to the
 // body each URDF link rides on: l_upper_arm is fixed to l_shoulder_3 in the URDF, so body 2 carries both.
-constexpr std::array<double, 7> kLinkMass{0.115, 0.238, 0.359 + 0.747, 0.268, 0.636, 0.036, 0.248};
+constexpr robot::PerArmJoint<double> kLinkMass{0.115, 0.238, 0.359 + 0.747, 0.268, 0.636, 0.036, 0.248};
 // Radius of the solid cylinder (or sphere, for segments shorter than kMinSegment) standing in for each link.
-constexpr std::array<double, 7> kLinkRadius{0.030, 0.035, 0.030, 0.025, 0.025, 0.015, 0.030};
+constexpr robot::PerArmJoint<double> kLinkRadius{0.030, 0.035, 0.030, 0.025, 0.025, 0.015, 0.030};
 constexpr double kMinSegment = 0.02;  // m
 constexpr double kGravity = 9.81;
 
@@ -74,14 +74,14 @@ struct ArmWorld::Impl {
   OdeLibrary ode;
   ArmParams params;
   dWorldID world = nullptr;
-  std::array<dBodyID, 7> body{};
-  std::array<dJointID, 7> hinge{};
-  std::array<Eigen::Vector3d, 7> com_local{};  // centre of mass in the body's DH frame
+  robot::PerArmJoint<dBodyID> body{};
+  robot::PerArmJoint<dJointID> hinge{};
+  robot::PerArmJoint<Eigen::Vector3d> com_local{};  // centre of mass in the body's DH frame
   dBodyID ball = nullptr;
   dJointID ball_fix = nullptr;
 
-  std::array<double, 7> torque{};
-  std::array<double, 7> prev_rate{};  // joint rates of the previous step, for the stop look-ahead
+  robot::PerArmJoint<double> torque{};
+  robot::PerArmJoint<double> prev_rate{};  // joint rates of the previous step, for the stop look-ahead
   std::array<double, 9> hand{}, hand_prev{}, hand_vel{};
   long steps = 0;
 
@@ -93,7 +93,7 @@ struct ArmWorld::Impl {
 
   explicit Impl(const ArmParams& p) : params(p) {
     if (!(p.mass_scale > 0.0)) throw std::invalid_argument("ArmParams: mass_scale must be > 0");
-    for (int k = 0; k < 7; ++k) {
+    for (int k = 0; k < robot::kArmJoints; ++k) {
       if (!(p.viscous_friction[k] >= 0) || !(p.coulomb_friction[k] >= 0) || !(p.armature[k] >= 0))
         throw std::invalid_argument("ArmParams: friction and armature must be >= 0");
     }
@@ -106,7 +106,7 @@ struct ArmWorld::Impl {
     // Build at q = 0: the hinge angles' zero is this pose, so ODE's angle equals the DH q.
     detail::Frames f;
     detail::dh_frames({}, f);
-    for (std::size_t k = 0; k < 7; ++k) {
+    for (std::size_t k = 0; k < robot::kArmJoints; ++k) {
       const Eigen::Isometry3d& frame = f[k + 3];
       const Eigen::Isometry3d& parent = f[k + 2];
       // The link is the segment from its joint (parent frame origin) to its own frame origin.
@@ -136,7 +136,7 @@ struct ArmWorld::Impl {
       dBodySetMass(body[k], &mass);
       set_pose(body[k], frame.linear(), frame * com_local[k]);
     }
-    for (std::size_t k = 0; k < 7; ++k) {
+    for (std::size_t k = 0; k < robot::kArmJoints; ++k) {
       const Eigen::Isometry3d& parent = f[k + 2];
       hinge[k] = dJointCreateHinge(world, nullptr);
       dJointAttach(hinge[k], body[k], k == 0 ? nullptr : body[k - 1]);  // torso (k = 0) is the static world
@@ -229,12 +229,14 @@ struct ArmWorld::Impl {
     ball_pos = palm();
   }
 
-  void set_arm(const std::array<double, 7>& q_in) {
-    std::array<double, 7> q{};
-    for (int k = 0; k < 7; ++k) q[k] = std::clamp(q_in[k], kArmLowerDeg[k] * kDeg, kArmUpperDeg[k] * kDeg);
+  void set_arm(const robot::PerArmJoint<double>& q_in) {
+    robot::PerArmJoint<double> q{};
+    for (int k = 0; k < robot::kArmJoints; ++k)
+      q[k] = std::clamp(q_in[k], kArmLowerDeg[k] * kDeg, kArmUpperDeg[k] * kDeg);
     detail::Frames f;
     detail::dh_frames(q, f);
-    for (std::size_t k = 0; k < 7; ++k) set_pose(body[k], f[k + 3].linear(), f[k + 3] * com_local[k]);
+    for (std::size_t k = 0; k < robot::kArmJoints; ++k)
+      set_pose(body[k], f[k + 3].linear(), f[k + 3] * com_local[k]);
     prev_rate = {};
     grab_ball();
   }
@@ -270,10 +272,11 @@ ArmWorld::~ArmWorld() = default;
 
 void ArmWorld::reset() {
   Impl& s = *impl_;
-  std::array<double, 7> q{};
-  for (int k = 0; k < 7; ++k) q[k] = s.params.start_deg[k] * kDeg + s.params.initial_offset_rad[k];
+  robot::PerArmJoint<double> q{};
+  for (int k = 0; k < robot::kArmJoints; ++k)
+    q[k] = s.params.start_deg[k] * kDeg + s.params.initial_offset_rad[k];
   s.torque = {};
-  for (int h = 0; h < 9; ++h) s.hand[h] = kHandClosedDeg[h] * kDeg;
+  for (int h = 0; h < robot::kHandJoints; ++h) s.hand[h] = kHandClosedDeg[h] * kDeg;
   s.hand_prev = s.hand;
   s.hand_vel = {};
   s.steps = 0;
@@ -282,30 +285,30 @@ void ArmWorld::reset() {
   s.set_arm(q);
 }
 
-void ArmWorld::set_arm_state(const std::array<double, 7>& q) {
+void ArmWorld::set_arm_state(const robot::PerArmJoint<double>& q) {
   impl_->set_arm(q);
 }
 
 double ArmWorld::position(int joint) const {
   check_joint(joint, 0, kHandLast, "ArmWorld::position: joint out of range");
-  if (joint < kArmJoints) return dJointGetHingeAngle(impl_->hinge[joint]);
+  if (joint < robot::kArmJoints) return dJointGetHingeAngle(impl_->hinge[joint]);
   return impl_->hand[joint - kHandFirst];
 }
 
 double ArmWorld::velocity(int joint) const {
   check_joint(joint, 0, kHandLast, "ArmWorld::velocity: joint out of range");
-  if (joint < kArmJoints) return dJointGetHingeAngleRate(impl_->hinge[joint]);
+  if (joint < robot::kArmJoints) return dJointGetHingeAngleRate(impl_->hinge[joint]);
   return impl_->hand_vel[joint - kHandFirst];
 }
 
 void ArmWorld::set_torque(int joint, double nm) {
-  check_joint(joint, 0, kArmJoints - 1, "ArmWorld::set_torque: arm joints are 0..6");
+  check_joint(joint, 0, robot::kArmJoints - 1, "ArmWorld::set_torque: arm joints are 0..6");
   if (!std::isfinite(nm)) throw std::invalid_argument("ArmWorld::set_torque: torque must be finite");
   impl_->torque[joint] = nm;
 }
 
 double ArmWorld::torque(int joint) const {
-  check_joint(joint, 0, kArmJoints - 1, "ArmWorld::torque: arm joints are 0..6");
+  check_joint(joint, 0, robot::kArmJoints - 1, "ArmWorld::torque: arm joints are 0..6");
   return impl_->torque[joint];
 }
 
@@ -338,10 +341,10 @@ void ArmWorld::step() {
   // it
   //    was inside of is added to the caught set and the step is redone from the saved state (rare, <= 3
   //    times).
-  std::array<double, 7> q0{}, qd0{};
-  std::array<double, 7> catch_rate{};
-  std::array<bool, 7> catching{};
-  for (int k = 0; k < kArmJoints; ++k) {
+  robot::PerArmJoint<double> q0{}, qd0{};
+  robot::PerArmJoint<double> catch_rate{};
+  robot::PerArmJoint<bool> catching{};
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     const dJointID j = s.hinge[k];
     q0[k] = dJointGetHingeAngle(j);
     qd0[k] = dJointGetHingeAngleRate(j);
@@ -360,7 +363,7 @@ void ArmWorld::step() {
   s.prev_rate = qd0;
   s.save_bodies();
   for (int attempt = 0;; ++attempt) {
-    for (int k = 0; k < kArmJoints; ++k) {
+    for (int k = 0; k < robot::kArmJoints; ++k) {
       const dJointID j = s.hinge[k];
       dJointAddHingeTorque(j, s.torque[k] - s.params.viscous_friction[k] * qd0[k]);
       dJointSetHingeParam(j, dParamVel, catching[k] ? catch_rate[k] : 0.0);
@@ -368,7 +371,7 @@ void ArmWorld::step() {
     }
     dWorldStep(s.world, kStep);
     bool redo = false;
-    for (int k = 0; k < kArmJoints; ++k) {
+    for (int k = 0; k < robot::kArmJoints; ++k) {
       const double q = dJointGetHingeAngle(s.hinge[k]);
       const double lo = kArmLowerDeg[k] * kDeg, hi = kArmUpperDeg[k] * kDeg;
       if (!catching[k] && q > hi + kStopSlack && q0[k] <= hi) {
@@ -384,13 +387,13 @@ void ArmWorld::step() {
     if (!redo || attempt == kMaxRedo) break;
     s.restore_bodies();
   }
-  for (int k = 0; k < kArmJoints; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     if (!catching[k]) continue;
     dJointSetHingeParam(s.hinge[k], dParamVel, 0.0);  // back to Coulomb friction
     dJointSetHingeParam(s.hinge[k], dParamFMax, s.params.coulomb_friction[k]);
   }
   ++s.steps;
-  for (int h = 0; h < 9; ++h) {
+  for (int h = 0; h < robot::kHandJoints; ++h) {
     s.hand_vel[h] = (s.hand[h] - s.hand_prev[h]) / kStep;
     s.hand_prev[h] = s.hand[h];
   }
@@ -435,17 +438,17 @@ const ArmParams& ArmWorld::params() const {
 
 double ArmWorld::lower_limit(int joint) {
   check_joint(joint, 0, kHandLast, "ArmWorld::lower_limit: joint out of range");
-  return joint < kArmJoints ? kArmLowerDeg[joint] * kDeg : kHandLowerDeg[joint - kHandFirst] * kDeg;
+  return joint < robot::kArmJoints ? kArmLowerDeg[joint] * kDeg : kHandLowerDeg[joint - kHandFirst] * kDeg;
 }
 
 double ArmWorld::upper_limit(int joint) {
   check_joint(joint, 0, kHandLast, "ArmWorld::upper_limit: joint out of range");
-  return joint < kArmJoints ? kArmUpperDeg[joint] * kDeg : kHandUpperDeg[joint - kHandFirst] * kDeg;
+  return joint < robot::kArmJoints ? kArmUpperDeg[joint] * kDeg : kHandUpperDeg[joint - kHandFirst] * kDeg;
 }
 
-std::array<double, 7> ArmWorld::setup_posture() {
-  std::array<double, 7> q{};
-  for (int k = 0; k < 7; ++k) q[k] = kSetupDeg[k] * kDeg;
+robot::PerArmJoint<double> ArmWorld::setup_posture() {
+  robot::PerArmJoint<double> q{};
+  for (int k = 0; k < robot::kArmJoints; ++k) q[k] = robot::kSetupDeg[k] * kDeg;
   return q;
 }
 

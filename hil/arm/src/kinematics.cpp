@@ -33,7 +33,7 @@ Eigen::Isometry3d h0() {
   return t;
 }
 
-Eigen::Vector3d palm_in_root(const std::array<double, 7>& q) {
+Eigen::Vector3d palm_in_root(const robot::PerArmJoint<double>& q) {
   Eigen::Isometry3d t = h0();
   for (std::size_t j = 0; j < kDh.size(); ++j) t = t * dh_transform(kDh[j], j < 3 ? 0.0 : q[j - 3]);
   return t.translation();
@@ -46,7 +46,7 @@ Eigen::Isometry3d root_placement() {
   return t;
 }
 
-void dh_frames(const std::array<double, 7>& q, Frames& frames) {
+void dh_frames(const robot::PerArmJoint<double>& q, Frames& frames) {
   Eigen::Isometry3d t = root_placement() * h0();
   for (std::size_t j = 0; j < kDh.size(); ++j) {
     t = t * dh_transform(kDh[j], j < 3 ? 0.0 : q[j - 3]);
@@ -66,17 +66,17 @@ Eigen::Matrix3d root_rotation() {
   return r;
 }
 
-// Chosen so that palm_forward_kinematics(setup_posture()) = SETUP = (0.1141, 0.5582, 0.2639) m (see README):
+// Chosen so that palm_forward_kinematics(setup_posture()) = SETUP = robot::kSetupPalm (see README):
 // t = SETUP - R * p_root(setup), about (-0.0338, 0.5420, -0.0417) m. Computed once (thread-safe static).
 Eigen::Vector3d root_translation() {
   static const Eigen::Vector3d t = [] {
-    const Eigen::Vector3d setup(0.1141, 0.5582, 0.2639);
+    const Eigen::Vector3d setup(robot::kSetupPalm[0], robot::kSetupPalm[1], robot::kSetupPalm[2]);
     return Eigen::Vector3d(setup - root_rotation() * detail::palm_in_root(ArmWorld::setup_posture()));
   }();
   return t;
 }
 
-Eigen::Vector3d palm_forward_kinematics(const std::array<double, 7>& q) {
+Eigen::Vector3d palm_forward_kinematics(const robot::PerArmJoint<double>& q) {
   return root_rotation() * detail::palm_in_root(q) + root_translation();
 }
 

@@ -6,6 +6,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "lancio/common/robot.hpp"
+
 namespace lancio::sim::detail {
 
 struct DhLink {
@@ -31,13 +33,13 @@ inline constexpr std::array<DhLink, 10> kDh{{
 // World pose of every DH frame, frames[j] = placement * H0 * T0 * ... * Tj (j = 0..9); frames[2] is the
 // fixed torso frame whose z axis is the shoulder-pitch axis. Allocation-free.
 using Frames = std::array<Eigen::Isometry3d, 10>;
-void dh_frames(const std::array<double, 7>& q, Frames& frames);
+void dh_frames(const robot::PerArmJoint<double>& q, Frames& frames);
 
 // One DH link transform rotZ(q + offset) * transZ(d) * transX(a) * rotX(alpha); the base H0.
 Eigen::Isometry3d dh_transform(const DhLink& l, double q);
 Eigen::Isometry3d h0();
 // Palm (frame 9 origin) in the iCub root frame; the world placement (root_rotation, root_translation).
-Eigen::Vector3d palm_in_root(const std::array<double, 7>& q);
+Eigen::Vector3d palm_in_root(const robot::PerArmJoint<double>& q);
 Eigen::Isometry3d root_placement();
 
 }  // namespace lancio::sim::detail

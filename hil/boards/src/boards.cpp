@@ -37,7 +37,9 @@ std::int16_t velocity_feedback_raw(double rad_s) {
   return saturate<std::int16_t>(rad_to_ticks_per_s(rad_s) / can::kVelocityFeedbackScale);
 }
 
-bool is_arm(int joint) { return joint < kArmJointCount; }
+bool is_arm(int joint) {
+  return joint < robot::kArmJoints;
+}
 
 Ignore reason_of(Errc e) {
   switch (e) {
@@ -99,12 +101,12 @@ double min_jerk_rate(double s) {  // d/ds of min_jerk
 
 BoardsConfig BoardsConfig::defaults() {
   BoardsConfig c;
-  // Real left-arm limits (robots-configuration iCubGenova02) and hand limits, degrees.
-  constexpr double lo[kJointCount] = {-95.5, 9, -32, 15, -60, -80, -20, 0, 10, 0, 0, 0, 0, 0, 0, 0};
-  constexpr double hi[kJointCount] = {8, 160, 80, 106, 60, 25, 25, 60, 90, 90, 180, 90, 180, 90, 180, 270};
+  // The hardware limits of the arm and the hand (lancio/common/robot.hpp).
   for (int j = 0; j < kJointCount; ++j) {
-    c.lower_rad[j] = lo[j] * kDeg;
-    c.upper_rad[j] = hi[j] * kDeg;
+    const bool arm = is_arm(j);
+    const int h = j - robot::kHandFirstJoint;
+    c.lower_rad[j] = (arm ? robot::kHardwareMinDeg[j] : robot::kHandMinDeg[h]) * kDeg;
+    c.upper_rad[j] = (arm ? robot::kHardwareMaxDeg[j] : robot::kHandMaxDeg[h]) * kDeg;
     c.max_velocity_rad_s[j] = (is_arm(j) ? 100.0 : 300.0) * kDeg;
   }
   // PID gains tuned against lancio::sim::ArmWorld (see hil/sim/README.md): stiff enough that a velocity move

@@ -67,9 +67,12 @@ int main(int argc, char** argv) {
   app.add_option("--mode", mode, "lockstep (advance on TICK frames) | realtime (free-run on 1 ms deadlines)")
       ->check(CLI::IsMember({"lockstep", "realtime"}))
       ->capture_default_str();
-  app.add_option("--profile", profile,
-                 "ideal (deterministic) | icub (seeded noise: tracker 0.5 mm, torque noise, per-run friction/mass/"
-                 "encoder-offset variation, release delay 0.37+-0.05 s; calibrated to the thesis repeatability)")
+  app.add_option(
+         "--profile", profile,
+         "ideal (deterministic) | icub (seeded noise: tracker 0.5 mm, torque noise, per-run friction/mass/"
+         "encoder-offset variation, release delay 0.37 s, sd 0.025 s, at most 0.425 s; calibrated to the "
+         "thesis "
+         "repeatability)")
       ->check(CLI::IsMember({"ideal", "icub"}))
       ->capture_default_str();
   app.add_option("--seed", seed, "random seed of the icub profile and of fault injection")->capture_default_str();

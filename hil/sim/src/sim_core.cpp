@@ -33,13 +33,13 @@ ArmParams draw_params(const SimConfig& c) {
   if (c.profile != Profile::icub) return p;
   std::mt19937_64 rng(stream_seed(c.seed, 1));
   std::normal_distribution<double> n01(0.0, 1.0);
-  for (int j = 0; j < kArmJointCount; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     p.viscous_friction[j] *= std::max(0.5, 1.0 + c.noise.friction_rel_sd * n01(rng));
     p.coulomb_friction[j] *= std::max(0.5, 1.0 + c.noise.friction_rel_sd * n01(rng));
   }
   p.mass_scale = std::max(0.8, 1.0 + c.noise.mass_rel_sd * n01(rng));
   std::bernoulli_distribution coin(0.5);
-  for (int j = 0; j < kArmJointCount; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const double side = coin(rng) ? 1.0 : -1.0;
     p.initial_offset_rad[j] = (c.noise.initial_offset_sd_deg[j] * n01(rng) + side * c.noise.backlash_half_deg[j]) * kDeg;
   }
@@ -59,27 +59,27 @@ class SimCore::ArmPlant : public Plant {
  public:
   ArmPlant(ArmWorld& world, const SimConfig& c) : world_(world), rng_(stream_seed(c.seed, 2)) {
     const ArmParams& p = world.params();
-    for (int j = 0; j < kArmJointCount; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       offset_[j] = p.initial_offset_rad[j];
       sd_[j] = c.profile == Profile::icub ? (j < 4 ? c.noise.torque_sd_nm_shoulder : c.noise.torque_sd_nm_wrist) : 0.0;
     }
   }
   double joint_position(int joint) const override {
-    return world_.position(joint) - (joint < kArmJointCount ? offset_[joint] : 0.0);
+    return world_.position(joint) - (joint < robot::kArmJoints ? offset_[joint] : 0.0);
   }
   double joint_velocity(int joint) const override { return world_.velocity(joint); }
   void apply_torque(int joint, double nm) override {
     world_.set_torque(joint, sd_[joint] > 0 ? nm + sd_[joint] * n01_(rng_) : nm);
   }
   void set_hand_joint(int joint, double rad) override { world_.set_hand_position(joint, rad); }
-  const std::array<double, kArmJointCount>& offsets() const { return offset_; }
+  const std::array<double, robot::kArmJoints>& offsets() const { return offset_; }
 
  private:
   ArmWorld& world_;
   std::mt19937_64 rng_;
   std::normal_distribution<double> n01_{0.0, 1.0};
-  std::array<double, kArmJointCount> offset_{};
-  std::array<double, kArmJointCount> sd_{};
+  std::array<double, robot::kArmJoints> offset_{};
+  std::array<double, robot::kArmJoints> sd_{};
 };
 
 SimCore::SimCore(const SimConfig& config, can::Bus& bus)
@@ -106,8 +106,8 @@ SimCore::SimCore(const SimConfig& config, can::Bus& bus)
     boards_.step(*plant_, 0.0, ArmWorld::kStep);
     world_->step();
   }
-  std::array<double, 7> q{};
-  for (int j = 0; j < kArmJointCount; ++j) q[j] = boards_.setpoint(j) + plant_->offsets()[j];
+  robot::PerArmJoint<double> q{};
+  for (int j = 0; j < robot::kArmJoints; ++j) q[j] = boards_.setpoint(j) + plant_->offsets()[j];
   world_->set_arm_state(q);
   mute_applied_.assign(config_.mutes.size(), false);
   replies_.reserve(256);

@@ -8,9 +8,11 @@
 
 namespace {
 
+namespace robot = lancio::robot;
+
 void BM_ArmWorldStep(benchmark::State& state) {
   lancio::sim::ArmWorld w;
-  const std::array<double, 7> kp{60, 60, 30, 30, 5, 5, 5}, kd{3, 3, 1.5, 1.5, 0.1, 0.1, 0.1};
+  const robot::PerArmJoint<double> kp{60, 60, 30, 30, 5, 5, 5}, kd{3, 3, 1.5, 1.5, 0.1, 0.1, 0.1};
   const auto setup = lancio::sim::ArmWorld::setup_posture();
   long n = 0;
   for (auto _ : state) {
@@ -20,7 +22,7 @@ void BM_ArmWorldStep(benchmark::State& state) {
       state.ResumeTiming();
     }
     const double s = std::sin(0.002 * static_cast<double>(n++));
-    for (int k = 0; k < 7; ++k) {
+    for (int k = 0; k < robot::kArmJoints; ++k) {
       const double target = setup[k] + 0.3 * s;
       w.set_torque(k, kp[k] * (target - w.position(k)) - kd[k] * w.velocity(k));
     }
@@ -34,7 +36,7 @@ void BM_ArmWorldStep(benchmark::State& state) {
 BENCHMARK(BM_ArmWorldStep);
 
 void BM_PalmForwardKinematics(benchmark::State& state) {
-  std::array<double, 7> q = lancio::sim::ArmWorld::setup_posture();
+  robot::PerArmJoint<double> q = lancio::sim::ArmWorld::setup_posture();
   for (auto _ : state) {
     q[0] += 1e-9;
     benchmark::DoNotOptimize(lancio::sim::palm_forward_kinematics(q));

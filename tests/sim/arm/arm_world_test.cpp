@@ -19,7 +19,7 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 const Eigen::Vector3d kSetup(0.1141, 0.5582, 0.2639);
 
-using Q = std::array<double, 7>;
+using Q = robot::PerArmJoint<double>;
 
 // Direct implementation of icub-facts.md: H0, then per link rotZ(q + offset) * transZ(D) * transX(A) *
 // rotX(alpha).
@@ -69,7 +69,7 @@ Eigen::Vector3d reference_palm_root(const Q& q) {
 
 Q random_posture(std::mt19937& rng, double margin = 5 * kDeg) {
   Q q{};
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     std::uniform_real_distribution<double> d(ArmWorld::lower_limit(k) + margin,
                                              ArmWorld::upper_limit(k) - margin);
     q[k] = d(rng);
@@ -79,7 +79,7 @@ Q random_posture(std::mt19937& rng, double margin = 5 * kDeg) {
 
 Q arm_positions(const ArmWorld& w) {
   Q q{};
-  for (int k = 0; k < 7; ++k) q[k] = w.position(k);
+  for (int k = 0; k < robot::kArmJoints; ++k) q[k] = w.position(k);
   return q;
 }
 
@@ -88,7 +88,7 @@ constexpr Q kKp{60, 60, 30, 30, 5, 5, 5};
 constexpr Q kKd{3, 3, 1.5, 1.5, 0.1, 0.1, 0.1};
 constexpr Q kTorqueMax{8, 8, 8, 8, 2, 2, 2};
 void pd_hold(ArmWorld& w, const Q& target, const Q& extra = {}) {
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     const double u = kKp[k] * (target[k] - w.position(k)) - kKd[k] * w.velocity(k);
     w.set_torque(k, std::clamp(u, -kTorqueMax[k], kTorqueMax[k]) + extra[k]);
   }
@@ -100,7 +100,7 @@ TEST(ArmWorld, ResetPutsThePalmAtSetup) {
   EXPECT_LT((w.palm() - kSetup).norm(), 1e-3);
   EXPECT_LT((palm_forward_kinematics(setup) - kSetup).norm(), 1e-12);
   EXPECT_LT((w.palm() - palm_forward_kinematics(setup)).norm(), 1e-4);
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     EXPECT_NEAR(w.position(k), setup[k], 1e-9) << k;
     EXPECT_EQ(w.velocity(k), 0.0);
     EXPECT_EQ(w.torque(k), 0.0);
@@ -140,7 +140,7 @@ TEST(ArmWorld, BodiesAgreeWithForwardKinematicsAtRandomPostures) {
   for (int i = 0; i < 50; ++i) {
     const Q q = random_posture(rng);
     w.set_arm_state(q);
-    for (int k = 0; k < 7; ++k) EXPECT_NEAR(w.position(k), q[k], 1e-9) << k;
+    for (int k = 0; k < robot::kArmJoints; ++k) EXPECT_NEAR(w.position(k), q[k], 1e-9) << k;
     EXPECT_LT((w.palm() - palm_forward_kinematics(q)).norm(), 1e-9);
   }
 }
@@ -156,7 +156,7 @@ TEST(ArmWorld, BodiesAgreeWithForwardKinematicsWhileMoving) {
       w.step();
       worst = std::max(worst, (w.palm() - palm_forward_kinematics(arm_positions(w))).norm());
     }
-    for (int k = 0; k < 7; ++k) EXPECT_NEAR(w.position(k), target[k], 0.15) << k;
+    for (int k = 0; k < robot::kArmJoints; ++k) EXPECT_NEAR(w.position(k), target[k], 0.15) << k;
   }
   std::printf("worst palm - FK while moving %.3g m\n", worst);
   EXPECT_LT(worst, 1e-4);
@@ -178,7 +178,7 @@ TEST(ArmWorld, ZeroTorqueFallsUnderGravity) {
 
 TEST(ArmWorld, PositiveTorqueAcceleratesPositively) {
   const Q setup = ArmWorld::setup_posture();
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     ArmWorld held, pushed;
     Q extra{};
     extra[j] = j < 4 ? 1.0 : 0.2;    // Nm, on top of the same gravity-compensating PD hold
@@ -206,21 +206,21 @@ TEST(ArmWorld, StopsHoldUnderLargeTorques) {
   double worst = 0.0;
   Q settled{};
   for (double sign : {1.0, -1.0, 1.0}) {
-    for (int k = 0; k < 7; ++k) w.set_torque(k, sign * big[k]);
+    for (int k = 0; k < robot::kArmJoints; ++k) w.set_torque(k, sign * big[k]);
     for (int n = 0; n < 1500; ++n) {
       w.step();
-      for (int k = 0; k < 7; ++k) {
+      for (int k = 0; k < robot::kArmJoints; ++k) {
         const double q = w.position(k);
         worst = std::max({worst, ArmWorld::lower_limit(k) - q, q - ArmWorld::upper_limit(k)});
       }
     }
-    for (int k = 0; k < 7; ++k)
+    for (int k = 0; k < robot::kArmJoints; ++k)
       settled[k] =
           sign > 0 ? w.position(k) - ArmWorld::upper_limit(k) : ArmWorld::lower_limit(k) - w.position(k);
   }
   std::printf("worst stop penetration %.4f deg\n", worst / kDeg);
   EXPECT_LT(worst, 2.0 * kDeg);  // transient penetration while hitting the stop (about v * dt)
-  for (int k = 0; k < 7; ++k) EXPECT_LT(settled[k], 0.05 * kDeg) << k;  // resting on a stop
+  for (int k = 0; k < robot::kArmJoints; ++k) EXPECT_LT(settled[k], 0.05 * kDeg) << k;  // resting on a stop
   EXPECT_LT((w.palm() - palm_forward_kinematics(arm_positions(w))).norm(), 1e-4);
 }
 
@@ -289,7 +289,7 @@ TEST(ArmWorld, HandIsKinematicWithinItsLimits) {
 TEST(ArmWorld, RealArmLimits) {
   const double lo[7] = {-95.5, 9, -32, 15, -60, -80, -20};
   const double hi[7] = {8, 160, 80, 106, 60, 25, 25};
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     EXPECT_NEAR(ArmWorld::lower_limit(k), lo[k] * kDeg, 1e-12);
     EXPECT_NEAR(ArmWorld::upper_limit(k), hi[k] * kDeg, 1e-12);
   }
@@ -318,11 +318,11 @@ TEST(ArmWorld, Deterministic) {
     ArmWorld w;
     std::array<double, 3 * 7 + 3> out{};
     for (int n = 0; n < 2000; ++n) {
-      for (int k = 0; k < 7; ++k) w.set_torque(k, 2.0 * std::sin(0.003 * n * (k + 1)) - 1.0);
+      for (int k = 0; k < robot::kArmJoints; ++k) w.set_torque(k, 2.0 * std::sin(0.003 * n * (k + 1)) - 1.0);
       if (n == 1200) w.release_ball();
       w.step();
     }
-    for (int k = 0; k < 7; ++k) {
+    for (int k = 0; k < robot::kArmJoints; ++k) {
       out[k] = w.position(k);
       out[7 + k] = w.velocity(k);
     }
@@ -344,7 +344,7 @@ TEST(ArmWorld, Deterministic) {
     w.step();
     fresh.step();
   }
-  for (int k = 0; k < 7; ++k) EXPECT_EQ(w.position(k), fresh.position(k)) << k;
+  for (int k = 0; k < robot::kArmJoints; ++k) EXPECT_EQ(w.position(k), fresh.position(k)) << k;
 }
 
 }  // namespace

@@ -21,24 +21,25 @@ enum class BallState : std::uint8_t { held = 0, flying = 1, landed = 2 };
 
 struct ArmParams {  // physical variations; defaults are the nominal arm
   // Nominal friction: plausible harmonic-drive figures (no identified iCub values are public), see README.
-  std::array<double, 7> viscous_friction{0.1, 0.1, 0.08, 0.08, 0.02, 0.02, 0.02};    // Nm s/rad per arm joint
-  std::array<double, 7> coulomb_friction{0.05, 0.05, 0.03, 0.03, 0.01, 0.01, 0.01};  // Nm
+  robot::PerArmJoint<double> viscous_friction{0.1,  0.1,  0.08, 0.08,
+                                              0.02, 0.02, 0.02};  // Nm s/rad per arm joint
+  robot::PerArmJoint<double> coulomb_friction{0.05, 0.05, 0.03, 0.03, 0.01, 0.01, 0.01};  // Nm
   double mass_scale = 1.0;                     // multiplies every link mass
   // The posture reset() puts the arm in (deg): lancio-rt's setup posture (lancio-sim --config), by default
   // the arm description's. The world placement is calibrated on the description's, whatever this is.
   robot::PerArmJoint<double> start_deg = robot::kSetupDeg;
-  std::array<double, 7> initial_offset_rad{};  // added to start_deg by reset()
+  robot::PerArmJoint<double> initial_offset_rad{};  // added to start_deg by reset()
   // Addition: reflected rotor + gearbox inertia (armature) per joint, kg m^2, added to the moving link's
   // inertia about its joint axis. Harmonic-drive joints (100:1) reflect a large share of their inertia.
-  std::array<double, 7> armature{0.02, 0.02, 0.01, 0.01, 0.002, 0.002, 0.002};
+  robot::PerArmJoint<double> armature{0.02, 0.02, 0.01, 0.01, 0.002, 0.002, 0.002};
 };
 
 class ArmWorld {
  public:
-  static constexpr int kArmJoints =
-      7;  // joints 0..6: shoulder pitch, roll, yaw, elbow, wrist prosup, pitch, yaw
-  static constexpr int kHandFirst = 7, kHandLast = 15;  // hand joints (kinematic, position-controlled)
-  static constexpr int kJoints = 16;                    // arm + hand
+  static constexpr int kArmJoints = robot::kArmJoints;  // joints 0..6 (robot::kArmJointNames)
+  // Hand joints 7..15 (kinematic, position-controlled).
+  static constexpr int kHandFirst = robot::kHandFirstJoint, kHandLast = kHandFirst + robot::kHandJoints - 1;
+  static constexpr int kJoints = kHandLast + 1;         // arm + hand
   static constexpr double kStep = 0.001;                // s, one ODE step
   static constexpr double kBallMass = 0.057;            // kg
   static constexpr double kBallRadius = 0.033;          // m
@@ -66,7 +67,7 @@ class ArmWorld {
   std::optional<Eigen::Vector3d> landing_point() const;  // where the ball first touched the floor (Y = 0)
   static double lower_limit(int joint);  // rad, real-arm limits for 0..6, hand limits for 7..15
   static double upper_limit(int joint);
-  static std::array<double, 7> setup_posture();  // rad
+  static robot::PerArmJoint<double> setup_posture();  // rad
 
   // Additions.
   Eigen::Vector3d palm_velocity() const;  // m/s, world frame, of the palm centre (from the bodies)
@@ -75,7 +76,7 @@ class ArmWorld {
   const ArmParams& params() const;
   // Test/tool helper: puts the arm at q (clamped to the limits) with zero velocity, ball held; time
   // unchanged.
-  void set_arm_state(const std::array<double, 7>& q);
+  void set_arm_state(const robot::PerArmJoint<double>& q);
 
  private:
   struct Impl;
@@ -84,7 +85,7 @@ class ArmWorld {
 
 // Forward kinematics of the left_v2 DH chain (torso at 0) with the documented world placement:
 // palm centre in the world frame for arm joint angles q (rad). Pure, allocation-free.
-Eigen::Vector3d palm_forward_kinematics(const std::array<double, 7>& q);
+Eigen::Vector3d palm_forward_kinematics(const robot::PerArmJoint<double>& q);
 
 // World placement of the iCub root frame: p_world = kRootRotation * p_root + root_translation().
 Eigen::Matrix3d root_rotation();

@@ -22,11 +22,12 @@
 
 #include "lancio/common/frame.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::sim {
 
 inline constexpr int kJointCount = 16;  // 0..6 arm (torque), 7..15 hand (kinematic position)
-inline constexpr int kArmJointCount = 7;
+inline constexpr int kArmJointCount = robot::kArmJoints;
 
 // What the boards drive. The sim implements it on ArmWorld; tests may fake it.
 class Plant {
@@ -70,8 +71,8 @@ struct BoardsConfig {
   std::array<double, kJointCount> lower_rad{};
   std::array<double, kJointCount> upper_rad{};
   std::array<double, kJointCount> max_velocity_rad_s{};  // SET_MAX_VELOCITY default
-  std::array<AxisGains, kArmJointCount> gains{};
-  std::array<double, kArmJointCount> torque_max_nm{8, 8, 8, 8, 2, 2, 2};  // PID saturation = TorqueMax
+  robot::PerArmJoint<AxisGains> gains{};
+  robot::PerArmJoint<double> torque_max_nm = robot::kTorqueMaxNm;  // PID saturation = TorqueMax
   double vel_timeout_s = 0.1;               // SET_VEL_TIMEOUT default (shipped configs: 100 ms)
   std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
                              can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);

@@ -40,10 +40,12 @@ struct NoiseModel {
   // setup posture as their encoders see it; the true arm is off). Two parts per arm joint: encoder calibration
   // error N(0, sd), and backlash: the arm settles on one side of each joint's dead band (+-half width, a fair
   // coin per run). Calibrated in tests/sim/sim (IcubRepeatabilityCalibration); see hil/sim/README.md.
-  std::array<double, 7> initial_offset_sd_deg{0.28, 0.28, 0.28, 0.28, 0.28, 0.28, 0.28};
-  std::array<double, 7> backlash_half_deg{0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85};
-  // Hand-open -> ball-free delay: normal, clipped.
-  double release_mean_s = 0.37, release_sd_s = 0.025, release_min_s = 0.32, release_max_s = 0.425;
+  robot::PerArmJoint<double> initial_offset_sd_deg{0.28, 0.28, 0.28, 0.28, 0.28, 0.28, 0.28};
+  robot::PerArmJoint<double> backlash_half_deg{0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85};
+  // Hand-open -> ball-free delay: normal, clipped at the thesis's maximum; mean as the thesis measured
+  // (lancio/common/robot.hpp). The spread is the sim's calibration.
+  double release_mean_s = robot::kReleaseDelayMeanS, release_sd_s = 0.025, release_min_s = 0.32,
+         release_max_s = robot::kReleaseDelayMaxS;
 };
 
 struct MuteSpec {
@@ -63,7 +65,7 @@ struct SimConfig {
   std::optional<double> duration;    // s of simulated time; finished() afterwards
   NoiseModel noise;                  // used by the icub profile
   double hand_open_threshold_deg = 30;  // see kGripFingers
-  double ideal_release_s = 0.37;
+  double ideal_release_s = robot::kReleaseDelayMeanS;
   double settle_s = 1.0;  // hold the setup posture this long before time 0 (preloads the PID integrators)
   // Where the arm starts and settles: lancio-rt's setup posture (lancio-sim --config FILE reads it from
   // lancio-rt's configuration), deg.
