@@ -20,8 +20,8 @@ command::TelemetrySample at_step(std::uint64_t tick, int step) {
   s.state = 4;
   s.phase = 2;
   s.flags = tf::commands_sent | tf::palm_valid;
-  const std::array<double, 7> setup = {-30, 30, 20, 50, 0, 0, 0};
-  for (int j = 0; j < 7; ++j) {
+  const robot::PerArmJoint<double> setup = robot::kSetupDeg;
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     s.commands[static_cast<std::size_t>(j)] = step * 0.1 + j;
     s.joint_deg[static_cast<std::size_t>(j)] = setup[static_cast<std::size_t>(j)] + step * 0.01;
   }
@@ -77,7 +77,7 @@ TEST(Assembler, PalmNearTheZoneIsDiscarded) {
 TEST(Assembler, LooksAheadByTheLastVelocity) {
   // Falling 5 mm per tick from 0.55: at 0.52 the palm is 50 mm above the bound, but 0.1 s ahead it is below.
   babble::TrialAssembler a({}, 100, limits(), 0, 0);
-  for (int k = 0; k < 7; ++k) {
+  for (int k = 0; k < robot::kArmJoints; ++k) {
     auto s = at_step(static_cast<std::uint64_t>(1 + k), k);
     s.measured_palm[1] = 0.55 - 0.005 * k;
     const auto v = a.feed(s);

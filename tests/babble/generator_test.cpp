@@ -45,7 +45,7 @@ TEST(Generator, AmplitudeBoundedAndFrequencyInRange) {
   for (std::uint32_t i = 0; i < c.trials; ++i) {
     const auto r = babble::make_reference(c, i);
     const auto p = babble::make_plan(c, r);
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       const auto& jr = r.joints[static_cast<std::size_t>(j)];
       EXPECT_LE(jr.amplitude_sum(), c.max_amplitude_deg_s + 1e-12);
       EXPECT_GT(jr.amplitude_sum(), 0.0);
@@ -75,9 +75,9 @@ TEST(Generator, AmplitudeBoundedAndFrequencyInRange) {
 TEST(Generator, StartsFromRest) {
   GeneratorConfig c;
   const auto r = babble::make_reference(c, 7);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(r.value(j, 0.0), 0.0);
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(r.value(j, 0.0), 0.0);
   const auto p = babble::make_plan(c, r);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(p->commands[0][static_cast<std::size_t>(j)], 0.0);
+  for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(p->commands[0][static_cast<std::size_t>(j)], 0.0);
   // After the fade-in the reference is the plain sum.
   const double t = 1.0;
   double sum = 0;
@@ -115,7 +115,7 @@ TEST(Generator, VelocityAndTorqueModes) {
   c.torque_offset_nm = {0.5, -2.0, 0.25};
   const auto r = babble::make_reference(c, 3);
   const auto t = babble::make_plan(c, r);
-  for (int j = 0; j < 7; ++j)
+  for (int j = 0; j < robot::kArmJoints; ++j)
     EXPECT_EQ(t->modes[static_cast<std::size_t>(j)], j < 3 ? plan::JointMode::torque : plan::JointMode::velocity);
   for (int j = 0; j < 3; ++j) {
     const auto& jr = r.joints[static_cast<std::size_t>(j)];

@@ -14,7 +14,7 @@ std::string csv(int steps, bool palm = false, bool header = true) {
   std::string s = header ? (palm ? "step,c0,c1,c2,c3,c4,c5,c6,px,py,pz\n" : "step,c0,c1,c2,c3,c4,c5,c6\n") : "";
   for (int k = 0; k < steps; ++k) {
     s += std::to_string(k);
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       s += ',';
       s += std::to_string(0.5 * j + 0.01 * k);
     }

@@ -9,6 +9,7 @@
 #include "lancio/host/dataset.hpp"
 
 namespace ds = lancio::dataset;
+namespace robot = lancio::robot;
 namespace fs = std::filesystem;
 
 namespace {
@@ -32,7 +33,7 @@ ds::Trial make_trial(std::uint32_t index, std::size_t steps, bool kept = true) {
   for (std::size_t kk = 0; kk < steps; ++kk) {
     const double k = static_cast<double>(kk);
     ds::Step s;
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       s.command[j] = index * 0.5 + k * 0.1 + j;
       s.joints[j] = -static_cast<double>(k) - j * 0.25;
     }

@@ -11,6 +11,7 @@
 
 namespace nx = lancio::narx;
 namespace ds = lancio::dataset;
+namespace robot = lancio::robot;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
@@ -26,7 +27,7 @@ nx::NarxNet random_net(int hidden, int ny, int nu, std::uint64_t seed) {
   nx::NarxNet n = lancio::testing::make_teacher(hidden, ny, nu, seed);
   std::mt19937_64 rng(seed + 17);
   for (Eigen::Index i = 0; i < n.parameters().size(); ++i) n.parameters()[i] += lancio::testing::unif(rng, -0.3, 0.3);
-  for (int j = 0; j < 7; ++j) n.input_norm.offset[j] = lancio::testing::unif(rng, -2, 2);
+  for (int j = 0; j < robot::kArmJoints; ++j) n.input_norm.offset[j] = lancio::testing::unif(rng, -2, 2);
   // Keep the output feedback weak enough for a stable (non-chaotic) closed loop: in a chaotic one, rounding
   // differences of 1 ulp grow without bound and no finite-difference or cross-implementation check means much.
   const auto l = lancio::model::narx_layout(hidden, ny, nu);
@@ -91,7 +92,7 @@ TEST(Narx, RolloutCommandGradientMatchesFiniteDifferences) {
   nx::NarxNet net = random_net(8, 2, 2, 3);
   const std::size_t K = 40;
   const auto u = lancio::testing::babble_commands(K, 3, 9);
-  const nx::Vec3 y0 = {0.1141, 0.5582, 0.2639};
+  const nx::Vec3 y0 = robot::kSetupPalm;
   std::vector<nx::Vec7> grad;
   std::vector<nx::Vec3> traj;
   nx::rollout_loss_and_gradient(net, y0, u, traj_loss, &grad, &traj);
@@ -100,7 +101,7 @@ TEST(Narx, RolloutCommandGradientMatchesFiniteDifferences) {
   VectorXd g(static_cast<Eigen::Index>(7 * K)), fd(static_cast<Eigen::Index>(7 * K));
   const double h = 1e-2;  // deg/s: commands are O(10) deg/s, and the gradients are small next to the loss
   for (std::size_t k = 0; k < K; ++k)
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       auto up = u, um = u;
       up[k][j] += h;
       um[k][j] -= h;
@@ -170,7 +171,7 @@ TEST(Narx, HostForwardPassMatchesFirmwareKernel) {
 
     const std::size_t K = 500;
     const auto u = lancio::testing::babble_commands(K, 4, 77);
-    const nx::Vec3 y0 = {0.1141, 0.5582, 0.2639};
+    const nx::Vec3 y0 = robot::kSetupPalm;
     // Closed loop.
     const nx::Rollout ro = nx::rollout(net, nx::rest_state(net, y0), u);
     kernel->reset(y0, lancio::model::Command{});

@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
       }
     };
     step_ms(1000);  // settle in the setup posture
-    for (int j = 0; j < 7; ++j)
+    for (int j = 0; j < robot::kArmJoints; ++j)
       boards.handle(can::encode(can::SetControlMode{axis_of(j), can::ControlMode::velocity}), plant, ms * 1e-3, frames);
 
     dataset::Trial t;
@@ -100,7 +100,7 @@ int main(int argc, char** argv) {
     struct Sine { double f, phase, a; };
     std::vector<Sine> sines[7];
     const auto setup = sim::ArmWorld::setup_posture();
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       const double room = std::min(sim::ArmWorld::upper_limit(j) - setup[j], setup[j] - sim::ArmWorld::lower_limit(j)) / kDeg;
       const double bound = std::min(amplitude, 0.45 * room);
       double sum = 0;
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
     for (int k = 0; k < steps; ++k) {
       dataset::Step s;
       const double tk = k * 0.01;
-      for (int j = 0; j < 7; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         double v = 0;
         for (const auto& sn : sines[j]) v += sn.a * 2 * std::numbers::pi * sn.f * std::cos(2 * std::numbers::pi * sn.f * tk + sn.phase);
         const double fade = tk < 0.2 ? 0.5 - 0.5 * std::cos(std::numbers::pi * tk / 0.2) : 1.0;
@@ -125,13 +125,13 @@ int main(int argc, char** argv) {
       const Eigen::Vector3d p = world.palm();
       s.palm = {p.x(), p.y(), p.z()};
       t.steps.push_back(s);
-      if (p.y() < 0.47 || p.y() > 0.80) {
+      if (p.y() < robot::kZone.y_min || p.y() > robot::kZone.y_max) {
         t.meta.kept = false;
         t.meta.reason = "left the safety zone";
         break;
       }
       bool near_limit = false;
-      for (int j = 0; j < 7; ++j)
+      for (int j = 0; j < robot::kArmJoints; ++j)
         near_limit |= world.position(j) < sim::ArmWorld::lower_limit(j) + 3 * kDeg ||
                       world.position(j) > sim::ArmWorld::upper_limit(j) - 3 * kDeg;
       if (near_limit) {
@@ -139,7 +139,7 @@ int main(int argc, char** argv) {
         t.meta.reason = "near a joint limit";
         break;
       }
-      for (int j = 0; j < 7; ++j)
+      for (int j = 0; j < robot::kArmJoints; ++j)
         boards.handle(can::encode(can::VelocityMove{axis_of(j), can::velocity_move_raw(s.command[j] * can::kTicksPerDegree), acc}),
                       plant, ms * 1e-3, frames);
       frames.clear();

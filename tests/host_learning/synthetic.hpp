@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "lancio/common/inference.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/dataset.hpp"
 #include "lancio/host/narx.hpp"
 
@@ -28,7 +29,7 @@ inline std::vector<dataset::Vec7> babble_commands(std::size_t steps, int sinusoi
       p.push_back({unif(rng, 0.1, 1.5), unif(rng, 0, 6.283), unif(rng, 0.2, 1.0) * amplitude / sinusoids});
   std::vector<dataset::Vec7> u(steps);
   for (std::size_t k = 0; k < steps; ++k)
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       double v = 0;
       for (const auto& p : params[j]) v += p[2] * std::sin(6.283185307 * p[0] * 0.01 * static_cast<double>(k) + p[1]);
       u[k][j] = v;
@@ -40,8 +41,8 @@ inline std::vector<dataset::Vec7> babble_commands(std::size_t steps, int sinusoi
 inline narx::NarxNet make_teacher(int hidden, int ny, int nu, std::uint64_t seed, bool output_feedback = true) {
   narx::NarxNet t(hidden, ny, nu);
   t.initialise(seed);
-  for (int j = 0; j < 7; ++j) t.input_norm.scale[j] = 15.0;
-  const double setup[3] = {0.1141, 0.5582, 0.2639};
+  for (int j = 0; j < robot::kArmJoints; ++j) t.input_norm.scale[j] = 15.0;
+  const std::array<double, 3> setup = robot::kSetupPalm;
   for (int a = 0; a < 3; ++a) {
     t.output_norm.offset[a] = setup[a];
     t.output_norm.scale[a] = 0.05;
@@ -68,14 +69,14 @@ inline std::vector<dataset::Trial> teacher_trials(const narx::NarxNet& teacher, 
     t.meta.seed = seed * 1000 + static_cast<std::uint64_t>(i);
     t.meta.sinusoids = static_cast<std::uint8_t>(1 + i % 5);
     const auto u = babble_commands(steps, t.meta.sinusoids, t.meta.seed);
-    const dataset::Vec3 y0 = {0.1141, 0.5582, 0.2639};
+    const dataset::Vec3 y0 = robot::kSetupPalm;
     kernel->reset(y0, model::Command{});
     dataset::Vec3 y = y0;
     for (std::size_t k = 0; k < steps; ++k) {
       dataset::Step s;
       s.command = u[k];
       s.palm = y;
-      for (int j = 0; j < 7; ++j) s.joints[j] = 0.01 * static_cast<double>(k) * j;
+      for (int j = 0; j < robot::kArmJoints; ++j) s.joints[j] = 0.01 * static_cast<double>(k) * j;
       t.steps.push_back(s);
       y = kernel->step(u[k]);
     }

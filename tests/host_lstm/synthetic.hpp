@@ -8,6 +8,7 @@
 #include <random>
 #include <vector>
 
+#include "lancio/common/robot.hpp"
 #include "lancio/host/dataset.hpp"
 
 namespace lancio::lstm::test {
@@ -33,7 +34,7 @@ inline std::vector<dataset::Trial> make_trials(int n, int steps, std::uint64_t s
     const int ns = 1 + t % 3;
     trial.meta.sinusoids = static_cast<std::uint8_t>(ns);
     double amp[7][3], freq[7][3];
-    for (int j = 0; j < 7; ++j)
+    for (int j = 0; j < robot::kArmJoints; ++j)
       for (int s = 0; s < ns; ++s) {
         amp[j][s] = 15.0 * (2 * u01(rng) - 1) / ns;  // deg/s
         freq[j][s] = 0.2 + 1.3 * u01(rng);  // Hz
@@ -41,7 +42,7 @@ inline std::vector<dataset::Trial> make_trials(int n, int steps, std::uint64_t s
     double q[7] = {}, v[7] = {};
     for (int k = 0; k < steps; ++k) {
       dataset::Step st;
-      for (int j = 0; j < 7; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         double u = 0;
         // Starts at 0 (the arm at rest in the setup posture); bounded joint excursions.
         for (int s = 0; s < ns; ++s) u += amp[j][s] * std::sin(2 * kPi * freq[j][s] * k * dt);
@@ -50,14 +51,14 @@ inline std::vector<dataset::Trial> make_trials(int n, int steps, std::uint64_t s
       }
       for (int a = 0; a < 3; ++a) {
         double p = setup[a];
-        for (int j = 0; j < 7; ++j) {
+        for (int j = 0; j < robot::kArmJoints; ++j) {
           const double r = q[j] * kPi / 180.0;
           p += A[a][j] * r + B[a][j] * (1.0 - std::cos(2.0 * r));
         }
         st.palm[static_cast<std::size_t>(a)] = p + noise_m * (2 * u01(rng) - 1);
       }
       // Advance the joints over tick k with the command u(k).
-      for (int j = 0; j < 7; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         v[j] += dt / tau * (st.command[static_cast<std::size_t>(j)] - v[j]);
         q[j] += v[j] * dt;
       }

@@ -135,7 +135,7 @@ TEST(Smoothness, RestEnds) {
   const double h = 1e-4;
   RowMatrix FD(20, 7);
   for (Eigen::Index k = 0; k < 20; ++k)
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       RowMatrix Up = U, Um = U;
       Up(k, j) += h;
       Um(k, j) -= h;
@@ -159,7 +159,7 @@ TEST(Smoothness, ValueAndGradient) {
     const double h = 1e-4;  // deg/s
     RowMatrix FD(25, 7);
     for (Eigen::Index k = 0; k < 25; ++k)
-      for (int j = 0; j < 7; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         RowMatrix Up = U, Um = U;
         Up(k, j) += h;
         Um(k, j) -= h;
@@ -167,7 +167,7 @@ TEST(Smoothness, ValueAndGradient) {
       }
     EXPECT_LT(test::relative_error(test::flat(dU), test::flat(FD)), 1e-6) << "eps " << eps;
     // Analytic form: d/dU(k,j) = (pi/180) (d(k-1,j) - d(k,j)) / value, d(k) = (U(k+1) - U(k)) pi/180.
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       const double d0 = (U(1, j) - U(0, j)) * kDegToRad;
       EXPECT_NEAR(dU(0, j), -kDegToRad * d0 / v, 1e-12);
     }
@@ -262,7 +262,8 @@ TEST(KnotBasis, IdentityForZeroOrAtLeastKKnots) {
 }
 
 // ---- objectives -------------------------------------------------------------------------------------------
-constexpr std::array<bool, 7> kPlanned{true, true, false, true, false, true, false};  // joints 0, 1, 3, 5
+constexpr robot::PerArmJoint<bool> kPlanned{true,  true, false, true,
+                                            false, true, false};  // joints 0, 1, 3, 5
 constexpr int kPlannedCount = 4;
 constexpr int kJoint5Rank = 3;  // joint 5's position among the planned joints (joint-major variables)
 
@@ -342,7 +343,7 @@ void expect_commands_layout(const Objective& obj, const std::vector<double>& x, 
   const int n = static_cast<int>(B.cols());
   ASSERT_EQ(obj.variables(), kPlannedCount * n);
   int rank = 0;
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     if (!kPlanned[static_cast<std::size_t>(j)]) {
       EXPECT_EQ(U.col(j).cwiseAbs().maxCoeff(), 0.0) << "joint " << j << " is not planned";
       continue;

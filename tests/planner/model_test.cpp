@@ -42,7 +42,7 @@ TEST_P(ForwardModelTest, KindFingerprintAndNormalisation) {
   EXPECT_EQ(fm_->kind(), model_->kind);
   EXPECT_EQ(fm_->fingerprint(), model::fingerprint(*model_));
   EXPECT_NE(fm_->fingerprint(), 0u);
-  for (std::size_t j = 0; j < 7; ++j) {
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j) {
     EXPECT_EQ(fm_->input_normalisation().offset[j], model_->input_norm.offset[j]);
     EXPECT_EQ(fm_->input_normalisation().scale[j], model_->input_norm.scale[j]);
   }
@@ -122,7 +122,7 @@ TEST_P(ForwardModelTest, LossGradientMatchesFiniteDifferences) {
   const double h = 1e-3;  // deg/s (the inputs are scaled by ~20 deg/s)
   RowMatrix FD(K, 7);
   for (Eigen::Index k = 0; k < K; ++k)
-    for (int j = 0; j < 7; ++j) {
+    for (int j = 0; j < robot::kArmJoints; ++j) {
       RowMatrix Up = U, Um = U;
       Up(k, j) += h;
       Um(k, j) -= h;

@@ -14,13 +14,14 @@
 
 #include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/lstm.hpp"
 #include "lancio/host/narx.hpp"
 #include "lancio/host/planner.hpp"
 
 namespace lancio::planner::test {
 
-inline constexpr Vec3 kSetupPalm{0.1141, 0.5582, 0.2639};
+inline constexpr Vec3 kSetupPalm = robot::kSetupPalm;
 
 inline double unif(std::mt19937_64& rng, double lo, double hi) {
   return lo + (hi - lo) * std::uniform_real_distribution<double>(0.0, 1.0)(rng);
@@ -30,7 +31,7 @@ inline std::unique_ptr<model::Model> narx_model(int hidden = 10, int ny = 2, int
                                                 std::uint64_t seed = 1) {
   narx::NarxNet net(hidden, ny, nu);
   net.initialise(seed);
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     net.input_norm.offset[static_cast<std::size_t>(j)] = 0.5 * j - 1.0;  // a few deg/s, not zero
     net.input_norm.scale[static_cast<std::size_t>(j)] = 20.0 + j;
   }
@@ -45,7 +46,7 @@ inline std::unique_ptr<model::Model> narx_model(int hidden = 10, int ny = 2, int
 inline std::unique_ptr<model::Model> lstm_model(int hidden = 10, std::uint64_t seed = 1) {
   const lstm::Vector theta = lstm::init_parameters(hidden, seed);
   lstm::Normalisation norm;
-  for (std::size_t j = 0; j < 7; ++j) {
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j) {
     norm.input.offset[j] = 0.3 * static_cast<double>(j) - 1.0;
     norm.input.scale[j] = 20.0;
   }
@@ -68,7 +69,7 @@ inline RowMatrix random_commands(int steps, std::uint64_t seed, double amp) {
 inline RowMatrix smooth_commands(int steps, std::uint64_t seed, double amp) {
   std::mt19937_64 rng(seed);
   RowMatrix U(steps, 7);
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     double f[2], p[2], a[2];
     for (int s = 0; s < 2; ++s) {
       f[s] = unif(rng, 0.3, 1.5);
@@ -94,7 +95,7 @@ inline RowMatrix kernel_rollout(const model::Model& m, const RowMatrix& U,
   RowMatrix Y(U.rows(), 3);
   for (Eigen::Index k = 0; k < U.rows(); ++k) {
     model::Command u;
-    for (int j = 0; j < 7; ++j) u[static_cast<std::size_t>(j)] = U(k, j);
+    for (int j = 0; j < robot::kArmJoints; ++j) u[static_cast<std::size_t>(j)] = U(k, j);
     const model::Palm y = p->step(u);
     for (int a = 0; a < 3; ++a) Y(k, a) = y[static_cast<std::size_t>(a)];
   }

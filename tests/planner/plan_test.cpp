@@ -49,7 +49,7 @@ std::string expect_refused(F&& f, std::initializer_list<const char*> words) {
 // The controller's limits for the plans (PlanLimits' own defaults have zero command bounds).
 plan::PlanLimits controller_limits(const Limits& l = {}) {
   plan::PlanLimits pl;
-  for (std::size_t j = 0; j < 7; ++j) {
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j) {
     pl.max_velocity_deg_s[j] = l.max_command[j];
     pl.max_torque_nm[j] = 8;
   }
@@ -76,9 +76,10 @@ void expect_plan_matches(const plan::Plan& p, const RowMatrix& commands, const R
   ASSERT_EQ(p.steps, commands.rows());
   EXPECT_EQ(p.dt_us, 10000u);
   EXPECT_EQ(p.model_fingerprint, fingerprint);
-  for (int j = 0; j < 7; ++j) EXPECT_EQ(p.modes[static_cast<std::size_t>(j)], plan::JointMode::velocity);
+  for (int j = 0; j < robot::kArmJoints; ++j)
+    EXPECT_EQ(p.modes[static_cast<std::size_t>(j)], plan::JointMode::velocity);
   for (int k = 0; k < p.steps; ++k) {
-    for (int j = 0; j < 7; ++j)
+    for (int j = 0; j < robot::kArmJoints; ++j)
       EXPECT_EQ(p.commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)], commands(k, j));
     for (int a = 0; a < 3; ++a)
       EXPECT_EQ(p.predicted_palm[static_cast<std::size_t>(k)][static_cast<std::size_t>(a)], predicted(k, a));
@@ -99,12 +100,12 @@ double expected_bound(const ForwardModel& fm, const CommonOptions& o, int j) {
 }
 
 void expect_within_bounds(const ForwardModel& fm, const RowMatrix& U, const CommonOptions& o) {
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const double bound = o.joints[static_cast<std::size_t>(j)] ? expected_bound(fm, o, j) : 0.0;
     EXPECT_LE(U.col(j).cwiseAbs().maxCoeff(), bound + 1e-9) << "joint " << j;
   }
   // The integrated joints stay inside the soft limits (lancio-rt would fault otherwise).
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     double q = o.limits.setup_deg[static_cast<std::size_t>(j)];
     for (Eigen::Index k = 0; k < U.rows(); ++k) {
       q += kDt * U(k, j);
@@ -214,7 +215,7 @@ TEST(CommandBounds, LimitsOptionAndModelRange) {
   auto expect_bounds = [&](const char* what) {
     SCOPED_TRACE(what);
     const Vec7 b = command_bounds(*fm, o);
-    for (int j = 0; j < 7; ++j)
+    for (int j = 0; j < robot::kArmJoints; ++j)
       EXPECT_NEAR(b[static_cast<std::size_t>(j)], expected_bound(*fm, o, j), 1e-12) << j;
   };
   expect_bounds("defaults: sigma 2.5 gives |offset| + 2.5 scale = 51..66.5 deg/s, joint 4 capped at 30");
@@ -242,11 +243,12 @@ TEST(CommandBounds, NonPositiveMaxCommandIsOff) {
   for (double off : {0.0, -1.0}) {
     o.max_command_deg_s = off;
     const Vec7 b = command_bounds(*fm, o);
-    for (std::size_t j = 0; j < 7; ++j) EXPECT_EQ(b[j], o.limits.max_command[j]) << "joint " << j;
+    for (std::size_t j = 0; j < robot::kArmJoints; ++j)
+      EXPECT_EQ(b[j], o.limits.max_command[j]) << "joint " << j;
   }
   o.max_command_deg_s = 12.5;
   const Vec7 b = command_bounds(*fm, o);
-  for (std::size_t j = 0; j < 7; ++j) EXPECT_EQ(b[j], 12.5) << "joint " << j;
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(b[j], 12.5) << "joint " << j;
 }
 
 // ---- refusals ---------------------------------------------------------------------------------------------

@@ -464,7 +464,7 @@ namespace {
 // The trials' commands stay within lancio-rt's command limits, or it would refuse every plan: the amplitudes'
 // sum (velocity joints) or the offset plus it (torque joints) bound |command|.
 void check_command_limits(const GeneratorConfig& g, const rt::RtConfig& c) {
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const auto js = static_cast<std::size_t>(j);
     if (g.mode(j) == plan::JointMode::velocity && g.max_amplitude_deg_s > c.max_velocity_deg_s[js])
       throw std::invalid_argument(

@@ -51,7 +51,7 @@ void check(const GeneratorConfig& c) {
   if (c.freq_max_hz >= nyquist) bad(fmt::format("--freq-max: below the Nyquist frequency of the plan step ({} Hz)", nyquist));
   if (!(c.joint_margin_deg >= 0)) bad("--joint-margin-deg: must be >= 0");
   if (!(c.fade_in_s >= 0)) bad("fade-in: must be >= 0");
-  for (int j = 0; j < kJoints; ++j)
+  for (int j = 0; j < robot::kArmJoints; ++j)
     if (!(c.soft_min_deg[j] < c.setup_deg[j] && c.setup_deg[j] < c.soft_max_deg[j]))
       bad(fmt::format("joint {}: the setup posture {} deg is not inside the soft limits [{}, {}]", j, c.setup_deg[j],
                       c.soft_min_deg[j], c.soft_max_deg[j]));
@@ -95,7 +95,7 @@ TrialReference make_reference(const GeneratorConfig& c, std::uint32_t index) {
   r.sinusoids = sinusoids_for(index, c.trials);
   r.fade_in_s = c.fade_in_s;
   std::mt19937_64 rng(r.seed);
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     JointReference& jr = r.joints[static_cast<std::size_t>(j)];
     jr.mode = c.mode(j);
     const bool torque = jr.mode == plan::JointMode::torque;
@@ -131,13 +131,15 @@ std::unique_ptr<plan::Plan> make_plan(const GeneratorConfig& c, const TrialRefer
   auto p = std::make_unique<plan::Plan>();
   p->dt_us = c.dt_us;
   p->steps = static_cast<std::uint16_t>(c.steps);
-  for (int j = 0; j < kJoints; ++j) p->modes[static_cast<std::size_t>(j)] = r.joints[static_cast<std::size_t>(j)].mode;
+  for (int j = 0; j < robot::kArmJoints; ++j)
+    p->modes[static_cast<std::size_t>(j)] = r.joints[static_cast<std::size_t>(j)].mode;
   const double dt = c.dt_us * 1e-6;
   for (int k = 0; k < c.steps; ++k) {
-    for (int j = 0; j < kJoints; ++j) p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = r.value(j, k * dt);
-    p->predicted_palm[static_cast<std::size_t>(k)] = host::kSetupPalm;
+    for (int j = 0; j < robot::kArmJoints; ++j)
+      p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = r.value(j, k * dt);
+    p->predicted_palm[static_cast<std::size_t>(k)] = robot::kSetupPalm;
   }
-  p->target = host::kSetupPalm;
+  p->target = robot::kSetupPalm;
   p->release_step = -1;
   p->model_fingerprint = 0;
   return p;
@@ -187,9 +189,9 @@ GeneratorConfig parse_description(const std::string& text) {
     c.fade_in_s = j.at("fade_in_s").get<double>();
     c.torque_shoulders = j.at("torque_shoulders").get<bool>();
     c.torque_offset_nm = j.at("torque_offset_nm").get<std::array<double, kTorqueShoulderJoints>>();
-    c.setup_deg = j.at("setup_deg").get<std::array<double, kJoints>>();
-    c.soft_min_deg = j.at("soft_min_deg").get<std::array<double, kJoints>>();
-    c.soft_max_deg = j.at("soft_max_deg").get<std::array<double, kJoints>>();
+    c.setup_deg = j.at("setup_deg").get<robot::PerArmJoint<double>>();
+    c.soft_min_deg = j.at("soft_min_deg").get<robot::PerArmJoint<double>>();
+    c.soft_max_deg = j.at("soft_max_deg").get<robot::PerArmJoint<double>>();
     c.joint_margin_deg = j.at("joint_margin_deg").get<double>();
     c.tracking_slack_deg = j.at("tracking_slack_deg").get<double>();
   } catch (const nlohmann::json::exception& e) {
@@ -253,7 +255,7 @@ TrialAssembler::Verdict TrialAssembler::feed(const command::TelemetrySample& s) 
   executing_ = true;
   last_tick_ = s.tick;
   dataset::Step st;
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     st.command[static_cast<std::size_t>(j)] = s.commands[static_cast<std::size_t>(j)];
     st.joints[static_cast<std::size_t>(j)] = s.joint_deg[static_cast<std::size_t>(j)];
   }
@@ -277,7 +279,7 @@ TrialAssembler::Verdict TrialAssembler::feed(const command::TelemetrySample& s) 
     reason_ = zone_reason(y_lo < limits_.zone_y_min + limits_.zone_margin_m ? y_lo : y_hi, limits_);
     return Verdict::discard;
   }
-  for (int j = 0; j < kJoints; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const double q = st.joints[static_cast<std::size_t>(j)];
     if (!std::isfinite(q)) {
       reason_ = fmt::format("no position of joint {} at step {}", j, s.plan_step);
@@ -300,7 +302,8 @@ std::optional<std::string> classify_fault(std::string_view fault_name, const std
   if (fault_name == "joint_limit") {
     // "joint %d at ..." (supervisor.cpp)
     int j = -1;
-    if (std::sscanf(fault_reason.c_str(), "joint %d", &j) == 1 && j >= 0 && j < kJoints) return joint_reason(j);
+    if (std::sscanf(fault_reason.c_str(), "joint %d", &j) == 1 && j >= 0 && j < robot::kArmJoints)
+      return joint_reason(j);
     return std::string("near the limit of a joint");
   }
   return std::nullopt;

@@ -169,8 +169,8 @@ class TelemetryRecorder {
     file_ = std::fopen(path.c_str(), "w");
     if (!file_) throw std::runtime_error(path + ": cannot open for writing");
     std::string h = "tick,time_s,state,phase,fault,plan_step,flags,ball_state";
-    for (int j = 0; j < 7; ++j) h += fmt::format(",cmd{}", j);
-    for (int j = 0; j < 7; ++j) h += fmt::format(",q{}_deg", j);
+    for (int j = 0; j < robot::kArmJoints; ++j) h += fmt::format(",cmd{}", j);
+    for (int j = 0; j < robot::kArmJoints; ++j) h += fmt::format(",q{}_deg", j);
     for (const char* name : {"palm", "pred", "plan", "ball"})
       for (const char* a : {"x", "y", "z"}) h += fmt::format(",{}_{}", name, a);
     std::fprintf(file_, "%s\n", h.c_str());
@@ -397,7 +397,9 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   import->add_option("--out", out_path, "plan file to write")->required();
   import->add_option("--modes", modes_text, "7 joint modes, v (velocity, deg/s) or t (torque, Nm); default all v");
   import->add_option("--release-step", import_options.release_step, "step at which the ball leaves the hand");
-  import->add_option("--lead", import_options.lead_s, "hand-open lead before the release step, s (default 0.46)");
+  import->add_option(
+      "--lead", import_options.lead_s,
+      fmt::format("hand-open lead before the release step, s (default {})", robot::kHandOpenLeadS));
   import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
   import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
 

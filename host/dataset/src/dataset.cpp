@@ -25,8 +25,9 @@ namespace {
 
 constexpr std::array<char, 4> kFileMagic = {'L', 'N', 'C', 'D'};
 constexpr std::array<char, 4> kRecordMagic = {'T', 'R', 'L', '1'};
-constexpr std::size_t kValuesPerStep = 2 * kJoints + kOutputs;
-constexpr std::size_t kFixedPayload = 4 + 8 + 1 + 1 + kJoints + 1 + 2 + 4;  // before reason/steps: see header
+constexpr std::size_t kValuesPerStep = 2 * robot::kArmJoints + kOutputs;
+constexpr std::size_t kFixedPayload =
+    4 + 8 + 1 + 1 + robot::kArmJoints + 1 + 2 + 4;  // before reason/steps: see header
 
 // Little-endian byte buffer helpers.
 struct Out {
@@ -319,8 +320,8 @@ Split split(const std::vector<Trial>& trials, double ratio, std::uint64_t seed) 
 
 void export_csv(const std::vector<Trial>& trials, std::uint32_t dt_us, std::ostream& out) {
   out << "trial,index,step,t,kept";
-  for (int j = 0; j < kJoints; ++j) out << ",u" << j;
-  for (int j = 0; j < kJoints; ++j) out << ",q" << j;
+  for (int j = 0; j < robot::kArmJoints; ++j) out << ",u" << j;
+  for (int j = 0; j < robot::kArmJoints; ++j) out << ",q" << j;
   out << ",x,y,z\n";
   const double dt = dt_us * 1e-6;
   for (std::size_t i = 0; i < trials.size(); ++i) {
@@ -357,7 +358,7 @@ Summary summarise(const std::vector<Trial>& all) {
         s.palm_min[a] = std::min(s.palm_min[a], st.palm[a]);
         s.palm_max[a] = std::max(s.palm_max[a], st.palm[a]);
       }
-      for (int j = 0; j < kJoints; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         s.command_min[j] = std::min(s.command_min[j], st.command[j]);
         s.command_max[j] = std::max(s.command_max[j], st.command[j]);
       }

@@ -808,10 +808,15 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
   a.throw_cmd->add_option("--steps", a.steps, "plan steps (default 100)")->check(CLI::Range(2, 1000));
   a.throw_cmd->add_option("--ball-offset", a.ball_offset,
                           "X,Y,Z ball centre - palm centre while held, m (default 0,0,0)");
-  a.throw_cmd->add_option("--lead", a.lead_s, "hand-open lead before the release step, s (default 0.46)")
+  a.throw_cmd
+      ->add_option(
+          "--lead", a.lead_s,
+          fmt::format("hand-open lead before the release step, s (default {})", robot::kHandOpenLeadS))
       ->check(CLI::PositiveNumber);
   a.throw_cmd
-      ->add_option("--delay", a.delay_s, "the hand's expected command-to-release time, s (default 0.37)")
+      ->add_option("--delay", a.delay_s,
+                   fmt::format("the hand's expected command-to-release time, s (default {})",
+                               robot::kReleaseDelayMeanS))
       ->check(CLI::PositiveNumber);
   return e;
 }

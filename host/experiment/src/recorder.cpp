@@ -26,7 +26,7 @@ std::vector<socketcan::Filter> filters() {
   // lancio-rt's polling commands to the boards of the hand joints (joint 7 = board 4 axis 1, 8..15 =
   // boards 5..8): the hand-open POSITION_MOVEs are among them (the analysis picks them out by command and
   // axis).
-  for (std::uint8_t b = can::board_of_joint(7); b <= can::kLastBoard; ++b)
+  for (std::uint8_t b = can::board_of_joint(robot::kHandFirstJoint); b <= can::kLastBoard; ++b)
     f.push_back({can::make_id(can::MsgClass::polling_motor, can::kHostAddress, b), 0x7FF, false});
   return f;
 }

@@ -39,7 +39,7 @@ View view(const NarxNet& n) {
 // Normalised data of one trial.
 struct TrialData {
   std::vector<Eigen::Vector3d> y;               // normalised palm per step
-  std::vector<Eigen::Matrix<double, 7, 1>> u;   // normalised command per step
+  std::vector<Eigen::Matrix<double, robot::kArmJoints, 1>> u;  // normalised command per step
 };
 TrialData normalised(const NarxNet& net, const dataset::Trial& t) {
   TrialData d;
@@ -53,8 +53,8 @@ TrialData normalised(const NarxNet& net, const dataset::Trial& t) {
 }
 
 // Regressor predicting y(k+1) from measured data; rest history before step 0.
-void fill_regressor(const NarxNet& net, const TrialData& d, std::size_t k, const Eigen::Matrix<double, 7, 1>& u_rest_n,
-                    Eigen::Ref<VectorXd> r) {
+void fill_regressor(const NarxNet& net, const TrialData& d, std::size_t k,
+                    const Eigen::Matrix<double, robot::kArmJoints, 1>& u_rest_n, Eigen::Ref<VectorXd> r) {
   int p = 0;
   for (int i = 0; i < net.ny(); ++i) {
     const std::ptrdiff_t idx = static_cast<std::ptrdiff_t>(k) - i;
@@ -63,7 +63,7 @@ void fill_regressor(const NarxNet& net, const TrialData& d, std::size_t k, const
   }
   for (int j = 0; j < net.nu(); ++j) {
     const std::ptrdiff_t idx = static_cast<std::ptrdiff_t>(k) - j;
-    r.segment<7>(p) = idx >= 0 ? d.u[static_cast<std::size_t>(idx)] : u_rest_n;
+    r.segment<robot::kArmJoints>(p) = idx >= 0 ? d.u[static_cast<std::size_t>(idx)] : u_rest_n;
     p += 7;
   }
 }
@@ -101,7 +101,7 @@ OpenProblem open_problem(const NarxNet& net, const std::vector<dataset::Trial>& 
   OpenProblem p;
   p.X.resize(static_cast<Eigen::Index>((total + stride - 1) / stride), net.regressors());
   p.Y.resize(p.X.rows(), 3);
-  const Eigen::Matrix<double, 7, 1> rest = net.normalise_command(Vec7{});
+  const Eigen::Matrix<double, robot::kArmJoints, 1> rest = net.normalise_command(Vec7{});
   Eigen::Index row = 0;
   std::size_t global = 0;
   VectorXd r(net.regressors());
@@ -249,7 +249,10 @@ void window_normal(const NarxNet& net, const Window& w, Normal* nm, double& sse)
   const std::size_t K = w.commands.size();
   std::vector<Eigen::Vector3d> yline(static_cast<std::size_t>(ny));  // newest first
   for (int i = 0; i < ny; ++i) yline[static_cast<std::size_t>(i)] = net.normalise_palm(w.start.y_history[static_cast<std::size_t>(i)]);
-  std::vector<Eigen::Matrix<double, 7, 1>> uline(static_cast<std::size_t>(nu), Eigen::Matrix<double, 7, 1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
+  std::vector<Eigen::Matrix<double, robot::kArmJoints, 1>> uline(
+      static_cast<std::size_t>(nu),
+      Eigen::Matrix<double, robot::kArmJoints,
+                    1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
   for (int j = 1; j < nu; ++j)
     uline[static_cast<std::size_t>(j - 1)] = net.normalise_command(w.start.u_history[static_cast<std::size_t>(j - 1)]);
   std::vector<MatrixXd> sens;  // d yline[i] / d theta, 3 x P, newest first
@@ -271,7 +274,8 @@ void window_normal(const NarxNet& net, const Window& w, Normal* nm, double& sse)
     uline[0] = net.normalise_command(w.commands[k]);
     int p = 0;
     for (int i = 0; i < ny; ++i, p += 3) r.segment<3>(p) = yline[static_cast<std::size_t>(i)];
-    for (int j = 0; j < nu; ++j, p += 7) r.segment<7>(p) = uline[static_cast<std::size_t>(j)];
+    for (int j = 0; j < nu; ++j, p += robot::kArmJoints)
+      r.segment<robot::kArmJoints>(p) = uline[static_cast<std::size_t>(j)];
     const Eigen::Vector3d y = net.forward(r);
     const Eigen::Vector3d e = y - w.targets[k];
     sse += e.squaredNorm();
@@ -470,12 +474,12 @@ void NarxNet::initialise(std::uint64_t seed) {
 }
 
 void NarxNet::set_normalisation(const std::vector<dataset::Trial>& trials) {
-  std::array<double, 7> su{}, su2{};
+  robot::PerArmJoint<double> su{}, su2{};
   std::array<double, 3> sy{}, sy2{};
   double n = 0;
   for (const auto& t : trials)
     for (const auto& s : t.steps) {
-      for (int j = 0; j < 7; ++j) {
+      for (int j = 0; j < robot::kArmJoints; ++j) {
         su[j] += s.command[j];
         su2[j] += s.command[j] * s.command[j];
       }
@@ -492,7 +496,7 @@ void NarxNet::set_normalisation(const std::vector<dataset::Trial>& trials) {
     const double sd = std::sqrt(var);
     scale = sd > 1e-9 * std::max(1.0, std::abs(off)) && sd > 1e-12 ? sd : 1.0;
   };
-  for (int j = 0; j < 7; ++j) fill(su[j], su2[j], input_norm.offset[j], input_norm.scale[j]);
+  for (int j = 0; j < robot::kArmJoints; ++j) fill(su[j], su2[j], input_norm.offset[j], input_norm.scale[j]);
   for (int a = 0; a < 3; ++a) fill(sy[a], sy2[a], output_norm.offset[a], output_norm.scale[a]);
 }
 
@@ -533,9 +537,9 @@ Eigen::Vector3d NarxNet::normalise_palm(const Vec3& y) const {
   for (int a = 0; a < 3; ++a) n[a] = (y[a] - output_norm.offset[a]) / output_norm.scale[a];
   return n;
 }
-Eigen::Matrix<double, 7, 1> NarxNet::normalise_command(const Vec7& u) const {
-  Eigen::Matrix<double, 7, 1> n;
-  for (int j = 0; j < 7; ++j) n[j] = (u[j] - input_norm.offset[j]) / input_norm.scale[j];
+Eigen::Matrix<double, robot::kArmJoints, 1> NarxNet::normalise_command(const Vec7& u) const {
+  Eigen::Matrix<double, robot::kArmJoints, 1> n;
+  for (int j = 0; j < robot::kArmJoints; ++j) n[j] = (u[j] - input_norm.offset[j]) / input_norm.scale[j];
   return n;
 }
 Vec3 NarxNet::denormalise_palm(const Eigen::Vector3d& yn) const {
@@ -551,9 +555,10 @@ VectorXd NarxNet::open_loop_regressor(const dataset::Trial& trial, std::size_t k
     const std::ptrdiff_t idx = static_cast<std::ptrdiff_t>(k) - i;
     r.segment<3>(p) = normalise_palm(trial.steps[static_cast<std::size_t>(std::max<std::ptrdiff_t>(idx, 0))].palm);
   }
-  for (int j = 0; j < nu_; ++j, p += 7) {
+  for (int j = 0; j < nu_; ++j, p += robot::kArmJoints) {
     const std::ptrdiff_t idx = static_cast<std::ptrdiff_t>(k) - j;
-    r.segment<7>(p) = normalise_command(idx >= 0 ? trial.steps[static_cast<std::size_t>(idx)].command : u_rest);
+    r.segment<robot::kArmJoints>(p) =
+        normalise_command(idx >= 0 ? trial.steps[static_cast<std::size_t>(idx)].command : u_rest);
   }
   return r;
 }
@@ -576,7 +581,10 @@ Rollout rollout(const NarxNet& net, const RolloutState& start, std::span<const V
   out.activations.reserve(commands.size());
   std::vector<Eigen::Vector3d> yline;
   for (const auto& y : start.y_history) yline.push_back(net.normalise_palm(y));
-  std::vector<Eigen::Matrix<double, 7, 1>> uline(static_cast<std::size_t>(nu), Eigen::Matrix<double, 7, 1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
+  std::vector<Eigen::Matrix<double, robot::kArmJoints, 1>> uline(
+      static_cast<std::size_t>(nu),
+      Eigen::Matrix<double, robot::kArmJoints,
+                    1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
   for (int j = 1; j < nu; ++j) uline[static_cast<std::size_t>(j - 1)] = net.normalise_command(start.u_history[static_cast<std::size_t>(j - 1)]);
   VectorXd r(net.regressors());
   for (const Vec7& u : commands) {
@@ -584,7 +592,8 @@ Rollout rollout(const NarxNet& net, const RolloutState& start, std::span<const V
     uline[0] = net.normalise_command(u);
     int p = 0;
     for (int i = 0; i < ny; ++i, p += 3) r.segment<3>(p) = yline[static_cast<std::size_t>(i)];
-    for (int j = 0; j < nu; ++j, p += 7) r.segment<7>(p) = uline[static_cast<std::size_t>(j)];
+    for (int j = 0; j < nu; ++j, p += robot::kArmJoints)
+      r.segment<robot::kArmJoints>(p) = uline[static_cast<std::size_t>(j)];
     VectorXd a;
     const Eigen::Vector3d y = net.forward(r, &a);
     out.regressors.push_back(r);
@@ -634,7 +643,9 @@ std::vector<Vec7> rollout_backward(const NarxNet& net, const Rollout& ro, std::s
     for (int j = 0; j < nu; ++j) {
       const std::ptrdiff_t m = static_cast<std::ptrdiff_t>(kk) - j;
       if (m < 0) continue;
-      for (int c = 0; c < 7; ++c) gu[static_cast<std::size_t>(m)][c] += dr[3 * ny + 7 * j + c] / net.input_norm.scale[c];
+      for (int c = 0; c < robot::kArmJoints; ++c)
+        gu[static_cast<std::size_t>(m)][c] +=
+            dr[3 * ny + robot::kArmJoints * j + c] / net.input_norm.scale[c];
     }
   }
   return gu;
@@ -658,7 +669,10 @@ MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, 
   MatrixXd out(3 * static_cast<Eigen::Index>(commands.size()), np);
   std::vector<Eigen::Vector3d> yline;
   for (const auto& y : start.y_history) yline.push_back(net.normalise_palm(y));
-  std::vector<Eigen::Matrix<double, 7, 1>> uline(static_cast<std::size_t>(nu), Eigen::Matrix<double, 7, 1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
+  std::vector<Eigen::Matrix<double, robot::kArmJoints, 1>> uline(
+      static_cast<std::size_t>(nu),
+      Eigen::Matrix<double, robot::kArmJoints,
+                    1>::Zero());  // before a step: uline[j] = u(k-1-j); the step shifts, then uline[0] = u(k)
   for (int j = 1; j < nu; ++j) uline[static_cast<std::size_t>(j - 1)] = net.normalise_command(start.u_history[static_cast<std::size_t>(j - 1)]);
   std::vector<MatrixXd> sens(static_cast<std::size_t>(ny), MatrixXd::Zero(3, np));
   VectorXd r(net.regressors());
@@ -668,7 +682,8 @@ MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, 
     uline[0] = net.normalise_command(commands[k]);
     int p = 0;
     for (int i = 0; i < ny; ++i, p += 3) r.segment<3>(p) = yline[static_cast<std::size_t>(i)];
-    for (int j = 0; j < nu; ++j, p += 7) r.segment<7>(p) = uline[static_cast<std::size_t>(j)];
+    for (int j = 0; j < nu; ++j, p += robot::kArmJoints)
+      r.segment<robot::kArmJoints>(p) = uline[static_cast<std::size_t>(j)];
     const Eigen::Vector3d y = net.forward(r);
     net.jacobian_params(r, jd);
     const MatrixXd jr = net.jacobian_regressor(r);

@@ -72,10 +72,10 @@ std::string hex64(std::uint64_t v) {
 
 std::uint64_t plan_fingerprint(std::span<const std::uint8_t> bytes) { return model::fingerprint(bytes); }
 
-std::array<plan::JointMode, plan::kJoints> parse_modes(const std::string& text) {
-  std::array<plan::JointMode, plan::kJoints> modes{};
+robot::PerArmJoint<plan::JointMode> parse_modes(const std::string& text) {
+  robot::PerArmJoint<plan::JointMode> modes{};
   const auto fields = split_fields(text);
-  if (fields.size() != plan::kJoints)
+  if (fields.size() != robot::kArmJoints)
     throw ImportError("--modes: expected 7 comma-separated modes (v or t), got " + std::to_string(fields.size()));
   for (std::size_t j = 0; j < fields.size(); ++j) {
     const auto& f = fields[j].text;
@@ -144,7 +144,7 @@ std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::strin
     if (v[0] != static_cast<double>(k))
       throw ImportError(where(name, line_no, fields[0].column) + "step: expected " + std::to_string(k) + ", got '" +
                         fields[0].text + "' (steps count 0, 1, 2, ... in order)");
-    for (int j = 0; j < plan::kJoints; ++j) p->commands[k][j] = v[1 + j];
+    for (int j = 0; j < robot::kArmJoints; ++j) p->commands[k][j] = v[1 + j];
     p->predicted_palm[k] = columns == 11 ? std::array<double, 3>{v[8], v[9], v[10]} : kSetupPalm;
     p->steps = static_cast<std::uint16_t>(k + 1);
   }
@@ -220,10 +220,11 @@ nlohmann::json plan_json(const plan::Plan& p, bool full) {
                             : nlohmann::json(nullptr);
   j["model_fingerprint"] = p.model_fingerprint ? nlohmann::json(hex64(p.model_fingerprint)) : nlohmann::json(nullptr);
   j["target"] = vec3(p.target);
-  std::array<double, plan::kJoints> max_abs{};
+  robot::PerArmJoint<double> max_abs{};
   std::array<double, 3> lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
   for (int k = 0; k < p.steps; ++k) {
-    for (int jj = 0; jj < plan::kJoints; ++jj) max_abs[jj] = std::max(max_abs[jj], std::fabs(p.commands[k][jj]));
+    for (int jj = 0; jj < robot::kArmJoints; ++jj)
+      max_abs[jj] = std::max(max_abs[jj], std::fabs(p.commands[k][jj]));
     for (int a = 0; a < 3; ++a) {
       lo[a] = std::min(lo[a], p.predicted_palm[k][a]);
       hi[a] = std::max(hi[a], p.predicted_palm[k][a]);

@@ -30,8 +30,8 @@ std::unique_ptr<model::Model> load(const std::string& path) {
   return m;
 }
 
-std::array<bool, 7> parse_joints(const std::string& text) {
-  std::array<bool, 7> on{};
+robot::PerArmJoint<bool> parse_joints(const std::string& text) {
+  robot::PerArmJoint<bool> on{};
   std::stringstream ss(text);
   std::string item;
   while (std::getline(ss, item, ',')) {

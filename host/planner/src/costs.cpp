@@ -108,16 +108,17 @@ Eigen::MatrixXd knot_basis(int steps, int knots) {
 }
 
 // ---- Parametrisation -------------------------------------------------------------------------------------
-Parametrisation::Parametrisation(int steps, int knots, const std::array<bool, 7>& joints, const Vec7& bound)
+Parametrisation::Parametrisation(int steps, int knots, const robot::PerArmJoint<bool>& joints,
+                                 const Vec7& bound)
     : steps_(steps), B_(knot_basis(steps, knots)) {
-  for (int j = 0; j < 7; ++j)
+  for (int j = 0; j < robot::kArmJoints; ++j)
     if (joints[static_cast<std::size_t>(j)]) joints_.push_back(j);
   n_ = static_cast<int>(B_.cols());
   for (int j : joints_) bound_.push_back(bound[static_cast<std::size_t>(j)]);
 }
 
 RowMatrix Parametrisation::commands(const std::vector<double>& x) const {
-  RowMatrix U = RowMatrix::Zero(steps_, 7);
+  RowMatrix U = RowMatrix::Zero(steps_, robot::kArmJoints);
   for (std::size_t jj = 0; jj < joints_.size(); ++jj) {
     const Eigen::Map<const Eigen::VectorXd> c(x.data() + jj * static_cast<std::size_t>(n_), n_);
     U.col(joints_[jj]) = B_ * c;
@@ -137,8 +138,8 @@ void Parametrisation::pull_back(const RowMatrix& dU, std::vector<double>& grad) 
 double joint_penalty(const RowMatrix& U, const Limits& lim, RowMatrix* dU) {
   const Eigen::Index K = U.rows();
   double p = 0;
-  if (dU) dU->setZero(K, 7);
-  for (int j = 0; j < 7; ++j) {
+  if (dU) dU->setZero(K, robot::kArmJoints);
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     const auto js = static_cast<std::size_t>(j);
     const double lo = lim.soft_min_deg[js] + lim.joint_margin_deg, hi = lim.soft_max_deg[js] - lim.joint_margin_deg;
     double q = lim.setup_deg[js];

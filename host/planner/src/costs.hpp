@@ -2,6 +2,7 @@
 // Internal to lancio::planner: the objectives behind reach_objective / throw_objective.
 #include <vector>
 
+#include "lancio/common/robot.hpp"
 #include "lancio/host/planner.hpp"
 
 namespace lancio::planner {
@@ -9,7 +10,7 @@ namespace lancio::planner {
 // Variables x (joint-major, knot or per-step values in deg/s) <-> commands U (K x 7).
 class Parametrisation {
  public:
-  Parametrisation(int steps, int knots, const std::array<bool, 7>& joints, const Vec7& bound);
+  Parametrisation(int steps, int knots, const robot::PerArmJoint<bool>& joints, const Vec7& bound);
   int variables() const { return static_cast<int>(joints_.size()) * n_; }
   int per_joint() const { return n_; }
   const std::vector<int>& joints() const { return joints_; }

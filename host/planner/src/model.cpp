@@ -34,9 +34,10 @@ class NarxForward final : public ForwardModel {
       for (std::size_t k = 0; k < dl.size(); ++k)
         for (int a = 0; a < 3; ++a) dl[k][static_cast<std::size_t>(a)] = dy(static_cast<Eigen::Index>(k), a);
       const auto g = narx::rollout_backward(net_, ro, dl);
-      dL_dU->resize(U.rows(), 7);
+      dL_dU->resize(U.rows(), robot::kArmJoints);
       for (std::size_t k = 0; k < g.size(); ++k)
-        for (int j = 0; j < 7; ++j) (*dL_dU)(static_cast<Eigen::Index>(k), j) = g[k][static_cast<std::size_t>(j)];
+        for (int j = 0; j < robot::kArmJoints; ++j)
+          (*dL_dU)(static_cast<Eigen::Index>(k), j) = g[k][static_cast<std::size_t>(j)];
     }
     if (Y) *Y = y;
     return value;
@@ -47,7 +48,8 @@ class NarxForward final : public ForwardModel {
     if (U.cols() != 7) throw std::invalid_argument("planner: commands must have 7 columns");
     std::vector<narx::Vec7> rows(static_cast<std::size_t>(U.rows()));
     for (Eigen::Index k = 0; k < U.rows(); ++k)
-      for (int j = 0; j < 7; ++j) rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
+      for (int j = 0; j < robot::kArmJoints; ++j)
+        rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
     return rows;
   }
   static RowMatrix from_rows(const std::vector<narx::Vec3>& palm) {

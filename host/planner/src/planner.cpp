@@ -30,7 +30,7 @@ void check_common(const CommonOptions& o, const Vec3& target) {
     throw PlanRefused("joints: no joint to plan");
   for (double v : target)
     if (!std::isfinite(v)) throw PlanRefused("target: not a finite point");
-  for (int j = 0; j < 7; ++j)
+  for (int j = 0; j < robot::kArmJoints; ++j)
     if (!(o.limits.max_command[static_cast<std::size_t>(j)] > 0))
       throw PlanRefused(fmt::format("max_command[{}]: must be > 0", j));
   if (o.max_evaluations < 1) throw PlanRefused("max_evaluations: must be >= 1");
@@ -156,7 +156,7 @@ std::array<double, 3> arr(const Vec3& v) { return v; }
 
 Vec7 command_bounds(const ForwardModel& model, const CommonOptions& o) {
   Vec7 b = o.limits.max_command;
-  for (std::size_t j = 0; j < 7; ++j) {
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j) {
     if (o.max_command_deg_s > 0) b[j] = std::min(b[j], o.max_command_deg_s);
     if (o.model_range_sigma > 0) {
       const auto& n = model.input_normalisation();
@@ -274,7 +274,8 @@ std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, cons
   p->steps = static_cast<std::uint16_t>(U.rows());
   p->modes.fill(plan::JointMode::velocity);
   for (Eigen::Index k = 0; k < U.rows(); ++k) {
-    for (int j = 0; j < 7; ++j) p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
+    for (int j = 0; j < robot::kArmJoints; ++j)
+      p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
     for (int a = 0; a < 3; ++a) p->predicted_palm[static_cast<std::size_t>(k)][static_cast<std::size_t>(a)] = Y(k, a);
   }
   p->target = target;

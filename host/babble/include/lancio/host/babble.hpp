@@ -70,7 +70,7 @@ class Option;
 
 namespace lancio::babble {
 
-inline constexpr int kJoints = plan::kJoints;
+inline constexpr int kJoints = robot::kArmJoints;
 inline constexpr int kMaxSinusoids = 5;
 inline constexpr int kTorqueShoulderJoints = 3;  // joints 0..2 with --torque-shoulders
 
@@ -87,9 +87,9 @@ struct GeneratorConfig {
   std::array<double, kTorqueShoulderJoints> torque_offset_nm{};  // holding torque of joints 0..2
   // The setup posture and the soft limits: lancio-rt's (its --config file, given to `lancio babble --config`;
   // by default the arm's description, lancio/common/robot.hpp).
-  std::array<double, kJoints> setup_deg = robot::kSetupDeg;
-  std::array<double, kJoints> soft_min_deg = robot::kSoftMinDeg;
-  std::array<double, kJoints> soft_max_deg = robot::kSoftMaxDeg;
+  robot::PerArmJoint<double> setup_deg = robot::kSetupDeg;
+  robot::PerArmJoint<double> soft_min_deg = robot::kSoftMinDeg;
+  robot::PerArmJoint<double> soft_max_deg = robot::kSoftMaxDeg;
   double joint_margin_deg = 5;
   double tracking_slack_deg = 2;  // room kept free for tracking error when bounding a velocity joint's excursion
 
@@ -120,7 +120,7 @@ struct TrialReference {
   std::uint64_t seed = 0;
   int sinusoids = 0;
   double fade_in_s = 0.2;
-  std::array<JointReference, kJoints> joints;
+  robot::PerArmJoint<JointReference> joints;
   // The command of joint j at time t (s from the start of the trial).
   double value(int joint, double t) const;
 };
@@ -137,7 +137,7 @@ GeneratorConfig parse_description(const std::string& description);
 
 // ---- building a trial from the telemetry stream (pure: unit-tested without a controller) --------------------
 struct Limits {
-  std::array<double, kJoints> soft_min_deg{}, soft_max_deg{};
+  robot::PerArmJoint<double> soft_min_deg{}, soft_max_deg{};
   double joint_margin_deg = 5;
   double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
   double zone_margin_m = 0.02;

@@ -37,17 +37,18 @@
 #include <vector>
 
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::dataset {
 
-inline constexpr int kJoints = 7;   // arm joints: commands and joint positions
+inline constexpr int kJoints = robot::kArmJoints;  // arm joints: commands and joint positions
 inline constexpr int kOutputs = 3;  // palm xyz
 inline constexpr std::uint16_t kVersion = 1;
 inline constexpr std::uint32_t kDefaultDtUs = 10000;
 inline constexpr std::uint32_t kMaxStepsPerTrial = 1u << 20;       // sanity bound on a record
 inline constexpr std::uint32_t kMaxDescriptionBytes = 1u << 20;    // sanity bound on the header
 
-using Vec7 = std::array<double, kJoints>;
+using Vec7 = robot::PerArmJoint<double>;
 using Vec3 = std::array<double, kOutputs>;
 
 // Thrown for a file that cannot be opened/created, a bad header, or an I/O failure while writing.
@@ -65,7 +66,7 @@ struct TrialMeta {
   std::uint32_t index = 0;     // trial number in the babbling session (0-based)
   std::uint64_t seed = 0;      // seed of the trial's random references
   std::uint8_t sinusoids = 0;  // sinusoids per joint reference (1..5 in the thesis)
-  std::array<plan::JointMode, kJoints> modes{};
+  robot::PerArmJoint<plan::JointMode> modes{};
   bool kept = true;
   std::string reason;  // why a discarded trial was interrupted (empty when kept)
   TrialMeta() { modes.fill(plan::JointMode::velocity); }

@@ -49,6 +49,7 @@
 #include <vector>
 
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/client.hpp"
 
 namespace CLI {
@@ -175,7 +176,7 @@ struct ThrowRun {
   Planned planned;
   int leave_step = -1, release_step = -1;
   Vec3 release_point{}, release_velocity{}, predicted_landing{};
-  double predicted_miss_m = 0, flight_time_s = 0, lead_s = 0.46;
+  double predicted_miss_m = 0, flight_time_s = 0, lead_s = robot::kHandOpenLeadS;
   Executed executed;
   // From the CAN log (ticks are lancio-rt's; "tick of step k" from the telemetry).
   std::optional<std::uint64_t> hand_open_tick;  // the tick lancio-rt sent the hand-open POSITION_MOVEs in
@@ -309,7 +310,7 @@ struct ExperimentArgs {
   // throw
   int steps = 100;
   std::string ball_offset;
-  double lead_s = 0.46, delay_s = 0.37;
+  double lead_s = robot::kHandOpenLeadS, delay_s = robot::kReleaseDelayMeanS;
   // set by add_experiment
   CLI::App* reach_cmd = nullptr;
   CLI::App* throw_cmd = nullptr;

@@ -31,12 +31,13 @@
 #include <vector>
 
 #include "lancio/common/model.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/dataset.hpp"
 
 namespace lancio::narx {
 
 using Vec3 = std::array<double, 3>;
-using Vec7 = std::array<double, 7>;
+using Vec7 = robot::PerArmJoint<double>;
 
 class NarxNet {
  public:
@@ -57,7 +58,7 @@ class NarxNet {
   // Parameters in the model format's layout (W1 row-major, b1, W2 row-major, b2).
   Eigen::VectorXd& parameters() { return theta_; }
   const Eigen::VectorXd& parameters() const { return theta_; }
-  model::Normalisation<7> input_norm;
+  model::Normalisation<robot::kArmJoints> input_norm;
   model::Normalisation<3> output_norm;
 
   // Seeded initialisation: W1 ~ U(-1,1)/sqrt(R) scaled per Nguyen-Widrow, b1 spread, W2 ~ U(-1,1)/sqrt(H), b2 0.
@@ -73,7 +74,7 @@ class NarxNet {
   Eigen::MatrixXd jacobian_regressor(const Eigen::Ref<const Eigen::VectorXd>& r) const;
 
   Eigen::Vector3d normalise_palm(const Vec3& y) const;
-  Eigen::Matrix<double, 7, 1> normalise_command(const Vec7& u) const;
+  Eigen::Matrix<double, robot::kArmJoints, 1> normalise_command(const Vec7& u) const;
   Vec3 denormalise_palm(const Eigen::Vector3d& yn) const;
 
   // The open-loop regressor that predicts trial.steps[k+1].palm (measured outputs; rest history before 0).

@@ -1,20 +1,19 @@
 #pragma once
-// lancio::host_planio — plan and model files on the host: `lancio plan import` (a plan from per-step commands in a
-// CSV, for plans made elsewhere) and `lancio inspect` (a plan or model file as JSON, detected by its magic).
-// Host only: allocates, throws.
+// lancio::host_planio — plan and model files on the host: `lancio plan import` (a plan from per-step commands
+// in a CSV, for plans made elsewhere) and `lancio inspect` (a plan or model file as JSON, detected by its
+// magic). Host only: allocates, throws.
 //
 // CSV import. One row per plan step, in order, comma-separated; blank lines and lines starting with '#' are
 // skipped; an optional header row (first field not a number) is skipped. Columns:
 //   step, c0, c1, c2, c3, c4, c5, c6 [, px, py, pz]
 // step counts 0, 1, 2, ...; c0..c6 are the 7 arm joints' commands for that step (deg/s for a velocity joint,
-// Nm for a torque joint, see --modes); px, py, pz (optional, m, world frame) the palm position predicted at the
-// end of the step.
-// The predicted trajectory when the CSV has no px,py,pz: the plan format refuses NaN, so the importer records
-// the SETUP point (0.1141, 0.5582, 0.2639) at every step and model_fingerprint 0 ("no model"). Such a plan
-// therefore passes the controller's predicted-trajectory safety-zone check trivially: only the measured palm is
-// supervised while it runs. Give px,py,pz to have the prediction checked.
-// Every row has 8 or 11 fields, all rows the same. Errors name FILE:LINE:COLUMN (1-based; the column is the
-// first character of the field at fault) and the field.
+// Nm for a torque joint, see --modes); px, py, pz (optional, m, world frame) the palm position predicted at
+// the end of the step. The predicted trajectory when the CSV has no px,py,pz: the plan format refuses NaN, so
+// the importer records the SETUP point (robot::kSetupPalm, 0.1141, 0.5582, 0.2639 m) at every step and
+// model_fingerprint 0 ("no model"). Such a plan therefore passes the controller's predicted-trajectory
+// safety-zone check trivially: only the measured palm is supervised while it runs. Give px,py,pz to have the
+// prediction checked. Every row has 8 or 11 fields, all rows the same. Errors name FILE:LINE:COLUMN (1-based;
+// the column is the first character of the field at fault) and the field.
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -27,10 +26,11 @@
 
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::host {
 
-inline constexpr std::array<double, 3> kSetupPalm = {0.1141, 0.5582, 0.2639};  // m, DESIGN.md "Method"
+inline constexpr std::array<double, 3> kSetupPalm = robot::kSetupPalm;  // m, the description's SETUP
 
 // A CSV or option problem; the message says where (`lancio` exits with 1 for a bad file, 2 for a bad option).
 struct ImportError : std::runtime_error {
@@ -38,16 +38,16 @@ struct ImportError : std::runtime_error {
 };
 
 struct ImportOptions {
-  std::array<plan::JointMode, plan::kJoints> modes{};  // default: all velocity
+  robot::PerArmJoint<plan::JointMode> modes{};           // default: all velocity
   std::int32_t release_step = -1;                        // -1: no release
-  double lead_s = 0.46;                                  // hand-open lead before the release step
+  double lead_s = robot::kHandOpenLeadS;                 // hand-open lead before the release step
   double dt_s = 0.01;                                    // plan step
   std::optional<std::array<double, 3>> target;           // default: the last predicted palm (or SETUP)
   ImportOptions() { modes.fill(plan::JointMode::velocity); }
 };
 
 // "v,v,t,v,v,v,v" or "velocity,...,torque" (7 entries). Throws ImportError.
-std::array<plan::JointMode, plan::kJoints> parse_modes(const std::string& text);
+robot::PerArmJoint<plan::JointMode> parse_modes(const std::string& text);
 // "x,y,z". Throws ImportError.
 std::array<double, 3> parse_vector3(const std::string& text, const std::string& what);
 

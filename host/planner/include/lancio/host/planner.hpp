@@ -86,7 +86,7 @@ class ForwardModel {
 
   virtual model::Kind kind() const = 0;
   std::uint64_t fingerprint() const { return fingerprint_; }
-  const model::Normalisation<7>& input_normalisation() const { return input_norm_; }
+  const model::Normalisation<robot::kArmJoints>& input_normalisation() const { return input_norm_; }
 
   // U: K x 7 commands (deg/s or Nm, as the plan stores them) -> Y: K x 3 palm (m).
   virtual RowMatrix predict(const RowMatrix& U) = 0;
@@ -96,7 +96,7 @@ class ForwardModel {
 
  protected:
   std::uint64_t fingerprint_ = 0;
-  model::Normalisation<7> input_norm_{};
+  model::Normalisation<robot::kArmJoints> input_norm_{};
 };
 
 // ---- options ---------------------------------------------------------------------------------------------
@@ -127,7 +127,7 @@ struct CommonOptions {
   double beta = -1;                   // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
   Algorithm algorithm = Algorithm::lbfgs;  // measured fastest and most accurate (docs/performance.md "Planning")
   int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
-  std::array<bool, 7> joints{true, true, true, true, true, true, true};  // which joints the plan moves
+  robot::PerArmJoint<bool> joints{true, true, true, true, true, true, true};  // which joints the plan moves
   double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
   double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
   bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
@@ -150,8 +150,9 @@ struct ThrowOptions : CommonOptions {
   ThrowOptions() { steps = 100; }
   Vec3 target{};
   Vec3 ball_offset{0, 0, 0};          // ball centre - palm centre (m, world frame) while held
-  double hand_open_lead_s = 0.46;     // written into the plan; lancio-rt fires the hand-open this early
-  double hand_open_delay_s = 0.37;    // expected command-to-release time of the hand
+  double hand_open_lead_s =
+      robot::kHandOpenLeadS;  // written into the plan; lancio-rt fires the hand-open this early
+  double hand_open_delay_s = robot::kReleaseDelayMeanS;  // expected command-to-release time of the hand
   double gravity = kGravity;
   double tolerance_m = 0.05;          // refuse if the predicted miss (closest approach) is above (unless force)
 };
@@ -186,7 +187,7 @@ struct ThrowResult {
   Vec3 predicted_landing{};       // where the parabola crosses the target's height (Y = target Y)
   double flight_time_s = 0;       // to the closest approach
   double predicted_miss_m = 0;    // sqrt(D_throw): closest approach of the best parabola to the target
-  double hand_open_lead_s = 0.46;
+  double hand_open_lead_s = robot::kHandOpenLeadS;
   double beta = 0;
   Solve solve;
 };
@@ -240,7 +241,8 @@ struct CliArgs {
   double horizon_s = -1;
   int steps = -1, knots = -1, max_evaluations = -1;
   double max_seconds = -1, max_palm_speed_m_s = 0.5;
-  double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = 0.46, delay_s = 0.37, tolerance_m = -1;
+  double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = robot::kHandOpenLeadS,
+         delay_s = robot::kReleaseDelayMeanS, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
 };
 int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
