@@ -17,7 +17,7 @@ std::unique_ptr<Plan> sample_plan(int steps = 100) {
   plan->steps = static_cast<std::uint16_t>(steps);
   plan->modes[0] = JointMode::torque;
   for (int k = 0; k < steps; ++k) {
-    for (int j = 0; j < kJoints; ++j) plan->commands[k][j] = 0.5 * j + 0.01 * k;
+    for (int j = 0; j < robot::kArmJoints; ++j) plan->commands[k][j] = 0.5 * j + 0.01 * k;
     plan->predicted_palm[k] = {0.1141, 0.5582 + 0.0001 * k, 0.2639};
   }
   plan->target = {0.2, 0.6, 0.3};

@@ -14,7 +14,6 @@
 namespace lancio::plan {
 
 inline constexpr int kMaxSteps = 1000;
-inline constexpr int kJoints = robot::kArmJoints;
 inline constexpr std::uint16_t kVersion = 1;
 inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'P'};
 inline constexpr std::size_t kHeaderBytes = 60;

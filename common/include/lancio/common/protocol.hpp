@@ -34,8 +34,8 @@ constexpr std::uint8_t id_low(std::uint32_t id) { return static_cast<std::uint8_
 inline constexpr std::uint8_t kHostAddress = 0;     // lancio-rt, the only bus master
 inline constexpr std::uint8_t kTrackerAddress = 14;  // palm tracker (class 3)
 inline constexpr std::uint8_t kSimAddress = 15;      // the HIL simulator (class 6)
-inline constexpr int kArmJoints = robot::kArmJoints;  // joints 0..6
-inline constexpr int kAllJoints = 16;                // 0..6 arm, 7 hand_finger, 8..15 hand
+inline constexpr int kAllJoints = 16;  // 0..6 arm (robot::kArmJoints), 7 hand_finger, 8..15 hand
+static_assert(kAllJoints == robot::kHandFirstJoint + robot::kHandJoints);
 inline constexpr std::uint8_t kFirstBoard = 1;
 inline constexpr std::uint8_t kLastBoard = 8;
 inline constexpr int kBoards = 8;

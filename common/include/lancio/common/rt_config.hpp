@@ -11,8 +11,6 @@
 
 namespace lancio::rt {
 
-inline constexpr int kHandJoints = robot::kHandJoints;  // joints 7..15: hand_finger + the 8 hand joints
-
 struct RtConfig {
   std::uint32_t dt_us = 10000;  // the control tick (= plan and model step)
 

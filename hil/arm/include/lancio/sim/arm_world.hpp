@@ -36,7 +36,6 @@ struct ArmParams {  // physical variations; defaults are the nominal arm
 
 class ArmWorld {
  public:
-  static constexpr int kArmJoints = robot::kArmJoints;  // joints 0..6 (robot::kArmJointNames)
   // Hand joints 7..15 (kinematic, position-controlled).
   static constexpr int kHandFirst = robot::kHandFirstJoint, kHandLast = kHandFirst + robot::kHandJoints - 1;
   static constexpr int kJoints = kHandLast + 1;         // arm + hand

@@ -27,7 +27,6 @@
 namespace lancio::sim {
 
 inline constexpr int kJointCount = 16;  // 0..6 arm (torque), 7..15 hand (kinematic position)
-inline constexpr int kArmJointCount = robot::kArmJoints;
 
 // What the boards drive. The sim implements it on ArmWorld; tests may fake it.
 class Plant {

@@ -70,7 +70,6 @@ class Option;
 
 namespace lancio::babble {
 
-inline constexpr int kJoints = robot::kArmJoints;
 inline constexpr int kMaxSinusoids = 5;
 inline constexpr int kTorqueShoulderJoints = 3;  // joints 0..2 with --torque-shoulders
 

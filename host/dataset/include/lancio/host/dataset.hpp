@@ -41,7 +41,6 @@
 
 namespace lancio::dataset {
 
-inline constexpr int kJoints = robot::kArmJoints;  // arm joints: commands and joint positions
 inline constexpr int kOutputs = 3;  // palm xyz
 inline constexpr std::uint16_t kVersion = 1;
 inline constexpr std::uint32_t kDefaultDtUs = 10000;
