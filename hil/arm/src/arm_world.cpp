@@ -82,7 +82,7 @@ struct ArmWorld::Impl {
 
   robot::PerArmJoint<double> torque{};
   robot::PerArmJoint<double> prev_rate{};  // joint rates of the previous step, for the stop look-ahead
-  std::array<double, 9> hand{}, hand_prev{}, hand_vel{};
+  robot::PerHandJoint<double> hand{}, hand_prev{}, hand_vel{};
   long steps = 0;
 
   BallState ball_state = BallState::held;

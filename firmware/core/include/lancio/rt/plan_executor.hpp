@@ -66,7 +66,7 @@ class PlanExecutor {
   int next_step_ = 0;
   int open_step_ = -1;
   std::int16_t acc_raw_ = 1;
-  std::array<can::ControlMode, 7> modes_{};  // what we last commanded per arm joint
+  robot::PerArmJoint<can::ControlMode> modes_{};  // what we last commanded per arm joint
 };
 
 }  // namespace lancio::rt
