@@ -149,7 +149,8 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
     }
   }
 
-  const bool latched_now = supervisor_.faulted() && !was_faulted;
+  const bool latched_now = (supervisor_.faulted() && !was_faulted) || latched_outside_tick_;
+  latched_outside_tick_ = false;
   if (supervisor_.faulted()) {
     if (state_ != State::stopped) state_ = State::fault;
     tx_.clear();  // nothing of this tick's plan goes out
@@ -230,7 +231,7 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (sent) f |= telemetry_flags::commands_sent;
   r.flags = f;
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
-  for (int j = 0; j < 7; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     r.commands[j] = sent ? step.commands[j] : 0.0;
     r.joint_deg[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
   }
@@ -353,7 +354,12 @@ Response Controller::handle(const Request& request) {
 }
 
 void Controller::latch_fault(FaultCode code, const char* reason) {
-  (void)supervisor_.latch(code, tick_, "%s", reason);
+  // The state says so at once: a status request answered before the next tick must not report a running plan
+  // beside a latched fault. The fault reaction goes out in that next tick.
+  if (supervisor_.latch(code, tick_, "%s", reason)) {
+    latched_outside_tick_ = true;
+    if (state_ != State::stopped) state_ = State::fault;
+  }
 }
 
 Status Controller::safe_stop() {

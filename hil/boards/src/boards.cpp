@@ -37,7 +37,9 @@ std::int16_t velocity_feedback_raw(double rad_s) {
   return saturate<std::int16_t>(rad_to_ticks_per_s(rad_s) / can::kVelocityFeedbackScale);
 }
 
-bool is_arm(int joint) { return joint < kArmJointCount; }
+bool is_arm(int joint) {
+  return joint < robot::kArmJoints;
+}
 
 Ignore reason_of(Errc e) {
   switch (e) {
@@ -99,12 +101,12 @@ double min_jerk_rate(double s) {  // d/ds of min_jerk
 
 BoardsConfig BoardsConfig::defaults() {
   BoardsConfig c;
-  // Real left-arm limits (robots-configuration iCubGenova02) and hand limits, degrees.
-  constexpr double lo[kJointCount] = {-95.5, 9, -32, 15, -60, -80, -20, 0, 10, 0, 0, 0, 0, 0, 0, 0};
-  constexpr double hi[kJointCount] = {8, 160, 80, 106, 60, 25, 25, 60, 90, 90, 180, 90, 180, 90, 180, 270};
+  // The hardware limits of the arm and the hand (lancio/common/robot.hpp).
   for (int j = 0; j < kJointCount; ++j) {
-    c.lower_rad[j] = lo[j] * kDeg;
-    c.upper_rad[j] = hi[j] * kDeg;
+    const bool arm = is_arm(j);
+    const int h = j - robot::kHandFirstJoint;
+    c.lower_rad[j] = (arm ? robot::kHardwareMinDeg[j] : robot::kHandMinDeg[h]) * kDeg;
+    c.upper_rad[j] = (arm ? robot::kHardwareMaxDeg[j] : robot::kHandMaxDeg[h]) * kDeg;
     c.max_velocity_rad_s[j] = (is_arm(j) ? 100.0 : 300.0) * kDeg;
   }
   // Motor speed ceiling (icub-facts.md "Joint speed"): back-EMF 0.041 V s/rad, 100:1 reduction, and the velocity
@@ -114,7 +116,7 @@ BoardsConfig BoardsConfig::defaults() {
   // 14-20 Nm joint side), so a joint holds TorqueMax up to half the no-load speed and, lifting the shoulder's
   // ~2.4 Nm gravity load, tops out near 180 deg/s. The wrists' motors have no public data: the same line is
   // assumed (it only matters above their 100 deg/s command limit).
-  for (int j = 0; j < kArmJointCount; ++j) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
     c.no_load_speed_rad_s[j] = 15.0 / (0.041 * 100.0);
     c.stall_torque_nm[j] = 2.0 * c.torque_max_nm[j];
   }

@@ -19,6 +19,7 @@
 #include <CLI/CLI.hpp>
 
 #include "lancio/common/candump_log.hpp"
+#include "lancio/config/rt_config_file.hpp"
 #include "lancio/sim/sim_core.hpp"
 #include "lancio/socketcan/socketcan_bus.hpp"
 
@@ -47,7 +48,7 @@ int main(int argc, char** argv) {
 
   const char* env_can = std::getenv("LANCIO_CAN");
   std::string iface = env_can && *env_can ? env_can : "vcan0";
-  std::string mode = "lockstep", profile = "ideal", log_path;
+  std::string mode = "lockstep", profile = "ideal", log_path, config_path;
   std::uint64_t seed = 1;
   double drop = 0, delay_ms = 0, corrupt = 0;
   int delay_ticks = 0;
@@ -72,9 +73,12 @@ int main(int argc, char** argv) {
                  "lockstep (advance on TICK frames) | realtime (1 ms steps on the wall clock)")
       ->check(CLI::IsMember({"lockstep", "realtime"}))
       ->capture_default_str();
-  app.add_option("--profile", profile,
-                 "ideal (deterministic) | icub (seeded noise: tracker 0.5 mm, torque noise, per-run friction/mass/"
-                 "encoder-offset variation, release delay 0.37+-0.05 s; calibrated to the thesis repeatability)")
+  app.add_option(
+         "--profile", profile,
+         "ideal (deterministic) | icub (seeded noise: tracker 0.5 mm, torque noise, per-run friction/mass/"
+         "encoder-offset variation, release delay 0.37 s, sd 0.025 s, at most 0.425 s; calibrated to the "
+         "thesis "
+         "repeatability)")
       ->check(CLI::IsMember({"ideal", "icub"}))
       ->capture_default_str();
   app.add_option("--seed", seed, "random seed of the icub profile and of fault injection")->capture_default_str();
@@ -109,6 +113,10 @@ int main(int argc, char** argv) {
   app.add_option("--duration", duration, "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
   app.add_flag("--no-reload-ball", no_reload,
                "one ball per run: do not hand the ball back when the hand closes again after a landing");
+  app.add_option(
+      "--config", config_path,
+      "lancio-rt's TOML configuration (validated as lancio-rt does): the arm starts at its setup posture "
+      "([arm] setup_deg); the physics stays the simulator's");
   app.add_flag("--quiet", quiet, "print only errors and the exit summary");
   CLI11_PARSE(app, argc, argv);
 
@@ -151,6 +159,14 @@ int main(int argc, char** argv) {
       return 2;
     }
     config.mutes.push_back(spec);
+  }
+  if (!config_path.empty()) {
+    try {
+      config.setup_deg = lancio::config::load(config_path).controller.setup_deg;
+    } catch (const lancio::config::ConfigError& e) {
+      std::fprintf(stderr, "lancio-sim: config %s\n", e.what());
+      return 2;
+    }
   }
   if (bus_off_at >= 0) config.bus_off_at = bus_off_at;
   if (duration >= 0) config.duration = duration;

@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "lancio/common/robot.hpp"
 #include "lancio/host/planner.hpp"
 
 namespace lancio::planner {
@@ -21,7 +22,7 @@ std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, cons
 // Variables x (joint-major, knot or per-step values in deg/s) <-> commands U (K x 7).
 class Parametrisation {
  public:
-  Parametrisation(int steps, int knots, const std::array<bool, 7>& joints, const Vec7& bound);
+  Parametrisation(int steps, int knots, const robot::PerArmJoint<bool>& joints, const Vec7& bound);
   int variables() const { return static_cast<int>(joints_.size()) * n_; }
   int per_joint() const { return n_; }
   const std::vector<int>& joints() const { return joints_; }

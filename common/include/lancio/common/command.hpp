@@ -30,7 +30,10 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
 #include <string_view>
+
+#include "lancio/common/robot.hpp"
 
 namespace lancio::command {
 
@@ -200,7 +203,7 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 //   40 commands f64[7], 96 joint_deg f64[7], 152 measured_palm f64[3], 176 predicted_palm f64[3],
 //   200 plan_palm f64[3], 224 ball f64[3]. Unknown values are NaN.
 inline constexpr std::size_t kTelemetryBytes = 248;
-inline constexpr int kTelemetryJoints = 7;
+inline constexpr int kTelemetryJoints = robot::kArmJoints;
 namespace telemetry_flag {
 inline constexpr std::uint32_t hand_open_sent = 1u << 0, hand_opened = 1u << 1, palm_valid = 1u << 2,
                                predicted_valid = 1u << 3, plan_palm_valid = 1u << 4, ball_known = 1u << 5,
@@ -228,6 +231,10 @@ bool parse_key(std::span<const std::uint8_t> contents, Key& out, CommandError& e
 // Why a key file's permission bits (st_mode) are not acceptable, or "" if they are: the file must not be
 // readable, writable or executable by others (0600 or 0640 are fine).
 std::string_view key_mode_problem(std::uint32_t st_mode);
+// Reads a key file: a regular file, permissions as key_mode_problem, contents as parse_key. Returns "" and
+// fills out, or why the file is not a key ("cannot open: No such file or directory", "too short: ..."); out
+// is then untouched. The bytes read are wiped. Start-up only: opens and reads a file.
+std::string read_key_file(const std::string& path, Key& out);
 
 // ---- sequence ----
 // Last sequence seen for one key: accepts strictly increasing sequences only. Real-time safe.

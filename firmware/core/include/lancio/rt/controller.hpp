@@ -16,9 +16,10 @@
 #include "lancio/common/bus.hpp"
 #include "lancio/common/error.hpp"
 #include "lancio/common/inference.hpp"
+#include "lancio/common/robot.hpp"
+#include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/can_log.hpp"
-#include "lancio/rt/config.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/plan_executor.hpp"
 #include "lancio/rt/supervisor.hpp"
@@ -94,6 +95,7 @@ class Controller {
 
   State state_ = State::boot;
   bool after_reset_ = false;
+  bool latched_outside_tick_ = false;  // latch_fault() since the last tick (its telemetry record says so)
   std::uint64_t tick_ = 0;
   std::uint64_t configure_tick_ = 0;
   std::int64_t start_ns_ = 0;
@@ -106,8 +108,8 @@ class Controller {
   bool model_palm_valid_ = false, plan_palm_valid_ = false;
   std::array<double, 3> model_palm_{}, plan_palm_{};
   std::array<double, 3> last_model_palm_{};  // the newest model output (status)
-  std::array<double, 7> last_commands_{};
-  std::array<plan::JointMode, 7> modes_{};
+  robot::PerArmJoint<double> last_commands_{};
+  robot::PerArmJoint<plan::JointMode> modes_{};
 };
 
 }  // namespace lancio::rt

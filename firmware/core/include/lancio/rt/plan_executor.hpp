@@ -8,8 +8,9 @@
 
 #include "lancio/common/plan.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
+#include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
-#include "lancio/rt/config.hpp"
 #include "lancio/rt/mailbox.hpp"
 
 namespace lancio::rt {
@@ -17,7 +18,7 @@ namespace lancio::rt {
 struct ExecStep {
   Phase phase = Phase::none;   // the phase this tick ran in
   int step = -1;               // the plan step whose commands go out this tick (execute), else -1
-  std::array<double, 7> commands{};
+  robot::PerArmJoint<double> commands{};
   bool first = false;          // the first execute tick (control modes switch)
   bool hand_open = false;      // the hand-open command goes out this tick
   bool settled = false;        // the setup move settled this tick
@@ -71,7 +72,7 @@ class PlanExecutor {
   bool hand_open_sent_ = false;  // a hand-open went out since the last close
   bool closing_hand_ = false;    // this setup move closes the hand
   std::int16_t acc_raw_ = 1;
-  std::array<can::ControlMode, 7> modes_{};  // what we last commanded per arm joint
+  robot::PerArmJoint<can::ControlMode> modes_{};  // what we last commanded per arm joint
 };
 
 }  // namespace lancio::rt

@@ -22,11 +22,11 @@
 
 #include "lancio/common/frame.hpp"
 #include "lancio/common/protocol.hpp"
+#include "lancio/common/robot.hpp"
 
 namespace lancio::sim {
 
 inline constexpr int kJointCount = 16;  // 0..6 arm (torque), 7..15 hand (kinematic position)
-inline constexpr int kArmJointCount = 7;
 
 // What the boards drive. The sim implements it on ArmWorld; tests may fake it.
 class Plant {
@@ -70,14 +70,14 @@ struct BoardsConfig {
   std::array<double, kJointCount> lower_rad{};
   std::array<double, kJointCount> upper_rad{};
   std::array<double, kJointCount> max_velocity_rad_s{};  // SET_MAX_VELOCITY default
-  std::array<AxisGains, kArmJointCount> gains{};
-  std::array<double, kArmJointCount> torque_max_nm{8, 8, 8, 8, 2, 2, 2};  // PID saturation = TorqueMax
+  robot::PerArmJoint<AxisGains> gains{};
+  robot::PerArmJoint<double> torque_max_nm = robot::kTorqueMaxNm;  // PID saturation = TorqueMax
   // The motor's speed ceiling (PWM saturation against back-EMF). With the PWM duty at its limit the motor gives
   // at most stall * (1 - w / no_load) of torque in the direction of motion w (and at most stall * (1 + w / no_load)
   // against it), joint side: a joint asked for more speed than that line allows under its load lags. TorqueMax
   // (the current limit) still bounds both. See hil/sim/README.md "Motor speed ceiling" for the figures.
-  std::array<double, kArmJointCount> no_load_speed_rad_s{};  // 0: no ceiling (the PID output is torque as is)
-  std::array<double, kArmJointCount> stall_torque_nm{};      // at the PWM limit, joint side
+  robot::PerArmJoint<double> no_load_speed_rad_s{};  // 0: no ceiling (the PID output is torque as is)
+  robot::PerArmJoint<double> stall_torque_nm{};      // at the PWM limit, joint side
   double vel_timeout_s = 0.1;               // SET_VEL_TIMEOUT default (shipped configs: 100 ms)
   std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
                              can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);

@@ -54,12 +54,13 @@
 
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/common/robot.hpp"
 #include "lancio/host/throwing.hpp"
 
 namespace lancio::planner {
 
 using Vec3 = std::array<double, 3>;
-using Vec7 = std::array<double, 7>;
+using Vec7 = robot::PerArmJoint<double>;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 inline constexpr double kSuccessToleranceM = 0.009;  // thesis: final palm error <= 9 mm
@@ -86,7 +87,7 @@ class ForwardModel {
 
   virtual model::Kind kind() const = 0;
   std::uint64_t fingerprint() const { return fingerprint_; }
-  const model::Normalisation<7>& input_normalisation() const { return input_norm_; }
+  const model::Normalisation<robot::kArmJoints>& input_normalisation() const { return input_norm_; }
 
   // U: K x 7 commands (deg/s or Nm, as the plan stores them) -> Y: K x 3 palm (m).
   virtual RowMatrix predict(const RowMatrix& U) = 0;
@@ -96,7 +97,7 @@ class ForwardModel {
 
  protected:
   std::uint64_t fingerprint_ = 0;
-  model::Normalisation<7> input_norm_{};
+  model::Normalisation<robot::kArmJoints> input_norm_{};
 };
 
 // ---- options ---------------------------------------------------------------------------------------------
@@ -104,19 +105,22 @@ enum class Algorithm { slsqp, ccsaq, mma, lbfgs };
 Algorithm parse_algorithm(const std::string& name);  // throws PlanRefused listing the valid names
 std::string to_string(Algorithm a);
 
-// What the controller allows (lancio-rt's [arm] and [safety] configuration; defaults = its defaults).
+// What the controller allows (lancio-rt's [arm] and [safety] configuration; defaults = the arm's description,
+// lancio/common/robot.hpp, which are lancio-rt's defaults).
 struct Limits {
-  Vec7 max_command{100, 100, 100, 100, 100, 100, 100};  // deg/s (velocity joints)
-  Vec7 setup_deg{-30, 30, 20, 50, 0, 0, 0};
-  Vec7 soft_min_deg{-93.5, 11, -30, 17, -58, -78, -18};
-  Vec7 soft_max_deg{6, 158, 78, 104, 58, 23, 23};
-  Vec3 setup_palm{0.1141, 0.5582, 0.2639};
-  double zone_y_min = 0.47, zone_y_max = 0.80;
+  Vec7 max_command = robot::kMaxVelocityDegS;  // deg/s (velocity joints)
+  Vec7 setup_deg = robot::kSetupDeg;
+  Vec7 soft_min_deg = robot::kSoftMinDeg;
+  Vec7 soft_max_deg = robot::kSoftMaxDeg;
+  Vec3 setup_palm = robot::kSetupPalm;
+  double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
   double zone_margin_m = 0.01;      // the predicted palm is kept this far inside the zone
   double joint_margin_deg = 3.0;    // and the integrated joints this far inside the soft limits
 };
-// Reads lancio-rt's TOML configuration ([arm] max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg,
-// setup_palm; [safety] zone_y). Throws PlanRefused naming the file, the key and the problem.
+// Reads lancio-rt's TOML configuration with lancio-rt's own loader and validation
+// (lancio/config/rt_config_file.hpp), so a file lancio-rt refuses is refused here too, and takes [arm]
+// max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg, setup_palm and [safety] zone_y. Throws
+// PlanRefused naming the file, the key and the problem.
 Limits limits_from_config(const std::string& toml_path);
 
 struct CommonOptions {
@@ -124,7 +128,7 @@ struct CommonOptions {
   double beta = -1;                   // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
   Algorithm algorithm = Algorithm::lbfgs;  // measured fastest and most accurate (docs/performance.md "Planning")
   int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
-  std::array<bool, 7> joints{true, true, true, true, true, true, true};  // which joints the plan moves
+  robot::PerArmJoint<bool> joints{true, true, true, true, true, true, true};  // which joints the plan moves
   double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
   double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
   bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
@@ -147,8 +151,9 @@ struct ThrowOptions : CommonOptions {
   ThrowOptions() { steps = 100; }
   Vec3 target{};
   Vec3 ball_offset{0, 0, 0};          // ball centre - palm centre (m, world frame) while held
-  double hand_open_lead_s = 0.46;     // written into the plan; lancio-rt fires the hand-open this early
-  double hand_open_delay_s = 0.37;    // expected command-to-release time of the hand
+  double hand_open_lead_s =
+      robot::kHandOpenLeadS;  // written into the plan; lancio-rt fires the hand-open this early
+  double hand_open_delay_s = robot::kReleaseDelayMeanS;  // expected command-to-release time of the hand
   double gravity = kGravity;
   double tolerance_m = 0.05;          // refuse if the predicted miss (closest approach) is above (unless force)
 };
@@ -183,7 +188,7 @@ struct ThrowResult {
   Vec3 predicted_landing{};       // where the parabola crosses the target's height (Y = target Y)
   double flight_time_s = 0;       // to the closest approach
   double predicted_miss_m = 0;    // sqrt(D_throw): closest approach of the best parabola to the target
-  double hand_open_lead_s = 0.46;
+  double hand_open_lead_s = robot::kHandOpenLeadS;
   double beta = 0;
   Solve solve;
 };
@@ -295,7 +300,8 @@ struct CliArgs {
   double horizon_s = -1;
   int steps = -1, knots = -1, max_evaluations = -1;
   double max_seconds = -1, max_palm_speed_m_s = 0.5;
-  double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = 0.46, delay_s = 0.37, tolerance_m = -1;
+  double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = robot::kHandOpenLeadS,
+         delay_s = robot::kReleaseDelayMeanS, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
 };
 int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
