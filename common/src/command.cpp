@@ -38,9 +38,12 @@ bool known_type(std::uint8_t t) {
     case Type::status:
     case Type::reset:
     case Type::subscribe:
+    case Type::counters:
     case Type::result:
     case Type::status_report:
-    case Type::telemetry: return true;
+    case Type::telemetry:
+    case Type::counters_report:
+      return true;
   }
   return false;
 }
@@ -93,6 +96,10 @@ std::string_view to_string(Type t) {
     case Type::result: return "result";
     case Type::status_report: return "status_report";
     case Type::telemetry: return "telemetry";
+    case Type::counters:
+      return "counters";
+    case Type::counters_report:
+      return "counters_report";
   }
   return "unknown";
 }
@@ -139,6 +146,7 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
     case Type::status:
     case Type::reset:
     case Type::subscribe:
+    case Type::counters:
       if (length != 0) return fail(error, "payload_length", "must be zero for this request");
       break;
     case Type::result:
@@ -150,6 +158,9 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
       break;
     case Type::telemetry:
       if (length != kTelemetryBytes) return fail(error, "payload_length", "must be 248 for a telemetry record");
+      break;
+    case Type::counters_report:
+      if (length != kCountersBytes) return fail(error, "payload_length", "must be 64 for a counters report");
       break;
   }
   out.type = static_cast<Type>(type);
@@ -201,6 +212,11 @@ bool parse_message(std::span<const std::uint8_t> bytes, MessageView& out, Comman
     case Type::telemetry: {
       TelemetrySample t;
       if (!parse_telemetry(payload, t, error)) return false;
+      break;
+    }
+    case Type::counters_report: {
+      Counters c;
+      if (!parse_counters(payload, c, error)) return false;
       break;
     }
     default: break;
@@ -391,6 +407,30 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
     s.ball[a] = get_f64(p + 112 + 8 * a);
   }
   out = s;
+  return true;
+}
+
+// ---- counters ----
+std::size_t write_counters(const Counters& c, std::span<std::uint8_t> out) {
+  if (out.size() < kCountersBytes) return 0;
+  std::uint8_t* p = out.data();
+  const std::uint64_t v[8] = {c.implausible_joint, c.implausible_palm, c.unconfirmed_status,
+                              c.foreign_frames,    c.resent_commands,  c.clients_dropped,
+                              c.clients_evicted,   c.clients_refused};
+  for (int i = 0; i < 8; ++i) put_u64(p + 8 * i, v[i]);
+  return kCountersBytes;
+}
+
+bool parse_counters(std::span<const std::uint8_t> payload, Counters& out, CommandError& error) {
+  if (payload.size() != kCountersBytes)
+    return fail(error, "payload_length", "must be 64 for a counters report");
+  const std::uint8_t* p = payload.data();
+  Counters c;
+  std::uint64_t* v[8] = {&c.implausible_joint, &c.implausible_palm, &c.unconfirmed_status,
+                         &c.foreign_frames,    &c.resent_commands,  &c.clients_dropped,
+                         &c.clients_evicted,   &c.clients_refused};
+  for (int i = 0; i < 8; ++i) *v[i] = get_u64(p + 8 * i);
+  out = c;
   return true;
 }
 

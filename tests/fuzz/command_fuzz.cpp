@@ -77,6 +77,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       LANCIO_FUZZ_CHECK(std::equal(again.begin(), again.end(), m.payload.begin()));
       break;
     }
+    case command::Type::counters_report: {
+      command::Counters counters;
+      LANCIO_FUZZ_CHECK(command::parse_counters(m.payload, counters, error));
+      std::vector<std::uint8_t> again(command::kCountersBytes);
+      LANCIO_FUZZ_CHECK(command::write_counters(counters, again) == command::kCountersBytes);
+      LANCIO_FUZZ_CHECK(std::equal(again.begin(), again.end(), m.payload.begin()));
+      break;
+    }
     default: LANCIO_FUZZ_CHECK(m.payload.empty());
   }
   return 0;

@@ -19,13 +19,15 @@
 //   upload     plan_length u32, plan bytes (common/plan format), model_source u8 (ModelSource), then
 //              none: nothing | inline: the model bytes (common/model format), to the end | reference: u64
 //              fingerprint of a model the controller already holds (model::fingerprint).
-//   start, abort, status, reset, subscribe: empty.
+//   start, abort, status, reset, subscribe, counters: empty.
 //   result     request u8 (the Type answered; status when the header itself was unreadable, sequence 0
 //              then), code u8 (ResultCode, 0 = accepted), reason_length u16,
 //              reason [reason_length <= kMaxReasonBytes] (printable ASCII, no NUL).
 //   status_report  kStatusBytes, layout at StatusInfo below (answers `status`, and follows every `result`
 //              of start/abort/reset/upload so the host sees the state the request left).
 //   telemetry  kTelemetryBytes, layout at TelemetrySample below (the stream after `subscribe`).
+//   counters_report  kCountersBytes, layout at Counters below (follows the status_report that answers
+//              `counters`).
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -52,10 +54,12 @@ enum class Type : std::uint8_t {
   status = 0x04,
   reset = 0x05,
   subscribe = 0x06,  // telemetry stream until the client disconnects
+  counters = 0x07,   // like status, then a counters_report (a controller older than it answers `malformed`)
   // responses (server -> host)
   result = 0x81,
   status_report = 0x82,
   telemetry = 0x83,
+  counters_report = 0x84,
 };
 constexpr bool is_request(Type t) { return (static_cast<std::uint8_t>(t) & 0x80) == 0; }
 std::string_view to_string(Type t);
@@ -193,10 +197,11 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 // One loop tick as the stream carries it: lancio::rt::TelemetryRecord (firmware/telemetry) on the wire, plus
 // the count of records this subscriber lost. Byte layout (kTelemetryBytes = 248):
 //   0 tick u64, 8 time_ns i64 (loop time since start), 16 plan_step i32 (-1 none), 20 flags u32 (the
-//   controller's telemetry_flags: bit0 hand_open_sent, bit1 hand_opened, bit2 palm_valid, bit3 predicted_valid,
-//   bit4 plan_palm_valid, bit5 ball_known, bit6 overrun, bit7 fault_latched, bit8 commands_sent),
-//   24 state u8, 25 phase u8, 26 fault u16, 28 ball_state u8, 29 reserved u8 (0), 30 reserved u16 (0),
-//   32 dropped u64 (records this subscriber lost so far: the server never blocks the writer for a slow client),
+//   controller's telemetry_flags: bit0 hand_open_sent, bit1 hand_opened, bit2 palm_valid, bit3
+//   predicted_valid, bit4 plan_palm_valid, bit5 ball_known, bit6 overrun, bit7 fault_latched, bit8
+//   commands_sent, bit9 reading_dropped: an implausible reading was dropped since the previous record), 24
+//   state u8, 25 phase u8, 26 fault u16, 28 ball_state u8, 29 reserved u8 (0), 30 reserved u16 (0), 32
+//   dropped u64 (records this subscriber lost so far: the server never blocks the writer for a slow client),
 //   40 commands f64[7], 96 joint_deg f64[7], 152 measured_palm f64[3], 176 predicted_palm f64[3],
 //   200 plan_palm f64[3], 224 ball f64[3]. Unknown values are NaN.
 inline constexpr std::size_t kTelemetryBytes = 248;
@@ -204,7 +209,8 @@ inline constexpr int kTelemetryJoints = 7;
 namespace telemetry_flag {
 inline constexpr std::uint32_t hand_open_sent = 1u << 0, hand_opened = 1u << 1, palm_valid = 1u << 2,
                                predicted_valid = 1u << 3, plan_palm_valid = 1u << 4, ball_known = 1u << 5,
-                               overrun = 1u << 6, fault_latched = 1u << 7, commands_sent = 1u << 8;
+                               overrun = 1u << 6, fault_latched = 1u << 7, commands_sent = 1u << 8,
+                               reading_dropped = 1u << 9;
 }
 struct TelemetrySample {
   std::uint64_t tick = 0;
@@ -219,6 +225,21 @@ struct TelemetrySample {
 };
 std::size_t write_telemetry(const TelemetrySample& sample, std::span<std::uint8_t> out);  // kTelemetryBytes or 0
 bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out, CommandError& error);
+
+// ---- counters ----
+// What the controller dropped or refused since it started. Byte layout (kCountersBytes = 64), all u64:
+//   0 implausible_joint (arm joint positions dropped: a jump the joint cannot make), 8 implausible_palm (PALM
+//   positions dropped likewise), 16 unconfirmed_status (STATUS frames the board's next STATUS contradicted),
+//   24 foreign_frames (frames of another bus master), 32 resent_commands (mode switches / setup moves sent
+//   again), 40 clients_dropped (command-server connections closed for sending nothing in time), 48
+//   clients_evicted (idle connections closed to make room), 56 clients_refused (connections refused: full).
+inline constexpr std::size_t kCountersBytes = 64;
+struct Counters {
+  std::uint64_t implausible_joint = 0, implausible_palm = 0, unconfirmed_status = 0, foreign_frames = 0,
+                resent_commands = 0, clients_dropped = 0, clients_evicted = 0, clients_refused = 0;
+};
+std::size_t write_counters(const Counters& counters, std::span<std::uint8_t> out);  // kCountersBytes or 0
+bool parse_counters(std::span<const std::uint8_t> payload, Counters& out, CommandError& error);
 
 // ---- key file ----
 using Key = std::array<std::uint8_t, kKeyBytes>;
