@@ -1,6 +1,7 @@
 // rt_core: discovery, configuration, setup, plan execution, hand-open timing, mailbox, every fault.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <string>
 
@@ -37,6 +38,25 @@ void start_plan(Rig& rig, const plan::Plan& p, const model::Model* m = nullptr) 
 // The fault reaction went out in the very tick it latched: zero velocity to every velocity joint.
 void expect_zero_velocity_sent(Rig& rig) {
   for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->last_velocity_raw_[j], 0) << "joint " << j;
+}
+
+// Moves the fake robot's joint to `deg` at a speed a joint can have (1 deg per tick), ticking the loop, until
+// there or a fault latched. A jump there at once would be an implausible reading (dropped, counted).
+void drift_joint(Rig& rig, int j, double deg) {
+  while (std::fabs(rig.robot->q_[j] - deg) > 1.0 && !rig.c->supervisor().faulted()) {
+    rig.robot->q_[j] += rig.robot->q_[j] < deg ? 1.0 : -1.0;
+    rig.robot->step(0);
+    rig.tick();
+  }
+  rig.robot->q_[j] = deg;
+}
+// Likewise the palm (1 cm per tick: 1 m/s).
+void drift_palm(Rig& rig, int axis, double m) {
+  while (std::fabs(rig.robot->palm_[axis] - m) > 0.01 && !rig.c->supervisor().faulted()) {
+    rig.robot->palm_[axis] += rig.robot->palm_[axis] < m ? 0.01 : -0.01;
+    rig.tick();
+  }
+  rig.robot->palm_[axis] = m;
 }
 
 }  // namespace
@@ -214,7 +234,7 @@ TEST(Faults, JointLimit) {
   Rig rig;
   rig.to_ready();
   start_plan(rig, make_plan(300));
-  rig.robot->q_[3] = 105;  // soft max 104
+  drift_joint(rig, 3, 105);  // soft max 104
   rig.robot->step(0);
   rig.tick();
   expect_fault(rig, rt::FaultCode::joint_limit);
@@ -241,7 +261,7 @@ TEST(Faults, SafetyZoneMeasured) {
   Rig rig;
   rig.to_ready();
   start_plan(rig, make_plan(300));
-  rig.robot->palm_[1] = 0.40;
+  drift_palm(rig, 1, 0.40);
   rig.ticks(2);
   expect_fault(rig, rt::FaultCode::safety_zone_measured);
   expect_zero_velocity_sent(rig);
@@ -253,7 +273,7 @@ TEST(Faults, ArmHeldOutsideTheZoneCanBeResetAndBroughtBack) {
   Rig rig;
   rig.to_ready();
   start_plan(rig, make_plan(300));
-  rig.robot->palm_[1] = 0.40;
+  drift_palm(rig, 1, 0.40);
   rig.ticks(2);
   expect_fault(rig, rt::FaultCode::safety_zone_measured);
   EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
@@ -337,7 +357,7 @@ TEST(Faults, BoardReportsBusOff) {
   Rig rig;
   rig.to_ready();
   rig.robot->can_status_ = 0x04;
-  rig.ticks(2);
+  rig.ticks(3);  // two STATUS frames saying so
   EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::bus_off);
 }
 
@@ -400,7 +420,9 @@ TEST(Faults, BoardFault) {
   rig.to_ready();
   start_plan(rig, make_plan(300));
   rig.robot->fault_bits_[4] = 0x01;
-  rig.ticks(2);
+  rig.ticks(2);  // one STATUS with the fault: not yet (a single STATUS may be a corrupted one)
+  EXPECT_EQ(rig.c->state(), rt::State::running);
+  rig.tick();  // the board's next STATUS confirms it
   expect_fault(rig, rt::FaultCode::board_fault);
 }
 
@@ -409,7 +431,7 @@ TEST(Faults, SetupTimeout) {
   cfg.setup_timeout_s = 1;
   Rig rig(cfg);
   rig.to_ready();
-  rig.robot->q_[0] = -40;  // away from setup, and stuck
+  drift_joint(rig, 0, -40);  // away from setup, and stuck
   rig.robot->frozen_ = true;
   ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
   ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
@@ -444,7 +466,7 @@ TEST(Faults, TorqueJointsHoldPositionOnFault) {
   for (int k = 0; k < 300; ++k) p.commands[k][6] = 0.1;
   start_plan(rig, p);
   EXPECT_EQ(rig.robot->modes_[6], can::ControlMode::torque);
-  rig.robot->palm_[1] = 0.9;
+  drift_palm(rig, 1, 0.9);
   rig.ticks(2);
   EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::safety_zone_measured);
   EXPECT_EQ(rig.robot->modes_[6], can::ControlMode::position);
@@ -472,7 +494,7 @@ TEST(Faults, FirstFaultWins) {
   Rig rig;
   rig.to_ready();
   start_plan(rig, make_plan(300));
-  rig.robot->palm_[1] = 0.3;
+  drift_palm(rig, 1, 0.3);
   rig.robot->muted_[7] = true;
   rig.ticks(6);
   EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::safety_zone_measured);
@@ -506,4 +528,227 @@ TEST(Supervisor, ZoneTreatsNaNAsOutside) {
   s.configure({});
   EXPECT_TRUE(s.check_predicted({0.1, 0.5, 0.2}, "model", 1));
   EXPECT_FALSE(s.check_predicted({0.1, std::nan(""), 0.2}, "model", 2));
+}
+
+// ---- plausibility of readings
+// ------------------------------------------------------------------------------
+
+TEST(Plausibility, ABitFlippedPositionIsDroppedAndCounted) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  const double before = rig.c->boards().joint(1).position_deg;
+  rig.robot->push_position(1, 1, 92190.0);  // joint 1 (board 1 axis 1), one corrupted frame
+  rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::running) << rig.c->supervisor().fault().reason;
+  EXPECT_NEAR(rig.c->boards().joint(1).position_deg, before, 1.0);  // the next real frame, not 92190
+  EXPECT_EQ(rig.c->boards().plausibility().implausible_joint, 1u);
+  EXPECT_TRUE(rig.last.flags & rt::telemetry_flags::reading_dropped);
+  EXPECT_EQ(rig.request(rt::RequestType::status).status.implausible_joint, 1u);
+  rig.ticks(5);
+  EXPECT_FALSE(rig.last.flags & rt::telemetry_flags::reading_dropped);
+  for (int i = 0; i < 400 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+}
+
+TEST(Plausibility, PersistentGarbageLatchesImplausibleReading) {
+  rt::RtConfig cfg;
+  cfg.implausible_readings = 4;
+  Rig rig(cfg);
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->muted_[1] = true;  // board 2 sends garbage instead of its positions from now on
+  for (int i = 0; i < 3; ++i) {
+    rig.robot->push_position(2, 0, 500.0 + 100 * i);  // joint 2, a new wild value every tick
+    rig.tick();
+  }
+  EXPECT_EQ(rig.c->state(), rt::State::running);  // 3 in a row: dropped
+  rig.robot->push_position(2, 0, 900.0);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::implausible_reading);
+  const std::string why = rig.c->supervisor().fault().reason;
+  EXPECT_NE(why.find("joint 2: 4 implausible positions in a row"), std::string::npos) << why;
+  expect_zero_velocity_sent(rig);
+}
+
+TEST(Plausibility, AFirstReadingThatIsGarbageDoesNotStick) {
+  Rig rig;
+  char why[256];
+  ASSERT_TRUE(rig.c->discover(why).ok()) << why;
+  ASSERT_TRUE(rig.c->begin(0).ok());
+  rig.robot->push_position(3, 1, -7000.0);  // joint 5's very first reading is corrupted
+  rig.robot->step(0.01);
+  for (int i = 0; i < 500 && rig.c->state() != rt::State::ready; ++i) rig.tick();
+  ASSERT_EQ(rig.c->state(), rt::State::ready) << rig.c->supervisor().fault().reason;
+  EXPECT_NEAR(rig.c->boards().joint(5).position_deg, 0.0, 0.5);
+}
+
+TEST(Plausibility, PalmJumpIsDroppedAndPersistentJumpsLatch) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  // One PALM frame 30 cm off (a bit flip in y): dropped, no safety-zone fault.
+  rig.robot->push(can::encode(
+      can::PalmFrame{can::palm_units(0.1141), can::palm_units(0.2582), can::palm_units(0.2639), 0}));
+  rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::running) << rig.c->supervisor().fault().reason;
+  EXPECT_EQ(rig.c->boards().plausibility().implausible_palm, 1u);
+  EXPECT_NEAR(rig.c->boards().palm()[1], 0.5582, 1e-3);
+  // The palm teleports and stays there: 3 implausible readings in a row (the tick after this one is the
+  // first).
+  rig.robot->palm_[1] = 1.2;
+  rig.ticks(3);
+  EXPECT_EQ(rig.c->state(), rt::State::running);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::implausible_reading);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("PALM"), std::string::npos);
+}
+
+TEST(Plausibility, ASingleStatusWithFaultBitsIsNotABoardFault) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  can::StatusFrame s;
+  s.board = 3;
+  s.axis[0] = {0x40, can::ControlMode::velocity};  // a flipped fault bit
+  s.axis[1] = {0, can::ControlMode::velocity};
+  rig.robot->push(can::encode(s));
+  rig.ticks(3);
+  EXPECT_EQ(rig.c->state(), rt::State::running) << rig.c->supervisor().fault().reason;
+  EXPECT_EQ(rig.c->boards().plausibility().unconfirmed_status, 1u);
+  // A board whose STATUS frames keep contradicting each other (its positions still plausible):
+  // implausible_reading.
+  rig.robot->muted_[2] = true;
+  for (int i = 0; i < 2; ++i) {
+    rig.robot->push_position(3, 0, rig.robot->q_[4]);
+    s.axis[0].fault = static_cast<std::uint8_t>(1u << i);
+    rig.robot->push(can::encode(s));
+    s.axis[0].fault = static_cast<std::uint8_t>(0x10u << i);
+    rig.robot->push(can::encode(s));
+    rig.tick();
+  }
+  expect_fault(rig, rt::FaultCode::implausible_reading);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("board 3"), std::string::npos);
+}
+
+// ---- another bus master
+// ------------------------------------------------------------------------------------
+
+TEST(ForeignMaster, ATickOnTheBusBeforeDiscoveryRefusesTheStart) {
+  rt::RtConfig cfg;
+  cfg.foreign_master_listen_ms = 20;
+  Rig rig(cfg);
+  rig.robot->push(can::encode(can::TickFrame{812, 10000}));  // another lancio-rt in lockstep
+  char why[512];
+  EXPECT_FALSE(rig.c->discover(why).ok());
+  EXPECT_NE(std::string(why).find("another bus master is driving this bus: received TICK (0x601)"),
+            std::string::npos)
+      << why;
+  EXPECT_NE(std::string(why).find("before discovery"), std::string::npos) << why;
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::foreign_master);
+  EXPECT_EQ(rig.robot->count_sent<can::BoardInfoRequest>(), 0);  // nothing of ours went out
+}
+
+TEST(ForeignMaster, ACommandFromAnotherMasterLatchesWhileRunning) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->push(
+      can::encode(can::SetControlMode{{3, 0}, can::ControlMode::position}));  // from address 0, not us
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::foreign_master);
+  const std::string why = rig.c->supervisor().fault().reason;
+  EXPECT_NE(why.find("another bus master: received command 9 to board 3 (0x003)"), std::string::npos) << why;
+  EXPECT_EQ(rig.request(rt::RequestType::status).status.foreign_frames, 1u);
+  expect_zero_velocity_sent(rig);
+}
+
+// ---- the boards' real modes
+// ----------------------------------------------------------------------------------
+
+TEST(Modes, AfterAFaultAndAResetEveryCommandMatchesTheBoardsModes) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  drift_joint(rig, 3, 105);  // beyond its soft limit (104), and it stays there
+  rig.robot->step(0);
+  rig.tick();
+  ASSERT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit);
+  EXPECT_EQ(rig.robot->wrong_mode_, 0u);
+  // The reset puts every board in position mode; the fault comes back once holding (the joint is still beyond
+  // its limit), and its reaction must not send velocity commands to boards now in position mode.
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(100);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit)
+      << rig.c->supervisor().fault().reason;
+  EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";
+  for (int i = 0; i < 5; ++i) {  // someone brings the joint back inside its limits
+    rig.robot->q_[3] = rig.robot->target_[3] = 104 - i;
+    rig.tick();
+  }
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(30);
+  ASSERT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  start_plan(rig, make_plan(100));
+  for (int i = 0; i < 200 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";
+}
+
+TEST(Modes, ALostModeSwitchIsSentAgain) {
+  Rig rig;
+  rig.to_ready();
+  ASSERT_TRUE(rig.upload(make_plan(200)).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.robot->lose_command_ = can::Command::set_control_mode;
+  rig.robot->lose_joint_ = 2;
+  rig.robot->lose_count_ = 1;
+  rig.run_until_execute();  // the switch of joint 2 to velocity mode is lost on the way
+  rig.tick();
+  EXPECT_EQ(rig.robot->lose_count_, 0);
+  EXPECT_EQ(rig.robot->modes_[2], can::ControlMode::position);
+  rig.ticks(rig.config.resend_after_ticks + 5);
+  EXPECT_EQ(rig.robot->modes_[2], can::ControlMode::velocity);
+  EXPECT_GE(rig.c->executor().resent(), 1u);
+  EXPECT_EQ(rig.request(rt::RequestType::status).status.resent_commands, rig.c->executor().resent());
+}
+
+TEST(Modes, ALostSetupMoveIsSentAgain) {
+  rt::RtConfig cfg;
+  cfg.setup_timeout_s = 5;
+  Rig rig(cfg);
+  rig.to_ready();
+  drift_joint(rig, 1, 40);  // away from setup (30)
+  rig.robot->lose_command_ = can::Command::position_move;
+  rig.robot->lose_joint_ = 1;
+  rig.robot->lose_count_ = 1;
+  ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.robot->lose_count_, 0);  // its POSITION_MOVE to the setup posture was lost
+  for (int i = 0; i < 600 && rig.c->phase() != rt::Phase::execute && !rig.c->supervisor().faulted(); ++i)
+    rig.tick();
+  EXPECT_EQ(rig.c->phase(), rt::Phase::execute) << rig.c->supervisor().fault().reason;
+  EXPECT_GE(rig.c->executor().resent(), 1u);
+}
+
+// ---- abort
+// ---------------------------------------------------------------------------------------------------
+
+TEST(Abort, TheAbortPathActsInTheNextTickBesideARequestInFlight) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  ASSERT_TRUE(rig.mailbox->post({rt::RequestType::status, 9}));  // a request in flight in the same tick
+  ASSERT_TRUE(rig.mailbox->post_abort());
+  EXPECT_FALSE(rig.mailbox->post_abort());  // one abort in flight
+  rt::StatusReport s;
+  EXPECT_FALSE(rig.mailbox->abort_answered(s));
+  rig.tick();
+  ASSERT_TRUE(rig.mailbox->abort_answered(s));
+  EXPECT_EQ(s.state, rt::State::holding);
+  EXPECT_EQ(rig.c->state(), rt::State::holding);
+  rt::Response r;
+  EXPECT_TRUE(rig.mailbox->wait_response(r, std::chrono::nanoseconds(0)));
+  EXPECT_EQ(r.id, 9u);
+  for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
 }

@@ -33,6 +33,7 @@ class FakeRobot final : public can::Bus {
     for (const auto& f : frames) {
       if (sent_count_ < kSentLog) sent_[sent_count_] = f;
       ++sent_count_;
+      if (lose(f)) continue;
       handle(f);
     }
     return frames.size();
@@ -98,6 +99,20 @@ class FakeRobot final : public can::Bus {
     push(f, true);
   }
 
+  // A POSITION frame of one board as it is, with one axis reading `deg` instead (a corrupted frame).
+  void push_position(std::uint8_t board, int axis, double deg) {
+    can::PositionFrame p;
+    p.board = board;
+    for (std::uint8_t a = 0; a < 2; ++a) p.position[a] = can::degrees_to_ticks(q_[can::joint_of(board, a)]);
+    p.position[axis] = can::degrees_to_ticks(deg);
+    push(can::encode(p));
+  }
+  // The frames the robot loses before they reach a board (as a bus that drops them): the next `lose_count_`
+  // frames of this command to this joint.
+  can::Command lose_command_ = can::Command::set_control_mode;
+  int lose_joint_ = -1;
+  int lose_count_ = 0;
+
   void clear_sent() { sent_count_ = 0; }
   std::span<const can::Frame> sent() const { return {sent_.data(), sent_count_ < kSentLog ? sent_count_ : kSentLog}; }
   template <typename M>
@@ -129,6 +144,10 @@ class FakeRobot final : public can::Bus {
   Errc send_error_ = Errc::ok;
   Errc receive_error_ = Errc::ok;
   std::uint32_t position_moves_hand_ = 0;
+  // Commands that do not match the axis's mode (the sim counts them as wrong_mode and ignores them):
+  // VELOCITY_MOVE outside velocity mode, SET_DESIRED_TORQUE outside torque mode, POSITION_MOVE outside
+  // position mode.
+  std::uint32_t wrong_mode_ = 0;
 
  private:
   void handle(const can::Frame& f) {
@@ -146,16 +165,35 @@ class FakeRobot final : public can::Bus {
       vel_[j] = 0;
     } else if (const auto* pm = std::get_if<can::PositionMove>(&msg)) {
       const int j = joint(pm->to);
+      if (modes_[j] != can::ControlMode::position) {
+        ++wrong_mode_;
+        return;
+      }
       target_[j] = can::ticks_to_degrees(pm->position);
       speed_[j] = can::position_move_speed_from_raw(pm->velocity);
       if (j >= 7) ++position_moves_hand_;
     } else if (const auto* vm = std::get_if<can::VelocityMove>(&msg)) {
       const int j = joint(vm->to);
+      if (modes_[j] != can::ControlMode::velocity) {
+        ++wrong_mode_;
+        return;
+      }
       last_velocity_raw_[j] = vm->velocity;
       vel_[j] = can::velocity_move_from_raw(vm->velocity) / can::kTicksPerDegree;
     } else if (const auto* t = std::get_if<can::SetDesiredTorque>(&msg)) {
+      if (modes_[joint(t->to)] != can::ControlMode::torque) {
+        ++wrong_mode_;
+        return;
+      }
       last_torque_raw_[joint(t->to)] = t->torque;
     }
+  }
+  bool lose(const can::Frame& f) {
+    if (lose_count_ <= 0 || can::id_class(f.id) != can::MsgClass::polling_motor || f.len == 0) return false;
+    const int j = can::joint_of(can::id_low(f.id), f.data[0] >> 7);
+    if (j != lose_joint_ || (f.data[0] & 0x7F) != static_cast<std::uint8_t>(lose_command_)) return false;
+    --lose_count_;
+    return true;
   }
 
   std::array<can::Frame, kQueue> queue_{};

@@ -1,6 +1,8 @@
-// Zero allocations in the loop: counting hooks on operator new / malloc (this thread, while armed) and Eigen's
-// EIGEN_RUNTIME_NO_MALLOC (rt_core defines it publicly), across >= 10 000 ticks that include uploads through the
-// mailbox, a plan with a model and a release (hand-open), telemetry, a fault and a reset.
+// Zero allocations in the loop: counting hooks on operator new / malloc (this thread, while armed) and
+// Eigen's EIGEN_RUNTIME_NO_MALLOC (rt_core defines it publicly), across >= 10 000 ticks that include uploads
+// through the mailbox, a plan with a model and a release (hand-open), telemetry, faults and resets, aborts by
+// the abort path, implausible readings (dropped), a foreign master's frame, and a lost mode switch sent
+// again.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -82,12 +84,12 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   test::make_constant_model(*m, {0.1141, 0.5582, 0.2639});
   auto p = std::make_unique<plan::Plan>(test::make_plan(400, 300));
   p->model_fingerprint = model::fingerprint(*m);
-  std::size_t records = 0, hand_opens = 0, faults = 0, runs = 0;
+  std::size_t records = 0, hand_opens = 0, faults = 0, runs = 0, aborts = 0;
   rt::TelemetryRecord r;
   t_allocs = 0;
   {
     Armed armed;
-    for (int round = 0; round < 30 && rig.c->ticks() < 14000; ++round) {  // each run also closes the hand
+    for (int round = 0; round < 60 && rig.c->ticks() < 14000; ++round) {  // each run also closes the hand
       // Upload through the mailbox (the loop validates, configures the predictor and swaps: no allocation).
       rt::LoadedPlan* slot = rig.store->acquire_staged();
       ASSERT_NE(slot, nullptr);
@@ -100,14 +102,34 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
       rt::Response resp;
       ASSERT_TRUE(rig.mailbox->wait_response(resp, std::chrono::nanoseconds(0)));
       ASSERT_TRUE(resp.accepted) << resp.reason;
+      if (round % 5 ==
+          0) {  // joint 2's mode switches (to position for setup, to velocity) get lost: sent again
+        rig.robot->lose_joint_ = 2;
+        rig.robot->lose_count_ = 2;
+      }
       ASSERT_TRUE(rig.c->handle({rt::RequestType::start, 2}).accepted);
       ++runs;
       for (int i = 0; i < 600 && rig.c->state() == rt::State::running; ++i) {
-        // Every fifth run ends in a fault (a silent board) and a reset.
-        if (round % 5 == 4 && rig.c->phase() == rt::Phase::execute) rig.robot->muted_[3] = true;
+        const bool executing = rig.c->phase() == rt::Phase::execute;
+        // Every fifth run ends in a fault (a silent board) and a reset, another in a foreign master's frame.
+        if (round % 5 == 4 && executing) rig.robot->muted_[3] = true;
+        if (round % 5 == 3 && executing && i % 97 == 0)
+          rig.robot->push(can::encode(can::TickFrame{1, 10000}));
+        // Corrupted readings now and then (dropped, counted), and an abort by the abort path.
+        if (round % 5 == 1 && executing && i % 50 == 0) {
+          rig.robot->push_position(2, 1, 9000.0);
+          rig.robot->push(can::encode(can::PalmFrame{0, 0, 0, 0}));
+        }
+        if (round % 5 == 2 && executing && i % 200 == 199) {
+          ASSERT_TRUE(rig.mailbox->post_abort());
+        }
         (void)rig.c->tick(rig.now);
         rig.robot->step(0.01);
         rig.now += 10000000;
+        rt::StatusReport abort_status;
+        if (rig.mailbox->abort_answered(abort_status) && abort_status.state == rt::State::holding &&
+            round % 5 == 2 && i % 200 == 199)
+          ++aborts;
         while (rig.telemetry->pop(r)) {
           ++records;
           if (r.flags & rt::telemetry_flags::hand_open_sent) ++hand_opens;
@@ -129,8 +151,14 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   EXPECT_EQ(t_allocs, 0u);
   EXPECT_GE(rig.c->ticks(), 10000u);
   EXPECT_GE(records, 10000u);
-  EXPECT_GE(hand_opens, 20u);
+  EXPECT_GE(hand_opens, 10u);  // the runs that neither fault nor are aborted before the release
   EXPECT_GE(faults, 5u);
   EXPECT_GE(runs, 25u);
+  EXPECT_GE(aborts, 4u);
   EXPECT_EQ(rig.telemetry->dropped(), 0u);
+  const auto& counts = rig.c->boards().plausibility();
+  EXPECT_GE(counts.implausible_joint, 10u);
+  EXPECT_GE(counts.implausible_palm, 10u);
+  EXPECT_GE(counts.foreign_frames, 5u);
+  EXPECT_GE(rig.c->executor().resent(), 5u);
 }

@@ -48,6 +48,8 @@ struct Rig {
 
   explicit Rig(const rt::RtConfig& cfg = {}) : config(cfg) {
     config.discovery_timeout_ms = 5;
+    if (config.foreign_master_listen_ms == rt::RtConfig{}.foreign_master_listen_ms)
+      config.foreign_master_listen_ms = 5;
     c = std::make_unique<rt::Controller>(*robot, *store, mailbox.get(), telemetry.get(), nullptr);
     c->configure(config);
   }

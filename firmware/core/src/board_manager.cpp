@@ -1,6 +1,7 @@
 #include "lancio/rt/board_manager.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <variant>
@@ -27,14 +28,90 @@ void append(std::span<char> out, const char* fmt, Args... args) {
 }
 }  // namespace
 
+bool is_master_frame(const can::Frame& f) {
+  if (f.id > 0x7FF) return false;
+  if (f.id == can::kTickId) return true;
+  const can::MsgClass c = can::id_class(f.id);
+  const bool request_class = c == can::MsgClass::polling_motor || c == can::MsgClass::polling_analog ||
+                             c == can::MsgClass::bootloader;
+  return request_class && can::id_src(f.id) == can::kHostAddress;
+}
+
+void describe_master_frame(const can::Frame& f, std::span<char> out) {
+  if (out.empty()) return;
+  out[0] = '\0';
+  const unsigned id = f.id, board = can::id_low(f.id);
+  switch (f.id == can::kTickId ? can::MsgClass::hil : can::id_class(f.id)) {
+    case can::MsgClass::hil:
+      std::snprintf(out.data(), out.size(), "TICK (0x%03x)", id);
+      return;
+    case can::MsgClass::polling_motor:
+      if (f.len > 0)
+        std::snprintf(out.data(), out.size(), "command %u to board %u (0x%03x)", f.data[0] & 0x7Fu, board,
+                      id);
+      else
+        std::snprintf(out.data(), out.size(), "empty command to board %u (0x%03x)", board, id);
+      return;
+    case can::MsgClass::bootloader:
+      std::snprintf(out.data(), out.size(), "bootloader request to board %u (0x%03x)", board, id);
+      return;
+    default:
+      std::snprintf(out.data(), out.size(), "host request 0x%03x", id);
+      return;
+  }
+}
+
 Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* log) {
   if (!why.empty()) why[0] = '\0';
+  discovery_foreign_ = false;
   for (auto& b : boards_) b.discovered = false;
+  const std::uint64_t foreign_before = counts_.foreign_frames;
+  // Another master's frames: whoever drives these boards now sends commands or TICKs. Before ours go out.
+  if (config_.foreign_master_listen_ms > 0) {
+    const auto until =
+        std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.foreign_master_listen_ms);
+    for (;;) {
+      const auto left =
+          std::chrono::duration_cast<std::chrono::nanoseconds>(until - std::chrono::steady_clock::now())
+              .count();
+      if (left <= 0 || counts_.foreign_frames > foreign_before) break;
+      const auto readable = bus.wait_readable(left);
+      if (!readable.ok()) {
+        append(why, "listening for another bus master: %s",
+               std::string_view(to_string(readable.error())).data());
+        return readable.error();
+      }
+      if (readable.value()) drain(bus, log);
+    }
+  }
+  auto foreign = [&](const char* when) {
+    char what[64];
+    describe_master_frame(events_.foreign_frame, what);
+    append(why,
+           "another bus master is driving this bus: received %s%s %s; lancio-rt must be the only master "
+           "(address 0): "
+           "stop the other one first",
+           what, counts_.foreign_frames - foreign_before > 1 ? " and more master frames" : "", when);
+    discovery_foreign_ = true;
+    return Status{Errc::bus_error};
+  };
+  if (counts_.foreign_frames > foreign_before) {
+    char when[48];
+    std::snprintf(when, sizeof when, "in %d ms of listening before discovery",
+                  config_.foreign_master_listen_ms);
+    return foreign(when);
+  }
+  // A board counts once it answered with its expected type; one that answered otherwise is asked again (a
+  // corrupted reply must not stop the start; a board of the wrong type answers the same every time).
+  auto answered = [&](std::uint8_t b) {
+    const BoardState& s = boards_[b - 1];
+    return s.discovered && (!config_.check_board_types || s.info.type == can::expected_board_type(b));
+  };
   for (int attempt = 0; attempt < config_.discovery_tries; ++attempt) {
     std::array<can::Frame, can::kBoards> requests{};
     std::size_t n = 0;
     for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b)
-      if (!boards_[b - 1].discovered) requests[n++] = can::encode(can::BoardInfoRequest{b});
+      if (!answered(b)) requests[n++] = can::encode(can::BoardInfoRequest{b});
     if (n == 0) break;
     const auto sent = bus.send(std::span<const can::Frame>(requests.data(), n));
     if (log)
@@ -46,7 +123,7 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.discovery_timeout_ms);
     for (;;) {
       bool all = true;
-      for (const auto& b : boards_) all = all && b.discovered;
+      for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) all = all && answered(b);
       if (all) break;
       const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - std::chrono::steady_clock::now()).count();
       if (left <= 0) break;
@@ -58,6 +135,7 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
       if (readable.value()) drain(bus, log);
     }
   }
+  if (counts_.foreign_frames > foreign_before) return foreign("during discovery");
   bool ok = true;
   for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) {
     const BoardState& s = boards_[b - 1];
@@ -67,7 +145,7 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
              ok ? "" : "; ", b, type_name(can::expected_board_type(b)), j0, j0 + 1, config_.discovery_tries,
              config_.discovery_timeout_ms);
       ok = false;
-    } else if (config_.check_board_types && s.info.type != can::expected_board_type(b)) {
+    } else if (!answered(b)) {
       append(why, "%sboard %u answered as %s (type %u), expected %s (type %u)", ok ? "" : "; ", b, type_name(s.info.type),
              static_cast<unsigned>(s.info.type), type_name(can::expected_board_type(b)),
              static_cast<unsigned>(can::expected_board_type(b)));
@@ -115,12 +193,126 @@ void BoardManager::drain(can::Bus& bus, CanLogRing* log) {
   }
 }
 
+double BoardManager::seconds_between(std::uint64_t earlier_tick) const {
+  const std::uint64_t ticks = stamp_tick_ > earlier_tick ? stamp_tick_ - earlier_tick : 1;
+  return static_cast<double>(ticks) * config_.dt_us * 1e-6;
+}
+
+void BoardManager::ingest_position(const can::PositionFrame& p) {
+  BoardState& b = boards_[p.board - 1];
+  // The board is not silent, whatever its readings are worth.
+  b.position_seen = true;
+  b.last_position_tick = stamp_tick_;
+  for (std::uint8_t a = 0; a < 2; ++a) {
+    const int j = can::joint_of(p.board, a);
+    JointState& js = joints_[j];
+    const double deg = can::ticks_to_degrees(p.position[a]);
+    auto take = [&] {
+      js.position_known = true;
+      js.position_ticks = p.position[a];
+      js.position_deg = deg;
+      js.position_tick = stamp_tick_;
+      js.implausible_streak = 0;
+    };
+    if (j >= can::kArmJoints) {  // hand joints: kinematic, not supervised
+      take();
+      continue;
+    }
+    const bool have_ref = js.position_known || candidate_valid_[j];
+    const double ref = js.position_known ? js.position_deg : candidate_deg_[j];
+    const std::uint64_t ref_tick = js.position_known ? js.position_tick : candidate_tick_[j];
+    const double allowed =
+        config_.reading_speed_factor * config_.max_velocity_deg_s[j] * seconds_between(ref_tick) +
+        config_.reading_slack_deg;
+    if (have_ref && std::fabs(deg - ref) <= allowed) {
+      take();
+      candidate_valid_[j] = false;
+      continue;
+    }
+    if (have_ref) {
+      ++js.implausible_streak;
+      js.implausible_deg = deg;
+      ++counts_.implausible_joint;
+    }
+    // Dropped. Until a first reading is confirmed, the newest one is the candidate.
+    if (!js.position_known) {
+      candidate_valid_[j] = true;
+      candidate_deg_[j] = deg;
+      candidate_tick_[j] = stamp_tick_;
+    }
+  }
+}
+
+void BoardManager::ingest_status(const can::StatusFrame& s) {
+  const std::size_t i = s.board - 1;
+  BoardState& b = boards_[i];
+  auto same = [](const can::StatusFrame& x, const can::StatusFrame& y) {
+    return x.axis[0] == y.axis[0] && x.axis[1] == y.axis[1] && x.can_status == y.can_status;
+  };
+  const bool agrees_with_last = status_raw_valid_[i] && same(s, status_raw_[i]);
+  const bool last_was_change =
+      status_raw_valid_[i] && !(b.status_seen && same(status_raw_[i], status_confirmed_[i]));
+  if (last_was_change && !agrees_with_last) {  // the board did not confirm what its last STATUS said
+    ++b.status_streak;
+    ++counts_.unconfirmed_status;
+  }
+  if (agrees_with_last) {
+    b.status_seen = true;
+    b.can_status = s.can_status;
+    b.status_streak = 0;
+    status_confirmed_[i] = s;
+    for (std::uint8_t a = 0; a < 2; ++a) {
+      JointState& js = joints_[can::joint_of(s.board, a)];
+      js.status_known = true;
+      js.mode = s.axis[a].mode;
+      js.fault = s.axis[a].fault;
+    }
+  } else if (b.status_seen && same(s, status_confirmed_[i])) {
+    b.status_streak = 0;
+  }
+  status_raw_[i] = s;
+  status_raw_valid_[i] = true;
+}
+
+void BoardManager::ingest_palm(const can::PalmFrame& f) {
+  const std::array<double, 3> p{can::palm_metres(f.x), can::palm_metres(f.y), can::palm_metres(f.z)};
+  const bool have_ref = palm_valid_ || palm_candidate_valid_;
+  const std::array<double, 3>& ref = palm_valid_ ? palm_ : palm_candidate_;
+  const std::uint64_t ref_tick = palm_valid_ ? palm_tick_ : palm_candidate_tick_;
+  const double d = std::sqrt((p[0] - ref[0]) * (p[0] - ref[0]) + (p[1] - ref[1]) * (p[1] - ref[1]) +
+                             (p[2] - ref[2]) * (p[2] - ref[2]));
+  if (have_ref && d <= config_.palm_max_speed_m_s * seconds_between(ref_tick) + config_.palm_slack_m) {
+    palm_ = p;
+    palm_valid_ = true;
+    last_palm_tick_ = palm_tick_ = stamp_tick_;
+    palm_candidate_valid_ = false;
+    palm_streak_ = 0;
+    return;
+  }
+  if (have_ref) {
+    ++palm_streak_;
+    palm_implausible_ = p;
+    ++counts_.implausible_palm;
+  }
+  if (!palm_valid_) {
+    palm_candidate_valid_ = true;
+    palm_candidate_ = p;
+    palm_candidate_tick_ = stamp_tick_;
+  }
+}
+
 void BoardManager::ingest(const can::Frame& frame, const can::RxMeta& meta) {
   ++frames_received_;
   if (meta.error_frame) {
     events_.error_classes |= frame.id;
     events_.error_ctrl |= frame.data[1];
     ++events_.error_frames;
+    return;
+  }
+  if (is_master_frame(frame)) {  // never ours: this socket does not receive its own frames
+    if (events_.foreign_frames == 0) events_.foreign_frame = frame;
+    ++events_.foreign_frames;
+    ++counts_.foreign_frames;
     return;
   }
   const auto decoded = can::decode(frame);
@@ -130,25 +322,9 @@ void BoardManager::ingest(const can::Frame& frame, const can::RxMeta& meta) {
   }
   const can::Message& m = decoded.value();
   if (const auto* p = std::get_if<can::PositionFrame>(&m)) {
-    BoardState& b = boards_[p->board - 1];
-    b.position_seen = true;
-    b.last_position_tick = stamp_tick_;
-    for (std::uint8_t a = 0; a < 2; ++a) {
-      JointState& js = joints_[can::joint_of(p->board, a)];
-      js.position_known = true;
-      js.position_ticks = p->position[a];
-      js.position_deg = can::ticks_to_degrees(p->position[a]);
-    }
+    ingest_position(*p);
   } else if (const auto* s = std::get_if<can::StatusFrame>(&m)) {
-    BoardState& b = boards_[s->board - 1];
-    b.status_seen = true;
-    b.can_status = s->can_status;
-    for (std::uint8_t a = 0; a < 2; ++a) {
-      JointState& js = joints_[can::joint_of(s->board, a)];
-      js.status_known = true;
-      js.mode = s->axis[a].mode;
-      js.fault = s->axis[a].fault;
-    }
+    ingest_status(*s);
   } else if (const auto* v = std::get_if<can::VelocityFrame>(&m)) {
     for (std::uint8_t a = 0; a < 2; ++a)
       joints_[can::joint_of(v->board, a)].velocity_deg_s =
@@ -156,9 +332,7 @@ void BoardManager::ingest(const can::Frame& frame, const can::RxMeta& meta) {
   } else if (const auto* t = std::get_if<can::TorqueFrame>(&m)) {
     for (std::uint8_t a = 0; a < 2; ++a) joints_[can::joint_of(t->board, a)].torque_raw = t->torque[a];
   } else if (const auto* palm = std::get_if<can::PalmFrame>(&m)) {
-    palm_ = {can::palm_metres(palm->x), can::palm_metres(palm->y), can::palm_metres(palm->z)};
-    palm_valid_ = true;
-    last_palm_tick_ = stamp_tick_;
+    ingest_palm(*palm);
   } else if (const auto* ball = std::get_if<can::BallFrame>(&m)) {
     ball_ = {can::palm_metres(ball->x), can::palm_metres(ball->y), can::palm_metres(ball->z)};
     ball_state_ = ball->state;
@@ -171,7 +345,7 @@ void BoardManager::ingest(const can::Frame& frame, const can::RxMeta& meta) {
     b.discovered = true;
     b.info = *info;
   }
-  // Everything else (our own commands looped back, replies we did not ask for, TRUTH) is ignored.
+  // Everything else (replies we did not ask for, TRUTH) is ignored.
 }
 
 }  // namespace lancio::rt

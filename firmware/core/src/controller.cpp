@@ -27,7 +27,8 @@ Status Controller::discover(std::span<char> why) {
   const Status s = boards_.discover(bus_, why, can_log_);
   if (!s) {
     state_ = State::fault;
-    (void)supervisor_.latch(FaultCode::discovery, tick_, "%s", why.data());
+    (void)supervisor_.latch(boards_.foreign_master_seen() ? FaultCode::foreign_master : FaultCode::discovery,
+                            tick_, "%s", why.data());
   }
   return s;
 }
@@ -36,6 +37,7 @@ Status Controller::begin(std::int64_t now_ns) {
   start_ns_ = now_ns;
   tx_.clear();
   boards_.append_configuration(tx_);
+  executor_.configured(tick_);
   state_ = State::configuring;
   after_reset_ = false;
   configure_tick_ = tick_;
@@ -63,6 +65,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
 
   // 2. supervise what was measured
   (void)supervisor_.check_bus(events, tx_failures_, last_tx_error_, tick_);
+  (void)supervisor_.check_readings(boards_, tick_);
   const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
   if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_);
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
@@ -72,10 +75,16 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
   if (executing && model_palm_valid_ && boards_.palm_valid()) (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
 
-  // 3. requests
+  // 3. requests; an abort (its own path, never behind another request) after them, so it has the last word
   if (mailbox_ != nullptr) {
     Request req;
     if (mailbox_->poll(req)) mailbox_->respond(handle(req));
+    if (mailbox_->poll_abort()) {
+      abort_plan();
+      StatusReport s;
+      fill_status(s);
+      mailbox_->respond_abort(s);
+    }
   }
 
   // 4. execute, 5. infer (with the command and prediction checks before anything goes out)
@@ -148,6 +157,10 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       }
     }
   }
+
+  if (!supervisor_.faulted() && state_ != State::boot && state_ != State::discovering &&
+      state_ != State::stopped)
+    executor_.resend(boards_, tx_, tick_);
 
   const bool latched_now = supervisor_.faulted() && !was_faulted;
   if (supervisor_.faulted()) {
@@ -228,6 +241,10 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (overrun) f |= telemetry_flags::overrun;
   if (latched_now) f |= telemetry_flags::fault_latched;
   if (sent) f |= telemetry_flags::commands_sent;
+  const PlausibilityCounts& pc = boards_.plausibility();
+  const std::uint64_t dropped = pc.implausible_joint + pc.implausible_palm + pc.unconfirmed_status;
+  if (dropped != dropped_recorded_) f |= telemetry_flags::reading_dropped;
+  dropped_recorded_ = dropped;
   r.flags = f;
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
   for (int j = 0; j < 7; ++j) {
@@ -326,12 +343,7 @@ Response Controller::handle(const Request& request) {
       }
       break;
     case RequestType::abort:
-      if (state_ == State::running) {
-        tx_.clear();
-        executor_.hold(boards_, tx_);
-        (void)transmit();
-        state_ = State::holding;
-      }
+      abort_plan();
       break;
     case RequestType::reset:
       if (supervisor_.faulted() && state_ != State::stopped) {
@@ -340,6 +352,7 @@ Response Controller::handle(const Request& request) {
         boards_.append_configuration(tx_);
         (void)transmit();
         (void)boards_.consume_events();
+        executor_.configured(tick_);
         tx_failures_ = 0;
         state_ = State::configuring;
         after_reset_ = true;
@@ -350,6 +363,14 @@ Response Controller::handle(const Request& request) {
   }
   fill_status(r.status);
   return r;
+}
+
+void Controller::abort_plan() {
+  if (state_ != State::running) return;
+  tx_.clear();
+  executor_.hold(boards_, tx_);
+  (void)transmit();
+  state_ = State::holding;
 }
 
 void Controller::latch_fault(FaultCode code, const char* reason) {
@@ -386,6 +407,12 @@ void Controller::fill_status(StatusReport& s) const {
   s.predicted_valid = predictor_ready_ && state_ == State::running;
   s.ball_known = boards_.ball_known();
   s.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
+  const PlausibilityCounts& pc = boards_.plausibility();
+  s.implausible_joint = pc.implausible_joint;
+  s.implausible_palm = pc.implausible_palm;
+  s.unconfirmed_status = pc.unconfirmed_status;
+  s.foreign_frames = pc.foreign_frames;
+  s.resent_commands = executor_.resent();
 }
 
 }  // namespace lancio::rt

@@ -12,8 +12,44 @@ void PlanExecutor::configure(const RtConfig& config) {
   config_ = config;
   acc_raw_ = can::acceleration_move_raw(config.acceleration_deg_s2 * can::kTicksPerDegree);
   modes_.fill(can::ControlMode::position);
+  mode_tick_.fill(0);
   phase_ = Phase::none;
   plan_ = nullptr;
+}
+
+void PlanExecutor::configured(std::uint64_t tick) {
+  modes_.fill(can::ControlMode::position);
+  mode_tick_.fill(tick);
+  tick_ = tick;
+}
+
+void PlanExecutor::resend(const BoardManager& boards, TxBuffer& tx, std::uint64_t tick) {
+  const auto after = static_cast<std::uint64_t>(config_.resend_after_ticks);
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    const JointState& js = boards.joint(j);
+    if (!js.status_known || js.mode == modes_[j] || tick < mode_tick_[j] + after) continue;
+    tx.push(can::SetControlMode{axis(j), modes_[j]});
+    mode_tick_[j] = tick;
+    ++resent_;
+  }
+  if (phase_ != Phase::setup_move || tick < next_setup_check_) return;
+  next_setup_check_ = tick + setup_check_ticks_;
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    const JointState& js = boards.joint(j);
+    const double way = std::fabs(config_.setup_deg[j] - setup_from_deg_[j]);
+    if (!js.position_known || way <= config_.settle_tolerance_deg) continue;
+    if (std::fabs(js.position_deg - setup_from_deg_[j]) >= 0.05 * way) continue;
+    // Not started: the POSITION_MOVE (or the switch to position mode before it) did not arrive.
+    if (modes_[j] != can::ControlMode::position || js.mode != can::ControlMode::position) {
+      tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
+      modes_[j] = can::ControlMode::position;
+      mode_tick_[j] = tick;
+    }
+    tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]),
+                              can::position_move_speed_raw(setup_speed_[j])});
+    setup_from_deg_[j] = js.position_deg;
+    ++resent_;
+  }
 }
 
 int PlanExecutor::hand_open_step_for(const plan::Plan& p) const {
@@ -34,12 +70,20 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
   for (int j = 0; j < can::kArmJoints; ++j)
     longest = std::fmax(longest, std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg));
   const double duration = longest / config_.setup_speed_deg_s;  // s
+  tick_ = tick;
+  const double duration_ticks = duration * 1e6 / config_.dt_us;
+  setup_check_ticks_ =
+      static_cast<std::uint64_t>(std::fmax(config_.resend_after_ticks, 0.3 * duration_ticks));
+  next_setup_check_ = tick + setup_check_ticks_;
   for (int j = 0; j < can::kArmJoints; ++j) {
     const double dist = std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg);
     const double speed = duration > 0 ? std::fmax(dist / duration, 0.5) : config_.setup_speed_deg_s;
     if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
     modes_[j] = can::ControlMode::position;
+    mode_tick_[j] = tick;
+    setup_from_deg_[j] = boards.joint(j).position_deg;
+    setup_speed_[j] = speed;
     tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]), can::position_move_speed_raw(speed)});
   }
   closing_hand_ = hand_open_sent_;
@@ -51,6 +95,7 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
 }
 
 ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
+  tick_ = tick;
   ExecStep s;
   s.phase = phase_;
   switch (phase_) {
@@ -107,6 +152,7 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
     if (s.first || modes_[j] != want) {
       tx.push(can::SetControlMode{axis(j), want});
       modes_[j] = want;
+      mode_tick_[j] = tick_;
     }
     if (torque)
       tx.push(can::SetDesiredTorque{axis(j), can::torque_raw(j, s.commands[j])});
@@ -124,6 +170,7 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
 void PlanExecutor::position_hold(int j, const BoardManager& boards, TxBuffer& tx) {
   tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
   modes_[j] = can::ControlMode::position;
+  mode_tick_[j] = tick_;
   if (boards.joint(j).position_known)
     tx.push(can::PositionMove{axis(j), boards.joint(j).position_ticks, can::position_move_speed_raw(10.0)});
 }

@@ -86,6 +86,13 @@ bool Supervisor::check_bus(const BusEvents& e, int tx_failures, Errc tx_error, s
     ok = false;
   };
   rx_fault(e.receive_error, "receive");
+  if (e.foreign_frames > 0) {
+    char what[64];
+    describe_master_frame(e.foreign_frame, what);
+    latch(FaultCode::foreign_master, tick, "another bus master: received %s, %u such frame(s)", what,
+          e.foreign_frames);
+    ok = false;
+  }
   if (e.error_frames > 0) {
     const std::uint32_t c = e.error_classes;
     const std::uint8_t ctrl = e.error_ctrl;
@@ -111,6 +118,32 @@ bool Supervisor::check_bus(const BusEvents& e, int tx_failures, Errc tx_error, s
     }
   }
   return ok;
+}
+
+bool Supervisor::check_readings(const BoardManager& boards, std::uint64_t tick) {
+  const int n = config_.implausible_readings;
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    const JointState& js = boards.joint(j);
+    if (js.implausible_streak < n) continue;
+    latch(FaultCode::implausible_reading, tick,
+          "joint %d: %d implausible positions in a row (%.1f deg, last plausible %.1f)", j,
+          js.implausible_streak, js.implausible_deg, js.position_deg);
+    return false;
+  }
+  if (boards.palm_implausible_streak() >= n) {
+    const auto& p = boards.palm_implausible();
+    latch(FaultCode::implausible_reading, tick, "PALM: %d implausible jumps in a row (to %.3f, %.3f, %.3f m)",
+          boards.palm_implausible_streak(), p[0], p[1], p[2]);
+    return false;
+  }
+  for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) {
+    const int streak = boards.board(b).status_streak;
+    if (streak < n) continue;
+    latch(FaultCode::implausible_reading, tick,
+          "board %u: %d STATUS frames in a row contradicted by the next", b, streak);
+    return false;
+  }
+  return true;
 }
 
 bool Supervisor::check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick) {

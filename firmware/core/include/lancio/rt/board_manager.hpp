@@ -2,6 +2,13 @@
 // BoardManager: discovery and configuration of boards 1..8 (start-up), and the measured state the loop sees
 // (positions, velocities, torques, modes, STATUS per board, last-seen tick, the tracker's PALM, the HIL BALL,
 // CAN error frames, TICK_DONE). Fixed-size storage; every per-tick function is real-time safe.
+//
+// Readings are checked for plausibility before they count (RtConfig "Plausibility of readings"): an arm joint
+// position or a PALM that jumped further than it can move since its last plausible reading is dropped and
+// counted, and so is a STATUS frame that the board's next STATUS contradicts (STATUS fields take effect once
+// two consecutive STATUS frames of the board agree). The first reading of a joint or of the palm counts once
+// the next one agrees with it. Frames only a bus master sends (host commands, TICKs, board-info requests) are
+// never ours (a CAN_RAW socket does not receive its own frames): they are counted as a foreign master's.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -34,9 +41,12 @@ struct TxBuffer {
 };
 
 struct JointState {
-  bool position_known = false;
+  bool position_known = false;  // a plausible position was read (arm joints: confirmed by a second one)
   std::int32_t position_ticks = 0;
   double position_deg = 0;
+  std::uint64_t position_tick = 0;  // the tick of the last plausible position
+  int implausible_streak = 0;       // arm joints: consecutive implausible positions (dropped)
+  double implausible_deg = 0;       // the last of them
   double velocity_deg_s = 0;
   std::int32_t torque_raw = 0;
   bool status_known = false;
@@ -49,8 +59,9 @@ struct BoardState {
   can::BoardInfoReply info{};
   bool position_seen = false;
   std::uint64_t last_position_tick = 0;
-  bool status_seen = false;
+  bool status_seen = false;  // a STATUS frame confirmed by the next one
   std::uint8_t can_status = 0;
+  int status_streak = 0;  // consecutive STATUS frames contradicted by the next one
 };
 
 // What the bus said since the supervisor last looked (consume_events()).
@@ -60,17 +71,34 @@ struct BusEvents {
   std::uint32_t error_frames = 0;
   Errc receive_error = Errc::ok;    // the first receive() error
   std::uint32_t undecodable = 0;    // frames protocol decode rejected (counted, not a fault)
+  std::uint32_t foreign_frames = 0;  // frames only a bus master sends (another master's)
+  can::Frame foreign_frame{};        // the first of them
 };
+
+// Totals of the plausibility checks since start.
+struct PlausibilityCounts {
+  std::uint64_t implausible_joint = 0, implausible_palm = 0, unconfirmed_status = 0, foreign_frames = 0;
+};
+
+// Real-time safe. Whether a frame is one only a bus master sends: a class-0 / class-2 polling request or a
+// class-7 bootloader request from the host address, or a HIL TICK.
+bool is_master_frame(const can::Frame& frame);
+// Real-time safe. "TICK (0x601)", "command 9 to board 3 (0x003)", ... into out (NUL-terminated, truncated).
+void describe_master_frame(const can::Frame& frame, std::span<char> out);
 
 class BoardManager {
  public:
   // Configure time.
   void configure(const RtConfig& config) { config_ = config; }
 
-  // Start-up, not real-time (waits on the bus; no allocation). Asks each board 1..8 for its bootloader info
-  // (config.discovery_tries tries of discovery_timeout_ms). Fails with a message naming every missing board and
-  // every board of the wrong type (the message is written into why, NUL-terminated).
+  // Start-up, not real-time (waits on the bus; no allocation). Listens config.foreign_master_listen_ms for
+  // another bus master first, then asks each board 1..8 for its bootloader info (config.discovery_tries tries
+  // of discovery_timeout_ms; a board that answers with the wrong type is asked again, a corrupted reply must
+  // not stop the start). Fails with a message naming the other master's frames, every missing board and every
+  // board of the wrong type (the message is written into why, NUL-terminated); foreign_master_seen() then
+  // says which kind of failure it was.
   Status discover(can::Bus& bus, std::span<char> why, CanLogRing* log = nullptr);
+  bool foreign_master_seen() const { return discovery_foreign_; }
 
   // Configure time (or a reset in the loop: real-time safe, only encodes frames). Appends the configuration of
   // every board: soft limits, max velocity and velocity timeout of the arm joints, broadcast policy per board,
@@ -90,6 +118,9 @@ class BoardManager {
   const JointState& joint(int j) const { return joints_[j]; }
   const BoardState& board(std::uint8_t address) const { return boards_[address - 1]; }
   bool palm_valid() const { return palm_valid_; }
+  int palm_implausible_streak() const { return palm_streak_; }
+  const std::array<double, 3>& palm_implausible() const { return palm_implausible_; }  // the last one dropped
+  const PlausibilityCounts& plausibility() const { return counts_; }
   const std::array<double, 3>& palm() const { return palm_; }
   std::uint64_t last_palm_tick() const { return last_palm_tick_; }
   bool ball_known() const { return ball_known_; }
@@ -105,8 +136,30 @@ class BoardManager {
   }
 
  private:
+  void ingest_position(const can::PositionFrame& p);
+  void ingest_status(const can::StatusFrame& s);
+  void ingest_palm(const can::PalmFrame& p);
+  // The time between two readings, in seconds (at least one tick).
+  double seconds_between(std::uint64_t earlier_tick) const;
+
   RtConfig config_{};
   std::array<JointState, can::kAllJoints> joints_{};
+  // A first reading of an arm joint / the palm waits here until the next one agrees with it.
+  std::array<bool, can::kArmJoints> candidate_valid_{};
+  std::array<double, can::kArmJoints> candidate_deg_{};
+  std::array<std::uint64_t, can::kArmJoints> candidate_tick_{};
+  bool palm_candidate_valid_ = false;
+  std::array<double, 3> palm_candidate_{};
+  std::uint64_t palm_candidate_tick_ = 0;
+  std::uint64_t palm_tick_ = 0;  // the tick of the last plausible PALM
+  int palm_streak_ = 0;
+  std::array<double, 3> palm_implausible_{};
+  // Per board: the last STATUS received (confirmed or not) and the confirmed one.
+  std::array<can::StatusFrame, can::kBoards> status_raw_{};
+  std::array<bool, can::kBoards> status_raw_valid_{};
+  std::array<can::StatusFrame, can::kBoards> status_confirmed_{};
+  PlausibilityCounts counts_{};
+  bool discovery_foreign_ = false;
   std::array<BoardState, can::kBoards> boards_{};
   std::uint64_t stamp_tick_ = 0;
   bool palm_valid_ = false;

@@ -48,6 +48,17 @@ struct RtConfig {
   int tracker_silence_ticks = 10;
   bool fault_on_error_warning = false;  // CAN error-warning state counts as a fault (error-passive always does)
   int tx_fail_ticks = 3;              // consecutive ticks whose frames could not all be queued: can_error
+  // Plausibility of readings (a bit flip must not read as a joint at 92190 deg). An arm joint reading is
+  // implausible when it lies further from the joint's last plausible reading than reading_speed_factor x its
+  // max_velocity_deg_s x the time between them, plus reading_slack_deg; a PALM reading likewise with
+  // palm_max_speed_m_s and palm_slack_m; a STATUS frame when the board's next STATUS contradicts it. An
+  // implausible reading is counted and dropped; implausible_readings of them in a row (per joint, the palm,
+  // per board) latch implausible_reading.
+  double reading_speed_factor = 2.0;
+  double reading_slack_deg = 0.5;
+  double palm_max_speed_m_s = 5.0;
+  double palm_slack_m = 0.002;
+  int implausible_readings = 3;
 
   // Lifecycle.
   double setup_speed_deg_s = 20;      // POSITION_MOVE speed of the slowest joint to the setup posture
@@ -58,6 +69,13 @@ struct RtConfig {
   int discovery_timeout_ms = 200;     // per board-info request
   int discovery_tries = 3;
   bool check_board_types = true;      // boards 1-2 BLL, 3-8 4DC
+  // Before discovery, listen this long for frames of another bus master (host commands, TICKs, board-info
+  // requests): if any, lancio-rt refuses to start (0: do not listen).
+  int foreign_master_listen_ms = 200;
+  // A joint whose board reports another mode than the one commanded for this many ticks is sent its mode
+  // again (the SET_CONTROL_MODE was lost); so is a setup POSITION_MOVE to a joint that has not moved for as
+  // long.
+  int resend_after_ticks = 30;
 
   int steps_for(double seconds) const { return static_cast<int>(seconds * 1e6 / dt_us + 0.5); }
 

@@ -74,6 +74,7 @@ class Controller {
  private:
   void respond_refused(Response& r, const char* fmt, ...) __attribute__((format(printf, 3, 4)));
   Response handle_upload(const Request& request);
+  void abort_plan();  // running: hold where the arm is (state holding); otherwise nothing
   Status transmit();
   void record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now);
   bool boards_streaming() const;
@@ -107,6 +108,7 @@ class Controller {
   std::array<double, 3> model_palm_{}, plan_palm_{};
   std::array<double, 3> last_model_palm_{};  // the newest model output (status)
   std::array<double, 7> last_commands_{};
+  std::uint64_t dropped_recorded_ = 0;  // implausible readings dropped as of the last telemetry record
   std::array<plan::JointMode, 7> modes_{};
 };
 

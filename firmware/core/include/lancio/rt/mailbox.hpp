@@ -67,6 +67,9 @@ enum class FaultCode : std::uint16_t {
   lockstep_timeout = 13,      // lockstep: no TICK_DONE from the simulator in time
   discovery = 14,             // a board missing or of the wrong type at start-up (never latched in the loop)
   configuration = 15,         // configuring a board failed
+  foreign_master = 16,        // frames only a bus master sends (host commands, TICK) came from another master
+  implausible_reading =
+      17,  // a joint, PALM or STATUS reading implausible `implausible_readings` times in a row
 };
 
 constexpr std::string_view to_string(FaultCode f) {
@@ -87,6 +90,10 @@ constexpr std::string_view to_string(FaultCode f) {
     case FaultCode::lockstep_timeout: return "lockstep_timeout";
     case FaultCode::discovery: return "discovery";
     case FaultCode::configuration: return "configuration";
+    case FaultCode::foreign_master:
+      return "foreign_master";
+    case FaultCode::implausible_reading:
+      return "implausible_reading";
   }
   return "unknown";
 }
@@ -221,6 +228,12 @@ struct StatusReport {
   bool ball_known = false;              // a BALL frame (HIL) was received
   std::uint8_t ball_state = 0;          // can::BallState: 0 held, 1 flying, 2 landed
   double ball[3] = {0, 0, 0};           // m
+  // Readings dropped as physically impossible since start (BoardManager::plausibility()).
+  std::uint64_t implausible_joint = 0;   // arm joint positions that jumped further than the joint can move
+  std::uint64_t implausible_palm = 0;    // PALM positions that jumped further than the palm can move
+  std::uint64_t unconfirmed_status = 0;  // STATUS frames contradicted by the board's next STATUS
+  std::uint64_t foreign_frames = 0;      // frames only a bus master sends, received from another one
+  std::uint64_t resent_commands = 0;     // mode switches and setup moves sent again (a board missed them)
 };
 
 struct Response {
@@ -230,7 +243,8 @@ struct Response {
   StatusReport status;    // the state right after the request was handled
 };
 
-// One request in flight at a time between one producer (the server) and one consumer (the loop).
+// One request in flight at a time between one producer (the server) and one consumer (the loop), plus an
+// abort path beside it: an abort never waits behind a request in flight (an upload, a slow loop answer).
 class Mailbox {
  public:
   explicit Mailbox(PlanStore* store = nullptr) : store_(store) {}
@@ -276,6 +290,38 @@ class Mailbox {
     resp_seq_.store(taken_, std::memory_order_release);
   }
 
+  // ---- the abort path (independent of the request slot above) ----
+  // Server thread. Asks the loop to abort; false (nothing posted) while an earlier abort is unanswered, whose
+  // answer then serves this one too. Lock-free, never blocks.
+  bool post_abort() {
+    const std::uint32_t posted = abort_req_.load(std::memory_order_relaxed);
+    if (abort_resp_.load(std::memory_order_acquire) != posted) return false;
+    abort_req_.store(posted + 1, std::memory_order_release);
+    return true;
+  }
+  // Server thread. Whether an abort is posted and not yet answered.
+  bool abort_pending() const {
+    return abort_resp_.load(std::memory_order_acquire) != abort_req_.load(std::memory_order_relaxed);
+  }
+  // Server thread. After post_abort: true once the loop has handled it; out is the status it left.
+  bool abort_answered(StatusReport& out) const {
+    if (abort_pending()) return false;
+    out = abort_status_;
+    return true;
+  }
+  // Loop, once per tick. Whether an abort was posted since the last call. Real-time safe (atomics only).
+  bool poll_abort() {
+    const std::uint32_t seq = abort_req_.load(std::memory_order_acquire);
+    if (seq == abort_taken_) return false;
+    abort_taken_ = seq;
+    return true;
+  }
+  // Loop. Answers the abort last taken by poll_abort() with the status it left. Real-time safe.
+  void respond_abort(const StatusReport& status) {
+    abort_status_ = status;
+    abort_resp_.store(abort_taken_, std::memory_order_release);
+  }
+
  private:
   PlanStore* store_;
   Request request_{};
@@ -283,6 +329,10 @@ class Mailbox {
   std::atomic<std::uint32_t> req_seq_{0};   // written by the server
   std::atomic<std::uint32_t> resp_seq_{0};  // written by the loop
   std::uint32_t taken_ = 0;                 // loop only
+  StatusReport abort_status_{};             // written by the loop before abort_resp_
+  std::atomic<std::uint32_t> abort_req_{0};   // written by the server
+  std::atomic<std::uint32_t> abort_resp_{0};  // written by the loop
+  std::uint32_t abort_taken_ = 0;             // loop only
 };
 
 }  // namespace lancio::rt

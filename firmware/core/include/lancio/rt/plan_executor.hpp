@@ -46,6 +46,15 @@ class PlanExecutor {
   // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called), position
   // mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion.
   void fault_reaction(const BoardManager& boards, TxBuffer& tx);
+  // Real-time safe. The board configuration (BoardManager::append_configuration, at start and on reset) put
+  // every joint in position mode: what the executor believes it commanded must say so too.
+  void configured(std::uint64_t tick);
+  // Real-time safe. Frames a board missed: a joint whose board reports another mode than the one commanded
+  // config.resend_after_ticks after it was commanded gets its SET_CONTROL_MODE again; during the setup move,
+  // a joint that has not started to move (less than 5 % of its way after 30 % of the move's time, at least
+  // resend_after_ticks) gets its POSITION_MOVE again. Call once per tick when not faulted.
+  void resend(const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
+  std::uint64_t resent() const { return resent_; }
 
   Phase phase() const { return phase_; }
   const plan::Plan* plan() const { return plan_; }
@@ -72,6 +81,12 @@ class PlanExecutor {
   bool closing_hand_ = false;    // this setup move closes the hand
   std::int16_t acc_raw_ = 1;
   std::array<can::ControlMode, 7> modes_{};  // what we last commanded per arm joint
+  std::array<std::uint64_t, 7> mode_tick_{};  // when
+  std::uint64_t tick_ = 0;                    // the tick of the last advance / start_setup
+  // The setup move, for resending a POSITION_MOVE a board missed.
+  std::array<double, 7> setup_from_deg_{}, setup_speed_{};
+  std::uint64_t setup_check_ticks_ = 0, next_setup_check_ = 0;
+  std::uint64_t resent_ = 0;
 };
 
 }  // namespace lancio::rt

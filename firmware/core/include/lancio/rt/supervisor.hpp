@@ -1,8 +1,9 @@
 #pragma once
 // Supervisor (DESIGN.md "Safety"): joint soft limits, command limits, the Cartesian safety zone (measured and
-// predicted), board silence, CAN error frames / bus-off / interface down, board faults, tracker silence, model
-// deviation. The first fault latches with a reason code and text; the controller reacts in the same tick (zero
-// velocity to velocity-mode joints, hold position) and refuses plans until reset(). Every check is real-time safe.
+// predicted), board silence, CAN error frames / bus-off / interface down, another bus master, board faults,
+// tracker silence, implausible readings that persist, model deviation. The first fault latches with a reason
+// code and text; the controller reacts in the same tick (zero velocity to velocity-mode joints, hold
+// position) and refuses plans until reset(). Every check is real-time safe.
 #include <array>
 #include <cstdint>
 
@@ -40,9 +41,13 @@ class Supervisor {
   // Joint soft limits of the arm (measured), board STATUS faults (hwFault or fault bits, board-reported bus-off),
   // and board silence (no POSITION frame for config.silence_ticks ticks).
   bool check_boards(const BoardManager& boards, std::uint64_t tick);
-  // CAN error frames, receive errors (interface down / missing, bus-off), and tx_failures consecutive ticks of
-  // frames the bus would not queue (tx_error: the last send error).
+  // CAN error frames, receive errors (interface down / missing, bus-off), frames of another bus master
+  // (foreign_master), and tx_failures consecutive ticks of frames the bus would not queue (tx_error: the last
+  // send error).
   bool check_bus(const BusEvents& events, int tx_failures, Errc tx_error, std::uint64_t tick);
+  // Implausible readings that persist: config.implausible_readings in a row of one arm joint's position, of
+  // the palm, or of a board's STATUS frames (BoardManager drops the single ones).
+  bool check_readings(const BoardManager& boards, std::uint64_t tick);
   // The measured palm inside the safety zone (when the tracker has reported); with `need_tracker`, PALM frames
   // not older than config.tracker_silence_ticks.
   bool check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick);

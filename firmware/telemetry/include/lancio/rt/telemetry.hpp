@@ -33,6 +33,8 @@ inline constexpr std::uint32_t ball_known = 1u << 5;       // ball / ball_state 
 inline constexpr std::uint32_t overrun = 1u << 6;          // this tick started after its deadline
 inline constexpr std::uint32_t fault_latched = 1u << 7;    // the fault latched in this very tick
 inline constexpr std::uint32_t commands_sent = 1u << 8;    // plan commands (not a hold/fault reaction) went out
+inline constexpr std::uint32_t reading_dropped =
+    1u << 9;  // an implausible reading was dropped since the last record
 }  // namespace telemetry_flags
 
 // One loop tick. Palms in m (world frame, Y up). predicted_palm and plan_palm are the predictions for the
