@@ -492,5 +492,156 @@ TEST_F(ServerTest, TelemetryStreamUntilTheClientDisconnects) {
   EXPECT_EQ(server->stats().telemetry_sent, 5u);
 }
 
+// ---- connections that cannot lock anyone out, and the abort path
+// ----------------------------------------------
+
+namespace lockout {
+
+// Opens n connections that never send a byte.
+std::vector<RawClient> idle(int n, const std::function<RawClient()>& connect) {
+  std::vector<RawClient> v;
+  for (int i = 0; i < n; ++i) v.push_back(connect());
+  return v;
+}
+
+}  // namespace lockout
+
+class ServerLockoutTest : public ServerTest {
+ protected:
+  void SetUp() override {
+    ServerTest::SetUp();
+    config.max_clients = 8;
+    config.reserved_clients = 3;
+  }
+  void start_tcp() {
+    config.tcp_listen = "127.0.0.1:0";
+    config.key_path = key_file();
+    start_server();
+  }
+};
+
+TEST_F(ServerLockoutTest, AFloodOfIdleConnectionsLocksNobodyOut) {
+  LANCIO_REQUIRE_HMAC();
+  start_tcp();
+  // Far more idle connections than the server takes, on both sockets (TCP ones need no key to connect).
+  auto tcp_flood = lockout::idle(40, [&] { return RawClient::tcp(server->tcp_port()); });
+  auto t = tcp_client();  // a client with the key gets in (it displaces a silent TCP connection)
+  EXPECT_EQ(t.request(Type::status, 1).code, ResultCode::accepted);
+  auto unix_flood = lockout::idle(40, [&] { return unix_client(); });
+  auto u = unix_client();
+  const auto a = u.request(Type::status, 2);
+  EXPECT_TRUE(a.ok);
+  EXPECT_EQ(a.code, ResultCode::accepted) << a.reason;
+  EXPECT_EQ(u.request(Type::abort, 3).code, ResultCode::accepted);
+  const auto st = server->stats();
+  EXPECT_GT(st.clients_evicted, 0u);
+  // The flood does not displace clients that authenticated and are talking.
+  auto more = lockout::idle(20, [&] { return RawClient::tcp(server->tcp_port()); });
+  EXPECT_EQ(u.request(Type::status, 4).code, ResultCode::accepted);
+  EXPECT_EQ(t.request(Type::status, 5).code, ResultCode::accepted);
+  EXPECT_GT(server->stats().clients_refused, 0u);  // those TCP connections had nobody they may displace
+}
+
+TEST_F(ServerLockoutTest, UnauthenticatedTcpClientsNeverTakeTheReservedRoom) {
+  LANCIO_REQUIRE_HMAC();
+  start_tcp();
+  // Five UNIX clients that talk: they hold 5 of the 8 slots; unauthenticated TCP may have 8 - 3 = 5, but the
+  // room left is 3.
+  std::vector<RawClient> talking;
+  for (int i = 0; i < 5; ++i) {
+    talking.push_back(unix_client());
+    ASSERT_EQ(talking.back().request(Type::status, 10 + static_cast<std::uint64_t>(i)).code,
+              ResultCode::accepted);
+  }
+  auto flood = lockout::idle(30, [&] { return RawClient::tcp(server->tcp_port()); });
+  for (std::size_t i = 0; i < talking.size(); ++i)
+    EXPECT_EQ(talking[i].request(Type::status, 20 + i).code, ResultCode::accepted) << "client " << i;
+  // A new UNIX client still gets in (it displaces a silent TCP one).
+  auto late = unix_client();
+  EXPECT_EQ(late.request(Type::status, 30).code, ResultCode::accepted);
+}
+
+TEST_F(ServerLockoutTest, SilentAndIdleClientsAreClosed) {
+  LANCIO_REQUIRE_HMAC();
+  config.first_message_timeout = std::chrono::milliseconds(300);
+  config.idle_timeout = std::chrono::milliseconds(600);
+  start_tcp();
+  auto silent_tcp = RawClient::tcp(server->tcp_port());
+  auto silent_unix = unix_client();
+  // An unsigned TCP message is answered, but does not count as the first (authenticated) message.
+  auto unsigned_tcp = RawClient::tcp(server->tcp_port());
+  ASSERT_EQ(unsigned_tcp.request(Type::status, 1).code, ResultCode::unauthenticated);
+  auto talker = unix_client();
+  ASSERT_EQ(talker.request(Type::status, 2).code, ResultCode::accepted);
+  auto subscriber = unix_client();
+  ASSERT_EQ(subscriber.request(Type::subscribe, 3).code, ResultCode::accepted);
+  // The talker keeps its connection while it talks within the idle timeout (1 s: the silent ones are closed
+  // meanwhile), and loses it once it stops.
+  for (int i = 0; i < 4; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    ASSERT_EQ(talker.request(Type::status, 4 + static_cast<std::uint64_t>(i)).code, ResultCode::accepted)
+        << i;
+  }
+  EXPECT_TRUE(silent_tcp.closed_by_peer(std::chrono::milliseconds(100)));
+  EXPECT_TRUE(silent_unix.closed_by_peer(std::chrono::milliseconds(100)));
+  EXPECT_TRUE(unsigned_tcp.closed_by_peer(std::chrono::milliseconds(100)));
+  EXPECT_TRUE(talker.closed_by_peer(std::chrono::milliseconds(3000)));
+  // A subscriber is never idle (it is being sent the stream).
+  EXPECT_EQ(subscriber.request(Type::status, 10).code, ResultCode::accepted);
+  EXPECT_GE(server->stats().clients_dropped, 4u);
+}
+
+TEST_F(ServerTest, AnAbortNeverWaitsBehindAnotherRequest) {
+  config.loop_timeout = std::chrono::milliseconds(3000);
+  start_server();
+  loop->answer_requests.store(false);  // the loop is busy with an upload: it stays in the mailbox
+  auto uploader = unix_client();
+  ASSERT_TRUE(uploader.send(Type::upload, 1, upload_payload(bytes_of(*sample_plan()))));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  auto operator_client = unix_client();
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto a = operator_client.request(Type::abort, 2);
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  EXPECT_EQ(a.code, ResultCode::accepted) << a.reason;
+  EXPECT_EQ(loop->aborts.load(), 1);
+  EXPECT_LT(waited, config.loop_timeout / 2) << "the abort waited behind the upload";
+  // Two aborts at once: both answered.
+  auto other = unix_client();
+  ASSERT_TRUE(operator_client.send(Type::abort, 3));
+  ASSERT_TRUE(other.send(Type::abort, 4));
+  EXPECT_EQ(operator_client.read_answer().code, ResultCode::accepted);
+  EXPECT_EQ(other.read_answer().code, ResultCode::accepted);
+  loop->answer_requests.store(true);
+  EXPECT_EQ(uploader.read_answer().code, ResultCode::accepted);
+}
+
+TEST_F(ServerTest, AnAbortTimesOutWhenTheLoopIsGone) {
+  config.loop_timeout = std::chrono::milliseconds(200);
+  start_server(false);
+  auto c = unix_client();
+  const auto a = c.request(Type::abort, 1);
+  EXPECT_EQ(a.code, ResultCode::timeout);
+  EXPECT_EQ(a.reason, "the controller did not act on the abort within 200 ms");
+}
+
+TEST_F(ServerTest, CountersFollowTheStatus) {
+  start_server();
+  auto c = unix_client();
+  ASSERT_TRUE(c.send(Type::counters, 1));
+  const auto a = c.read_answer();
+  ASSERT_TRUE(a.ok);
+  EXPECT_EQ(a.code, ResultCode::accepted);
+  const auto k = c.receive();
+  ASSERT_TRUE(k.has_value());
+  ASSERT_EQ(k->header.type, Type::counters_report);
+  EXPECT_EQ(k->header.sequence, 1u);
+  command::MessageView m;
+  command::CommandError e;
+  ASSERT_TRUE(command::parse_message(k->bytes, m, e)) << e.field << ": " << e.reason;
+  command::Counters counters;
+  ASSERT_TRUE(command::parse_counters(m.payload, counters, e));
+  EXPECT_EQ(counters.implausible_joint, 11u);  // FakeLoop's
+  EXPECT_EQ(counters.foreign_frames, 3u);
+}
 }  // namespace
 }  // namespace lancio::test

@@ -296,6 +296,8 @@ class FakeLoop {
   }
   void latch_fault() { fault_.store(true); }
   std::atomic<int> handled{0};
+  std::atomic<int> aborts{0};               // taken from the abort path
+  std::atomic<bool> answer_requests{true};  // false: requests stay in the mailbox (a loop busy with one)
   // A started plan runs this many ticks (0: it ends at once); each tick calls on_tick.
   std::atomic<int> run_ticks{0};
   const std::function<void(const rt::TelemetryRecord&)> on_tick;
@@ -315,7 +317,7 @@ class FakeLoop {
         on_tick(rec);
       }
       rt::Request r;
-      if (mailbox_.poll(r)) {
+      if (answer_requests.load() && mailbox_.poll(r)) {
         rt::Response resp;
         resp.id = r.id;
         resp.accepted = true;
@@ -341,31 +343,45 @@ class FakeLoop {
               state_ = rt::State::holding;  // a plan that ends at once
             }
             break;
-          case rt::RequestType::abort:
+          case rt::RequestType::abort:  // the server sends aborts by the abort path; kept for completeness
             state_ = rt::State::holding;
             remaining_ = 0;
             break;
           case rt::RequestType::reset: fault_.store(false); state_ = rt::State::ready; break;
           case rt::RequestType::status: break;
         }
-        resp.status.state = fault_.load() ? rt::State::fault : state_;
-        resp.status.fault = fault_.load() ? rt::FaultCode::joint_limit : rt::FaultCode::none;
-        if (fault_.load()) rt::copy_text(resp.status.fault_reason, "joint 3 at 107.2 deg");
-        resp.status.tick = tick_;
-        resp.status.has_plan = store_.has_active();
-        resp.status.palm_valid = true;
-        const auto p = palm();
-        for (int a = 0; a < 3; ++a) resp.status.measured_palm[a] = p[a];
-        resp.status.plan_step = remaining_ > 0 && store_.has_active() ? store_.active().plan.steps - remaining_ : -1;
-        if (store_.has_active()) {
-          resp.status.plan_fingerprint = store_.active().plan_fingerprint;
-          resp.status.plan_steps = store_.active().plan.steps;
-        }
+        fill(resp.status);
         mailbox_.respond(resp);
         handled.fetch_add(1);
       }
+      // The abort path, as the controller: after the request, every tick.
+      if (mailbox_.poll_abort()) {
+        if (state_ == rt::State::running) state_ = rt::State::holding;
+        remaining_ = 0;
+        rt::StatusReport st;
+        fill(st);
+        mailbox_.respond_abort(st);
+        aborts.fetch_add(1);
+      }
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
+  }
+  void fill(rt::StatusReport& st) const {
+    st.state = fault_.load() ? rt::State::fault : state_;
+    st.fault = fault_.load() ? rt::FaultCode::joint_limit : rt::FaultCode::none;
+    if (fault_.load()) rt::copy_text(st.fault_reason, "joint 3 at 107.2 deg");
+    st.tick = tick_;
+    st.has_plan = store_.has_active();
+    st.palm_valid = true;
+    const auto p = palm();
+    for (int a = 0; a < 3; ++a) st.measured_palm[a] = p[a];
+    st.plan_step = remaining_ > 0 && store_.has_active() ? store_.active().plan.steps - remaining_ : -1;
+    if (store_.has_active()) {
+      st.plan_fingerprint = store_.active().plan_fingerprint;
+      st.plan_steps = store_.active().plan.steps;
+    }
+    st.implausible_joint = 11;  // counters: distinct values the tests can recognise
+    st.foreign_frames = 3;
   }
   // The palm: 1 mm beside the active plan's target (the SETUP point without a plan).
   std::array<double, 3> palm() const {

@@ -226,6 +226,15 @@ struct CommandServer::Client {
   bool parked = false;
   std::vector<std::uint8_t> parked_message;
   std::chrono::steady_clock::time_point parked_deadline{};
+  // Liveness: a client must send a complete authenticated message soon after it connects, then keep talking.
+  std::chrono::steady_clock::time_point accepted_at{}, last_message{};
+  bool authenticated =
+      false;  // a complete message passed authentication (TCP: signed with the key) and parsed
+  // An abort waiting for the loop's abort path.
+  bool awaiting_abort = false;
+  bool abort_posted = false;  // the abort in flight was posted after this one arrived
+  std::uint64_t abort_sequence = 0;
+  std::chrono::steady_clock::time_point abort_deadline{};
   // Telemetry stream.
   bool subscribed = false;
   bool stream_signed = false;
@@ -244,8 +253,21 @@ CommandServer::CommandServer(CommandServerConfig config, Mailbox& mailbox, PlanS
 
 CommandServer::~CommandServer() { stop(); }
 
+std::string config_problem(const CommandServerConfig& c) {
+  if (c.max_clients < 2 || c.max_clients > 1024)
+    return "max_clients must be 2..1024, not " + std::to_string(c.max_clients);
+  if (c.reserved_clients < 1 || c.reserved_clients >= c.max_clients)
+    return "reserved_clients must be 1..max_clients - 1 (" + std::to_string(c.max_clients - 1) + "), not " +
+           std::to_string(c.reserved_clients);
+  if (c.first_message_timeout.count() <= 0) return "first_message_timeout must be > 0";
+  if (c.idle_timeout.count() < 0) return "idle_timeout must be >= 0 (0: no limit)";
+  return "";
+}
+
 void CommandServer::start() {
   if (running_.load()) return;
+  if (const std::string problem = config_problem(config_); !problem.empty())
+    throw std::runtime_error("command server: " + problem);
   if (config_.unix_path.empty() && config_.tcp_listen.empty())
     throw std::runtime_error("command server: neither a UNIX socket path nor a TCP listen address");
   if (!config_.tcp_listen.empty() && config_.key_path.empty())
@@ -325,12 +347,12 @@ void CommandServer::run() {
     fds.push_back({wake_fd_, POLLIN, 0});
     fds.push_back({unix_fd_, static_cast<short>(unix_fd_ >= 0 ? POLLIN : 0), 0});
     fds.push_back({tcp_fd_, static_cast<short>(tcp_fd_ >= 0 ? POLLIN : 0), 0});
-    bool waiting = pending_.active;
+    bool waiting = pending_.active || abort_in_flight_;
     for (auto& c : clients_) {
       short ev = 0;
       if (!c->parked && !c->closing) ev |= POLLIN;
       if (c->backlog() > 0) ev |= POLLOUT;
-      waiting = waiting || c->parked;
+      waiting = waiting || c->parked || c->awaiting_abort;
       fds.push_back({c->fd, ev, 0});
     }
     // While the loop has a request (or one waits for the mailbox), look at the mailbox every millisecond.
@@ -351,14 +373,16 @@ void CommandServer::run() {
       const short re = fds[3 + i].revents;
       if (re & (POLLERR | POLLNVAL)) c.dead = true;
       // Hung up while its request waits, or while we still owe it bytes: nobody will read the answer.
-      if ((re & POLLHUP) && !(re & POLLIN) && (c.parked || c.closing)) c.dead = true;
+      if ((re & POLLHUP) && !(re & POLLIN) && (c.parked || c.awaiting_abort || c.closing)) c.dead = true;
       if (!c.dead && (re & (POLLIN | POLLHUP))) read_client(c);
       if (!c.dead && (re & POLLOUT)) write_client(c);
     }
+    handle_aborts();
     finish_pending();
     for (auto& c : clients_)
       if (c->parked && !c->dead) dispatch(*c);
     flush_telemetry();
+    expire_clients();
     // Drop closed clients.
     for (auto it = clients_.begin(); it != clients_.end();) {
       Client& c = **it;
@@ -375,12 +399,115 @@ void CommandServer::run() {
   }
 }
 
+bool CommandServer::evictable(const Client& c) const {
+  return !c.dead && !c.parked && !c.awaiting_abort && !c.subscribed &&
+         !(pending_.active && pending_.client_id == c.id);
+}
+
+bool CommandServer::make_room(bool tcp) {
+  int live = 0, unauthenticated_tcp = 0;
+  for (const auto& c : clients_) {
+    if (c->dead) continue;
+    ++live;
+    if (c->tcp && !c->authenticated) ++unauthenticated_tcp;
+  }
+  // The oldest client of one kind that may be displaced (accepted_at for the silent, last_message for the
+  // idle).
+  auto oldest = [&](auto&& kind) -> Client* {
+    Client* pick = nullptr;
+    for (auto& c : clients_) {
+      if (!evictable(*c) || !kind(*c)) continue;
+      const auto since = c->authenticated ? c->last_message : c->accepted_at;
+      const auto pick_since =
+          pick == nullptr ? since : (pick->authenticated ? pick->last_message : pick->accepted_at);
+      if (pick == nullptr || since < pick_since) pick = c.get();
+    }
+    return pick;
+  };
+  auto evict = [&](Client* c) {
+    if (c == nullptr) return false;
+    c->dead = true;
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    ++stats_.clients_evicted;
+    return true;
+  };
+  auto unauthenticated_tcp_client = [](const Client& c) { return c.tcp && !c.authenticated; };
+  if (tcp && unauthenticated_tcp >= config_.max_clients - config_.reserved_clients) {
+    // Unauthenticated TCP clients never take the reserved room: the newcomer displaces the oldest of them.
+    if (!evict(oldest(unauthenticated_tcp_client))) return false;
+    --live;
+  }
+  if (live < config_.max_clients) return true;
+  if (evict(oldest(unauthenticated_tcp_client))) return true;
+  if (tcp) return false;  // a new TCP client is not authenticated yet: it displaces no one else
+  if (evict(oldest([](const Client& c) { return !c.authenticated; }))) return true;
+  return evict(oldest([](const Client&) { return true; }));
+}
+
+void CommandServer::expire_clients() {
+  const auto now = std::chrono::steady_clock::now();
+  std::uint64_t dropped = 0;
+  for (auto& c : clients_) {
+    if (c->dead) continue;
+    const bool silent = !c->authenticated && now - c->accepted_at > config_.first_message_timeout;
+    const bool idle = c->authenticated && config_.idle_timeout.count() > 0 && evictable(*c) &&
+                      now - c->last_message > config_.idle_timeout;
+    if (silent || idle) {
+      c->dead = true;
+      ++dropped;
+    }
+  }
+  if (dropped == 0) return;
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  stats_.clients_dropped += dropped;
+}
+
+void CommandServer::handle_aborts() {
+  if (abort_in_flight_) {
+    StatusReport status;
+    if (mailbox_.abort_answered(status)) {
+      abort_in_flight_ = false;
+      last_status_ = status;
+      for (auto& c : clients_) {
+        if (!c->awaiting_abort || !c->abort_posted || c->dead) continue;
+        c->awaiting_abort = c->abort_posted = false;
+        answer(*c, Type::abort, c->abort_sequence, ResultCode::accepted, "");
+        send_status(*c, c->abort_sequence);
+      }
+    }
+  }
+  const auto now = std::chrono::steady_clock::now();
+  bool waiting = false;
+  for (auto& c : clients_) {
+    if (!c->awaiting_abort || c->dead) continue;
+    if (now >= c->abort_deadline) {
+      c->awaiting_abort = c->abort_posted = false;
+      answer(*c, Type::abort, c->abort_sequence, ResultCode::timeout,
+             "the controller did not act on the abort within " +
+                 std::to_string(config_.loop_timeout.count()) + " ms");
+      send_status(*c, c->abort_sequence);
+      continue;
+    }
+    waiting = waiting || !c->abort_posted;
+  }
+  // Aborts that arrived after the one in flight was posted get one of their own (it may have been handled
+  // before they arrived).
+  if (!waiting || abort_in_flight_ || !mailbox_.post_abort()) return;
+  abort_in_flight_ = true;
+  for (auto& c : clients_)
+    if (c->awaiting_abort && !c->dead) c->abort_posted = true;
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  ++stats_.aborts;
+}
+
 void CommandServer::accept_clients(int listen_fd, bool tcp) {
   for (;;) {
     const int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;  // EAGAIN, or a transient error: the listener stays
-    if (static_cast<int>(clients_.size()) >= config_.max_clients) {
+    if (!make_room(tcp)) {
       ::close(fd);
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      ++stats_.clients_refused;
       continue;
     }
     if (tcp) {
@@ -391,6 +518,7 @@ void CommandServer::accept_clients(int listen_fd, bool tcp) {
     c->id = next_client_id_++;
     c->fd = fd;
     c->tcp = tcp;
+    c->accepted_at = c->last_message = std::chrono::steady_clock::now();
     c->in.resize(kReadChunk);
     clients_.push_back(std::move(c));
     std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -481,6 +609,24 @@ void CommandServer::answer(Client& c, Type request, std::uint64_t sequence, Resu
   }
 }
 
+void CommandServer::send_counters(Client& c, std::uint64_t sequence) {
+  command::Counters k;
+  k.implausible_joint = last_status_.implausible_joint;
+  k.implausible_palm = last_status_.implausible_palm;
+  k.unconfirmed_status = last_status_.unconfirmed_status;
+  k.foreign_frames = last_status_.foreign_frames;
+  k.resent_commands = last_status_.resent_commands;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    k.clients_dropped = stats_.clients_dropped;
+    k.clients_evicted = stats_.clients_evicted;
+    k.clients_refused = stats_.clients_refused;
+  }
+  std::array<std::uint8_t, command::kCountersBytes> buf{};
+  command::write_counters(k, buf);
+  send_message(c, Type::counters_report, sequence, buf);
+}
+
 void CommandServer::send_status(Client& c, std::uint64_t sequence) {
   std::array<std::uint8_t, command::kStatusBytes> buf{};
   command::write_status(to_status_info(last_status_), buf);
@@ -524,7 +670,17 @@ void CommandServer::handle_message(Client& c, std::span<const std::uint8_t> byte
   if (!command::parse_message(bytes, m, error))
     return refuse(ResultCode::malformed, std::string(error.field) + ": " + std::string(error.reason));
   if (!command::is_request(h.type)) return refuse(ResultCode::unsupported, "the server takes requests only");
+  c.authenticated = true;
+  c.last_message = std::chrono::steady_clock::now();
   // 3. Requests.
+  if (h.type == Type::abort) {  // the abort path: never behind another request
+    c.awaiting_abort = true;
+    c.abort_posted = false;
+    c.abort_sequence = h.sequence;
+    c.abort_deadline = c.last_message + config_.loop_timeout;
+    handle_aborts();
+    return;
+  }
   if (h.type == Type::subscribe) {
     if (!c.subscribed) subscribers_.fetch_add(1);
     c.subscribed = true;
@@ -653,6 +809,7 @@ void CommandServer::finish_pending() {
       answer(*c, pending_.type, pending_.sequence, response.accepted ? ResultCode::accepted : ResultCode::refused,
              response.accepted ? std::string_view{} : (reason.empty() ? std::string_view("refused by the controller") : reason));
       send_status(*c, pending_.sequence);
+      if (pending_.type == Type::counters) send_counters(*c, pending_.sequence);
     }
     return;
   }

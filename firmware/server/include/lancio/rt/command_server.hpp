@@ -1,16 +1,25 @@
 #pragma once
-// lancio-rt's command server (firmware/README.md "server/"): one thread with poll() over the listening sockets
-// and the clients. Messages are common/command.hpp's. A UNIX stream socket (mode 0660) by default; TCP only with
-// a key, every TCP message signed (HMAC-SHA256) with a strictly increasing sequence per key (remembered across
-// connections; replays and old sequences refused with "replayed sequence"). Requests reach the real-time loop
-// only through rt::Mailbox and rt::PlanStore (lock-free, the loop never waits for this thread); at most one
-// request is in flight, others wait their turn. Uploads are parsed and validated here (plan::parse,
-// plan::validate with the controller's limits, model::parse) into the store's staged slot; anything refused
-// leaves the active plan and the state untouched and is answered with the reason.
+// lancio-rt's command server (firmware/README.md "server/"): one thread with poll() over the listening
+// sockets and the clients. Messages are common/command.hpp's. A UNIX stream socket (mode 0660) by default;
+// TCP only with a key, every TCP message signed (HMAC-SHA256) with a strictly increasing sequence per key
+// (remembered across connections; replays and old sequences refused with "replayed sequence"). Requests reach
+// the real-time loop only through rt::Mailbox and rt::PlanStore (lock-free, the loop never waits for this
+// thread); at most one request is in flight, others wait their turn, except `abort`, which takes the
+// mailbox's own abort path and never waits behind another request. Uploads are parsed and validated here
+// (plan::parse, plan::validate with the controller's limits, model::parse) into the store's staged slot;
+// anything refused leaves the active plan and the state untouched and is answered with the reason.
 //
 // Every request is answered with one `result`, then one `status_report` (the state the loop reported with its
 // answer, or the latest state the server knows when the request was refused before reaching the loop).
-// A `subscribe` turns the connection into a telemetry stream too (records fed in by publish()).
+// A `subscribe` turns the connection into a telemetry stream too (records fed in by publish()). A `counters`
+// request is answered like `status`, then with one `counters_report`.
+//
+// Connections cannot lock anyone out: a client must send a complete, authenticated message (on TCP: signed
+// with the key) within first_message_timeout, and then one at least every idle_timeout (subscribers, and
+// clients waiting for an answer, excepted), or it is closed. TCP clients that have not authenticated yet may
+// hold at most max_clients - reserved_clients connections; when the table is full, a new connection closes
+// the oldest idle one it may displace (unauthenticated TCP first, then silent UNIX clients, then the longest
+// idle) rather than being refused, so an operator's `lancio abort` always gets in.
 //
 // Not real-time: allocates (client buffers), makes system calls. Real-time safe parts: Mailbox, PlanStore.
 #include <array>
@@ -41,13 +50,24 @@ struct CommandServerConfig {
   // with wall-clock nanoseconds, so the app may pass its own wall clock here to refuse messages recorded
   // before the restart.
   std::uint64_t initial_sequence = 0;
-  int max_clients = 16;
+  int max_clients = 32;      // connections at once
+  int reserved_clients = 8;  // of those, never held by TCP clients that have not authenticated
+  std::chrono::milliseconds first_message_timeout{5000};  // accept -> first complete authenticated message
+  std::chrono::milliseconds idle_timeout{300000};         // between messages after that (0: no limit)
   std::size_t telemetry_backlog_bytes = 1u << 20;  // per client: beyond this, records are dropped (counted)
 };
+
+// Why a configuration cannot be used ("" if it can): max_clients 2..1024, reserved_clients 1..max_clients -
+// 1, first_message_timeout > 0, idle_timeout >= 0. start() refuses such a configuration with this text.
+std::string config_problem(const CommandServerConfig& config);
 
 struct CommandServerStats {
   std::uint64_t connections = 0, messages = 0, rejected = 0, unauthenticated = 0, replayed = 0,
                 telemetry_sent = 0, telemetry_dropped = 0;
+  std::uint64_t clients_dropped = 0;  // closed for sending nothing in time (first message, idle)
+  std::uint64_t clients_evicted = 0;  // idle clients closed to make room for a new connection
+  std::uint64_t clients_refused = 0;  // new connections closed at once: no room, nobody to displace
+  std::uint64_t aborts = 0;           // aborts handed to the loop's abort path
 };
 
 class CommandServer {
@@ -78,6 +98,10 @@ class CommandServer {
   struct Client;
   void run();
   void accept_clients(int listen_fd, bool tcp);
+  bool make_room(bool tcp);  // for a new connection: true if there is (now) room for it
+  bool evictable(const Client& c) const;
+  void expire_clients();
+  void handle_aborts();
   void read_client(Client& c);
   void write_client(Client& c);
   void handle_message(Client& c, std::span<const std::uint8_t> bytes);
@@ -87,6 +111,7 @@ class CommandServer {
               std::string_view reason);
   void send_message(Client& c, command::Type type, std::uint64_t sequence, std::span<const std::uint8_t> payload);
   void send_status(Client& c, std::uint64_t sequence);
+  void send_counters(Client& c, std::uint64_t sequence);
   void flush_telemetry();
   void wake();
 
@@ -120,6 +145,7 @@ class CommandServer {
   } pending_;
   std::uint32_t next_request_id_ = 1;
   StatusReport last_status_{};
+  bool abort_in_flight_ = false;  // posted on the mailbox's abort path, not yet answered
 
   // Models: the last inline model the loop accepted (for uploads that reference it) and the one in flight.
   std::unique_ptr<model::Model> cached_model_, candidate_model_;
