@@ -213,5 +213,52 @@ TEST_F(CliTest, PlanImportAndInspect) {
   EXPECT_EQ(r.code, host::kExitUsage);
 }
 
+TEST_F(CliTest, APlanThatNamesAModelIsRefusedWithoutIt) {
+  start();
+  auto p = sample_plan(50);
+  p->model_fingerprint = 0x0123456789abcdefull;
+  const auto named = dir.file("named.plan");
+  write_file(named, bytes_of(*p));
+  for (const char* verb : {"upload", "run"}) {
+    const auto r = lancio(with_socket({verb, named}));
+    EXPECT_EQ(r.code, host::kExitUsage) << verb;
+    EXPECT_NE(r.err.find("was made with model 0123456789abcdef (its model_fingerprint): give --model MODEL"),
+              std::string::npos)
+        << r.err;
+    EXPECT_NE(r.err.find("--no-model"), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(store->has_active());  // nothing was sent
+  // On purpose: accepted, and said loudly.
+  const auto r = lancio(with_socket({"upload", named, "--no-model"}));
+  EXPECT_EQ(r.code, host::kExitOk) << r.err;
+  EXPECT_NE(
+      r.err.find("WARNING: --no-model: " + named + " names model 0123456789abcdef, and runs WITHOUT it"),
+      std::string::npos)
+      << r.err;
+  EXPECT_TRUE(store->has_active());
+  EXPECT_EQ(lancio(with_socket({"upload", named, "--no-model", "--model-ref", "plan"})).code,
+            host::kExitUsage);
+  // A plan with no model (model_fingerprint 0) needs none of this.
+  const auto plain = lancio(with_socket({"upload", plan_path}));
+  EXPECT_EQ(plain.code, host::kExitOk);
+  EXPECT_EQ(plain.err, "");
+}
+
+TEST_F(CliTest, StatusShowsTheCounters) {
+  start();
+  auto r = lancio(with_socket({"--json", "status"}));
+  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  const auto j = r.json();
+  EXPECT_EQ(j["request"], "status");
+  EXPECT_EQ(j["status"]["state"], "ready");
+  EXPECT_EQ(j["counters"]["implausible_joint"], 11);  // FakeLoop's
+  EXPECT_EQ(j["counters"]["foreign_frames"], 3);
+  EXPECT_EQ(j["counters"]["clients_refused"], 0);
+  r = lancio(with_socket({"status"}));
+  EXPECT_NE(r.out.find("dropped readings: 11 joint, 0 palm, 0 status; foreign master frames: 3"),
+            std::string::npos)
+      << r.out;
+}
+
 }  // namespace
 }  // namespace lancio::test

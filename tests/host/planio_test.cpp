@@ -95,6 +95,16 @@ TEST(PlanImport, BadFilesNameLineAndColumn) {
   EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\nstep,c0,c1,c2,c3,c4,c5,c6\n"), "in.csv:2:1: step: 'step' is not a number");
 }
 
+TEST(PlanImport, AHugeFieldIsNotEchoedBack) {
+  const std::string huge(10u << 20, 'x');  // a 10 MB field
+  const std::string e = import_error("0,1,2," + huge + ",4,5,6,7\n");
+  EXPECT_LT(e.size(), 200u) << e.substr(0, 300);
+  EXPECT_EQ(e,
+            "in.csv:1:7: c2: 'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...' (10485760 bytes) is not a number");
+  // Control bytes are shown, not written to the terminal.
+  EXPECT_EQ(import_error("0,1,2,\x1b[2J,4,5,6,7\n"), "in.csv:1:7: c2: '\\x1b[2J' is not a number");
+}
+
 TEST(PlanImport, BadOptionsAreClear) {
   ImportOptions o;
   o.release_step = 100;

@@ -18,6 +18,7 @@
 #include <fmt/ostream.h>
 #include <nlohmann/json.hpp>
 
+#include "lancio/common/quote.hpp"
 #include "lancio/host/babble.hpp"
 #include "lancio/host/planio.hpp"
 
@@ -389,7 +390,7 @@ std::array<double, kTorqueShoulderJoints> parse_offsets(const std::string& text)
     } catch (const std::exception&) {
       used = 0;
     }
-    if (used == 0) throw std::invalid_argument("--torque-offset-nm: not a number: '" + item + "'");
+    if (used == 0) throw std::invalid_argument("--torque-offset-nm: not a number: " + quote_user_text(item));
     ++n;
   }
   if (n != kTorqueShoulderJoints) throw std::invalid_argument("--torque-offset-nm: 3 values (joints 0,1,2)");

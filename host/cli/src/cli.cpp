@@ -98,6 +98,22 @@ json answer_json(const Answer& a) {
               {"status", status_json(a.status)}};
 }
 
+json counters_json(const std::optional<command::Counters>& k) {
+  if (!k) return nullptr;
+  return json{{"implausible_joint", k->implausible_joint},   {"implausible_palm", k->implausible_palm},
+              {"unconfirmed_status", k->unconfirmed_status}, {"foreign_frames", k->foreign_frames},
+              {"resent_commands", k->resent_commands},       {"clients_dropped", k->clients_dropped},
+              {"clients_evicted", k->clients_evicted},       {"clients_refused", k->clients_refused}};
+}
+
+void print_counters_text(std::ostream& out, const command::Counters& k) {
+  fmt::print(
+      out, "dropped readings: {} joint, {} palm, {} status; foreign master frames: {}; resent commands: {}\n",
+      k.implausible_joint, k.implausible_palm, k.unconfirmed_status, k.foreign_frames, k.resent_commands);
+  fmt::print(out, "server: {} silent or idle clients closed, {} displaced, {} refused\n", k.clients_dropped,
+             k.clients_evicted, k.clients_refused);
+}
+
 std::string vec_text(const std::array<double, 3>& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f}) m", v[0], v[1], v[2]); }
 
 void print_status_text(std::ostream& out, const command::StatusInfo& s) {
@@ -128,9 +144,40 @@ int report(const Globals& g, std::ostream& out, std::ostream& err, const Answer&
   return a.accepted() ? kExitOk : kExitRejected;
 }
 
+// `lancio status`: the state and the counters. A controller that does not know the counters request yet (it
+// closes the connection) is asked for the state alone, and the counters are reported as unknown.
+int cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
+  const Endpoint endpoint = endpoint_of(g);
+  std::optional<command::Counters> counters;
+  std::optional<Answer> answer;
+  try {
+    Connection c(endpoint);
+    command::Counters k;
+    answer = c.counters(k);
+    if (answer->accepted()) counters = k;
+  } catch (const ProtocolError&) {
+  } catch (const ConnectError&) {
+  }
+  if (!answer || answer->code == command::ResultCode::malformed) {
+    Connection c(endpoint);
+    answer = c.request(command::Type::status);
+  }
+  answer->request = command::Type::status;
+  if (g.json) {
+    json j = answer_json(*answer);
+    j["counters"] = counters_json(counters);
+    out << j.dump(2) << "\n";
+    return answer->accepted() ? kExitOk : kExitRejected;
+  }
+  const int rc = report(g, out, err, *answer);
+  if (answer->accepted() && counters) print_counters_text(out, *counters);
+  return rc;
+}
+
 struct ModelArgs {
   std::string model_path;
   std::string model_ref;
+  bool no_model = false;  // run a plan that names a model without it (no in-loop prediction), on purpose
 };
 
 // Reads the plan and model files for an upload. Throws.
@@ -140,7 +187,7 @@ struct UploadInput {
   command::ModelSource source = command::ModelSource::none;
   std::uint64_t reference = 0;
 };
-UploadInput read_upload(const std::string& plan_path, const ModelArgs& m) {
+UploadInput read_upload(const std::string& plan_path, const ModelArgs& m, std::ostream& err) {
   UploadInput in;
   in.plan_bytes = read_file(plan_path);
   plan::PlanError e;
@@ -157,6 +204,21 @@ UploadInput read_upload(const std::string& plan_path, const ModelArgs& m) {
     in.source = command::ModelSource::reference;
     in.reference = m.model_ref == "plan" ? in.plan->model_fingerprint : std::strtoull(m.model_ref.c_str(), nullptr, 16);
     if (in.reference == 0) throw UsageError("--model-ref: a 16-hex-digit fingerprint, or 'plan' (the plan's model)");
+  } else if (in.plan->model_fingerprint != 0) {
+    // Without its model lancio-rt runs the plan with no in-loop prediction: no model safety-zone or deviation
+    // check. Only on purpose.
+    const std::string fp = hex64(in.plan->model_fingerprint);
+    if (!m.no_model)
+      throw UsageError(
+          fmt::format("{} was made with model {} (its model_fingerprint): give --model MODEL (or "
+                      "--model-ref plan if lancio-rt holds it); --no-model runs it without in-loop "
+                      "prediction",
+                      plan_path, fp));
+    fmt::print(
+        err,
+        "lancio: WARNING: --no-model: {} names model {}, and runs WITHOUT it: no in-loop prediction, no "
+        "model-deviation or predicted-safety-zone check by the model\n",
+        plan_path, fp);
   }
   return in;
 }
@@ -227,7 +289,7 @@ class TelemetryRecorder {
 
 int cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::string& plan_path, const ModelArgs& m,
             const std::string& telemetry_path, double run_timeout_s, double poll_s) {
-  auto in = read_upload(plan_path, m);
+  auto in = read_upload(plan_path, m, err);
   const Endpoint endpoint = endpoint_of(g);
   Connection c(endpoint);
   std::unique_ptr<TelemetryRecorder> recorder;
@@ -363,8 +425,15 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   auto* upload = app.add_subcommand("upload", "upload a plan (and its model) to lancio-rt");
   upload->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
   auto* model_opt = upload->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
-  upload->add_option("--model-ref", model_args.model_ref, "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
-      ->excludes(model_opt);
+  auto* model_ref_opt = upload
+                            ->add_option("--model-ref", model_args.model_ref,
+                                         "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
+                            ->excludes(model_opt);
+  upload
+      ->add_flag("--no-model", model_args.no_model,
+                 "upload a plan that names a model without it: no in-loop prediction (refused otherwise)")
+      ->excludes(model_opt)
+      ->excludes(model_ref_opt);
 
   auto* start = app.add_subcommand("start", "run the uploaded plan");
   auto* abort = app.add_subcommand("abort", "stop the running plan (hold position)");
@@ -376,8 +445,13 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   auto* run = app.add_subcommand("run", "upload PLAN, start it, wait for the end, print the outcome");
   run->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
   auto* run_model = run->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
-  run->add_option("--model-ref", model_args.model_ref, "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
-      ->excludes(run_model);
+  auto* run_model_ref = run->add_option("--model-ref", model_args.model_ref,
+                                        "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
+                            ->excludes(run_model);
+  run->add_flag("--no-model", model_args.no_model,
+                "run a plan that names a model without it: no in-loop prediction (refused otherwise)")
+      ->excludes(run_model)
+      ->excludes(run_model_ref);
   run->add_option("--telemetry", telemetry_path, "save the run's telemetry as CSV");
   run->add_option("--run-timeout", run_timeout, "seconds before aborting (default: plan duration + 60)");
   run->add_option("--poll", poll_s, "status poll period, s")->check(CLI::Range(0.001, 10.0));
@@ -517,13 +591,14 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
       return kExitOk;
     }
     if (*upload) {
-      auto in = read_upload(plan_path, model_args);
+      auto in = read_upload(plan_path, model_args, err);
       Connection c(endpoint_of(g));
       return report(g, out, err, c.upload(in.plan_bytes, in.source, in.model_bytes, in.reference));
     }
     if (*run) return cmd_run(g, out, err, plan_path, model_args, telemetry_path, run_timeout, poll_s);
+    if (*status) return cmd_status(g, out, err);
     const std::pair<CLI::App*, command::Type> simple[] = {
-        {start, command::Type::start}, {abort, command::Type::abort}, {status, command::Type::status}, {reset, command::Type::reset}};
+        {start, command::Type::start}, {abort, command::Type::abort}, {reset, command::Type::reset}};
     for (const auto& [sub, type] : simple) {
       if (!*sub) continue;
       Connection c(endpoint_of(g));

@@ -302,6 +302,34 @@ Answer Connection::upload(std::span<const std::uint8_t> plan, command::ModelSour
   return request(command::Type::upload, payload);
 }
 
+Answer Connection::counters(command::Counters& out) {
+  Answer a = request(command::Type::counters);
+  if (!a.accepted()) return a;
+  const auto deadline = std::chrono::steady_clock::now() + timeout_;
+  for (;;) {
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    auto m = receive(std::max(left, std::chrono::milliseconds(1)));
+    if (!m)
+      throw ConnectError("no counters from " + where_ + " within " + std::to_string(timeout_.count()) +
+                         " ms");
+    command::CommandError e;
+    if (m->header.type == command::Type::telemetry) {
+      command::TelemetrySample t;
+      if (command::parse_telemetry(m->payload(), t, e) && m->header.sequence > stream_sequence_) {
+        stream_sequence_ = m->header.sequence;
+        telemetry_.push_back(t);
+      }
+      continue;
+    }
+    if (m->header.type != command::Type::counters_report || m->header.sequence != last_sequence_)
+      throw ProtocolError("expected the counters report from " + where_);
+    if (!command::parse_counters(m->payload(), out, e))
+      throw ProtocolError("bad counters report from " + where_ + ": " + std::string(e.reason));
+    return a;
+  }
+}
+
 std::optional<command::TelemetrySample> Connection::next_telemetry(std::chrono::milliseconds timeout) {
   if (!telemetry_.empty()) {
     auto t = telemetry_.front();

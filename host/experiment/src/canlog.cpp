@@ -8,6 +8,7 @@
 
 #include "internal.hpp"
 #include "lancio/common/candump_log.hpp"
+#include "lancio/common/quote.hpp"
 #include "lancio/host/experiment.hpp"
 
 namespace lancio::experiment {
@@ -47,8 +48,8 @@ RunLog RunLog::parse(std::string_view text, const std::string& file) {
     if (line.empty() || line == "\r") continue;
     const auto parsed = can::parse_candump_line(line);
     if (!parsed) {
-      throw InputError(fmt::format("{}:{}: not a candump -l line ({}): '{}'", file, line_no,
-                                   to_string(parsed.error()), std::string(line.substr(0, 80))));
+      throw InputError(fmt::format("{}:{}: not a candump -l line ({}): {}", file, line_no,
+                                   to_string(parsed.error()), quote_user_text(line)));
     }
     if (parsed->error_frame) continue;
     const auto msg = can::decode(parsed->frame);

@@ -9,6 +9,7 @@
 #include <set>
 #include <sstream>
 
+#include "lancio/common/quote.hpp"
 #include "lancio/host/experiment.hpp"
 
 namespace lancio::experiment {
@@ -160,16 +161,18 @@ std::vector<ReachTarget> parse_targets_csv(std::string_view text, const std::str
     ReachTarget t;
     t.name = fields[0];
     if (!valid_name(t.name))
-      throw InputError(where("name") + ": '" + t.name +
-                       "' is not a target name (1-32 letters, digits, '_', '-', '.'; it names files)");
-    if (!names.insert(t.name).second) throw InputError(where("name") + ": '" + t.name + "' appears twice");
+      throw InputError(where("name") + ": " + quote_user_text(t.name) +
+                       " is not a target name (1-32 letters, digits, '_', '-', '.'; it names files)");
+    if (!names.insert(t.name).second)
+      throw InputError(where("name") + ": " + quote_user_text(t.name) + " appears twice");
     const char* axes[] = {"x", "y", "z"};
     for (std::size_t a = 0; a < 3; ++a) {
       const auto v = number(fields[a + 1]);
-      if (!v) throw InputError(where(axes[a]) + ": '" + fields[a + 1] + "' is not a number");
-      if (!std::isfinite(*v)) throw InputError(where(axes[a]) + ": '" + fields[a + 1] + "' is not finite");
+      if (!v) throw InputError(where(axes[a]) + ": " + quote_user_text(fields[a + 1]) + " is not a number");
+      if (!std::isfinite(*v))
+        throw InputError(where(axes[a]) + ": " + quote_user_text(fields[a + 1]) + " is not finite");
       if (std::abs(*v) > 10.0)
-        throw InputError(where(axes[a]) + ": " + fields[a + 1] +
+        throw InputError(where(axes[a]) + ": " + fmt::format("{:g}", *v) +
                          " m is not a point near the arm (metres, not mm?)");
       t.xyz[a] = *v;
     }
@@ -204,10 +207,12 @@ std::vector<int> parse_horizons(const std::string& text) {
     char* end = nullptr;
     const long v = std::strtol(item.c_str(), &end, 10);
     if (item.empty() || *end != '\0')
-      throw std::invalid_argument("--horizons: '" + item + "' is not a number of steps (e.g. 50,100,200)");
-    if (v < 2 || v > 1000) throw std::invalid_argument("--horizons: " + item + " is outside 2..1000 steps");
+      throw std::invalid_argument("--horizons: " + quote_user_text(item) +
+                                  " is not a number of steps (e.g. 50,100,200)");
+    if (v < 2 || v > 1000)
+      throw std::invalid_argument("--horizons: " + std::to_string(v) + " is outside 2..1000 steps");
     if (std::find(h.begin(), h.end(), v) != h.end())
-      throw std::invalid_argument("--horizons: " + item + " appears twice");
+      throw std::invalid_argument("--horizons: " + std::to_string(v) + " appears twice");
     h.push_back(static_cast<int>(v));
   }
   if (h.empty()) throw std::invalid_argument("--horizons: no horizon (e.g. 50,100,200)");

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "lancio/common/crc32.hpp"
+#include "lancio/common/quote.hpp"
 
 namespace lancio::host {
 
@@ -84,7 +85,8 @@ std::array<plan::JointMode, plan::kJoints> parse_modes(const std::string& text) 
     } else if (f == "t" || f == "torque") {
       modes[j] = plan::JointMode::torque;
     } else {
-      throw ImportError("--modes: joint " + std::to_string(j) + ": '" + f + "' is not v (velocity) or t (torque)");
+      throw ImportError("--modes: joint " + std::to_string(j) + ": " + quote_user_text(f) +
+                        " is not v (velocity) or t (torque)");
     }
   }
   return modes;
@@ -96,7 +98,7 @@ std::array<double, 3> parse_vector3(const std::string& text, const std::string& 
   if (fields.size() != 3) throw ImportError(what + ": expected x,y,z");
   for (int a = 0; a < 3; ++a)
     if (!to_double(fields[a].text, v[a]) || !std::isfinite(v[a]))
-      throw ImportError(what + ": '" + fields[a].text + "' is not a finite number");
+      throw ImportError(what + ": " + quote_user_text(fields[a].text) + " is not a finite number");
   return v;
 }
 
@@ -136,14 +138,14 @@ std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::strin
     std::array<double, 11> v{};
     for (std::size_t i = 0; i < fields.size(); ++i) {
       if (!to_double(fields[i].text, v[i]))
-        throw ImportError(where(name, line_no, fields[i].column) + kColumnNames[i] + ": '" + fields[i].text +
-                          "' is not a number");
+        throw ImportError(where(name, line_no, fields[i].column) + kColumnNames[i] + ": " +
+                          quote_user_text(fields[i].text) + " is not a number");
       if (!std::isfinite(v[i]))
         throw ImportError(where(name, line_no, fields[i].column) + kColumnNames[i] + ": is not finite");
     }
     if (v[0] != static_cast<double>(k))
-      throw ImportError(where(name, line_no, fields[0].column) + "step: expected " + std::to_string(k) + ", got '" +
-                        fields[0].text + "' (steps count 0, 1, 2, ... in order)");
+      throw ImportError(where(name, line_no, fields[0].column) + "step: expected " + std::to_string(k) +
+                        ", got " + quote_user_text(fields[0].text) + " (steps count 0, 1, 2, ... in order)");
     for (int j = 0; j < plan::kJoints; ++j) p->commands[k][j] = v[1 + j];
     p->predicted_palm[k] = columns == 11 ? std::array<double, 3>{v[8], v[9], v[10]} : kSetupPalm;
     p->steps = static_cast<std::uint16_t>(k + 1);

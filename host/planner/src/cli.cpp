@@ -7,6 +7,7 @@
 #include <ostream>
 #include <sstream>
 
+#include "lancio/common/quote.hpp"
 #include "lancio/host/planio.hpp"
 #include "lancio/host/planner.hpp"
 
@@ -38,7 +39,7 @@ std::array<bool, 7> parse_joints(const std::string& text) {
     char* end = nullptr;
     const long j = std::strtol(item.c_str(), &end, 10);
     if (item.empty() || *end != '\0' || j < 0 || j > 6)
-      throw Usage(fmt::format("--joints: '{}' is not a joint 0..6", item));
+      throw Usage(fmt::format("--joints: {} is not a joint 0..6", quote_user_text(item)));
     on[static_cast<std::size_t>(j)] = true;
   }
   return on;
@@ -84,7 +85,8 @@ std::vector<int> parse_knots_list(const std::string& text) {
     char* end = nullptr;
     const long k = std::strtol(item.c_str(), &end, 10);
     if (item.empty() || *end != '\0' || k < 0 || k == 1 || k > plan::kMaxSteps)
-      throw Usage(fmt::format("--knots-list: '{}' is not 0 (per step) or a knot count of at least 2", item));
+      throw Usage(fmt::format("--knots-list: {} is not 0 (per step) or a knot count of at least 2",
+                              quote_user_text(item)));
     knots.push_back(static_cast<int>(k));
   }
   if (knots.empty()) throw Usage("--knots-list: empty");

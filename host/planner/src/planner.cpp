@@ -10,6 +10,7 @@
 #include <toml++/toml.h>
 
 #include "costs.hpp"
+#include "lancio/common/quote.hpp"
 
 namespace lancio::planner {
 namespace {
@@ -175,7 +176,7 @@ Algorithm parse_algorithm(const std::string& name) {
   if (name == "ccsaq") return Algorithm::ccsaq;
   if (name == "mma") return Algorithm::mma;
   if (name == "lbfgs") return Algorithm::lbfgs;
-  throw PlanRefused("algorithm: '" + name + "' is not one of slsqp, ccsaq, mma, lbfgs");
+  throw PlanRefused("algorithm: " + quote_user_text(name) + " is not one of slsqp, ccsaq, mma, lbfgs");
 }
 
 std::string to_string(Algorithm a) {

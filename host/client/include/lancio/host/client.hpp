@@ -80,6 +80,11 @@ class Connection {
   Answer upload(std::span<const std::uint8_t> plan, command::ModelSource source = command::ModelSource::none,
                 std::span<const std::uint8_t> model = {}, std::uint64_t model_reference = 0);
 
+  // The `counters` request: its answer (result and status, as `status`) and, when accepted, what the
+  // controller dropped or refused since it started. A controller older than this request answers `malformed`
+  // and closes the connection: ConnectError / ProtocolError then, as for any other failure.
+  Answer counters(command::Counters& out);
+
   // After request(subscribe): the next telemetry record, or nullopt if none arrived within timeout.
   std::optional<command::TelemetrySample> next_telemetry(std::chrono::milliseconds timeout);
 
