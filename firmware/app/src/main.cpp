@@ -79,6 +79,9 @@ struct AppOptions {
   std::string telemetry_csv;
   std::string log_can;
   int lockstep_timeout_ms = 1000;
+  // Command server connections (CommandServerConfig).
+  double first_message_timeout_s = 5, idle_timeout_s = 300;
+  int max_clients = 32, reserved_clients = 8;
   int rt_priority = 80;
   int cpu = -1;
   bool lock_memory = true;
@@ -149,10 +152,20 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     o.lockstep_timeout_ms = static_cast<int>(v);
   }
   if (const auto* t = section(root, "server")) {
-    check_keys(*t, "server", {"socket", "listen", "key"});
+    check_keys(*t, "server",
+               {"socket", "listen", "key", "first_message_timeout_s", "idle_timeout_s", "max_clients",
+                "reserved_clients"});
     read_value(*t, "socket", o.socket_path, "server");
     read_value(*t, "listen", o.listen, "server");
     read_value(*t, "key", o.key_path, "server");
+    read_value(*t, "first_message_timeout_s", o.first_message_timeout_s, "server");
+    read_value(*t, "idle_timeout_s", o.idle_timeout_s, "server");
+    std::int64_t v = o.max_clients;
+    read_value(*t, "max_clients", v, "server");
+    o.max_clients = static_cast<int>(v);
+    v = o.reserved_clients;
+    read_value(*t, "reserved_clients", v, "server");
+    o.reserved_clients = static_cast<int>(v);
   }
   if (const auto* t = section(root, "telemetry")) {
     check_keys(*t, "telemetry", {"file", "csv"});
@@ -192,8 +205,10 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     read_value(*t, "close_speed_deg_s", c.hand_close_speed_deg_s, "hand");
   }
   if (const auto* t = section(root, "safety")) {
-    check_keys(*t, "safety", {"zone_x", "zone_y", "zone_z", "silence_ticks", "model_deviation_m", "require_tracker",
-                              "tracker_silence_ticks", "fault_on_error_warning", "tx_fail_ticks"});
+    check_keys(*t, "safety",
+               {"zone_x", "zone_y", "zone_z", "silence_ticks", "model_deviation_m", "require_tracker",
+                "tracker_silence_ticks", "fault_on_error_warning", "tx_fail_ticks", "implausible_readings",
+                "reading_speed_factor", "reading_slack_deg", "palm_max_speed_m_s", "palm_slack_m"});
     std::array<double, 2> z{c.zone_x_min, c.zone_x_max};
     read_array(*t, "zone_x", z, "safety");
     c.zone_x_min = z[0], c.zone_x_max = z[1];
@@ -215,6 +230,13 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     v = c.tx_fail_ticks;
     read_value(*t, "tx_fail_ticks", v, "safety");
     c.tx_fail_ticks = static_cast<int>(v);
+    v = c.implausible_readings;
+    read_value(*t, "implausible_readings", v, "safety");
+    c.implausible_readings = static_cast<int>(v);
+    read_value(*t, "reading_speed_factor", c.reading_speed_factor, "safety");
+    read_value(*t, "reading_slack_deg", c.reading_slack_deg, "safety");
+    read_value(*t, "palm_max_speed_m_s", c.palm_max_speed_m_s, "safety");
+    read_value(*t, "palm_slack_m", c.palm_slack_m, "safety");
   }
   if (const auto* t = section(root, "setup")) {
     check_keys(*t, "setup", {"speed_deg_s", "tolerance_deg", "settle_ticks", "timeout_s", "configure_timeout_s"});
@@ -227,7 +249,7 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     read_value(*t, "configure_timeout_s", c.configure_timeout_s, "setup");
   }
   if (const auto* t = section(root, "discovery")) {
-    check_keys(*t, "discovery", {"timeout_ms", "tries", "check_board_types"});
+    check_keys(*t, "discovery", {"timeout_ms", "tries", "check_board_types", "listen_ms"});
     std::int64_t v = c.discovery_timeout_ms;
     read_value(*t, "timeout_ms", v, "discovery");
     c.discovery_timeout_ms = static_cast<int>(v);
@@ -235,6 +257,9 @@ void load_config(const std::string& path, AppOptions& o, rt::RtConfig& c) {
     read_value(*t, "tries", v, "discovery");
     c.discovery_tries = static_cast<int>(v);
     read_value(*t, "check_board_types", c.check_board_types, "discovery");
+    v = c.foreign_master_listen_ms;
+    read_value(*t, "listen_ms", v, "discovery");
+    c.foreign_master_listen_ms = static_cast<int>(v);
   }
 }
 
@@ -251,6 +276,24 @@ void validate_config(const AppOptions& o, const rt::RtConfig& c) {
   }
   if (!(c.zone_y_min < c.zone_y_max)) fail("safety.zone_y: min must be below max");
   if (c.silence_ticks < 1) fail("safety.silence_ticks: must be >= 1");
+  if (c.implausible_readings < 1 || c.implausible_readings > 1000)
+    fail("safety.implausible_readings: must be 1..1000");
+  if (!(c.reading_speed_factor >= 1 && c.reading_speed_factor <= 100))
+    fail("safety.reading_speed_factor: must be 1..100");
+  if (!(c.reading_slack_deg >= 0 && c.reading_slack_deg <= 90))
+    fail("safety.reading_slack_deg: must be 0..90");
+  if (!(c.palm_max_speed_m_s > 0 && c.palm_max_speed_m_s <= 100))
+    fail("safety.palm_max_speed_m_s: must be in (0, 100]");
+  if (!(c.palm_slack_m >= 0 && c.palm_slack_m <= 1)) fail("safety.palm_slack_m: must be 0..1");
+  if (c.foreign_master_listen_ms < 0 || c.foreign_master_listen_ms > 60000)
+    fail("discovery.listen_ms: must be 0..60000");
+  if (!(o.first_message_timeout_s > 0 && o.first_message_timeout_s <= 3600))
+    fail("server.first_message_timeout_s: must be in (0, 3600]");
+  if (!(o.idle_timeout_s >= 0 && o.idle_timeout_s <= 86400))
+    fail("server.idle_timeout_s: must be 0..86400 (0: no limit)");
+  if (o.max_clients < 2 || o.max_clients > 1024) fail("server.max_clients: must be 2..1024");
+  if (o.reserved_clients < 1 || o.reserved_clients >= o.max_clients)
+    fail("server.reserved_clients: must be 1..max_clients - 1");
   if (!(c.setup_speed_deg_s > 0)) fail("setup.speed_deg_s: must be > 0");
   if (!o.listen.empty() && o.key_path.empty()) fail("--listen needs --key FILE (TCP is signed with HMAC)");
   if (o.exit_after_plan && o.plan_path.empty()) fail("--exit-after-plan needs --plan FILE");
@@ -367,6 +410,10 @@ int run(const AppOptions& o, rt::RtConfig config) {
     sc.tcp_listen = o.listen;
     sc.key_path = o.key_path;
     sc.limits = config.plan_limits();
+    sc.first_message_timeout = std::chrono::milliseconds(static_cast<long>(o.first_message_timeout_s * 1000));
+    sc.idle_timeout = std::chrono::milliseconds(static_cast<long>(o.idle_timeout_s * 1000));
+    sc.max_clients = o.max_clients;
+    sc.reserved_clients = o.reserved_clients;
     // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from our
     // own wall clock refuses any signed message recorded before this start (a host whose clock is behind is told
     // so by the "replayed sequence" reason: keep both clocks on NTP).
@@ -512,13 +559,21 @@ int run(const AppOptions& o, rt::RtConfig config) {
   can_writer.stop();
   rt::StatusReport s;
   controller->fill_status(s);
-  std::fprintf(stderr,
-               "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written / %llu "
-               "dropped, CAN log drops %llu\n",
-               static_cast<unsigned long long>(s.tick), std::string(rt::to_string(controller->state())).c_str(),
-               std::string(rt::to_string(s.fault)).c_str(), s.fault_reason[0] ? ": " : "", s.fault_reason,
-               static_cast<unsigned long long>(s.overruns), static_cast<unsigned long long>(telemetry.written()),
-               static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops));
+  std::fprintf(
+      stderr,
+      "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written / "
+      "%llu "
+      "dropped, CAN log drops %llu; implausible readings dropped: %llu joint, %llu palm, %llu status; "
+      "foreign "
+      "master frames %llu; resent commands %llu\n",
+      static_cast<unsigned long long>(s.tick), std::string(rt::to_string(controller->state())).c_str(),
+      std::string(rt::to_string(s.fault)).c_str(), s.fault_reason[0] ? ": " : "", s.fault_reason,
+      static_cast<unsigned long long>(s.overruns), static_cast<unsigned long long>(telemetry.written()),
+      static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops),
+      static_cast<unsigned long long>(s.implausible_joint),
+      static_cast<unsigned long long>(s.implausible_palm),
+      static_cast<unsigned long long>(s.unconfirmed_status),
+      static_cast<unsigned long long>(s.foreign_frames), static_cast<unsigned long long>(s.resent_commands));
   return exit_code;
 }
 
