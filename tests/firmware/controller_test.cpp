@@ -353,6 +353,19 @@ TEST(Faults, BusOff) {
   expect_fault(rig, rt::FaultCode::bus_off);
 }
 
+TEST(Faults, ABoardThatReportsBusOffOnceAndFallsSilentIsBusOff) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->can_status_ = 0x07;  // one last STATUS saying bus-off, then nothing (as lancio-sim --bus-off-at)
+  rig.robot->step(0);
+  rig.robot->muted_.fill(true);
+  rig.ticks(4);
+  expect_fault(rig, rt::FaultCode::bus_off);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("reported its CAN controller bus-off"),
+            std::string::npos);
+}
+
 TEST(Faults, BoardReportsBusOff) {
   Rig rig;
   rig.to_ready();
@@ -629,6 +642,28 @@ TEST(Plausibility, ASingleStatusWithFaultBitsIsNotABoardFault) {
   }
   expect_fault(rig, rt::FaultCode::implausible_reading);
   EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("board 3"), std::string::npos);
+}
+
+TEST(Plausibility, AResetRelearnsWhereTheArmIs) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->muted_[0] = true;
+  rig.ticks(4);
+  ASSERT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::board_silent);
+  // While the fault is latched the arm is put elsewhere (moved by hand, a board restarted): its readings
+  // jump.
+  rig.robot->muted_[0] = false;
+  rig.robot->q_[0] = rig.robot->target_[0] = -50;
+  rig.robot->q_[1] = rig.robot->target_[1] = 45;
+  rig.ticks(5);
+  EXPECT_GT(rig.c->boards().plausibility().implausible_joint, 0u);
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(20);
+  ASSERT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_NEAR(rig.c->boards().joint(0).position_deg, -50, 0.1);
+  EXPECT_NEAR(rig.c->boards().joint(1).position_deg, 45, 0.1);
+  start_plan(rig, make_plan(50));  // the setup move brings it back
 }
 
 // ---- another bus master

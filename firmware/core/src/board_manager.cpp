@@ -174,6 +174,22 @@ void BoardManager::refresh_seen(std::uint64_t tick) {
   last_palm_tick_ = tick;
 }
 
+void BoardManager::relearn_readings() {
+  for (int j = 0; j < can::kArmJoints; ++j) {
+    joints_[j].position_known = false;
+    joints_[j].implausible_streak = 0;
+    candidate_valid_[j] = false;
+  }
+  palm_valid_ = palm_candidate_valid_ = false;
+  palm_streak_ = 0;
+  for (auto& b : boards_) b.status_streak = 0;
+}
+
+bool BoardManager::reported_bus_off(std::uint8_t board) const {
+  constexpr std::uint8_t kBoardCanBusOff = 0x04;  // STATUS can_status
+  return status_raw_valid_[board - 1] && (status_raw_[board - 1].can_status & kBoardCanBusOff) != 0;
+}
+
 void BoardManager::drain(can::Bus& bus, CanLogRing* log) {
   for (int batch = 0; batch < 64; ++batch) {  // bounded: at most 4096 frames per call
     const auto got = bus.receive(std::span<can::Frame>(rx_), std::span<can::RxMeta>(rx_meta_));

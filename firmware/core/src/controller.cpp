@@ -51,7 +51,7 @@ bool Controller::boards_streaming() const {
     if (!bs.position_seen || bs.last_position_tick <= configure_tick_ || !bs.status_seen) return false;
   }
   for (int j = 0; j < can::kAllJoints; ++j)
-    if (boards_.joint(j).mode != can::ControlMode::position) return false;
+    if (boards_.joint(j).mode != can::ControlMode::position || !boards_.joint(j).position_known) return false;
   return true;
 }
 
@@ -109,6 +109,13 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
             const JointState& a1 = boards_.joint(can::joint_of(b, 1));
             if (!bs.position_seen || bs.last_position_tick <= configure_tick_) {
               (void)supervisor_.latch(FaultCode::configuration, tick_, "board %u sent no POSITION frame within %.1f s of its configuration", b, config_.configure_timeout_s);
+              break;
+            }
+            if (!a0.position_known || !a1.position_known) {
+              (void)supervisor_.latch(
+                  FaultCode::configuration, tick_,
+                  "board %u sent no plausible POSITION within %.1f s of its configuration", b,
+                  config_.configure_timeout_s);
               break;
             }
             if (!bs.status_seen || a0.mode != can::ControlMode::position || a1.mode != can::ControlMode::position) {
@@ -352,6 +359,7 @@ Response Controller::handle(const Request& request) {
         boards_.append_configuration(tx_);
         (void)transmit();
         (void)boards_.consume_events();
+        boards_.relearn_readings();
         executor_.configured(tick_);
         tx_failures_ = 0;
         state_ = State::configuring;

@@ -67,8 +67,15 @@ bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick) {
       ok = false;
     }
     if (tick >= bs.last_position_tick && tick - bs.last_position_tick >= static_cast<std::uint64_t>(config_.silence_ticks)) {
-      latch(FaultCode::board_silent, tick, "board %u (joints %d-%d) sent no POSITION frame for %llu ticks", b,
-            can::joint_of(b, 0), can::joint_of(b, 1), static_cast<unsigned long long>(tick - bs.last_position_tick));
+      // A board that reports bus-off in a STATUS and then falls silent confirms it by its silence.
+      if (boards.reported_bus_off(b))
+        latch(FaultCode::bus_off, tick,
+              "board %u reported its CAN controller bus-off, then no POSITION for %llu ticks", b,
+              static_cast<unsigned long long>(tick - bs.last_position_tick));
+      else
+        latch(FaultCode::board_silent, tick, "board %u (joints %d-%d) sent no POSITION frame for %llu ticks",
+              b, can::joint_of(b, 0), can::joint_of(b, 1),
+              static_cast<unsigned long long>(tick - bs.last_position_tick));
       ok = false;
     }
   }

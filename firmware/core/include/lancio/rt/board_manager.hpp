@@ -109,6 +109,12 @@ class BoardManager {
   void set_stamp_tick(std::uint64_t tick) { stamp_tick_ = tick; }
   // Real-time safe. Marks every board as seen at `tick` (a grace period after configure or reset).
   void refresh_seen(std::uint64_t tick);
+  // Real-time safe. Forgets what the readings were (a reset: the arm may have been moved by hand, a board
+  // restarted): the next arm joint and PALM readings are taken once two in a row agree, as at start.
+  void relearn_readings();
+  // Real-time safe. Whether the last STATUS of a board said bus-off and no later one contradicted it yet (a
+  // board that goes bus-off says so once, then falls silent).
+  bool reported_bus_off(std::uint8_t board) const;
   // Real-time safe. Receives every pending frame (batches of 64) into the state; logs them if log is set.
   void drain(can::Bus& bus, CanLogRing* log);
   // Real-time safe. One frame into the state.

@@ -1,0 +1,21 @@
+# The fault campaign (docs/reliability.md): HIL cases that inject one fault each into lancio-sim / lancio-rt /
+# the bus / the command server, check lancio-rt's reaction, and check that once the fault cleared `lancio reset`
+# and a new plan run to the end. ctest label `faults` (and `hil`: each runs through hil/with-vcan, lockstep).
+# Each script sources tests/rt_hil/common.sh and tests/faults/lib.sh. Args: SIM RT CLI PYTHON [case args].
+#   ctest --test-dir build -L faults          LANCIO_RT_HIL_KEEP=1 keeps each case's files
+# tests/faults/soak.sh (not registered) runs back-to-back plans on a lossy bus for a given time.
+include(${PROJECT_SOURCE_DIR}/cmake/LancioHil.cmake)
+if(NOT LANCIO_RT_HIL_PYTHON)
+  message(STATUS "tests/faults: no python3: the fault cases are not registered")
+  return()
+endif()
+
+set(_args $<TARGET_FILE:lancio-sim> $<TARGET_FILE:lancio-rt> $<TARGET_FILE:lancio> ${LANCIO_RT_HIL_PYTHON})
+set(_dir ${CMAKE_CURRENT_SOURCE_DIR})
+function(lancio_fault_case name)
+  lancio_add_hil_test(NAME faults_${name} TIMEOUT 120 LABELS faults COMMAND bash ${ARGN})
+endfunction()
+
+lancio_fault_case(drop_1 ${_dir}/noisy_bus.sh ${_args} drop 0.01)
+lancio_fault_case(drop_5 ${_dir}/noisy_bus.sh ${_args} drop 0.05)
+lancio_fault_case(corrupt_1 ${_dir}/noisy_bus.sh ${_args} corrupt 0.01)
