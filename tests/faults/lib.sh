@@ -6,6 +6,11 @@ FAULTS=$(cd "$(dirname "$0")" && pwd)
 TOOL=("$PY" -B "$FAULTS/fault_tool.py")
 
 measured() { log "measured: $*"; }
+# since T0: seconds (2 decimals) from the $EPOCHREALTIME value T0 to now.
+since() {
+  local now=${EPOCHREALTIME/[.,]/} start=${1/[.,]/}
+  printf '%d.%02d' $(((now - start) / 1000000)) $((((now - start) / 10000) % 100))
+}
 
 # status: `lancio status --json` into $DIR/status.json; status_has TEXT: it contains TEXT.
 status() { lancio --json status >"$DIR/status.json" || fail "lancio status failed: $(<"$DIR/status.json")"; }
@@ -13,7 +18,17 @@ status_has() {
   status
   [[ "$(<"$DIR/status.json")" == *"$1"* ]]
 }
-state() { json_get "$DIR/status.json" state; }
+# state [FILE]: lancio-rt's state in a `lancio --json` answer (default the last status; the ball has a "state" too).
+state() {
+  local line
+  while IFS= read -r line; do
+    if [[ $line =~ \"state\":\ \"(boot|discovering|configuring|ready|running|holding|fault|stopped)\" ]]; then
+      echo "${BASH_REMATCH[1]}"
+      return 0
+    fi
+  done <"${1:-$DIR/status.json}"
+  return 1
+}
 
 # wait_state STATE SECONDS: until lancio-rt reports STATE (ready|holding|running|fault...).
 wait_state() {
@@ -61,12 +76,28 @@ recover() {
   run_plan short
 }
 
-# restart_sim [flags]: the simulator is killed (-9) and a fresh one started (its arm at the setup posture).
+# wait_ticking: until lancio-rt's loop has run 5 more ticks (in lockstep: it gets TICK_DONEs again).
+wait_ticking() {
+  status
+  local t0 deadline=$((SECONDS + 30))
+  t0=$(json_get "$DIR/status.json" tick)
+  until status && (($(json_get "$DIR/status.json" tick) > t0 + 5)); do
+    ((SECONDS < deadline)) || fail "lancio-rt's loop is not ticking (tick $t0)"
+    snooze 0.1
+  done
+}
+
+# restart_sim [flags]: the simulator is killed (-9) and a fresh one started (its arm at the setup posture); returns
+# once lancio-rt ticks with it.
 restart_sim() {
-  [[ -n "$SIM_PID" ]] && kill -9 "$SIM_PID" 2>/dev/null && wait "$SIM_PID" 2>/dev/null
+  if [[ -n "$SIM_PID" ]]; then
+    kill -9 "$SIM_PID" 2>/dev/null || true
+    wait "$SIM_PID" 2>/dev/null || true
+  fi
   SIM_PID=""
   [[ -f "$DIR/sim.out" ]] && mv "$DIR/sim.out" "$DIR/sim.before.out"
   start_sim "$@"
+  wait_ticking
 }
 
 # sim_ignored REASON: how many frames the (stopped) simulator ignored for REASON (0 if none), from its summary.
@@ -81,6 +112,15 @@ expect_no_wrong_mode() {
   n=$(sim_ignored wrong_mode)
   measured "lancio-sim wrong_mode frames: $n"
   [[ $n -eq 0 ]] || fail "lancio-sim ignored $n frames as wrong_mode (commands that do not match the boards' modes)"
+}
+# expect_modes_after_reset: a simulator restarted while lancio-rt was faulted also counts the fault reaction's
+# zero-velocity commands that reached it before its boards' STATUS told lancio-rt their mode (the restart is
+# invisible until then). What must hold is that from the reset on every command matches the boards' modes: checked
+# on lancio-rt's CAN log (lancio-rt must run with --log-can DIR/can.log, and be stopped); the simulator's count
+# is printed.
+expect_modes_after_reset() {
+  measured "lancio-sim (the restarted one) wrong_mode frames, the reset and before: $(sim_ignored wrong_mode)"
+  "$PY" -B "$FAULTS/check.py" modes_after_reset "$DIR/can.log" || fail "commands after the reset that do not match the boards' modes"
 }
 
 # counters: `lancio status --json`'s counters, one line.

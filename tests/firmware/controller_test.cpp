@@ -730,6 +730,31 @@ TEST(Modes, AfterAFaultAndAResetEveryCommandMatchesTheBoardsModes) {
   EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";
 }
 
+TEST(Modes, BoardsRestartedDuringAFaultGetNoVelocityCommands) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  rig.robot->muted_[0] = true;
+  rig.ticks(4);
+  ASSERT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::board_silent);
+  // The boards restart (a new lancio-sim, a power cycle): position mode, holding where they are.
+  rig.robot->muted_[0] = false;
+  for (int j = 0; j < 16; ++j) {
+    rig.robot->modes_[j] = can::ControlMode::position;
+    rig.robot->target_[j] = rig.robot->q_[j];
+  }
+  const auto before = rig.robot->wrong_mode_;
+  rig.ticks(2);  // until their STATUS is confirmed, the fault reaction still sends zero velocity (ignored)
+  const auto settled = rig.robot->wrong_mode_;
+  EXPECT_LE(settled - before, 14u);
+  rig.ticks(50);
+  EXPECT_EQ(rig.robot->wrong_mode_, settled) << "zero-velocity commands to boards that report position mode";
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(20);
+  start_plan(rig, make_plan(50));
+  EXPECT_EQ(rig.robot->wrong_mode_, settled);
+}
+
 TEST(Modes, ALostModeSwitchIsSentAgain) {
   Rig rig;
   rig.to_ready();

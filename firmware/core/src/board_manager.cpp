@@ -280,6 +280,7 @@ void BoardManager::ingest_status(const can::StatusFrame& s) {
     for (std::uint8_t a = 0; a < 2; ++a) {
       JointState& js = joints_[can::joint_of(s.board, a)];
       js.status_known = true;
+      js.status_tick = stamp_tick_;
       js.mode = s.axis[a].mode;
       js.fault = s.axis[a].fault;
     }

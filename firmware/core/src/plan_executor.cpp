@@ -78,7 +78,7 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
   for (int j = 0; j < can::kArmJoints; ++j) {
     const double dist = std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg);
     const double speed = duration > 0 ? std::fmax(dist / duration, 0.5) : config_.setup_speed_deg_s;
-    if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    if (in_velocity_mode(j, boards)) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
     modes_[j] = can::ControlMode::position;
     mode_tick_[j] = tick;
@@ -167,6 +167,14 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
   }
 }
 
+bool PlanExecutor::in_velocity_mode(int j, const BoardManager& boards) const {
+  const JointState& js = boards.joint(j);
+  if (js.status_known && js.mode == can::ControlMode::velocity) return true;
+  if (modes_[j] != can::ControlMode::velocity) return false;
+  // Two ticks for the switch to reach the board and its STATUS to come back.
+  return !(js.status_known && js.status_tick > mode_tick_[j] + 2);
+}
+
 void PlanExecutor::position_hold(int j, const BoardManager& boards, TxBuffer& tx) {
   tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
   modes_[j] = can::ControlMode::position;
@@ -177,7 +185,7 @@ void PlanExecutor::position_hold(int j, const BoardManager& boards, TxBuffer& tx
 
 void PlanExecutor::hold(const BoardManager& boards, TxBuffer& tx) {
   for (int j = 0; j < can::kArmJoints; ++j) {
-    if (modes_[j] == can::ControlMode::velocity) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    if (in_velocity_mode(j, boards)) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     position_hold(j, boards, tx);
   }
   phase_ = phase_ == Phase::execute || phase_ == Phase::final_hold ? Phase::final_hold : Phase::none;
@@ -185,7 +193,7 @@ void PlanExecutor::hold(const BoardManager& boards, TxBuffer& tx) {
 
 void PlanExecutor::fault_reaction(const BoardManager& boards, TxBuffer& tx) {
   for (int j = 0; j < can::kArmJoints; ++j) {
-    if (modes_[j] == can::ControlMode::velocity)
+    if (in_velocity_mode(j, boards))
       tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     else if (modes_[j] == can::ControlMode::torque)
       position_hold(j, boards, tx);

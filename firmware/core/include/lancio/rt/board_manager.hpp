@@ -50,6 +50,7 @@ struct JointState {
   double velocity_deg_s = 0;
   std::int32_t torque_raw = 0;
   bool status_known = false;
+  std::uint64_t status_tick = 0;  // the tick a STATUS of the board last confirmed mode and fault
   can::ControlMode mode = can::ControlMode::idle;
   std::uint8_t fault = 0;
 };

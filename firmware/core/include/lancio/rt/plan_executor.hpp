@@ -43,8 +43,10 @@ class PlanExecutor {
   // Real-time safe. Holds every arm joint where it is: zero velocity to velocity-mode joints, then position mode
   // and POSITION_MOVE to the measured position. Ends any motion (phase final_hold when a plan was running).
   void hold(const BoardManager& boards, TxBuffer& tx);
-  // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called), position
-  // mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion.
+  // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called),
+  // position mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion. A
+  // joint whose board has confirmed another mode since it was commanded velocity mode gets no VELOCITY_MOVE
+  // (the board would ignore it as wrong_mode).
   void fault_reaction(const BoardManager& boards, TxBuffer& tx);
   // Real-time safe. The board configuration (BoardManager::append_configuration, at start and on reset) put
   // every joint in position mode: what the executor believes it commanded must say so too.
@@ -69,6 +71,9 @@ class PlanExecutor {
 
  private:
   void position_hold(int joint, const BoardManager& boards, TxBuffer& tx);
+  // Whether the joint may be moving in velocity mode: commanded so, unless its board has since confirmed
+  // another mode (it missed the switch, or restarted), or reported so by its board.
+  bool in_velocity_mode(int joint, const BoardManager& boards) const;
 
   RtConfig config_{};
   const plan::Plan* plan_ = nullptr;
