@@ -2,7 +2,8 @@
 # Fault case: a lossy or corrupting bus. lancio-sim --drop P (each robot frame, to and from the boards, lost with
 # probability P) or --corrupt P (one bit of a frame the boards send flipped, probability P), for the whole run.
 # Must happen: three plans of 1 s run to the end one after the other (with --drop 0.05 a board may be silent for
-# the 3 ticks board_silent needs: then that fault, `lancio reset`, and the next plan runs to the end). Prints
+# the 3 ticks board_silent needs, during a plan or while holding: then that fault, `lancio reset`, and the next
+# try; three of at most 12 run to the end). Prints
 # what the simulator dropped or corrupted and what lancio-rt dropped, resent and counted.
 # Args: SIM RT CLI PYTHON drop|corrupt P.
 source "$(dirname "$0")/../rt_hil/common.sh"
@@ -17,29 +18,34 @@ write_plan_csv "$DIR/second.csv" 100 -5 5 5 10 5 5 5
 start_sim "--$KIND" "$P"
 start_rt --socket "$SOCK" --log-can "$DIR/can.log"
 wait_ready
-done_plans=0 faults=0
-for k in 1 2 3; do
+# Three plans to the end; with --drop 0.05 up to 12 tries (each fault, board_silent only, is reset).
+done_plans=0 faults=0 k=0
+tries=3
+[[ $KIND == drop && $P != 0.01 ]] && tries=12
+while ((done_plans < 3 && k < tries)); do
+  k=$((k + 1))
   rc=0
   lancio --json run "$DIR/second.plan" >"$DIR/run$k.json" 2>&1 || rc=$?
   outcome=$(json_get "$DIR/run$k.json" outcome || echo "none")
   if [[ $rc -eq 0 && $outcome == done ]]; then
-    ((done_plans += 1))
+    done_plans=$((done_plans + 1))
     log "plan $k ran to the end: $(json_get "$DIR/run$k.json" ticks) ticks"
     continue
   fi
+  # A fault during the plan (outcome fault), or latched while holding before it (the upload refused).
   fault=$(json_get "$DIR/run$k.json" fault || echo "?")
-  [[ $KIND == drop && $P != 0.01 && $outcome == fault && $fault == board_silent ]] ||
-    fail "plan $k: outcome $outcome, fault $fault: $(<"$DIR/run$k.json")"
-  ((faults += 1))
-  log "plan $k: fault board_silent (a board's POSITION frames lost 3 ticks in a row): $(json_get "$DIR/run$k.json" fault_reason)"
-  recover
+  [[ $tries -gt 3 && $fault == board_silent ]] || fail "plan $k: outcome $outcome, fault $fault: $(<"$DIR/run$k.json")"
+  faults=$((faults + 1))
+  log "plan $k ($outcome): fault board_silent (a board's POSITION frames lost 3 ticks in a row): $(json_get "$DIR/run$k.json" fault_reason)"
+  lancio --json reset >"$DIR/reset.json" || fail "lancio reset refused: $(<"$DIR/reset.json")"
+  wait_state holding 30
 done
-measured "plans run to the end: $done_plans of 3, faults: $faults"
+((done_plans == 3)) || fail "only $done_plans plans ran to the end in $k tries"
+measured "plans run to the end: $done_plans of $k, faults: $faults (board_silent, each reset)"
 measured "lancio-rt counters: $(counters)"
 stop_rt
 stop_sim
 summary=$(grep 'lancio-sim: mode=' "$DIR/sim.out" | tail -n 1)
 measured "lancio-sim: ${summary#*frames_in=}"
 [[ $KIND == corrupt ]] && expect_no_wrong_mode
-[[ $KIND == corrupt || $P == 0.01 ]] && ((done_plans != 3)) && fail "only $done_plans of 3 plans ran to the end"
 exit 0

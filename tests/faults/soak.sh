@@ -11,7 +11,16 @@ source "$(dirname "$0")/lib.sh"
 DURATION=${5:?seconds} DROP=${6:-0.01}
 CASE=soak
 
-rss_kb() { local k v _; while read -r k v _; do [[ $k == VmRSS: ]] && echo "$v"; done <"/proc/$RT_PID/status"; }
+rss_kb() {
+  local k v _
+  while read -r k v _; do
+    if [[ $k == VmRSS: ]]; then
+      echo "$v"
+      return 0
+    fi
+  done <"/proc/$RT_PID/status"
+  echo "?"
+}
 write_plan_csv "$DIR/soak.csv" 100 -5 5 5 10 5 5 5
 "$CLI" plan import "$DIR/soak.csv" --out "$DIR/soak.plan" >/dev/null
 start_sim --drop "$DROP"
@@ -40,7 +49,7 @@ while ((SECONDS < end)); do
     wait_state holding 30
   fi
   n=$(json_get "$DIR/run.json" records || echo 0) d=$(json_get "$DIR/run.json" dropped || echo 0)
-  ((records += n, lost += d))
+  records=$((records + n)) lost=$((lost + d))
   ((plans % 50 == 0)) && log "soak: $plans plans, $ran to the end, $faults faults, VmRSS $(rss_kb) kB"
 done
 rss1=$(rss_kb)
