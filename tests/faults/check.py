@@ -1,78 +1,76 @@
 #!/usr/bin/env python3
-"""Assertions of the fault cases on lancio-rt's telemetry CSV (--telemetry-csv); standard library only.
+"""Assertions of the fault cases on what fault_tool.py measured. Prints the figures; exits 1 when one fails.
 
-  check.py delay A.csv B.csv N     B ran the same plan as A with lancio-sim --delay-ticks N: while the plan runs,
-                                   B's measured joints at plan step s are A's at step s - N (the state comes N
-                                   ticks late), and not A's at step s (the delay is real)
-  check.py realtime RT.csv STEPS OVERRUNS
-                                   a realtime run: the plan's STEPS steps ran, in order, one per tick, no fault,
-                                   at the wall clock's pace: (STEPS - 2) x 10 ms <= duration <=
-                                   (STEPS + OVERRUNS) x 10 ms (a tick wakes less than a period late)
+  check.py kill_rt TICKS.jsonl SPEED_DEG_S MAX_TICKS
+      After lancio-rt was killed: the joint, commanded at SPEED_DEG_S, below 10 % of it within MAX_TICKS ticks
+      of simulated time, and stays there.
+  check.py modes_after_reset CAN.log
+      From the last configuration lancio-rt sent (the reset's: every joint to position mode) on, every motion
+      command it sent matches the mode its own SET_CONTROL_MODEs left the axis in (as lancio-sim would count
+      them: VELOCITY_MOVE outside velocity mode, POSITION_MOVE outside position mode, SET_DESIRED_TORQUE outside
+      torque mode are wrong_mode). Valid on a bus that loses nothing.
 """
-import csv
+import json
+import os
 import sys
 
-FAILURES = []
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'rt_hil'))
+import canlog  # noqa: E402
 
 
-def check(ok, what):
-    print(("ok    " if ok else "FAIL  ") + what)
-    if not ok:
-        FAILURES.append(what)
-    return ok
+def kill_rt(path, speed, max_ticks):
+    rows = [json.loads(line) for line in open(path)]
+    v = [r['velocity_deg_s'] for r in rows]
+    if not rows or any(x is None for x in v):
+        print(f"FAIL  no VELOCITY frame of the joint in every tick ({len(rows)} ticks)")
+        return 1
+    slow = [k for k, x in enumerate(v, start=1) if abs(x) < 0.1 * speed]
+    print("      measured: velocity (deg/s) in the ticks after kill -9: " + ", ".join(f"{x:.1f}" for x in v))
+    first = slow[0] if slow else None
+    print(f"      measured: below {0.1 * speed:.1f} deg/s from tick {first} after the kill "
+          f"({first * 10 if first else None} ms of simulated time); moving at {max(abs(x) for x in v[:3]):.1f} deg/s "
+          f"before the watchdog")
+    ok = first is not None and first <= max_ticks and all(abs(x) < 0.1 * speed for x in v[first - 1:])
+    ok = ok and abs(v[0]) > 0.5 * speed  # still moving right after the kill: the boards, not luck, stopped it
+    print(("ok    " if ok else "FAIL  ") + f"stopped within {max_ticks} ticks and stayed stopped")
+    return 0 if ok else 1
 
 
-def telemetry(path):
-    rows = list(csv.DictReader(open(path)))
-    for r in rows:
-        for k, v in r.items():
-            r[k] = int(v) if k in ('tick', 'state', 'phase', 'fault', 'plan_step', 'flags', 'ball_state') else float(v)
-    return rows
+SET_MIN_POSITION, SET_DESIRED_TORQUE = 64, 44
+NEEDS = {canlog.VELOCITY_MOVE: 2, canlog.POSITION_MOVE: 1, SET_DESIRED_TORQUE: 3}  # command -> mode byte
 
 
-def by_step(rows):
-    """Joint positions (7) per plan step while the plan's steps run."""
-    return {r['plan_step']: [r[f'q{j}_deg'] for j in range(7)] for r in rows if r['plan_step'] >= 0}
-
-
-def case_delay(a_path, b_path, n):
-    a, b = by_step(telemetry(a_path)), by_step(telemetry(b_path))
-    steps = sorted(set(a) & set(b))
-    check(len(steps) >= 100 and steps[-1] == max(a), f"both runs executed the plan's {max(a) + 1} steps")
-    late = max(max(abs(x - y) for x, y in zip(b[s], a[s - n])) for s in steps if s - n in a)
-    now = max(max(abs(x - y) for x, y in zip(b[s], a[s])) for s in steps)
-    check(late < 0.05, f"B's joints at step s = A's at step s-{n} within {late:.4f} deg (< 0.05)")
-    check(now > 10 * late and now > 0.1, f"B's joints at step s differ from A's at step s by up to {now:.3f} deg")
-
-
-def case_realtime(path, steps, overruns):
-    rows = telemetry(path)
-    run = [r for r in rows if r['plan_step'] >= 0]
-    idx = [r['plan_step'] for r in run]
-    check(idx == list(range(steps)), f"plan steps 0..{steps - 1} once each, in order ({len(idx)} rows)")
-    ticks = [r['tick'] for r in run]
-    check(all(t2 - t1 == 1 for t1, t2 in zip(ticks, ticks[1:])), "one plan step per tick")
-    check(all(r['fault'] == 0 for r in rows), f"no fault in {len(rows)} telemetry rows")
-    if len(run) == steps:
-        took = run[-1]['time_s'] - run[0]['time_s']
-        # Each tick wakes less than one period after its deadline (later counts as an overrun and is skipped).
-        low, high = (steps - 2) * 0.010 - 0.0005, (steps + overruns) * 0.010 + 0.0005
-        check(low <= took <= high, f"the plan took {took:.3f} s of wall time, within [{low:.3f}, {high:.3f}] "
-                                   f"({overruns} overruns)")
+def modes_after_reset(path):
+    cmds = canlog.Log(path).commands
+    starts = [i for i, c in enumerate(cmds) if c[2] == SET_MIN_POSITION]
+    if not starts:
+        print("FAIL  no configuration in the CAN log")
+        return 1
+    mode, wrong, motions = {j: 1 for j in range(16)}, [], 0
+    for tick, joint, cmd, payload in cmds[starts[-1]:]:
+        if cmd == canlog.SET_CONTROL_MODE and payload:
+            mode[joint] = 1 if payload[0] == 9 else payload[0]  # forceIdle ends in idle, never used by lancio-rt
+        elif cmd in NEEDS:
+            motions += 1
+            if mode[joint] != NEEDS[cmd]:
+                wrong.append((tick, joint, cmd, mode[joint]))
+    print(f"      measured: after the reset's configuration (tick {cmds[starts[-1]][0]}): {motions} motion commands, "
+          f"{len(wrong)} not matching their axis's mode")
+    for w in wrong[:5]:
+        print(f"      tick {w[0]}: joint {w[1]} command {w[2]} in mode {w[3]}")
+    ok = not wrong and motions > 0
+    print(("ok    " if ok else "FAIL  ") + "every command after the reset matches its axis's mode")
+    return 0 if ok else 1
 
 
 def main():
-    case = sys.argv[1]
-    if case == 'delay':
-        case_delay(sys.argv[2], sys.argv[3], int(sys.argv[4]))
-    elif case == 'realtime':
-        case_realtime(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))
-    else:
-        sys.exit(f"unknown case {case}")
-    if FAILURES:
-        print(f"check.py {case}: {len(FAILURES)} failure(s)", file=sys.stderr)
-        sys.exit(1)
+    if sys.argv[1] == 'kill_rt':
+        return kill_rt(sys.argv[2], float(sys.argv[3]), int(sys.argv[4]))
+    if sys.argv[1] == 'modes_after_reset':
+        return modes_after_reset(sys.argv[2])
+    print(__doc__)
+    return 2
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -4,7 +4,7 @@
 # finished). Checks:
 #   - --delay-ms in lockstep is refused (exit 2), naming --delay-ticks
 #   - --delay-ticks 5: discovery completes, the plan runs to the end; lancio-rt's measured joints at plan step s
-#     are those of an undelayed run at step s - 5 (check.py delay)
+#     are those of an undelayed run at step s - 5 (check_timing.py delay)
 #   - --delay-ticks 150, beyond [setup] configure_timeout_s (1 s = 100 ticks): discovery completes, then the
 #     supervisor faults `configuration` naming the first board whose POSITION frames did not come in time
 # Args: SIM RT CLI PYTHON.
@@ -39,7 +39,7 @@ run_plan late --delay-ticks $N || fail "the plan with --delay-ticks $N: lancio-r
 [[ "$(<"$DIR/late.rt.out")" == *"board 8: type"* ]] || fail "discovery did not complete with --delay-ticks $N"
 [[ "$(<"$DIR/late.sim.out")" == *"delayed="* ]] || fail "lancio-sim delayed nothing"
 log "--delay-ticks $N: discovery and the plan completed ($(grep -o 'delayed=[0-9]*' "$DIR/late.sim.out"))"
-"$PY" -B "$FAULTS_DIR/check.py" delay "$DIR/plain.csv" "$DIR/late.csv" $N
+"$PY" -B "$FAULTS_DIR/check_timing.py" delay "$DIR/plain.csv" "$DIR/late.csv" $N
 
 start_sim --delay-ticks 150
 start_rt --max-ticks 300

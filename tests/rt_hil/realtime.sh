@@ -34,4 +34,4 @@ grep -o "clock={.*}" "$DIR/sim.out" || true
 # The simulator kept the wall clock: no stall over 1 s made it re-base and lose simulated time.
 [[ "$(<"$DIR/sim.out")" == *"rebases=0,lost_ms=0}"* ]] || fail "lancio-sim lost simulated time: $(grep -o 'clock={.*}' "$DIR/sim.out")"
 overruns=$(grep -o "overruns [0-9]*" "$DIR/rt.out" | tail -1 | cut -d' ' -f2)
-"$PY" -B "$HERE/../faults/check.py" realtime "$DIR/rt.csv" 200 "${overruns:-0}"
+"$PY" -B "$HERE/../faults/check_timing.py" realtime "$DIR/rt.csv" 200 "${overruns:-0}"

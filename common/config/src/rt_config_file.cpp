@@ -147,10 +147,15 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   }
   if (const auto* t = table("server")) {
     const Table s(*t, "server");
-    s.only({"socket", "listen", "key"});
+    s.only({"socket", "listen", "key", "first_message_timeout_s", "idle_timeout_s", "max_clients",
+            "reserved_clients"});
     s.read("socket", c.server.socket);
     s.read("listen", c.server.listen);
     s.read("key", c.server.key);
+    s.read("first_message_timeout_s", c.server.first_message_timeout_s);
+    s.read("idle_timeout_s", c.server.idle_timeout_s);
+    s.read_int("max_clients", c.server.max_clients);
+    s.read_int("reserved_clients", c.server.reserved_clients);
   }
   if (const auto* t = table("telemetry")) {
     const Table s(*t, "telemetry");
@@ -194,7 +199,8 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   if (const auto* t = table("safety")) {
     const Table s(*t, "safety");
     s.only({"zone_x", "zone_y", "zone_z", "silence_ticks", "model_deviation_m", "require_tracker",
-            "tracker_silence_ticks", "fault_on_error_warning", "tx_fail_ticks"});
+            "tracker_silence_ticks", "fault_on_error_warning", "tx_fail_ticks", "implausible_readings",
+            "reading_speed_factor", "reading_slack_deg", "palm_max_speed_m_s", "palm_slack_m"});
     s.read_range("zone_x", r.zone_x_min, r.zone_x_max);
     s.read_range("zone_y", r.zone_y_min, r.zone_y_max);
     s.read_range("zone_z", r.zone_z_min, r.zone_z_max);
@@ -204,6 +210,11 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
     s.read_int("tracker_silence_ticks", r.tracker_silence_ticks);
     s.read("fault_on_error_warning", r.fault_on_error_warning);
     s.read_int("tx_fail_ticks", r.tx_fail_ticks);
+    s.read_int("implausible_readings", r.implausible_readings);
+    s.read("reading_speed_factor", r.reading_speed_factor);
+    s.read("reading_slack_deg", r.reading_slack_deg);
+    s.read("palm_max_speed_m_s", r.palm_max_speed_m_s);
+    s.read("palm_slack_m", r.palm_slack_m);
   }
   if (const auto* t = table("setup")) {
     const Table s(*t, "setup");
@@ -216,10 +227,11 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   }
   if (const auto* t = table("discovery")) {
     const Table s(*t, "discovery");
-    s.only({"timeout_ms", "tries", "check_board_types"});
+    s.only({"timeout_ms", "tries", "check_board_types", "listen_ms"});
     s.read_int("timeout_ms", r.discovery_timeout_ms);
     s.read_int("tries", r.discovery_tries);
     s.read("check_board_types", r.check_board_types);
+    s.read_int("listen_ms", r.foreign_master_listen_ms);
   }
   c.sync_tick();
 }
@@ -300,6 +312,15 @@ void check_server(const Server& s) {
     if (const std::string why = command::read_key_file(s.key, key); !why.empty())
       refuse("server.key", "key file " + s.key + ": " + why);
   }
+  if (!(s.first_message_timeout_s > 0 && s.first_message_timeout_s <= 3600))
+    refuse("server.first_message_timeout_s", num(s.first_message_timeout_s) + " s: must be within (0, 3600]");
+  if (!(s.idle_timeout_s >= 0 && s.idle_timeout_s <= 86400))
+    refuse("server.idle_timeout_s", num(s.idle_timeout_s) + " s: must be within 0..86400 (0: no limit)");
+  if (s.max_clients < 2 || s.max_clients > 1024)
+    refuse("server.max_clients", std::to_string(s.max_clients) + ": must be within 2..1024");
+  if (s.reserved_clients < 1 || s.reserved_clients >= s.max_clients)
+    refuse("server.reserved_clients", std::to_string(s.reserved_clients) + ": must be within 1..max_clients - 1 (" +
+                                          std::to_string(s.max_clients - 1) + ")");
 }
 
 void check_realtime(const Realtime& rt) {
@@ -389,6 +410,18 @@ void check_safety(const rt::RtConfig& r) {
   at_least("safety.silence_ticks", r.silence_ticks, 1);
   at_least("safety.tracker_silence_ticks", r.tracker_silence_ticks, 1);
   at_least("safety.tx_fail_ticks", r.tx_fail_ticks, 1);
+  if (r.implausible_readings < 1 || r.implausible_readings > 1000)
+    refuse("safety.implausible_readings", std::to_string(r.implausible_readings) + ": must be within 1..1000");
+  if (!(r.reading_speed_factor >= 1 && r.reading_speed_factor <= 100))
+    refuse("safety.reading_speed_factor", num(r.reading_speed_factor) + ": must be within 1..100");
+  if (!(r.reading_slack_deg >= 0 && r.reading_slack_deg <= 90))
+    refuse("safety.reading_slack_deg", num(r.reading_slack_deg) + " deg: must be within 0..90");
+  if (!(r.palm_max_speed_m_s > 0 && r.palm_max_speed_m_s <= 100))
+    refuse("safety.palm_max_speed_m_s", num(r.palm_max_speed_m_s) + " m/s: must be within (0, 100]");
+  if (!(r.palm_slack_m >= 0 && r.palm_slack_m <= 1))
+    refuse("safety.palm_slack_m", num(r.palm_slack_m) + " m: must be within 0..1");
+  if (r.foreign_master_listen_ms < 0 || r.foreign_master_listen_ms > 60000)
+    refuse("discovery.listen_ms", std::to_string(r.foreign_master_listen_ms) + " ms: must be within 0..60000");
 }
 
 void check_setup(const rt::RtConfig& r) {

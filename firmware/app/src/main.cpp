@@ -255,6 +255,10 @@ int run(const AppOptions& o) {
     sc.tcp_listen = o.cfg.server.listen;
     sc.key_path = o.cfg.server.key;
     sc.limits = config.plan_limits();
+    sc.first_message_timeout = std::chrono::milliseconds(static_cast<long>(o.cfg.server.first_message_timeout_s * 1000));
+    sc.idle_timeout = std::chrono::milliseconds(static_cast<long>(o.cfg.server.idle_timeout_s * 1000));
+    sc.max_clients = o.cfg.server.max_clients;
+    sc.reserved_clients = o.cfg.server.reserved_clients;
     // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from our
     // own wall clock refuses any signed message recorded before this start (a host whose clock is behind is told
     // so by the "replayed sequence" reason: keep both clocks on NTP).
@@ -404,12 +408,16 @@ int run(const AppOptions& o) {
   rt::StatusReport s;
   controller->fill_status(s);
   std::fprintf(stderr,
-               "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written / %llu "
-               "dropped, CAN log drops %llu\n",
+               "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written / "
+               "%llu dropped, CAN log drops %llu; implausible readings dropped: %llu joint, %llu palm, %llu status; "
+               "foreign master frames %llu; resent commands %llu\n",
                static_cast<unsigned long long>(s.tick), std::string(rt::to_string(controller->state())).c_str(),
                std::string(rt::to_string(s.fault)).c_str(), s.fault_reason[0] ? ": " : "", s.fault_reason,
                static_cast<unsigned long long>(s.overruns), static_cast<unsigned long long>(telemetry.written()),
-               static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops));
+               static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops),
+               static_cast<unsigned long long>(s.implausible_joint), static_cast<unsigned long long>(s.implausible_palm),
+               static_cast<unsigned long long>(s.unconfirmed_status), static_cast<unsigned long long>(s.foreign_frames),
+               static_cast<unsigned long long>(s.resent_commands));
   return exit_code;
 }
 

@@ -27,7 +27,8 @@ Status Controller::discover(std::span<char> why) {
   const Status s = boards_.discover(bus_, why, can_log_);
   if (!s) {
     state_ = State::fault;
-    (void)supervisor_.latch(FaultCode::discovery, tick_, "%s", why.data());
+    (void)supervisor_.latch(boards_.foreign_master_seen() ? FaultCode::foreign_master : FaultCode::discovery,
+                            tick_, "%s", why.data());
   }
   return s;
 }
@@ -36,6 +37,7 @@ Status Controller::begin(std::int64_t now_ns) {
   start_ns_ = now_ns;
   tx_.clear();
   boards_.append_configuration(tx_);
+  executor_.configured(tick_);
   state_ = State::configuring;
   after_reset_ = false;
   configure_tick_ = tick_;
@@ -49,7 +51,7 @@ bool Controller::boards_streaming() const {
     if (!bs.position_seen || bs.last_position_tick <= configure_tick_ || !bs.status_seen) return false;
   }
   for (int j = 0; j < can::kAllJoints; ++j)
-    if (boards_.joint(j).mode != can::ControlMode::position) return false;
+    if (boards_.joint(j).mode != can::ControlMode::position || !boards_.joint(j).position_known) return false;
   return true;
 }
 
@@ -63,6 +65,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
 
   // 2. supervise what was measured
   (void)supervisor_.check_bus(events, tx_failures_, last_tx_error_, tick_);
+  (void)supervisor_.check_readings(boards_, tick_);
   const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
   if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_);
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
@@ -72,10 +75,16 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
   if (executing && model_palm_valid_ && boards_.palm_valid()) (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
 
-  // 3. requests
+  // 3. requests; an abort (its own path, never behind another request) after them, so it has the last word
   if (mailbox_ != nullptr) {
     Request req;
     if (mailbox_->poll(req)) mailbox_->respond(handle(req));
+    if (mailbox_->poll_abort()) {
+      abort_plan();
+      StatusReport s;
+      fill_status(s);
+      mailbox_->respond_abort(s);
+    }
   }
 
   // 4. execute, 5. infer (with the command and prediction checks before anything goes out)
@@ -100,6 +109,13 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
             const JointState& a1 = boards_.joint(can::joint_of(b, 1));
             if (!bs.position_seen || bs.last_position_tick <= configure_tick_) {
               (void)supervisor_.latch(FaultCode::configuration, tick_, "board %u sent no POSITION frame within %.1f s of its configuration", b, config_.configure_timeout_s);
+              break;
+            }
+            if (!a0.position_known || !a1.position_known) {
+              (void)supervisor_.latch(
+                  FaultCode::configuration, tick_,
+                  "board %u sent no plausible POSITION within %.1f s of its configuration", b,
+                  config_.configure_timeout_s);
               break;
             }
             if (!bs.status_seen || a0.mode != can::ControlMode::position || a1.mode != can::ControlMode::position) {
@@ -148,6 +164,10 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       }
     }
   }
+
+  if (!supervisor_.faulted() && state_ != State::boot && state_ != State::discovering &&
+      state_ != State::stopped)
+    executor_.resend(boards_, tx_, tick_);
 
   const bool latched_now = (supervisor_.faulted() && !was_faulted) || latched_outside_tick_;
   latched_outside_tick_ = false;
@@ -229,6 +249,10 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (overrun) f |= telemetry_flags::overrun;
   if (latched_now) f |= telemetry_flags::fault_latched;
   if (sent) f |= telemetry_flags::commands_sent;
+  const PlausibilityCounts& pc = boards_.plausibility();
+  const std::uint64_t dropped = pc.implausible_joint + pc.implausible_palm + pc.unconfirmed_status;
+  if (dropped != dropped_recorded_) f |= telemetry_flags::reading_dropped;
+  dropped_recorded_ = dropped;
   r.flags = f;
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
   for (int j = 0; j < robot::kArmJoints; ++j) {
@@ -327,12 +351,7 @@ Response Controller::handle(const Request& request) {
       }
       break;
     case RequestType::abort:
-      if (state_ == State::running) {
-        tx_.clear();
-        executor_.hold(boards_, tx_);
-        (void)transmit();
-        state_ = State::holding;
-      }
+      abort_plan();
       break;
     case RequestType::reset:
       if (supervisor_.faulted() && state_ != State::stopped) {
@@ -341,6 +360,8 @@ Response Controller::handle(const Request& request) {
         boards_.append_configuration(tx_);
         (void)transmit();
         (void)boards_.consume_events();
+        boards_.relearn_readings();
+        executor_.configured(tick_);
         tx_failures_ = 0;
         state_ = State::configuring;
         after_reset_ = true;
@@ -351,6 +372,14 @@ Response Controller::handle(const Request& request) {
   }
   fill_status(r.status);
   return r;
+}
+
+void Controller::abort_plan() {
+  if (state_ != State::running) return;
+  tx_.clear();
+  executor_.hold(boards_, tx_);
+  (void)transmit();
+  state_ = State::holding;
 }
 
 void Controller::latch_fault(FaultCode code, const char* reason) {
@@ -392,6 +421,12 @@ void Controller::fill_status(StatusReport& s) const {
   s.predicted_valid = predictor_ready_ && state_ == State::running;
   s.ball_known = boards_.ball_known();
   s.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
+  const PlausibilityCounts& pc = boards_.plausibility();
+  s.implausible_joint = pc.implausible_joint;
+  s.implausible_palm = pc.implausible_palm;
+  s.unconfirmed_status = pc.unconfirmed_status;
+  s.foreign_frames = pc.foreign_frames;
+  s.resent_commands = executor_.resent();
 }
 
 }  // namespace lancio::rt

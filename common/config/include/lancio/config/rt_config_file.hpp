@@ -32,6 +32,11 @@ struct Server {
   std::string socket;  // UNIX socket of the command server ("" = none)
   std::string listen;  // "tcp:HOST:PORT" or "HOST:PORT" ("" = no TCP; needs key)
   std::string key;     // HMAC key file (32 raw bytes or 64 hex characters)
+  // Connections (CommandServerConfig): a client must send its first complete (TCP: signed) message within
+  // first_message_timeout_s and then one at least every idle_timeout_s (0: no limit); at most max_clients at
+  // once, reserved_clients of them never taken by unauthenticated TCP clients.
+  double first_message_timeout_s = 5, idle_timeout_s = 300;
+  int max_clients = 32, reserved_clients = 8;
 };
 
 struct Telemetry {

@@ -75,6 +75,7 @@ class Controller {
  private:
   void respond_refused(Response& r, const char* fmt, ...) __attribute__((format(printf, 3, 4)));
   Response handle_upload(const Request& request);
+  void abort_plan();  // running: hold where the arm is (state holding); otherwise nothing
   Status transmit();
   void record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now);
   bool boards_streaming() const;
@@ -109,6 +110,7 @@ class Controller {
   std::array<double, 3> model_palm_{}, plan_palm_{};
   std::array<double, 3> last_model_palm_{};  // the newest model output (status)
   robot::PerArmJoint<double> last_commands_{};
+  std::uint64_t dropped_recorded_ = 0;  // implausible readings dropped as of the last telemetry record
   robot::PerArmJoint<plan::JointMode> modes_{};
 };
 

@@ -44,9 +44,20 @@ class PlanExecutor {
   // Real-time safe. Holds every arm joint where it is: zero velocity to velocity-mode joints, then position mode
   // and POSITION_MOVE to the measured position. Ends any motion (phase final_hold when a plan was running).
   void hold(const BoardManager& boards, TxBuffer& tx);
-  // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called), position
-  // mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion.
+  // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called),
+  // position mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion. A
+  // joint whose board has confirmed another mode since it was commanded velocity mode gets no VELOCITY_MOVE
+  // (the board would ignore it as wrong_mode).
   void fault_reaction(const BoardManager& boards, TxBuffer& tx);
+  // Real-time safe. The board configuration (BoardManager::append_configuration, at start and on reset) put
+  // every joint in position mode: what the executor believes it commanded must say so too.
+  void configured(std::uint64_t tick);
+  // Real-time safe. Frames a board missed: a joint whose board reports another mode than the one commanded
+  // config.resend_after_ticks after it was commanded gets its SET_CONTROL_MODE again; during the setup move,
+  // a joint that has not started to move (less than 5 % of its way after 30 % of the move's time, at least
+  // resend_after_ticks) gets its POSITION_MOVE again. Call once per tick when not faulted.
+  void resend(const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
+  std::uint64_t resent() const { return resent_; }
 
   Phase phase() const { return phase_; }
   const plan::Plan* plan() const { return plan_; }
@@ -61,6 +72,9 @@ class PlanExecutor {
 
  private:
   void position_hold(int joint, const BoardManager& boards, TxBuffer& tx);
+  // Whether the joint may be moving in velocity mode: commanded so, unless its board has since confirmed
+  // another mode (it missed the switch, or restarted), or reported so by its board.
+  bool in_velocity_mode(int joint, const BoardManager& boards) const;
 
   RtConfig config_{};
   const plan::Plan* plan_ = nullptr;
@@ -73,6 +87,12 @@ class PlanExecutor {
   bool closing_hand_ = false;    // this setup move closes the hand
   std::int16_t acc_raw_ = 1;
   robot::PerArmJoint<can::ControlMode> modes_{};  // what we last commanded per arm joint
+  robot::PerArmJoint<std::uint64_t> mode_tick_{};  // when
+  std::uint64_t tick_ = 0;                         // the tick of the last advance / start_setup
+  // The setup move, for resending a POSITION_MOVE a board missed.
+  robot::PerArmJoint<double> setup_from_deg_{}, setup_speed_{};
+  std::uint64_t setup_check_ticks_ = 0, next_setup_check_ = 0;
+  std::uint64_t resent_ = 0;
 };
 
 }  // namespace lancio::rt
