@@ -1,11 +1,15 @@
 // `lancio babble`: the session against lancio-rt and the subcommand (babble.hpp).
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
+#include <cstring>
+#include <optional>
 #include <iostream>
 #include <map>
 #include <set>
@@ -50,6 +54,7 @@ class Session {
         c_(endpoint) {
     limits_.zone_y_min = o.zone_y_min;
     limits_.zone_y_max = o.zone_y_max;
+    if (o.generator.throws()) throws_path_ = o.out + ".throws.jsonl";
   }
 
   SessionResult run(dataset::DatasetWriter& writer, std::size_t kept0, std::size_t discarded0,
@@ -79,6 +84,9 @@ class Session {
       r.run_kept = run_kept_;
       r.run_discarded = run_discarded_;
       r.retried = retried_;
+      r.run_truncated = truncated_;
+      r.run_recorded_s = recorded_s_;
+      r.run_kept_s = kept_s_;
       r.wall_s = seconds_since(t0_);
       r.plan_s = static_cast<double>(simulated_ticks_) * cfg_.dt_us * 1e-6;
       r.simulated_s = static_cast<double>(last_tick_ - first_tick_) * cfg_.dt_us * 1e-6;
@@ -100,11 +108,24 @@ class Session {
             continue;
           }
           auto& t = out.assembler->trial();
+          const double dt = cfg_.dt_us * 1e-6;
+          recorded_s_ += static_cast<double>(t.steps.size()) * dt;
           if (out.kind == Outcome::discard) {
-            t.meta.kept = false;
-            t.meta.reason = out.why;
+            const auto margin = static_cast<std::size_t>(std::lround(std::max(0.0, o_.keep_before_s) / dt));
+            const auto minimum = static_cast<std::size_t>(std::lround(o_.keep_min_s / dt));
+            if (o_.keep_before_s >= 0 && t.steps.size() >= margin + std::max<std::size_t>(minimum, 2)) {
+              t.steps.resize(t.steps.size() - margin);
+              t.meta.kept = true;
+              t.meta.reason = fmt::format("truncated {:.2f} s before it was interrupted: {}", o_.keep_before_s, out.why);
+              ++truncated_;
+            } else {
+              t.meta.kept = false;
+              t.meta.reason = out.why;
+            }
           }
+          if (t.meta.kept) kept_s_ += static_cast<double>(t.steps.size()) * dt;
           writer.append(t);
+          record_throw(out, i);
           ++done_;
           if (t.meta.kept) {
             ++kept_, ++run_kept_;
@@ -127,7 +148,56 @@ class Session {
     enum Kind { keep, discard, retry, interrupted } kind = keep;
     std::string why;
     std::unique_ptr<TrialAssembler> assembler;
+    int release_step = -1;  // the plan's (throws regime), -1: no hand-open
+    // A released ball as the telemetry saw it (lancio-sim's BALL frames; a robot has none): the first tick it
+    // flew, the palm then, and where it landed.
+    std::optional<std::uint64_t> flying_tick;
+    std::array<double, 3> palm_at_release{}, landing{};
+    bool landed = false;
   };
+
+  // After a released trial's last step: follows the telemetry until the ball lands (at most 2 s), noting when
+  // it flew and where it came down. The records before the trial's end are already in the assembler.
+  void follow_ball(Outcome& out) {
+    auto last = Clock::now();
+    for (int n = 0; n < 400 && !out.landed;) {
+      const auto t = c_.next_telemetry(std::chrono::milliseconds(50));
+      if (!t) {
+        if (seconds_since(last) > 2.0) return;
+        continue;
+      }
+      last = Clock::now();
+      ++n;
+      last_tick_ = t->tick;
+      dropped_ = t->dropped;
+      if (t->ball_state == static_cast<std::uint8_t>(can::BallState::flying) && !out.flying_tick) {
+        out.flying_tick = t->tick;
+        out.palm_at_release = t->measured_palm;
+      }
+      if (t->ball_state == static_cast<std::uint8_t>(can::BallState::landed)) {
+        out.landed = true;
+        out.landing = t->ball;
+      }
+    }
+  }
+
+  void record_throw(const Outcome& out, std::uint32_t index) {
+    if (out.release_step < 0 || throws_path_.empty()) return;
+    nlohmann::json j;
+    j["index"] = index;
+    j["release_step"] = out.release_step;
+    j["flying_tick"] = out.flying_tick ? nlohmann::json(*out.flying_tick) : nlohmann::json(nullptr);
+    j["palm_at_release"] = out.flying_tick ? nlohmann::json(out.palm_at_release) : nlohmann::json(nullptr);
+    j["landing"] = out.landed ? nlohmann::json(out.landing) : nlohmann::json(nullptr);
+    const std::string text = j.dump() + "\n";
+    // Appended and synced like the dataset's records: nothing recorded is lost to a crash.
+    const int fd = ::open(throws_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) throw Stop(fmt::format("cannot write {}: {}", throws_path_, std::strerror(errno)));
+    const ssize_t w = ::write(fd, text.data(), text.size());
+    const bool ok = w == static_cast<ssize_t>(text.size()) && ::fsync(fd) == 0;
+    ::close(fd);
+    if (!ok) throw Stop(fmt::format("cannot write {}: {}", throws_path_, std::strerror(errno)));
+  }
 
   // lancio-rt ready or holding, no fault latched; a fault is reset. Throws Stop when it cannot be.
   command::StatusInfo make_ready() {
@@ -181,8 +251,20 @@ class Session {
 
   Outcome run_trial(std::uint32_t index) {
     Outcome out;
-    const TrialReference ref = make_reference(cfg_, index);
-    const auto p = make_plan(cfg_, ref);
+    std::unique_ptr<plan::Plan> p;
+    std::uint64_t trial_seed_value = 0;
+    int shapes_or_sinusoids = 0;
+    if (cfg_.throws()) {
+      const throwing::Primitive prim = make_throw_primitive(cfg_, index);
+      p = make_throw_plan(cfg_, prim);
+      trial_seed_value = trial_seed(cfg_.seed, index);
+      shapes_or_sinusoids = prim.shapes();
+    } else {
+      const TrialReference ref = make_reference(cfg_, index);
+      p = make_plan(cfg_, ref);
+      trial_seed_value = ref.seed;
+      shapes_or_sinusoids = ref.sinusoids;
+    }
     const auto bytes = host::serialize_plan(*p);
     make_ready();
     if (interrupted_()) {
@@ -207,10 +289,11 @@ class Session {
     }
     dataset::TrialMeta meta;
     meta.index = index;
-    meta.seed = ref.seed;
-    meta.sinusoids = static_cast<std::uint8_t>(ref.sinusoids);
+    meta.seed = trial_seed_value;
+    meta.sinusoids = static_cast<std::uint8_t>(shapes_or_sinusoids);  // throws: the burst's shapes
     meta.modes = p->modes;
-    out.assembler = std::make_unique<TrialAssembler>(meta, cfg_.steps, limits_, st.status.tick, dropped_);
+    out.assembler = std::make_unique<TrialAssembler>(meta, p->steps, limits_, st.status.tick, dropped_);
+    out.release_step = p->release_step;
     TrialAssembler& a = *out.assembler;
 
     auto last_record = Clock::now();
@@ -235,6 +318,10 @@ class Session {
       }
       last_record = Clock::now();
       last_tick_ = t->tick;
+      if (t->ball_state == static_cast<std::uint8_t>(can::BallState::flying) && !out.flying_tick) {
+        out.flying_tick = t->tick;
+        out.palm_at_release = t->measured_palm;
+      }
       const auto v = a.feed(*t);
       dropped_ = t->dropped;
       switch (v) {
@@ -243,6 +330,7 @@ class Session {
         case TrialAssembler::Verdict::complete:
           account();
           out.kind = Outcome::keep;
+          if (out.release_step >= 0) follow_ball(out);
           return out;
         case TrialAssembler::Verdict::discard:
           abort_plan();
@@ -341,9 +429,12 @@ class Session {
   std::uint64_t simulated_ticks_ = 0;            // ticks of plan steps recorded this run
   std::uint64_t first_tick_ = 0, last_tick_ = 0;  // lancio-rt's ticks at the start and the last record
   std::size_t total_ = 0, done_ = 0, kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0, retried_ = 0;
+  std::size_t truncated_ = 0;
+  double recorded_s_ = 0, kept_s_ = 0;
   Clock::time_point t0_;
   bool bar_shown_ = false;
   bool first_ready_ = true;  // the session's first make_ready: a running plan there is someone else's
+  std::string throws_path_;  // the throws regime's released balls, one JSON line per trial (DATASET.throws.jsonl)
 };
 
 }  // namespace
@@ -444,6 +535,24 @@ CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
                     "interrupt a trial when a joint comes this close to its soft limit, deg (default 5)")
           ->check(CLI::Range(0.0, 45.0)),
       "joint_margin_deg");
+  gen(b->add_option("--regime", g.regime,
+                    "sinusoids (the thesis's babbling) or throws (fast bursts from run-up postures, some with the ball "
+                    "released; its landings in DATASET.throws.jsonl)")
+          ->check(CLI::IsMember({"sinusoids", "throws"})),
+      "regime");
+  gen(b->add_option("--throw-speed", a.throw_speed_text,
+                    "throws: the first burst shape's peak as a share of each joint's speed limit, MIN,MAX (default 0.5,1)"),
+      "throw_speed");
+  gen(b->add_option("--throw-runup-deg", g.throw_runup_deg,
+                    "throws: run-up postures within this of the setup posture, deg (wrists a third; default 35)")
+          ->check(CLI::Range(0.0, 90.0)),
+      "throw_runup_deg");
+  gen(b->add_option("--throw-shapes", g.throw_max_shapes, "throws: at most this many burst shapes (1..4, default 3)")
+          ->check(CLI::Range(1, 4)),
+      "throw_max_shapes");
+  gen(b->add_option("--throw-release", g.throw_release, "throws: share of the trials that release the ball (default 0.5)")
+          ->check(CLI::Range(0.0, 1.0)),
+      "throw_release");
   b->add_option(
       "--config", a.config_path,
       "lancio-rt's TOML configuration (validated as lancio-rt does): the setup posture, soft limits, command "
@@ -451,10 +560,16 @@ CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
   b->add_option("--zone-margin-m", s.zone_margin_m,
                 "interrupt a trial when the palm comes this close to the safety zone's Y bounds, m (default 0.02)")
       ->check(CLI::Range(0.0, 0.1));
-  b->add_option("--lookahead", s.lookahead_s,
-                "the palm and joints extrapolated this far (s) by their velocity must stay out of the margins too "
-                "(default 0.2)")
-      ->check(CLI::Range(0.0, 1.0));
+  a.lookahead_option = b->add_option("--lookahead", s.lookahead_s,
+                                     "the palm and joints extrapolated this far (s) by their velocity must stay out of "
+                                     "the margins too (default 0.2; throws 0.02)")
+                           ->check(CLI::Range(0.0, 1.0));
+  b->add_option("--keep-before-s", s.keep_before_s,
+                "an interrupted trial keeps its steps up to this long before the interruption as a shorter kept trial "
+                "(default 0.2; -1: discard it whole, as the thesis)")
+      ->check(CLI::Range(-1.0, 5.0));
+  b->add_option("--keep-min-s", s.keep_min_s, "... when at least this much remains (default 0.5)")
+      ->check(CLI::Range(0.02, 60.0));
   b->add_option("--retries", s.retries, "runs of a trial again after a fault that is not its doing (default 2)")
       ->check(CLI::Range(0, 100));
   b->add_flag("--resume", s.resume, "continue the dataset's session (its parameters) up to --trials");
@@ -500,6 +615,12 @@ GeneratorConfig resumed_config(const BabbleArgs& a, const GeneratorConfig& given
     else if (field == "torque_shoulders") same = given.torque_shoulders == file.torque_shoulders;
     else if (field == "torque_offset_nm") same = given.torque_offset_nm == file.torque_offset_nm;
     else if (field == "joint_margin_deg") same = given.joint_margin_deg == file.joint_margin_deg;
+    else if (field == "regime") same = given.regime == file.regime;
+    else if (field == "throw_speed")
+      same = given.throw_speed_min == file.throw_speed_min && given.throw_speed_max == file.throw_speed_max;
+    else if (field == "throw_runup_deg") same = given.throw_runup_deg == file.throw_runup_deg;
+    else if (field == "throw_max_shapes") same = given.throw_max_shapes == file.throw_max_shapes;
+    else if (field == "throw_release") same = given.throw_release == file.throw_release;
     if (!same)
       throw std::invalid_argument(fmt::format("--resume: {} differs from the dataset's session ({}): resume continues "
                                               "that session; start a new dataset to change it",
@@ -520,6 +641,21 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
     o.zone_y_min = controller.zone_y_min;
     o.zone_y_max = controller.zone_y_max;
     if (!a.torque_offset_text.empty()) o.generator.torque_offset_nm = parse_offsets(a.torque_offset_text);
+    o.generator.max_velocity_deg_s = controller.max_velocity_deg_s;
+    o.generator.release_delay_mean_s = controller.release_delay_mean_s;
+    if (!a.throw_speed_text.empty()) {
+      double lo = 0, hi = 0;
+      char comma = 0;
+      std::istringstream in(a.throw_speed_text);
+      if (!(in >> lo >> comma >> hi) || comma != ',' || !in.eof())
+        throw std::invalid_argument("--throw-speed: expected MIN,MAX (shares of the speed limits), got " +
+                                    quote_user_text(a.throw_speed_text));
+      o.generator.throw_speed_min = lo;
+      o.generator.throw_speed_max = hi;
+    }
+    // Throws are fast: extrapolating the palm by its speed over 0.2 s would interrupt every burst. lancio-rt's
+    // own zone and joint supervision still stops one that leaves.
+    if (o.generator.throws() && a.lookahead_option != nullptr && a.lookahead_option->count() == 0) o.lookahead_s = 0.02;
     if (o.resume) {
       const GeneratorConfig given = o.generator;
       o.generator = resumed_config(a, o.generator);
@@ -578,8 +714,16 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
     j["discarded"] = r.discarded;
     j["discard_reasons"] = nlohmann::json::object();
     for (const auto& [k, v] : r.discard_reasons) j["discard_reasons"][k] = v;
-    j["this_run"] = {{"kept", r.run_kept}, {"discarded", r.run_discarded}, {"retried", r.retried},
-                     {"wall_s", r.wall_s}, {"controller_s", r.simulated_s}, {"plan_steps_s", r.plan_s},
+    j["this_run"] = {{"kept", r.run_kept},
+                     {"discarded", r.run_discarded},
+                     {"truncated", r.run_truncated},
+                     {"retried", r.retried},
+                     {"wall_s", r.wall_s},
+                     {"controller_s", r.simulated_s},
+                     {"plan_steps_s", r.plan_s},
+                     {"recorded_s", r.run_recorded_s},
+                     {"kept_s", r.run_kept_s},
+                     {"kept_share", r.run_recorded_s > 0 ? r.run_kept_s / r.run_recorded_s : 0.0},
                      {"controller_s_per_wall_s", speed}};
     out << j.dump(2) << '\n';
   } else {
@@ -587,9 +731,12 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
                r.discarded);
     for (const auto& [k, v] : r.discard_reasons) fmt::print(out, "  discarded: {}: {}\n", k, v);
     fmt::print(out,
-               "this run: {} kept, {} discarded, {} re-run; {:.1f} s wall, {:.1f} s of controller time ({:.1f} s of "
-               "plan steps, the rest setup moves): {:.2f} controller s per wall s\n",
-               r.run_kept, r.run_discarded, r.retried, r.wall_s, r.simulated_s, r.plan_s, speed);
+               "this run: {} kept ({} of them truncated before an interruption), {} discarded, {} re-run; {:.1f} s of "
+               "{:.1f} s measured kept ({:.1f} %); {:.1f} s wall, {:.1f} s of controller time ({:.1f} s of plan steps, "
+               "the rest setup moves): {:.2f} controller s per wall s\n",
+               r.run_kept, r.run_truncated, r.run_discarded, r.retried, r.run_kept_s, r.run_recorded_s,
+               r.run_recorded_s > 0 ? 100.0 * r.run_kept_s / r.run_recorded_s : 0.0, r.wall_s, r.simulated_s, r.plan_s,
+               speed);
   }
   if (r.exit_code == 130) fmt::print(err, "lancio: babble: interrupted: the plan was aborted, {} trials kept in {}\n",
                                      r.trials_in_file, o.out);

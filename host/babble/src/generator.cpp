@@ -57,6 +57,15 @@ void check(const GeneratorConfig& c) {
                       c.soft_min_deg[j], c.soft_max_deg[j]));
   for (double o : c.torque_offset_nm)
     if (!std::isfinite(o)) bad("--torque-offset-nm: not finite");
+  if (c.regime != "sinusoids" && c.regime != "throws") bad("--regime: sinusoids or throws");
+  if (c.throws()) {
+    if (!(c.throw_speed_min > 0 && c.throw_speed_min <= c.throw_speed_max && c.throw_speed_max <= 1))
+      bad("--throw-speed: need 0 < MIN <= MAX <= 1 (shares of the speed limits)");
+    if (c.torque_shoulders) bad("--regime throws: bursts are velocity commands (drop --torque-shoulders)");
+    if (c.throw_burst_steps_min < 4 || c.throw_burst_steps_max < c.throw_burst_steps_min)
+      bad("throw burst steps: need 4 <= min <= max");
+    if (c.throw_max_shapes < 1 || c.throw_max_shapes > 4) bad("--throw-shapes: 1..4");
+  }
 }
 
 double JointReference::amplitude_sum() const {
@@ -164,6 +173,18 @@ std::string describe(const GeneratorConfig& c) {
   j["soft_max_deg"] = c.soft_max_deg;
   j["joint_margin_deg"] = c.joint_margin_deg;
   j["tracking_slack_deg"] = c.tracking_slack_deg;
+  j["regime"] = c.regime;
+  if (c.throws()) {
+    j["throw_speed_min"] = c.throw_speed_min;
+    j["throw_speed_max"] = c.throw_speed_max;
+    j["throw_runup_deg"] = c.throw_runup_deg;
+    j["throw_burst_steps_min"] = c.throw_burst_steps_min;
+    j["throw_burst_steps_max"] = c.throw_burst_steps_max;
+    j["throw_max_shapes"] = c.throw_max_shapes;
+    j["throw_release"] = c.throw_release;
+    j["max_velocity_deg_s"] = c.max_velocity_deg_s;
+    j["release_delay_mean_s"] = c.release_delay_mean_s;
+  }
   return j.dump();
 }
 
@@ -194,6 +215,18 @@ GeneratorConfig parse_description(const std::string& text) {
     c.soft_max_deg = j.at("soft_max_deg").get<robot::PerArmJoint<double>>();
     c.joint_margin_deg = j.at("joint_margin_deg").get<double>();
     c.tracking_slack_deg = j.at("tracking_slack_deg").get<double>();
+    c.regime = j.value("regime", std::string("sinusoids"));  // sessions before the throws regime
+    if (c.throws()) {
+      c.throw_speed_min = j.at("throw_speed_min").get<double>();
+      c.throw_speed_max = j.at("throw_speed_max").get<double>();
+      c.throw_runup_deg = j.at("throw_runup_deg").get<double>();
+      c.throw_burst_steps_min = j.at("throw_burst_steps_min").get<int>();
+      c.throw_burst_steps_max = j.at("throw_burst_steps_max").get<int>();
+      c.throw_max_shapes = j.at("throw_max_shapes").get<int>();
+      c.throw_release = j.at("throw_release").get<double>();
+      c.max_velocity_deg_s = j.at("max_velocity_deg_s").get<robot::PerArmJoint<double>>();
+      c.release_delay_mean_s = j.at("release_delay_mean_s").get<double>();
+    }
   } catch (const nlohmann::json::exception& e) {
     throw std::invalid_argument(std::string("the dataset's babbling parameters are incomplete: ") + e.what());
   }

@@ -512,9 +512,22 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   add_common(throw_cmd, "100");
   throw_cmd->add_option("--target", pa.target, "x,y,z, m (world frame; Y = 0 is the floor)")->required();
   throw_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
-  throw_cmd->add_option("--ball-offset", pa.ball_offset, "ball centre - palm centre while held, x,y,z m (default 0)");
+  throw_cmd->add_option("--planner", pa.planner,
+                        "primitive (default: a throw primitive robust to the hand's release delay, from --config) or "
+                        "knots (issue 5's per-knot commands, the thesis's formulation)")
+      ->check(CLI::IsMember({"primitive", "knots"}));
+  throw_cmd->add_option("--envelope", pa.envelope_path,
+                        "lancio throw envelope's envelope.json: a target outside it is refused, its nearest throw is "
+                        "the guess");
+  throw_cmd->add_option("--primitive", pa.primitive_path, "start from this throw primitive (JSON) instead");
+  throw_cmd->add_flag("--no-calibration", pa.no_calibration, "ignore the landing calibration in the model file");
+  throw_cmd->add_option("--ball-offset", pa.ball_offset,
+                        "knots: ball centre - palm centre while held, x,y,z m (default 0)");
   throw_cmd->add_option("--lead", pa.lead_s, "hand-open lead before the release step, s")->capture_default_str();
-  throw_cmd->add_option("--delay", pa.delay_s, "expected hand-open command to ball release, s")->capture_default_str();
+  throw_cmd->add_option("--delay", pa.delay_s,
+                        "knots: expected hand-open command to ball release, s (primitive: [hand] release_delay_* of "
+                        "--config)")
+      ->capture_default_str();
   throw_cmd->add_option("--tolerance", pa.tolerance_m, "refuse above this predicted miss, m (default 0.05)");
   throw_cmd->add_flag("--force", pa.force, "write the plan even if the target is refused");
   auto* bench_cmd = plan_cmd->add_subcommand("bench", "reach plan wall time per horizon, algorithm and parametrisation");

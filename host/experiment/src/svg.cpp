@@ -130,6 +130,104 @@ std::string render_svg(const std::string& title, const std::string& x_label,
   return svg;
 }
 
+std::string render_views(const std::string& title, const std::vector<View>& views) {
+  const int vw = 460, vh = 420, top = 50, left = 70, gap = 80, legend_line = 16;
+  int legend_rows = 0;
+  for (const auto& v : views)
+    legend_rows = std::max<int>(legend_rows, static_cast<int>(v.paths.size() + v.marks.size() + (v.region.empty() ? 0 : 1)));
+  const int n = std::max<int>(1, static_cast<int>(views.size()));
+  const int W = left + n * vw + (n - 1) * gap + 20;
+  const int H = top + vh + 50 + legend_rows * legend_line + 10;
+  std::string svg = fmt::format(
+      "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
+      "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+      "<text x=\"{2}\" y=\"22\" font-size=\"15\">{3}</text>\n",
+      W, H, left, escape(title));
+  for (int vi = 0; vi < static_cast<int>(views.size()); ++vi) {
+    const View& v = views[static_cast<std::size_t>(vi)];
+    const int x0 = left + vi * (vw + gap);
+    // One scale for both axes (distances read true), the data's box with a 5 % pad, centred.
+    double xl = std::numeric_limits<double>::infinity(), xh = -xl, yl = xl, yh = -xl;
+    auto grow = [&](const std::array<double, 2>& p) {
+      if (!std::isfinite(p[0]) || !std::isfinite(p[1])) return;
+      xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), yl = std::min(yl, p[1]), yh = std::max(yh, p[1]);
+    };
+    for (const auto& p : v.paths)
+      for (const auto& q : p.points) grow(q);
+    for (const auto& m : v.marks) grow(m.at);
+    for (const auto& q : v.region) grow(q);
+    if (!std::isfinite(xl)) xl = 0, xh = 1, yl = 0, yh = 1;
+    double span = std::max({xh - xl, yh - yl, 0.01}) * 1.1;
+    const double cx = 0.5 * (xl + xh), cy = 0.5 * (yl + yh);
+    const double scale = std::min(vw, vh) / span;
+    auto X = [&](double x) { return x0 + vw / 2.0 + (x - cx) * scale; };
+    auto Y = [&](double y) { return top + vh / 2.0 - (y - cy) * scale; };
+    svg += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n", x0, top,
+                       vw, vh);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\" font-size=\"13\">{}</text>\n", x0, top - 8, escape(v.title));
+    for (int g = 0; g <= 4; ++g) {
+      const double xv = cx - vw / 2.0 / scale + g * (vw / scale) / 4.0;
+      const double yv = cy - vh / 2.0 / scale + g * (vh / scale) / 4.0;
+      svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", X(xv), top + vh + 14,
+                         tick_label(xv, vw / scale));
+      svg += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"end\">{}</text>\n", x0 - 4, Y(yv) + 4,
+                         tick_label(yv, vh / scale));
+    }
+    svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", x0 + vw / 2.0, top + vh + 30,
+                       escape(v.x_label));
+    svg += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"middle\" transform=\"rotate(-90 {} {:.1f})\">{}</text>\n",
+                       x0 - 50, top + vh / 2.0, x0 - 50, top + vh / 2.0, escape(v.y_label));
+    int ly = top + vh + 50;
+    auto legend = [&](const std::string& color, const std::string& label, const std::string& glyph) {
+      svg += fmt::format("{}<text x=\"{}\" y=\"{}\">{}</text>\n", glyph, x0 + 36, ly, escape(label));
+      (void)color;
+      ly += legend_line;
+    };
+    if (v.region.size() >= 3) {
+      std::string pts;
+      for (const auto& q : v.region) pts += fmt::format("{:.1f},{:.1f} ", X(q[0]), Y(q[1]));
+      svg += fmt::format("<polygon points=\"{}\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\"/>\n", pts);
+      legend("#2ca02c", v.region_label,
+             fmt::format("<rect x=\"{}\" y=\"{}\" width=\"30\" height=\"10\" fill=\"#2ca02c\" fill-opacity=\"0.15\" "
+                         "stroke=\"#2ca02c\"/>",
+                         x0, ly - 9));
+    }
+    for (const auto& p : v.paths) {
+      std::string pts;
+      for (const auto& q : p.points)
+        if (std::isfinite(q[0]) && std::isfinite(q[1])) pts += fmt::format("{:.1f},{:.1f} ", X(q[0]), Y(q[1]));
+      if (!pts.empty())
+        svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\"{} points=\"{}\"/>\n",
+                           escape(p.color), p.dashed ? " stroke-dasharray=\"6,3\"" : "", pts);
+      legend(p.color, p.label,
+             fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"{}\" stroke-width=\"2\"{}/>", x0, ly - 4,
+                         x0 + 30, ly - 4, escape(p.color), p.dashed ? " stroke-dasharray=\"6,3\"" : ""));
+    }
+    auto glyph = [&](char shape, double x, double y, const std::string& color) {
+      switch (shape) {
+        case 'x':
+          return fmt::format("<path d=\"M{0:.1f},{1:.1f} l8,8 M{0:.1f},{2:.1f} l8,-8\" stroke=\"{3}\" stroke-width=\"2\"/>", x - 4,
+                             y - 4, y + 4, escape(color));
+        case '+':
+          return fmt::format("<path d=\"M{0:.1f},{1:.1f} h10 M{2:.1f},{3:.1f} v10\" stroke=\"{4}\" stroke-width=\"2\"/>", x - 5, y,
+                             x, y - 5, escape(color));
+        case 's':
+          return fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"8\" height=\"8\" fill=\"{}\"/>", x - 4, y - 4, escape(color));
+        default:
+          return fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"{}\"/>", x, y, escape(color));
+      }
+    };
+    for (const auto& m : v.marks) {
+      if (!std::isfinite(m.at[0]) || !std::isfinite(m.at[1])) continue;
+      svg += glyph(m.shape, X(m.at[0]), Y(m.at[1]), m.color) + "\n";
+      legend(m.color, m.label, glyph(m.shape, x0 + 15, ly - 4, m.color));
+    }
+  }
+  svg += "</svg>\n";
+  return svg;
+}
+
 std::array<std::string, 2> write_run_plots(const std::string& plots_dir, const std::string& id,
                                            const std::string& title, const Trajectory& tr) {
   std::filesystem::create_directories(plots_dir);

@@ -5,6 +5,7 @@
 #include <fmt/ostream.h>
 #include <nlohmann/json.hpp>
 #include <ostream>
+#include <optional>
 #include <sstream>
 
 #include "lancio/common/quote.hpp"
@@ -176,7 +177,9 @@ int cli_plan_reach(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
   });
 }
 
-int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
+namespace {
+// The knot planner of issue 5 (the thesis's formulation): `lancio plan throw --planner knots`.
+int cli_plan_throw_knots(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);
     ThrowOptions o;
@@ -205,6 +208,69 @@ int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
                  r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0],
                  r.release_velocity[1], r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1],
                  r.predicted_landing[2], r.predicted_miss_m * 1e3, r.solve.seconds, r.solve.nlopt_result);
+    }
+    return kExitOk;
+  });
+}
+
+}  // namespace
+
+int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
+  if (a.planner == "knots") return cli_plan_throw_knots(a, json_out, out, err);
+  return guarded(err, [&] {
+    if (a.planner != "primitive") throw Usage("--planner: primitive or knots, not " + quote_user_text(a.planner));
+    if (a.model_path.empty()) throw Usage("--model is required");
+    if (a.target.empty()) throw Usage("--target is required");
+    const ModelFile mf = read_model_file(a.model_path);
+    Limits limits;
+    if (!a.config_path.empty()) limits = limits_from_config(a.config_path);
+    std::optional<throwing::EnvelopeFile> env;
+    if (!a.envelope_path.empty()) {
+      try {
+        env = throwing::read_envelope(a.envelope_path);
+      } catch (const std::invalid_argument& e) {
+        throw PlanRefused(e.what());
+      }
+    }
+    const Vec3 target = parse3(a.target, "--target");
+    auto fm = ForwardModel::create(*mf.model, limits.setup_palm);
+    ThrowGuessOptions g;
+    g.seed = a.guess_seed;
+    std::string source;
+    const throwing::Calibration* cal = a.no_calibration || !mf.calibration ? nullptr : &*mf.calibration;
+    PrimitiveThrowOptions o =
+        primitive_throw_options(*fm, target, limits, env ? &*env : nullptr, cal, g, &source);
+    if (!a.primitive_path.empty()) {
+      try {
+        const auto bytes = host::read_file(a.primitive_path);
+        o.initial = throwing::primitive_from_json(std::string(bytes.begin(), bytes.end()));
+        source = "--primitive " + a.primitive_path;
+      } catch (const std::invalid_argument& e) {
+        throw PlanRefused(fmt::format("{}: {}", a.primitive_path, e.what()));
+      }
+    }
+    if (a.tolerance_m > 0) o.tolerance_m = a.tolerance_m;
+    if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
+    if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
+    o.hand_open_lead_s = a.lead_s;
+    o.force = a.force;
+    if (!a.quiet) err << fmt::format("plan throw: starting from {}{}\n", source, cal ? "; with the model's calibration" : "");
+    const PrimitiveThrowResult r = plan_throw_primitive(*fm, o);
+    const std::string summary = to_json(r);
+    write_outputs(a.out_path, *to_plan(r, fm->fingerprint()), summary);
+    print_warnings(r.solve, err);
+    if (json_out) {
+      out << summary << "\n";
+    } else {
+      fmt::print(out,
+                 "{}: throw to ({:.3f}, {:.3f}, {:.3f}): hand open at step {}, release step {}; ball from ({:.3f}, "
+                 "{:.3f}, {:.3f}) at ({:.2f}, {:.2f}, {:.2f}) m/s (mean delay); predicted landing ({:.3f}, {:.3f}, "
+                 "{:.3f}); expected miss over the release delay {:.1f} mm (spread {:.1f} mm){}; {:.2f} s\n",
+                 a.out_path, r.target[0], r.target[1], r.target[2], r.primitive.hand_open_step, r.release_step,
+                 r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0], r.release_velocity[1],
+                 r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1], r.predicted_landing[2],
+                 r.expected_miss_m * 1e3, r.landing_spread_m * 1e3, r.calibrated ? ", calibrated" : "",
+                 r.solve.seconds);
     }
     return kExitOk;
   });

@@ -348,6 +348,7 @@ Limits limits_from_config(const std::string& path) {
   lim.setup_palm = c.setup_palm;
   lim.zone_y_min = c.zone_y_min;
   lim.zone_y_max = c.zone_y_max;
+  lim.release_delay = {c.release_delay_mean_s, c.release_delay_sd_s, c.release_delay_min_s, c.release_delay_max_s};
   return lim;
 }
 

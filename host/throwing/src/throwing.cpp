@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -97,6 +99,66 @@ RowMatrix Primitive::excursion() const {
     q.row(k) = sum;
   }
   return q;
+}
+
+// ---- the random family ----
+namespace {
+double uniform(std::uint64_t& state, double lo, double hi) {
+  // splitmix64: the same numbers on every platform.
+  state += 0x9e3779b97f4a7c15ull;
+  std::uint64_t z = state;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  z ^= z >> 31;
+  return lo + (hi - lo) * static_cast<double>(z >> 11) * 0x1.0p-53;
+}
+int uniform_int(std::uint64_t& state, int lo, int hi) {  // [lo, hi]
+  return std::min(hi, lo + static_cast<int>(std::floor(uniform(state, 0.0, 1.0) * (hi - lo + 1))));
+}
+}  // namespace
+
+Primitive random_primitive(const PrimitiveFamily& c, std::uint64_t seed) {
+  std::uint64_t st = seed;
+  Primitive p;
+  p.runup_steps = uniform_int(st, 80, 120);
+  p.pause_steps = uniform_int(st, 10, 25);
+  p.burst_steps = uniform_int(st, c.burst_steps_min, std::max(c.burst_steps_min, c.burst_steps_max));
+  p.tail_steps = 30;
+  const int shapes = uniform_int(st, 1, std::max(1, c.max_shapes));
+  p.burst.assign(static_cast<std::size_t>(shapes), Vec7{});
+  for (std::size_t j = 0; j < 7; ++j) {
+    const double lo = c.soft_min_deg[j] + c.joint_margin_deg + c.tracking_slack_deg;
+    const double hi = c.soft_max_deg[j] - c.joint_margin_deg - c.tracking_slack_deg;
+    const double reach = j < 4 ? c.runup_deg : c.runup_deg / 3;
+    const double q_runup = std::clamp(c.setup_deg[j] + uniform(st, -reach, reach), lo, hi);
+    p.runup_deg[j] = q_runup - c.setup_deg[j];
+    const double vmax = c.max_velocity_deg_s[j];
+    const double a0 = (uniform(st, 0, 1) < 0.5 ? -1 : 1) * uniform(st, c.speed_min, c.speed_max) * vmax;
+    p.burst[0][j] = a0;
+    for (int i = 1; i < shapes; ++i) p.burst[static_cast<std::size_t>(i)][j] = uniform(st, -0.5, 0.5) * std::abs(a0);
+    // Where two shapes overlap their sum stays within the speed limit.
+    for (std::size_t i = 1; i < p.burst.size(); ++i) {
+      const double prev = std::abs(p.burst[i - 1][j]), cur = std::abs(p.burst[i][j]);
+      if (prev + cur > vmax && cur > 0) p.burst[i][j] *= std::max(0.0, vmax - prev) / cur;
+    }
+    // The burst's excursion (a shape moves the joint by peak x duration / 2) inside the limits: the other
+    // direction if it has room, else smaller.
+    double e = 0;
+    for (const auto& b : p.burst) e += b[j] * p.burst_steps * c.dt_s / 2;
+    if (q_runup + e > hi || q_runup + e < lo) {
+      for (auto& b : p.burst) b[j] = -b[j];
+      e = -e;
+    }
+    if (q_runup + e > hi || q_runup + e < lo) {
+      const double room = e > 0 ? hi - q_runup : q_runup - lo;
+      const double k = std::abs(e) > 1e-12 ? std::max(0.0, room) / std::abs(e) : 0.0;
+      for (auto& b : p.burst) b[j] *= k;
+    }
+  }
+  if (uniform(st, 0, 1) < c.release_share)
+    p.hand_open_step = std::max(0, p.burst_start() + p.burst_span() / 2 -
+                                       static_cast<int>(std::lround(c.release_delay_mean_s / c.dt_s)));
+  return p;
 }
 
 // ---- ballistics ----
@@ -313,6 +375,73 @@ double Envelope::signed_distance(const Vec2& x) const {
   for (std::size_t i = 0; i < boundary.size(); ++i)
     d = std::min(d, segment_distance(x, boundary[i], boundary[(i + 1) % boundary.size()]));
   return contains(x) ? d : -d;
+}
+
+// ---- the envelope file ----
+const EnvelopeThrow* EnvelopeFile::nearest(const Vec2& x) const {
+  const EnvelopeThrow* best = nullptr;
+  double d = 1e300;
+  for (const auto& t : throws) {
+    if (!t.landed) continue;
+    const double e = std::hypot(t.landing[0] - x[0], t.landing[2] - x[1]);
+    if (e < d) d = e, best = &t;
+  }
+  return best;
+}
+
+std::string to_json(const EnvelopeFile& e) {
+  nlohmann::json j;
+  j["format"] = "lancio throw envelope 1";
+  j["plane_y"] = e.envelope.plane_y;
+  j["boundary"] = nlohmann::json::array();
+  for (const auto& p : e.envelope.boundary) j["boundary"].push_back(p);
+  j["setup_palm"] = e.setup_palm;
+  j["model_fingerprint"] = e.model_fingerprint;
+  j["throws"] = nlohmann::json::array();
+  for (const auto& t : e.throws)
+    j["throws"].push_back({{"id", t.id},
+                           {"primitive", nlohmann::json::parse(to_json(t.primitive))},
+                           {"target", t.target},
+                           {"landing", t.landed ? nlohmann::json(t.landing) : nlohmann::json(nullptr)}});
+  return j.dump(2);
+}
+
+EnvelopeFile envelope_from_json(const std::string& text, const std::string& file) {
+  EnvelopeFile e;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    if (j.value("format", std::string()) != "lancio throw envelope 1")
+      throw std::invalid_argument(file + ": not a lancio throw envelope (its \"format\" is not \"lancio throw envelope 1\")");
+    e.envelope.plane_y = j.at("plane_y").get<double>();
+    for (const auto& p : j.at("boundary")) e.envelope.boundary.push_back(p.get<Vec2>());
+    e.setup_palm = j.at("setup_palm").get<Vec3>();
+    e.model_fingerprint = j.value("model_fingerprint", std::string());
+    for (const auto& t : j.at("throws")) {
+      EnvelopeThrow et;
+      et.id = t.value("id", std::string());
+      et.primitive = primitive_from_json(t.at("primitive").dump());
+      et.target = t.at("target").get<Vec3>();
+      if (!t.at("landing").is_null()) {
+        et.landing = t.at("landing").get<Vec3>();
+        et.landed = true;
+      }
+      e.throws.push_back(std::move(et));
+    }
+  } catch (const nlohmann::json::exception& ex) {
+    throw std::invalid_argument(file + ": " + ex.what());
+  }
+  if (e.envelope.boundary.size() < 3) throw std::invalid_argument(file + ": boundary: fewer than 3 points");
+  for (const auto& p : e.envelope.boundary)
+    if (!std::isfinite(p[0]) || !std::isfinite(p[1])) throw std::invalid_argument(file + ": boundary: not finite");
+  return e;
+}
+
+EnvelopeFile read_envelope(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(path + ": cannot open");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return envelope_from_json(ss.str(), path);
 }
 
 }  // namespace lancio::throwing

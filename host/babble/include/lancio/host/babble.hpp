@@ -62,6 +62,7 @@
 #include "lancio/common/robot.hpp"
 #include "lancio/host/client.hpp"
 #include "lancio/host/dataset.hpp"
+#include "lancio/host/throwing.hpp"
 
 namespace CLI {
 class App;
@@ -91,6 +92,23 @@ struct GeneratorConfig {
   robot::PerArmJoint<double> soft_max_deg = robot::kSoftMaxDeg;
   double joint_margin_deg = 5;
   double tracking_slack_deg = 2;  // room kept free for tracking error when bounding a velocity joint's excursion
+
+  // The regime. "sinusoids" (above, the thesis's) or "throws": each trial a throw primitive (lancio/host/throwing.hpp)
+  // drawn at random: a move to a run-up posture within +-throw_runup_deg of the setup posture (the wrists a third
+  // of it), a pause, a burst of 1..throw_max_shapes staggered raised cosines of throw_burst_steps_min..max steps
+  // whose first peaks at throw_speed_min..max of each joint's speed limit (random signs, the later ones up to half
+  // of it, never past the limit where they overlap), and a tail at rest; the burst's excursion kept inside the
+  // soft limits minus the margins. A share throw_release of the trials opens the hand at the burst's peak minus
+  // the mean release delay, so the ball flies (lancio-sim hands it back for the next).
+  std::string regime = "sinusoids";
+  double throw_speed_min = 0.5, throw_speed_max = 1.0;  // of max_velocity_deg_s
+  double throw_runup_deg = 35;
+  int throw_burst_steps_min = 20, throw_burst_steps_max = 50;
+  int throw_max_shapes = 3;
+  double throw_release = 0.5;
+  robot::PerArmJoint<double> max_velocity_deg_s = robot::kMaxVelocityDegS;  // lancio-rt's command limits
+  double release_delay_mean_s = robot::kReleaseDelayMeanS;
+  bool throws() const { return regime == "throws"; }
 
   plan::JointMode mode(int joint) const {
     return torque_shoulders && joint < kTorqueShoulderJoints ? plan::JointMode::torque : plan::JointMode::velocity;
@@ -128,6 +146,10 @@ std::uint64_t trial_seed(std::uint64_t session_seed, std::uint32_t index);
 int sinusoids_for(std::uint32_t index, std::uint32_t trials);  // 1..5
 TrialReference make_reference(const GeneratorConfig& config, std::uint32_t index);
 std::unique_ptr<plan::Plan> make_plan(const GeneratorConfig& config, const TrialReference& reference);
+// The throws regime: trial i's primitive (from (seed, i) only) and its plan (release_step when it opens the hand).
+throwing::PrimitiveFamily throw_family(const GeneratorConfig& config);
+throwing::Primitive make_throw_primitive(const GeneratorConfig& config, std::uint32_t index);
+std::unique_ptr<plan::Plan> make_throw_plan(const GeneratorConfig& config, const throwing::Primitive& primitive);
 
 // The generator's parameters as the dataset description records them (JSON text), and back. parse throws
 // std::invalid_argument for a description that is not a babble session's.
@@ -194,6 +216,10 @@ struct SessionOptions {
          zone_y_max = robot::kZone.y_max;  // lancio-rt's safety zone (--config)
   double zone_margin_m = 0.02;
   double lookahead_s = 0.2;
+  // An interrupted trial keeps what it measured up to keep_before_s before the interruption, as a kept, shorter
+  // trial (its reason says "truncated: ..."), when at least keep_min_s remain; otherwise, or with keep_before_s
+  // < 0, it is stored as discarded, as the thesis did. Safety is unchanged: the trial is still interrupted there.
+  double keep_before_s = 0.2, keep_min_s = 0.5;
   int retries = 2;              // runs of the same trial after a fault that is not the trial's doing
   double stall_timeout_s = 30;  // no telemetry record for this long (wall): the controller is not answering
   std::ostream* progress = nullptr;  // progress bar / lines (stderr); nullptr = none
@@ -204,6 +230,8 @@ struct SessionResult {
   int exit_code = 0;  // 0 done, 1 refused / stopped, 130 interrupted
   std::size_t trials_in_file = 0, kept = 0, discarded = 0;  // the whole file
   std::size_t run_kept = 0, run_discarded = 0, retried = 0;  // this invocation
+  std::size_t run_truncated = 0;                             // this invocation: kept up to their interruption
+  double run_recorded_s = 0, run_kept_s = 0;                 // this invocation: plan seconds measured / kept
   // This invocation: wall time, lancio-rt's ticks (simulated time in lockstep) from start to the last record,
   // and the part of them that were recorded plan steps.
   double wall_s = 0, simulated_s = 0, plan_s = 0;
@@ -223,6 +251,8 @@ struct BabbleArgs {
   std::string
       config_path;  // lancio-rt's TOML: the setup posture, soft limits, command limits and safety zone
   std::string torque_offset_text;  // "a,b,c"
+  std::string throw_speed_text;    // "min,max"
+  CLI::Option* lookahead_option = nullptr;
   bool quiet = false;
   // Options whose values must match the dataset's on --resume when given explicitly.
   std::vector<std::pair<CLI::Option*, std::string>> generator_options;

@@ -235,6 +235,27 @@ struct PlotPanel {
 // least one finite point (the legend draws <line>s, so the polylines are exactly the data).
 std::string render_svg(const std::string& title, const std::string& x_label,
                        const std::vector<PlotPanel>& panels);
+// Two-dimensional views at equal scale on both axes (a side view, a top view of the floor): paths, marked
+// points with labels, and an optional filled region (the throwing envelope), side by side in one SVG.
+struct ViewPath {
+  std::string label, color;
+  bool dashed = false;
+  std::vector<std::array<double, 2>> points;  // non-finite points are left out
+};
+struct ViewMark {
+  std::string label, color;
+  std::array<double, 2> at{};
+  char shape = 'o';  // 'o' circle, 'x' cross, '+' plus, 's' square
+};
+struct View {
+  std::string title, x_label, y_label;
+  std::vector<ViewPath> paths;
+  std::vector<ViewMark> marks;
+  std::vector<std::array<double, 2>> region;  // filled polygon (empty: none)
+  std::string region_label;
+};
+std::string render_views(const std::string& title, const std::vector<View>& views);
+
 // OUT/plots/ID-palm.svg (predicted vs actual palm X, Y, Z over time, Figure 4.12) and ID-diff.svg (actual -
 // predicted per axis, Figure 4.13). Returns the two paths. Throws std::runtime_error if they cannot be
 // written.

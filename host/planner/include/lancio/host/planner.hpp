@@ -116,10 +116,14 @@ struct Limits {
   double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
   double zone_margin_m = 0.01;      // the predicted palm is kept this far inside the zone
   double joint_margin_deg = 3.0;    // and the integrated joints this far inside the soft limits
+  // The hand ([hand] release_delay_*): what the throw planner weighs a landing over.
+  throwing::ReleaseDelay release_delay{robot::kReleaseDelayMeanS, robot::kReleaseDelaySdS, robot::kReleaseDelayMinS,
+                                       robot::kReleaseDelayMaxS};
 };
 // Reads lancio-rt's TOML configuration with lancio-rt's own loader and validation
 // (lancio/config/rt_config_file.hpp), so a file lancio-rt refuses is refused here too, and takes [arm]
-// max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg, setup_palm and [safety] zone_y. Throws
+// max_velocity_deg_s, setup_deg, soft_min_deg, soft_max_deg, setup_palm, [safety] zone_y and [hand]
+// release_delay_*. Throws
 // PlanRefused naming the file, the key and the problem.
 Limits limits_from_config(const std::string& toml_path);
 
@@ -283,6 +287,37 @@ struct PrimitiveThrowResult {
   Solve solve;
 };
 PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveThrowOptions& options);
+
+// ---- a model file as the host reads and writes it (with its attachment) ---------------------------------------
+struct ModelFile {
+  std::unique_ptr<model::Model> model;
+  std::vector<std::uint8_t> bytes;                 // the file
+  std::string attachment;                          // its attachment (JSON text), "" if none
+  std::optional<throwing::Calibration> calibration;  // the attachment's "throw_calibration"
+};
+// Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration in the attachment).
+ModelFile read_model_file(const std::string& path);
+// The attachment with "throw_calibration" set to c (the rest kept), as JSON text.
+std::string attachment_with_calibration(const std::string& attachment, const throwing::Calibration& c);
+// Writes model + attachment to path atomically (path.tmp, fsync, rename). Throws std::runtime_error.
+void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment);
+
+// ---- where a throw plan starts -------------------------------------------------------------------------------
+// The primitive options for a target from the limits (their release-delay distribution), an envelope (optional:
+// its nearest landed throw is the guess, and a target outside it is refused) and a calibration (optional). With
+// no envelope the guess is the best of `candidates` random primitives of the babbling family
+// (throwing::random_primitive) by their predicted landing through the model. The guess gets at least
+// min_shapes burst shapes (zero ones added: a second shape lets the planner shape the burst for the release
+// delay). source: where the guess came from (text).
+struct ThrowGuessOptions {
+  int candidates = 64;
+  int min_shapes = 2;
+  std::uint64_t seed = 1;
+};
+PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& target, const Limits& limits,
+                                              const throwing::EnvelopeFile* envelope,
+                                              const throwing::Calibration* calibration,
+                                              const ThrowGuessOptions& guess, std::string* source = nullptr);
 // The objective plan_throw_primitive minimises at a fixed hand-open step (variables: run-up then burst of the
 // planned joints; the cost in m^2, not scaled), for tests that compare its gradient with finite differences.
 std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model, const PrimitiveThrowOptions& options,
@@ -303,6 +338,11 @@ struct CliArgs {
   double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = robot::kHandOpenLeadS,
          delay_s = robot::kReleaseDelayMeanS, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
+  // throw: the planner ("primitive", the default, or "knots": the thesis's formulation of issue 5), an envelope
+  // (lancio throw envelope's JSON), a guess (a primitive JSON file), and whether to use the model's calibration.
+  std::string planner = "primitive", envelope_path, primitive_path;
+  bool no_calibration = false;
+  std::uint64_t guess_seed = 1;
 };
 int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
 int cli_plan_throw(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);

@@ -63,6 +63,24 @@ void check(const Primitive& p, int max_steps = 1000);
 std::string to_json(const Primitive& p);
 Primitive primitive_from_json(const std::string& text);
 
+// A random primitive of the family lancio babbles throws with (lancio babble --regime throws) and the planner
+// starts from when it has nothing better: a run-up posture within +-runup_deg of the setup posture (the wrists a
+// third of it), a burst of 1..max_shapes shapes of burst_steps_min..max steps whose first peaks at
+// speed_min..max of each joint's speed limit (random signs; the later ones up to half of it and never past the
+// limit where they overlap), the burst's excursion inside the soft limits minus the margins, and, with
+// probability release_share, the hand-open at the burst's peak minus the mean release delay.
+struct PrimitiveFamily {
+  Vec7 setup_deg{}, soft_min_deg{}, soft_max_deg{}, max_velocity_deg_s{};
+  double joint_margin_deg = 5, tracking_slack_deg = 2;
+  double speed_min = 0.5, speed_max = 1.0;
+  double runup_deg = 35;
+  int burst_steps_min = 20, burst_steps_max = 50, max_shapes = 3;
+  double release_share = 0.5, release_delay_mean_s = 0.37;
+  double dt_s = 0.01;
+};
+// Deterministic in seed (its own 53-bit uniform mapping, no std:: distributions).
+Primitive random_primitive(const PrimitiveFamily& family, std::uint64_t seed);
+
 // ---- ballistics -------------------------------------------------------------------------------------------
 struct Landing {
   Vec3 point{};              // where the ball centre crosses the plane (Y = plane_y)
@@ -127,5 +145,27 @@ struct Envelope {
 // The convex hull of points (X, Z), counter-clockwise (Andrew's monotone chain). Fewer than 3 distinct
 // points give what there is.
 std::vector<Vec2> convex_hull(std::vector<Vec2> points);
+
+// The file `lancio throw envelope` writes (JSON): the boundary, and every throw it ran with where it landed, so
+// a planner can start from the throw that landed nearest its target.
+struct EnvelopeThrow {
+  std::string id;
+  Primitive primitive;     // with its hand_open_step
+  Vec3 target{};           // what it was planned for
+  Vec3 landing{};          // measured
+  bool landed = false;
+};
+struct EnvelopeFile {
+  Envelope envelope;
+  Vec3 setup_palm{};
+  std::string model_fingerprint;  // of the model the throws were planned with
+  std::vector<EnvelopeThrow> throws;
+  // The landed throw nearest to the floor point x (X, Z), or nullptr.
+  const EnvelopeThrow* nearest(const Vec2& x) const;
+};
+std::string to_json(const EnvelopeFile& e);
+// Throws std::invalid_argument naming the file and the field.
+EnvelopeFile envelope_from_json(const std::string& text, const std::string& file);
+EnvelopeFile read_envelope(const std::string& path);
 
 }  // namespace lancio::throwing
