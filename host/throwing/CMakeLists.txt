@@ -3,5 +3,5 @@
 add_library(lancio_throwing STATIC src/throwing.cpp)
 add_library(lancio::throwing ALIAS lancio_throwing)
 target_include_directories(lancio_throwing PUBLIC include)
-target_link_libraries(lancio_throwing PUBLIC Eigen3::Eigen PRIVATE fmt::fmt nlohmann_json::nlohmann_json)
+target_link_libraries(lancio_throwing PUBLIC Eigen3::Eigen PRIVATE lancio::common fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_features(lancio_throwing PUBLIC cxx_std_20)

@@ -27,5 +27,8 @@ if(TARGET lancio-rt AND TARGET lancio AND TARGET lancio-sim AND TARGET lancio-si
     COMMAND bash ${_dir}/reach.sh $<TARGET_FILE:lancio> ${LANCIO_EXPERIMENT_PYTHON} ${_model})
   lancio_add_hil_test(NAME experiment_hil_throw TIMEOUT 120 LABELS experiment_hil
     COMMAND bash ${_dir}/throw.sh $<TARGET_FILE:lancio> ${LANCIO_EXPERIMENT_PYTHON} ${_model})
-  set_tests_properties(experiment_hil_reach experiment_hil_throw PROPERTIES FIXTURES_REQUIRED experiment_model)
+  lancio_add_hil_test(NAME experiment_hil_throw_primitive TIMEOUT 300 LABELS experiment_hil
+    COMMAND bash ${_dir}/throw_primitive.sh $<TARGET_FILE:lancio> ${LANCIO_EXPERIMENT_PYTHON} ${_model})
+  set_tests_properties(experiment_hil_reach experiment_hil_throw experiment_hil_throw_primitive PROPERTIES
+    FIXTURES_REQUIRED experiment_model)
 endif()

@@ -150,6 +150,27 @@ def case_reach(d):
     check('**2: 02**' in report and '(plots/narx-02-50-palm.svg)' in report, "report.md: target 02 with its plots")
 
 
+def release_checks(d, run):
+    """The measured release (ideal hand: 0.37 s after the hand-open tick began; the ball leaves with the palm's
+    velocity), the ballistic check, the miss split and the throw's views."""
+    if run['landing'] is None:
+        return
+    check(run['release_delay_s'] is not None and abs(run['release_delay_s'] - 0.37) <= 0.002,
+          f"measured release delay {run['release_delay_s']} s = the ideal hand's 0.37 s")
+    bv, pv = run['ball_release_velocity'], run['palm_release_velocity']
+    check(bv is not None and pv is not None and dist(bv, pv) <= 0.03,
+          f"the ball leaves with the palm's velocity ({bv} vs {pv} m/s)")
+    bl = run['ballistic_landing']
+    check(bl is not None and math.hypot(bl[0] - run['landing'][0], bl[2] - run['landing'][2]) <= 0.003,
+          f"ballistic landing from the measured release state {bl} = the BALL landing {run['landing']}")
+    pl, target = run['planned_landing_at_release'], run['landing']
+    check(pl is not None and abs(run['model_error_m'] - math.hypot(target[0] - pl[0], target[2] - pl[2])) < 1e-9,
+          "model error = |landing - the model's landing at the measured release instant|")
+    check(len(run['ball_path']) >= 2 and close(run['ball_path'][-1], run['landing']), "the ball's path ends at the landing")
+    svg = os.path.join(d, 'out', 'plots', run['id'] + '-throw.svg')
+    check(os.path.exists(svg) and open(svg).read().count('<polyline') >= 3, f"{svg}: side and top views")
+
+
 def case_throw(d):
     out, results, summary, report = load(d)
     runs = results['throw']['runs']
@@ -185,6 +206,7 @@ def case_throw(d):
               "CAN log re-read: the first flying BALL frame")
         check(bool(landed) and landed[0][0] == run['landed_tick'] and close(landed[0][1], run['landing']),
               "CAN log re-read: the first landed BALL frame is the landing point")
+    release_checks(d, run)
     t = summary['models'][0]['targets'] if summary.get('models') else []
     check(summary.get('task') == 'throw' and len(t) == 1 and t[0]['lead_ticks'] == 46,
           f"--json summary: 1 throw, lead 46 ({t})")
@@ -192,9 +214,48 @@ def case_throw(d):
           "report.md: the throw table's T3 row with lead 46")
 
 
+def case_throw_primitive(d):
+    env = json.load(open(os.path.join(d, 'env', 'envelope.json')))
+    es = json.load(open(os.path.join(d, 'envelope-summary.json')))
+    landed = [t for t in env['throws'] if t['landing'] is not None]
+    check(env['format'] == 'lancio throw envelope 1' and len(env['throws']) == 6,
+          f"envelope.json: the 6 throws of the sweep ({len(env['throws'])})")
+    check(es['landed'] == len(landed) and es['throws'] == 6, f"envelope summary: {es['landed']} of 6 landed")
+    if len(landed) >= 3:
+        check(len(env['boundary']) >= 3, f"envelope.json: a boundary of {len(env['boundary'])} points")
+    check(os.path.exists(os.path.join(d, 'env', 'envelope.svg')), "envelope.svg written")
+    check(es['ballistic_check_max_m'] is not None and es['ballistic_check_max_m'] <= 0.003,
+          f"ballistics from the measured release states = the BALL landings ({es['ballistic_check_max_m']} m)")
+    out, results, summary, report = load(d)
+    runs = results['throw']['runs']
+    if not check(len(runs) == 1 and runs[0]['id'] == 'narx-T1', "results.json: 1 throw run narx-T1"):
+        return
+    run = runs[0]
+    check(run['planner'] == 'primitive' and run['hand_open_step'] >= 0, f"planned by the primitive planner")
+    check(any(w.startswith("guess: the envelope's throw") for w in run['plan']['warnings']),
+          f"the plan started from the envelope's throw ({run['plan']['warnings'][:1]})")
+    check(run['execution']['outcome'] == 'done' and run['lead_ticks'] == 46,
+          f"ran to the end ({run['execution']['outcome']}), hand-open lead {run['lead_ticks']} ticks")
+    check(run['expected_miss_m'] >= run['landing_spread_m'] >= 0, "expected miss >= the delay spread >= 0")
+    release_checks(d, run)
+    m = summary['models'][0] if summary.get('models') else {}
+    check(m.get('landings') == (1 if run['landing'] else 0) and 'p90_landing_error_m' in m and 'within_5cm_share' in m,
+          f"--json summary: landings, p90, share within 5 cm ({m})")
+    cal = json.load(open(os.path.join(d, 'calibrate-summary.json')))
+    check(cal['calibration']['throws'] >= 1 and cal['rounds'][0]['throws'] == 3,
+          f"throw calibrate: fitted on {cal['calibration']['throws']} practice throws")
+    practice = json.load(open(os.path.join(d, 'cal', 'round-1', 'results.json')))['throw']['runs']
+    tx = runs[0]['target']['xyz']
+    check(all(p['target']['name'].startswith('P1-') for p in practice), "practice targets are their own")
+    plan = json.load(open(os.path.join(d, 'plan-summary.json')))
+    err = open(os.path.join(d, 'plan.err')).read()
+    check(plan['calibrated'] is True and "the envelope's throw" in err,
+          f"lancio plan throw with the calibrated model: its calibration and its envelope ({err.strip()[:120]})")
+
+
 def main():
     case, d = sys.argv[1], sys.argv[2]
-    {'reach': case_reach, 'throw': case_throw}[case](d)
+    {'reach': case_reach, 'throw': case_throw, 'throw_primitive': case_throw_primitive}[case](d)
     if FAILURES:
         print(f"{len(FAILURES)} check(s) failed", file=sys.stderr)
         sys.exit(1)

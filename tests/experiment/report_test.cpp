@@ -73,7 +73,20 @@ Results fabricated() {
   th.source = "ball";
   th.trajectory.predicted = {{0.1, 0.5, 0.2}};
   th.trajectory.actual = {Vec3{0.1, 0.5, 0.2}};
-  r.throws = {th};
+  th.planner = "primitive";
+  th.expected_miss_m = 0.016;
+  th.release_delay_s = 0.371;
+  th.model_release_velocity = Vec3{0.1, 2.0, 1.5};
+  th.palm_release_velocity = Vec3{0.1, 1.9, 1.5};
+  th.release_velocity_error_m_s = 0.1;
+  th.model_error_m = 0.012;
+  th.timing_error_m = 0.009;
+  th.ball_path = {Vec3{0.1, 0.6, 0.3}, Vec3{0.1141, 0.0, 0.7439}};
+  ThrowRun far = th;  // a second throw, 80 mm off: one of two within 5 cm
+  far.id = "narx-T4-100";
+  far.target = {"T4", {0.1141, 0.0, 0.8639}};
+  far.landing_error_m = 0.08;
+  r.throws = {th, far};
   r.throw_settings = {{"lead_s", "0.46"}};
   return r;
 }
@@ -130,10 +143,11 @@ TEST(Report, ThrowTable) {
   EXPECT_TRUE(has(md, "## Throw")) << md;
   EXPECT_TRUE(
       has(md,
-          "| T3 | 0.1141 | 0.0000 | 0.7639 | 0.1141 | 0.0000 | 0.7439 | 20.0 | (0.1141, 0.0000, 0.7500) | "
-          "14.0 | 90 (81) | 46 | 37 |"))
+          "| T3 | (0.1141, 0.0000, 0.7639) | (0.1141, 0.0000, 0.7439) | 20.0 | (0.1141, 0.0000, 0.7500) | 16.0 | 46 | "
+          "0.371 | 0.10, 2.00, 1.50 | 0.10, 1.90, 1.50 | 12.0 | 9.0 | done |"))
       << md;
-  EXPECT_TRUE(has(md, "Landing error: median 20.0 mm, max 20.0 mm over 1 landings.")) << md;
+  EXPECT_TRUE(has(md, "Landing error over 2 landings: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 (50 %)"))
+      << md;
 }
 
 TEST(Report, SummaryJson) {
@@ -154,6 +168,11 @@ TEST(Report, SummaryJson) {
   ASSERT_EQ(t["models"].size(), 1u);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["landing_error_m"].get<double>(), 0.02);
   EXPECT_EQ(t["models"][0]["targets"][0]["lead_ticks"], 46);
+  EXPECT_EQ(t["models"][0]["landings"], 2);
+  EXPECT_EQ(t["models"][0]["within_5cm"], 1);
+  EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_share"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
+  EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);
   const std::string text = summary_text(r, "reach");
   EXPECT_TRUE(has(text, "narx")) << text;
   EXPECT_TRUE(has(text, "2 (50 %)")) << text;

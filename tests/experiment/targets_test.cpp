@@ -131,14 +131,14 @@ TEST(Targets, DefaultThrowTargets) {
   const Vec3 setup{0.1141, 0.5582, 0.2639};
   const auto t = default_throw_targets(setup);
   ASSERT_EQ(t.size(), 5u);
-  const double dx[] = {-0.1, -0.05, 0, 0.05, 0.1};
+  const double dx[] = {0.05, -0.05, 0.1, 0, 0.05};
   for (std::size_t i = 0; i < 5; ++i) {
     const char name[] = {'T', static_cast<char>('1' + i),
                          '\0'};  // (GCC 12 -Wrestrict misfires on "T" + to_string)
     EXPECT_EQ(t[i].name, name);
     EXPECT_NEAR(t[i].xyz[0], setup[0] + dx[i], 1e-12);
     EXPECT_EQ(t[i].xyz[1], 0.0);
-    EXPECT_NEAR(t[i].xyz[2], setup[2] + 0.3 + 0.1 * static_cast<double>(i), 1e-12);
+    EXPECT_NEAR(t[i].xyz[2], setup[2] + 0.2 + 0.075 * static_cast<double>(i), 1e-12);  // 0.2 .. 0.5 m ahead
   }
 }
 

@@ -174,6 +174,22 @@ TEST(Inspect, ModelJsonFields) {
   EXPECT_DOUBLE_EQ(j["dt_s"].get<double>(), 0.01);
 }
 
+TEST(Inspect, AModelsFingerprintLeavesItsAttachmentOut) {
+  // A calibrated model carries its calibration after the CRC; plans name the model, so inspect must report the
+  // model's fingerprint, the one lancio-rt checks a plan against, not a hash of the file.
+  auto m = std::make_unique<model::Model>();
+  m->kind = model::Kind::lstm;
+  m->hidden = 8;
+  const std::string text = R"({"throw_calibration": {}})";
+  const std::span<const std::uint8_t> att(reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+  std::vector<std::uint8_t> bytes(model::serialized_size(*m, att));
+  ASSERT_EQ(model::serialize(*m, bytes, att), bytes.size());
+  const auto j = inspect_bytes(bytes, "m.model");
+  EXPECT_EQ(j["fingerprint"], hex64(model::fingerprint(*m)));
+  EXPECT_NE(j["fingerprint"], hex64(model::fingerprint(std::span<const std::uint8_t>(bytes))));
+  EXPECT_EQ(j["attachment_bytes"], text.size());
+}
+
 TEST(Inspect, UnknownOrBrokenFilesAreNamed) {
   std::vector<std::uint8_t> junk = {'J', 'U', 'N', 'K', 0, 0, 0, 0};
   try {

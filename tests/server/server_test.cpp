@@ -233,6 +233,24 @@ TEST_F(ServerTest, ModelInlineThenByReference) {
   EXPECT_EQ(active_fingerprint(), rt::plan_fingerprint(pb2));
 }
 
+TEST_F(ServerTest, AModelWithAnAttachmentIsThePlansModel) {
+  // A calibrated model file carries its throw calibration after the CRC; the plan names the model (the
+  // fingerprint leaves the attachment out), so the controller must accept the file for that plan.
+  start_server();
+  auto c = unix_client();
+  const auto m = sample_model();
+  const std::string text = R"({"throw_calibration": {}})";
+  const std::span<const std::uint8_t> att(reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+  std::vector<std::uint8_t> mb(model::serialized_size(*m, att));
+  ASSERT_EQ(model::serialize(*m, mb, att), mb.size());
+  auto p = sample_plan();
+  p->model_fingerprint = model::fingerprint(*m);
+  ASSERT_NE(p->model_fingerprint, model::fingerprint(mb));  // the file's hash is not the model's
+  const auto a = c.request(Type::upload, 1, upload_payload(bytes_of(*p), ModelSource::inline_bytes, mb));
+  ASSERT_EQ(a.code, ResultCode::accepted) << a.reason;
+  EXPECT_TRUE(store->active().has_model);
+}
+
 TEST_F(ServerTest, ModelThatIsNotThePlansIsRefused) {
   start_server();
   auto c = unix_client();

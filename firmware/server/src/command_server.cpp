@@ -745,7 +745,7 @@ bool CommandServer::dispatch(Client& c) {
         store_.release_staged();
         return done(ResultCode::invalid_model, describe("model", me.field, me.reason, me.index, -1));
       }
-      candidate_fingerprint = model::fingerprint(u.model);
+      candidate_fingerprint = model::fingerprint(*candidate_model_);  // the model's: an attachment is not part of it
       if (candidate_fingerprint != wanted) {
         store_.release_staged();
         return done(ResultCode::invalid_model, "model fingerprint " + hex64(candidate_fingerprint) +

@@ -31,22 +31,7 @@ throwing::Primitive make_throw_primitive(const GeneratorConfig& c, std::uint32_t
 }
 
 std::unique_ptr<plan::Plan> make_throw_plan(const GeneratorConfig& c, const throwing::Primitive& prim) {
-  auto p = std::make_unique<plan::Plan>();
-  p->dt_us = c.dt_us;
-  p->steps = static_cast<std::uint16_t>(prim.steps());
-  p->modes.fill(plan::JointMode::velocity);
-  const throwing::RowMatrix u = prim.commands();
-  for (int k = 0; k < prim.steps(); ++k) {
-    for (int j = 0; j < robot::kArmJoints; ++j)
-      p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = u(k, j);
-    p->predicted_palm[static_cast<std::size_t>(k)] = robot::kSetupPalm;
-  }
-  p->target = robot::kSetupPalm;
-  if (prim.hand_open_step >= 0) {
-    const long lead_steps = std::lround(static_cast<double>(p->hand_open_lead_us) / static_cast<double>(c.dt_us));
-    p->release_step = static_cast<std::int32_t>(std::min<long>(prim.hand_open_step + lead_steps, prim.steps() - 1));
-  }
-  return p;
+  return throwing::bare_plan(prim, robot::kSetupPalm, c.dt_us);
 }
 
 }  // namespace lancio::babble

@@ -545,6 +545,8 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   auto* babble_cmd = babble::add_babble(app, babble_args);
   experiment::ExperimentArgs experiment_args;
   auto* experiment_cmd = experiment::add_experiment(app, experiment_args);
+  experiment::ThrowJobArgs throw_job_args;
+  auto* throw_jobs_cmd = experiment::add_throw_jobs(app, throw_job_args);
 
   try {
     app.parse(argc, argv);
@@ -562,6 +564,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
     if (*select_cmd) return select::run_select(select_args, g.json, out, err);
     if (*babble_cmd) return babble::run_babble(babble_args, endpoint_of(g), g.json, out, err);
     if (*experiment_cmd) return experiment::run_experiment(experiment_args, endpoint_of(g), g.json, out, err);
+    if (*throw_jobs_cmd) return experiment::run_throw_job(throw_job_args, endpoint_of(g), g.json, out, err);
     if (auto rc = learning.run(g.json, out, err)) return *rc;
     if (*reach_cmd) return planner::cli_plan_reach(pa, g.json, out, err);
     if (*throw_cmd) return planner::cli_plan_throw(pa, g.json, out, err);

@@ -2,6 +2,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <fstream>
 #include <sstream>
 #include <variant>
@@ -10,6 +12,7 @@
 #include "lancio/common/candump_log.hpp"
 #include "lancio/common/quote.hpp"
 #include "lancio/host/experiment.hpp"
+#include "lancio/host/throwing.hpp"
 
 namespace lancio::experiment {
 
@@ -124,6 +127,69 @@ ReachMeasurement measure_reach(const RunLog& log, const std::vector<std::uint64_
   return m;
 }
 
+namespace {
+// The release instant from the first two flying BALL frames and the palm's TRUTH around them (see
+// ThrowMeasurement). Leaves the fields empty when a frame it needs is missing.
+void measure_release(const RunLog& log, std::uint64_t first, ThrowMeasurement& m) {
+  const std::uint64_t f = *m.flying_tick;
+  // The ball's state at the end of tick f, by least squares over up to 10 consecutive flying frames (the
+  // frames carry 0.1 mm; two alone would give the velocity to 1 cm/s): x(s) = a + b s, y(s) + g s^2 / 2 = a + b s.
+  std::vector<std::pair<double, Vec3>> flight;
+  for (const auto& b : log.ball())
+    if (b.state == can::BallState::flying && b.tick >= f && b.tick < f + 10 && b.tick == f + flight.size())
+      flight.push_back({static_cast<double>(b.tick - f) * kTickS, b.xyz});
+  if (flight.size() < 2 || f < first + 2) return;
+  Vec3 b1{}, v{};
+  {
+    const double n = static_cast<double>(flight.size());
+    double st = 0, stt = 0;
+    for (const auto& [t, x] : flight) st += t, stt += t * t;
+    const double det = n * stt - st * st;
+    for (std::size_t i = 0; i < 3; ++i) {
+      double sx = 0, stx = 0;
+      for (const auto& [t, x] : flight) {
+        const double xi = x[i] + (i == 1 ? throwing::kGravity * t * t / 2 : 0.0);
+        sx += xi, stx += t * xi;
+      }
+      b1[i] = (stt * sx - st * stx) / det;
+      v[i] = (n * stx - st * sx) / det;
+    }
+  }
+  // The palm through TRUTH: sample k is the palm at the end of tick first + k, i.e. plan time (k + 1) dt.
+  const std::uint64_t n = f - first + 2;
+  throwing::RowMatrix Y(static_cast<Eigen::Index>(n), 3);
+  for (std::uint64_t k = 0; k < n; ++k) {
+    const auto p = log.truth_at(first + k);
+    if (!p) return;
+    for (int i = 0; i < 3; ++i) Y(static_cast<Eigen::Index>(k), i) = (*p)[static_cast<std::size_t>(i)];
+  }
+  const auto y0 = log.truth_at(first - 1);
+  if (!y0) return;
+  const double t_end = static_cast<double>(f - first + 1) * kTickS;  // plan time of b1
+  // The instant: where the ball's velocity (exact from its parabola) meets the palm's (the quadratic through
+  // TRUTH). Positions alone cannot tell it: the paths touch there, so their distance grows only with the square
+  // of the time off (0.1 mm after 3 ms), below the frames' resolution; the velocities part at the palm's
+  // acceleration plus g, 20-40 m/s^2 in a throw (0.1 m/s per 3 ms).
+  auto ball_velocity_at = [&](double t) { return Vec3{v[0], v[1] - throwing::kGravity * (t - t_end), v[2]}; };
+  double best_t = t_end, best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i <= 200; ++i) {  // 0.05 ms steps over the flying tick
+    const double t = t_end - kTickS + kTickS * i / 200.0;
+    const auto palm = throwing::palm_at(Y, *y0, t, kTickS);
+    const Vec3 bv = ball_velocity_at(t);
+    const double d = std::hypot(bv[0] - palm.v[0], bv[1] - palm.v[1], bv[2] - palm.v[2]);
+    if (d < best) best = d, best_t = t;
+  }
+  const auto palm = throwing::palm_at(Y, *y0, best_t, kTickS);
+  m.release_time_s = best_t;
+  if (m.hand_open_tick && *m.hand_open_tick >= first)
+    m.release_delay_s = best_t - static_cast<double>(*m.hand_open_tick - first) * kTickS;
+  const double s = best_t - t_end;
+  m.ball_release_velocity = Vec3{v[0], v[1] - throwing::kGravity * s, v[2]};
+  m.palm_release_point = palm.p;
+  m.palm_release_velocity = palm.v;
+}
+}  // namespace
+
 ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
                                int release_step, int wait_ticks) {
   ThrowMeasurement m;
@@ -157,6 +223,12 @@ ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_
   std::uint64_t end = last + static_cast<std::uint64_t>(wait_ticks);
   if (m.landed_tick) end = std::max(last, *m.landed_tick);
   for (std::uint64_t t = first; t <= end; ++t) m.actual.push_back(log.truth_at(t));
+  if (m.flying_tick) {
+    const std::uint64_t to = m.landed_tick.value_or(end);
+    for (const auto& b : log.ball())
+      if (b.tick >= *m.flying_tick && b.tick <= to) m.ball_path.push_back(b.xyz);
+    measure_release(log, first, m);
+  }
   return m;
 }
 

@@ -17,6 +17,7 @@
 #include "lancio/common/model.hpp"
 #include "lancio/host/planio.hpp"
 #include "lancio/host/planner.hpp"
+#include "lancio/host/throwing.hpp"
 
 namespace lancio::experiment {
 
@@ -30,40 +31,8 @@ using detail::UsageError;
 
 constexpr int kExitOk = 0, kExitRefused = 1, kExitUsage = 2, kExitConnect = 3, kExitInterrupted = 130;
 
-// ---- SIGINT: the first one asks the experiment to stop after aborting the running plan; a second one quits
-// now ----
-std::atomic<int> g_sigint{0};
-extern "C" void experiment_on_sigint(int) {
-  if (g_sigint.fetch_add(1) >= 1) {
-    ::signal(SIGINT, SIG_DFL);
-    ::raise(SIGINT);
-    return;
-  }
-  static const char msg[] =
-      "\nlancio experiment: interrupted: aborting the running plan (Ctrl-C again to quit now)\n";
-  ssize_t n = ::write(STDERR_FILENO, msg, sizeof msg - 1);
-  (void)n;
-}
-bool interrupted() {
-  return g_sigint.load() > 0;
-}
-
-class SigintScope {
- public:
-  SigintScope() {
-    g_sigint.store(0);
-    struct sigaction sa {};
-    sa.sa_handler = experiment_on_sigint;
-    sigemptyset(&sa.sa_mask);
-    ::sigaction(SIGINT, &sa, &old_);
-  }
-  ~SigintScope() { ::sigaction(SIGINT, &old_, nullptr); }
-  SigintScope(const SigintScope&) = delete;
-  SigintScope& operator=(const SigintScope&) = delete;
-
- private:
-  struct sigaction old_ {};
-};
+using detail::interrupted;
+using detail::SigintScope;
 
 double dist(const Vec3& a, const Vec3& b) {
   return std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
@@ -89,6 +58,8 @@ struct LoadedModel {
   std::vector<std::uint8_t> bytes;
   std::unique_ptr<model::Model> model;
   std::unique_ptr<planner::ForwardModel> forward;
+  std::optional<throwing::Calibration> calibration;  // from the model's attachment
+  std::optional<throwing::EnvelopeFile> envelope;     // from the model's attachment
 };
 
 // One run to do: which model, target, horizon; then its plan.
@@ -102,7 +73,8 @@ struct Spec {
   std::vector<std::uint8_t> plan_bytes;
   Planned planned;
   std::optional<planner::ReachResult> reach;
-  std::optional<planner::ThrowResult> thr;
+  std::optional<planner::ThrowResult> thr;              // --planner knots
+  std::optional<planner::PrimitiveThrowResult> prim;    // --planner primitive
 };
 
 std::string refused_of(const std::vector<std::string>& warnings) {
@@ -145,8 +117,9 @@ class Experiment {
       : a_(a), endpoint_(endpoint), json_(json), out_(out), err_(err) {}
 
   int run() {
-    is_reach_ = a_.reach_cmd && a_.reach_cmd->parsed();
+    is_reach_ = a_.task.empty() ? a_.reach_cmd && a_.reach_cmd->parsed() : a_.task == "reach";
     task_ = is_reach_ ? "reach" : "throw";
+    primitive_ = !is_reach_ && a_.planner == "primitive";
     validate();      // throws UsageError / InputError / PlanRefused before anything starts
     load_results();  // results.json (--resume)
     make_specs();
@@ -198,6 +171,8 @@ class Experiment {
     if (a_.knots == 1 || a_.knots < -1) throw UsageError("--knots: 0 (one variable per step) or at least 2");
     if (is_reach_) horizons_ = parse_horizons(a_.horizons);
     if (!is_reach_) {
+      if (a_.planner != "primitive" && a_.planner != "knots")
+        throw UsageError("--planner: primitive or knots, not " + a_.planner);
       if (a_.steps < 2 || a_.steps > 1000)
         throw UsageError(fmt::format("--steps: {} is outside 2..1000", a_.steps));
       if (!(a_.delay_s > 0) || !(a_.lead_s >= a_.delay_s))
@@ -215,7 +190,9 @@ class Experiment {
       limits_ = planner::limits_from_config(a_.config);  // PlanRefused names the file and key: exit 1
       a_.config = fs::absolute(a_.config).string();  // recorded, and given to lancio-rt, as an absolute path
     }
-    if (!a_.targets_file.empty())
+    if (a_.target_list)
+      targets_ = *a_.target_list;
+    else if (!a_.targets_file.empty())
       targets_ = read_targets_csv(a_.targets_file);
     else
       targets_ = is_reach_ ? thesis_targets() : default_throw_targets(limits_.setup_palm);
@@ -224,14 +201,14 @@ class Experiment {
     for (const auto& path : a_.models) {
       LoadedModel lm;
       try {
-        lm.bytes = host::read_file(path);
-      } catch (const std::exception& e) {
-        throw InputError(std::string("--model: ") + e.what());
+        planner::ModelFile mf = planner::read_model_file(path);
+        lm.bytes = std::move(mf.bytes);
+        lm.model = std::move(mf.model);
+        lm.calibration = std::move(mf.calibration);
+        lm.envelope = std::move(mf.envelope);
+      } catch (const planner::PlanRefused& e) {
+        throw InputError(std::string("--model ") + e.what());
       }
-      lm.model = std::make_unique<model::Model>();
-      model::ModelError me;
-      if (!model::parse(lm.bytes, *lm.model, me))
-        throw InputError(fmt::format("--model {}: not a model file: {}: {}", path, me.field, me.reason));
       try {
         lm.forward = planner::ForwardModel::create(*lm.model, limits_.setup_palm);
       } catch (const std::invalid_argument& e) {
@@ -239,7 +216,7 @@ class Experiment {
       }
       lm.info.file = path;
       lm.info.kind = lm.model->kind == model::Kind::lstm ? "lstm" : "narx";
-      lm.info.fingerprint = model::fingerprint(lm.bytes);
+      lm.info.fingerprint = model::fingerprint(*lm.model);  // the attachment is not part of it
       for (const auto& other : models_)
         if (other.info.fingerprint == lm.info.fingerprint)
           throw UsageError(fmt::format("--model {}: the same model as {}", path, other.info.file));
@@ -255,7 +232,19 @@ class Experiment {
                  {"max_palm_speed_m_s", a_.max_palm_speed_m_s < 0 ? "default" : num_text(a_.max_palm_speed_m_s)},
                  {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
                  {"config", a_.config.empty() ? "default" : a_.config}};
-    if (!is_reach_) {
+    if (primitive_) {
+      if (!a_.envelope.empty()) {
+        try {
+          envelope_ = throwing::read_envelope(a_.envelope);
+        } catch (const std::invalid_argument& e) {
+          throw InputError(std::string("--envelope ") + e.what());
+        }
+      }
+      settings_["planner"] = "primitive";
+      settings_["envelope"] = a_.envelope.empty() ? "the model's" : fs::absolute(a_.envelope).string();
+      settings_["calibration"] = a_.no_calibration ? "off" : "the model's";
+      settings_["lead_s"] = num_text(a_.lead_s);
+    } else if (!is_reach_) {
       settings_["ball_offset"] = fmt::format("{},{},{}", ball_offset_[0], ball_offset_[1], ball_offset_[2]);
       settings_["lead_s"] = num_text(a_.lead_s);
       settings_["delay_s"] = num_text(a_.delay_s);
@@ -338,7 +327,10 @@ class Experiment {
           s.target = t;
           s.steps = h;
           s.index = index++;
-          s.id = fmt::format("{}-{}-{}", models_[m].info.label, t.name, h);
+          // A primitive throw's length is the planner's: its id is the model and the target.
+          s.id = primitive_ ? fmt::format("{}-{}", models_[m].info.label, t.name)
+                            : fmt::format("{}-{}-{}", models_[m].info.label, t.name, h);
+          if (primitive_) s.steps = 0;
           if (already_done(s)) {
             ++done_before_;
             continue;
@@ -351,7 +343,8 @@ class Experiment {
   bool already_done(const Spec& s) const {
     auto same = [&](const auto& run) {
       return run.id == s.id && run.model_fingerprint == models_[s.model].info.fingerprint &&
-             run.steps == s.steps && run.target.xyz == s.target.xyz && run.executed.outcome != "lost" &&
+             (primitive_ || run.steps == s.steps) && run.target.xyz == s.target.xyz &&
+             run.executed.outcome != "lost" &&
              run.executed.outcome != "ended_early" && run.executed.outcome != "not_run";
     };
     if (is_reach_) return std::any_of(results_.reach.begin(), results_.reach.end(), same);
@@ -379,8 +372,7 @@ class Experiment {
       if (interrupted()) return false;
       Spec& s = specs_[i];
       LoadedModel& lm = models_[s.model];
-      const std::string base =
-          (fs::path(sub("plans")) / fmt::format("{}-{}-{}", lm.info.label, s.target.name, s.steps)).string();
+      const std::string base = (fs::path(sub("plans")) / s.id).string();
       std::unique_ptr<plan::Plan> p;
       std::string summary;
       double predicted = 0;
@@ -393,6 +385,24 @@ class Experiment {
         summary = planner::to_json(*s.reach);
         s.planned = planned_of(s.reach->solve, s.reach->beta, base + ".lncp");
         predicted = s.reach->predicted_error_m;
+      } else if (primitive_) {
+        const throwing::EnvelopeFile* env = envelope_ ? &*envelope_ : lm.envelope ? &*lm.envelope : nullptr;
+        const throwing::Calibration* cal = a_.no_calibration || !lm.calibration ? nullptr : &*lm.calibration;
+        planner::ThrowGuessOptions g;
+        g.seed = a_.seed;
+        std::string source;
+        planner::PrimitiveThrowOptions o =
+            planner::primitive_throw_options(*lm.forward, s.target.xyz, limits_, env, cal, g, &source);
+        o.hand_open_lead_s = a_.lead_s;
+        if (a_.max_evaluations > 0) o.max_evaluations = a_.max_evaluations;
+        o.force = true;  // as the knot planner: run what it gives, record the refusal
+        s.prim = planner::plan_throw_primitive(*lm.forward, o);
+        s.steps = static_cast<int>(s.prim->commands.rows());
+        p = planner::to_plan(*s.prim, lm.info.fingerprint);
+        summary = planner::to_json(*s.prim);
+        s.planned = planned_of(s.prim->solve, 0, base + ".lncp");
+        s.planned.warnings.insert(s.planned.warnings.begin(), "guess: " + source);
+        predicted = s.prim->expected_miss_m;
       } else {
         planner::ThrowOptions o;
         common_options(o, s.steps);
@@ -431,15 +441,12 @@ class Experiment {
       for (std::size_t i = 0; i < specs_.size(); ++i) {
         if (interrupted()) return kExitInterrupted;
         Spec& s = specs_[i];
-        const std::uint64_t seed = is_reach_ ? a_.seed : a_.seed + s.index;
-        // Reach: one stack for every run. Throw: the simulator frees its ball once, so a fresh stack per
-        // throw.
+        const std::uint64_t seed = a_.seed;
+        // One stack for every run: after a throw lancio-rt closes the hand in its setup move and lancio-sim puts
+        // the ball back into it (a landed ball, fingers closed), so the next throw starts with the ball held.
         if (!stack.is_open()) {
           stack.open(seed);
           runner.reset();
-        } else if (!is_reach_ && stack.own()) {
-          runner.reset();
-          stack.restart(seed);
         }
         (is_reach_ ? results_.reach_stack : results_.throw_stack) = stack.describe();
         if (!runner) runner = std::make_unique<detail::Runner>(stack.endpoint());
@@ -611,20 +618,42 @@ class Experiment {
       r.target = s.target;
       r.steps = s.steps;
       r.planned = s.planned;
-      const auto& t = *s.thr;
-      r.leave_step = t.leave_step;
-      r.release_step = t.release_step;
-      r.release_point = t.release_point;
-      r.release_velocity = t.release_velocity;
-      r.predicted_landing = t.predicted_landing;
-      r.predicted_miss_m = t.predicted_miss_m;
-      r.flight_time_s = t.flight_time_s;
-      r.lead_s = t.hand_open_lead_s;
+      const planner::RowMatrix* predicted = nullptr;
+      if (s.prim) {
+        const auto& t = *s.prim;
+        r.planner = "primitive";
+        r.hand_open_step = t.primitive.hand_open_step;
+        r.leave_step = t.release_step;
+        r.release_step = t.release_step;
+        r.release_point = t.release_point;
+        r.release_velocity = t.release_velocity;
+        r.predicted_landing = t.predicted_landing;
+        r.predicted_miss_m = t.nominal_miss_m;
+        r.expected_miss_m = t.expected_miss_m;
+        r.landing_spread_m = t.landing_spread_m;
+        r.calibrated = t.calibrated;
+        r.envelope_distance_m = t.envelope_distance_m;
+        r.flight_time_s = t.flight_time_s;
+        r.lead_s = t.hand_open_lead_s;
+        predicted = &t.predicted;
+      } else {
+        const auto& t = *s.thr;
+        r.leave_step = t.leave_step;
+        r.release_step = t.release_step;
+        r.release_point = t.release_point;
+        r.release_velocity = t.release_velocity;
+        r.predicted_landing = t.predicted_landing;
+        r.predicted_miss_m = t.predicted_miss_m;
+        r.expected_miss_m = t.predicted_miss_m;
+        r.flight_time_s = t.flight_time_s;
+        r.lead_s = t.hand_open_lead_s;
+        predicted = &t.predicted;
+      }
       r.executed = o.executed;
       if (!log_error.empty()) r.executed.message += (r.executed.message.empty() ? "" : "; ") + log_error;
-      r.trajectory.predicted = rows_of(t.predicted);
+      r.trajectory.predicted = rows_of(*predicted);
       if (log && log->has_ticks()) {
-        const ThrowMeasurement m = measure_throw(*log, o.step_ticks, t.release_step, kThrowWaitTicks);
+        const ThrowMeasurement m = measure_throw(*log, o.step_ticks, r.release_step, kThrowWaitTicks);
         r.hand_open_tick = m.hand_open_tick;
         r.hand_open_frames = m.hand_open_frames;
         r.release_step_tick = m.release_step_tick;
@@ -643,8 +672,33 @@ class Experiment {
           r.landing_error_m = dist(*m.landing, s.target.xyz);
         }
         r.trajectory.actual = m.actual;
+        r.ball_path = m.ball_path;
+        r.release_time_s = m.release_time_s;
+        r.release_delay_s = m.release_delay_s;
+        r.ball_release_velocity = m.ball_release_velocity;
+        r.palm_release_velocity = m.palm_release_velocity;
+        if (m.release_time_s && m.palm_release_point && m.ball_release_velocity) {
+          const double plane = s.target.xyz[1];
+          const throwing::Landing b = throwing::land(*m.palm_release_point, *m.ball_release_velocity, plane);
+          r.ballistic_landing = b.point;
+          // The model's palm at the instant the ball actually left, and where that would have thrown it.
+          const throwing::PalmAt at = throwing::palm_at(*predicted, limits_.setup_palm, *m.release_time_s, kTickS);
+          r.model_release_point = at.p;
+          r.model_release_velocity = at.v;
+          Vec3 l = throwing::land(at.p, at.v, plane).point;
+          r.model_landing = l;
+          if (s.prim && s.prim->calibrated && lm.calibration) {
+            const throwing::Vec2 c = lm.calibration->correction(at.p, at.v);
+            l[0] += c[0], l[2] += c[1];
+          }
+          r.planned_landing_at_release = l;
+          if (m.palm_release_velocity) r.release_velocity_error_m_s = dist(at.v, *m.palm_release_velocity);
+          if (m.landing) r.model_error_m = std::hypot((*m.landing)[0] - l[0], (*m.landing)[2] - l[2]);
+          r.timing_error_m = std::hypot(l[0] - r.predicted_landing[0], l[2] - r.predicted_landing[2]);
+        }
       }
       plot(plots, r.id, title, r.trajectory);
+      throw_views(plots, r, title);
       replace(results_.throws, std::move(r));
     }
     write_file_atomic(results_path(), to_json(results_));
@@ -655,6 +709,14 @@ class Experiment {
       write_run_plots(dir, id, title, tr);
     } catch (const std::exception& e) {
       say(fmt::format("{}: {}", id, e.what()));  // a plot is not worth stopping the experiment for
+    }
+  }
+
+  void throw_views(const std::string& dir, const ThrowRun& r, const std::string& title) {
+    try {
+      write_throw_views(dir, r, limits_.setup_palm, title);
+    } catch (const std::exception& e) {
+      say(fmt::format("{}: {}", r.id, e.what()));
     }
   }
 
@@ -684,11 +746,12 @@ class Experiment {
     } else {
       const ThrowRun& r = *std::find_if(results_.throws.begin(), results_.throws.end(),
                                         [&](const ThrowRun& x) { return x.id == s.id; });
-      body =
-          fmt::format("predicted miss {:.1f} mm, landing error {}, hand-open lead {} ticks, delay {} ticks",
-                      r.predicted_miss_m * 1000.0, mm(r.landing_error_m),
-                      r.lead_ticks ? std::to_string(*r.lead_ticks) : "–",
-                      r.delay_ticks ? std::to_string(*r.delay_ticks) : "–");
+      body = fmt::format(
+          "{} miss {:.1f} mm, landing error {} (model {}, timing {}), hand-open lead {} ticks, release delay {}",
+          r.planner == "primitive" ? "expected" : "predicted",
+          (r.planner == "primitive" ? r.expected_miss_m : r.predicted_miss_m) * 1000.0, mm(r.landing_error_m),
+          mm(r.model_error_m), mm(r.timing_error_m), r.lead_ticks ? std::to_string(*r.lead_ticks) : "–",
+          r.release_delay_s ? fmt::format("{:.3f} s", *r.release_delay_s) : "–");
       if (r.executed.outcome != "done")
         body +=
             fmt::format(", {}{}", r.executed.outcome, r.executed.fault.empty() ? "" : " " + r.executed.fault);
@@ -734,6 +797,8 @@ class Experiment {
   planner::Algorithm algorithm_ = planner::Algorithm::lbfgs;
   std::vector<int> horizons_;
   Vec3 ball_offset_{};
+  bool primitive_ = false;
+  std::optional<throwing::EnvelopeFile> envelope_;  // --envelope
   planner::Limits limits_;
   std::vector<ReachTarget> targets_;
   std::vector<LoadedModel> models_;
@@ -804,8 +869,18 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
   add_common(a.throw_cmd, a);
   a.throw_cmd->add_option(
       "--targets", a.targets_file,
-      "CSV name,x,y,z (m) (default: five floor targets, Y = 0, 0.3-0.7 m forward of the setup palm)");
-  a.throw_cmd->add_option("--steps", a.steps, "plan steps (default 100)")->check(CLI::Range(2, 1000));
+      "CSV name,x,y,z (m) (default: five floor targets, Y = 0, 0.2-0.5 m forward of the setup palm)");
+  a.throw_cmd->add_option("--steps", a.steps, "plan steps of the knot planner (default 100)")->check(CLI::Range(2, 1000));
+  a.throw_cmd
+      ->add_option("--planner", a.planner,
+                   "primitive (default: a throw primitive robust to the release delay, with the model's landing "
+                   "calibration) | knots (the thesis's formulation)")
+      ->check(CLI::IsMember({"primitive", "knots"}));
+  a.throw_cmd->add_option("--envelope", a.envelope,
+                          "the throwing envelope (lancio throw envelope's envelope.json; default: the one stored in "
+                          "the model by lancio throw calibrate, if any): the guess, and a check of each target");
+  a.throw_cmd->add_flag("--no-calibration", a.no_calibration,
+                        "plan without the landing calibration stored in the model");
   a.throw_cmd->add_option("--ball-offset", a.ball_offset,
                           "X,Y,Z ball centre - palm centre while held, m (default 0,0,0)");
   a.throw_cmd

@@ -18,6 +18,8 @@
 #include "lancio/host/client.hpp"
 #include "lancio/host/experiment.hpp"
 
+struct sigaction;
+
 namespace lancio::socketcan {
 class SocketCanBus;
 }
@@ -38,6 +40,20 @@ struct Interrupted : std::runtime_error {
 };
 
 using Interrupt = std::function<bool()>;
+
+// While one lives, SIGINT sets interrupted() (a second SIGINT kills the process); the old handler comes back
+// after it. Nested scopes are fine (lancio throw calibrate runs experiments).
+bool interrupted();
+class SigintScope {
+ public:
+  SigintScope();
+  ~SigintScope();
+  SigintScope(const SigintScope&) = delete;
+  SigintScope& operator=(const SigintScope&) = delete;
+
+ private:
+  std::unique_ptr<struct sigaction> old_;
+};
 
 // Step ticks with the unseen ones (0) filled in from a seen one (step k runs in tick first + k); empty if
 // none seen.

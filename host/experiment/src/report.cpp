@@ -28,6 +28,20 @@ std::optional<double> maximum(const std::vector<double>& v) {
   if (v.empty()) return std::nullopt;
   return *std::max_element(v.begin(), v.end());
 }
+// The p-quantile (nearest rank), nullopt when empty.
+std::optional<double> quantile(std::vector<double> v, double p) {
+  if (v.empty()) return std::nullopt;
+  std::sort(v.begin(), v.end());
+  const auto k = static_cast<std::size_t>(std::ceil(p * static_cast<double>(v.size())));
+  return v[std::min(v.size() - 1, k == 0 ? 0 : k - 1)];
+}
+inline constexpr double kThrowHitM = 0.05;  // a throw "lands on the target" within 5 cm
+int hits(const std::vector<double>& errors) {
+  return static_cast<int>(std::count_if(errors.begin(), errors.end(), [](double e) { return e <= kThrowHitM; }));
+}
+std::string vel(const std::optional<Vec3>& v) {
+  return v ? fmt::format("{:.2f}, {:.2f}, {:.2f}", (*v)[0], (*v)[1], (*v)[2]) : "–";
+}
 std::string mm(const std::optional<double>& m) {
   return m ? fmt::format("{:.1f}", *m * 1000.0) : "–";
 }
@@ -271,13 +285,14 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
   md += fmt::format("Controller: {}.  \nSettings: {}.\n\n", r.throw_stack.empty() ? "–" : r.throw_stack,
                     settings_line(r.throw_settings));
   md +=
-      "Landing: where the ball touched the floor (lancio-sim's BALL frame when its state became *landed*), "
-      "read back "
-      "from the run's CAN log; error = its distance to the target. *Lead*: ticks from the hand-open "
-      "POSITION_MOVEs "
-      "lancio-rt sent to the release step's tick (46 = 0.46 s expected). *Delay*: from the hand-open command "
-      "to the "
-      "end of the tick the ball was first *flying* (ideal hand: 37 ticks = 0.37 s).\n\n";
+      "*Landing*: where the ball touched the floor (lancio-sim's BALL frame when its state became *landed*), "
+      "read back from the run's CAN log; *error* = its distance to the target, a hit within 5 cm. *Expected "
+      "miss*: the planner's, over the hand's release-delay distribution. *Delay*: from the start of the "
+      "hand-open tick to the measured release (where the ball's parabola leaves the palm's path). *Velocity* "
+      "(m/s): the palm's at the release instant, planned by the model / measured. *Model* and *timing*: the "
+      "miss split into the model's error at the actual release instant (landing - the landing the model "
+      "predicts for that instant) and what the release timing moved (that prediction - the planned "
+      "landing).\n\n";
   for (const auto& label : labels_with_runs(r, r.throws)) {
     const ModelInfo* m = model_of(r, label);
     md += fmt::format(
@@ -285,25 +300,26 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         m ? fmt::format("{} model `{}`, fingerprint `{:016x}`", upper(m->kind), m->file, m->fingerprint)
           : "unknown model");
     md +=
-        "| target | X | Y | Z | landing X | landing Y | landing Z | error (mm) | predicted landing | "
-        "predicted miss "
-        "(mm) | release step (leave) | lead (ticks) | delay (ticks) | ball left at | outcome | plots |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
-    std::vector<double> errors;
+        "| target | X, Y, Z | landing | error (mm) | planned landing | expected miss (mm) | lead (ticks) | "
+        "delay (s) | velocity planned | velocity measured | model (mm) | timing (mm) | outcome | plots |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    std::vector<double> errors, vel_errors;
     std::string notes;
     for (const auto& run : r.throws) {
       if (run.model != label) continue;
       if (run.landing_error_m) errors.push_back(*run.landing_error_m);
+      if (run.release_velocity_error_m_s) vel_errors.push_back(*run.release_velocity_error_m_s);
       std::string plots;
       if (!plots_dir.empty() && !run.trajectory.predicted.empty())
-        plots = fmt::format("[palm]({0}/{1}-palm.svg) [diff]({0}/{1}-diff.svg)", plots_dir, run.id);
-      md += fmt::format(
-          "| {} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {} |\n", run.target.name,
-          xyz(run.target.xyz), xyz_or_dash(run.landing), mm(run.landing_error_m),
-          point(run.predicted_landing), mm(run.predicted_miss_m), run.release_step, run.leave_step,
-          run.lead_ticks ? std::to_string(*run.lead_ticks) : "–",
-          run.delay_ticks ? std::to_string(*run.delay_ticks) : "–",
-          run.ball_release_point ? point(*run.ball_release_point) : "–", outcome_text(run.executed), plots);
+        plots = fmt::format("[views]({0}/{1}-throw.svg) [palm]({0}/{1}-palm.svg)", plots_dir, run.id);
+      md += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", run.target.name,
+                        point(run.target.xyz), run.landing ? point(*run.landing) : "–", mm(run.landing_error_m),
+                        point(run.predicted_landing),
+                        mm(run.planner == "primitive" ? run.expected_miss_m : run.predicted_miss_m),
+                        run.lead_ticks ? std::to_string(*run.lead_ticks) : "–",
+                        run.release_delay_s ? fmt::format("{:.3f}", *run.release_delay_s) : "–",
+                        vel(run.model_release_velocity), vel(run.palm_release_velocity), mm(run.model_error_m),
+                        mm(run.timing_error_m), outcome_text(run.executed), plots);
       if (!run.planned.refused.empty())
         notes += fmt::format("- {}: the planner would have refused it: {}\n", run.target.name,
                              run.planned.refused);
@@ -314,8 +330,12 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         notes += fmt::format("- {}: lancio-rt fault {}: {}\n", run.target.name, run.executed.fault,
                              run.executed.fault_reason);
     }
-    md += fmt::format("\nLanding error: median {} mm, max {} mm over {} landings.\n\n", mm(median(errors)),
-                      mm(maximum(errors)), errors.size());
+    md += fmt::format(
+        "\nLanding error over {} landings: median {} mm, p90 {} mm, max {} mm; within 5 cm: {} ({} %). "
+        "Release velocity error (model at the release instant vs measured): median {} m/s.\n\n",
+        errors.size(), mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)), hits(errors),
+        percent(hits(errors), static_cast<int>(errors.size())),
+        median(vel_errors) ? fmt::format("{:.3f}", *median(vel_errors)) : "–");
     if (!notes.empty()) md += notes + "\n";
   }
 }
@@ -375,11 +395,20 @@ std::string summary_json(const Results& r, std::string_view task) {
                                      : json(nullptr)},
              {"landing_error_m", nullable(run.landing_error_m)},
              {"predicted_miss_m", run.predicted_miss_m},
+             {"expected_miss_m", run.expected_miss_m},
+             {"release_delay_s", nullable(run.release_delay_s)},
+             {"model_error_m", nullable(run.model_error_m)},
+             {"timing_error_m", nullable(run.timing_error_m)},
+             {"release_velocity_error_m_s", nullable(run.release_velocity_error_m_s)},
              {"lead_ticks", run.lead_ticks ? json(*run.lead_ticks) : json(nullptr)},
              {"delay_ticks", run.delay_ticks ? json(*run.delay_ticks) : json(nullptr)}});
       }
+      m["landings"] = errors.size();
       m["median_landing_error_m"] = nullable(median(errors));
+      m["p90_landing_error_m"] = nullable(quantile(errors, 0.9));
       m["max_landing_error_m"] = nullable(maximum(errors));
+      m["within_5cm"] = hits(errors);
+      m["within_5cm_share"] = errors.empty() ? json(nullptr) : json(hits(errors) / static_cast<double>(errors.size()));
       j["models"].push_back(m);
     }
   }
@@ -401,14 +430,22 @@ std::string summary_text(const Results& r, std::string_view task) {
       }
     }
   } else {
-    s += fmt::format("{:<10} {:<8} {:>18} {:>10} {:>12} {:>12}  {}\n", "model", "target", "landing error mm",
-                     "lead", "delay", "miss (plan)", "outcome");
+    s += fmt::format("{:<10} {:<8} {:>18} {:>14} {:>10} {:>10} {:>10}  {}\n", "model", "target",
+                     "landing error mm", "expected mm", "delay s", "model mm", "timing mm", "outcome");
     for (const auto& run : r.throws)
-      s += fmt::format("{:<10} {:<8} {:>18} {:>10} {:>12} {:>12}  {}\n", run.model, run.target.name,
+      s += fmt::format("{:<10} {:<8} {:>18} {:>14} {:>10} {:>10} {:>10}  {}\n", run.model, run.target.name,
                        mm(run.landing_error_m),
-                       run.lead_ticks ? fmt::format("{} ticks", *run.lead_ticks) : "–",
-                       run.delay_ticks ? fmt::format("{} ticks", *run.delay_ticks) : "–",
-                       mm(run.predicted_miss_m), outcome_text(run.executed));
+                       mm(run.planner == "primitive" ? run.expected_miss_m : run.predicted_miss_m),
+                       run.release_delay_s ? fmt::format("{:.3f}", *run.release_delay_s) : "–",
+                       mm(run.model_error_m), mm(run.timing_error_m), outcome_text(run.executed));
+    for (const auto& label : labels_with_runs(r, r.throws)) {
+      std::vector<double> e;
+      for (const auto& run : r.throws)
+        if (run.model == label && run.landing_error_m) e.push_back(*run.landing_error_m);
+      s += fmt::format("{}: {} landings, median {} mm, p90 {} mm, max {} mm, within 5 cm {} ({} %)\n", label,
+                       e.size(), mm(median(e)), mm(quantile(e, 0.9)), mm(maximum(e)), hits(e),
+                       percent(hits(e), static_cast<int>(e.size())));
+    }
   }
   return s;
 }

@@ -121,7 +121,30 @@ json throw_json(const ThrowRun& r) {
           {"landing", opt_vec(r.landing)},
           {"landing_error_m", opt(r.landing_error_m)},
           {"source", r.source.empty() ? json(nullptr) : json(r.source)},
-          {"trajectory", trajectory_json(r.trajectory)}};
+          {"trajectory", trajectory_json(r.trajectory)},
+          {"planner", r.planner},
+          {"hand_open_step", r.hand_open_step},
+          {"expected_miss_m", r.expected_miss_m},
+          {"landing_spread_m", r.landing_spread_m},
+          {"calibrated", r.calibrated},
+          {"envelope_distance_m", opt(r.envelope_distance_m)},
+          {"release_time_s", opt(r.release_time_s)},
+          {"release_delay_s", opt(r.release_delay_s)},
+          {"ball_release_velocity", opt_vec(r.ball_release_velocity)},
+          {"palm_release_velocity", opt_vec(r.palm_release_velocity)},
+          {"model_release_point", opt_vec(r.model_release_point)},
+          {"model_release_velocity", opt_vec(r.model_release_velocity)},
+          {"model_landing", opt_vec(r.model_landing)},
+          {"planned_landing_at_release", opt_vec(r.planned_landing_at_release)},
+          {"ballistic_landing", opt_vec(r.ballistic_landing)},
+          {"model_error_m", opt(r.model_error_m)},
+          {"timing_error_m", opt(r.timing_error_m)},
+          {"release_velocity_error_m_s", opt(r.release_velocity_error_m_s)},
+          {"ball_path", [&] {
+             json a = json::array();
+             for (const auto& v : r.ball_path) a.push_back(vec(v));
+             return a;
+           }()}};
 }
 
 // ---- reading back: every access names the field at fault ----
@@ -411,6 +434,31 @@ Results results_from_json(std::string_view text, const std::string& file) {
     run.landing_error_m = rd.opt_num(x, w, "landing_error_m");
     run.source = rd.str(x, w, "source");
     run.trajectory = rd.trajectory(x, w);
+    // The primitive planner's fields (results written before it have none: a knot plan).
+    if (x.contains("planner")) {
+      run.planner = rd.str(x, w, "planner");
+      run.hand_open_step = rd.integer<int>(x, w, "hand_open_step");
+      run.expected_miss_m = rd.num(x, w, "expected_miss_m");
+      run.landing_spread_m = rd.num(x, w, "landing_spread_m");
+      run.calibrated = rd.boolean(x, w, "calibrated");
+      run.envelope_distance_m = rd.opt_num(x, w, "envelope_distance_m");
+      run.release_time_s = rd.opt_num(x, w, "release_time_s");
+      run.release_delay_s = rd.opt_num(x, w, "release_delay_s");
+      run.ball_release_velocity = rd.opt_vec3(x, w, "ball_release_velocity");
+      run.palm_release_velocity = rd.opt_vec3(x, w, "palm_release_velocity");
+      run.model_release_point = rd.opt_vec3(x, w, "model_release_point");
+      run.model_release_velocity = rd.opt_vec3(x, w, "model_release_velocity");
+      run.model_landing = rd.opt_vec3(x, w, "model_landing");
+      run.planned_landing_at_release = rd.opt_vec3(x, w, "planned_landing_at_release");
+      run.ballistic_landing = rd.opt_vec3(x, w, "ballistic_landing");
+      run.model_error_m = rd.opt_num(x, w, "model_error_m");
+      run.timing_error_m = rd.opt_num(x, w, "timing_error_m");
+      run.release_velocity_error_m_s = rd.opt_num(x, w, "release_velocity_error_m_s");
+      const json& bp = rd.field(x, w, "ball_path");
+      if (!bp.is_array()) rd.fail(w + ".ball_path", "not an array");
+      for (std::size_t b = 0; b < bp.size(); ++b)
+        run.ball_path.push_back(rd.vec3(bp[b], fmt::format("{}.ball_path[{}]", w, b)));
+    }
     r.throws.push_back(std::move(run));
   }
   return r;

@@ -134,7 +134,10 @@ std::string render_views(const std::string& title, const std::vector<View>& view
   const int vw = 460, vh = 420, top = 50, left = 70, gap = 80, legend_line = 16;
   int legend_rows = 0;
   for (const auto& v : views)
-    legend_rows = std::max<int>(legend_rows, static_cast<int>(v.paths.size() + v.marks.size() + (v.region.empty() ? 0 : 1)));
+    legend_rows = std::max<int>(
+        legend_rows, static_cast<int>(v.paths.size() + (v.region.empty() ? 0 : 1) +
+                                      std::count_if(v.marks.begin(), v.marks.end(),
+                                                    [](const ViewMark& m) { return !m.label.empty(); })));
   const int n = std::max<int>(1, static_cast<int>(views.size()));
   const int W = left + n * vw + (n - 1) * gap + 20;
   const int H = top + vh + 50 + legend_rows * legend_line + 10;
@@ -221,7 +224,7 @@ std::string render_views(const std::string& title, const std::vector<View>& view
     for (const auto& m : v.marks) {
       if (!std::isfinite(m.at[0]) || !std::isfinite(m.at[1])) continue;
       svg += glyph(m.shape, X(m.at[0]), Y(m.at[1]), m.color) + "\n";
-      legend(m.color, m.label, glyph(m.shape, x0 + 15, ly - 4, m.color));
+      if (!m.label.empty()) legend(m.color, m.label, glyph(m.shape, x0 + 15, ly - 4, m.color));  // "": no row
     }
   }
   svg += "</svg>\n";
@@ -270,6 +273,59 @@ std::array<std::string, 2> write_run_plots(const std::string& plots_dir, const s
     if (!f) throw std::runtime_error(paths[static_cast<std::size_t>(i)] + ": cannot write the plot");
   }
   return paths;
+}
+
+}  // namespace lancio::experiment
+
+namespace lancio::experiment {
+
+std::string write_throw_views(const std::string& plots_dir, const ThrowRun& r, const Vec3& setup_palm,
+                              const std::string& title) {
+  std::filesystem::create_directories(plots_dir);
+  // Side view: Z (forward) across, Y (up) up. Top view: Z across, X up (the floor seen from above).
+  auto side = [](const Vec3& p) { return std::array<double, 2>{p[2], p[1]}; };
+  auto top = [](const Vec3& p) { return std::array<double, 2>{p[2], p[0]}; };
+  auto path_of = [](const std::vector<Vec3>& pts, auto proj) {
+    std::vector<std::array<double, 2>> out;
+    for (const auto& p : pts) out.push_back(proj(p));
+    return out;
+  };
+  std::vector<Vec3> actual;
+  for (const auto& a : r.trajectory.actual)
+    if (a) actual.push_back(*a);
+  // The parabola the plan predicts: from its release state to the target's plane.
+  std::vector<Vec3> parabola;
+  const double g = 9.81;
+  for (int i = 0; i <= 40 && r.flight_time_s > 0; ++i) {
+    const double t = r.flight_time_s * i / 40.0;
+    parabola.push_back({r.release_point[0] + r.release_velocity[0] * t,
+                        r.release_point[1] + r.release_velocity[1] * t - g * t * t / 2,
+                        r.release_point[2] + r.release_velocity[2] * t});
+  }
+  std::vector<View> views(2);
+  for (int v = 0; v < 2; ++v) {
+    auto proj = [&](const Vec3& p) { return v == 0 ? side(p) : top(p); };
+    View& view = views[static_cast<std::size_t>(v)];
+    view.title = v == 0 ? "side view" : "top view (the floor from above)";
+    view.x_label = "Z (m, forward)";
+    view.y_label = v == 0 ? "Y (m, up)" : "X (m)";
+    view.paths.push_back({"palm, planned (model)", "#d62728", true, path_of(r.trajectory.predicted, proj)});
+    view.paths.push_back({"palm, actual (TRUTH)", "#1f77b4", false, path_of(actual, proj)});
+    view.paths.push_back({"ball, predicted", "#ff7f0e", true, path_of(parabola, proj)});
+    view.paths.push_back({"ball, actual (BALL)", "#2ca02c", false, path_of(r.ball_path, proj)});
+    view.marks.push_back({"setup palm", "#7f7f7f", proj(setup_palm), 's'});
+    view.marks.push_back({"release, planned", "#d62728", proj(r.release_point), '+'});
+    if (!r.ball_path.empty()) view.marks.push_back({"release, actual", "#1f77b4", proj(r.ball_path.front()), '+'});
+    view.marks.push_back({"target", "#000000", proj(r.target.xyz), 'x'});
+    if (r.landing) view.marks.push_back({"landing", "#2ca02c", proj(*r.landing), 'o'});
+  }
+  std::string head = title;
+  if (r.landing_error_m) head += fmt::format(": landed {:.0f} mm from the target", *r.landing_error_m * 1000.0);
+  const std::string path = (std::filesystem::path(plots_dir) / (r.id + "-throw.svg")).string();
+  std::ofstream f(path);
+  f << render_views(head, views);
+  if (!f) throw std::runtime_error("cannot write " + path);
+  return path;
 }
 
 }  // namespace lancio::experiment

@@ -191,10 +191,11 @@ std::vector<ReachTarget> read_targets_csv(const std::string& path) {
 }
 
 std::vector<ReachTarget> default_throw_targets(const Vec3& setup) {
+  // 0.2 .. 0.5 m ahead in equal steps, X alternating within 0.1 m of the setup palm (experiment.hpp).
   std::vector<ReachTarget> t;
-  const double dx[] = {-0.1, -0.05, 0.0, 0.05, 0.1};
+  const double dx[] = {0.05, -0.05, 0.1, 0.0, 0.05};
   for (int i = 0; i < 5; ++i)
-    t.push_back({fmt::format("T{}", i + 1), {setup[0] + dx[i], 0.0, setup[2] + 0.3 + 0.1 * i}});
+    t.push_back({fmt::format("T{}", i + 1), {setup[0] + dx[i], 0.0, setup[2] + 0.2 + 0.075 * i}});
   return t;
 }
 

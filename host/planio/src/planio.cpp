@@ -286,13 +286,16 @@ nlohmann::json inspect_bytes(const std::vector<std::uint8_t>& bytes, const std::
   } else if (magic_is(model::kMagic)) {
     auto m = std::make_unique<model::Model>();
     model::ModelError e;
-    if (!model::parse(bytes, *m, e)) {
+    std::span<const std::uint8_t> attachment;
+    if (!model::parse(bytes, *m, e, &attachment)) {
       std::string field(e.field);
       if (e.index >= 0) field += "[" + std::to_string(e.index) + "]";
       throw std::runtime_error(name + ": not a valid model: " + field + ": " + std::string(e.reason));
     }
     j = model_json(*m, full);
-    j["fingerprint"] = hex64(model::fingerprint(std::span<const std::uint8_t>(bytes)));
+    // The model's, not the file's: an attachment (a throw calibration, an envelope) is not part of it.
+    j["fingerprint"] = hex64(model::fingerprint(*m));
+    j["attachment_bytes"] = attachment.size();
   } else {
     throw std::runtime_error(name + ": not a lancio plan (LNCP) or model (LNCM) file");
   }

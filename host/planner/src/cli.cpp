@@ -231,6 +231,8 @@ int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
       } catch (const std::invalid_argument& e) {
         throw PlanRefused(e.what());
       }
+    } else if (mf.envelope) {
+      env = mf.envelope;  // stored by lancio throw calibrate
     }
     const Vec3 target = parse3(a.target, "--target");
     auto fm = ForwardModel::create(*mf.model, limits.setup_palm);

@@ -123,8 +123,9 @@ class PrimitiveObjective {
       hi[i] = std::min(o_.max_runup_deg, o_.limits.soft_max_deg[j] - o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
       if (lo[i] > hi[i]) lo[i] = hi[i] = 0;
       if (!o_.plan_runup) lo[i] = hi[i] = std::clamp(o_.initial.runup_deg[j], lo[i], hi[i]);
-      // Each shape within the bound; where shapes overlap their sum may exceed it, which the joint-speed check of
-      // the commands (lancio-rt's limit) catches in plan validation.
+      // Each shape within the bound; where shapes overlap their sum may exceed it: the speed penalty of evaluate()
+      // keeps the sum inside, and fit_speeds() makes sure of it after the optimisation (lancio-rt refuses a plan
+      // above the limit).
       const double b = std::min(o_.max_burst_deg_s[j], o_.limits.max_command[j]);
       for (std::size_t s = 0; s < bursts_.size(); ++s) {
         lo[(1 + s) * n + i] = -b;
@@ -145,7 +146,17 @@ class PrimitiveObjective {
     };
     RowMatrix dU_model, dU_joint, Y;
     const double model_part = model_.loss_and_gradient(U, loss, grad ? &dU_model : nullptr, &Y);
-    const double joint = joint_penalty(U, o_.limits, grad ? &dU_joint : nullptr);
+    double joint = joint_penalty(U, o_.limits, grad ? &dU_joint : nullptr);
+    // The summed commands above a joint's speed limit: (excess / 100 deg/s)^2, in m^2 like the miss (10 deg/s
+    // over costs as much as a 10 cm miss).
+    for (Eigen::Index k = 0; k < U.rows(); ++k)
+      for (int j = 0; j < 7; ++j) {
+        const double lim = o_.limits.max_command[static_cast<std::size_t>(j)];
+        const double e = std::abs(U(k, j)) - lim;
+        if (e <= 0) continue;
+        joint += (e / 100.0) * (e / 100.0);
+        if (grad) dU_joint(k, j) += 2 * e / 1e4 * (U(k, j) > 0 ? 1.0 : -1.0);
+      }
     last_zone_ = zone;
     last_joint_ = joint;
     last_task_ = task;
@@ -178,6 +189,7 @@ class PrimitiveObjective {
   double last_regularisation() const { return last_reg_; }
   int evaluations() const { return evaluations_; }
   const PrimitiveThrowOptions& options() const { return o_; }
+  const std::vector<int>& joints() const { return joints_; }
 
  private:
   ForwardModel& model_;
@@ -191,6 +203,29 @@ class PrimitiveObjective {
   double last_zone_ = 0, last_joint_ = 0, last_task_ = 0, last_reg_ = 0;
   int evaluations_ = 0;
 };
+
+// Scales a joint's burst (or run-up) down where the summed commands still exceed its speed limit after the
+// optimisation, so lancio-rt never refuses the plan for it; says so in the warnings.
+void fit_speeds(PrimitiveObjective& obj, std::vector<double>& x, int hand_open_step, Solve& solve) {
+  const Primitive p = obj.primitive_of(x, hand_open_step);
+  const RowMatrix U = p.commands();
+  const auto& lim = obj.options().limits.max_command;
+  const std::vector<int>& joints = obj.joints();
+  const std::size_t n = joints.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const int j = joints[i];
+    double runup = 0, burst = 0;
+    for (Eigen::Index k = 0; k < U.rows(); ++k)
+      (k < p.burst_start() ? runup : burst) = std::max(k < p.burst_start() ? runup : burst, std::abs(U(k, j)));
+    const double l = lim[static_cast<std::size_t>(j)] * (1 - 1e-6);
+    if (runup > l) x[i] *= l / runup;
+    if (burst > l)
+      for (std::size_t s = 1; (s + 1) * n <= x.size() && s * n + i < x.size(); ++s) x[s * n + i] *= l / burst;
+    if (runup > l || burst > l)
+      solve.warnings.push_back(fmt::format("joint {}: its commands reached {:.1f} deg/s; scaled to the limit {:.0f} deg/s",
+                                           j, std::max(runup, burst), lim[static_cast<std::size_t>(j)]));
+  }
+}
 
 struct Attempt {
   std::vector<double> x;
@@ -318,6 +353,7 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   r.solve.evaluations = obj.evaluations();
   r.solve.nlopt_result = best.result;
 
+  fit_speeds(obj, best.x, best.hand_open_step, r.solve);
   LandingCost::Detail detail;
   RowMatrix Y;
   r.solve.cost = obj.evaluate(best.x, best.hand_open_step, nullptr, &detail, &Y);

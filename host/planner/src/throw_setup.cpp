@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <algorithm>
 #include <limits>
 
 #include <fmt/format.h>
@@ -32,6 +33,8 @@ ModelFile read_model_file(const std::string& path) {
     try {
       const auto j = nlohmann::json::parse(f.attachment);
       if (j.contains("throw_calibration")) f.calibration = throwing::calibration_from_json(j.at("throw_calibration").dump());
+      if (j.contains("throw_envelope"))
+        f.envelope = throwing::envelope_from_json(j.at("throw_envelope").dump(), path + " (its throw_envelope)");
     } catch (const nlohmann::json::exception& ex) {
       throw PlanRefused(fmt::format("{}: its attachment is not JSON: {}", path, ex.what()));
     } catch (const std::invalid_argument& ex) {
@@ -45,6 +48,24 @@ std::string attachment_with_calibration(const std::string& attachment, const thr
   nlohmann::json j = attachment.empty() ? nlohmann::json::object() : nlohmann::json::parse(attachment);
   j["throw_calibration"] = nlohmann::json::parse(throwing::to_json(c));
   return j.dump();
+}
+
+std::string attachment_with_envelope(const std::string& attachment, const throwing::EnvelopeFile& e) {
+  nlohmann::json j = attachment.empty() ? nlohmann::json::object() : nlohmann::json::parse(attachment);
+  throwing::EnvelopeFile kept = e;
+  std::erase_if(kept.throws, [](const throwing::EnvelopeThrow& t) { return !t.landed; });
+  throwing::Vec2 c{0, 0};
+  for (const auto& p : kept.envelope.boundary) c[0] += p[0], c[1] += p[1];
+  if (!kept.envelope.boundary.empty()) c[0] /= static_cast<double>(kept.envelope.boundary.size()), c[1] /= static_cast<double>(kept.envelope.boundary.size());
+  std::sort(kept.throws.begin(), kept.throws.end(), [&](const auto& a, const auto& b) {
+    return std::hypot(a.landing[0] - c[0], a.landing[2] - c[1]) < std::hypot(b.landing[0] - c[0], b.landing[2] - c[1]);
+  });
+  for (;;) {
+    j["throw_envelope"] = nlohmann::json::parse(throwing::to_json(kept));
+    const std::string text = j.dump();
+    if (text.size() + 64 <= model::kMaxAttachmentBytes || kept.throws.empty()) return text;
+    kept.throws.resize(kept.throws.size() * 3 / 4);
+  }
 }
 
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment) {

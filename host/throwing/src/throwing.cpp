@@ -1,5 +1,7 @@
 #include "lancio/host/throwing.hpp"
 
+#include "lancio/common/plan.hpp"
+
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
@@ -442,6 +444,24 @@ EnvelopeFile read_envelope(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return envelope_from_json(ss.str(), path);
+}
+
+std::unique_ptr<plan::Plan> bare_plan(const Primitive& prim, const Vec3& palm, std::uint32_t dt_us) {
+  auto p = std::make_unique<plan::Plan>();
+  p->dt_us = dt_us;
+  p->steps = static_cast<std::uint16_t>(prim.steps());
+  p->modes.fill(plan::JointMode::velocity);
+  const RowMatrix u = prim.commands();
+  for (int k = 0; k < prim.steps(); ++k) {
+    for (int j = 0; j < 7; ++j) p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = u(k, j);
+    p->predicted_palm[static_cast<std::size_t>(k)] = palm;
+  }
+  p->target = palm;
+  if (prim.hand_open_step >= 0) {
+    const long lead_steps = std::lround(static_cast<double>(p->hand_open_lead_us) / static_cast<double>(dt_us));
+    p->release_step = static_cast<std::int32_t>(std::min<long>(prim.hand_open_step + lead_steps, prim.steps() - 1));
+  }
+  return p;
 }
 
 }  // namespace lancio::throwing

@@ -83,9 +83,11 @@ std::vector<ReachTarget> thesis_targets();
 // does not parse or is not finite, a bad or duplicate name, no target at all.
 std::vector<ReachTarget> parse_targets_csv(std::string_view text, const std::string& file);
 std::vector<ReachTarget> read_targets_csv(const std::string& path);
-// The five floor targets of a throw experiment (issue 5 section 4): Y = 0, Z = setup Z + 0.3 .. 0.7 m, X =
-// setup X
-// + (-0.1, -0.05, 0, 0.05, 0.1) m; names T1 .. T5.
+// The five floor targets of a throw experiment: Y = 0, Z = setup Z + 0.2, 0.275, 0.35, 0.425, 0.5 m (the span the
+// throws are asked to cover, in equal steps), X = setup X + 0.05, -0.05, 0.1, 0, 0.05 m (alternating within 0.1 m
+// of the setup palm, so a calibration cannot fit one line through them); all inside the envelope `lancio throw
+// envelope` measures with the default configuration (docs/performance.md gives their distances to its edge).
+// Names T1 .. T5.
 std::vector<ReachTarget> default_throw_targets(const Vec3& setup_palm);
 // "50,100,200" -> {50, 100, 200}: each 2..1000 steps, no duplicates. Throws std::invalid_argument naming the
 // item.
@@ -190,6 +192,27 @@ struct ThrowRun {
   std::optional<double> landing_error_m;   // |landing - target|
   std::string source;                      // "ball" (BALL frames) | "" (none)
   Trajectory trajectory;
+  // The primitive planner (planner "primitive"; "knots" is the thesis's formulation, without these).
+  std::string planner = "knots";
+  int hand_open_step = -1;
+  double expected_miss_m = 0;    // over the release-delay distribution (the planner's cost)
+  double landing_spread_m = 0;   // the landing's sd over that distribution, as the planner predicts it
+  bool calibrated = false;       // planned with the model's landing calibration
+  std::optional<double> envelope_distance_m;  // the target's signed distance to the envelope's edge (> 0 inside)
+  // The release as measured (BALL and TRUTH frames): the instant the ball's parabola leaves the palm's path,
+  // the release delay after the hand-open tick began, the ball's release velocity, the palm's at that instant.
+  std::optional<double> release_time_s, release_delay_s;  // plan time (step k spans [k, k+1) * 10 ms) / s
+  std::optional<Vec3> ball_release_velocity, palm_release_velocity;
+  // The model's palm at the measured release instant, the landing it implies (calibrated if the plan was),
+  // and the ballistic landing from the ball's measured release state (a check of the measurement).
+  std::optional<Vec3> model_release_point, model_release_velocity, model_landing, planned_landing_at_release,
+      ballistic_landing;
+  // The miss split: the model's error (landing - planned_landing_at_release) and the release timing's
+  // (planned_landing_at_release - predicted_landing: where the model says the actual release instant moved it),
+  // distances on the target's plane (X, Z).
+  std::optional<double> model_error_m, timing_error_m;
+  std::optional<double> release_velocity_error_m_s;  // |model_release_velocity - palm_release_velocity|
+  std::vector<Vec3> ball_path;                       // BALL positions from the release to the landing
 };
 
 struct Results {
@@ -262,6 +285,12 @@ std::string render_views(const std::string& title, const std::vector<View>& view
 std::array<std::string, 2> write_run_plots(const std::string& plots_dir, const std::string& id,
                                            const std::string& title, const Trajectory& trajectory);
 
+// OUT/plots/ID-throw.svg: a throw's side view (Z-Y) and top view (Z-X) at true scale: the palm's planned and
+// actual paths, the planned release point and parabola, the ball's actual path, the target and the landing.
+// Returns the path. Throws std::runtime_error if it cannot be written.
+std::string write_throw_views(const std::string& plots_dir, const ThrowRun& run, const Vec3& setup_palm,
+                              const std::string& title);
+
 // ---- the CAN log of a run
 // ------------------------------------------------------------------------------------
 struct BallSample {
@@ -313,6 +342,12 @@ struct ThrowMeasurement {
   int hand_open_frames = 0;
   std::optional<Vec3> ball_release_point, landing;
   std::vector<std::optional<Vec3>> actual;  // TRUTH per step, then until landing (or wait_ticks)
+  std::vector<Vec3> ball_path;              // BALL from the first flying frame to the landed one
+  // The release instant (plan time, s): where the ball's parabola (two flying frames) meets the palm's path
+  // (TRUTH, quadratic between ticks); lancio-sim lets the ball go at the palm with the palm's velocity, so
+  // that is the instant to within the frames' resolution. The delay counts from the hand-open tick's start.
+  std::optional<double> release_time_s, release_delay_s;
+  std::optional<Vec3> ball_release_velocity, palm_release_point, palm_release_velocity;
 };
 ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
                                int release_step, int wait_ticks);
@@ -332,6 +367,14 @@ struct ExperimentArgs {
   int steps = 100;
   std::string ball_offset;
   double lead_s = robot::kHandOpenLeadS, delay_s = robot::kReleaseDelayMeanS;
+  // The throw planner: "primitive" (the default: release-delay robust, from the envelope's nearest throw or
+  // random primitives, with the model's landing calibration) or "knots" (the thesis's formulation).
+  std::string planner = "primitive", envelope;
+  bool no_calibration = false;
+  // Set by callers that run an experiment themselves (lancio throw calibrate): the task without a parsed
+  // subcommand, and the targets given directly.
+  std::string task;
+  std::optional<std::vector<ReachTarget>> target_list;
   // set by add_experiment
   CLI::App* reach_cmd = nullptr;
   CLI::App* throw_cmd = nullptr;
@@ -343,5 +386,37 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& args);
 // 3 cannot reach or start a controller, 130 SIGINT (the running plan aborted, results.json kept).
 int run_experiment(ExperimentArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
                    std::ostream& err);
+
+// ---- `lancio throw envelope` and `lancio throw calibrate` ----------------------------------------------------
+// envelope: a sweep of random throw primitives (the family lancio babbles throws with, every one releasing the
+//   ball) executed on the stack (lancio-rt on lancio-sim when none answers), their landings read from the BALL
+//   frames; the convex hull of the landings of throws that ran to the end without a fault is the envelope:
+//   where this arm, with this configuration's speeds, zone and joint limits, can put the ball. Writes
+//   OUT/envelope.json (after every throw, so --resume continues) and OUT/envelope.svg (the floor from above:
+//   the region, the landings, the setup palm, the default targets).
+// calibrate: practice throws at random targets inside the envelope (never within --min-distance of the
+//   targets to avoid: the default throw targets and --avoid), planned by the primitive planner with the
+//   calibration so far, run and measured as `lancio experiment throw` does (OUT/round-N/), the landing
+//   calibration fitted on every practice throw so far at its measured release instant; --rounds times. Writes
+//   --out-model: the model with the calibration and the envelope in its attachment, so `lancio experiment throw
+//   --model` and `lancio plan throw --model` use both with no other flag.
+struct ThrowJobArgs {
+  std::string out, profile = "ideal", config, sim_path, rt_path, can;
+  std::uint64_t seed = 1;
+  bool resume = false, quiet = false;
+  int throws = 48, candidates = 1500, directions = 12;     // envelope
+  double reach_m = 1.5;
+  std::string model, envelope, out_model, avoid_file;      // calibrate
+  int practice = 12, rounds = 2;
+  double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3;
+  std::string ahead;  // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
+  CLI::App* envelope_cmd = nullptr;
+  CLI::App* calibrate_cmd = nullptr;
+};
+// Adds `throw` with `envelope` and `calibrate`; returns `throw`.
+CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& args);
+// Exit codes as run_experiment's.
+int run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                  std::ostream& err);
 
 }  // namespace lancio::experiment

@@ -294,11 +294,16 @@ struct ModelFile {
   std::vector<std::uint8_t> bytes;                 // the file
   std::string attachment;                          // its attachment (JSON text), "" if none
   std::optional<throwing::Calibration> calibration;  // the attachment's "throw_calibration"
+  std::optional<throwing::EnvelopeFile> envelope;     // the attachment's "throw_envelope"
 };
-// Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration in the attachment).
+// Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration or envelope in the
+// attachment).
 ModelFile read_model_file(const std::string& path);
 // The attachment with "throw_calibration" set to c (the rest kept), as JSON text.
 std::string attachment_with_calibration(const std::string& attachment, const throwing::Calibration& c);
+// The attachment with "throw_envelope" set to e (the rest kept), as JSON text. The envelope's throws are
+// trimmed to the landed ones, then to the nearest to its boundary's centroid, until the attachment fits.
+std::string attachment_with_envelope(const std::string& attachment, const throwing::EnvelopeFile& e);
 // Writes model + attachment to path atomically (path.tmp, fsync, rename). Throws std::runtime_error.
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment);
 

@@ -15,11 +15,16 @@
 // later, with the palm's position and velocity at that instant.
 #include <Eigen/Core>
 #include <array>
+#include <memory>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
+
+namespace lancio::plan {
+struct Plan;
+}  // namespace lancio::plan
 
 namespace lancio::throwing {
 
@@ -59,6 +64,10 @@ struct Primitive {
 };
 // Throws std::invalid_argument naming the field for step counts outside their ranges or a plan too long.
 void check(const Primitive& p, int max_steps = 1000);
+// A primitive as a plan with no model behind it (babbling, the envelope's sweep): its commands, the palm
+// "predicted" to stay at `palm` (lancio-rt checks every predicted palm against the zone; without a model there
+// is no better guess), and, when it opens the hand, the release step hand_open_step + the default lead.
+std::unique_ptr<plan::Plan> bare_plan(const Primitive& p, const Vec3& palm, std::uint32_t dt_us = 10000);
 // JSON object (every field by name) and back (throws std::invalid_argument naming the field; checks).
 std::string to_json(const Primitive& p);
 Primitive primitive_from_json(const std::string& text);

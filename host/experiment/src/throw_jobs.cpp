@@ -1,0 +1,623 @@
+// `lancio throw envelope` and `lancio throw calibrate` (experiment.hpp): the throwing envelope measured on the
+// stack, and the landing calibration learned from practice throws.
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <numbers>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <sstream>
+
+#include "internal.hpp"
+#include "lancio/common/model.hpp"
+#include "lancio/common/plan.hpp"
+#include "lancio/host/planio.hpp"
+#include "lancio/host/planner.hpp"
+#include "lancio/host/throwing.hpp"
+
+namespace lancio::experiment {
+
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using detail::StackError;
+using detail::UsageError;
+
+constexpr int kExitOk = 0, kExitRefused = 1, kExitUsage = 2, kExitConnect = 3, kExitInterrupted = 130;
+
+// splitmix64: the practice targets depend on the seed only.
+std::uint64_t mix(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+double uniform(std::uint64_t& state) {
+  state = mix(state);
+  return static_cast<double>(state >> 11) * 0x1.0p-53;
+}
+
+std::pair<double, double> parse_range(const std::string& text, const char* option) {
+  const auto comma = text.find(',');
+  try {
+    if (comma == std::string::npos) throw std::invalid_argument("no comma");
+    std::size_t used = 0;
+    const double lo = std::stod(text.substr(0, comma), &used);
+    const double hi = std::stod(text.substr(comma + 1));
+    if (!(lo < hi)) throw std::invalid_argument("min >= max");
+    return {lo, hi};
+  } catch (const std::exception&) {
+    throw UsageError(fmt::format("{}: expected MIN,MAX in m with MIN < MAX, not {}", option, text));
+  }
+}
+
+detail::StackOptions stack_options(const ThrowJobArgs& a, const host::Endpoint& endpoint, std::ostream& err,
+                                   const std::string& logs) {
+  detail::StackOptions so;
+  so.endpoint = endpoint;
+  so.can = a.can;
+  so.profile = a.profile;
+  so.sim_path = a.sim_path;
+  so.rt_path = a.rt_path;
+  so.config = a.config.empty() ? "" : fs::absolute(a.config).string();
+  so.logs_dir = logs;
+  so.progress = a.quiet ? nullptr : &err;
+  so.interrupted = detail::interrupted;
+  return so;
+}
+
+planner::Limits limits_of(const ThrowJobArgs& a) {
+  return a.config.empty() ? planner::Limits{} : planner::limits_from_config(a.config);
+}
+
+// ---- the envelope --------------------------------------------------------------------------------------------
+class EnvelopeJob {
+ public:
+  EnvelopeJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out, std::ostream& err)
+      : a_(a), endpoint_(endpoint), json_(as_json), out_(out), err_(err) {}
+
+  int run() {
+    if (a_.out.empty()) throw UsageError("--out: the envelope's directory");
+    if (a_.throws < 3 || a_.throws > 10000) throw UsageError(fmt::format("--throws: {} is outside 3..10000", a_.throws));
+    limits_ = limits_of(a_);
+    file_.setup_palm = limits_.setup_palm;
+    file_.envelope.plane_y = 0.0;
+    load();
+    fs::create_directories(fs::path(a_.out) / "runs");
+    fs::create_directories(fs::path(a_.out) / "logs");
+    throwing::PrimitiveFamily fam;
+    fam.setup_deg = limits_.setup_deg;
+    fam.soft_min_deg = limits_.soft_min_deg;
+    fam.soft_max_deg = limits_.soft_max_deg;
+    fam.max_velocity_deg_s = limits_.max_command;
+    fam.release_share = 1.0;  // every throw of the sweep lets the ball go
+    fam.release_delay_mean_s = limits_.release_delay.mean_s;
+    const std::vector<throwing::Primitive> sweep = choose_sweep(fam);
+    int rc = kExitOk;
+    if (static_cast<int>(file_.throws.size()) < a_.throws) {
+      detail::SigintScope sigint;
+      detail::Stack stack(stack_options(a_, endpoint_, err_, (fs::path(a_.out) / "logs").string()));
+      stack.prepare();
+      stack.open(a_.seed);
+      detail::Runner runner(stack.endpoint());
+      const auto t0 = std::chrono::steady_clock::now();
+      const std::size_t before = file_.throws.size();
+      for (int i = static_cast<int>(file_.throws.size()); i < a_.throws; ++i) {
+        if (detail::interrupted()) {
+          rc = kExitInterrupted;
+          break;
+        }
+        throwing::EnvelopeThrow et =
+            execute(stack, runner, sweep[static_cast<std::size_t>(i)], fmt::format("E{:03}", i + 1));
+        file_.throws.push_back(std::move(et));
+        save();
+        const double per = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                           static_cast<double>(file_.throws.size() - before);
+        const auto& t = file_.throws.back();
+        say(fmt::format("throw {}/{}: {}; ETA {:.0f} s", i + 1, a_.throws,
+                        t.landed ? fmt::format("landed at X {:.3f}, Z {:.3f} m ({:.3f} m ahead of the setup palm)",
+                                               t.landing[0], t.landing[2], t.landing[2] - limits_.setup_palm[2])
+                                 : "no landing: " + last_problem_,
+                        per * (a_.throws - i - 1)));
+      }
+      stack.stop();
+    }
+    save();
+    write_svg();
+    report();
+    return rc;
+  }
+
+ private:
+  std::string path() const { return (fs::path(a_.out) / "envelope.json").string(); }
+
+  // The throws of the sweep. Without a model: the first --throws random primitives of the family. With one:
+  // --candidates of them predicted through it, those whose palm stays inside the zone (with a margin: a throw
+  // that leaves it is a fault, not a landing) kept, and --throws of those chosen by farthest-point sampling of
+  // their predicted landings, starting from the farthest ahead, so the sweep spreads over the floor and reaches
+  // its edges instead of piling up where random throws land most often.
+  std::vector<throwing::Primitive> choose_sweep(const throwing::PrimitiveFamily& fam) {
+    std::vector<throwing::Primitive> out;
+    auto candidate = [&](int i) { return throwing::random_primitive(fam, a_.seed * 1000003ull + static_cast<std::uint64_t>(i)); };
+    if (a_.model.empty()) {
+      for (int i = 0; i < a_.throws; ++i) out.push_back(candidate(i));
+      return out;
+    }
+    planner::ModelFile mf;
+    try {
+      mf = planner::read_model_file(a_.model);
+    } catch (const planner::PlanRefused& e) {
+      throw InputError(std::string("--model ") + e.what());
+    }
+    std::unique_ptr<planner::ForwardModel> fm;
+    try {
+      fm = planner::ForwardModel::create(*mf.model, limits_.setup_palm);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(fmt::format("--model {}: {}", a_.model, e.what()));
+    }
+    file_.model_fingerprint = fmt::format("{:016x}", model::fingerprint(*mf.model));
+    const double lo = limits_.zone_y_min + a_.margin_m, hi = limits_.zone_y_max - a_.margin_m;
+    std::vector<std::pair<throwing::Primitive, throwing::Vec2>> kept;
+    for (int i = 0; i < a_.candidates; ++i) {
+      throwing::Primitive p = candidate(i);
+      const planner::RowMatrix Y = fm->predict(p.commands());
+      bool inside = true;
+      for (Eigen::Index k = 0; k < Y.rows() && inside; ++k) inside = Y(k, 1) >= lo && Y(k, 1) <= hi;
+      if (!inside || p.hand_open_step < 0) continue;
+      const double t = p.hand_open_step * kTickS + limits_.release_delay.mean_s;
+      const throwing::PalmAt at = throwing::palm_at(Y, limits_.setup_palm, t, kTickS);
+      const throwing::Landing l = throwing::land(at.p, at.v, file_.envelope.plane_y);
+      if (!l.reaches) continue;
+      kept.push_back({std::move(p), {l.point[0], l.point[2]}});
+    }
+    say(fmt::format("{} of {} random primitives stay inside the zone through the model", kept.size(), a_.candidates));
+    if (kept.empty()) throw InputError("no candidate throw stays inside the zone through the model: more --candidates?");
+    std::vector<double> nearest(kept.size(), std::numeric_limits<double>::infinity());
+    std::size_t next = 0;
+    for (std::size_t i = 1; i < kept.size(); ++i)
+      if (kept[i].second[1] > kept[next].second[1]) next = i;
+    const int random_throws = std::max(0, a_.throws - a_.directions);
+    while (static_cast<int>(out.size()) < random_throws && out.size() < kept.size()) {
+      out.push_back(kept[next].first);
+      const throwing::Vec2 c = kept[next].second;
+      std::size_t far = 0;
+      for (std::size_t i = 0; i < kept.size(); ++i) {
+        nearest[i] = std::min(nearest[i], std::hypot(kept[i].second[0] - c[0], kept[i].second[1] - c[1]));
+        if (nearest[i] > nearest[far]) far = i;
+      }
+      next = far;
+    }
+    // The edge: a throw planned through the model at a target far beyond reach in each of --directions
+    // directions around the setup palm (the planner gets as close as the speeds, the zone and the joint limits
+    // let it: the farthest landing that way).
+    std::vector<throwing::Primitive> directed;
+    for (int d = 0; d < a_.directions; ++d) {
+      const double angle = 2 * std::numbers::pi * d / a_.directions;
+      const Vec3 far{limits_.setup_palm[0] + a_.reach_m * std::sin(angle), file_.envelope.plane_y,
+                     limits_.setup_palm[2] + a_.reach_m * std::cos(angle)};
+      planner::ThrowGuessOptions g;
+      g.seed = a_.seed + static_cast<std::uint64_t>(d);
+      planner::PrimitiveThrowOptions o = planner::primitive_throw_options(*fm, far, limits_, nullptr, nullptr, g);
+      o.force = true;
+      o.max_seconds = 20;
+      const planner::PrimitiveThrowResult r = planner::plan_throw_primitive(*fm, o);
+      say(fmt::format("direction {}/{} ({:.0f} deg from ahead): the model lands it at X {:.3f}, Z {:.3f} m ({:.1f} s)", d + 1,
+                      a_.directions, angle * 180 / std::numbers::pi, r.predicted_landing[0], r.predicted_landing[2],
+                      r.solve.seconds));
+      directed.push_back(r.primitive);
+    }
+    out.insert(out.begin(), directed.begin(), directed.end());
+    if (static_cast<int>(out.size()) < a_.throws) a_.throws = static_cast<int>(out.size());
+    return out;
+  }
+
+  void load() {
+    if (!fs::exists(path())) return;
+    if (!a_.resume)
+      throw UsageError(path() + " exists: --resume continues its sweep, or give another --out");
+    try {
+      file_ = throwing::read_envelope(path());
+    } catch (const std::invalid_argument& e) {
+      // A sweep with fewer than 3 landings has no boundary yet: read its throws without one.
+      std::ifstream in(path());
+      std::stringstream ss;
+      ss << in.rdbuf();
+      const auto j = json::parse(ss.str(), nullptr, false);
+      if (j.is_discarded() || !j.contains("throws")) throw InputError(e.what());
+      for (const auto& t : j.at("throws")) {
+        throwing::EnvelopeThrow et;
+        et.id = t.value("id", std::string());
+        et.primitive = throwing::primitive_from_json(t.at("primitive").dump());
+        et.target = t.at("target").get<Vec3>();
+        if (!t.at("landing").is_null()) et.landing = t.at("landing").get<Vec3>(), et.landed = true;
+        file_.throws.push_back(std::move(et));
+      }
+    }
+    if (file_.setup_palm != limits_.setup_palm)
+      throw UsageError(fmt::format("--resume: {} was measured from another setup palm; give another --out", path()));
+  }
+
+  void hull() {
+    std::vector<throwing::Vec2> pts;
+    for (const auto& t : file_.throws)
+      if (t.landed) pts.push_back({t.landing[0], t.landing[2]});
+    file_.envelope.boundary = throwing::convex_hull(pts);
+  }
+
+  void save() {
+    hull();
+    write_file_atomic(path(), throwing::to_json(file_) + "\n");
+  }
+
+  throwing::EnvelopeThrow execute(detail::Stack& stack, detail::Runner& runner, throwing::Primitive prim,
+                                  const std::string& id) {
+    throwing::EnvelopeThrow et;
+    et.id = id;
+    const auto plan = throwing::bare_plan(prim, limits_.setup_palm);
+    detail::PlanToRun p;
+    p.plan_bytes = host::serialize_plan(*plan);
+    p.steps = prim.steps();
+    p.is_throw = true;
+    const std::string dir = (fs::path(a_.out) / "runs" / id).string();
+    fs::create_directories(dir);
+    const std::string log_path = (fs::path(dir) / "can.log").string();
+    detail::CanRecorder recorder(stack.can(), log_path);
+    detail::RunOutcome o = runner.run(p, &recorder, detail::interrupted);
+    recorder.stop();
+    if (o.interrupted) throw detail::Interrupted();
+    last_problem_.clear();
+    et.primitive = prim;
+    if (o.executed.outcome != "done") {
+      last_problem_ = fmt::format("{}{}{}", o.executed.outcome,
+                                  o.executed.fault.empty() ? "" : " (" + o.executed.fault + ": " + o.executed.fault_reason + ")",
+                                  o.executed.message.empty() ? "" : ": " + o.executed.message);
+      return et;
+    }
+    const RunLog log = RunLog::read(log_path);
+    const ThrowMeasurement m = measure_throw(log, o.step_ticks, plan->release_step, kThrowWaitTicks);
+    if (!m.landing) {
+      last_problem_ = "the ball did not land within the wait";
+      return et;
+    }
+    const auto ticks = detail::complete_ticks(o.step_ticks);
+    if (m.hand_open_tick && !ticks.empty()) et.primitive.hand_open_step = static_cast<int>(*m.hand_open_tick - ticks.front());
+    et.landing = *m.landing;
+    et.target = *m.landing;
+    et.landed = true;
+    // The check by ballistics: the parabola from the measured release state against the BALL landing.
+    if (m.palm_release_point && m.ball_release_velocity) {
+      const auto b = throwing::land(*m.palm_release_point, *m.ball_release_velocity, file_.envelope.plane_y);
+      ballistic_check_m_ = std::max(ballistic_check_m_, std::hypot(b.point[0] - et.landing[0], b.point[2] - et.landing[2]));
+      ++ballistic_checked_;
+    }
+    return et;
+  }
+
+  std::vector<ReachTarget> marked_targets() const { return default_throw_targets(limits_.setup_palm); }
+
+  void write_svg() const {
+    View v;
+    v.title = "the floor from above";
+    v.x_label = "Z (m, forward)";
+    v.y_label = "X (m)";
+    for (const auto& p : file_.envelope.boundary) v.region.push_back({p[1], p[0]});
+    v.region_label = fmt::format("envelope ({} landings)", landed());
+    v.marks.push_back({"setup palm", "#7f7f7f", {limits_.setup_palm[2], limits_.setup_palm[0]}, 's'});
+    bool first = true;
+    for (const auto& t : file_.throws)
+      if (t.landed) {
+        v.marks.push_back({first ? "landings" : "", "#1f77b4", {t.landing[2], t.landing[0]}, 'o'});
+        first = false;
+      }
+    for (const auto& t : marked_targets()) {
+      const bool in = file_.envelope.boundary.size() >= 3 && file_.envelope.contains({t.xyz[0], t.xyz[2]});
+      v.marks.push_back({"default target " + t.name + (in ? "" : " (outside)"), in ? "#000000" : "#d62728",
+                         {t.xyz[2], t.xyz[0]}, 'x'});
+    }
+    const std::string svg = render_views(
+        fmt::format("throwing envelope: {} of {} throws landed", landed(), file_.throws.size()), {v});
+    write_file_atomic((fs::path(a_.out) / "envelope.svg").string(), svg);
+  }
+
+  int landed() const {
+    return static_cast<int>(std::count_if(file_.throws.begin(), file_.throws.end(), [](const auto& t) { return t.landed; }));
+  }
+
+  void report() {
+    json j;
+    j["envelope"] = path();
+    j["svg"] = (fs::path(a_.out) / "envelope.svg").string();
+    j["throws"] = file_.throws.size();
+    j["landed"] = landed();
+    double zmin = 1e9, zmax = -1e9, xmin = 1e9, xmax = -1e9;
+    for (const auto& p : file_.envelope.boundary)
+      zmin = std::min(zmin, p[1]), zmax = std::max(zmax, p[1]), xmin = std::min(xmin, p[0]), xmax = std::max(xmax, p[0]);
+    double area = 0;
+    const auto& b = file_.envelope.boundary;
+    for (std::size_t i = 0; i < b.size(); ++i) {
+      const auto& p = b[i];
+      const auto& q = b[(i + 1) % b.size()];
+      area += p[0] * q[1] - q[0] * p[1];
+    }
+    j["boundary_points"] = b.size();
+    j["area_m2"] = std::abs(area) / 2;
+    if (b.size() >= 3) {
+      j["ahead_m"] = {zmin - limits_.setup_palm[2], zmax - limits_.setup_palm[2]};
+      j["x_m"] = {xmin, xmax};
+    }
+    j["ballistic_check_max_m"] = ballistic_checked_ ? json(ballistic_check_m_) : json(nullptr);
+    j["targets"] = json::array();
+    for (const auto& t : marked_targets()) {
+      const bool have = b.size() >= 3;
+      const double d = have ? file_.envelope.signed_distance({t.xyz[0], t.xyz[2]}) : 0.0;
+      j["targets"].push_back({{"target", t.name}, {"xyz", t.xyz}, {"inside", have && d >= 0},
+                              {"distance_to_edge_m", have ? json(d) : json(nullptr)}});
+    }
+    if (json_) {
+      out_ << j.dump(2) << "\n";
+      return;
+    }
+    out_ << fmt::format("throw envelope: {} of {} throws landed; {} ({}), {}\n", landed(), file_.throws.size(), path(),
+                        b.size() >= 3 ? fmt::format("{} boundary points, {:.3f} m^2", b.size(), std::abs(area) / 2)
+                                      : "fewer than 3 landings: no region",
+                        j["svg"].get<std::string>());
+    if (b.size() >= 3)
+      out_ << fmt::format("  reaches {:.3f} .. {:.3f} m ahead of the setup palm (Z {:.3f} .. {:.3f} m), X {:.3f} .. {:.3f} m\n",
+                          zmin - limits_.setup_palm[2], zmax - limits_.setup_palm[2], zmin, zmax, xmin, xmax);
+    if (ballistic_checked_)
+      out_ << fmt::format("  ballistics from the measured release states agree with the BALL landings to {:.1f} mm (max of {})\n",
+                          ballistic_check_m_ * 1e3, ballistic_checked_);
+    for (const auto& t : j["targets"])
+      out_ << fmt::format("  default target {}: {}\n", t["target"].get<std::string>(),
+                          t["distance_to_edge_m"].is_null()
+                              ? "–"
+                              : fmt::format("{} ({:.0f} mm {} the edge)", t["inside"].get<bool>() ? "inside" : "OUTSIDE",
+                                            std::abs(t["distance_to_edge_m"].get<double>()) * 1e3,
+                                            t["inside"].get<bool>() ? "inside" : "beyond"));
+  }
+
+  void say(const std::string& line) const {
+    if (!a_.quiet) err_ << "throw envelope: " << line << "\n";
+  }
+
+  ThrowJobArgs& a_;
+  const host::Endpoint& endpoint_;
+  bool json_;
+  std::ostream& out_;
+  std::ostream& err_;
+  planner::Limits limits_;
+  throwing::EnvelopeFile file_;
+  std::string last_problem_;
+  double ballistic_check_m_ = 0;
+  int ballistic_checked_ = 0;
+};
+
+// ---- the calibration -----------------------------------------------------------------------------------------
+class CalibrateJob {
+ public:
+  CalibrateJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out, std::ostream& err)
+      : a_(a), endpoint_(endpoint), json_(as_json), out_(out), err_(err) {}
+
+  int run() {
+    if (a_.model.empty()) throw UsageError("--model: the model to calibrate");
+    if (a_.out.empty()) throw UsageError("--out: the calibration's working directory (practice rounds)");
+    if (a_.out_model.empty()) throw UsageError("--out-model: the calibrated model file to write");
+    if (a_.practice < 1 || a_.practice > 1000) throw UsageError(fmt::format("--practice: {} is outside 1..1000", a_.practice));
+    if (a_.rounds < 1 || a_.rounds > 20) throw UsageError(fmt::format("--rounds: {} is outside 1..20", a_.rounds));
+    limits_ = limits_of(a_);
+    planner::ModelFile mf;
+    try {
+      mf = planner::read_model_file(a_.model);
+    } catch (const planner::PlanRefused& e) {
+      throw InputError(std::string("--model ") + e.what());
+    }
+    if (!a_.envelope.empty()) {
+      try {
+        envelope_ = throwing::read_envelope(a_.envelope);
+      } catch (const std::invalid_argument& e) {
+        throw InputError(std::string("--envelope ") + e.what());
+      }
+    } else if (mf.envelope) {
+      envelope_ = *mf.envelope;
+    } else {
+      throw UsageError("--envelope: the model holds no envelope; measure one with `lancio throw envelope` and give its "
+                       "envelope.json");
+    }
+    if (!a_.ahead.empty()) ahead_ = parse_range(a_.ahead, "--ahead");
+    avoid_ = default_throw_targets(limits_.setup_palm);
+    if (!a_.avoid_file.empty())
+      for (const auto& t : read_targets_csv(a_.avoid_file)) avoid_.push_back(t);
+    fs::create_directories(a_.out);
+    std::string attachment = planner::attachment_with_envelope(mf.attachment, envelope_);
+    std::vector<throwing::PracticeThrow> practice;
+    std::optional<throwing::Calibration> cal;
+    json rounds = json::array();
+    for (int r = 0; r < a_.rounds; ++r) {
+      // The model this round throws with: the calibration so far (none in the first round).
+      const std::string round_model = (fs::path(a_.out) / fmt::format("round-{}.lncm", r + 1)).string();
+      const std::string att = cal ? planner::attachment_with_calibration(attachment, *cal) : attachment;
+      planner::write_model_file(round_model, *mf.model, att);
+      const auto targets = practice_targets(r);
+      ExperimentArgs ea;
+      ea.task = "throw";
+      ea.models = {round_model};
+      ea.out = (fs::path(a_.out) / fmt::format("round-{}", r + 1)).string();
+      ea.target_list = targets;
+      ea.profile = a_.profile;
+      ea.seed = a_.seed + static_cast<std::uint64_t>(r);
+      ea.config = a_.config;
+      ea.sim_path = a_.sim_path;
+      ea.rt_path = a_.rt_path;
+      ea.can = a_.can;
+      ea.resume = a_.resume;
+      ea.quiet = a_.quiet;
+      say(fmt::format("round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
+                      cal ? fmt::format(" with the calibration of {} throws", cal->throws) : ", no calibration yet"));
+      std::ostringstream summary;
+      const int rc = run_experiment(ea, endpoint_, false, summary, err_);
+      if (rc != kExitOk) {
+        fmt::print(err_, "lancio: throw calibrate: round {} stopped ({}): {} keeps its throws; --resume continues\n", r + 1,
+                   rc, ea.out);
+        return rc;
+      }
+      std::ifstream in((fs::path(ea.out) / "results.json").string());
+      std::stringstream ss;
+      ss << in.rdbuf();
+      const Results res = results_from_json(ss.str(), (fs::path(ea.out) / "results.json").string());
+      std::vector<double> errors;
+      for (const auto& t : res.throws) {
+        if (t.landing_error_m) errors.push_back(*t.landing_error_m);
+        if (!t.landing || !t.model_release_point || !t.model_release_velocity || !t.model_landing) continue;
+        throwing::PracticeThrow p;
+        p.release_p = *t.model_release_point;
+        p.release_v = *t.model_release_velocity;
+        p.predicted_landing = *t.model_landing;
+        p.landing = *t.landing;
+        practice.push_back(p);
+      }
+      if (practice.empty()) throw InputError("no practice throw landed with a measured release: nothing to fit");
+      cal = throwing::fit_calibration(practice, a_.lambda);
+      cal->fitted_with = fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}",
+                                     practice.size(), r + 1, a_.profile, a_.seed);
+      std::sort(errors.begin(), errors.end());
+      const double median = errors.empty() ? NAN : errors[errors.size() / 2];
+      say(fmt::format("round {}/{}: landing error median {:.0f} mm; calibration on {} throws: rms miss {:.0f} mm by the model "
+                      "alone, {:.0f} mm corrected",
+                      r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3));
+      rounds.push_back({{"round", r + 1}, {"throws", targets.size()}, {"landed", errors.size()},
+                        {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
+                        {"calibration_throws", cal->throws}, {"rms_model_m", cal->rms_before_m},
+                        {"rms_corrected_m", cal->rms_after_m}, {"results", (fs::path(ea.out) / "results.json").string()}});
+    }
+    planner::write_model_file(a_.out_model, *mf.model, planner::attachment_with_calibration(attachment, *cal));
+    if (json_) {
+      out_ << json{{"model", a_.out_model}, {"rounds", rounds}, {"calibration", json::parse(throwing::to_json(*cal))}}.dump(2)
+           << "\n";
+    } else {
+      out_ << fmt::format("throw calibrate: wrote {} (calibration of {} practice throws: rms miss {:.0f} mm -> {:.0f} mm "
+                          "on them; the envelope of {} landings)\n",
+                          a_.out_model, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
+                          std::count_if(envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
+    }
+    return kExitOk;
+  }
+
+ private:
+  // Round r's targets: uniform inside the envelope at least margin inside its edge (and in --ahead), at least
+  // --min-distance from every target to avoid and from each other.
+  std::vector<ReachTarget> practice_targets(int round) const {
+    double xl = 1e9, xh = -1e9, zl = 1e9, zh = -1e9;
+    for (const auto& p : envelope_.envelope.boundary)
+      xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
+    if (ahead_) zl = std::max(zl, limits_.setup_palm[2] + ahead_->first), zh = std::min(zh, limits_.setup_palm[2] + ahead_->second);
+    std::uint64_t state = mix(a_.seed * 7919u + static_cast<std::uint64_t>(round) + 0x70726163ull);
+    std::vector<ReachTarget> out;
+    for (int tries = 0; static_cast<int>(out.size()) < a_.practice && tries < 200000; ++tries) {
+      const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y, zl + (zh - zl) * uniform(state)};
+      if (!(zh > zl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m) continue;
+      auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < a_.min_distance_m; };
+      if (std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
+      if (std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
+      out.push_back({fmt::format("P{}-{:02}", round + 1, out.size() + 1), p});
+    }
+    if (out.empty())
+      throw UsageError("no practice target fits inside the envelope (with --margin, --ahead and --min-distance)");
+    return out;
+  }
+
+  void say(const std::string& line) const {
+    if (!a_.quiet) err_ << "throw calibrate: " << line << "\n";
+  }
+
+  ThrowJobArgs& a_;
+  const host::Endpoint& endpoint_;
+  bool json_;
+  std::ostream& out_;
+  std::ostream& err_;
+  planner::Limits limits_;
+  throwing::EnvelopeFile envelope_;
+  std::optional<std::pair<double, double>> ahead_;
+  std::vector<ReachTarget> avoid_;
+};
+
+void add_stack_options(CLI::App* c, ThrowJobArgs& a) {
+  c->add_option("--out", a.out, "the job's directory (created)")->required();
+  c->add_option("--profile", a.profile, "lancio-sim's profile when the job starts it: ideal | icub (default ideal)")
+      ->check(CLI::IsMember({"ideal", "icub"}));
+  c->add_option("--seed", a.seed, "seed of the throws (and lancio-sim's; default 1)");
+  c->add_option("--config", a.config, "lancio-rt's TOML configuration (speeds, zone, joint limits, hand)");
+  c->add_option("--sim", a.sim_path, "lancio-sim binary (default: beside lancio, in its build tree, or on $PATH)");
+  c->add_option("--rt", a.rt_path, "lancio-rt binary (default: beside lancio, in its build tree, or on $PATH)");
+  c->add_option("--can", a.can, "CAN interface (default $LANCIO_CAN, else vcan0)")->envname("LANCIO_CAN")->default_val("vcan0");
+  c->add_flag("--resume", a.resume, "continue the job in --out");
+  c->add_flag("--quiet", a.quiet, "no progress on stderr");
+}
+
+int exit_code_of(const std::exception& e) {
+  if (dynamic_cast<const UsageError*>(&e) || dynamic_cast<const std::invalid_argument*>(&e)) return kExitUsage;
+  if (dynamic_cast<const StackError*>(&e) || dynamic_cast<const host::ConnectError*>(&e) ||
+      dynamic_cast<const host::ProtocolError*>(&e))
+    return kExitConnect;
+  if (dynamic_cast<const detail::Interrupted*>(&e)) return kExitInterrupted;
+  return kExitRefused;
+}
+
+}  // namespace
+
+CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& a) {
+  auto* t = app.add_subcommand("throw", "the throwing envelope and the landing calibration, measured on lancio-rt");
+  t->require_subcommand(1);
+  a.envelope_cmd = t->add_subcommand(
+      "envelope", "sweep random throw primitives on the stack, record their landings: envelope.json, envelope.svg");
+  add_stack_options(a.envelope_cmd, a);
+  a.envelope_cmd->add_option("--throws", a.throws, "throws in the sweep (default 48)");
+  a.envelope_cmd->add_option("--model", a.model,
+                             "screen the sweep through this model (LNCM): keep throws it predicts inside the zone, "
+                             "spread them over their predicted landings (default: plain random primitives)");
+  a.envelope_cmd->add_option("--candidates", a.candidates, "random primitives screened with --model (default 1500)");
+  a.envelope_cmd->add_option("--directions", a.directions,
+                             "--model: of the throws, this many planned towards the edge, one per direction (default 12)")
+      ->check(CLI::NonNegativeNumber);
+  a.envelope_cmd->add_option("--reach", a.reach_m, "--model: the directed throws aim this far from the setup palm, m (default 1.5)")
+      ->check(CLI::PositiveNumber);
+  a.envelope_cmd->add_option("--margin", a.margin_m, "--model: the predicted palm this far inside the zone, m (default 0.03)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd = t->add_subcommand(
+      "calibrate", "practice throws inside the envelope, fit the landing calibration, write the calibrated model");
+  add_stack_options(a.calibrate_cmd, a);
+  a.calibrate_cmd->add_option("--model", a.model, "the model to calibrate (LNCM)")->required();
+  a.calibrate_cmd->add_option("--out-model", a.out_model, "the calibrated model to write (LNCM)")->required();
+  a.calibrate_cmd->add_option("--envelope", a.envelope, "envelope.json (default: the one the model holds)");
+  a.calibrate_cmd->add_option("--practice", a.practice, "practice throws per round (default 12)");
+  a.calibrate_cmd->add_option("--rounds", a.rounds, "rounds (default 2; each refits on every throw so far)");
+  a.calibrate_cmd->add_option("--avoid", a.avoid_file,
+                              "CSV name,x,y,z of targets the practice must not use (the default throw targets always)");
+  a.calibrate_cmd->add_option("--min-distance", a.min_distance_m,
+                              "practice targets at least this far from those and from each other, m (default 0.05)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd->add_option("--margin", a.margin_m, "practice targets this far inside the envelope's edge, m (default 0.03)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd->add_option("--ahead", a.ahead,
+                              "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
+  a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")->check(CLI::NonNegativeNumber);
+  return t;
+}
+
+int run_throw_job(ThrowJobArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out, std::ostream& err) {
+  try {
+    if (a.envelope_cmd && a.envelope_cmd->parsed()) return EnvelopeJob(a, endpoint, json, out, err).run();
+    return CalibrateJob(a, endpoint, json, out, err).run();
+  } catch (const std::exception& e) {
+    fmt::print(err, "lancio: throw: {}\n", e.what());
+    return exit_code_of(e);
+  }
+}
+
+}  // namespace lancio::experiment

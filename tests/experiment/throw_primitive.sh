@@ -1,0 +1,33 @@
+#!/bin/bash
+# HIL: the throwing pipeline with the fixture's tiny NARX on lancio-sim (ideal): `lancio throw envelope` (a sweep of
+# random primitives, no model), `lancio experiment throw` with the default primitive planner starting from the
+# envelope, `lancio throw calibrate` (one short round) and `lancio plan throw` with the calibrated model (which
+# holds the envelope and the calibration). check.py throw_primitive asserts what each wrote. Runs inside
+# hil/with-vcan. Args: CLI PYTHON MODEL.
+set -euo pipefail
+CLI=$1 PY=$2 MODEL=$3
+CONFIG=$(dirname "$MODEL")/rt.toml
+HERE=$(cd "$(dirname "$0")" && pwd)
+DIR=$(mktemp -d "${TMPDIR:-/tmp}/experiment_throw_primitive.XXXXXX")
+trap 'rc=$?; if [[ $rc -ne 0 ]]; then echo "throw_primitive: exit $rc; files kept in $DIR" >&2; elif [[ "${LANCIO_EXPERIMENT_KEEP:-0}" == 1 ]]; then echo "files kept in $DIR"; else rm -rf "$DIR"; fi' EXIT
+run() { echo "+ lancio $*" >&2; "$CLI" --socket "$DIR/nobody.sock" "$@"; }
+run --json throw envelope --out "$DIR/env" --throws 6 --seed 3 --config "$CONFIG" --quiet >"$DIR/envelope-summary.json"
+# The target: the first landing of the sweep (inside the envelope, and the guess the planner starts from).
+"$PY" - "$DIR" <<'PY'
+import json, sys
+d = sys.argv[1]
+env = json.load(open(f"{d}/env/envelope.json"))
+landed = [t for t in env['throws'] if t['landing'] is not None]
+if not landed:
+    sys.exit("throw_primitive: no throw of the sweep landed")
+x, y, z = landed[0]['landing']
+open(f"{d}/targets.csv", "w").write(f"name,x,y,z\nT1,{x},{y},{z}\n")
+PY
+run --json experiment throw --model "$MODEL" --envelope "$DIR/env/envelope.json" --targets "$DIR/targets.csv" \
+  --config "$CONFIG" --out "$DIR/out" --quiet >"$DIR/summary.json"
+run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal" \
+  --out-model "$DIR/calibrated.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \
+  --quiet >"$DIR/calibrate-summary.json"
+run --json plan throw --model "$DIR/calibrated.lncm" --target "$(tail -n 1 "$DIR/targets.csv" | cut -d, -f2-)" \
+  --config "$CONFIG" --force --out "$DIR/plan.lncp" >"$DIR/plan-summary.json" 2>"$DIR/plan.err"
+"$PY" -B "$HERE/check.py" throw_primitive "$DIR"
