@@ -1,7 +1,8 @@
 #!/bin/bash
-# The whole job on lancio-sim (`make demo`, issue 5 section 5): babble -> split -> train NARX and LSTM -> held-out
-# evaluation -> reach the thesis's ten targets at three horizons -> throw at five floor targets -> out/demo/report.md
-# and a one-screen summary. Every stage keeps its output in $OUT and is skipped when that output exists, so a
+# The whole job on lancio-sim (`make demo`): babble -> split -> train NARX and LSTM -> held-out evaluation -> reach the
+# thesis's ten targets at three horizons -> throw babbling, an NFIR model of the throw regime, the throwing envelope,
+# practice throws and the landing calibration (out/demo/throw.lncm), throws at five floor targets ->
+# out/demo/report.md and a one-screen summary. Every stage keeps its output in $OUT and is skipped when that output exists, so a
 # second run reuses the dataset and the models (DEMO_FRESH=1 starts over).
 #
 # The bus parts (babbling, experiments) run inside hil/with-vcan; training runs on the host, with every core
@@ -9,7 +10,8 @@
 #
 # Configuration (environment): DEMO_TRIALS (default 350 babbling trials: the thesis's 500 would not fit the
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
-# (out/demo), DEMO_THREADS (2).
+# (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (200 throw babbling trials), DEMO_THROW_HIDDEN (16),
+# DEMO_THROW_EPOCHS (20).
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
@@ -22,6 +24,9 @@ AMPLITUDE=${DEMO_AMPLITUDE:-60}
 FREQ=${DEMO_FREQ:-0.1,1.5}
 PROFILE=${DEMO_PROFILE:-ideal}
 THREADS=${DEMO_THREADS:-2}
+THROW_TRIALS=${DEMO_THROW_TRIALS:-200}
+THROW_HIDDEN=${DEMO_THROW_HIDDEN:-16}
+THROW_EPOCHS=${DEMO_THROW_EPOCHS:-20}
 WITH_VCAN=$ROOT/hil/with-vcan
 export LANCIO_VCAN_TIMEOUT=${LANCIO_VCAN_TIMEOUT:-3600}  # with-vcan kills its command after 600 s by default
 [[ "${DEMO_FRESH:-0}" == 1 ]] && rm -rf "$OUT"
@@ -73,11 +78,42 @@ resume=()
   --profile "$PROFILE" "${resume[@]}" >"$OUT/reach-summary.json"
 done_stage reach
 
-stage "5/6 throw: five floor targets 0.3-0.7 m ahead of the setup palm, both models"
+stage "5/6 throw: throw babbling ($THROW_TRIALS trials), an NFIR model of the throw regime, the envelope, practice throws, then five floor targets 0.2-0.5 m ahead"
+# The throw regime: fast bursts from run-up postures (lancio babble --regime throws), a NARX without output
+# feedback on the command integral (NFIR-I: what the palm does at speed follows the commanded joint displacement),
+# the envelope swept through it, a landing calibration from practice throws at their own targets, stored in
+# throw.lncm with the envelope. Each step is skipped when its output exists.
+if [[ ! -f "$OUT/throws.done" ]]; then
+  resume=()
+  [[ -f "$OUT/throws.lncd" ]] && resume=(--resume)
+  LANCIO_PROFILE=$PROFILE LANCIO_STACK_LOGS=$OUT/logs/throws "$WITH_VCAN" "$HERE/with-stack" "$BUILD" -- \
+    babble --regime throws --out "$OUT/throws.lncd" --trials "$THROW_TRIALS" --seed 3 "${resume[@]}"
+  touch "$OUT/throws.done"
+fi
+"$CLI" --json dataset info "$OUT/throws.lncd" >"$OUT/throws-info.json"
+[[ -f "$OUT/throws-test.lncd" ]] || "$CLI" dataset split "$OUT/throws.lncd" --train "$OUT/throws-train.lncd" \
+  --test "$OUT/throws-test.lncd" --ratio 0.85 --seed 1
+if [[ ! -f "$OUT/nfir.lncm" ]]; then
+  "$CLI" train narx --data "$OUT/throws-train.lncd" --out "$OUT/nfir.lncm.tmp" --hidden "$THROW_HIDDEN" --ny 0 --nu 5 \
+    --command-integral --epochs "$THROW_EPOCHS" --cl-epochs 0 --max-samples 20000 --threads "$THREADS" --seed 2
+  mv "$OUT/nfir.lncm.tmp" "$OUT/nfir.lncm"
+fi
+"$CLI" --json eval --model "$OUT/nfir.lncm" --data "$OUT/throws-test.lncd" >"$OUT/eval-nfir.json"
+[[ -f "$OUT/envelope/envelope.json" && -f "$OUT/envelope.done" ]] || {
+  "$WITH_VCAN" "$CLI" --json throw envelope --model "$OUT/nfir.lncm" --out "$OUT/envelope" --profile "$PROFILE" \
+    --throws 36 $([[ -f "$OUT/envelope/envelope.json" ]] && echo --resume) >"$OUT/envelope-summary.json"
+  touch "$OUT/envelope.done"
+}
+if [[ ! -f "$OUT/throw.lncm" ]]; then
+  "$WITH_VCAN" "$CLI" --json throw calibrate --model "$OUT/nfir.lncm" --envelope "$OUT/envelope/envelope.json" \
+    --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice 12 --rounds 2 --ahead 0.15,0.55 \
+    --profile "$PROFILE" --seed 5 $([[ -d "$OUT/calibrate" ]] && echo --resume) >"$OUT/calibrate-summary.json"
+  mv "$OUT/throw.lncm.tmp" "$OUT/throw.lncm"
+fi
 resume=()
 [[ -f "$OUT/throw/results.json" ]] && resume=(--resume)
-"$WITH_VCAN" "$CLI" --json experiment throw --model "$OUT/narx.lncm" --model "$OUT/lstm.lncm" --out "$OUT/throw" \
-  --profile "$PROFILE" "${resume[@]}" >"$OUT/throw-summary.json"
+"$WITH_VCAN" "$CLI" --json experiment throw --model "$OUT/throw.lncm" --out "$OUT/throw" --profile "$PROFILE" \
+  --seed 11 "${resume[@]}" >"$OUT/throw-summary.json"
 done_stage throw
 
 stage "6/6 report"

@@ -41,10 +41,24 @@ for m in reach["models"]:
         cells.append(f"{h['steps']} steps {h['successes']}/{h['runs']} ({rate}, median {mm(h['median_error_m'])} mm, "
                      f"max {mm(h['max_error_m'])} mm)")
     lines.append(f"  {m['kind'].upper():5} " + "; ".join(cells))
-lines.append("throw (landing error of the ball, from BALL frames):")
+tinfo = load("throws-info.json")
+nfir = load("eval-nfir.json")
+env = load("envelope-summary.json")
+cal = load("calibrate-summary.json")
+lines.append(f"throw babbling: {tinfo['kept']} trials kept, {tinfo['discarded']} discarded; NFIR held-out free run "
+             + ", ".join(f"{w} {nfir['free_run'][w]['pooled']['mean_mm']:.1f} mm" for w in ("0.5s", "1s") if w in nfir["free_run"]))
+if env.get("ahead_m"):
+    lines.append(f"envelope: {env['landed']} of {env['throws']} sweep throws landed, {env['ahead_m'][0]:.2f} .. "
+                 f"{env['ahead_m'][1]:.2f} m ahead of the setup palm")
+c = cal["calibration"]
+lines.append(f"calibration: {c['throws']} practice throws, rms miss {c['rms_before_m'] * 1e3:.0f} mm by the model alone, "
+             f"{c['rms_after_m'] * 1e3:.0f} mm corrected")
+lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, calibrated):")
 for m in throw["models"]:
     cells = [f"{t['target']} {mm(t['landing_error_m'])} mm" for t in m["targets"]]
-    lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median {mm(m['median_landing_error_m'])} mm)")
+    share = m.get("within_5cm_share")
+    lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median {mm(m['median_landing_error_m'])} mm, "
+                 f"within 5 cm {m.get('within_5cm', 0)}/{m.get('landings', 0)})")
 lines.append(f"report: {os.path.join(out, 'report.md')}")
 summary = "\n".join(lines)
 
@@ -63,7 +77,8 @@ def section(sub):
 with open(os.path.join(out, "report.md"), "w") as f:
     f.write("# lancio demo report\n\n```\n" + summary + "\n```\n\n")
     f.write("Datasets, models, plans and logs are in this directory for reuse: babble.lncd (train.lncd / test.lncd), "
-            "narx.lncm, lstm.lncm, reach/ and throw/ (results.json, plans/, runs/ with the CAN logs, plots/).\n")
+            "narx.lncm, lstm.lncm, reach/; throws.lncd, nfir.lncm, envelope/, calibrate/, throw.lncm (the model it throws with, "
+            "its calibration and envelope inside) and throw/ (results.json, plans/, runs/ with the CAN logs, plots/).\n")
     f.write(section("reach"))
     f.write(section("throw"))
 print(summary)

@@ -158,6 +158,43 @@ TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
   EXPECT_THROW(fit_calibration({}), std::invalid_argument);
 }
 
+TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
+  // Two regions of the floor whose model errors differ (4 cm short ahead, 3 cm to the side across the body): one
+  // fit for the whole floor averages them, the refit around each target learns its own.
+  std::vector<PracticeThrow> throws;
+  for (int region = 0; region < 2; ++region)
+    for (int i = 0; i < 8; ++i) {
+      PracticeThrow t;
+      t.release_p = {0.1 + 0.3 * region, 0.6, 0.2 + 0.005 * i};
+      t.release_v = {region ? 1.2 : 0.1, 1.3, 1.0 + 0.02 * i};
+      t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+      t.landing = t.predicted_landing;
+      if (region == 0) t.landing[2] -= 0.04;
+      else t.landing[0] += 0.03;
+      throws.push_back(t);
+    }
+  const Calibration global = fit_calibration(throws, 1.0);  // strong ridge: the slope cannot separate them
+  const Calibration c = fit_local_calibration(throws, 0.15, 1.0);
+  ASSERT_TRUE(c.is_local());
+  for (int region = 0; region < 2; ++region) {
+    const PracticeThrow& t = throws[static_cast<std::size_t>(region * 8 + 3)];
+    const Vec2 local = c.local(t.landing).correction(t.release_p, t.release_v);
+    const Vec2 want{t.landing[0] - t.predicted_landing[0], t.landing[2] - t.predicted_landing[2]};
+    EXPECT_NEAR(local[0], want[0], 0.004) << "region " << region;
+    EXPECT_NEAR(local[1], want[1], 0.004) << "region " << region;
+    const Vec2 g = global.correction(t.release_p, t.release_v);
+    EXPECT_GT(std::hypot(g[0] - want[0], g[1] - want[1]), 0.006) << "region " << region;
+  }
+  EXPECT_LT(c.rms_after_m, 0.01);  // leave-one-out
+  const Calibration back = calibration_from_json(to_json(c));
+  EXPECT_EQ(back.samples.size(), throws.size());
+  EXPECT_DOUBLE_EQ(back.bandwidth_m, 0.15);
+  const Vec2 a = back.local(throws[2].landing).correction(throws[2].release_p, throws[2].release_v);
+  const Vec2 b = c.local(throws[2].landing).correction(throws[2].release_p, throws[2].release_v);
+  EXPECT_NEAR(a[0], b[0], 1e-12);
+  EXPECT_NEAR(a[1], b[1], 1e-12);
+}
+
 TEST(Envelope, HullContainsAndSignedDistance) {
   const std::vector<Vec2> pts{{0, 0}, {1, 0}, {1, 1}, {0, 1}, {0.5, 0.5}, {0.2, 0.9}};
   const auto hull = convex_hull(pts);

@@ -688,7 +688,7 @@ class Experiment {
           Vec3 l = throwing::land(at.p, at.v, plane).point;
           r.model_landing = l;
           if (s.prim && s.prim->calibrated && lm.calibration) {
-            const throwing::Vec2 c = lm.calibration->correction(at.p, at.v);
+            const throwing::Vec2 c = lm.calibration->local(s.target.xyz).correction(at.p, at.v);
             l[0] += c[0], l[2] += c[1];
           }
           r.planned_landing_at_release = l;

@@ -431,6 +431,7 @@ class CalibrateJob {
                        "envelope.json");
     }
     if (!a_.ahead.empty()) ahead_ = parse_range(a_.ahead, "--ahead");
+    if (!a_.side.empty()) side_ = parse_range(a_.side, "--side");
     avoid_ = default_throw_targets(limits_.setup_palm);
     if (!a_.avoid_file.empty())
       for (const auto& t : read_targets_csv(a_.avoid_file)) avoid_.push_back(t);
@@ -483,14 +484,16 @@ class CalibrateJob {
         practice.push_back(p);
       }
       if (practice.empty()) throw InputError("no practice throw landed with a measured release: nothing to fit");
-      cal = throwing::fit_calibration(practice, a_.lambda);
+      cal = a_.bandwidth_m > 0 ? throwing::fit_local_calibration(practice, a_.bandwidth_m, a_.lambda)
+                               : throwing::fit_calibration(practice, a_.lambda);
       cal->fitted_with = fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}",
                                      practice.size(), r + 1, a_.profile, a_.seed);
       std::sort(errors.begin(), errors.end());
       const double median = errors.empty() ? NAN : errors[errors.size() / 2];
       say(fmt::format("round {}/{}: landing error median {:.0f} mm; calibration on {} throws: rms miss {:.0f} mm by the model "
-                      "alone, {:.0f} mm corrected",
-                      r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3));
+                      "alone, {:.0f} mm corrected{}",
+                      r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
+                      cal->is_local() ? " (leave-one-out, refitted around each)" : ""));
       rounds.push_back({{"round", r + 1}, {"throws", targets.size()}, {"landed", errors.size()},
                         {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
                         {"calibration_throws", cal->throws}, {"rms_model_m", cal->rms_before_m},
@@ -517,18 +520,19 @@ class CalibrateJob {
     for (const auto& p : envelope_.envelope.boundary)
       xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
     if (ahead_) zl = std::max(zl, limits_.setup_palm[2] + ahead_->first), zh = std::min(zh, limits_.setup_palm[2] + ahead_->second);
+    if (side_) xl = std::max(xl, limits_.setup_palm[0] + side_->first), xh = std::min(xh, limits_.setup_palm[0] + side_->second);
     std::uint64_t state = mix(a_.seed * 7919u + static_cast<std::uint64_t>(round) + 0x70726163ull);
     std::vector<ReachTarget> out;
     for (int tries = 0; static_cast<int>(out.size()) < a_.practice && tries < 200000; ++tries) {
       const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y, zl + (zh - zl) * uniform(state)};
-      if (!(zh > zl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m) continue;
+      if (!(zh > zl) || !(xh > xl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m) continue;
       auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < a_.min_distance_m; };
       if (std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
       if (std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
       out.push_back({fmt::format("P{}-{:02}", round + 1, out.size() + 1), p});
     }
     if (out.empty())
-      throw UsageError("no practice target fits inside the envelope (with --margin, --ahead and --min-distance)");
+      throw UsageError("no practice target fits inside the envelope (with --margin, --ahead, --side and --min-distance)");
     return out;
   }
 
@@ -543,7 +547,7 @@ class CalibrateJob {
   std::ostream& err_;
   planner::Limits limits_;
   throwing::EnvelopeFile envelope_;
-  std::optional<std::pair<double, double>> ahead_;
+  std::optional<std::pair<double, double>> ahead_, side_;
   std::vector<ReachTarget> avoid_;
 };
 
@@ -607,6 +611,12 @@ CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& a) {
   a.calibrate_cmd->add_option("--ahead", a.ahead,
                               "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
   a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd->add_option("--bandwidth", a.bandwidth_m,
+                              "refit the calibration around each target, practice throws weighted by their landing's "
+                              "distance to it with this scale, m (default 0.15; 0: one fit for the whole floor)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd->add_option("--side", a.side,
+                              "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");
   return t;
 }
 

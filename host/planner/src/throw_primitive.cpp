@@ -297,7 +297,14 @@ std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model, const 
   return std::make_unique<FixedStepObjective>(model, o, hand_open_step);
 }
 
-PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveThrowOptions& o) {
+PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveThrowOptions& given) {
+  // A calibration that keeps its practice throws is refitted around this target (throwing.hpp).
+  PrimitiveThrowOptions o = given;
+  throwing::Calibration local;
+  if (o.calibration != nullptr && o.calibration->is_local()) {
+    local = o.calibration->local(o.target);
+    o.calibration = &local;
+  }
   throwing::check(o.initial, plan::kMaxSteps);
   for (double v : o.target)
     if (!std::isfinite(v)) throw PlanRefused("target: not a finite point");

@@ -248,12 +248,19 @@ Vec2 Calibration::correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double,
   return {c[0], c[1]};
 }
 
-Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda) {
+Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda, const std::vector<double>& weights) {
   if (throws.empty()) throw std::invalid_argument("fit_calibration: no practice throws");
+  if (!weights.empty() && weights.size() != throws.size())
+    throw std::invalid_argument("fit_calibration: one weight per throw");
   const auto n = static_cast<Eigen::Index>(throws.size());
+  Eigen::VectorXd wt = Eigen::VectorXd::Ones(n);
+  for (Eigen::Index i = 0; i < n && !weights.empty(); ++i) wt[i] = std::max(0.0, weights[static_cast<std::size_t>(i)]);
+  const double total = wt.sum();
+  if (!(total > 0)) throw std::invalid_argument("fit_calibration: every weight is 0");
   Calibration c;
-  for (const auto& t : throws)
-    for (int a = 0; a < 3; ++a) c.p_ref[a] += t.release_p[a] / static_cast<double>(n);
+  c.lambda = lambda;
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) c.p_ref[a] += wt[i] * throws[static_cast<std::size_t>(i)].release_p[a] / total;
   Eigen::MatrixXd phi(n, 7);
   Eigen::MatrixXd r(n, 2);
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -266,24 +273,67 @@ Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lam
   // Standardise the six state features so one lambda suits metres and metres per second alike.
   Eigen::Matrix<double, 7, 1> scale = Eigen::Matrix<double, 7, 1>::Ones();
   for (int f = 0; f < 6; ++f) {
-    const double mean = phi.col(f).mean();
-    const double sd = std::sqrt((phi.col(f).array() - mean).square().mean());
+    const double mean = wt.dot(phi.col(f)) / total;
+    const double sd = std::sqrt(wt.dot((phi.col(f).array() - mean).square().matrix()) / total);
     scale[f] = sd > 1e-9 ? sd : 1.0;
   }
   const Eigen::MatrixXd z = phi * scale.cwiseInverse().asDiagonal();
-  Eigen::MatrixXd a = z.transpose() * z;
-  for (int f = 0; f < 6; ++f) a(f, f) += lambda * static_cast<double>(n);
+  Eigen::MatrixXd a = z.transpose() * wt.asDiagonal() * z;
+  for (int f = 0; f < 6; ++f) a(f, f) += lambda * total;
   a(6, 6) += 1e-12;
-  const Eigen::MatrixXd coef = a.ldlt().solve(z.transpose() * r);  // 7 x 2, standardised
+  const Eigen::MatrixXd coef = a.ldlt().solve(z.transpose() * wt.asDiagonal() * r);  // 7 x 2, standardised
   c.w = (scale.cwiseInverse().asDiagonal() * coef).transpose();
   c.throws = static_cast<int>(n);
   double before = 0, after = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
-    before += r.row(i).squaredNorm();
-    after += (r.row(i) - (c.w * phi.row(i).transpose()).transpose()).squaredNorm();
+    before += wt[i] * r.row(i).squaredNorm();
+    after += wt[i] * (r.row(i) - (c.w * phi.row(i).transpose()).transpose()).squaredNorm();
   }
-  c.rms_before_m = std::sqrt(before / static_cast<double>(n));
-  c.rms_after_m = std::sqrt(after / static_cast<double>(n));
+  c.rms_before_m = std::sqrt(before / total);
+  c.rms_after_m = std::sqrt(after / total);
+  return c;
+}
+
+namespace {
+std::vector<double> local_weights(const std::vector<PracticeThrow>& throws, const Vec3& target, double bandwidth) {
+  std::vector<double> w;
+  for (const auto& t : throws) {
+    const double d2 = (t.landing[0] - target[0]) * (t.landing[0] - target[0]) + (t.landing[2] - target[2]) * (t.landing[2] - target[2]);
+    w.push_back(std::exp(-d2 / (2 * bandwidth * bandwidth)) + 1e-6);  // never all 0: far from every throw, the mean
+  }
+  return w;
+}
+}  // namespace
+
+Calibration Calibration::local(const Vec3& target) const {
+  if (!is_local()) return *this;
+  Calibration c = fit_calibration(samples, lambda, local_weights(samples, target, bandwidth_m));
+  c.fitted_with = fitted_with;
+  c.rms_before_m = rms_before_m;
+  c.rms_after_m = rms_after_m;
+  return c;
+}
+
+Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda) {
+  Calibration c = fit_calibration(throws, lambda);
+  c.samples = throws;
+  c.bandwidth_m = bandwidth_m;
+  // Leave one out: each practice throw corrected by the local fit of the others around its own landing.
+  double before = 0, after = 0;
+  for (std::size_t i = 0; i < throws.size() && throws.size() > 1; ++i) {
+    std::vector<PracticeThrow> others = throws;
+    others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
+    const auto& t = throws[i];
+    const Calibration l = fit_calibration(others, lambda, local_weights(others, t.landing, bandwidth_m));
+    const Vec2 corr = l.correction(t.release_p, t.release_v);
+    const double ex = t.landing[0] - t.predicted_landing[0], ez = t.landing[2] - t.predicted_landing[2];
+    before += ex * ex + ez * ez;
+    after += (ex - corr[0]) * (ex - corr[0]) + (ez - corr[1]) * (ez - corr[1]);
+  }
+  if (throws.size() > 1) {
+    c.rms_before_m = std::sqrt(before / static_cast<double>(throws.size()));
+    c.rms_after_m = std::sqrt(after / static_cast<double>(throws.size()));
+  }
   return c;
 }
 
@@ -300,6 +350,12 @@ std::string to_json(const Calibration& c) {
   j["rms_after_m"] = c.rms_after_m;
   j["fitted_with"] = c.fitted_with;
   j["features"] = "landing (X, Z) += w * (p - p_ref, v, 1)";
+  j["bandwidth_m"] = c.bandwidth_m;
+  j["lambda"] = c.lambda;
+  j["samples"] = nlohmann::json::array();
+  for (const auto& t : c.samples)
+    j["samples"].push_back({{"release_p", t.release_p}, {"release_v", t.release_v},
+                            {"predicted_landing", t.predicted_landing}, {"landing", t.landing}});
   return j.dump();
 }
 
@@ -322,6 +378,18 @@ Calibration calibration_from_json(const std::string& text) {
     c.rms_before_m = j.value("rms_before_m", 0.0);
     c.rms_after_m = j.value("rms_after_m", 0.0);
     c.fitted_with = j.value("fitted_with", std::string());
+    c.bandwidth_m = j.value("bandwidth_m", 0.0);
+    c.lambda = j.value("lambda", 1e-3);
+    if (!(c.bandwidth_m >= 0) || !(c.lambda >= 0)) throw std::invalid_argument("throw calibration: bandwidth_m and lambda must be >= 0");
+    if (j.contains("samples"))
+      for (const auto& t : j.at("samples")) {
+        PracticeThrow p{t.at("release_p").get<Vec3>(), t.at("release_v").get<Vec3>(), t.at("predicted_landing").get<Vec3>(),
+                        t.at("landing").get<Vec3>()};
+        for (const Vec3* v : {&p.release_p, &p.release_v, &p.predicted_landing, &p.landing})
+          for (double x : *v)
+            if (!std::isfinite(x)) throw std::invalid_argument("throw calibration samples: not finite");
+        c.samples.push_back(p);
+      }
   } catch (const nlohmann::json::exception& e) {
     throw std::invalid_argument(std::string("throw calibration: ") + e.what());
   }

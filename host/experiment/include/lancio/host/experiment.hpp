@@ -408,8 +408,8 @@ struct ThrowJobArgs {
   double reach_m = 1.5;
   std::string model, envelope, out_model, avoid_file;      // calibrate
   int practice = 12, rounds = 2;
-  double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3;
-  std::string ahead;  // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
+  double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3, bandwidth_m = 0.15;
+  std::string ahead, side;  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm  // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
   CLI::App* envelope_cmd = nullptr;
   CLI::App* calibrate_cmd = nullptr;
 };

@@ -120,26 +120,40 @@ struct ReleaseDelay {
 };
 
 // ---- landing calibration ----------------------------------------------------------------------------------
-// A residual learned from practice throws: landing = ballistic landing from the predicted release state +
-// W phi, phi = (p - p_ref, v, 1), fitted by ridge regression on the practice landings' misses in X and Z.
-// Stored as JSON in the model file's attachment under "throw_calibration".
-struct Calibration {
-  Eigen::Matrix<double, 2, 7> w = Eigen::Matrix<double, 2, 7>::Zero();  // rows: X, Z
-  Vec3 p_ref{};                      // the mean release point of the practice throws
-  int throws = 0;                    // practice throws it was fitted on
-  double rms_before_m = 0, rms_after_m = 0;  // their landing misses before / after (in the fit)
-  std::string fitted_with;           // provenance (free text)
-  bool empty() const { return throws == 0; }
-  // The correction (dX, dZ) at a release state, and its Jacobian w.r.t. (p, v).
-  Vec2 correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double, 2, 6>* jacobian = nullptr) const;
-};
+// A residual learned from practice throws (as TossingBot does): landing = ballistic landing from the model's
+// release state + W phi, phi = (p - p_ref, v, 1), fitted by ridge regression on the practice landings' misses in
+// X and Z. The model's errors differ across the floor (a throw across the body is not one straight ahead), so a
+// calibration keeps its practice throws and, with bandwidth_m > 0, is refitted around each target, weighting each
+// practice throw by exp(-d^2 / 2 bandwidth^2), d its landing's distance to the target: near a target it learns
+// that region's error, with few throws it falls back to the (ridge-damped) weighted mean offset. Stored as JSON
+// in the model file's attachment under "throw_calibration".
 struct PracticeThrow {
-  Vec3 release_p{}, release_v{};  // the planner's predicted release state (nominal delay)
+  Vec3 release_p{}, release_v{};  // the model's release state at the measured release instant
   Vec3 predicted_landing{};       // ballistic from it
   Vec3 landing{};                 // measured
 };
-// Ridge regression (lambda on W, not on the bias). Throws std::invalid_argument for no throws.
-Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda = 1e-3);
+struct Calibration {
+  Eigen::Matrix<double, 2, 7> w = Eigen::Matrix<double, 2, 7>::Zero();  // rows: X, Z
+  Vec3 p_ref{};                      // the (weighted) mean release point of the practice throws
+  int throws = 0;                    // practice throws it was fitted on
+  double rms_before_m = 0, rms_after_m = 0;  // their landing misses before / after (in the fit; local: leave-one-out)
+  std::string fitted_with;           // provenance (free text)
+  std::vector<PracticeThrow> samples;  // the practice throws (kept for the local refit)
+  double bandwidth_m = 0;            // > 0: refit around each target (local())
+  double lambda = 1e-3;              // the ridge weight of the fits
+  bool empty() const { return throws == 0; }
+  bool is_local() const { return bandwidth_m > 0 && !samples.empty(); }
+  // The correction (dX, dZ) at a release state, and its Jacobian w.r.t. (p, v).
+  Vec2 correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double, 2, 6>* jacobian = nullptr) const;
+  // The calibration refitted around a target (itself when not is_local()).
+  Calibration local(const Vec3& target) const;
+};
+// Ridge regression (lambda on W, not on the bias), each throw weighted (empty: all 1). Throws
+// std::invalid_argument for no throws.
+Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda = 1e-3,
+                            const std::vector<double>& weights = {});
+// fit_calibration, keeping the throws for local(): rms_after_m is the leave-one-out miss of the local refit.
+Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda = 1e-3);
 std::string to_json(const Calibration& c);
 Calibration calibration_from_json(const std::string& text);  // throws std::invalid_argument naming the field
 
