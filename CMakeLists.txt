@@ -13,6 +13,21 @@ option(LANCIO_BUILD_HOST "Build the host CLI (needs NLopt)" ON)
 option(LANCIO_BUILD_BENCHMARKS "Build Google Benchmark targets" ON)
 option(LANCIO_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
+# The version lancio-rt --version prints and the .deb packages carry (packaging/): project(VERSION), or another one
+# given at configure time (e.g. the upgrade test's next version). A Debian version: digits first, then [A-Za-z0-9.+~-].
+set(LANCIO_VERSION_OVERRIDE "" CACHE STRING "Version of the binaries and packages instead of project(VERSION)")
+if(LANCIO_VERSION_OVERRIDE)
+  set(LANCIO_VERSION ${LANCIO_VERSION_OVERRIDE})
+else()
+  set(LANCIO_VERSION ${PROJECT_VERSION})
+endif()
+if(NOT LANCIO_VERSION MATCHES "^[0-9][A-Za-z0-9.+~-]*$")
+  message(FATAL_ERROR "LANCIO_VERSION_OVERRIDE '${LANCIO_VERSION}' is not a Debian version (digits first, then "
+                      "letters, digits and . + ~ -)")
+endif()
+# Where the .deb packages put the files (CPACK_PACKAGING_INSTALL_PREFIX); `cmake --install` uses CMAKE_INSTALL_PREFIX.
+set(LANCIO_PACKAGE_PREFIX /usr)
+
 # Warnings as errors for every target we own.
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion -Werror)
 
@@ -50,6 +65,7 @@ endif()
 if(LANCIO_BUILD_HOST)
   add_subdirectory(host)
 endif()
+add_subdirectory(packaging)  # CPack: the .deb packages lancio-rt and lancio (make package); after every install rule
 if(LANCIO_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

@@ -15,8 +15,15 @@ FUZZ_DEPS := clang libclang-rt-14-dev cmake ninja-build make libeigen3-dev
 # sources (built for the target), and the header-only libraries the firmware uses.
 CROSS_DEPS := g++-aarch64-linux-gnu qemu-user googletest cmake ninja-build pkg-config make \
               libeigen3-dev libcli11-dev libtomlplusplus-dev
+# Debian packages (make package): dpkg-dev (dpkg-shlibdeps) and file compute the Depends, lintian checks the .debs,
+# binutils (readelf) and systemd (systemd-analyze verify) serve their tests. The arm64 package's Depends come from
+# the arm64 libraries' symbols files: Debian multiarch (architecture arm64, added by deps-package) with libc6:arm64,
+# libstdc++6:arm64 and libgcc-s1:arm64, which also run the packaged arm64 binary under qemu-aarch64.
+PACKAGE_ARCHS := arm64
+PACKAGE_DEPS := dpkg-dev file lintian binutils systemd libc6:arm64 libstdc++6:arm64 libgcc-s1:arm64
 
-.PHONY: all deps deps-cross deps-fuzz fuzz configure build test unit hil asan cross cross-test demo hil-demo format format-check clean
+.PHONY: all deps deps-cross deps-fuzz deps-package fuzz configure build test unit hil asan cross cross-test package \
+        package-test demo hil-demo format format-check clean
 
 all: build
 
@@ -31,11 +38,25 @@ define install-missing
 	apt-get update -q && apt-get install -y -q --no-install-recommends $$missing
 endef
 
+# Debian multiarch: packages of another architecture (libc6:arm64) install once dpkg knows the architecture.
+# $(call add-architectures,NAME,ARCHS)
+define add-architectures
+	@for a in $(2); do \
+	  dpkg --print-foreign-architectures | grep -qx $$a && continue; \
+	  if [ "$$(id -u)" != 0 ]; then echo "$(1): run as root:  sudo dpkg --add-architecture $$a"; exit 1; fi; \
+	  echo "$(1): dpkg --add-architecture $$a"; dpkg --add-architecture $$a || exit 1; \
+	done
+endef
+
 deps:
 	$(call install-missing,deps,$(DEPS))
 
 deps-cross:
 	$(call install-missing,deps-cross,$(CROSS_DEPS))
+
+deps-package:
+	$(call add-architectures,deps-package,$(PACKAGE_ARCHS))
+	$(call install-missing,deps-package,$(PACKAGE_DEPS))
 
 configure: deps
 	cmake --preset $(PRESET)
@@ -43,12 +64,13 @@ configure: deps
 build: configure
 	cmake --build --preset $(PRESET) -j $(JOBS)
 
-# Every test: unit tests and HIL tests (label hil, each run through hil/with-vcan).
+# Every test: unit tests and HIL tests (label hil, each run through hil/with-vcan); the package tests (label deb)
+# need `make package` and run in `make package-test`.
 test: build
-	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE '^deb$$'
 
 unit: build
-	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE hil
+	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE 'hil|^deb$$'
 
 hil: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -L hil
@@ -63,6 +85,21 @@ cross: deps-cross
 
 cross-test: cross
 	ctest --preset aarch64 -j $(JOBS)
+
+# .deb packages (packaging/, CPack): lancio-rt and lancio for this machine (amd64) from the default build,
+# lancio-rt for arm64 from the cross build (the one cross-test builds), all into build/packages/.
+PACKAGE_DIR := build/packages
+package: deps-package build cross
+	rm -rf $(PACKAGE_DIR)
+	cpack --config $(BUILD)/CPackConfig.cmake -B $(PACKAGE_DIR)/cpack-$(PRESET)
+	cpack --config build/aarch64/CPackConfig.cmake -B $(PACKAGE_DIR)/cpack-aarch64
+	mv $(PACKAGE_DIR)/cpack-*/*.deb $(PACKAGE_DIR)/
+	@ls -l $(PACKAGE_DIR)/*.deb
+
+# The package tests (label deb, tests/packaging): contents, lintian, arm64 under qemu; as root also install,
+# remove and upgrade on this machine (they clean up; not root: reported as skipped).
+package-test: package
+	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -L '^deb$$'
 
 # The main job on the HIL simulator (for now: a scripted arm motion through the protocol, in lockstep).
 # The whole job on lancio-sim (babble, train, reach, throw, report): hil/demo/demo.sh, outputs in out/demo/.

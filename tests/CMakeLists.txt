@@ -18,6 +18,9 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/rt_hil/CMakeLists.txt AND TARGET lancio-rt
   add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim (issue 3, section 4)
   add_subdirectory(faults)  # HIL fault campaign (label faults): docs/reliability.md
 endif()
+if(LANCIO_DEB_ARCH AND NOT CMAKE_CROSSCOMPILING)
+  add_subdirectory(packaging)  # the .deb packages of `make package` (label deb, make package-test)
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)
   add_subdirectory(fuzz)  # libFuzzer targets (LANCIO_FUZZ, clang only)
 endif()

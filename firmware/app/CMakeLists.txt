@@ -23,20 +23,31 @@ endif()
 #                                          the unit reads; copied there once by hand, so a reinstall never replaces it
 # Paths inside the unit are the configure-time ones (CMAKE_INSTALL_PREFIX, default /usr/local): stage with
 # --prefix or DESTDIR, then copy the tree to that prefix on the robot.
+#
+# Components (the .deb package lancio-rt, packaging/CMakeLists.txt, is made of rt and rt-package):
+#   rt          the binaries and the sysusers file: in `cmake --install` and in the package
+#   rt-local    `cmake --install` only: the unit for CMAKE_INSTALL_PREFIX, the config template under the prefix
+#   rt-package  the package only (EXCLUDE_FROM_ALL): the unit for LANCIO_PACKAGE_PREFIX (/usr) and the config
+#               itself at LANCIO_RT_CONFIG_FILE, a conffile that dpkg never replaces once edited
 include(GNUInstallDirs)
 set(LANCIO_RT_CAN can0 CACHE STRING "CAN interface of the installed service and config")
 set(LANCIO_RT_CONFIG_FILE /etc/lancio/lancio-rt.toml CACHE FILEPATH "Config file the installed service reads")
-set(LANCIO_RT_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})
+target_compile_definitions(lancio-rt PRIVATE LANCIO_VERSION="${LANCIO_VERSION}")
 
 set(_lancio_rt_tools lancio-rt)
 if(TARGET lancio-rt-telemetry)
   list(APPEND _lancio_rt_tools lancio-rt-telemetry)
 endif()
-install(TARGETS ${_lancio_rt_tools} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS ${_lancio_rt_tools} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT rt)
+install(FILES lancio.sysusers.conf DESTINATION lib/sysusers.d RENAME lancio.conf COMPONENT rt)
 
+set(LANCIO_RT_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})
 configure_file(lancio-rt.service.in lancio-rt.service @ONLY)
-install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.service DESTINATION lib/systemd/system)
-install(FILES lancio.sysusers.conf DESTINATION lib/sysusers.d RENAME lancio.conf)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.service DESTINATION lib/systemd/system COMPONENT rt-local)
+set(LANCIO_RT_BINDIR ${LANCIO_PACKAGE_PREFIX}/${CMAKE_INSTALL_BINDIR})
+configure_file(lancio-rt.service.in package/lancio-rt.service @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/package/lancio-rt.service DESTINATION lib/systemd/system
+        COMPONENT rt-package EXCLUDE_FROM_ALL)
 
 # The robot's config: the example with the bus set to LANCIO_RT_CAN (checked below and by `--check-config` tests).
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS lancio-rt.example.toml)
@@ -50,7 +61,12 @@ string(REPLACE "${_lancio_rt_can_line}" "can = \"${LANCIO_RT_CAN}\"" _lancio_rt_
 string(REPLACE "# lancio-rt example configuration" "# lancio-rt configuration for a robot (firmware/app/lancio-rt.example.toml with bus.can = ${LANCIO_RT_CAN})"
        _lancio_rt_toml "${_lancio_rt_toml}")
 file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml "${_lancio_rt_toml}")
-install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/lancio)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/lancio
+        COMPONENT rt-local)
+cmake_path(GET LANCIO_RT_CONFIG_FILE PARENT_PATH _lancio_rt_config_dir)
+cmake_path(GET LANCIO_RT_CONFIG_FILE FILENAME _lancio_rt_config_name)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml DESTINATION ${_lancio_rt_config_dir}
+        RENAME ${_lancio_rt_config_name} COMPONENT rt-package EXCLUDE_FROM_ALL)
 
 # Both configs must load and validate (runs under the emulator in a cross build).
 if(LANCIO_BUILD_TESTS)

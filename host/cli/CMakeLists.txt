@@ -6,4 +6,4 @@ target_link_libraries(lancio_host_cli PUBLIC lancio::host_client lancio::host_pl
   PRIVATE lancio::learning_cli lancio::host_lstm lancio::host_select lancio::babble lancio::planner lancio::experiment CLI11::CLI11 fmt::fmt Threads::Threads)
 add_executable(lancio src/main.cpp)
 target_link_libraries(lancio PRIVATE lancio::host_cli)
-install(TARGETS lancio RUNTIME DESTINATION bin)
+install(TARGETS lancio RUNTIME DESTINATION bin COMPONENT host)  # the .deb package lancio (packaging/)

@@ -427,6 +427,7 @@ int main(int argc, char** argv) {
   AppOptions o;
   config::RtConfigFile flags;  // the values of the flags given (the defaults otherwise)
   CLI::App app{"lancio-rt: the real-time controller of the lancio arm (bus master on SocketCAN)"};
+  app.set_version_flag("--version", "lancio-rt " LANCIO_VERSION);  // the project's (or the package's) version
   app.add_option("--config", o.config_path, "TOML configuration file (flags override it)");
   app.add_option("--can", flags.bus.can, "CAN interface")->capture_default_str();
   app.add_option("--mode", flags.bus.mode,
