@@ -123,8 +123,8 @@ def needed_libraries(path):
 
 
 def owner_package(soname, multiarch):
-    """The Debian package that holds the library `soname` for this architecture (dpkg -S)."""
-    for d in (f"/lib/{multiarch}", f"/usr/lib/{multiarch}", "/lib", "/usr/lib"):
+    """The Debian package that holds the library `soname` in this architecture's multiarch directories (dpkg -S)."""
+    for d in (f"/lib/{multiarch}", f"/usr/lib/{multiarch}"):
         path = os.path.join(d, soname)
         if os.path.exists(path):
             p = run(["dpkg", "-S", path], check_rc=False)
@@ -192,7 +192,8 @@ def cmd_contents(a):
             for script in ("postinst", "prerm", "postrm"):
                 check(members.get(script) is True, f"maintainer script {script} present and executable")
                 run(["sh", "-n", str(root / "DEBIAN" / script)])
-            conffiles = (root / "DEBIAN" / "conffiles").read_text().split()
+            conffiles_file = root / "DEBIAN" / "conffiles"
+            conffiles = conffiles_file.read_text().split() if conffiles_file.exists() else []
             check(conffiles == [CONFIG], f"conffiles is exactly {CONFIG} (is {conffiles})")
             check(SYSUSERS_DEPENDS in depends, f"Depends names the sysusers provider postinst runs")
             unit = (root / UNIT.lstrip("/")).read_text()
@@ -220,10 +221,12 @@ def cmd_contents(a):
             check(".symtab" not in run(["readelf", "-S", "-W", str(elf)]).stdout, f"{rel} is stripped")
             for soname in needed_libraries(elf):
                 pkg = owner_package(soname, multiarch)
-                check(pkg is not None, f"{rel} needs {soname}: found in a {a.arch} package ({pkg})")
-                check(pkg in names, f"{rel} needs {soname} from {pkg}: Depends names it ({depends})")
+                check(pkg is not None, f"{rel} needs {soname}, which an {a.arch} package on this machine holds")
+                check(pkg in names, f"{rel} needs {soname} of {pkg}: Depends names {pkg}"
+                      + ("" if pkg in names else f" (Depends: {depends})"))
                 check(re.search(rf"(^|[,|]\s*){re.escape(pkg)} \(>= [^)]+\)", depends) is not None,
                       f"Depends on {pkg} has a minimum version (from its symbols/shlibs file)")
+        print(f"Depends: {depends}")
     return 0
 
 
