@@ -74,6 +74,11 @@ if(LANCIO_BUILD_TESTS)
            COMMAND lancio-rt --config ${CMAKE_CURRENT_SOURCE_DIR}/lancio-rt.example.toml --check-config)
   add_test(NAME lancio_rt.installed_config_is_valid
            COMMAND lancio-rt --config ${CMAKE_CURRENT_BINARY_DIR}/lancio-rt.toml --check-config)
-  set_tests_properties(lancio_rt.example_config_is_valid lancio_rt.installed_config_is_valid
+  # --version prints LANCIO_VERSION, the version the packages carry.
+  add_test(NAME lancio_rt.version COMMAND lancio-rt --version)
+  string(REPLACE "." "\\." _lancio_version_re "${LANCIO_VERSION}")
+  string(REPLACE "+" "\\+" _lancio_version_re "${_lancio_version_re}")
+  set_tests_properties(lancio_rt.version PROPERTIES PASS_REGULAR_EXPRESSION "^lancio-rt ${_lancio_version_re}\n$")
+  set_tests_properties(lancio_rt.example_config_is_valid lancio_rt.installed_config_is_valid lancio_rt.version
                        PROPERTIES LABELS packaging)
 endif()
