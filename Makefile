@@ -99,7 +99,8 @@ package: deps-package build cross
 # The package tests (label deb, tests/packaging): contents, lintian, arm64 under qemu; as root also install,
 # remove and upgrade on this machine (they clean up; not root: reported as skipped).
 package-test: package
-	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -L '^deb$$'
+	@rc=0; ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -L '^deb$$' || rc=$$?; \
+	grep -h '^SKIPPED:' $(BUILD)/Testing/Temporary/LastTest.log | sort -u; exit $$rc
 
 # The main job on the HIL simulator (for now: a scripted arm motion through the protocol, in lockstep).
 # The whole job on lancio-sim (babble, train, reach, throw, report): hil/demo/demo.sh, outputs in out/demo/.

@@ -52,7 +52,7 @@ def run(cmd, check_rc=True, **kw):
 
 
 def skip(why):
-    print(f"SKIPPED: {why}")
+    print(f"SKIPPED: check_deb.py {sys.argv[1]}: {why}")
     sys.exit(SKIP)
 
 
