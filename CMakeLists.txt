@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.25)
 project(lancio VERSION 0.1.0 LANGUAGES C CXX)
 
-# lancio: a learned Cartesian controller for an iCub-like arm. See README.md and ../shared/DESIGN.md.
+# lancio: a learned Cartesian controller for an iCub-like arm. See README.md and docs/design.md.
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)

@@ -1,4 +1,5 @@
-# host/: the `lancio` workstation CLI (issue 3: upload, start, abort, status, reset, run, inspect, plan import).
+# host/: the `lancio` workstation CLI (upload, start, abort, status, reset, run, inspect, plan import, and the verbs
+# of the modules below).
 # One module per folder: client (command protocol over UNIX/TCP, HMAC), planio (CSV import, inspect), cli.
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
@@ -9,24 +10,24 @@ pkg_check_modules(LANCIO_HOST_SODIUM REQUIRED IMPORTED_TARGET libsodium)
 add_subdirectory(client)
 add_subdirectory(planio)
 add_subdirectory(throwing)
-# Learning (issue 4): datasets, NARX training, evaluation.
+# Learning: datasets, NARX training, evaluation.
 foreach(_lancio_learning_dir dataset narx eval)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_lancio_learning_dir}/CMakeLists.txt)
     add_subdirectory(${_lancio_learning_dir})
   endif()
 endforeach()
-# LSTM training and model selection (issue 4, L2).
+# LSTM training and model selection.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/lstm/CMakeLists.txt AND TARGET lancio::dataset)
   add_subdirectory(lstm)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/select/CMakeLists.txt)
     add_subdirectory(select)
   endif()
 endif()
-# Motor babbling (issue 4, section 1): plans run by lancio-rt, telemetry recorded into a dataset.
+# Motor babbling: plans run by lancio-rt, telemetry recorded into a dataset.
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio::dataset)
   add_subdirectory(babble)
 endif()
-# Planning and experiments (issue 5): reach / throw by NLopt through the learned models, experiments on lancio-sim.
+# Planning and experiments: reach / throw by NLopt through the learned models, experiments on lancio-sim.
 find_package(NLopt REQUIRED)
 if(TARGET lancio::narx AND TARGET lancio::host_lstm)
   add_subdirectory(planner)

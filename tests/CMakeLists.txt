@@ -15,7 +15,7 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND TARGET lancio_host
   add_subdirectory(host)  # lancio CLI: plan import, inspect, commands against a server
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/rt_hil/CMakeLists.txt AND TARGET lancio-rt AND TARGET lancio AND TARGET lancio-sim)
-  add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim (issue 3, section 4)
+  add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim
   add_subdirectory(faults)  # HIL fault campaign (label faults): docs/reliability.md
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt)

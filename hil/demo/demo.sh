@@ -1,5 +1,5 @@
 #!/bin/bash
-# The whole job on lancio-sim (`make demo`, issue 5 section 5): babble -> split -> train NARX and LSTM -> held-out
+# The whole job on lancio-sim (`make demo`): babble -> split -> train NARX and LSTM -> held-out
 # evaluation -> reach the thesis's ten targets at three horizons -> throw at five floor targets -> out/demo/report.md
 # and a one-screen summary. Every stage keeps its output in $OUT and is skipped when that output exists, so a
 # second run reuses the dataset and the models (DEMO_FRESH=1 starts over).

@@ -1,4 +1,4 @@
-# lancio::babble — `lancio babble` (issue 4, section 1): the trial generator (sums of n random sinusoids per
+# lancio::babble — `lancio babble`: the trial generator (sums of n random sinusoids per
 # joint, deterministic in (seed, i)), the session against lancio-rt (upload, start, telemetry -> Trial,
 # interruptions, reset) and the crash-safe dataset it appends to (lancio::dataset). Host only.
 add_library(lancio_babble STATIC src/generator.cpp src/throws.cpp src/babble.cpp)

@@ -1,4 +1,4 @@
-# lancio::experiment — `lancio experiment reach|throw` (issue 5, sections 3-4): plans through lancio::planner, runs them
+# lancio::experiment — `lancio experiment reach|throw`: plans through lancio::planner, runs them
 # on lancio-rt (a running one, or lancio-sim + lancio-rt started as child processes), records the CAN bus
 # (lancio::socketcan, listen only) and measures from that log, results.json, report.md, SVG plots. Host only.
 add_library(lancio_experiment STATIC

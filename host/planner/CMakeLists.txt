@@ -1,5 +1,5 @@
 # lancio::planner — reach and throw plans by NLopt through the learned models (analytic BPTT gradients),
-# `lancio plan reach|throw|bench` (issue 5).
+# `lancio plan reach|throw|bench`.
 add_library(lancio_planner STATIC src/model.cpp src/costs.cpp src/planner.cpp src/throw_primitive.cpp src/throw_setup.cpp src/cli.cpp)
 add_library(lancio::planner ALIAS lancio_planner)
 target_include_directories(lancio_planner PUBLIC include)

@@ -1,5 +1,5 @@
-# lancio::host_select — `lancio select narx|lstm`: random search, leaderboard, best model. NARX needs L1's
-# trainer (lancio::narx); without it `select narx` reports that it is unavailable.
+# lancio::host_select — `lancio select narx|lstm`: random search, leaderboard, best model. NARX needs the
+# NARX trainer (lancio::narx); without it `select narx` reports that it is unavailable.
 add_library(lancio_host_select STATIC src/select.cpp)
 add_library(lancio::host_select ALIAS lancio_host_select)
 target_include_directories(lancio_host_select PUBLIC include)

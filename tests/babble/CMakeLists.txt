@@ -1,4 +1,4 @@
-# lancio babble (issue 4, section 1): unit tests of the trial generator and of the telemetry -> Trial assembly
+# lancio babble: unit tests of the trial generator and of the telemetry -> Trial assembly
 # (label host), and HIL tests of `lancio babble` against lancio-rt + lancio-sim under one hil/with-vcan (label hil,
 # also babble_hil): a 6-trial session; kill -9, SIGINT and --resume.
 add_executable(babble_test generator_test.cpp assembler_test.cpp)

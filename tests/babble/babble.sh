@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 4, section 1): `lancio babble --trials 6 --steps 100` against lancio-rt + lancio-sim (lockstep,
+# HIL: `lancio babble --trials 6 --steps 100` against lancio-rt + lancio-sim (lockstep,
 # `ideal`) under one hil/with-vcan. check.py basic asserts: 6 trials in the dataset (kept + discarded = 6, indices
 # 0..5 once each, n = 1,1,2,3,4,5 sinusoids), the palm at step 0 of every trial within a few mm of SETUP, the
 # joints move, the commands are the plans' (bounded). Args: SIM RT CLI PYTHON.

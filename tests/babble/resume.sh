@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 4, section 1): crash safety and --resume of `lancio babble` against lancio-rt + lancio-sim
+# HIL: crash safety and --resume of `lancio babble` against lancio-rt + lancio-sim
 # (lockstep, `ideal`) under one hil/with-vcan. A run of 8 trials x 100 steps is killed with SIGKILL once its third
 # trial is written (mid-trial: lancio-rt is left running the orphaned plan); `lancio dataset info` reads the
 # complete trials back. `--resume` is then interrupted with SIGINT (exit 130, the plan aborted), and a second

@@ -20,8 +20,8 @@ struct RefusedConfig {
   const char* key;  // the key the refusal names ("" = the file itself: syntax)
 };
 
-// Every case of issue "--check-config calls invalid configurations valid", then the other classes of
-// mistakes.
+// First the files --check-config once called valid though lancio-rt could not run with them (key file, port,
+// interface name, priority, CPU, speeds, period, setup palm), then the other classes of mistakes.
 inline const std::vector<RefusedConfig>& refused_configs() {
   static const std::vector<RefusedConfig> cases = {
       {"key_missing", "[server]\nlisten = \"tcp:127.0.0.1:7447\"\nkey = \"/nonexistent/lancio-rt.key\"\n",

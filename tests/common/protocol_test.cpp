@@ -1,5 +1,6 @@
-// lancio::common protocol: unit conversions, golden frames worked out by hand from DESIGN.md, round trips,
-// decode errors, random frames, and no allocation on the real-time paths.
+// lancio::common protocol: unit conversions, golden frames worked out by hand from the tables of
+// docs/design.md "CAN protocol", round trips, decode errors, random frames, and no allocation on the real-time
+// paths.
 #include "lancio/common/protocol.hpp"
 
 #include <gtest/gtest.h>
@@ -179,7 +180,7 @@ TEST(Units, PositionMoveSpeedAndVelocityFeedback) {
   EXPECT_DOUBLE_EQ(velocity_feedback_from_raw(32), 1000.0);
 }
 
-// ---- golden frames, worked out by hand from DESIGN.md --------------------------------------------------
+// ---- golden frames, worked out by hand from docs/design.md "CAN protocol" ------------------------------
 
 void expect_golden(const Message& m, const Frame& golden) {
   const Frame f = encode(m);

@@ -1,4 +1,4 @@
-# lancio experiment (issue 5, sections 3-4). Unit tests (label unit): targets CSV, the thesis's tables, report
+# lancio experiment. Unit tests (label unit): targets CSV, the thesis's tables, report
 # rendering, the SVG writer, the CAN-log analysis on synthetic logs.
 add_executable(experiment_test targets_test.cpp report_test.cpp svg_test.cpp canlog_test.cpp)
 target_link_libraries(experiment_test PRIVATE lancio::experiment lancio::common GTest::gtest_main)

@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (issue 5, section 3): `lancio experiment reach` with the fixture's tiny NARX, targets SETUP and 02 of Table 4.1,
+# HIL: `lancio experiment reach` with the fixture's tiny NARX, targets SETUP and 02 of Table 4.1,
 # horizon 50, profile ideal; the experiment starts lancio-sim and lancio-rt itself on $LANCIO_CAN (it finds them
 # beside the `lancio` binary of the build tree). check.py reach asserts on results.json, report.md, the plots, and
 # re-reads each run's CAN log itself. Runs inside hil/with-vcan. Args: CLI PYTHON MODEL.

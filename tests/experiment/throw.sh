@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (issue 5, section 4): `lancio experiment throw` with the fixture's tiny NARX, one floor target, 100 steps,
+# HIL: `lancio experiment throw` with the fixture's tiny NARX, one floor target, 100 steps,
 # profile ideal, the experiment's own lancio-sim + lancio-rt. check.py throw asserts: a landing point read from BALL
 # frames, the hand-open lead measured from the CAN log is 46 ticks, the ideal hand's delay, and re-reads the CAN log
 # itself. Runs inside hil/with-vcan. Args: CLI PYTHON MODEL.

@@ -1,4 +1,4 @@
-# Unit tests of issue 4's learning modules: datasets (round trip, torn and damaged records, resume, split, CSV), NARX
+# Unit tests of the learning modules: datasets (round trip, torn and damaged records, resume, split, CSV), NARX
 # (finite-difference gradients, host vs firmware kernel, LM on a teacher, determinism), evaluation.
 # dataset_corrupt_test: damaged records (bit flips per region, random flips, torn tails, resume, repair, the old
 # version 1 format from data/dataset_v1.lncd, written by the code before version 2).

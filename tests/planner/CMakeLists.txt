@@ -1,4 +1,4 @@
-# Unit tests of the planner (host/planner, issue 5): the forward models against the firmware kernel, BPTT and
+# Unit tests of the planner (host/planner): the forward models against the firmware kernel, BPTT and
 # objective gradients against finite differences, the cost pieces, plan_reach / plan_throw on small in-memory
 # models, refusals, plan files, lancio-rt configuration.
 add_executable(planner_test model_test.cpp costs_test.cpp plan_test.cpp throw_primitive_test.cpp)

@@ -1,4 +1,4 @@
-# HIL tests of lancio-rt and the `lancio` CLI against lancio-sim (lancio issue 3, section 4; ctest label `hil`,
+# HIL tests of lancio-rt and the `lancio` CLI against lancio-sim (ctest label `hil`,
 # also `rt_hil`). Each case is one bash script run inside ONE hil/with-vcan call: lancio-sim and lancio-rt in
 # lockstep on the same vcan, the CLI against lancio-rt's command server, then check.py asserts on what was
 # measured (lancio-rt's CAN log, its telemetry, the CLI's JSON). Args of every script: SIM RT CLI PYTHON [MSG].

@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 3, section 4): the CAN interface goes down mid-plan. lancio-rt runs a 10 s plan (started by
+# HIL: the CAN interface goes down mid-plan. lancio-rt runs a 10 s plan (started by
 # --plan once ready); when `lancio status` shows it executing, `ip link set vcan0 down` for ~0.5 s, then up.
 # Asserted: lancio-rt latches a fault (interface_down, board_silent or lockstep_timeout), stays alive, keeps
 # ticking at its period while no TICK can be sent (the lockstep wait times out: no hang, no spinning; check.py

@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 3, section 4): a muted board. lancio-sim --mute-board 3@0.5 (joints 4 and 5) while lancio-rt
+# HIL: a muted board. lancio-sim --mute-board 3@0.5 (joints 4 and 5) while lancio-rt
 # runs a velocity plan (every arm joint moving; started by --plan once ready, so the mute falls mid-plan at a
 # reproducible tick). check.py mute asserts: fault board_silent within 3 ticks of board 3's last POSITION frame
 # (telemetry tick numbers vs the CAN log), and every velocity joint gets VELOCITY_MOVE 0 from the fault tick on

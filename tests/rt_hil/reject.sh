@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 3, section 4): uploads lancio-rt must refuse, each with its reason (asserted in the CLI's or
+# HIL: uploads lancio-rt must refuse, each with its reason (asserted in the CLI's or
 # the server's answer), after which `lancio status --json` still shows the previous plan's fingerprint.
 # lancio-rt runs in lockstep with lancio-sim, its command server on a UNIX socket (and, for `auth`, on TCP with
 # a key file of mode 0600).

@@ -1,5 +1,5 @@
 #!/bin/bash
-# HIL (lancio issue 3, section 4): an imported plan on lancio-sim (lockstep, `ideal`): 1 s of joint 3 (elbow) at
+# HIL: an imported plan on lancio-sim (lockstep, `ideal`): 1 s of joint 3 (elbow) at
 # 10 deg/s, the others 0, release at step 80. `lancio plan import` makes it, `lancio run --telemetry --json` runs
 # it through lancio-rt's command server. check.py throw asserts: the elbow moved ~10 deg; the hand-open
 # POSITION_MOVEs (joints 7..15) went out exactly 46 TICKs before step 80's commands; the ball went flying from

@@ -34,7 +34,7 @@ using nlohmann::json;
 std::atomic<bool> g_interrupted{false};
 extern "C" void on_sigint(int) { g_interrupted.store(true); }
 
-constexpr double kSuccessToleranceM = 0.009;  // DESIGN.md: final palm error <= 9 mm
+constexpr double kSuccessToleranceM = 0.009;  // a reach succeeds within 9 mm (docs/design.md "Reaching")
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -477,7 +477,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
   import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
 
-  // Planning (issue 5): reach / throw through a learned model, and the planners' benchmark.
+  // Planning: reach / throw through a learned model, and the planners' benchmark.
   planner::CliArgs pa;
   std::string bench_targets, bench_knots = "0,10";
   auto add_common = [&](CLI::App* c, const char* default_steps) {
@@ -514,7 +514,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   throw_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
   throw_cmd->add_option("--planner", pa.planner,
                         "primitive (default: a throw primitive robust to the hand's release delay, from --config) or "
-                        "knots (issue 5's per-knot commands, the thesis's formulation)")
+                        "knots (per-knot commands: the thesis's formulation)")
       ->check(CLI::IsMember({"primitive", "knots"}));
   throw_cmd->add_option("--envelope", pa.envelope_path,
                         "lancio throw envelope's envelope.json: a target outside it is refused, its nearest throw is "
@@ -535,7 +535,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   bench_cmd->add_option("--targets", bench_targets, "CSV name,x,y,z (default: the thesis's ten)")->check(CLI::ExistingFile);
   bench_cmd->add_option("--knots-list", bench_knots, "parametrisations to compare (0 = per step)")->capture_default_str();
 
-  // Learning (issue 4): dataset, train, eval — defined in host/eval/learning_cli.
+  // Learning: dataset, train, eval — defined in host/eval/learning_cli.
   LearningCommands learning(app);
   lstm::TrainLstmArgs train_lstm_args;
   auto* train_lstm = lstm::add_train_lstm(learning.train_command(), train_lstm_args);

@@ -178,7 +178,7 @@ int cli_plan_reach(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
 }
 
 namespace {
-// The knot planner of issue 5 (the thesis's formulation): `lancio plan throw --planner knots`.
+// The knot planner (the thesis's formulation): `lancio plan throw --planner knots`.
 int cli_plan_throw_knots(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);

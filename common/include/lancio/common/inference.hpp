@@ -1,5 +1,5 @@
 #pragma once
-// Fixed-capacity inference kernels for the models of model.hpp (DESIGN.md "Plans, models, datasets"): the
+// Fixed-capacity inference kernels for the models of model.hpp (docs/design.md "NARX", "LSTM"): the
 // host's planner and lancio-rt's loop run this same code, so a plan's predicted palm is what the controller
 // predicts.
 //

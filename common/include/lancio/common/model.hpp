@@ -1,5 +1,5 @@
 #pragma once
-// The model format (DESIGN.md "Plans, models, datasets"): a learned forward model commands -> palm position,
+// The model format (docs/design.md "Model file (LNCM)"): a learned forward model commands -> palm position,
 // NARX or LSTM, as the host trains it and lancio-rt runs it. Versioned, little-endian binary ("LNCM"), CRC-32
 // checked, size-bounded. Parsing and checking never allocate and report the first field that is wrong; a
 // failed parse leaves the output model untouched. The inference kernels are in inference.hpp.

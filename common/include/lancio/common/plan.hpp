@@ -1,5 +1,5 @@
 #pragma once
-// The plan format (DESIGN.md "Plans, models, datasets"): what the host uploads and lancio-rt executes.
+// The plan format (docs/design.md "Plan file (LNCP)"): what the host uploads and lancio-rt executes.
 // Versioned, little-endian binary, CRC-32 checked, size-bounded. Parsing and validation never allocate and
 // report the first field that is wrong; a failed parse leaves the output plan untouched.
 #include <array>

@@ -1,5 +1,5 @@
 #pragma once
-// The iCub-like CAN protocol of lancio (DESIGN.md "CAN protocol"; facts in reference/icub-facts.md).
+// The iCub-like CAN protocol of lancio (docs/design.md "CAN protocol"; facts in reference/icub-facts.md).
 // This header is the one place that knows ids, classes, addresses, command numbers, wire layouts and units.
 // Everything here is real-time safe: constexpr or plain functions on fixed-size values, no allocation.
 #include <cstdint>
@@ -45,7 +45,7 @@ constexpr std::uint8_t axis_of_joint(int joint) { return static_cast<std::uint8_
 constexpr int joint_of(std::uint8_t board, std::uint8_t axis) { return (board - 1) * 2 + (axis & 1); }
 
 enum class BoardType : std::uint8_t { dc4 = 3, bll = 4, foc2 = 8 };  // bootloader board-info types
-// Addresses 1-2 are BLL, 3-8 are 4DC (DESIGN.md).
+// Addresses 1-2 are BLL, 3-8 are 4DC (docs/design.md "CAN protocol").
 constexpr BoardType expected_board_type(std::uint8_t board) { return board <= 2 ? BoardType::bll : BoardType::dc4; }
 
 // ---- class 0: polling motor control ------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 #pragma once
-// Supervisor (DESIGN.md "Safety"): joint soft limits, command limits, the Cartesian safety zone (measured and
-// predicted), board silence, CAN error frames / bus-off / interface down, another bus master, board faults,
+// Supervisor (docs/design.md "Safety"): joint soft limits, command limits, the Cartesian safety zone (measured
+// and predicted), board silence, CAN error frames / bus-off / interface down, another bus master, board faults,
 // tracker silence, implausible readings that persist, model deviation. The first fault latches with a reason
 // code and text; the controller reacts in the same tick (zero velocity to velocity-mode joints, hold
 // position) and refuses plans until reset(). Every check is real-time safe.

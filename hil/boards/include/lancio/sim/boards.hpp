@@ -1,5 +1,5 @@
 // lancio-sim board emulation: the eight motor boards of the arm (addresses 1..8, two axes each) as the
-// MC4 (4DC) / BLL firmware behaves (reference/icub-facts.md, DESIGN.md "HIL simulator").
+// MC4 (4DC) / BLL firmware behaves (reference/icub-facts.md, docs/design.md "HIL simulator").
 //
 // Pure logic, no sockets, no clock: feed it received frames with handle(), advance it with step() every 1 ms
 // against a Plant, collect its periodic frames with emit_periodic() every control tick (10 ms). Time is passed

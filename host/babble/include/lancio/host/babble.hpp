@@ -1,5 +1,5 @@
 #pragma once
-// lancio::babble — `lancio babble` (DESIGN.md "Method: Babbling"; lancio issue 4, section 1): motor babbling as a
+// lancio::babble — `lancio babble` (docs/design.md "Babbling"): motor babbling as a
 // sequence of plans run by lancio-rt, one per trial, the telemetry recorded into a crash-safe dataset
 // (host/dataset). Host only: allocates, throws.
 //
@@ -39,10 +39,10 @@
 //     below 0.47 m)" / "(Y above 0.80 m)"), or lancio-rt latched safety_zone_measured itself (same reasons);
 //   - a measured joint position, or its extrapolation, comes within joint_margin_deg of its soft limits (the
 //     host aborts; reason "near the limit of joint J"), or lancio-rt latched joint_limit (same reason).
-// The host-side zone margin matters: lancio-rt checks the measured palm in every state, so after a
-// safety_zone_measured fault with the arm held outside the zone `lancio reset` re-latches at once and babbling
-// cannot go on until the arm is brought back into the zone by hand (on lancio-sim: restart it); the session then
-// stops with exit 1, and --resume continues.
+// The host-side zone margin interrupts a trial before lancio-rt has to. lancio-rt checks the measured palm
+// only while a plan executes, so after a safety_zone_measured fault `lancio reset` holds the arm where it is and
+// the next trial's setup move brings it back into the zone. A fault that a reset latches again (its cause
+// persists) stops the session with exit 1; --resume continues once it is cleared.
 // Other faults (board_silent, tracker_silent, can_error, setup_timeout, ...), lost telemetry records or a plan
 // that ended early are not properties of the trial: lancio-rt is reset and the same trial is run again (at
 // most `retries` times, then the session stops with exit 1). Each finished trial is appended with one
@@ -165,7 +165,7 @@ struct Limits {
   // The interruption looks ahead: the palm's Y and each joint extrapolated by their last step's velocity over
   // this time must stay out of the margins too. The host sees the telemetry some ticks late (lancio-rt's
   // telemetry writer batches every 20 ms of wall time; in lockstep that is several ticks), and a zone fault
-  // latched by lancio-rt itself stops the session (see the top of this file).
+  // latched by lancio-rt itself costs a reset (see the top of this file).
   double lookahead_s = 0.2;
   double dt_s = 0.01;  // the controller's tick
 };

@@ -1,5 +1,5 @@
 #pragma once
-// Babbling datasets (DESIGN.md "Plans, models, datasets"; issue 4): trials of (command, joint positions,
+// Babbling datasets (docs/design.md "Dataset file (LNCD)"): trials of (command, joint positions,
 // palm) at the model step (10 ms), appended trial by trial, crash-safe and resumable, exportable to CSV.
 //
 // Time alignment of a trial with N steps (the same convention as the plan and the NARX kernel):

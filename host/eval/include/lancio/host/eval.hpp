@@ -1,6 +1,7 @@
 #pragma once
-// Model evaluation on held-out trials (issue 4): one-step and free-run (closed-loop) palm error, run through
-// the firmware kernel (common/inference.hpp Predictor), so what is evaluated is exactly what lancio-rt runs.
+// Model evaluation on held-out trials (docs/design.md "Evaluation and model selection"): one-step and free-run
+// (closed-loop) palm error, run through the firmware kernel (common/inference.hpp Predictor), so what is
+// evaluated is exactly what lancio-rt runs.
 //
 // For each trial (dataset.hpp conventions): the predictor is reset at the trial start with the measured palm
 // steps[0].palm and a zero command (the rest state lancio-rt uses), then

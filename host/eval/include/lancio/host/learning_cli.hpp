@@ -1,5 +1,6 @@
 #pragma once
-// The learning subcommands of `lancio` (issue 4), as a module host/cli registers with two lines:
+// The learning subcommands of `lancio` (dataset, train narx, eval), as a module host/cli registers with two
+// lines:
 //   lancio::host::LearningCommands learning(app);            // before app.parse()
 //   if (auto rc = learning.run(g.json, out, err)) return *rc; // after parsing, first thing in the dispatch
 // Adds:

@@ -1,5 +1,5 @@
 #pragma once
-// lancio::experiment — `lancio experiment reach|throw` (issue 5, sections 3 and 4; DESIGN.md "Method"; thesis
+// lancio::experiment — `lancio experiment reach|throw` (docs/design.md "Experiments"; thesis
 // sections 4.4-4.7, Tables 4.1-4.13, Figures 4.12-4.13). Host only: allocates, throws.
 //
 // What an experiment does. For each model (--model, repeatable), each target and (reach) each horizon:
@@ -83,7 +83,7 @@ std::vector<ReachTarget> thesis_targets();
 // does not parse or is not finite, a bad or duplicate name, no target at all.
 std::vector<ReachTarget> parse_targets_csv(std::string_view text, const std::string& file);
 std::vector<ReachTarget> read_targets_csv(const std::string& path);
-// The five floor targets of a throw experiment (issue 5 section 4): Y = 0, Z = setup Z + 0.3 .. 0.7 m, X =
+// The five floor targets of a throw experiment: Y = 0, Z = setup Z + 0.3 .. 0.7 m, X =
 // setup X
 // + (-0.1, -0.05, 0, 0.05, 0.1) m; names T1 .. T5.
 std::vector<ReachTarget> default_throw_targets(const Vec3& setup_palm);

@@ -1,5 +1,5 @@
 #pragma once
-// The host LSTM (DESIGN.md "Method: LSTM"; issue 4): an LSTM cell + a linear head to the 3 palm coordinates,
+// The host LSTM (docs/design.md "LSTM"): an LSTM cell + a linear head to the 3 palm coordinates,
 // with the same equations, weight layout and normalisation as the firmware's model::LstmKernel
 // (common/include/lancio/common/{model,inference}.hpp):
 //   z = W_ih u_n + W_hh h + b; i = σ(z_i), f = σ(z_f), g = tanh(z_g), o = σ(z_o);

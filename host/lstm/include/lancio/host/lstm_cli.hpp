@@ -1,5 +1,5 @@
 #pragma once
-// `lancio train lstm --data D --out M [...]` (issue 4). The CLI (host/cli) adds the subcommand with
+// `lancio train lstm --data D --out M [...]`. The CLI (host/cli) adds the subcommand with
 // add_train_lstm() under its `train` subcommand and, when it was given, calls run_train_lstm().
 #include <CLI/CLI.hpp>
 #include <cstdint>

@@ -1,5 +1,5 @@
 #pragma once
-// Training of the host LSTM (DESIGN.md "Method: LSTM"; thesis 4.3): Adam with L2 weight decay (PyTorch
+// Training of the host LSTM (docs/design.md "LSTM"; thesis 4.3): Adam with L2 weight decay (PyTorch
 // torch.optim.Adam semantics, the thesis's "wd is the L2 regularization": g += wd * theta before the moments;
 // biases included), truncated BPTT over windows of 8/16/32 steps, early stopping with patience on a
 // held-out split of whole trials, restoring the best weights.

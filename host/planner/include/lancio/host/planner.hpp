@@ -1,6 +1,7 @@
 #pragma once
-// lancio::planner — reach and throw plans by optimisation through a learned forward model (issue 5; DESIGN.md
-// "Method: Reach / Throw"; thesis sections 2.5, 4.4-4.7). Host only: allocates, throws.
+// lancio::planner — reach and throw plans by optimisation through a learned forward model (docs/design.md
+// "Reaching", "Throwing: the knot planner", "Throw primitives"; thesis sections 2.5, 4.4-4.7). Host only:
+// allocates, throws.
 //
 // Decision variables. The commands u(k), k = 0..K-1 (K = horizon steps at dt = 10 ms) of the planned joints
 // (the others stay 0), either one value per step and joint (the thesis's formulation, `knots = 0`) or `knots`
@@ -338,7 +339,7 @@ struct CliArgs {
   double beta = -1, max_command_deg_s = -1, model_range_sigma = 2.5, lead_s = robot::kHandOpenLeadS,
          delay_s = robot::kReleaseDelayMeanS, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
-  // throw: the planner ("primitive", the default, or "knots": the thesis's formulation of issue 5), an envelope
+  // throw: the planner ("primitive", the default, or "knots": the thesis's formulation), an envelope
   // (lancio throw envelope's JSON), a guess (a primitive JSON file), and whether to use the model's calibration.
   std::string planner = "primitive", envelope_path, primitive_path;
   bool no_calibration = false;

@@ -1,5 +1,5 @@
 #pragma once
-// Model selection by random search (thesis 4.3; issue 4): `lancio select narx|lstm --data D --trials N
+// Model selection by random search (thesis 4.3): `lancio select narx|lstm --data D --trials N
 // --repeat R --jobs J [--seed S] [--out BEST]`.
 //
 // Ranges (thesis 4.3, 'rnn_ml_adam.search_holdout'):
@@ -7,7 +7,7 @@
 //         beta1 = 1 stops Adam), beta2 0.9..0.98, weight decay 1e-8..1e-5 log-uniform, window 8/16/32;
 //         eps 1e-8, patience 20, max epochs 1000, batch 1.
 //   NARX: the thesis tuned it by hand (hidden size and tapped delays); we sample hidden 5..40, ny 1..4,
-//         nu 1..4 and train with L1's Levenberg-Marquardt trainer (host/narx) at its defaults.
+//         nu 1..4 and train with the NARX Levenberg-Marquardt trainer (host/narx) at its defaults.
 // Protocol: one seeded split of whole trials, `ratio` (0.7) to training and the rest held out. Each
 // configuration is trained `repeat` times with different seeds; the LSTM early-stops on the held-out trials
 // (as the thesis's holdout search), NARX on its own validation share of the training trials. Every run is
