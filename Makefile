@@ -16,7 +16,8 @@ FUZZ_DEPS := clang libclang-rt-14-dev cmake ninja-build make libeigen3-dev
 CROSS_DEPS := g++-aarch64-linux-gnu qemu-user googletest cmake ninja-build pkg-config make \
               libeigen3-dev libcli11-dev libtomlplusplus-dev
 
-.PHONY: all deps deps-cross deps-fuzz fuzz configure build test unit hil asan cross cross-test demo hil-demo format format-check clean
+.PHONY: all deps deps-cross deps-fuzz deps-graph fuzz configure build test unit hil asan cross cross-test demo \
+        hil-demo format format-check graph-configure graph graph-check clean
 
 all: build
 
@@ -69,7 +70,7 @@ cross-test: cross
 demo: build
 	hil/demo/demo.sh $(BUILD)
 
-# The bus smoke demo of issue 2: a scripted motion through the board protocol, the palm path printed.
+# The bus smoke demo: a scripted motion through the board protocol, the palm path printed.
 hil-demo: build
 	hil/with-vcan $(BUILD)/hil/demo/lancio-hil-demo --sim $(BUILD)/hil/sim/lancio-sim
 
@@ -81,6 +82,32 @@ format-check:
 
 clean:
 	rm -rf build
+
+# The dependency graph of lancio's CMake targets as the build sees it (docs/design.md, "Build targets"): a build tree
+# of the product (no tests or benchmarks) in build/graph, `cmake --graphviz` plus the CMake file API's codemodel,
+# filtered by cmake/target_graph.py into docs/graph/targets.dot and the Mermaid block of docs/design.md, and rendered
+# to docs/graph/targets.svg when Graphviz is installed (deps-graph; without it the SVG is left as it was).
+# graph-check changes nothing and fails when the committed .dot or Mermaid block differ from the build.
+GRAPH_BUILD := build/graph
+GRAPH_ARGS = --raw-dot $(GRAPH_BUILD)/cmake.dot --build $(GRAPH_BUILD) --out-dot docs/graph/targets.dot \
+             --markdown docs/design.md --svg-link graph/targets.svg
+deps-graph:
+	$(call install-missing,deps-graph,graphviz)
+
+graph-configure: deps
+	@mkdir -p $(GRAPH_BUILD)/.cmake/api/v1/query && touch $(GRAPH_BUILD)/.cmake/api/v1/query/codemodel-v2
+	@cmake -S . -B $(GRAPH_BUILD) -G Ninja -DLANCIO_BUILD_TESTS=OFF -DLANCIO_BUILD_BENCHMARKS=OFF \
+	  --graphviz=$(GRAPH_BUILD)/cmake.dot > $(GRAPH_BUILD)/configure.log 2>&1 \
+	  || { cat $(GRAPH_BUILD)/configure.log; echo "graph: configuring $(GRAPH_BUILD) failed"; exit 1; }
+
+graph: graph-configure
+	python3 cmake/target_graph.py $(GRAPH_ARGS)
+	@$(MAKE) --no-print-directory deps-graph || echo "graph: no Graphviz: docs/graph/targets.svg not regenerated"
+	@if command -v dot >/dev/null; then dot -Tsvg docs/graph/targets.dot -o docs/graph/targets.svg && \
+	  echo "graph: docs/graph/targets.svg"; fi
+
+graph-check: graph-configure
+	python3 cmake/target_graph.py $(GRAPH_ARGS) --check
 
 # libFuzzer targets for the plan, model and command parsers and the CAN decoder, FUZZ_SECONDS each. New inputs go
 # to build/fuzz/corpus; the committed seeds (tests/fuzz/corpus) stay small.
