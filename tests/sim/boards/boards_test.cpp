@@ -365,15 +365,105 @@ TEST(Boards, MalformedFramesCountedAndIgnored) {
   EXPECT_TRUE(out.empty());
   EXPECT_EQ(b.ignored_total(), 7u);
   EXPECT_EQ(b.mode(0), can::ControlMode::position);
-  // Garbage of every length on every id: never a crash, never a change.
-  for (std::uint32_t id = 0; id < 0x800; id += 3) {
+}
+
+// Everything the boards expose, to tell whether a frame changed anything.
+struct BoardsSnapshot {
+  std::array<can::ControlMode, 16> mode{};
+  std::array<double, 16> setpoint{}, vel_ref{}, torque{}, target{}, min_pos{}, max_pos{};
+  std::array<bool, 16> trajectory{};
+  std::array<std::uint32_t, 8> mask{};
+  std::uint64_t position_moves = 0;
+  bool operator==(const BoardsSnapshot&) const = default;
+};
+BoardsSnapshot snapshot(const Boards& b) {
+  BoardsSnapshot s;
+  for (int j = 0; j < 16; ++j) {
+    s.mode[j] = b.mode(j);
+    s.setpoint[j] = b.setpoint(j);
+    s.vel_ref[j] = b.velocity_reference(j);
+    s.torque[j] = b.torque_output(j);
+    s.target[j] = b.position_target(j);
+    s.min_pos[j] = b.min_position(j);
+    s.max_pos[j] = b.max_position(j);
+    s.trajectory[j] = b.trajectory_active(j);
+  }
+  for (std::uint8_t board = 1; board <= 8; ++board) s.mask[board - 1] = b.bcast_mask(board);
+  s.position_moves = b.position_moves();
+  return s;
+}
+
+// The contract of Boards::handle: a frame it does not use (returns false) is counted once, answers nothing
+// and changes nothing. Every id, every length and first bytes that name every command the boards know (so
+// valid commands are among them and change the state, as they should): after each ignored frame the state is
+// what it was, and at the end the boards behave exactly as a twin that was sent only the frames they used.
+TEST(Boards, IgnoredFramesChangeNothing) {
+  FakePlant plant;  // at the setup posture: inside every joint's limits, so the final moves are not blocked
+  for (int j = 0; j < robot::kArmJoints; ++j) plant.q[j] = robot::kSetupDeg[j] * kDeg;
+  Boards b;
+  Boards twin;
+  b.reset(plant, 0);
+  twin.reset(plant, 0);
+  std::vector<can::Frame> out, twin_out;
+  std::uint64_t used = 0, ignored = 0;
+  const std::uint8_t first_bytes[] = {0x00, 0x04, 0x07, 0x87, 0x09, 0x89, 0x14, 0x1B, 0x1C, 0x9C,
+                                      0x2C, 0x2E, 0x40, 0x42, 0x44, 0x49, 0x56, 0x7F, 0xFF};
+  for (std::uint32_t id = 0; id < 0x800; ++id) {
     for (std::uint8_t len = 0; len <= 8; ++len) {
-      can::Frame g{id, len, {0xFF, 0x13, 0x37, 0x80, 0, 1, 2, 3}};
-      out.clear();
-      (void)b.handle(g, plant, 0, out);
+      for (const std::uint8_t first : first_bytes) {
+        const can::Frame g{id, len, {first, 0x02, 0x37, 0x80, 0, 1, 2, 3}};
+        const BoardsSnapshot before = snapshot(b);
+        const std::uint64_t ignored_before = b.ignored_total();
+        out.clear();
+        if (b.handle(g, plant, 0, out)) {
+          ++used;
+          twin_out.clear();
+          ASSERT_TRUE(twin.handle(g, plant, 0, twin_out));
+          ASSERT_EQ(out, twin_out);
+          continue;
+        }
+        ++ignored;
+        ASSERT_TRUE(out.empty()) << "ignored frame 0x" << std::hex << id << " len " << int{len}
+                                 << " answered";
+        ASSERT_EQ(b.ignored_total(), ignored_before + 1) << std::hex << "frame 0x" << id;
+        ASSERT_TRUE(snapshot(b) == before)
+            << "ignored frame 0x" << std::hex << id << " len " << std::dec << int{len} << " first byte 0x"
+            << std::hex << int{first} << " changed the boards";
+      }
     }
   }
-  SUCCEED();
+  // Both kinds were exercised: valid commands and the frames the boards cannot use.
+  EXPECT_GT(used, 100u);
+  EXPECT_GT(ignored, 100000u);
+  EXPECT_EQ(b.ignored_total(), ignored + twin.ignored_total());
+  // Hidden state (timeouts, ramps, integrators, STATUS schedule) shows in what the boards do next: run both
+  // for 300 ms through a velocity move of every arm joint that the watchdog ends, against identical plants.
+  FakePlant p1 = plant, p2 = plant;
+  for (auto* boards : {&b, &twin}) {
+    std::vector<can::Frame> ignore_replies;
+    for (int j = 0; j < robot::kArmJoints; ++j) {
+      ASSERT_TRUE(boards->handle(can::encode(can::SetControlMode{axis_of(j), can::ControlMode::velocity}),
+                                 plant, 0, ignore_replies));
+      const auto velocity = static_cast<std::int16_t>(j % 2 == 0 ? 200 : -200);
+      ASSERT_TRUE(boards->handle(can::encode(can::VelocityMove{axis_of(j), velocity, 100}), plant, 0,
+                                 ignore_replies));
+    }
+  }
+  for (int ms = 0; ms < 300; ++ms) {
+    const double now = ms * 1e-3;
+    b.step(p1, now, 1e-3);
+    twin.step(p2, now, 1e-3);
+    ASSERT_EQ(p1.tau, p2.tau) << "at " << ms << " ms";
+    ASSERT_EQ(p1.q, p2.q) << "at " << ms << " ms";
+    if (ms % 10 == 0) {
+      out.clear();
+      twin_out.clear();
+      b.emit_periodic(p1, now, out);
+      twin.emit_periodic(p2, now, twin_out);
+      ASSERT_EQ(out, twin_out) << "at " << ms << " ms";
+    }
+  }
+  EXPECT_TRUE(snapshot(b) == snapshot(twin));
 }
 
 TEST(Boards, PeriodicFramesAndBroadcastPolicy) {
