@@ -1,5 +1,6 @@
 # Unit tests (gtest, one folder per module) and HIL tests (ctest label `hil`, run through hil/with-vcan).
 add_subdirectory(common)
+add_subdirectory(docs)  # docs/design.md citations
 add_subdirectory(socketcan)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/firmware/CMakeLists.txt)
   add_subdirectory(firmware)  # rt_core, rt_telemetry, lancio-rt
