@@ -1,7 +1,6 @@
 #pragma once
 // lancio::planner — reach and throw plans by optimisation through a learned forward model (docs/design.md
-// "Reaching", "Throwing: the knot planner", "Throw primitives"; thesis sections 2.5, 4.4-4.7). Host only:
-// allocates, throws.
+// "Method"; thesis sections 2.5, 4.4-4.7). Host only: allocates, throws.
 //
 // Decision variables. The commands u(k), k = 0..K-1 (K = horizon steps at dt = 10 ms) of the planned joints
 // (the others stay 0), either one value per step and joint (the thesis's formulation, `knots = 0`) or `knots`
