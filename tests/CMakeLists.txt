@@ -1,5 +1,6 @@
 # Unit tests (gtest, one folder per module) and HIL tests (ctest label `hil`, run through hil/with-vcan).
 add_subdirectory(common)
+add_subdirectory(docs)  # docs/design.md citations
 add_subdirectory(socketcan)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/firmware/CMakeLists.txt)
   add_subdirectory(firmware)  # rt_core, rt_telemetry, lancio-rt
@@ -15,7 +16,7 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/host/CMakeLists.txt AND TARGET lancio_host
   add_subdirectory(host)  # lancio CLI: plan import, inspect, commands against a server
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/rt_hil/CMakeLists.txt AND TARGET lancio-rt AND TARGET lancio AND TARGET lancio-sim)
-  add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim (issue 3, section 4)
+  add_subdirectory(rt_hil)  # HIL: lancio-rt + the lancio CLI against lancio-sim
   add_subdirectory(faults)  # HIL fault campaign (label faults): docs/reliability.md
 endif()
 if(LANCIO_DEB_ARCH AND NOT CMAKE_CROSSCOMPILING)

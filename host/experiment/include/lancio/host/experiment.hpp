@@ -1,5 +1,5 @@
 #pragma once
-// lancio::experiment — `lancio experiment reach|throw` (issue 5, sections 3 and 4; DESIGN.md "Method"; thesis
+// lancio::experiment — `lancio experiment reach|throw` (docs/design.md "Experiments"; thesis
 // sections 4.4-4.7, Tables 4.1-4.13, Figures 4.12-4.13). Host only: allocates, throws.
 //
 // What an experiment does. For each model (--model, repeatable), each target and (reach) each horizon:
