@@ -105,15 +105,23 @@ fi
   touch "$OUT/envelope.done"
 }
 if [[ ! -f "$OUT/throw.lncm" ]]; then
-  "$WITH_VCAN" "$CLI" --json throw calibrate --model "$OUT/nfir.lncm" --envelope "$OUT/envelope/envelope.json" \
+  # A model whose envelope leaves no room for practice ahead of the palm cannot be calibrated: the demo then throws
+  # with it uncalibrated (and says so) rather than stopping.
+  if "$WITH_VCAN" "$CLI" --json throw calibrate --model "$OUT/nfir.lncm" --envelope "$OUT/envelope/envelope.json" \
     --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice 12 --rounds 2 --ahead 0.15,0.55 \
-    --profile "$PROFILE" --seed 5 $([[ -d "$OUT/calibrate" ]] && echo --resume) >"$OUT/calibrate-summary.json"
-  mv "$OUT/throw.lncm.tmp" "$OUT/throw.lncm"
+    --profile "$PROFILE" --seed 5 $([[ -d "$OUT/calibrate" ]] && echo --resume) >"$OUT/calibrate-summary.json"; then
+    mv "$OUT/throw.lncm.tmp" "$OUT/throw.lncm"
+  else
+    echo "demo: the calibration failed (above): throwing with nfir.lncm uncalibrated" >&2
+    rm -f "$OUT/calibrate-summary.json"
+  fi
 fi
+THROW_MODEL=$OUT/throw.lncm
+[[ -f "$THROW_MODEL" ]] || THROW_MODEL=$OUT/nfir.lncm
 resume=()
 [[ -f "$OUT/throw/results.json" ]] && resume=(--resume)
-"$WITH_VCAN" "$CLI" --json experiment throw --model "$OUT/throw.lncm" --out "$OUT/throw" --profile "$PROFILE" \
-  --seed 11 "${resume[@]}" >"$OUT/throw-summary.json"
+"$WITH_VCAN" "$CLI" --json experiment throw --model "$THROW_MODEL" --envelope "$OUT/envelope/envelope.json" \
+  --out "$OUT/throw" --profile "$PROFILE" --seed 11 "${resume[@]}" >"$OUT/throw-summary.json"
 done_stage throw
 
 stage "6/6 report"

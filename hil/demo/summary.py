@@ -44,16 +44,19 @@ for m in reach["models"]:
 tinfo = load("throws-info.json")
 nfir = load("eval-nfir.json")
 env = load("envelope-summary.json")
-cal = load("calibrate-summary.json")
+cal = load("calibrate-summary.json") if os.path.exists(os.path.join(out, "calibrate-summary.json")) else None
 lines.append(f"throw babbling: {tinfo['kept']} trials kept, {tinfo['discarded']} discarded; NFIR held-out free run "
              + ", ".join(f"{w} {nfir['free_run'][w]['pooled']['mean_mm']:.1f} mm" for w in ("0.5s", "1s") if w in nfir["free_run"]))
 if env.get("ahead_m"):
     lines.append(f"envelope: {env['landed']} of {env['throws']} sweep throws landed, {env['ahead_m'][0]:.2f} .. "
                  f"{env['ahead_m'][1]:.2f} m ahead of the setup palm")
-c = cal["calibration"]
-lines.append(f"calibration: {c['throws']} practice throws, rms miss {c['rms_before_m'] * 1e3:.0f} mm by the model alone, "
-             f"{c['rms_after_m'] * 1e3:.0f} mm corrected")
-lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, calibrated):")
+if cal:
+    c = cal["calibration"]
+    lines.append(f"calibration: {c['throws']} practice throws, rms miss {c['rms_before_m'] * 1e3:.0f} mm by the model "
+                 f"alone, {c['rms_after_m'] * 1e3:.0f} mm corrected")
+    lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, calibrated):")
+else:
+    lines.append("throw (landing error of the ball, from BALL frames; nfir.lncm, NOT calibrated: the calibration failed)")
 for m in throw["models"]:
     cells = [f"{t['target']} {mm(t['landing_error_m'])} mm" for t in m["targets"]]
     share = m.get("within_5cm_share")
