@@ -27,7 +27,11 @@ set(ENV{PKG_CONFIG_PATH} "")
 # Target binaries (unit tests, gtest_discover_tests at build time) run under qemu-user with the target's runtime.
 find_program(LANCIO_QEMU qemu-${CMAKE_SYSTEM_PROCESSOR} NO_CMAKE_FIND_ROOT_PATH)
 if(LANCIO_QEMU)
-  set(CMAKE_CROSSCOMPILING_EMULATOR ${LANCIO_QEMU} -L ${LANCIO_TARGET_RUNTIME})
+  # LD_LIBRARY_PATH: the cross runtime's libc beside its loader. With Debian's arm64 multiarch libc also installed
+  # (make deps-package), the loader would otherwise take libc from /lib/aarch64-linux-gnu, another build than
+  # itself, and threaded tests hang (seen: SpscRing.TwoThreads for minutes).
+  set(CMAKE_CROSSCOMPILING_EMULATOR ${LANCIO_QEMU} -L ${LANCIO_TARGET_RUNTIME} -E
+      LD_LIBRARY_PATH=${LANCIO_TARGET_RUNTIME}/lib)
 else()
   message(WARNING "qemu-${CMAKE_SYSTEM_PROCESSOR} not found (Debian package qemu-user): tests cannot run here")
 endif()

@@ -29,16 +29,19 @@ TEST(SpscRing, DropsWhenFullAndCounts) {
 
 TEST(SpscRing, TwoThreads) {
   auto ring = std::make_unique<rt::SpscRing<std::uint64_t, 1024>>();
+  // Both sides yield while they wait: spinning flat out, the two threads can starve each other for whole time
+  // slices on a loaded machine or under qemu (seen: minutes instead of a second).
   std::thread producer([&] {
     for (std::uint64_t i = 0; i < 200000; ++i)
-      while (!ring->push(i)) {
-      }
+      while (!ring->push(i)) std::this_thread::yield();
   });
   std::uint64_t expect = 0, v;
   while (expect < 200000) {
     if (ring->pop(v)) {
       ASSERT_EQ(v, expect);
       ++expect;
+    } else {
+      std::this_thread::yield();
     }
   }
   producer.join();
