@@ -22,8 +22,16 @@ using le::put_u64;
 
 // Header layout (byte offsets).
 constexpr std::size_t kOffMagic = 0, kOffVersion = 4, kOffSteps = 6, kOffDt = 8, kOffModes = 12,
-                      kOffHasRelease = 19, kOffRelease = 20, kOffLead = 24, kOffFingerprint = 28, kOffTarget = 36;
-static_assert(kOffTarget + 3 * 8 == kHeaderBytes);
+                      kOffHasRelease = 19, kOffRelease = 20, kOffLead = 24, kOffFingerprint = 28,
+                      kOffTarget = 36,
+                      kOffFlags = 60;  // version 2
+static_assert(kOffTarget + 3 * 8 == kHeaderBytesV1);
+static_assert(kOffFlags + 4 == kHeaderBytes);
+constexpr std::uint32_t kFlagsCorrectionMask = 0x3;
+
+std::size_t header_bytes(std::uint16_t version) {
+  return version >= 2 ? kHeaderBytes : kHeaderBytesV1;
+}
 
 bool fail(PlanError& e, std::string_view field, std::string_view reason, int index = -1, int joint = -1) {
   e = PlanError{field, reason, index, joint};
@@ -32,14 +40,17 @@ bool fail(PlanError& e, std::string_view field, std::string_view reason, int ind
 
 }  // namespace
 
-std::size_t serialized_size(const Plan& plan) { return kHeaderBytes + plan.steps * kBytesPerStep + 4; }
+std::size_t serialized_size(const Plan& plan) {
+  return header_bytes(plan.format_version()) + plan.steps * kBytesPerStep + 4;
+}
 
 std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out) {
   const std::size_t size = serialized_size(plan);
   if (plan.steps > kMaxSteps || out.size() < size) return 0;
   std::uint8_t* p = out.data();
+  const std::uint16_t version = plan.format_version();
   std::memcpy(p + kOffMagic, kMagic.data(), kMagic.size());
-  put_u16(p + kOffVersion, kVersion);
+  put_u16(p + kOffVersion, version);
   put_u16(p + kOffSteps, plan.steps);
   put_u32(p + kOffDt, plan.dt_us);
   for (int j = 0; j < robot::kArmJoints; ++j) p[kOffModes + j] = static_cast<std::uint8_t>(plan.modes[j]);
@@ -48,7 +59,8 @@ std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out) {
   put_u32(p + kOffLead, plan.hand_open_lead_us);
   put_u64(p + kOffFingerprint, plan.model_fingerprint);
   for (int a = 0; a < 3; ++a) put_f64(p + kOffTarget + 8 * a, plan.target[a]);
-  std::uint8_t* q = p + kHeaderBytes;
+  if (version >= 2) put_u32(p + kOffFlags, static_cast<std::uint32_t>(plan.correction));
+  std::uint8_t* q = p + header_bytes(version);
   for (int k = 0; k < plan.steps; ++k)
     for (int j = 0; j < robot::kArmJoints; ++j, q += 8) put_f64(q, plan.commands[k][j]);
   for (int k = 0; k < plan.steps; ++k)
@@ -59,15 +71,20 @@ std::size_t serialize(const Plan& plan, std::span<std::uint8_t> out) {
 
 bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   // Pass 1: check everything without touching `out`.
-  if (bytes.size() < kHeaderBytes + 4) return fail(error, "size", "shorter than the plan header");
+  if (bytes.size() < kHeaderBytesV1 + 4) return fail(error, "size", "shorter than the plan header");
   if (bytes.size() > kMaxBytes) return fail(error, "size", "larger than the largest plan (1000 steps)");
   const std::uint8_t* p = bytes.data();
   if (std::memcmp(p + kOffMagic, kMagic.data(), kMagic.size()) != 0) return fail(error, "magic", "not a lancio plan (expected LNCP)");
-  if (get_u16(p + kOffVersion) != kVersion) return fail(error, "version", "unsupported plan version (expected 1)");
+  const std::uint16_t version = get_u16(p + kOffVersion);
+  if (version != 1 && version != 2)
+    return fail(error, "version", "unsupported plan version (expected 1 or 2)");
+  const std::size_t header = header_bytes(version);
+  if (bytes.size() < header + 4) return fail(error, "size", "shorter than the plan header");
   const std::uint16_t steps = get_u16(p + kOffSteps);
   if (steps == 0) return fail(error, "steps", "is zero");
   if (steps > kMaxSteps) return fail(error, "steps", "exceeds 1000");
-  if (bytes.size() != kHeaderBytes + steps * kBytesPerStep + 4) return fail(error, "size", "does not match the step count");
+  if (bytes.size() != header + steps * kBytesPerStep + 4)
+    return fail(error, "size", "does not match the step count");
   const std::size_t body = bytes.size() - 4;
   if (crc32(bytes.first(body)) != get_u32(p + body)) return fail(error, "crc", "does not match the contents");
   const std::uint32_t dt_us = get_u32(p + kOffDt);
@@ -88,7 +105,12 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   }
   for (int a = 0; a < 3; ++a)
     if (!std::isfinite(get_f64(p + kOffTarget + 8 * a))) return fail(error, "target", "is not a finite number", -1, a);
-  const std::uint8_t* q = p + kHeaderBytes;
+  const std::uint32_t flags = version >= 2 ? get_u32(p + kOffFlags) : 0;
+  if ((flags & ~kFlagsCorrectionMask) != 0)
+    return fail(error, "flags", "unknown bits set (only bits 0-1, correction)");
+  if ((flags & kFlagsCorrectionMask) > static_cast<std::uint32_t>(Correction::off))
+    return fail(error, "flags", "correction must be 0 (automatic), 1 (on) or 2 (off)");
+  const std::uint8_t* q = p + header;
   for (int k = 0; k < steps; ++k)
     for (int j = 0; j < robot::kArmJoints; ++j, q += 8)
       if (!std::isfinite(get_f64(q))) return fail(error, "commands", "is not a finite number", k, j);
@@ -104,7 +126,8 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   out.hand_open_lead_us = lead_us;
   out.model_fingerprint = get_u64(p + kOffFingerprint);
   for (int a = 0; a < 3; ++a) out.target[a] = get_f64(p + kOffTarget + 8 * a);
-  q = p + kHeaderBytes;
+  out.correction = static_cast<Correction>(flags & kFlagsCorrectionMask);
+  q = p + header;
   for (int k = 0; k < steps; ++k)
     for (int j = 0; j < robot::kArmJoints; ++j, q += 8) out.commands[k][j] = get_f64(q);
   for (int k = 0; k < steps; ++k)

@@ -1,4 +1,6 @@
-// Plan format: round trip, CRC, and one refusal per field, each naming the field and changing nothing.
+// Plan format: round trip, CRC, and one refusal per field, each naming the field and changing nothing;
+// version 1 (written when no version-2 field is used, and as older writers made it) and version 2 (the
+// correction flag).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -7,6 +9,7 @@
 #include <vector>
 
 #include "lancio/common/crc32.hpp"
+#include "lancio/common/little_endian.hpp"
 #include "lancio/common/plan.hpp"
 
 namespace lancio::plan {
@@ -46,7 +49,8 @@ TEST(Crc32, MatchesTheStandardCheckValue) {
 TEST(Plan, RoundTripKeepsEveryField) {
   const auto plan = sample_plan();
   const auto bytes = bytes_of(*plan);
-  EXPECT_EQ(bytes.size(), kHeaderBytes + 100 * kBytesPerStep + 4);
+  EXPECT_EQ(bytes.size(), kHeaderBytesV1 + 100 * kBytesPerStep + 4);  // correction automatic: version 1
+  EXPECT_EQ(bytes[4], 1);
   auto back = std::make_unique<Plan>();
   PlanError error;
   ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
@@ -59,6 +63,101 @@ TEST(Plan, RoundTripKeepsEveryField) {
   EXPECT_EQ(back->commands[99][6], plan->commands[99][6]);
   EXPECT_EQ(back->predicted_palm[42][1], plan->predicted_palm[42][1]);
   EXPECT_EQ(back->target, plan->target);
+  EXPECT_EQ(back->correction, Correction::automatic);
+}
+
+// A version-1 file as writers before the correction flag made it, byte by byte (not through serialize()).
+std::vector<std::uint8_t> version1_bytes(int steps, bool release, std::uint64_t fingerprint) {
+  std::vector<std::uint8_t> b(kHeaderBytesV1 + steps * kBytesPerStep + 4, 0);
+  std::memcpy(b.data(), "LNCP", 4);
+  le::put_u16(b.data() + 4, 1);
+  le::put_u16(b.data() + 6, static_cast<std::uint16_t>(steps));
+  le::put_u32(b.data() + 8, 10000);
+  for (int j = 0; j < robot::kArmJoints; ++j) b[12 + j] = 0x02;
+  b[19] = release ? 1 : 0;
+  le::put_u32(b.data() + 20, release ? static_cast<std::uint32_t>(steps - 1) : 0);
+  le::put_u32(b.data() + 24, 460000);
+  le::put_u64(b.data() + 28, fingerprint);
+  for (int a = 0; a < 3; ++a) le::put_f64(b.data() + 36 + 8 * a, robot::kSetupPalm[a]);
+  std::uint8_t* q = b.data() + kHeaderBytesV1;
+  for (int k = 0; k < steps; ++k)
+    for (int j = 0; j < robot::kArmJoints; ++j, q += 8) le::put_f64(q, 1.0 + j);
+  for (int k = 0; k < steps; ++k)
+    for (int a = 0; a < 3; ++a, q += 8) le::put_f64(q, robot::kSetupPalm[a]);
+  reseal(b);
+  return b;
+}
+
+TEST(Plan, AVersionOneFileLoadsWithAutomaticCorrection) {
+  PlanError error;
+  auto reach = std::make_unique<Plan>();
+  const auto reach_bytes = version1_bytes(60, false, 0xABCDull);
+  ASSERT_TRUE(parse(reach_bytes, *reach, error)) << error.field << ": " << error.reason;
+  EXPECT_EQ(reach->correction, Correction::automatic);
+  EXPECT_TRUE(reach->may_correct());  // a model's reach
+  EXPECT_EQ(reach->commands[59][6], 7.0);
+  // Written again it is the same file: an automatic plan is version 1, byte for byte.
+  std::vector<std::uint8_t> again(serialized_size(*reach));
+  ASSERT_EQ(serialize(*reach, again), again.size());
+  EXPECT_EQ(again, reach_bytes);
+
+  auto thr = std::make_unique<Plan>();
+  ASSERT_TRUE(parse(version1_bytes(60, true, 0xABCDull), *thr, error)) << error.field << ": " << error.reason;
+  EXPECT_FALSE(thr->may_correct());  // a throw: not by default
+  auto unmodelled = std::make_unique<Plan>();
+  ASSERT_TRUE(parse(version1_bytes(60, false, 0), *unmodelled, error)) << error.field << ": " << error.reason;
+  EXPECT_FALSE(unmodelled->may_correct());  // no model predicted its palm
+}
+
+TEST(Plan, CorrectionOnOrOffIsVersionTwoAndRoundTrips) {
+  for (const Correction c : {Correction::on, Correction::off}) {
+    auto plan = sample_plan();  // a throw (release at 80)
+    plan->correction = c;
+    const auto bytes = bytes_of(*plan);
+    EXPECT_EQ(bytes[4], 2);
+    EXPECT_EQ(bytes.size(), kHeaderBytes + 100 * kBytesPerStep + 4);
+    auto back = std::make_unique<Plan>();
+    PlanError error;
+    ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
+    EXPECT_EQ(back->correction, c);
+    EXPECT_EQ(back->may_correct(), c == Correction::on);
+    EXPECT_EQ(back->commands[99][6], plan->commands[99][6]);
+    EXPECT_EQ(back->predicted_palm[99][1], plan->predicted_palm[99][1]);
+    EXPECT_EQ(back->release_step, 80);
+  }
+}
+
+TEST(Plan, MayCorrectFollowsTheDocumentedRule) {
+  Plan p;
+  p.steps = 1;
+  EXPECT_FALSE(p.may_correct());  // automatic, no model
+  p.model_fingerprint = 1;
+  EXPECT_TRUE(p.may_correct());  // automatic, a model's reach
+  p.release_step = 0;
+  EXPECT_FALSE(p.may_correct());  // automatic, a throw
+  p.correction = Correction::on;
+  EXPECT_TRUE(p.may_correct());
+  p.release_step = -1;
+  p.correction = Correction::off;
+  EXPECT_FALSE(p.may_correct());
+}
+
+TEST(Plan, RefusesUnknownVersionTwoFlags) {
+  auto plan = sample_plan();
+  plan->correction = Correction::off;
+  const std::pair<std::uint8_t, std::size_t> bad[] = {{3, 60}, {0x04, 60}, {0x01, 63}};
+  for (const auto& [value, offset] : bad) {
+    auto bytes = bytes_of(*plan);
+    bytes[60] = 0;
+    bytes[offset] = value;
+    reseal(bytes);
+    auto out = std::make_unique<Plan>();
+    out->steps = 7;
+    PlanError error;
+    EXPECT_FALSE(parse(bytes, *out, error)) << int(value) << " at " << offset;
+    EXPECT_EQ(error.field, "flags");
+    EXPECT_EQ(out->steps, 7);
+  }
 }
 
 struct Refusal {

@@ -102,6 +102,13 @@ std::array<double, 3> parse_vector3(const std::string& text, const std::string& 
   return v;
 }
 
+plan::Correction parse_correction(const std::string& text) {
+  if (text == "auto") return plan::Correction::automatic;
+  if (text == "on") return plan::Correction::on;
+  if (text == "off") return plan::Correction::off;
+  throw ImportError("--correction: " + quote_user_text(text) + " is not auto, on or off");
+}
+
 std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::string& name, const ImportOptions& options) {
   auto p = std::make_unique<plan::Plan>();
   p->modes = options.modes;
@@ -160,6 +167,10 @@ std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::strin
     throw ImportError("--release-step " + std::to_string(options.release_step) + ": the plan has " +
                       std::to_string(p->steps) + " steps (0.." + std::to_string(p->steps - 1) + ")");
   p->release_step = options.release_step < 0 ? -1 : options.release_step;
+  if (options.correction == plan::Correction::on && columns != 11)
+    throw ImportError("--correction on: " + name +
+                      " has no px,py,pz columns: the correction follows the predicted palm");
+  p->correction = options.correction;
   p->target = options.target ? *options.target : p->predicted_palm[p->steps - 1];
   p->model_fingerprint = 0;
   // Check it exactly as lancio-rt will parse it.
@@ -208,7 +219,7 @@ std::vector<std::uint8_t> serialize_plan(const plan::Plan& plan) {
 nlohmann::json plan_json(const plan::Plan& p, bool full) {
   nlohmann::json j;
   j["kind"] = "plan";
-  j["version"] = plan::kVersion;
+  j["version"] = p.format_version();
   j["steps"] = p.steps;
   j["dt_s"] = p.dt_us / 1e6;
   j["duration_s"] = p.steps * p.dt_us / 1e6;
@@ -221,6 +232,10 @@ nlohmann::json plan_json(const plan::Plan& p, bool full) {
                             ? nlohmann::json(p.release_step - std::llround(static_cast<double>(p.hand_open_lead_us) / p.dt_us))
                             : nlohmann::json(nullptr);
   j["model_fingerprint"] = p.model_fingerprint ? nlohmann::json(hex64(p.model_fingerprint)) : nlohmann::json(nullptr);
+  j["correction"] = p.correction == plan::Correction::on    ? "on"
+                    : p.correction == plan::Correction::off ? "off"
+                                                            : "auto";
+  j["may_correct"] = p.may_correct();
   j["target"] = vec3(p.target);
   robot::PerArmJoint<double> max_abs{};
   std::array<double, 3> lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};

@@ -12,7 +12,8 @@
 // the importer records the SETUP point (robot::kSetupPalm, 0.1141, 0.5582, 0.2639 m) at every step and
 // model_fingerprint 0 ("no model"). Such a plan therefore passes the controller's predicted-trajectory
 // safety-zone check trivially: only the measured palm is supervised while it runs. Give px,py,pz to have the
-// prediction checked. Every row has 8 or 11 fields, all rows the same. Errors name FILE:LINE:COLUMN (1-based;
+// prediction checked (and for --correction on: lancio-rt then corrects the plan toward it when it runs with a
+// model). Every row has 8 or 11 fields, all rows the same. Errors name FILE:LINE:COLUMN (1-based;
 // the column is the first character of the field at fault) and the field.
 #include <array>
 #include <cstdint>
@@ -43,11 +44,16 @@ struct ImportOptions {
   double lead_s = robot::kHandOpenLeadS;                 // hand-open lead before the release step
   double dt_s = 0.01;                                    // plan step
   std::optional<std::array<double, 3>> target;           // default: the last predicted palm (or SETUP)
+  // Whether lancio-rt may correct the plan online (plan::Correction). automatic leaves an imported plan
+  // uncorrected (no model predicted it); on needs px,py,pz (the correction follows the predicted palm).
+  plan::Correction correction = plan::Correction::automatic;
   ImportOptions() { modes.fill(plan::JointMode::velocity); }
 };
 
 // "v,v,t,v,v,v,v" or "velocity,...,torque" (7 entries). Throws ImportError.
 robot::PerArmJoint<plan::JointMode> parse_modes(const std::string& text);
+// "auto" | "on" | "off". Throws ImportError.
+plan::Correction parse_correction(const std::string& text);
 // "x,y,z". Throws ImportError.
 std::array<double, 3> parse_vector3(const std::string& text, const std::string& what);
 
