@@ -91,6 +91,23 @@ inline const std::vector<RefusedConfig>& refused_configs() {
        "000000000011111111112222222222333333333344444444445555555555666666666677777777778888888888999"
        "99999990000000000.sock\"\n",
        "server.socket"},
+      {"compensation_gain_0", "[compensation]\ngain_per_s = 0\n", "compensation.gain_per_s"},
+      {"compensation_gain_above_half_per_tick", "[compensation]\ngain_per_s = 60\n",
+       "compensation.gain_per_s"},
+      {"compensation_beyond_velocity_limit",
+       "[compensation]\nmax_correction_deg_s = [20, 20, 20, 20, 150, 20, 20]\n",
+       "compensation.max_correction_deg_s[4]"},
+      {"compensation_max_0", "[compensation]\nmax_correction_deg_s = [20, 0, 20, 20, 20, 20, 20]\n",
+       "compensation.max_correction_deg_s[1]"},
+      {"compensation_deadband_negative", "[compensation]\ndeadband_mm = -1\n", "compensation.deadband_mm"},
+      {"compensation_damping_0", "[compensation]\ndamping_mm_per_deg = 0\n",
+       "compensation.damping_mm_per_deg"},
+      {"compensation_jacobian_steps_0", "[compensation]\njacobian_steps = 0\n",
+       "compensation.jacobian_steps"},
+      {"compensation_jacobian_steps_51", "[compensation]\njacobian_steps = 51\n",
+       "compensation.jacobian_steps"},
+      {"compensation_unknown_key", "[compensation]\ngain = 5\n", "compensation.gain"},
+      {"compensation_enabled_not_bool", "[compensation]\nenabled = \"yes\"\n", "compensation.enabled"},
       {"syntax_error", "[arm\nmax_velocity_deg_s = [\n", ""},
   };
   return cases;
@@ -113,6 +130,9 @@ inline const std::vector<AcceptedConfig>& accepted_configs() {
       {"priority_1", "[realtime]\npriority = 1\n"},
       {"fastest_arm", "[arm]\nmax_velocity_deg_s = [670, 670, 670, 670, 670, 670, 670]\n"},
       {"lockstep_15_char_interface", "[bus]\ncan = \"vcan01234567890\"\nmode = \"lockstep\"\n"},
+      {"compensation_tuned",
+       "[compensation]\nenabled = false\ngain_per_s = 50\ndeadband_mm = 0\n"
+       "max_correction_deg_s = [200, 200, 200, 200, 100, 100, 100]\njacobian_steps = 50\n"},
   };
   return cases;
 }

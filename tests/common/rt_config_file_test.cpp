@@ -44,6 +44,12 @@ TEST(RtConfigFile, TheExampleIsTheDefaults) {
   EXPECT_EQ(c.discovery_timeout_ms, d.discovery_timeout_ms);
   EXPECT_EQ(c.discovery_tries, d.discovery_tries);
   EXPECT_EQ(c.check_board_types, d.check_board_types);
+  EXPECT_EQ(c.compensation.enabled, d.compensation.enabled);
+  EXPECT_EQ(c.compensation.gain_per_s, d.compensation.gain_per_s);
+  EXPECT_EQ(c.compensation.max_correction_deg_s, d.compensation.max_correction_deg_s);
+  EXPECT_DOUBLE_EQ(c.compensation.deadband_m, d.compensation.deadband_m);
+  EXPECT_DOUBLE_EQ(c.compensation.damping_m_per_deg, d.compensation.damping_m_per_deg);
+  EXPECT_EQ(c.compensation.jacobian_steps, d.compensation.jacobian_steps);
   const RtConfigFile defaults;
   EXPECT_EQ(f.bus.can, defaults.bus.can);
   EXPECT_EQ(f.bus.mode, defaults.bus.mode);
@@ -82,6 +88,22 @@ TEST(RtConfigFile, ReadsValuesAndKeepsTheDefaultsOfMissingKeys) {
   EXPECT_EQ(f.controller.setup_deg, robot::kSetupDeg);
   EXPECT_EQ(f.controller.soft_min_deg, robot::kSoftMinDeg);
   EXPECT_EQ(f.bus.mode, "realtime");
+  EXPECT_TRUE(f.controller.compensation.enabled);  // the table left out: its defaults
+}
+
+TEST(RtConfigFile, ReadsTheCompensationInTheFilesUnits) {
+  test::ConfigDir dir("compensation");
+  const auto path = dir.write("values",
+                              "[compensation]\nenabled = false\ngain_per_s = 4\ndeadband_mm = 1.5\n"
+                              "damping_mm_per_deg = 2\njacobian_steps = 5\n"
+                              "max_correction_deg_s = [10, 11, 12, 13, 14, 15, 16]\n");
+  const rt::CompensationConfig k = load(path).controller.compensation;
+  EXPECT_FALSE(k.enabled);
+  EXPECT_EQ(k.gain_per_s, 4);
+  EXPECT_DOUBLE_EQ(k.deadband_m, 0.0015);
+  EXPECT_DOUBLE_EQ(k.damping_m_per_deg, 0.002);
+  EXPECT_EQ(k.jacobian_steps, 5);
+  EXPECT_EQ(k.max_correction_deg_s, (robot::PerArmJoint<double>{10, 11, 12, 13, 14, 15, 16}));
 }
 
 // Each bad file is refused by load() with a ConfigError naming exactly the key (and the file).

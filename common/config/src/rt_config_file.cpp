@@ -125,13 +125,14 @@ class Table {
 };
 
 void read_tables(const toml::table& root, RtConfigFile& c) {
-  static constexpr std::array<std::string_view, 9> kTables = {
-      "bus", "server", "telemetry", "realtime", "arm", "hand", "safety", "setup", "discovery"};
+  static constexpr std::array<std::string_view, 10> kTables = {
+      "bus",  "server", "telemetry", "realtime",  "arm",
+      "hand", "safety", "setup",     "discovery", "compensation"};
   for (const auto& [k, v] : root) {
     if (std::find(kTables.begin(), kTables.end(), k.str()) == kTables.end())
       refuse(std::string(k.str()),
              "unknown table or key (the tables: bus, server, telemetry, realtime, arm, hand, "
-             "safety, setup, discovery)");
+             "safety, setup, discovery, compensation)");
     if (!v.is_table()) refuse(std::string(k.str()), "must be a table ([" + std::string(k.str()) + "])");
   }
   auto table = [&](const char* name) -> const toml::table* { return root.get_as<toml::table>(name); };
@@ -232,6 +233,21 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
     s.read_int("tries", r.discovery_tries);
     s.read("check_board_types", r.check_board_types);
     s.read_int("listen_ms", r.foreign_master_listen_ms);
+  }
+  if (const auto* t = table("compensation")) {
+    const Table s(*t, "compensation");
+    s.only({"enabled", "gain_per_s", "max_correction_deg_s", "deadband_mm", "damping_mm_per_deg",
+            "jacobian_steps"});
+    rt::CompensationConfig& k = r.compensation;
+    s.read("enabled", k.enabled);
+    s.read("gain_per_s", k.gain_per_s);
+    s.read("max_correction_deg_s", k.max_correction_deg_s);
+    double deadband_mm = k.deadband_m * 1e3, damping_mm = k.damping_m_per_deg * 1e3;
+    s.read("deadband_mm", deadband_mm);
+    s.read("damping_mm_per_deg", damping_mm);
+    k.deadband_m = deadband_mm * 1e-3;
+    k.damping_m_per_deg = damping_mm * 1e-3;
+    s.read_int("jacobian_steps", k.jacobian_steps);
   }
   c.sync_tick();
 }
@@ -436,6 +452,31 @@ void check_setup(const rt::RtConfig& r) {
   at_least("discovery.tries", r.discovery_tries, 1);
 }
 
+void check_compensation(const rt::RtConfig& r) {
+  const rt::CompensationConfig& k = r.compensation;
+  // The error shrinks by gain x dt per tick: at 1 / dt it would be corrected in one tick, beyond that
+  // overshoot.
+  const double max_gain = 0.5e6 / r.dt_us;
+  if (!(k.gain_per_s > 0 && k.gain_per_s <= max_gain))
+    refuse("compensation.gain_per_s", num(k.gain_per_s) + " 1/s: must be within (0, " + num(max_gain) +
+                                          "] (half the error per tick at most)");
+  for (std::size_t j = 0; j < robot::kArmJoints; ++j)
+    if (!(k.max_correction_deg_s[j] > 0 && k.max_correction_deg_s[j] <= r.max_velocity_deg_s[j]))
+      refuse(indexed("compensation.max_correction_deg_s", j),
+             num(k.max_correction_deg_s[j]) + " deg/s: must be within (0, arm.max_velocity_deg_s[" +
+                 std::to_string(j) + "] = " + num(r.max_velocity_deg_s[j]) + "] (joint " + std::to_string(j) +
+                 ", " + std::string(robot::kArmJointNames[j]) + ")");
+  if (!(k.deadband_m >= 0 && k.deadband_m <= 0.05))
+    refuse("compensation.deadband_mm", num(k.deadband_m * 1e3) + " mm: must be within 0..50 mm");
+  if (!(k.damping_m_per_deg > 0 && k.damping_m_per_deg <= 0.1))
+    refuse("compensation.damping_mm_per_deg",
+           num(k.damping_m_per_deg * 1e3) + " mm/deg: must be within (0, 100]");
+  if (k.jacobian_steps < 1 || k.jacobian_steps > rt::kMaxJacobianSteps)
+    refuse("compensation.jacobian_steps", std::to_string(k.jacobian_steps) + ": must be within 1.." +
+                                              std::to_string(rt::kMaxJacobianSteps) +
+                                              " (each step costs 8 model steps per tick)");
+}
+
 }  // namespace
 
 ConfigError::ConfigError(std::string file, std::string key, std::string reason)
@@ -484,6 +525,7 @@ void validate(const RtConfigFile& c) {
   check_arm(c.controller);
   check_hand(c.controller);
   check_setup(c.controller);
+  check_compensation(c.controller);  // after the arm: the correction stays within its velocity limits
 }
 
 RtConfigFile load(const std::string& path) {

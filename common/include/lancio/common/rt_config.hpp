@@ -11,6 +11,33 @@
 
 namespace lancio::rt {
 
+inline constexpr int kMaxJacobianSteps =
+    50;  // [compensation] jacobian_steps at most (bounds the tick's cost)
+
+// Online error compensation ([compensation], firmware/README.md "Error compensation"): while a plan that may
+// be corrected runs with its model in the loop, each tick lancio-rt adds to the velocity commands a damped
+// least-squares resolved-rate correction of the palm error (the plan's predicted palm - the tracker's),
+// through the model's input Jacobian. Defaults measured on lancio-sim (docs/performance.md, "Error
+// compensation").
+struct CompensationConfig {
+  bool enabled = true;  // false: no plan is corrected, whatever it says
+  // The share of the palm error corrected per second (1/s): the error decays as exp(-gain t) where the
+  // model's Jacobian is right.
+  double gain_per_s = 10;
+  // The largest correction per arm joint (deg/s); the corrected command also stays within max_velocity_deg_s.
+  robot::PerArmJoint<double> max_correction_deg_s = {20, 20, 20, 20, 20, 20, 20};
+  // Palm errors up to this are not corrected, larger ones by what exceeds it (m; the file says mm).
+  double deadband_m = 0.0005;
+  // The damping of the least squares (m of palm per deg; the file says mm/deg): directions in which the
+  // model's palm moves much less than this per degree get little correction, so a near-singular Jacobian
+  // cannot ask for large joint speeds.
+  double damping_m_per_deg = 0.001;
+  // The Jacobian is the palm's response jacobian_steps ahead to a command change held that long (the boards'
+  // velocity ramp and the joints' lag are inside it), per degree of commanded joint motion. Bounds the tick's
+  // cost: (1 + velocity joints) x jacobian_steps model steps.
+  int jacobian_steps = 10;
+};
+
 struct RtConfig {
   std::uint32_t dt_us = 10000;  // the control tick (= plan and model step)
 
@@ -78,6 +105,8 @@ struct RtConfig {
   // again (the SET_CONTROL_MODE was lost); so is a setup POSITION_MOVE to a joint that has not moved for as
   // long.
   int resend_after_ticks = 30;
+
+  CompensationConfig compensation;
 
   int steps_for(double seconds) const { return static_cast<int>(seconds * 1e6 / dt_us + 0.5); }
 
