@@ -27,6 +27,7 @@ inline std::atomic<long> mallocs{0};
 #include "inference_reference.hpp"
 #include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
+#include "linear_model.hpp"
 
 // ---- Allocation hooks -------------------------------------------------------------------------------------
 // operator new (all forms this binary uses) is replaced and counted; under glibc without a sanitizer, malloc
@@ -417,6 +418,114 @@ TEST(Predictor, RunsEitherKindBitForBitLikeItsKernel) {
   EXPECT_TRUE(std::isfinite(p.step(s.u[0])[0]));
 }
 
+// ---- the input Jacobian (online error compensation)
+// -----------------------------------------------------------
+
+TEST(Jacobian, OfALinearArmModelIsItsMatrix) {
+  Model m;
+  const auto a = test::arm_palm_per_deg();
+  test::make_linear_model(m, a);
+  Predictor p;
+  ASSERT_TRUE(p.configure(m).ok());
+  p.reset(kSetup, Command{});
+  const Sequence s = random_sequence(30, 51);
+  for (int k = 0; k < 20; ++k) (void)p.step(s.u[k]);  // anywhere along a plan: the arm is linear
+  std::array<bool, kInputs> all;
+  all.fill(true);
+  PalmJacobian j;
+  ASSERT_TRUE(p.jacobian(std::span<const Command>(s.u.data() + 20, 10), all, 1.0, 0.01, j));
+  for (int r = 0; r < 3; ++r)
+    // Linear to 2e-4: the model's tanh of the command integral over 1000 deg, a few degrees along this
+    // sequence.
+    for (int c = 0; c < kInputs; ++c)
+      EXPECT_NEAR(j[r][c], a[r][c], 2e-4 * std::fabs(a[r][c]) + 1e-9) << r << "," << c;
+}
+
+// One step of a NARX (no command integral): d y(t+1) / d u(t) = W2 diag(1 - h^2) W1[:, u(t)], in physical
+// units.
+TEST(Jacobian, OneStepOfANarxIsItsAnalyticDerivative) {
+  const auto m = random_narx(20, 2, 2, 52);
+  Predictor p;
+  ASSERT_TRUE(p.configure(*m).ok());
+  const Sequence s = random_sequence(12, 53);
+  p.reset(kSetup, s.u[0]);
+  for (int k = 0; k < 10; ++k) (void)p.step(s.u[k], s.y[k]);
+  // The regressor the next (closed-loop) step sees, newest first: y(t) (the last prediction), y(t-1) (the
+  // last measurement), u(t) (the probed command), u(t-1).
+  NarxKernel<> probe;
+  ASSERT_TRUE(probe.configure(*m).ok());
+  probe.reset(kSetup, s.u[0]);
+  Palm y_now{};
+  for (int k = 0; k < 10; ++k) y_now = probe.step(s.u[k], s.y[k]);
+  const Command& u_next = s.u[10];
+  Eigen::VectorXd r(m->narx().regressors);
+  int i = 0;
+  const Palm* outputs[] = {&y_now, &s.y[9]};
+  for (const Palm* y : outputs)
+    for (int a = 0; a < 3; ++a) r[i++] = ((*y)[a] - m->output_norm.offset[a]) / m->output_norm.scale[a];
+  const Command* inputs[] = {&u_next, &s.u[9]};
+  for (const Command* u : inputs)
+    for (int j = 0; j < kInputs; ++j) r[i++] = ((*u)[j] - m->input_norm.offset[j]) / m->input_norm.scale[j];
+  const NarxWeights w = narx_weights(static_cast<const Model&>(*m));
+  const Eigen::VectorXd h = (w.w1 * r + w.b1).array().tanh().matrix();
+  const Eigen::MatrixXd dy_dun =
+      w.w2 * (1.0 - h.array().square()).matrix().asDiagonal() * w.w1.middleCols(6, kInputs);
+  std::array<bool, kInputs> all;
+  all.fill(true);
+  PalmJacobian j;
+  const double dt = 0.01, delta = 1e-4;
+  ASSERT_TRUE(p.jacobian(std::span<const Command>(&u_next, 1), all, delta, dt, j));
+  for (int a = 0; a < 3; ++a)
+    for (int c = 0; c < kInputs; ++c) {
+      const double analytic = dy_dun(a, c) * m->output_norm.scale[a] / m->input_norm.scale[c] / dt;
+      EXPECT_NEAR(j[a][c], analytic, 1e-3 * std::fabs(analytic) + 1e-9) << a << "," << c;
+    }
+}
+
+TEST(Jacobian, LeavesThePredictorsStateAndSkipsUnprobedJoints) {
+  for (const auto& m : {random_narx(20, 2, 2, 54), random_lstm(41, 55)}) {
+    Predictor p, twin;
+    ASSERT_TRUE(p.configure(*m).ok());
+    ASSERT_TRUE(twin.configure(*m).ok());
+    const Sequence s = random_sequence(40, 56);
+    p.reset(kSetup, s.u[0]);
+    twin.reset(kSetup, s.u[0]);
+    for (int k = 0; k < 20; ++k) EXPECT_EQ(p.step(s.u[k]), twin.step(s.u[k]));
+    std::array<bool, kInputs> probe{};
+    probe[1] = probe[3] = true;
+    PalmJacobian j;
+    ASSERT_TRUE(p.jacobian(std::span<const Command>(s.u.data() + 20, 10), probe, 1.0, 0.01, j));
+    double probed = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int c = 0; c < kInputs; ++c) {
+        if (c == 1 || c == 3)
+          probed += std::fabs(j[a][c]);
+        else
+          EXPECT_EQ(j[a][c], 0.0);
+      }
+    EXPECT_GT(probed, 0.0);
+    for (int k = 20; k < 40; ++k) EXPECT_EQ(p.step(s.u[k]), twin.step(s.u[k]));  // bit for bit: untouched
+  }
+}
+
+TEST(Jacobian, RefusesWhatItCannotCompute) {
+  Predictor p;
+  std::array<bool, kInputs> all;
+  all.fill(true);
+  const Command u{};
+  PalmJacobian j;
+  j[0][0] = 5;
+  EXPECT_FALSE(p.jacobian(std::span<const Command>(&u, 1), all, 1.0, 0.01, j));  // no model bound
+  EXPECT_EQ(j[0][0], 0.0);
+  const auto m = random_narx(20, 2, 2, 57);
+  ASSERT_TRUE(p.configure(*m).ok());
+  p.reset(kSetup, u);
+  EXPECT_FALSE(p.jacobian(std::span<const Command>(), all, 1.0, 0.01, j));
+  EXPECT_FALSE(p.jacobian(std::span<const Command>(&u, 1), all, 0.0, 0.01, j));
+  EXPECT_FALSE(p.jacobian(std::span<const Command>(&u, 1), all, 1.0, 0.0, j));
+  EXPECT_TRUE(p.jacobian(std::span<const Command>(&u, 1), all, 1.0, 0.01, j));
+}
+
 TEST(Allocations, TheHooksSeeAllocations) {
   // Positive controls: each detector notices an allocation in the window.
   {
@@ -438,7 +547,7 @@ TEST(Allocations, TheHooksSeeAllocations) {
   }
 }
 
-TEST(Allocations, ConfigureResetAndStepNeverAllocate) {
+TEST(Allocations, ConfigureResetStepAndJacobianNeverAllocate) {
   const Sequence s = random_sequence(kSteps, 41);
   const auto narx = random_narx(64, 8, 8, 42);
   const auto small = random_narx(20, 2, 2, 43);
@@ -462,11 +571,20 @@ TEST(Allocations, ConfigureResetAndStepNeverAllocate) {
     sink += nk.step(s.u[k])[0] + nk.step(s.u[k], s.y[k])[1] + nk_small.step(s.u[k])[2];
     sink += lk.step(s.u[k])[0] + lk41.step(s.u[k])[1] + p.step(s.u[k], s.y[k])[2];
   }
+  std::array<bool, kInputs> all;
+  all.fill(true);
+  PalmJacobian j;
+  bool jacobians = p.jacobian(std::span<const Command>(s.u.data(), 50), all, 1.0, 0.01, j);  // LSTM-128
+  sink += j[1][2];
   const bool reconfigured = p.configure(*narx).ok();
   p.reset(kSetup, s.u[0]);
   for (int k = 0; k < kSteps; ++k) sink += p.step(s.u[k])[0];
+  jacobians =
+      jacobians && p.jacobian(std::span<const Command>(s.u.data(), 50), all, 1.0, 0.01, j);  // NARX max
+  sink += j[2][6];
   const Allocations a = w.stop();
   EXPECT_TRUE(configured && reconfigured);
+  EXPECT_TRUE(jacobians);
   EXPECT_TRUE(std::isfinite(sink));
   EXPECT_EQ(a.news, 0);
   EXPECT_EQ(a.mallocs, 0);

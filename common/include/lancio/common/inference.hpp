@@ -14,6 +14,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <span>
 
 #include "lancio/common/error.hpp"
 #include "lancio/common/model.hpp"
@@ -22,6 +23,9 @@ namespace lancio::model {
 
 using Command = std::array<double, kInputs>;  // deg/s or Nm per arm joint
 using Palm = std::array<double, kOutputs>;    // m, world frame
+// jacobian[a][j]: palm coordinate a (m) per unit of joint j's command integrated over time (deg for a
+// velocity joint: m per degree of commanded joint motion).
+using PalmJacobian = std::array<std::array<double, kInputs>, kOutputs>;
 
 namespace detail {
 inline Palm nan_palm() {
@@ -262,7 +266,53 @@ class Predictor {
     return kind_ == Kind::lstm ? lstm_.step(u) : narx_.step(u, y_now);
   }
 
+  // The model's input Jacobian at its current state, by finite differences over copies of the bound kernel
+  // (its own state does not change): the palm after the `upcoming` commands, closed loop, and again with
+  // joint j's command raised by `delta` in every one of them, for each joint with probe[j];
+  // jacobian[a][j] = (y_j[a] - y[a]) / (delta * upcoming.size() * dt_s). Columns of joints not probed are
+  // zero. Holding the change over several steps measures what a sustained command change does to the palm,
+  // the boards' velocity ramp and the joints' lag included, rather than one step's share of it. Returns false
+  // (and zeroes `jacobian`) when no model is bound, upcoming is empty, delta or dt_s is not positive, or a
+  // result is not finite. Costs (1 + probed joints) x upcoming.size() kernel steps. Real-time safe: no
+  // allocation (the copies are on the stack: at most 6 KB).
+  bool jacobian(std::span<const Command> upcoming, const std::array<bool, kInputs>& probe, double delta,
+                double dt_s, PalmJacobian& jacobian) const {
+    for (auto& row : jacobian) row.fill(0.0);
+    if (upcoming.empty() || !(delta > 0) || !(dt_s > 0)) return false;
+    if (kind_ == Kind::lstm) return jacobian_of(lstm_, upcoming, probe, delta, dt_s, jacobian);
+    return jacobian_of(narx_, upcoming, probe, delta, dt_s, jacobian);
+  }
+
  private:
+  template <typename Kernel>
+  static bool jacobian_of(const Kernel& bound, std::span<const Command> upcoming,
+                          const std::array<bool, kInputs>& probe, double delta, double dt_s,
+                          PalmJacobian& jacobian) {
+    if (!bound.configured()) return false;
+    Kernel run = bound;
+    Palm nominal{};
+    for (const Command& u : upcoming) nominal = run.step(u);
+    const double per = 1.0 / (delta * static_cast<double>(upcoming.size()) * dt_s);
+    bool finite = true;
+    for (int j = 0; j < kInputs; ++j) {
+      if (!probe[j]) continue;
+      run = bound;
+      Palm y{};
+      for (const Command& u : upcoming) {
+        Command v = u;
+        v[j] += delta;
+        y = run.step(v);
+      }
+      for (int a = 0; a < kOutputs; ++a) {
+        jacobian[a][j] = (y[a] - nominal[a]) * per;
+        finite = finite && std::isfinite(jacobian[a][j]);
+      }
+    }
+    if (!finite)
+      for (auto& row : jacobian) row.fill(0.0);
+    return finite;
+  }
+
   Kind kind_ = Kind::narx;
   NarxKernel<> narx_;
   LstmKernel<> lstm_;
