@@ -1,6 +1,6 @@
-# Tests of firmware/core (rt_core), firmware/telemetry (rt_telemetry); fake bus + fake clock, no CAN needed.
+# Tests of firmware/core (rt_core: the controller, the online error compensation), firmware/telemetry (rt_telemetry); fake bus + fake clock, no CAN needed.
 if(TARGET lancio_rt_core)
-  add_executable(rt_core_test controller_test.cpp)
+  add_executable(rt_core_test controller_test.cpp compensation_test.cpp)
   target_link_libraries(rt_core_test PRIVATE lancio::rt_core GTest::gtest_main)
   gtest_discover_tests(rt_core_test)
 

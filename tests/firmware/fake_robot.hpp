@@ -81,6 +81,13 @@ class FakeRobot final : public can::Bus {
       s.can_status = can_status_;
       push(can::encode(s));
     }
+    if (palm_from_joints_) {
+      for (int a = 0; a < 3; ++a) {
+        palm_[a] = robot::kSetupPalm[a] + palm_offset_[a];
+        for (int j = 0; j < robot::kArmJoints; ++j)
+          palm_[a] += palm_per_deg_[a][j] * (q_[j] - robot::kSetupDeg[j]);
+      }
+    }
     if (tracker_on_) {
       can::PalmFrame pf{can::palm_units(palm_[0]), can::palm_units(palm_[1]), can::palm_units(palm_[2]), seq_++};
       push(can::encode(pf));
@@ -137,6 +144,10 @@ class FakeRobot final : public can::Bus {
   std::array<can::BoardType, 8> types_{can::BoardType::bll, can::BoardType::bll, can::BoardType::dc4, can::BoardType::dc4,
                                        can::BoardType::dc4, can::BoardType::dc4, can::BoardType::dc4, can::BoardType::dc4};
   std::array<double, 3> palm_{};
+  // A linear arm: when on, step() puts the palm at SETUP + palm_offset_ + palm_per_deg_ (q - setup posture).
+  bool palm_from_joints_ = false;
+  std::array<std::array<double, robot::kArmJoints>, 3> palm_per_deg_{};
+  std::array<double, 3> palm_offset_{};
   bool tracker_on_ = true;
   bool frozen_ = false;
   bool report_mode_override_ = false;

@@ -1,8 +1,9 @@
 // Zero allocations in the loop: counting hooks on operator new / malloc (this thread, while armed) and
 // Eigen's EIGEN_RUNTIME_NO_MALLOC (rt_core defines it publicly), across >= 10 000 ticks that include uploads
 // through the mailbox, a plan with a model and a release (hand-open), telemetry, faults and resets, aborts by
-// the abort path, implausible readings (dropped), a foreign master's frame, and a lost mode switch sent
-// again.
+// the abort path, implausible readings (dropped), a foreign master's frame, a lost mode switch sent again,
+// and every other run corrected online (the model's Jacobian and the damped least squares each tick) on an
+// arm whose palm is off the plan's.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -84,17 +85,28 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   test::make_constant_model(*m, robot::kSetupPalm);
   auto p = std::make_unique<plan::Plan>(test::make_plan(400, 300));
   p->model_fingerprint = model::fingerprint(*m);
-  std::size_t records = 0, hand_opens = 0, faults = 0, runs = 0, aborts = 0;
+  // The corrected runs: a linear-arm model and the same commands, its predicted palm the model's, correction
+  // on (a throw is corrected only when its plan says so); the fake arm's palm is 3 mm off.
+  auto linear = std::make_unique<model::Model>();
+  test::make_linear_model(*linear, test::arm_palm_per_deg());
+  auto corrected = std::make_unique<plan::Plan>(*p);
+  test::predict_plan(*corrected, *linear);
+  corrected->correction = plan::Correction::on;
+  rig.robot->palm_per_deg_ = test::arm_palm_per_deg();
+  rig.robot->palm_offset_ = {0.003, -0.002, 0.001};
+  std::size_t records = 0, hand_opens = 0, faults = 0, runs = 0, aborts = 0, corrections = 0;
   rt::TelemetryRecord r;
   t_allocs = 0;
   {
     Armed armed;
     for (int round = 0; round < 60 && rig.c->ticks() < 14000; ++round) {  // each run also closes the hand
       // Upload through the mailbox (the loop validates, configures the predictor and swaps: no allocation).
+      const bool correct = round % 2 == 1;
+      rig.robot->palm_from_joints_ = correct;
       rt::LoadedPlan* slot = rig.store->acquire_staged();
       ASSERT_NE(slot, nullptr);
-      slot->plan = *p;
-      slot->model = *m;
+      slot->plan = correct ? *corrected : *p;
+      slot->model = correct ? *linear : *m;
       slot->has_model = true;
       ASSERT_TRUE(rig.mailbox->post({rt::RequestType::upload, 1}));
       (void)rig.c->tick(rig.now);
@@ -134,6 +146,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
           ++records;
           if (r.flags & rt::telemetry_flags::hand_open_sent) ++hand_opens;
           if (r.flags & rt::telemetry_flags::fault_latched) ++faults;
+          if ((r.flags & rt::telemetry_flags::corrected) && r.correction[0] != 0) ++corrections;
         }
       }
       if (rig.c->state() == rt::State::fault) {
@@ -155,6 +168,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   EXPECT_GE(faults, 5u);
   EXPECT_GE(runs, 25u);
   EXPECT_GE(aborts, 4u);
+  EXPECT_GE(corrections, 1000u);  // steps that went out with a non-zero correction
   EXPECT_EQ(rig.telemetry->dropped(), 0u);
   const auto& counts = rig.c->boards().plausibility();
   EXPECT_GE(counts.implausible_joint, 10u);

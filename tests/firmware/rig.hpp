@@ -5,7 +5,9 @@
 #include <cmath>
 #include <memory>
 
+#include "../common/linear_model.hpp"
 #include "fake_robot.hpp"
+#include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
 #include "lancio/common/robot.hpp"
@@ -36,6 +38,16 @@ inline void make_constant_model(model::Model& m, std::array<double, 3> palm) {
   m.input_delays = 1;
   m.dt_us = 10000;
   m.output_norm.offset = palm;
+}
+
+// Commands whose palm prediction (from `m`, closed loop from the setup palm, as lancio-rt runs it) fills the
+// plan's predicted_palm; the plan names the model.
+inline void predict_plan(plan::Plan& p, const model::Model& m) {
+  model::Predictor pred;
+  EXPECT_TRUE(pred.configure(m).ok());
+  pred.reset(robot::kSetupPalm, model::Command{});
+  for (int k = 0; k < p.steps; ++k) p.predicted_palm[k] = pred.step(p.commands[k]);
+  p.model_fingerprint = model::fingerprint(m);
 }
 
 struct Rig {

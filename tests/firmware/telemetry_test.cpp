@@ -84,6 +84,67 @@ TEST(TelemetryWriter, BinaryCsvAndSubscriber) {
   EXPECT_THROW(rt::read_telemetry_file(csv2), std::runtime_error);
 }
 
+TEST(TelemetryFile, RecordsTheCorrectionAndExportsIt) {
+  auto ring = std::make_unique<rt::TelemetryRing>();
+  const std::string bin = ::testing::TempDir() + "/tel-corr.bin",
+                    csv = ::testing::TempDir() + "/tel-corr.csv";
+  {
+    rt::TelemetryWriter w(*ring);
+    w.start({bin, "", 1});
+    rt::TelemetryRecord r;
+    r.tick = 5;
+    r.flags = rt::telemetry_flags::corrected;
+    r.correction = {1.5, -2.25, 0, 0, 0, 0, 0.125};
+    ASSERT_TRUE(ring->push(r));
+    w.stop();
+  }
+  const auto back = rt::read_telemetry_file(bin);
+  ASSERT_EQ(back.size(), 1u);
+  EXPECT_EQ(back[0].correction, (robot::PerArmJoint<double>{1.5, -2.25, 0, 0, 0, 0, 0.125}));
+  EXPECT_EQ(rt::export_csv(bin, csv), 1u);
+  std::ifstream in(csv);
+  std::string header, line;
+  std::getline(in, header);
+  std::getline(in, line);
+  // The correction columns come last: a reader of the older columns by position still finds them where they
+  // were.
+  EXPECT_NE(header.find(",ball_z,corr0,corr1,corr2,corr3,corr4,corr5,corr6"), std::string::npos) << header;
+  EXPECT_NE(line.find(",1.5,-2.25,0,0,0,0,0.125"), std::string::npos) << line;
+}
+
+// A file written before the correction existed (version 1, 240-byte records) still reads, correction NaN.
+TEST(TelemetryFile, ReadsVersionOneFiles) {
+  const std::string bin = ::testing::TempDir() + "/tel-v1.bin";
+  {
+    std::ofstream f(bin, std::ios::binary);
+    const unsigned char header[16] = {'L', 'N', 'C', 'T', 1, 0, 240, 0};
+    f.write(reinterpret_cast<const char*>(header), 16);
+    for (int i = 0; i < 3; ++i) {
+      rt::TelemetryRecord r;
+      r.tick = 100 + static_cast<std::uint64_t>(i);
+      r.plan_step = i;
+      r.ball = {1, 2, 3.5};
+      f.write(reinterpret_cast<const char*>(&r), rt::kTelemetryRecordBytesV1);
+    }
+    f.write("torn", 4);
+  }
+  const auto back = rt::read_telemetry_file(bin);
+  ASSERT_EQ(back.size(), 3u);
+  EXPECT_EQ(back[2].tick, 102u);
+  EXPECT_EQ(back[2].plan_step, 2);
+  EXPECT_EQ(back[2].ball[2], 3.5);
+  for (double c : back[1].correction) EXPECT_TRUE(std::isnan(c));
+  // A version-1 header with version 2's record size (or the reverse) is refused.
+  {
+    std::fstream f(bin, std::ios::binary | std::ios::in | std::ios::out);
+    f.seekp(6);
+    const unsigned char size[2] = {static_cast<unsigned char>(sizeof(rt::TelemetryRecord) & 0xFF),
+                                   static_cast<unsigned char>(sizeof(rt::TelemetryRecord) >> 8)};
+    f.write(reinterpret_cast<const char*>(size), 2);
+  }
+  EXPECT_THROW(rt::read_telemetry_file(bin), std::runtime_error);
+}
+
 TEST(CanLog, WritesCandumpLines) {
   auto ring = std::make_unique<rt::CanLogRing>();
   const std::string path = ::testing::TempDir() + "/can.log";

@@ -19,6 +19,7 @@ void Controller::configure(const RtConfig& config) {
   boards_.configure(config);
   supervisor_.configure(config);
   executor_.configure(config);
+  compensator_.configure(config);
   modes_.fill(plan::JointMode::velocity);
 }
 
@@ -89,6 +90,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
 
   // 4. execute, 5. infer (with the command and prediction checks before anything goes out)
   ExecStep step;
+  CorrectionStep correction;
   std::array<double, 3> new_model_palm{kNaN, kNaN, kNaN};
   bool new_model_valid = false;
   if (!supervisor_.faulted()) {
@@ -143,6 +145,8 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       }
       if (step.step >= 0 && !supervisor_.faulted()) {
         const plan::Plan& p = plans_.active().plan;
+        // The corrected commands are what the supervisor checks, the model steps on and the boards get.
+        if (compensating_) correction = compensate(step.step, step.commands);
         (void)supervisor_.check_commands(step.commands, p.modes, tick_);
         (void)supervisor_.check_predicted(p.predicted_palm[step.step], "plan", tick_);
         if (predictor_ready_) {
@@ -155,6 +159,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
         if (!supervisor_.faulted()) {
           executor_.emit(step, tx_);
           last_commands_ = step.commands;
+          last_correction_ = correction;
           if (step.hand_open) hand_opened_ = true;
         }
       } else if (step.done) {
@@ -181,7 +186,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   const Status sent = transmit();
 
   // 7. record
-  record(now_ns, overrun, step, latched_now);
+  record(now_ns, overrun, step, correction, latched_now);
   if (step.step >= 0 && !supervisor_.faulted()) {
     model_palm_ = new_model_palm;
     model_palm_valid_ = new_model_valid;
@@ -192,6 +197,22 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   }
   boards_.set_stamp_tick(tick_ + 1);
   return sent;
+}
+
+CorrectionStep Controller::compensate(int step, robot::PerArmJoint<double>& commands) const {
+  // The palm the tracker measured now is the one the plan predicted for the end of the previous step (the
+  // setup palm before the first). A stale reading (the tracker missed ticks) corrects nothing: the supervisor
+  // faults if the silence lasts.
+  const std::uint64_t age = tick_ >= boards_.last_palm_tick() ? tick_ - boards_.last_palm_tick() : 0;
+  if (!boards_.palm_valid() || age > 2) {
+    CorrectionStep none;
+    none.active = true;
+    for (double& e : none.error_m) e = kNaN;
+    return none;
+  }
+  const plan::Plan& p = plans_.active().plan;
+  const std::array<double, 3>& reference = step == 0 ? config_.setup_palm : p.predicted_palm[step - 1];
+  return compensator_.correct(p, step, predictor_, reference, boards_.palm(), commands);
 }
 
 Status Controller::transmit() {
@@ -229,7 +250,8 @@ Status Controller::transmit() {
   return {};
 }
 
-void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now) {
+void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
+                        const CorrectionStep& correction, bool latched_now) {
   if (telemetry_ == nullptr) return;
   TelemetryRecord r;
   r.tick = tick_;
@@ -249,6 +271,8 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (overrun) f |= telemetry_flags::overrun;
   if (latched_now) f |= telemetry_flags::fault_latched;
   if (sent) f |= telemetry_flags::commands_sent;
+  if (sent && correction.active) f |= telemetry_flags::corrected;
+  if (sent && correction.limited) f |= telemetry_flags::correction_limited;
   const PlausibilityCounts& pc = boards_.plausibility();
   const std::uint64_t dropped = pc.implausible_joint + pc.implausible_palm + pc.unconfirmed_status;
   if (dropped != dropped_recorded_) f |= telemetry_flags::reading_dropped;
@@ -257,6 +281,7 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
   for (int j = 0; j < robot::kArmJoints; ++j) {
     r.commands[j] = sent ? step.commands[j] : 0.0;
+    r.correction[j] = sent && correction.active ? correction.delta_deg_s[j] : kNaN;
     r.joint_deg[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
   }
   for (int a = 0; a < 3; ++a) {
@@ -300,6 +325,11 @@ Response Controller::handle_upload(const Request& request) {
       else
         respond_refused(r, "plan refused: %.*s: %.*s", static_cast<int>(pe.field.size()), pe.field.data(),
                         static_cast<int>(pe.reason.size()), pe.reason.data());
+    } else if (!staged.has_model && staged.plan.correction == plan::Correction::on) {
+      respond_refused(
+          r,
+          "plan refused: it asks for online correction (correction on), which runs through its model: "
+          "upload it with the model");
     } else if (staged.has_model && staged.model.dt_us != staged.plan.dt_us) {
       respond_refused(r, "plan refused: model step %u us differs from the plan's %u us", staged.model.dt_us, staged.plan.dt_us);
     } else if (staged.has_model && staged.plan.model_fingerprint != 0 &&
@@ -345,6 +375,9 @@ Response Controller::handle(const Request& request) {
         executor_.start_setup(&plans_.active().plan, boards_, tx_, tick_);
         (void)transmit();
         state_ = State::running;
+        compensating_ =
+            predictor_ready_ && config_.compensation.enabled && plans_.active().plan.may_correct();
+        last_correction_ = {};
         hand_opened_ = false;
         plan_done_tick_ = 0;
         model_palm_valid_ = plan_palm_valid_ = false;

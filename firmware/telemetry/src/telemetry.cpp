@@ -32,6 +32,7 @@ std::string telemetry_csv_header() {
   for (int j = 0; j < robot::kArmJoints; ++j) h += ",q" + std::to_string(j) + "_deg";
   for (const char* name : {"palm", "pred", "plan", "ball"})
     for (const char* a : {"x", "y", "z"}) h += std::string(",") + name + "_" + a;
+  for (int j = 0; j < robot::kArmJoints; ++j) h += ",corr" + std::to_string(j);
   return h;
 }
 
@@ -46,6 +47,7 @@ std::string telemetry_csv_line(const TelemetryRecord& r) {
   for (double v : r.predicted_palm) append_double(s, v);
   for (double v : r.plan_palm) append_double(s, v);
   for (double v : r.ball) append_double(s, v);
+  for (double v : r.correction) append_double(s, v);
   return s;
 }
 
@@ -61,15 +63,21 @@ std::vector<TelemetryRecord> read_telemetry_file(const std::string& path) {
     std::fclose(f);
     throw std::runtime_error("telemetry file " + path + ": bad magic (not a lancio-rt telemetry file)");
   }
-  if (get_u16(header + 4) != kTelemetryVersion || get_u16(header + 6) != sizeof(TelemetryRecord)) {
+  const std::uint16_t version = get_u16(header + 4), record_bytes = get_u16(header + 6);
+  const std::size_t want = version == 1 ? kTelemetryRecordBytesV1 : sizeof(TelemetryRecord);
+  if ((version != 1 && version != kTelemetryVersion) || record_bytes != want) {
     std::fclose(f);
-    throw std::runtime_error("telemetry file " + path + ": version " + std::to_string(get_u16(header + 4)) +
-                             " / record size " + std::to_string(get_u16(header + 6)) + " not supported (want " +
-                             std::to_string(kTelemetryVersion) + " / " + std::to_string(sizeof(TelemetryRecord)) + ")");
+    throw std::runtime_error(
+        "telemetry file " + path + ": version " + std::to_string(version) + " / record size " +
+        std::to_string(record_bytes) + " not supported (want 1 / " + std::to_string(kTelemetryRecordBytesV1) +
+        " or " + std::to_string(kTelemetryVersion) + " / " + std::to_string(sizeof(TelemetryRecord)) + ")");
   }
   std::vector<TelemetryRecord> out;
   TelemetryRecord r;
-  while (std::fread(&r, sizeof r, 1, f) == 1) out.push_back(r);  // a torn last record is dropped
+  // Version 1 records are version 2's without `correction` (NaN: not recorded). A torn last record is
+  // dropped.
+  r.correction.fill(std::nan(""));
+  while (std::fread(&r, want, 1, f) == 1) out.push_back(r);
   std::fclose(f);
   return out;
 }

@@ -20,6 +20,7 @@
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/can_log.hpp"
+#include "lancio/rt/compensator.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/plan_executor.hpp"
 #include "lancio/rt/supervisor.hpp"
@@ -66,6 +67,11 @@ class Controller {
   const Supervisor& supervisor() const { return supervisor_; }
   const BoardManager& boards() const { return boards_; }
   const PlanExecutor& executor() const { return executor_; }
+  // Whether the running (or last started) plan is corrected online (Compensator): the plan may be corrected,
+  // its model is in the loop and [compensation] is enabled.
+  bool compensating() const { return compensating_; }
+  // The correction of the last plan step sent.
+  const CorrectionStep& last_correction() const { return last_correction_; }
   std::uint64_t overruns() const { return overruns_; }
   bool hand_opened() const { return hand_opened_; }
   // Ticks whose plan ended (the tick the hold went out), 0 if none since the last start.
@@ -77,7 +83,10 @@ class Controller {
   Response handle_upload(const Request& request);
   void abort_plan();  // running: hold where the arm is (state holding); otherwise nothing
   Status transmit();
-  void record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now);
+  void record(std::int64_t now_ns, bool overrun, const ExecStep& step, const CorrectionStep& correction,
+              bool latched_now);
+  // The correction of plan step `step` (its commands in `commands`), when the plan is corrected.
+  CorrectionStep compensate(int step, robot::PerArmJoint<double>& commands) const;
   bool boards_streaming() const;
 
   can::Bus& bus_;
@@ -92,6 +101,9 @@ class Controller {
   PlanExecutor executor_;
   model::Predictor predictor_;
   bool predictor_ready_ = false;
+  Compensator compensator_;
+  bool compensating_ = false;
+  CorrectionStep last_correction_{};
   TxBuffer tx_;
 
   State state_ = State::boot;

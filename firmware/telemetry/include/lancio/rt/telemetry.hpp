@@ -1,11 +1,13 @@
 #pragma once
-// lancio-rt telemetry (firmware/README.md "telemetry/"): one TelemetryRecord per loop tick, pushed by the loop
-// into a TelemetryRing (SPSC, never blocks, drops counted), drained by one TelemetryWriter thread that fans out
-// to a binary file, a CSV file and at most one stream subscriber (the command server's telemetry stream).
+// lancio-rt telemetry (firmware/README.md "telemetry/"): one TelemetryRecord per loop tick, pushed by the
+// loop into a TelemetryRing (SPSC, never blocks, drops counted), drained by one TelemetryWriter thread that
+// fans out to a binary file, a CSV file and at most one stream subscriber (the command server's telemetry
+// stream).
 //
-// Binary file: a 16-byte header {"LNCT", version u16 = 1, record_bytes u16, 8 reserved bytes} then the records
-// as they are in memory (little-endian, the layout below; static_asserts pin it). read_telemetry_file() and
-// export_csv() read it back; `lancio-rt-telemetry FILE.bin OUT.csv` converts.
+// Binary file: a 16-byte header {"LNCT", version u16 = 2, record_bytes u16, 8 reserved bytes} then the
+// records as they are in memory (little-endian, the layout below; static_asserts pin it).
+// read_telemetry_file() and export_csv() read it back, and read version-1 files too (records of 240 bytes,
+// before `correction`: it reads as NaN); `lancio-rt-telemetry FILE.bin OUT.csv` converts.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -36,11 +38,13 @@ inline constexpr std::uint32_t fault_latched = 1u << 7;    // the fault latched 
 inline constexpr std::uint32_t commands_sent = 1u << 8;    // plan commands (not a hold/fault reaction) went out
 inline constexpr std::uint32_t reading_dropped =
     1u << 9;  // an implausible reading was dropped since the last record
+inline constexpr std::uint32_t corrected = 1u << 10;  // the plan step went out corrected (Compensator)
+inline constexpr std::uint32_t correction_limited = 1u << 11;  // the correction was cut by a limit
 }  // namespace telemetry_flags
 
 // One loop tick. Palms in m (world frame, Y up). predicted_palm and plan_palm are the predictions for the
 // measured_palm of the same record (the end of the previous plan step); commands are those sent this tick for
-// plan_step. Unknown values are NaN.
+// plan_step, correction included (the plan's own command is commands - correction). Unknown values are NaN.
 struct TelemetryRecord {
   std::uint64_t tick = 0;
   std::int64_t time_ns = 0;     // loop time (CLOCK_MONOTONIC in realtime, tick * dt in lockstep) since start
@@ -57,21 +61,28 @@ struct TelemetryRecord {
   std::array<double, 3> predicted_palm{}; // in-loop model
   std::array<double, 3> plan_palm{};      // the plan's predicted palm
   std::array<double, 3> ball{};           // BALL frame (HIL)
+  // Version 2: the online correction added to the plan's velocity commands (deg/s; 0 for torque joints and
+  // inside the deadband), NaN when the step was not corrected.
+  robot::PerArmJoint<double> correction{};
 };
 static_assert(std::is_trivially_copyable_v<TelemetryRecord>);
-static_assert(sizeof(TelemetryRecord) == 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3), "telemetry layout changed: bump the version");
+static_assert(sizeof(TelemetryRecord) == 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3 + 7),
+              "telemetry layout changed: bump the version");
+inline constexpr std::size_t kTelemetryRecordBytesV1 = 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3);  // up to `ball`
+static_assert(offsetof(TelemetryRecord, correction) == kTelemetryRecordBytesV1);
 
 inline constexpr std::size_t kTelemetryCapacity = 4096;  // 40 s at 10 ms: the writer has plenty of slack
 using TelemetryRing = SpscRing<TelemetryRecord, kTelemetryCapacity>;
 
-inline constexpr std::uint16_t kTelemetryVersion = 1;
+inline constexpr std::uint16_t kTelemetryVersion = 2;
 inline constexpr std::size_t kTelemetryHeaderBytes = 16;
 
 // The CSV header line (no newline) and one record as a CSV line (no newline). Not real-time.
 std::string telemetry_csv_header();
 std::string telemetry_csv_line(const TelemetryRecord& r);
 
-// Reads a binary telemetry file. Throws std::runtime_error naming the file and what is wrong. Not real-time.
+// Reads a binary telemetry file (version 1 or 2). Throws std::runtime_error naming the file and what is
+// wrong. Not real-time.
 std::vector<TelemetryRecord> read_telemetry_file(const std::string& path);
 // Converts a binary telemetry file to CSV. Throws std::runtime_error. Returns the number of records.
 std::size_t export_csv(const std::string& binary_path, const std::string& csv_path);
