@@ -7,6 +7,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <limits>
 
 #include "lancio/common/little_endian.hpp"
 
@@ -151,9 +152,12 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
     case Type::abort:
     case Type::status:
     case Type::reset:
-    case Type::subscribe:
     case Type::counters:
       if (length != 0) return fail(error, "payload_length", "must be zero for this request");
+      break;
+    case Type::subscribe:
+      if (length > 1)
+        return fail(error, "payload_length", "must be 0 or 1 (the telemetry version) for a subscribe");
       break;
     case Type::result:
       if (length < kResultFixed || length > kResultFixed + kMaxReasonBytes)
@@ -163,7 +167,8 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
       if (length != kStatusBytes) return fail(error, "payload_length", "must be 288 for a status report");
       break;
     case Type::telemetry:
-      if (length != kTelemetryBytes) return fail(error, "payload_length", "must be 248 for a telemetry record");
+      if (length != kTelemetryBytesV1 && length != kTelemetryBytes)
+        return fail(error, "payload_length", "must be 248 or 304 for a telemetry record");
       break;
     case Type::counters_report:
       if (length != kCountersBytes) return fail(error, "payload_length", "must be 64 for a counters report");
@@ -218,6 +223,11 @@ bool parse_message(std::span<const std::uint8_t> bytes, MessageView& out, Comman
     case Type::telemetry: {
       TelemetrySample t;
       if (!parse_telemetry(payload, t, error)) return false;
+      break;
+    }
+    case Type::subscribe: {
+      std::uint8_t version = 0;
+      if (!parse_subscribe(payload, version, error)) return false;
       break;
     }
     case Type::counters_report: {
@@ -441,8 +451,10 @@ bool parse_counters(std::span<const std::uint8_t> payload, Counters& out, Comman
 }
 
 // ---- telemetry ----
-std::size_t write_telemetry(const TelemetrySample& t, std::span<std::uint8_t> out) {
-  if (out.size() < kTelemetryBytes) return 0;
+std::size_t write_telemetry(const TelemetrySample& t, std::span<std::uint8_t> out, std::uint8_t version) {
+  if (version != 1 && version != 2) return 0;
+  const std::size_t size = version == 1 ? kTelemetryBytesV1 : kTelemetryBytes;
+  if (out.size() < size) return 0;
   std::uint8_t* p = out.data();
   put_u64(p + 0, t.tick);
   put_u64(p + 8, static_cast<std::uint64_t>(t.time_ns));
@@ -465,11 +477,14 @@ std::size_t write_telemetry(const TelemetrySample& t, std::span<std::uint8_t> ou
     put_f64(p + 200 + 8 * a, t.plan_palm[a]);
     put_f64(p + 224 + 8 * a, t.ball[a]);
   }
-  return kTelemetryBytes;
+  if (version >= 2)
+    for (int j = 0; j < kTelemetryJoints; ++j) put_f64(p + 248 + 8 * j, t.correction[j]);
+  return size;
 }
 
 bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out, CommandError& error) {
-  if (payload.size() != kTelemetryBytes) return fail(error, "payload_length", "must be 248 for a telemetry record");
+  if (payload.size() != kTelemetryBytesV1 && payload.size() != kTelemetryBytes)
+    return fail(error, "payload_length", "must be 248 or 304 for a telemetry record");
   const std::uint8_t* p = payload.data();
   if (p[29] != 0 || get_u16(p + 30) != 0) return fail(error, "telemetry.reserved", "must be zero");
   TelemetrySample t;
@@ -492,7 +507,19 @@ bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out
     t.plan_palm[a] = get_f64(p + 200 + 8 * a);
     t.ball[a] = get_f64(p + 224 + 8 * a);
   }
+  for (int j = 0; j < kTelemetryJoints; ++j)
+    t.correction[j] = payload.size() == kTelemetryBytes ? get_f64(p + 248 + 8 * j)
+                                                        : std::numeric_limits<double>::quiet_NaN();
   out = t;
+  return true;
+}
+
+bool parse_subscribe(std::span<const std::uint8_t> payload, std::uint8_t& version, CommandError& error) {
+  if (payload.size() > 1)
+    return fail(error, "payload_length", "must be 0 or 1 (the telemetry version) for a subscribe");
+  const std::uint8_t v = payload.empty() ? 1 : payload[0];
+  if (v != 1 && v != 2) return fail(error, "subscribe.version", "must be 1 or 2");
+  version = v;
   return true;
 }
 

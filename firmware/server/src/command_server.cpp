@@ -209,6 +209,7 @@ command::TelemetrySample to_telemetry_sample(const TelemetryRecord& r, std::uint
   t.predicted_palm = r.predicted_palm;
   t.plan_palm = r.plan_palm;
   t.ball = r.ball;
+  t.correction = r.correction;
   return t;
 }
 
@@ -237,6 +238,7 @@ struct CommandServer::Client {
   std::chrono::steady_clock::time_point abort_deadline{};
   // Telemetry stream.
   bool subscribed = false;
+  std::uint8_t stream_version = 1;  // the telemetry layout it subscribed to (command.hpp)
   bool stream_signed = false;
   std::uint64_t stream_sequence = 0;
   std::uint64_t dropped = 0;
@@ -682,8 +684,11 @@ void CommandServer::handle_message(Client& c, std::span<const std::uint8_t> byte
     return;
   }
   if (h.type == Type::subscribe) {
+    std::uint8_t version = 1;
+    (void)command::parse_subscribe(m.payload, version, error);  // parse_message checked it
     if (!c.subscribed) subscribers_.fetch_add(1);
     c.subscribed = true;
+    c.stream_version = version;
     c.stream_sequence = h.sequence;
     answer(c, h.type, h.sequence, ResultCode::accepted, "");
     send_status(c, h.sequence);
@@ -845,8 +850,9 @@ void CommandServer::flush_telemetry() {
         ++dropped;
         continue;
       }
-      command::write_telemetry(to_telemetry_sample(r, c->dropped), buf);
-      send_message(*c, Type::telemetry, ++c->stream_sequence, buf);
+      const std::size_t n =
+          command::write_telemetry(to_telemetry_sample(r, c->dropped), buf, c->stream_version);
+      send_message(*c, Type::telemetry, ++c->stream_sequence, std::span<const std::uint8_t>(buf.data(), n));
       ++sent;
       if (c->dead) break;
     }

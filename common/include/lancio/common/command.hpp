@@ -19,13 +19,17 @@
 //   upload     plan_length u32, plan bytes (common/plan format), model_source u8 (ModelSource), then
 //              none: nothing | inline: the model bytes (common/model format), to the end | reference: u64
 //              fingerprint of a model the controller already holds (model::fingerprint).
-//   start, abort, status, reset, subscribe, counters: empty.
+//   start, abort, status, reset, counters: empty.
+//   subscribe  empty (the stream in telemetry version 1, as before version 2 existed) or version u8 (1 or 2):
+//              the telemetry layout the subscriber wants (a controller older than version 2 answers
+//              `malformed` to the one-byte form: subscribe again without it).
 //   result     request u8 (the Type answered; status when the header itself was unreadable, sequence 0
 //              then), code u8 (ResultCode, 0 = accepted), reason_length u16,
 //              reason [reason_length <= kMaxReasonBytes] (printable ASCII, no NUL).
 //   status_report  kStatusBytes, layout at StatusInfo below (answers `status`, and follows every `result`
 //              of start/abort/reset/upload so the host sees the state the request left).
-//   telemetry  kTelemetryBytes, layout at TelemetrySample below (the stream after `subscribe`).
+//   telemetry  kTelemetryBytesV1 or kTelemetryBytes (the subscribed version), layout at TelemetrySample below
+//              (the stream after `subscribe`).
 //   counters_report  kCountersBytes, layout at Counters below (follows the status_report that answers
 //              `counters`).
 #include <array>
@@ -198,22 +202,27 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 
 // ---- telemetry ----
 // One loop tick as the stream carries it: lancio::rt::TelemetryRecord (firmware/telemetry) on the wire, plus
-// the count of records this subscriber lost. Byte layout (kTelemetryBytes = 248):
+// the count of records this subscriber lost. Byte layout (version 1: kTelemetryBytesV1 = 248; version 2:
+// kTelemetryBytes = 304, the same then 248 correction f64[7]):
 //   0 tick u64, 8 time_ns i64 (loop time since start), 16 plan_step i32 (-1 none), 20 flags u32 (the
 //   controller's telemetry_flags: bit0 hand_open_sent, bit1 hand_opened, bit2 palm_valid, bit3
 //   predicted_valid, bit4 plan_palm_valid, bit5 ball_known, bit6 overrun, bit7 fault_latched, bit8
-//   commands_sent, bit9 reading_dropped: an implausible reading was dropped since the previous record), 24
+//   commands_sent, bit9 reading_dropped: an implausible reading was dropped since the previous record, bit10
+//   corrected: the step went out with the online correction, bit11 correction_limited: a limit cut it), 24
 //   state u8, 25 phase u8, 26 fault u16, 28 ball_state u8, 29 reserved u8 (0), 30 reserved u16 (0), 32
 //   dropped u64 (records this subscriber lost so far: the server never blocks the writer for a slow client),
 //   40 commands f64[7], 96 joint_deg f64[7], 152 measured_palm f64[3], 176 predicted_palm f64[3],
-//   200 plan_palm f64[3], 224 ball f64[3]. Unknown values are NaN.
-inline constexpr std::size_t kTelemetryBytes = 248;
+//   200 plan_palm f64[3], 224 ball f64[3]; version 2: 248 correction f64[7] (deg/s added to the plan's
+//   commands, which `commands` include). Unknown values are NaN (correction in version 1: NaN).
+inline constexpr std::size_t kTelemetryBytesV1 = 248;
+inline constexpr std::size_t kTelemetryBytes = 304;
+inline constexpr std::uint8_t kTelemetryVersion = 2;  // the newest stream version
 inline constexpr int kTelemetryJoints = robot::kArmJoints;
 namespace telemetry_flag {
 inline constexpr std::uint32_t hand_open_sent = 1u << 0, hand_opened = 1u << 1, palm_valid = 1u << 2,
                                predicted_valid = 1u << 3, plan_palm_valid = 1u << 4, ball_known = 1u << 5,
                                overrun = 1u << 6, fault_latched = 1u << 7, commands_sent = 1u << 8,
-                               reading_dropped = 1u << 9;
+                               reading_dropped = 1u << 9, corrected = 1u << 10, correction_limited = 1u << 11;
 }
 struct TelemetrySample {
   std::uint64_t tick = 0;
@@ -225,9 +234,16 @@ struct TelemetrySample {
   std::uint64_t dropped = 0;
   std::array<double, kTelemetryJoints> commands{}, joint_deg{};
   std::array<double, 3> measured_palm{}, predicted_palm{}, plan_palm{}, ball{};
+  std::array<double, kTelemetryJoints> correction{};
 };
-std::size_t write_telemetry(const TelemetrySample& sample, std::span<std::uint8_t> out);  // kTelemetryBytes or 0
+// Writes the record in stream version 1 or 2: returns its bytes (kTelemetryBytesV1 / kTelemetryBytes), or 0
+// if out is too small or the version unknown.
+std::size_t write_telemetry(const TelemetrySample& sample, std::span<std::uint8_t> out,
+                            std::uint8_t version = kTelemetryVersion);
+// Either version, told by the payload's size.
 bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out, CommandError& error);
+// The stream version a subscribe payload asks for (empty: 1); false (and `error`) if it is not 1 or 2.
+bool parse_subscribe(std::span<const std::uint8_t> payload, std::uint8_t& version, CommandError& error);
 
 // ---- counters ----
 // What the controller dropped or refused since it started. Byte layout (kCountersBytes = 64), all u64:
