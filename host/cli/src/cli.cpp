@@ -235,9 +235,25 @@ class TelemetryRecorder {
     for (int j = 0; j < robot::kArmJoints; ++j) h += fmt::format(",q{}_deg", j);
     for (const char* name : {"palm", "pred", "plan", "ball"})
       for (const char* a : {"x", "y", "z"}) h += fmt::format(",{}_{}", name, a);
+    for (int j = 0; j < robot::kArmJoints; ++j) h += fmt::format(",corr{}", j);
     std::fprintf(file_, "%s\n", h.c_str());
-    connection_ = std::make_unique<Connection>(endpoint);
-    const auto a = connection_->request(command::Type::subscribe);
+    // The stream with the correction (version 2); a controller older than it refuses the one-byte subscribe
+    // (malformed) and may close the connection: subscribe again the old way (the correction columns stay
+    // NaN).
+    const std::uint8_t v2[1] = {command::kTelemetryVersion};
+    Answer a;
+    try {
+      connection_ = std::make_unique<Connection>(endpoint);
+      a = connection_->request(command::Type::subscribe, v2);
+    } catch (const ProtocolError&) {
+      a.code = command::ResultCode::malformed;
+    } catch (const ConnectError&) {
+      a.code = command::ResultCode::malformed;
+    }
+    if (a.code == command::ResultCode::malformed) {
+      connection_ = std::make_unique<Connection>(endpoint);
+      a = connection_->request(command::Type::subscribe);
+    }
     if (!a.accepted()) throw std::runtime_error("telemetry subscription refused: " + a.reason);
     thread_ = std::thread([this] { run(); });
   }
@@ -274,6 +290,10 @@ class TelemetryRecorder {
     for (double v : t.joint_deg) { s += ','; s += num(v); }
     for (const auto* v3 : {&t.measured_palm, &t.predicted_palm, &t.plan_palm, &t.ball})
       for (double v : *v3) { s += ','; s += num(v); }
+    for (double v : t.correction) {
+      s += ',';
+      s += num(v);
+    }
     std::fprintf(file_, "%s\n", s.c_str());
     records_.fetch_add(1);
     dropped_.store(t.dropped);
@@ -476,6 +496,11 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
       fmt::format("hand-open lead before the release step, s (default {})", robot::kHandOpenLeadS));
   import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
   import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
+  std::string correction_text;
+  import->add_option(
+      "--correction", correction_text,
+      "auto | on | off: whether lancio-rt may correct the plan online toward its px,py,pz (default "
+      "auto: an imported plan is not corrected)");
 
   // Planning (issue 5): reach / throw through a learned model, and the planners' benchmark.
   planner::CliArgs pa;
@@ -589,6 +614,7 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
       try {
         if (!modes_text.empty()) import_options.modes = parse_modes(modes_text);
         if (!target_text.empty()) import_options.target = parse_vector3(target_text, "--target");
+        if (!correction_text.empty()) import_options.correction = parse_correction(correction_text);
       } catch (const ImportError& e) {
         throw UsageError(e.what());
       }

@@ -255,6 +255,7 @@ class Experiment {
                  {"max_palm_speed_m_s", a_.max_palm_speed_m_s < 0 ? "default" : num_text(a_.max_palm_speed_m_s)},
                  {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
                  {"config", a_.config.empty() ? "default" : a_.config}};
+    if (is_reach_) settings_["compensation"] = a_.compensation;
     if (!is_reach_) {
       settings_["ball_offset"] = fmt::format("{},{},{}", ball_offset_[0], ball_offset_[1], ball_offset_[2]);
       settings_["lead_s"] = num_text(a_.lead_s);
@@ -293,6 +294,11 @@ class Experiment {
                       results_path(), have, task_));
     if (have > 0) {
       const auto& old = is_reach_ ? results_.reach_settings : results_.throw_settings;
+      if (is_reach_ && !old.count("compensation") && a_.compensation != "off")
+        throw UsageError(
+            fmt::format("--resume: the reach runs in {} were made before --compensation, open loop: "
+                        "resume them with --compensation off, or give another --out",
+                        results_path()));
       for (const auto& [k, v] : settings_) {
         const auto it = old.find(k);
         if (it != old.end() && it->second != v)
@@ -390,6 +396,8 @@ class Experiment {
         o.target = s.target.xyz;
         s.reach = planner::plan_reach(*lm.forward, o);
         p = planner::to_plan(*s.reach, lm.info.fingerprint);
+        // A model's reach is corrected by default (plan::Correction::automatic); off marks it not to be.
+        if (a_.compensation == "off") p->correction = plan::Correction::off;
         summary = planner::to_json(*s.reach);
         s.planned = planned_of(s.reach->solve, s.reach->beta, base + ".lncp");
         predicted = s.reach->predicted_error_m;
@@ -799,6 +807,12 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
   a.reach_cmd->add_option("--targets", a.targets_file,
                           "CSV name,x,y,z (m) (default: the thesis's Table 4.1, ten targets)");
   a.reach_cmd->add_option("--horizons", a.horizons, "horizons in steps of 10 ms (default 50,100,200)");
+  a.reach_cmd
+      ->add_option(
+          "--compensation", a.compensation,
+          "on: lancio-rt corrects the reach online (its default for a model's reach); off: the plans "
+          "say not to, open loop as the thesis (default on)")
+      ->check(CLI::IsMember({"on", "off"}));
   a.throw_cmd =
       e->add_subcommand("throw", "throw the ball at targets outside the workspace; landing from BALL frames");
   add_common(a.throw_cmd, a);

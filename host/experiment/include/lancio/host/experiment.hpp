@@ -328,6 +328,9 @@ struct ExperimentArgs {
   double beta = -1, max_command_deg_s = -1, max_palm_speed_m_s = -1;  // < 0: the planner's defaults
   std::string config, sim_path, rt_path, can;
   bool resume = false, quiet = false;
+  // reach: "on" (the reach plans lancio-rt corrects online by default) | "off" (plans marked not to be
+  // corrected)
+  std::string compensation = "on";
   // throw
   int steps = 100;
   std::string ball_offset;
