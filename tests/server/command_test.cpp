@@ -153,6 +153,57 @@ TEST(CommandFormat, ResultStatusTelemetryRoundTrip) {
   EXPECT_EQ(tt.plan_palm[2], 0.75);
 }
 
+// Stream version 2 carries the correction; version 1 (what subscribers older than it asked for) is the
+// 248-byte record as it was, and reads with the correction NaN.
+TEST(CommandFormat, TelemetryVersionsOneAndTwo) {
+  TelemetrySample t;
+  t.tick = 7;
+  t.flags = telemetry_flag::corrected | telemetry_flag::commands_sent;
+  t.ball = {1, 2, 3};
+  t.correction = {0.5, -1.5, 0, 0, 0, 0, 2.25};
+  std::array<std::uint8_t, kTelemetryBytes> v2{};
+  std::array<std::uint8_t, kTelemetryBytesV1> v1{};
+  ASSERT_EQ(write_telemetry(t, v2), kTelemetryBytes);
+  ASSERT_EQ(write_telemetry(t, v1, 1), kTelemetryBytesV1);
+  EXPECT_EQ(write_telemetry(t, v2, 3), 0u);
+  EXPECT_EQ(write_telemetry(t, v1, 2), 0u);                   // too small for version 2
+  EXPECT_TRUE(std::equal(v1.begin(), v1.end(), v2.begin()));  // version 2 extends version 1
+  CommandError e;
+  TelemetrySample a, b;
+  ASSERT_TRUE(parse_telemetry(v2, a, e));
+  EXPECT_EQ(a.correction, t.correction);
+  EXPECT_EQ(a.flags, t.flags);
+  ASSERT_TRUE(parse_telemetry(v1, b, e));
+  EXPECT_EQ(b.ball, t.ball);
+  for (double c : b.correction) EXPECT_TRUE(std::isnan(c));
+  EXPECT_FALSE(parse_telemetry(std::span<const std::uint8_t>(v2.data(), 250), b, e));
+  EXPECT_EQ(e.field, "payload_length");
+  // Both sizes pass the message checks.
+  for (const std::size_t n : {kTelemetryBytesV1, kTelemetryBytes}) {
+    const auto m = message(Type::telemetry, 3, std::vector<std::uint8_t>(v2.begin(), v2.begin() + n));
+    MessageView view;
+    EXPECT_TRUE(parse_message(m, view, e)) << n << ": " << e.field << ": " << e.reason;
+  }
+}
+
+TEST(CommandFormat, SubscribeTakesAnOptionalStreamVersion) {
+  CommandError e;
+  std::uint8_t version = 0;
+  EXPECT_TRUE(parse_subscribe({}, version, e));
+  EXPECT_EQ(version, 1);
+  const std::uint8_t two[1] = {2}, three[1] = {3}, long_one[2] = {2, 0};
+  EXPECT_TRUE(parse_subscribe(two, version, e));
+  EXPECT_EQ(version, 2);
+  EXPECT_FALSE(parse_subscribe(three, version, e));
+  EXPECT_EQ(e.field, "subscribe.version");
+  MessageView view;
+  EXPECT_TRUE(parse_message(message(Type::subscribe, 1, two), view, e));
+  EXPECT_FALSE(parse_message(message(Type::subscribe, 1, three), view, e));
+  EXPECT_EQ(e.field, "subscribe.version");
+  EXPECT_FALSE(parse_message(message(Type::subscribe, 1, long_one), view, e));
+  EXPECT_EQ(e.field, "payload_length");
+}
+
 TEST(CommandFormat, MalformedMessagesAreRefusedByName) {
   const auto good = message(Type::status, 1, {});
   struct Case {

@@ -492,6 +492,34 @@ TEST_F(ServerTest, TelemetryStreamUntilTheClientDisconnects) {
   EXPECT_EQ(server->stats().telemetry_sent, 5u);
 }
 
+// A subscriber that asks for stream version 2 gets the correction; one that does not (an older lancio) gets
+// the 248-byte records it always did.
+TEST_F(ServerTest, TelemetryStreamVersionTwoCarriesTheCorrection) {
+  start_server();
+  auto old_client = unix_client();
+  auto new_client = unix_client();
+  ASSERT_EQ(old_client.request(Type::subscribe, 3).code, ResultCode::accepted);
+  const std::uint8_t v2[1] = {2};
+  ASSERT_EQ(new_client.request(Type::subscribe, 5, v2).code, ResultCode::accepted);
+  std::vector<rt::TelemetryRecord> records(1);
+  records[0].tick = 9;
+  records[0].flags = rt::telemetry_flags::corrected;
+  records[0].correction = {1.25, 0, 0, 0, 0, 0, -0.5};
+  EXPECT_TRUE(server->publish(records));
+  const auto o = old_client.receive();
+  ASSERT_TRUE(o.has_value());
+  ASSERT_EQ(o->header.type, Type::telemetry);
+  EXPECT_EQ(o->header.payload_length, command::kTelemetryBytesV1);
+  EXPECT_EQ(o->telemetry.tick, 9u);
+  EXPECT_TRUE(std::isnan(o->telemetry.correction[0]));
+  const auto n = new_client.receive();
+  ASSERT_TRUE(n.has_value());
+  ASSERT_EQ(n->header.type, Type::telemetry);
+  EXPECT_EQ(n->header.payload_length, command::kTelemetryBytes);
+  EXPECT_EQ(n->telemetry.correction, records[0].correction);
+  EXPECT_EQ(n->telemetry.flags, rt::telemetry_flags::corrected);
+}
+
 // ---- connections that cannot lock anyone out, and the abort path
 // ----------------------------------------------
 
