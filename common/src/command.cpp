@@ -168,7 +168,7 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
       break;
     case Type::telemetry:
       if (length != kTelemetryBytesV1 && length != kTelemetryBytes)
-        return fail(error, "payload_length", "must be 248 or 304 for a telemetry record");
+        return fail(error, "payload_length", "must be 248 or 328 for a telemetry record");
       break;
     case Type::counters_report:
       if (length != kCountersBytes) return fail(error, "payload_length", "must be 64 for a counters report");
@@ -477,14 +477,16 @@ std::size_t write_telemetry(const TelemetrySample& t, std::span<std::uint8_t> ou
     put_f64(p + 200 + 8 * a, t.plan_palm[a]);
     put_f64(p + 224 + 8 * a, t.ball[a]);
   }
-  if (version >= 2)
+  if (version >= 2) {
     for (int j = 0; j < kTelemetryJoints; ++j) put_f64(p + 248 + 8 * j, t.correction[j]);
+    for (int a = 0; a < 3; ++a) put_f64(p + 304 + 8 * a, t.reference[a]);
+  }
   return size;
 }
 
 bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out, CommandError& error) {
   if (payload.size() != kTelemetryBytesV1 && payload.size() != kTelemetryBytes)
-    return fail(error, "payload_length", "must be 248 or 304 for a telemetry record");
+    return fail(error, "payload_length", "must be 248 or 328 for a telemetry record");
   const std::uint8_t* p = payload.data();
   if (p[29] != 0 || get_u16(p + 30) != 0) return fail(error, "telemetry.reserved", "must be zero");
   TelemetrySample t;
@@ -507,9 +509,10 @@ bool parse_telemetry(std::span<const std::uint8_t> payload, TelemetrySample& out
     t.plan_palm[a] = get_f64(p + 200 + 8 * a);
     t.ball[a] = get_f64(p + 224 + 8 * a);
   }
-  for (int j = 0; j < kTelemetryJoints; ++j)
-    t.correction[j] = payload.size() == kTelemetryBytes ? get_f64(p + 248 + 8 * j)
-                                                        : std::numeric_limits<double>::quiet_NaN();
+  const bool v2 = payload.size() == kTelemetryBytes;
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  for (int j = 0; j < kTelemetryJoints; ++j) t.correction[j] = v2 ? get_f64(p + 248 + 8 * j) : kNaN;
+  for (int a = 0; a < 3; ++a) t.reference[a] = v2 ? get_f64(p + 304 + 8 * a) : kNaN;
   out = t;
   return true;
 }

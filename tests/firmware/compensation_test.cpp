@@ -222,6 +222,7 @@ TEST(Compensation, TheSupervisorsLimitsApplyToTheCorrectedCommands) {
   auto p = std::make_unique<plan::Plan>();
   p->steps = 200;  // holds still: the plan alone never moves a joint
   test::predict_plan(*p, m);
+  p->target = p->predicted_palm[199];
   arm.offset = {-0.02, 0, 0};  // to correct it the arm must move
   rt::RtConfig cfg;
   cfg.model_deviation_m = 0;  // off: this test is about the joint limit
@@ -230,7 +231,7 @@ TEST(Compensation, TheSupervisorsLimitsApplyToTheCorrectedCommands) {
   rt::Compensator probe;
   probe.configure(cfg);
   const auto dq = probe.resolved_rate(arm.model_a, {-arm.offset[0], -arm.offset[1], -arm.offset[2]});
-  ASSERT_GT(std::fabs(dq[0]), 0.5);
+  ASSERT_GT(std::fabs(dq[0]), 0.05);  // joint 0 takes part in it (only its sign matters here)
   if (dq[0] > 0)
     cfg.soft_max_deg[0] = cfg.setup_deg[0] + 1.0;
   else
@@ -258,6 +259,87 @@ TEST(Compensation, TheSupervisorsLimitsApplyToTheCorrectedCommands) {
   ASSERT_TRUE(still.request(rt::RequestType::start).accepted);
   for (int i = 0; i < 600 && still.c->state() == rt::State::running; ++i) still.tick();
   EXPECT_EQ(still.c->state(), rt::State::holding) << still.c->supervisor().fault().reason;
+}
+
+// A reach is steered onto its target, not only along its prediction: the planner's shortfall (its predicted
+// final palm is 7.8 mm from the target) is corrected too, unless target_shift_max_mm is 0.
+TEST(Compensation, AReachEndsAtItsTarget) {
+  Arm arm;
+  model::Model m;
+  test::make_linear_model(m, arm.model_a);
+  auto p = reach_plan(m);
+  const auto predicted_end = p->predicted_palm[p->steps - 1];
+  p->target = {predicted_end[0] + 0.006, predicted_end[1] - 0.004, predicted_end[2] + 0.003};
+  Rig rig;
+  rig.to_ready();
+  std::vector<rt::TelemetryRecord> records;
+  const double to_target = distance(run(rig, *p, m, arm, &records), p->target);
+  EXPECT_LT(to_target, 0.001);
+  // The recorded reference starts at the setup palm and moves onto the target.
+  ASSERT_EQ(records.size(), p->steps);
+  EXPECT_LT(distance(records.front().reference, robot::kSetupPalm), 1e-12);
+  EXPECT_LT(distance(records.back().reference, p->target), 0.0005);
+
+  rt::RtConfig no_shift;
+  no_shift.compensation.target_shift_max_m = 0;
+  Rig plain(no_shift);
+  plain.to_ready();
+  const auto end = run(plain, *p, m, arm);
+  EXPECT_LT(distance(end, predicted_end), 0.001);
+  EXPECT_GT(distance(end, p->target), 0.007);
+  std::printf("  to the target: %.2f mm with the shift, %.2f mm without\n", to_target * 1e3,
+              distance(end, p->target) * 1e3);
+}
+
+TEST(Compensator, TheReferenceRampsOntoTheTargetWithinItsCap) {
+  rt::RtConfig cfg;
+  cfg.compensation.target_shift_max_m = 0.01;
+  rt::Compensator c;
+  c.configure(cfg);
+  plan::Plan p;
+  p.steps = 100;
+  for (int k = 0; k < 100; ++k) p.predicted_palm[k] = {0.1 + 0.001 * k, 0.6, 0.3};
+  p.target = {p.predicted_palm[99][0] + 0.03, 0.6, 0.3};  // 3 cm beyond: cut to 1 cm
+  EXPECT_EQ(c.reference(p, 0), cfg.setup_palm);
+  EXPECT_NEAR(c.reference(p, 50)[0], p.predicted_palm[49][0] + 0.005, 1e-12);  // half way: half the shift
+  EXPECT_NEAR(c.reference(p, 100)[0], p.predicted_palm[99][0] + 0.01, 1e-12);
+  // 5 % of the way: the minimum-jerk ramp is at 0.05^3 (10 - 0.75 + 0.015) = 1.158125e-3.
+  EXPECT_NEAR(c.reference(p, 5)[0], p.predicted_palm[4][0] + 0.01 * 1.158125e-3, 1e-12);
+  p.release_step = 90;  // a throw's target is where the ball lands: no shift
+  EXPECT_EQ(c.reference(p, 100), p.predicted_palm[99]);
+}
+
+// While a plan is corrected the deviation check holds the measured palm to the reference: a model 50 % off
+// and an arm 4 mm off stop the open-loop run for model deviation (1 cm here), not the corrected one.
+TEST(Compensation, TheDeviationCheckHoldsTheArmToTheReference) {
+  Arm arm;
+  arm.offset = {0.004, 0, 0};
+  for (auto& row : arm.true_a)
+    for (double& v : row) v *= 1.5;
+  model::Model m;
+  test::make_linear_model(m, arm.model_a);
+  auto p = reach_plan(m, 150);
+  for (int k = 0; k < 150; ++k) p->commands[k][0] *= 3;
+  test::predict_plan(*p, m);
+  p->target = p->predicted_palm[149];
+  rt::RtConfig cfg;
+  cfg.model_deviation_m = 0.01;
+  for (const auto c : {plan::Correction::off, plan::Correction::automatic}) {
+    p->correction = c;
+    Rig rig(cfg);
+    rig.to_ready();
+    rig.robot->palm_from_joints_ = true;
+    rig.robot->palm_per_deg_ = arm.true_a;
+    rig.robot->palm_offset_ = arm.offset;
+    ASSERT_TRUE(rig.upload(*p, &m).accepted);
+    ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+    for (int i = 0; i < 1000 && rig.c->state() == rt::State::running; ++i) rig.tick();
+    if (c == plan::Correction::off) {
+      EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::model_deviation);
+    } else {
+      EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+    }
+  }
 }
 
 TEST(Compensator, DampedLeastSquaresSolvesTheErrorThroughTheJacobian) {

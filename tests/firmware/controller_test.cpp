@@ -402,6 +402,9 @@ TEST(Faults, ModelDeviation) {
   test::make_constant_model(m, {0.1141 + 0.08, 0.5582, 0.2639});  // in the zone, 8 cm off the measured palm
   plan::Plan p = make_plan(300);
   p.model_fingerprint = model::fingerprint(m);
+  // Uncorrected: the measured palm is held to the in-loop model's prediction (a corrected plan is held to the
+  // reference its correction steers to: compensation_test.cpp).
+  p.correction = plan::Correction::off;
   ASSERT_TRUE(rig.upload(p, &m).accepted);
   ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
   rig.run_until_execute();

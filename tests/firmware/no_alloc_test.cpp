@@ -91,6 +91,8 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   test::make_linear_model(*linear, test::arm_palm_per_deg());
   auto corrected = std::make_unique<plan::Plan>(*p);
   test::predict_plan(*corrected, *linear);
+  // 3 mm off the arm's path, on alternate sides: a correction in nearly every step, and no drift.
+  for (int k = 0; k < corrected->steps; ++k) corrected->predicted_palm[k][0] += k % 2 ? 0.003 : -0.003;
   corrected->correction = plan::Correction::on;
   rig.robot->palm_per_deg_ = test::arm_palm_per_deg();
   rig.robot->palm_offset_ = {0.003, -0.002, 0.001};
@@ -168,7 +170,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   EXPECT_GE(faults, 5u);
   EXPECT_GE(runs, 25u);
   EXPECT_GE(aborts, 4u);
-  EXPECT_GE(corrections, 1000u);  // steps that went out with a non-zero correction
+  EXPECT_GE(corrections, 3000u);  // steps that went out with a non-zero correction
   EXPECT_EQ(rig.telemetry->dropped(), 0u);
   const auto& counts = rig.c->boards().plausibility();
   EXPECT_GE(counts.implausible_joint, 10u);

@@ -24,7 +24,8 @@ inline plan::Plan make_plan(int steps, int release_step = -1, double amp_deg_s =
       p.commands[k][j] = amp_deg_s * std::sin(2 * M_PI * k / 100.0 + j);
     p.predicted_palm[k] = robot::kSetupPalm;
   }
-  p.target = {0.5, 0.0, 1.0};
+  // A throw's target is where the ball lands; a reach's is where its predicted palm ends.
+  p.target = release_step >= 0 ? std::array<double, 3>{0.5, 0.0, 1.0} : robot::kSetupPalm;
   p.release_step = release_step;
   return p;
 }

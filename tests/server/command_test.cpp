@@ -161,6 +161,7 @@ TEST(CommandFormat, TelemetryVersionsOneAndTwo) {
   t.flags = telemetry_flag::corrected | telemetry_flag::commands_sent;
   t.ball = {1, 2, 3};
   t.correction = {0.5, -1.5, 0, 0, 0, 0, 2.25};
+  t.reference = {0.1, 0.6, 0.3};
   std::array<std::uint8_t, kTelemetryBytes> v2{};
   std::array<std::uint8_t, kTelemetryBytesV1> v1{};
   ASSERT_EQ(write_telemetry(t, v2), kTelemetryBytes);
@@ -172,10 +173,12 @@ TEST(CommandFormat, TelemetryVersionsOneAndTwo) {
   TelemetrySample a, b;
   ASSERT_TRUE(parse_telemetry(v2, a, e));
   EXPECT_EQ(a.correction, t.correction);
+  EXPECT_EQ(a.reference, t.reference);
   EXPECT_EQ(a.flags, t.flags);
   ASSERT_TRUE(parse_telemetry(v1, b, e));
   EXPECT_EQ(b.ball, t.ball);
   for (double c : b.correction) EXPECT_TRUE(std::isnan(c));
+  for (double r : b.reference) EXPECT_TRUE(std::isnan(r));
   EXPECT_FALSE(parse_telemetry(std::span<const std::uint8_t>(v2.data(), 250), b, e));
   EXPECT_EQ(e.field, "payload_length");
   // Both sizes pass the message checks.

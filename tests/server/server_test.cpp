@@ -505,6 +505,7 @@ TEST_F(ServerTest, TelemetryStreamVersionTwoCarriesTheCorrection) {
   records[0].tick = 9;
   records[0].flags = rt::telemetry_flags::corrected;
   records[0].correction = {1.25, 0, 0, 0, 0, 0, -0.5};
+  records[0].reference = {0.1, 0.55, 0.25};
   EXPECT_TRUE(server->publish(records));
   const auto o = old_client.receive();
   ASSERT_TRUE(o.has_value());
@@ -517,6 +518,7 @@ TEST_F(ServerTest, TelemetryStreamVersionTwoCarriesTheCorrection) {
   ASSERT_EQ(n->header.type, Type::telemetry);
   EXPECT_EQ(n->header.payload_length, command::kTelemetryBytes);
   EXPECT_EQ(n->telemetry.correction, records[0].correction);
+  EXPECT_EQ(n->telemetry.reference, records[0].reference);
   EXPECT_EQ(n->telemetry.flags, rt::telemetry_flags::corrected);
 }
 

@@ -237,16 +237,19 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   if (const auto* t = table("compensation")) {
     const Table s(*t, "compensation");
     s.only({"enabled", "gain_per_s", "max_correction_deg_s", "deadband_mm", "damping_mm_per_deg",
-            "jacobian_steps"});
+            "jacobian_steps", "target_shift_max_mm"});
     rt::CompensationConfig& k = r.compensation;
     s.read("enabled", k.enabled);
     s.read("gain_per_s", k.gain_per_s);
     s.read("max_correction_deg_s", k.max_correction_deg_s);
-    double deadband_mm = k.deadband_m * 1e3, damping_mm = k.damping_m_per_deg * 1e3;
+    double deadband_mm = k.deadband_m * 1e3, damping_mm = k.damping_m_per_deg * 1e3,
+           shift_mm = k.target_shift_max_m * 1e3;
     s.read("deadband_mm", deadband_mm);
     s.read("damping_mm_per_deg", damping_mm);
+    s.read("target_shift_max_mm", shift_mm);
     k.deadband_m = deadband_mm * 1e-3;
     k.damping_m_per_deg = damping_mm * 1e-3;
+    k.target_shift_max_m = shift_mm * 1e-3;
     s.read_int("jacobian_steps", k.jacobian_steps);
   }
   c.sync_tick();
@@ -471,6 +474,9 @@ void check_compensation(const rt::RtConfig& r) {
   if (!(k.damping_m_per_deg > 0 && k.damping_m_per_deg <= 0.1))
     refuse("compensation.damping_mm_per_deg",
            num(k.damping_m_per_deg * 1e3) + " mm/deg: must be within (0, 100]");
+  if (!(k.target_shift_max_m >= 0 && k.target_shift_max_m <= 0.2))
+    refuse("compensation.target_shift_max_mm",
+           num(k.target_shift_max_m * 1e3) + " mm: must be within 0..200 mm (0: no shift)");
   if (k.jacobian_steps < 1 || k.jacobian_steps > rt::kMaxJacobianSteps)
     refuse("compensation.jacobian_steps", std::to_string(k.jacobian_steps) + ": must be within 1.." +
                                               std::to_string(rt::kMaxJacobianSteps) +

@@ -74,7 +74,12 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
   // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
-  if (executing && model_palm_valid_ && boards_.palm_valid()) (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
+  // While the plan is corrected, the measured palm is held to the reference the correction steers to (the
+  // in-loop model then predicts the plan's own palm: it steps on the plan's commands).
+  if (executing && compensating_ && next_reference_valid_ && boards_.palm_valid())
+    (void)supervisor_.check_deviation(boards_.palm(), next_reference_, tick_);
+  else if (executing && !compensating_ && model_palm_valid_ && boards_.palm_valid())
+    (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
 
   // 3. requests; an abort (its own path, never behind another request) after them, so it has the last word
   if (mailbox_ != nullptr) {
@@ -141,16 +146,19 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       } else if (step.settled && step.step == 0) {
         // The plan starts now: the in-loop model starts from the setup palm at rest.
         if (predictor_ready_) predictor_.reset(config_.setup_palm, model::Command{});
-        model_palm_valid_ = plan_palm_valid_ = false;
+        model_palm_valid_ = plan_palm_valid_ = next_reference_valid_ = false;
       }
       if (step.step >= 0 && !supervisor_.faulted()) {
         const plan::Plan& p = plans_.active().plan;
-        // The corrected commands are what the supervisor checks, the model steps on and the boards get.
+        // The corrected commands are what the supervisor checks and the boards get. While the plan is
+        // corrected the in-loop model steps on the plan's own commands: it follows the plan's trajectory,
+        // where the Jacobian is taken, and predicts the plan's palm; otherwise on what goes out.
+        const robot::PerArmJoint<double> planned = step.commands;
         if (compensating_) correction = compensate(step.step, step.commands);
         (void)supervisor_.check_commands(step.commands, p.modes, tick_);
         (void)supervisor_.check_predicted(p.predicted_palm[step.step], "plan", tick_);
         if (predictor_ready_) {
-          const model::Palm y = predictor_.step(step.commands);
+          const model::Palm y = predictor_.step(compensating_ ? planned : step.commands);
           new_model_palm = y;
           new_model_valid = true;
           last_model_palm_ = y;
@@ -192,27 +200,28 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
     model_palm_valid_ = new_model_valid;
     plan_palm_ = plans_.active().plan.predicted_palm[step.step];
     plan_palm_valid_ = true;
+    next_reference_valid_ = compensating_;
+    if (compensating_) next_reference_ = compensator_.reference(plans_.active().plan, step.step + 1);
   } else if (step.done || supervisor_.faulted()) {
-    model_palm_valid_ = plan_palm_valid_ = false;
+    model_palm_valid_ = plan_palm_valid_ = next_reference_valid_ = false;
   }
   boards_.set_stamp_tick(tick_ + 1);
   return sent;
 }
 
 CorrectionStep Controller::compensate(int step, robot::PerArmJoint<double>& commands) const {
-  // The palm the tracker measured now is the one the plan predicted for the end of the previous step (the
-  // setup palm before the first). A stale reading (the tracker missed ticks) corrects nothing: the supervisor
-  // faults if the silence lasts.
+  // The palm the tracker measured now is the one the reference is for (the end of the previous step). A stale
+  // reading (the tracker missed ticks) corrects nothing: the supervisor faults if the silence lasts.
+  const plan::Plan& p = plans_.active().plan;
   const std::uint64_t age = tick_ >= boards_.last_palm_tick() ? tick_ - boards_.last_palm_tick() : 0;
   if (!boards_.palm_valid() || age > 2) {
     CorrectionStep none;
     none.active = true;
+    none.reference = compensator_.reference(p, step);
     for (double& e : none.error_m) e = kNaN;
     return none;
   }
-  const plan::Plan& p = plans_.active().plan;
-  const std::array<double, 3>& reference = step == 0 ? config_.setup_palm : p.predicted_palm[step - 1];
-  return compensator_.correct(p, step, predictor_, reference, boards_.palm(), commands);
+  return compensator_.correct(p, step, predictor_, boards_.palm(), commands);
 }
 
 Status Controller::transmit() {
@@ -284,6 +293,8 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
     r.correction[j] = sent && correction.active ? correction.delta_deg_s[j] : kNaN;
     r.joint_deg[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
   }
+  for (int a = 0; a < 3; ++a) r.reference[a] = sent && correction.active ? correction.reference[a] : kNaN;
+
   for (int a = 0; a < 3; ++a) {
     r.measured_palm[a] = boards_.palm_valid() ? boards_.palm()[a] : kNaN;
     r.predicted_palm[a] = model_palm_valid_ ? model_palm_[a] : kNaN;
@@ -378,6 +389,7 @@ Response Controller::handle(const Request& request) {
         compensating_ =
             predictor_ready_ && config_.compensation.enabled && plans_.active().plan.may_correct();
         last_correction_ = {};
+        next_reference_valid_ = false;
         hand_opened_ = false;
         plan_done_tick_ = 0;
         model_palm_valid_ = plan_palm_valid_ = false;

@@ -210,6 +210,7 @@ command::TelemetrySample to_telemetry_sample(const TelemetryRecord& r, std::uint
   t.plan_palm = r.plan_palm;
   t.ball = r.ball;
   t.correction = r.correction;
+  t.reference = r.reference;
   return t;
 }
 

@@ -33,6 +33,7 @@ std::string telemetry_csv_header() {
   for (const char* name : {"palm", "pred", "plan", "ball"})
     for (const char* a : {"x", "y", "z"}) h += std::string(",") + name + "_" + a;
   for (int j = 0; j < robot::kArmJoints; ++j) h += ",corr" + std::to_string(j);
+  for (const char* a : {"x", "y", "z"}) h += std::string(",ref_") + a;
   return h;
 }
 
@@ -48,6 +49,7 @@ std::string telemetry_csv_line(const TelemetryRecord& r) {
   for (double v : r.plan_palm) append_double(s, v);
   for (double v : r.ball) append_double(s, v);
   for (double v : r.correction) append_double(s, v);
+  for (double v : r.reference) append_double(s, v);
   return s;
 }
 
@@ -74,9 +76,10 @@ std::vector<TelemetryRecord> read_telemetry_file(const std::string& path) {
   }
   std::vector<TelemetryRecord> out;
   TelemetryRecord r;
-  // Version 1 records are version 2's without `correction` (NaN: not recorded). A torn last record is
-  // dropped.
+  // Version 1 records are version 2's without `correction` and `reference` (NaN: not recorded). A torn last
+  // record is dropped.
   r.correction.fill(std::nan(""));
+  r.reference.fill(std::nan(""));
   while (std::fread(&r, want, 1, f) == 1) out.push_back(r);
   std::fclose(f);
   return out;

@@ -236,6 +236,7 @@ class TelemetryRecorder {
     for (const char* name : {"palm", "pred", "plan", "ball"})
       for (const char* a : {"x", "y", "z"}) h += fmt::format(",{}_{}", name, a);
     for (int j = 0; j < robot::kArmJoints; ++j) h += fmt::format(",corr{}", j);
+    for (const char* a : {"x", "y", "z"}) h += fmt::format(",ref_{}", a);
     std::fprintf(file_, "%s\n", h.c_str());
     // The stream with the correction (version 2); a controller older than it refuses the one-byte subscribe
     // (malformed) and may close the connection: subscribe again the old way (the correction columns stay
@@ -291,6 +292,10 @@ class TelemetryRecorder {
     for (const auto* v3 : {&t.measured_palm, &t.predicted_palm, &t.plan_palm, &t.ball})
       for (double v : *v3) { s += ','; s += num(v); }
     for (double v : t.correction) {
+      s += ',';
+      s += num(v);
+    }
+    for (double v : t.reference) {
       s += ',';
       s += num(v);
     }

@@ -203,7 +203,7 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 // ---- telemetry ----
 // One loop tick as the stream carries it: lancio::rt::TelemetryRecord (firmware/telemetry) on the wire, plus
 // the count of records this subscriber lost. Byte layout (version 1: kTelemetryBytesV1 = 248; version 2:
-// kTelemetryBytes = 304, the same then 248 correction f64[7]):
+// kTelemetryBytes = 328, the same then 248 correction f64[7], 304 reference f64[3]):
 //   0 tick u64, 8 time_ns i64 (loop time since start), 16 plan_step i32 (-1 none), 20 flags u32 (the
 //   controller's telemetry_flags: bit0 hand_open_sent, bit1 hand_opened, bit2 palm_valid, bit3
 //   predicted_valid, bit4 plan_palm_valid, bit5 ball_known, bit6 overrun, bit7 fault_latched, bit8
@@ -213,9 +213,10 @@ bool parse_status(std::span<const std::uint8_t> payload, StatusInfo& out, Comman
 //   dropped u64 (records this subscriber lost so far: the server never blocks the writer for a slow client),
 //   40 commands f64[7], 96 joint_deg f64[7], 152 measured_palm f64[3], 176 predicted_palm f64[3],
 //   200 plan_palm f64[3], 224 ball f64[3]; version 2: 248 correction f64[7] (deg/s added to the plan's
-//   commands, which `commands` include). Unknown values are NaN (correction in version 1: NaN).
+//   commands, which `commands` include), 304 reference f64[3] (the palm the correction steered
+//   measured_palm to). Unknown values are NaN (correction and reference in version 1: NaN).
 inline constexpr std::size_t kTelemetryBytesV1 = 248;
-inline constexpr std::size_t kTelemetryBytes = 304;
+inline constexpr std::size_t kTelemetryBytes = 328;
 inline constexpr std::uint8_t kTelemetryVersion = 2;  // the newest stream version
 inline constexpr int kTelemetryJoints = robot::kArmJoints;
 namespace telemetry_flag {
@@ -235,6 +236,7 @@ struct TelemetrySample {
   std::array<double, kTelemetryJoints> commands{}, joint_deg{};
   std::array<double, 3> measured_palm{}, predicted_palm{}, plan_palm{}, ball{};
   std::array<double, kTelemetryJoints> correction{};
+  std::array<double, 3> reference{};
 };
 // Writes the record in stream version 1 or 2: returns its bytes (kTelemetryBytesV1 / kTelemetryBytes), or 0
 // if out is too small or the version unknown.

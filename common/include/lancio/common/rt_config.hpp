@@ -23,19 +23,23 @@ struct CompensationConfig {
   bool enabled = true;  // false: no plan is corrected, whatever it says
   // The share of the palm error corrected per second (1/s): the error decays as exp(-gain t) where the
   // model's Jacobian is right.
-  double gain_per_s = 10;
+  double gain_per_s = 20;
   // The largest correction per arm joint (deg/s); the corrected command also stays within max_velocity_deg_s.
-  robot::PerArmJoint<double> max_correction_deg_s = {20, 20, 20, 20, 20, 20, 20};
+  robot::PerArmJoint<double> max_correction_deg_s = {40, 40, 40, 40, 40, 40, 40};
   // Palm errors up to this are not corrected, larger ones by what exceeds it (m; the file says mm).
   double deadband_m = 0.0005;
+  // A reach's reference ends at its target: the plan's predicted palm is moved toward the target by a
+  // minimum-jerk share of the predicted shortfall (target - predicted final palm), all of it by the end, but
+  // by at most this (m; the file says mm; 0: the predicted palm alone).
+  double target_shift_max_m = 0.05;
   // The damping of the least squares (m of palm per deg; the file says mm/deg): directions in which the
   // model's palm moves much less than this per degree get little correction, so a near-singular Jacobian
   // cannot ask for large joint speeds.
-  double damping_m_per_deg = 0.001;
+  double damping_m_per_deg = 0.0005;
   // The Jacobian is the palm's response jacobian_steps ahead to a command change held that long (the boards'
   // velocity ramp and the joints' lag are inside it), per degree of commanded joint motion. Bounds the tick's
   // cost: (1 + velocity joints) x jacobian_steps model steps.
-  int jacobian_steps = 10;
+  int jacobian_steps = 20;
 };
 
 struct RtConfig {

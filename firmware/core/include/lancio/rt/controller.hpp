@@ -104,6 +104,10 @@ class Controller {
   Compensator compensator_;
   bool compensating_ = false;
   CorrectionStep last_correction_{};
+  // The palm the correction steers the next reading to: what the deviation check compares the measured palm
+  // with while the plan is corrected.
+  bool next_reference_valid_ = false;
+  std::array<double, 3> next_reference_{};
   TxBuffer tx_;
 
   State state_ = State::boot;

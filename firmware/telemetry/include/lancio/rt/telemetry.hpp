@@ -7,7 +7,7 @@
 // Binary file: a 16-byte header {"LNCT", version u16 = 2, record_bytes u16, 8 reserved bytes} then the
 // records as they are in memory (little-endian, the layout below; static_asserts pin it).
 // read_telemetry_file() and export_csv() read it back, and read version-1 files too (records of 240 bytes,
-// before `correction`: it reads as NaN); `lancio-rt-telemetry FILE.bin OUT.csv` converts.
+// before `correction`: it and `reference` read as NaN); `lancio-rt-telemetry FILE.bin OUT.csv` converts.
 #include <array>
 #include <cstddef>
 #include <cstdint>
@@ -62,11 +62,13 @@ struct TelemetryRecord {
   std::array<double, 3> plan_palm{};      // the plan's predicted palm
   std::array<double, 3> ball{};           // BALL frame (HIL)
   // Version 2: the online correction added to the plan's velocity commands (deg/s; 0 for torque joints and
-  // inside the deadband), NaN when the step was not corrected.
+  // inside the deadband), and the palm it steered measured_palm to (m: the plan's predicted palm, for a reach
+  // moved onto its target); NaN when the step was not corrected.
   robot::PerArmJoint<double> correction{};
+  std::array<double, 3> reference{};
 };
 static_assert(std::is_trivially_copyable_v<TelemetryRecord>);
-static_assert(sizeof(TelemetryRecord) == 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3 + 7),
+static_assert(sizeof(TelemetryRecord) == 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3 + 7 + 3),
               "telemetry layout changed: bump the version");
 inline constexpr std::size_t kTelemetryRecordBytesV1 = 32 + 8 * (7 + 7 + 3 + 3 + 3 + 3);  // up to `ball`
 static_assert(offsetof(TelemetryRecord, correction) == kTelemetryRecordBytesV1);
