@@ -12,3 +12,10 @@ if(TARGET lancio_rt_core)
   target_include_directories(wakeup_latency PRIVATE ${PROJECT_SOURCE_DIR}/firmware/app/include)
   target_link_libraries(wakeup_latency PRIVATE lancio::rt_core Threads::Threads)
 endif()
+
+# The learned model's input Jacobian (what the online error compensation uses) against the arm's forward-kinematics
+# Jacobian, along recorded trials (run by hand: jacobian_compare MODEL DATASET).
+if(TARGET lancio_sim_arm AND TARGET lancio_dataset AND TARGET lancio_host_planio)
+  add_executable(jacobian_compare jacobian_compare.cpp)
+  target_link_libraries(jacobian_compare PRIVATE lancio::common lancio::sim_arm lancio::dataset lancio::host_planio)
+endif()

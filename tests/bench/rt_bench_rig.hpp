@@ -1,12 +1,15 @@
 #pragma once
 // Benchmark rig for lancio-rt's tick (rt_tick_bench, wakeup_latency): a Controller on the fake robot of the
-// rt_core tests (tests/firmware/fake_robot.hpp: boards 1..8 and the tracker behind an in-memory bus), brought to
-// ready, with a 1000-step plan (hand-open at step 800) and an optional in-loop model (NARX or LSTM with random
-// weights, sized like the thesis's). No gtest: the rig aborts with a message when a step fails.
+// rt_core tests (tests/firmware/fake_robot.hpp: boards 1..8 and the tracker behind an in-memory bus), brought
+// to ready, with a 1000-step plan (hand-open at step 800) and an optional in-loop model (NARX or LSTM with
+// random weights, sized like the thesis's and the demo's), optionally corrected online every tick (the plan's
+// predicted palm 2 mm off the fake tracker's, alternately on either side, so the error is beyond the deadband
+// and the model's Jacobian and the damped least squares run in every tick). No gtest: the rig aborts with a
+// message when a step fails.
 //
 // The models' output scale is small (1 mm) so that their random predictions stay near the setup palm that the
-// fake tracker reports: no model-deviation or safety-zone fault, while the arithmetic per step is the same as for
-// a trained model of these dimensions.
+// fake tracker reports: no model-deviation or safety-zone fault, while the arithmetic per step is the same as
+// for a trained model of these dimensions.
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -21,10 +24,13 @@
 
 namespace lancio::bench {
 
-enum class ModelChoice { none, narx, lstm };
+enum class ModelChoice { none, narx, narx32, lstm };
 
 inline const char* to_string(ModelChoice m) {
-  return m == ModelChoice::narx ? "narx" : m == ModelChoice::lstm ? "lstm" : "none";
+  return m == ModelChoice::narx     ? "narx"
+         : m == ModelChoice::narx32 ? "narx32"
+         : m == ModelChoice::lstm   ? "lstm"
+                                    : "none";
 }
 
 constexpr model::Palm kSetupPalm = robot::kSetupPalm;
@@ -70,7 +76,7 @@ class TickRig {
  public:
   static constexpr int kPlanSteps = 1000;
 
-  explicit TickRig(ModelChoice choice) {
+  explicit TickRig(ModelChoice choice, bool compensate = false) {
     rt::RtConfig cfg;
     cfg.discovery_timeout_ms = 5;
     c_ = std::make_unique<rt::Controller>(*robot_, *store_, mailbox_.get(), telemetry_.get(), nullptr);
@@ -86,7 +92,14 @@ class TickRig {
 
     plan_ = make_plan(kPlanSteps, 800);
     if (choice == ModelChoice::narx) model_ = random_model(model::Kind::narx, 20, 2);
+    if (choice == ModelChoice::narx32) model_ = random_model(model::Kind::narx, 32, 3);
     if (choice == ModelChoice::lstm) model_ = random_model(model::Kind::lstm, 41, 0);
+    if (compensate) {
+      if (!model_) die("compensation needs a model");
+      plan_->correction = plan::Correction::on;  // a release at 800: corrected only when the plan says so
+      // 2 mm one way, then the other: the corrections alternate, so the fake joints do not drift to a limit.
+      for (int k = 0; k < kPlanSteps; ++k) plan_->predicted_palm[k][0] += k % 2 ? 0.002 : -0.002;
+    }
     if (model_) plan_->model_fingerprint = model::fingerprint(*model_);
     rt::LoadedPlan* slot = store_->acquire_staged();
     if (!slot) die("no staged slot");
@@ -100,6 +113,8 @@ class TickRig {
   }
 
   rt::Controller& controller() { return *c_; }
+  // Whether the last tick's plan step went out with a correction computed (beyond the deadband).
+  bool corrected() const { return c_->compensating() && c_->last_correction().applied; }
   std::int64_t now() const { return now_; }
 
   // Between ticks (not timed): starts the plan again when it ended and runs the ticks up to the next plan step
