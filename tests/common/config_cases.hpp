@@ -110,6 +110,8 @@ inline const std::vector<RefusedConfig>& refused_configs() {
        "compensation.target_shift_max_mm"},
       {"compensation_target_shift_huge", "[compensation]\ntarget_shift_max_mm = 500\n",
        "compensation.target_shift_max_mm"},
+      {"compensation_joint_margin_negative", "[compensation]\njoint_margin_deg = -1\n",
+       "compensation.joint_margin_deg"},
       {"compensation_unknown_key", "[compensation]\ngain = 5\n", "compensation.gain"},
       {"compensation_enabled_not_bool", "[compensation]\nenabled = \"yes\"\n", "compensation.enabled"},
       {"syntax_error", "[arm\nmax_velocity_deg_s = [\n", ""},

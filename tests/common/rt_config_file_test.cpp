@@ -51,6 +51,7 @@ TEST(RtConfigFile, TheExampleIsTheDefaults) {
   EXPECT_DOUBLE_EQ(c.compensation.damping_m_per_deg, d.compensation.damping_m_per_deg);
   EXPECT_EQ(c.compensation.jacobian_steps, d.compensation.jacobian_steps);
   EXPECT_DOUBLE_EQ(c.compensation.target_shift_max_m, d.compensation.target_shift_max_m);
+  EXPECT_EQ(c.compensation.joint_margin_deg, d.compensation.joint_margin_deg);
   const RtConfigFile defaults;
   EXPECT_EQ(f.bus.can, defaults.bus.can);
   EXPECT_EQ(f.bus.mode, defaults.bus.mode);
@@ -97,6 +98,7 @@ TEST(RtConfigFile, ReadsTheCompensationInTheFilesUnits) {
   const auto path = dir.write("values",
                               "[compensation]\nenabled = false\ngain_per_s = 4\ndeadband_mm = 1.5\n"
                               "damping_mm_per_deg = 2\njacobian_steps = 5\ntarget_shift_max_mm = 12\n"
+                              "joint_margin_deg = 4.5\n"
                               "max_correction_deg_s = [10, 11, 12, 13, 14, 15, 16]\n");
   const rt::CompensationConfig k = load(path).controller.compensation;
   EXPECT_FALSE(k.enabled);
@@ -105,6 +107,7 @@ TEST(RtConfigFile, ReadsTheCompensationInTheFilesUnits) {
   EXPECT_DOUBLE_EQ(k.damping_m_per_deg, 0.002);
   EXPECT_EQ(k.jacobian_steps, 5);
   EXPECT_DOUBLE_EQ(k.target_shift_max_m, 0.012);
+  EXPECT_EQ(k.joint_margin_deg, 4.5);
   EXPECT_EQ(k.max_correction_deg_s, (robot::PerArmJoint<double>{10, 11, 12, 13, 14, 15, 16}));
 }
 

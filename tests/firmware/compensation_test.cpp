@@ -225,7 +225,8 @@ TEST(Compensation, TheSupervisorsLimitsApplyToTheCorrectedCommands) {
   p->target = p->predicted_palm[199];
   arm.offset = {-0.02, 0, 0};  // to correct it the arm must move
   rt::RtConfig cfg;
-  cfg.model_deviation_m = 0;  // off: this test is about the joint limit
+  cfg.model_deviation_m = 0;              // off: this test is about the joint limit
+  cfg.compensation.joint_margin_deg = 0;  // the correction may go right up to it
   // Which way does the correction move joint 0? Ask the compensator itself, then put the soft limit 1 deg
   // away on that side.
   rt::Compensator probe;
@@ -247,6 +248,22 @@ TEST(Compensation, TheSupervisorsLimitsApplyToTheCorrectedCommands) {
   EXPECT_EQ(rig.c->state(), rt::State::fault);
   EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit)
       << rig.c->supervisor().fault().reason;
+
+  // With a margin (the default 3 deg) the correction leaves that joint alone so near its limit: the others
+  // correct the palm, and the plan ends.
+  rt::RtConfig margin = cfg;
+  margin.compensation.joint_margin_deg = rt::CompensationConfig{}.joint_margin_deg;
+  Rig kept(margin);
+  kept.to_ready();
+  kept.robot->palm_from_joints_ = true;
+  kept.robot->palm_per_deg_ = arm.true_a;
+  kept.robot->palm_offset_ = arm.offset;
+  ASSERT_TRUE(kept.upload(*p, &m).accepted);
+  ASSERT_TRUE(kept.request(rt::RequestType::start).accepted);
+  for (int i = 0; i < 600 && kept.c->state() == rt::State::running; ++i) kept.tick();
+  EXPECT_EQ(kept.c->state(), rt::State::holding) << kept.c->supervisor().fault().reason;
+  EXPECT_NEAR(kept.robot->q_[0], cfg.setup_deg[0], 0.01);  // unmoved (to the encoder tick of the hold)
+  EXPECT_LT(distance(kept.robot->palm_, p->predicted_palm[199]), 0.001);  // corrected all the same
 
   // The same plan uncorrected holds still and ends.
   p->correction = plan::Correction::off;

@@ -237,7 +237,7 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   if (const auto* t = table("compensation")) {
     const Table s(*t, "compensation");
     s.only({"enabled", "gain_per_s", "max_correction_deg_s", "deadband_mm", "damping_mm_per_deg",
-            "jacobian_steps", "target_shift_max_mm"});
+            "jacobian_steps", "target_shift_max_mm", "joint_margin_deg"});
     rt::CompensationConfig& k = r.compensation;
     s.read("enabled", k.enabled);
     s.read("gain_per_s", k.gain_per_s);
@@ -251,6 +251,7 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
     k.damping_m_per_deg = damping_mm * 1e-3;
     k.target_shift_max_m = shift_mm * 1e-3;
     s.read_int("jacobian_steps", k.jacobian_steps);
+    s.read("joint_margin_deg", k.joint_margin_deg);
   }
   c.sync_tick();
 }
@@ -477,6 +478,8 @@ void check_compensation(const rt::RtConfig& r) {
   if (!(k.target_shift_max_m >= 0 && k.target_shift_max_m <= 0.2))
     refuse("compensation.target_shift_max_mm",
            num(k.target_shift_max_m * 1e3) + " mm: must be within 0..200 mm (0: no shift)");
+  if (!(k.joint_margin_deg >= 0 && k.joint_margin_deg <= 30))
+    refuse("compensation.joint_margin_deg", num(k.joint_margin_deg) + " deg: must be within 0..30 deg");
   if (k.jacobian_steps < 1 || k.jacobian_steps > rt::kMaxJacobianSteps)
     refuse("compensation.jacobian_steps", std::to_string(k.jacobian_steps) + ": must be within 1.." +
                                               std::to_string(rt::kMaxJacobianSteps) +

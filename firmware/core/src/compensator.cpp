@@ -51,6 +51,7 @@ std::array<double, 3> Compensator::reference(const plan::Plan& plan, int k) cons
 
 CorrectionStep Compensator::correct(const plan::Plan& plan, int step, const model::Predictor& predictor,
                                     const std::array<double, 3>& measured,
+                                    const robot::PerArmJoint<double>& joints_deg,
                                     robot::PerArmJoint<double>& commands) const {
   const CompensationConfig& k = config_.compensation;
   const double dt_s = static_cast<double>(plan.dt_us) * 1e-6;
@@ -89,6 +90,23 @@ CorrectionStep Compensator::correct(const plan::Plan& plan, int step, const mode
     return out;
 
   robot::PerArmJoint<double> dq = resolved_rate(jacobian, v);
+  // A joint near a soft limit that the correction would push further toward it is left out; the others take
+  // it.
+  bool dropped = false;
+  for (int j = 0; j < robot::kArmJoints; ++j) {
+    const double q = joints_deg[j];
+    const bool near_min = q - config_.soft_min_deg[j] < k.joint_margin_deg && dq[j] < 0;
+    const bool near_max = config_.soft_max_deg[j] - q < k.joint_margin_deg && dq[j] > 0;
+    if (probe[j] && (near_min || near_max)) {
+      probe[j] = false;
+      for (auto& row : jacobian) row[j] = 0;
+      dropped = true;
+    }
+  }
+  if (dropped) {
+    dq = resolved_rate(jacobian, v);
+    out.limited = true;
+  }
   // As a whole within max_correction_deg_s (the direction in joint space is kept) ...
   double scale = 1.0;
   for (int j = 0; j < robot::kArmJoints; ++j) {

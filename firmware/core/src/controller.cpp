@@ -221,7 +221,10 @@ CorrectionStep Controller::compensate(int step, robot::PerArmJoint<double>& comm
     for (double& e : none.error_m) e = kNaN;
     return none;
   }
-  return compensator_.correct(p, step, predictor_, boards_.palm(), commands);
+  robot::PerArmJoint<double> joints;
+  for (int j = 0; j < robot::kArmJoints; ++j)
+    joints[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
+  return compensator_.correct(p, step, predictor_, boards_.palm(), joints, commands);
 }
 
 Status Controller::transmit() {

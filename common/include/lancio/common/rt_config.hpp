@@ -40,6 +40,9 @@ struct CompensationConfig {
   // velocity ramp and the joints' lag are inside it), per degree of commanded joint motion. Bounds the tick's
   // cost: (1 + velocity joints) x jacobian_steps model steps.
   int jacobian_steps = 20;
+  // No correction moves a joint further toward a soft limit it is nearer than this (deg): the other joints
+  // take the correction. The plan's own commands are the plan's (the supervisor faults at the limit).
+  double joint_margin_deg = 3;
 };
 
 struct RtConfig {

@@ -10,12 +10,14 @@
 //        motion, held over jacobian_steps of the plan's upcoming commands), velocity joints only
 //   dq = J^T (J J^T + damping^2 I)^-1 v   (deg/s)
 //
-// then scaled as a whole so that no joint's correction exceeds max_correction_deg_s (the direction is kept),
-// and per joint so that the corrected command stays within max_velocity_deg_s. Torque joints are never
-// corrected. The plan's commands already move the palm along its prediction; the second term of v moves it
-// along the shift of the reference toward the target, so the correction does not lag behind it. The
-// supervisor checks the corrected commands as it checks any (command limits, and the palm, the joints and
-// the deviation from the reference as they follow). Every per-tick function is real-time safe.
+// where a joint nearer than joint_margin_deg to a soft limit that dq would push it toward is left out (its
+// column dropped, dq solved again), then scaled as a whole so that no joint's correction exceeds
+// max_correction_deg_s (the direction is kept), and per joint so that the corrected command stays within
+// max_velocity_deg_s. Torque joints are never corrected. The plan's commands already move the palm along its
+// prediction; the second term of v moves it along the shift of the reference toward the target, so the
+// correction does not lag behind it. The supervisor checks the corrected commands as it checks any (command
+// limits, and the palm, the joints and the deviation from the reference as they follow). Every per-tick
+// function is real-time safe.
 #include <array>
 #include <cstdint>
 
@@ -30,7 +32,7 @@ namespace lancio::rt {
 struct CorrectionStep {
   bool active = false;                       // the plan is being corrected (this tick was considered)
   bool applied = false;                      // a correction went out (v was not zero and the Jacobian usable)
-  bool limited = false;                      // max_correction_deg_s or a command limit cut it
+  bool limited = false;  // max_correction_deg_s, a command limit or joint_margin_deg cut it
   std::array<double, 3> reference{};         // the palm steered to (m), when active
   std::array<double, 3> error_m{};           // reference - measured palm (m), when active
   robot::PerArmJoint<double> delta_deg_s{};  // added to the plan's commands (0 for torque joints)
@@ -49,8 +51,11 @@ class Compensator {
   // plan's model, at its state before this step). Computes nothing when v is zero (the error inside the
   // deadband, the reference not shifting); reports not applied (and leaves the commands) when the Jacobian is
   // not finite.
+  // `joints_deg`: the measured arm joints (NaN: unknown); a joint nearer than joint_margin_deg to a soft
+  // limit gets no correction toward it (its column of J is dropped and the others take the correction).
   CorrectionStep correct(const plan::Plan& plan, int step, const model::Predictor& predictor,
-                         const std::array<double, 3>& measured, robot::PerArmJoint<double>& commands) const;
+                         const std::array<double, 3>& measured, const robot::PerArmJoint<double>& joints_deg,
+                         robot::PerArmJoint<double>& commands) const;
 
   // Real-time safe. The palm the correction steers the tracker's reading to at the start of plan step k (0 ..
   // plan.steps; k = steps: after the last step): the plan's predicted palm at the end of step k - 1 (the
