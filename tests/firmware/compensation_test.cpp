@@ -98,6 +98,10 @@ TEST(Compensation, RemovesTheErrorOpenLoopLeaves) {
     // What went out is the plan's command plus the recorded correction.
     for (int j = 0; j < robot::kArmJoints; ++j)
       EXPECT_NEAR(r.commands[j], p->commands[r.plan_step][j] + r.correction[j], 1e-12) << r.plan_step;
+    // The in-loop model stepped on the plan's commands: it predicted the plan's palm, correction or not.
+    if (r.plan_step > 0) {
+      EXPECT_LT(distance(r.predicted_palm, p->predicted_palm[r.plan_step - 1]), 1e-12) << r.plan_step;
+    }
   }
   EXPECT_GT(std::fabs(records.front().correction[0]) + std::fabs(records.front().correction[1]), 0.1);
 }
