@@ -5,7 +5,9 @@
 #include <cmath>
 #include <memory>
 
+#include "../common/linear_model.hpp"
 #include "fake_robot.hpp"
+#include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
 #include "lancio/common/robot.hpp"
@@ -22,7 +24,8 @@ inline plan::Plan make_plan(int steps, int release_step = -1, double amp_deg_s =
       p.commands[k][j] = amp_deg_s * std::sin(2 * M_PI * k / 100.0 + j);
     p.predicted_palm[k] = robot::kSetupPalm;
   }
-  p.target = {0.5, 0.0, 1.0};
+  // A throw's target is where the ball lands; a reach's is where its predicted palm ends.
+  p.target = release_step >= 0 ? std::array<double, 3>{0.5, 0.0, 1.0} : robot::kSetupPalm;
   p.release_step = release_step;
   return p;
 }
@@ -36,6 +39,16 @@ inline void make_constant_model(model::Model& m, std::array<double, 3> palm) {
   m.input_delays = 1;
   m.dt_us = 10000;
   m.output_norm.offset = palm;
+}
+
+// Commands whose palm prediction (from `m`, closed loop from the setup palm, as lancio-rt runs it) fills the
+// plan's predicted_palm; the plan names the model.
+inline void predict_plan(plan::Plan& p, const model::Model& m) {
+  model::Predictor pred;
+  EXPECT_TRUE(pred.configure(m).ok());
+  pred.reset(robot::kSetupPalm, model::Command{});
+  for (int k = 0; k < p.steps; ++k) p.predicted_palm[k] = pred.step(p.commands[k]);
+  p.model_fingerprint = model::fingerprint(m);
 }
 
 struct Rig {

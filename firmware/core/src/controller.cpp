@@ -19,6 +19,7 @@ void Controller::configure(const RtConfig& config) {
   boards_.configure(config);
   supervisor_.configure(config);
   executor_.configure(config);
+  compensator_.configure(config);
   modes_.fill(plan::JointMode::velocity);
 }
 
@@ -73,7 +74,12 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
   // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
-  if (executing && model_palm_valid_ && boards_.palm_valid()) (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
+  // While the plan is corrected, the measured palm is held to the reference the correction steers to (the
+  // in-loop model then predicts the plan's own palm: it steps on the plan's commands).
+  if (executing && compensating_ && next_reference_valid_ && boards_.palm_valid())
+    (void)supervisor_.check_deviation(boards_.palm(), next_reference_, tick_);
+  else if (executing && !compensating_ && model_palm_valid_ && boards_.palm_valid())
+    (void)supervisor_.check_deviation(boards_.palm(), model_palm_, tick_);
 
   // 3. requests; an abort (its own path, never behind another request) after them, so it has the last word
   if (mailbox_ != nullptr) {
@@ -89,6 +95,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
 
   // 4. execute, 5. infer (with the command and prediction checks before anything goes out)
   ExecStep step;
+  CorrectionStep correction;
   std::array<double, 3> new_model_palm{kNaN, kNaN, kNaN};
   bool new_model_valid = false;
   if (!supervisor_.faulted()) {
@@ -139,14 +146,19 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       } else if (step.settled && step.step == 0) {
         // The plan starts now: the in-loop model starts from the setup palm at rest.
         if (predictor_ready_) predictor_.reset(config_.setup_palm, model::Command{});
-        model_palm_valid_ = plan_palm_valid_ = false;
+        model_palm_valid_ = plan_palm_valid_ = next_reference_valid_ = false;
       }
       if (step.step >= 0 && !supervisor_.faulted()) {
         const plan::Plan& p = plans_.active().plan;
+        // The corrected commands are what the supervisor checks and the boards get. While the plan is
+        // corrected the in-loop model steps on the plan's own commands: it follows the plan's trajectory,
+        // where the Jacobian is taken, and predicts the plan's palm; otherwise on what goes out.
+        const robot::PerArmJoint<double> planned = step.commands;
+        if (compensating_) correction = compensate(step.step, step.commands);
         (void)supervisor_.check_commands(step.commands, p.modes, tick_);
         (void)supervisor_.check_predicted(p.predicted_palm[step.step], "plan", tick_);
         if (predictor_ready_) {
-          const model::Palm y = predictor_.step(step.commands);
+          const model::Palm y = predictor_.step(compensating_ ? planned : step.commands);
           new_model_palm = y;
           new_model_valid = true;
           last_model_palm_ = y;
@@ -155,6 +167,7 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
         if (!supervisor_.faulted()) {
           executor_.emit(step, tx_);
           last_commands_ = step.commands;
+          last_correction_ = correction;
           if (step.hand_open) hand_opened_ = true;
         }
       } else if (step.done) {
@@ -181,17 +194,37 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   const Status sent = transmit();
 
   // 7. record
-  record(now_ns, overrun, step, latched_now);
+  record(now_ns, overrun, step, correction, latched_now);
   if (step.step >= 0 && !supervisor_.faulted()) {
     model_palm_ = new_model_palm;
     model_palm_valid_ = new_model_valid;
     plan_palm_ = plans_.active().plan.predicted_palm[step.step];
     plan_palm_valid_ = true;
+    next_reference_valid_ = compensating_;
+    if (compensating_) next_reference_ = compensator_.reference(plans_.active().plan, step.step + 1);
   } else if (step.done || supervisor_.faulted()) {
-    model_palm_valid_ = plan_palm_valid_ = false;
+    model_palm_valid_ = plan_palm_valid_ = next_reference_valid_ = false;
   }
   boards_.set_stamp_tick(tick_ + 1);
   return sent;
+}
+
+CorrectionStep Controller::compensate(int step, robot::PerArmJoint<double>& commands) const {
+  // The palm the tracker measured now is the one the reference is for (the end of the previous step). A stale
+  // reading (the tracker missed ticks) corrects nothing: the supervisor faults if the silence lasts.
+  const plan::Plan& p = plans_.active().plan;
+  const std::uint64_t age = tick_ >= boards_.last_palm_tick() ? tick_ - boards_.last_palm_tick() : 0;
+  if (!boards_.palm_valid() || age > 2) {
+    CorrectionStep none;
+    none.active = true;
+    none.reference = compensator_.reference(p, step);
+    for (double& e : none.error_m) e = kNaN;
+    return none;
+  }
+  robot::PerArmJoint<double> joints;
+  for (int j = 0; j < robot::kArmJoints; ++j)
+    joints[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
+  return compensator_.correct(p, step, predictor_, boards_.palm(), joints, commands);
 }
 
 Status Controller::transmit() {
@@ -229,7 +262,8 @@ Status Controller::transmit() {
   return {};
 }
 
-void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step, bool latched_now) {
+void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
+                        const CorrectionStep& correction, bool latched_now) {
   if (telemetry_ == nullptr) return;
   TelemetryRecord r;
   r.tick = tick_;
@@ -249,6 +283,8 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   if (overrun) f |= telemetry_flags::overrun;
   if (latched_now) f |= telemetry_flags::fault_latched;
   if (sent) f |= telemetry_flags::commands_sent;
+  if (sent && correction.active) f |= telemetry_flags::corrected;
+  if (sent && correction.limited) f |= telemetry_flags::correction_limited;
   const PlausibilityCounts& pc = boards_.plausibility();
   const std::uint64_t dropped = pc.implausible_joint + pc.implausible_palm + pc.unconfirmed_status;
   if (dropped != dropped_recorded_) f |= telemetry_flags::reading_dropped;
@@ -257,8 +293,11 @@ void Controller::record(std::int64_t now_ns, bool overrun, const ExecStep& step,
   r.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
   for (int j = 0; j < robot::kArmJoints; ++j) {
     r.commands[j] = sent ? step.commands[j] : 0.0;
+    r.correction[j] = sent && correction.active ? correction.delta_deg_s[j] : kNaN;
     r.joint_deg[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
   }
+  for (int a = 0; a < 3; ++a) r.reference[a] = sent && correction.active ? correction.reference[a] : kNaN;
+
   for (int a = 0; a < 3; ++a) {
     r.measured_palm[a] = boards_.palm_valid() ? boards_.palm()[a] : kNaN;
     r.predicted_palm[a] = model_palm_valid_ ? model_palm_[a] : kNaN;
@@ -300,6 +339,11 @@ Response Controller::handle_upload(const Request& request) {
       else
         respond_refused(r, "plan refused: %.*s: %.*s", static_cast<int>(pe.field.size()), pe.field.data(),
                         static_cast<int>(pe.reason.size()), pe.reason.data());
+    } else if (!staged.has_model && staged.plan.correction == plan::Correction::on) {
+      respond_refused(
+          r,
+          "plan refused: it asks for online correction (correction on), which runs through its model: "
+          "upload it with the model");
     } else if (staged.has_model && staged.model.dt_us != staged.plan.dt_us) {
       respond_refused(r, "plan refused: model step %u us differs from the plan's %u us", staged.model.dt_us, staged.plan.dt_us);
     } else if (staged.has_model && staged.plan.model_fingerprint != 0 &&
@@ -345,6 +389,10 @@ Response Controller::handle(const Request& request) {
         executor_.start_setup(&plans_.active().plan, boards_, tx_, tick_);
         (void)transmit();
         state_ = State::running;
+        compensating_ =
+            predictor_ready_ && config_.compensation.enabled && plans_.active().plan.may_correct();
+        last_correction_ = {};
+        next_reference_valid_ = false;
         hand_opened_ = false;
         plan_done_tick_ = 0;
         model_palm_valid_ = plan_palm_valid_ = false;

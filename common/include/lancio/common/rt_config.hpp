@@ -11,6 +11,40 @@
 
 namespace lancio::rt {
 
+inline constexpr int kMaxJacobianSteps =
+    50;  // [compensation] jacobian_steps at most (bounds the tick's cost)
+
+// Online error compensation ([compensation], firmware/README.md "Error compensation"): while a plan that may
+// be corrected runs with its model in the loop, each tick lancio-rt adds to the velocity commands a damped
+// least-squares resolved-rate correction of the palm error (the plan's predicted palm - the tracker's),
+// through the model's input Jacobian. Defaults measured on lancio-sim (docs/performance.md, "Error
+// compensation").
+struct CompensationConfig {
+  bool enabled = true;  // false: no plan is corrected, whatever it says
+  // The share of the palm error corrected per second (1/s): the error decays as exp(-gain t) where the
+  // model's Jacobian is right.
+  double gain_per_s = 20;
+  // The largest correction per arm joint (deg/s); the corrected command also stays within max_velocity_deg_s.
+  robot::PerArmJoint<double> max_correction_deg_s = {40, 40, 40, 40, 40, 40, 40};
+  // Palm errors up to this are not corrected, larger ones by what exceeds it (m; the file says mm).
+  double deadband_m = 0.0005;
+  // A reach's reference ends at its target: the plan's predicted palm is moved toward the target by a
+  // minimum-jerk share of the predicted shortfall (target - predicted final palm), all of it by the end, but
+  // by at most this (m; the file says mm; 0: the predicted palm alone).
+  double target_shift_max_m = 0.05;
+  // The damping of the least squares (m of palm per deg; the file says mm/deg): directions in which the
+  // model's palm moves much less than this per degree get little correction, so a near-singular Jacobian
+  // cannot ask for large joint speeds.
+  double damping_m_per_deg = 0.0005;
+  // The Jacobian is the palm's response jacobian_steps ahead to a command change held that long (the boards'
+  // velocity ramp and the joints' lag are inside it), per degree of commanded joint motion. Bounds the tick's
+  // cost: (1 + velocity joints) x jacobian_steps model steps.
+  int jacobian_steps = 20;
+  // No correction moves a joint further toward a soft limit it is nearer than this (deg): the other joints
+  // take the correction. The plan's own commands are the plan's (the supervisor faults at the limit).
+  double joint_margin_deg = 3;
+};
+
 struct RtConfig {
   std::uint32_t dt_us = 10000;  // the control tick (= plan and model step)
 
@@ -78,6 +112,8 @@ struct RtConfig {
   // again (the SET_CONTROL_MODE was lost); so is a setup POSITION_MOVE to a joint that has not moved for as
   // long.
   int resend_after_ticks = 30;
+
+  CompensationConfig compensation;
 
   int steps_for(double seconds) const { return static_cast<int>(seconds * 1e6 / dt_us + 0.5); }
 
