@@ -4,11 +4,13 @@ PRESET ?= default
 BUILD := build/$(PRESET)
 JOBS ?= $(shell nproc)
 
-# Debian packages the build and the tests need. Keep in sync with README.md.
+# Debian packages the build and the tests need. Keep in sync with README.md. Open MPI is optional for the build
+# (`lancio select` over MPI, host/select/README.md); here so that CI runs the MPI test.
 DEPS := g++ cmake ninja-build pkg-config make \
         libeigen3-dev libode-dev libgtest-dev libgmock-dev libbenchmark-dev \
         libcli11-dev libtomlplusplus-dev libfmt-dev nlohmann-json3-dev libnlopt-cxx-dev libsodium-dev \
-        user-mode-linux kmod can-utils iproute2 procps python3
+        user-mode-linux kmod can-utils iproute2 procps python3 \
+        libopenmpi-dev openmpi-bin
 # libFuzzer (make fuzz): clang and its runtime.
 FUZZ_DEPS := clang libclang-rt-14-dev cmake ninja-build make libeigen3-dev
 # Cross build for aarch64 (make cross-test): Debian's cross compilers, qemu-user to run the tests, GoogleTest

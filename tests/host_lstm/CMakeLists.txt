@@ -12,3 +12,14 @@ gtest_discover_tests(host_lstm_test TEST_PREFIX "host_lstm." PROPERTIES LABELS h
 # lancio-lstm-synth: writes a synthetic babbling dataset (synthetic.hpp) for timing `train lstm` / `select`.
 add_executable(lancio-lstm-synth synth_main.cpp)
 target_link_libraries(lancio-lstm-synth PRIVATE lancio::dataset)
+
+# `lancio select` over two MPI ranks against one process, and a rank killed mid-search (select_mpi.sh). Only
+# when host/select was built with MPI (libopenmpi-dev) and mpirun (openmpi-bin) is there.
+get_property(_lancio_select_mpi GLOBAL PROPERTY LANCIO_SELECT_MPI)
+if(_lancio_select_mpi AND MPIEXEC_EXECUTABLE AND TARGET lancio)
+  add_test(NAME select_mpi COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/select_mpi.sh ${MPIEXEC_EXECUTABLE}
+    $<TARGET_FILE:lancio> $<TARGET_FILE:lancio-lstm-synth>)
+  set_tests_properties(select_mpi PROPERTIES LABELS "host;mpi" TIMEOUT 300)
+elseif(NOT _lancio_select_mpi)
+  message(STATUS "tests: no MPI build of host/select, select_mpi is not run")
+endif()

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "lancio/host/lstm.hpp"
 #include "lancio/host/lstm_train.hpp"
@@ -98,8 +100,9 @@ TEST(Select, CliWritesLeaderboardAndBestModel) {
   CLI::App app;
   SelectArgs a;
   auto* sub = add_select(app, a);
-  app.parse("select lstm --data " + data.string() + " --trials 2 --repeat 2 --jobs 2 --seed 3 --max-epochs 2 --out " +
-                best.string() + " --leaderboard " + board.string() + " --quiet",
+  app.parse("select lstm --data " + data.string() +
+                " --trials 2 --repeat 2 --jobs 2 --seed 3 --max-epochs 2 --out " + best.string() +
+                " --leaderboard " + board.string() + " --quiet",
             false);
   ASSERT_TRUE(sub->parsed());
   std::ostringstream so, se;
@@ -112,13 +115,132 @@ TEST(Select, CliWritesLeaderboardAndBestModel) {
   const nlohmann::json j = nlohmann::json::parse(f);
   ASSERT_EQ(j["leaderboard"].size(), 2u);
   EXPECT_EQ(j["leaderboard"][0]["rank"], 1);
-  EXPECT_LE(j["leaderboard"][0]["val_loss_mean"].get<double>(), j["leaderboard"][1]["val_loss_mean"].get<double>());
+  EXPECT_LE(j["leaderboard"][0]["val_loss_mean"].get<double>(),
+            j["leaderboard"][1]["val_loss_mean"].get<double>());
   EXPECT_EQ(j["best_fingerprint"].get<std::string>(), fmt::format("{:016x}", model::fingerprint(*m)));
   if (!narx_available()) {
     SelectArgs n = a;
     n.kind = "narx";
     EXPECT_EQ(run_select(n, false, so, se), 1);
   }
+  std::filesystem::remove_all(dir);
+}
+
+std::vector<std::string> lines_of(const std::filesystem::path& p) {
+  std::ifstream f(p);
+  std::vector<std::string> out;
+  for (std::string l; std::getline(f, l);) out.push_back(l);
+  return out;
+}
+
+void expect_same_leaderboard(const Result& a, const Result& b) {
+  ASSERT_EQ(a.leaderboard.size(), b.leaderboard.size());
+  EXPECT_EQ(format_leaderboard(a), format_leaderboard(b));
+  for (std::size_t i = 0; i < a.leaderboard.size(); ++i) {
+    EXPECT_EQ(a.leaderboard[i].index, b.leaderboard[i].index);
+    EXPECT_EQ(a.leaderboard[i].mean_val, b.leaderboard[i].mean_val);
+    EXPECT_EQ(a.leaderboard[i].best_run, b.leaderboard[i].best_run);
+    for (std::size_t k = 0; k < a.leaderboard[i].runs.size(); ++k) {
+      EXPECT_EQ(a.leaderboard[i].runs[k].val_loss, b.leaderboard[i].runs[k].val_loss);
+      EXPECT_EQ(a.leaderboard[i].runs[k].rmse_mm, b.leaderboard[i].runs[k].rmse_mm);
+    }
+  }
+  ASSERT_TRUE(a.best && b.best);
+  EXPECT_EQ(model::fingerprint(*a.best), model::fingerprint(*b.best));
+}
+
+// The journal keeps every finished run; a search stopped part-way (here: the journal cut to two runs and half
+// a line, as a crash mid-write leaves it) resumes with only the missing runs and ends with the same
+// leaderboard and model as the search that was not stopped.
+TEST(Select, ResumeTrainsOnlyTheRunsTheJournalLacksAndGivesTheSameResult) {
+  const auto dir = std::filesystem::temp_directory_path() / "lancio_select_resume_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto journal = dir / "runs.jsonl";
+  const auto trials = lstm::test::make_trials(10, 40, 6);
+  const dataset::Split sp = dataset::split(trials, 0.7, 0);
+  Options o = tiny_options(2);
+  o.journal = journal.string();
+  const Result whole = run(sp.train, sp.test, o);
+  EXPECT_EQ(whole.resumed, 0u);
+  const auto lines = lines_of(journal);
+  ASSERT_EQ(lines.size(), 1u + 6u);  // the header and the 3 x 2 runs
+
+  // An existing journal is refused without --resume, and left as it is.
+  EXPECT_THROW(run(sp.train, sp.test, o), std::runtime_error);
+  EXPECT_EQ(lines_of(journal), lines);
+
+  {
+    std::ofstream f(journal, std::ios::trunc);
+    f << lines[0] << "\n" << lines[1] << "\n" << lines[2] << "\n" << lines[3].substr(0, lines[3].size() / 2);
+  }
+  o.resume = true;
+  std::ostringstream progress;
+  o.progress = &progress;
+  const Result resumed = run(sp.train, sp.test, o);
+  EXPECT_EQ(resumed.resumed, 2u);
+  EXPECT_NE(resumed.warning.find("torn last line"), std::string::npos) << resumed.warning;
+  EXPECT_NE(progress.str().find("resumed 2 of 6 runs"), std::string::npos) << progress.str();
+  EXPECT_NE(progress.str().find("[4/4]"), std::string::npos) << progress.str();
+  EXPECT_EQ(progress.str().find("[5/"), std::string::npos) << progress.str();
+  expect_same_leaderboard(whole, resumed);
+  EXPECT_EQ(lines_of(journal).size(), 7u);
+
+  // Resuming a complete journal trains nothing and still gives the result; a larger --repeat trains only the
+  // new runs and gives the result of a fresh search with that --repeat.
+  std::ostringstream quiet;
+  o.progress = &quiet;
+  const Result again = run(sp.train, sp.test, o);
+  EXPECT_EQ(again.resumed, 6u);
+  EXPECT_EQ(quiet.str().find("config"), std::string::npos) << quiet.str();
+  expect_same_leaderboard(whole, again);
+  std::ostringstream more;
+  o.progress = &more;
+  o.repeat = 3;
+  const Result grown = run(sp.train, sp.test, o);
+  EXPECT_EQ(grown.resumed, 6u);
+  EXPECT_NE(more.str().find("[3/3]"), std::string::npos) << more.str();
+  Options fresh = tiny_options(2);
+  fresh.repeat = 3;
+  expect_same_leaderboard(run(sp.train, sp.test, fresh), grown);
+  std::filesystem::remove_all(dir);
+}
+
+// A journal of another search (another seed, other data, other training limits) is refused, naming what
+// differs, and not changed.
+TEST(Select, ResumeRefusesTheJournalOfAnotherSearch) {
+  const auto dir = std::filesystem::temp_directory_path() / "lancio_select_journal_refusal_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto journal = dir / "runs.jsonl";
+  const auto trials = lstm::test::make_trials(10, 40, 6);
+  const dataset::Split sp = dataset::split(trials, 0.7, 0);
+  Options o = tiny_options(1);
+  o.trials = 1;
+  o.repeat = 1;
+  o.journal = journal.string();
+  (void)run(sp.train, sp.test, o);
+  const auto before = lines_of(journal);
+  o.resume = true;
+  auto refused = [&](const Options& other, const std::vector<dataset::Trial>& train,
+                     const std::string& what) {
+    try {
+      (void)run(train, sp.test, other);
+      ADD_FAILURE() << what << ": accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("another search"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(lines_of(journal), before) << what;
+  };
+  Options seed = o;
+  seed.seed = 5;
+  refused(seed, sp.train, "seed");
+  Options epochs = o;
+  epochs.max_epochs = 4;
+  refused(epochs, sp.train, "max_epochs");
+  const auto other = lstm::test::make_trials(10, 40, 7);
+  refused(o, dataset::split(other, 0.7, 0).train, "data_digest");
   std::filesystem::remove_all(dir);
 }
 

@@ -3,19 +3,24 @@
 
 #include <fmt/format.h>
 #include <fmt/ostream.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
 #include <fstream>
 #include <limits>
-#include <mutex>
+#include <optional>
 #include <ostream>
 #include <random>
 #include <stdexcept>
-#include <thread>
 
+#include "journal.hpp"
 #include "lancio/host/dataset.hpp"
 #include "lancio/host/lstm.hpp"
 #include "lancio/host/lstm_train.hpp"
@@ -23,14 +28,47 @@
 #include "lancio/host/narx.hpp"
 #include "lancio/host/narx_train.hpp"
 #endif
+#include "workers.hpp"
 
 namespace lancio::select {
 namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
-double uniform(std::mt19937_64& rng, double lo, double hi) { return lo + (hi - lo) * uniform01(rng); }
+// Runs in the journal, for the message of a signal that stops the search (mpirun ends every rank with SIGTERM
+// when one of them dies).
+std::atomic<std::size_t> runs_kept{0};
+char stop_message_tail[512];
+void stopped_by_signal(int sig) {
+  static const char head[] =
+      "\nlancio: select stopped by a signal (under mpirun: a rank died, or the job was cancelled); ";
+  (void)!::write(2, head, sizeof head - 1);
+  char digits[24];
+  std::size_t n = runs_kept.load(), len = 0;
+  do {
+    digits[sizeof digits - 1 - len++] = static_cast<char>('0' + n % 10);
+    n /= 10;
+  } while (n > 0 && len < sizeof digits);
+  (void)!::write(2, digits + sizeof digits - len, len);
+  (void)!::write(2, stop_message_tail, std::strlen(stop_message_tail));
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+void keep_journal_on_signals(const std::string& journal) {
+  std::snprintf(
+      stop_message_tail, sizeof stop_message_tail,
+      " finished runs are kept in %.400s: run the same command with --resume to train only the rest\n",
+      journal.c_str());
+  std::signal(SIGTERM, stopped_by_signal);
+  std::signal(SIGINT, stopped_by_signal);
+}
+
+double uniform01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
+double uniform(std::mt19937_64& rng, double lo, double hi) {
+  return lo + (hi - lo) * uniform01(rng);
+}
 double log_uniform(std::mt19937_64& rng, double lo, double hi) {
   return std::exp(uniform(rng, std::log(lo), std::log(hi)));
 }
@@ -44,10 +82,13 @@ std::uint64_t splitmix(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 std::uint64_t run_seed(std::uint64_t seed, int config, int repeat) {
-  return splitmix(splitmix(splitmix(seed) ^ static_cast<std::uint64_t>(config)) ^ static_cast<std::uint64_t>(repeat));
+  return splitmix(splitmix(splitmix(seed) ^ static_cast<std::uint64_t>(config)) ^
+                  static_cast<std::uint64_t>(repeat));
 }
 
-const char* kind_name(Kind k) { return k == Kind::lstm ? "lstm" : "narx"; }
+const char* kind_name(Kind k) {
+  return k == Kind::lstm ? "lstm" : "narx";
+}
 
 struct RunOutput {
   Run run;
@@ -156,7 +197,9 @@ std::string duration_text(double s) {
 
 }  // namespace
 
-bool narx_available() { return LANCIO_SELECT_HAVE_NARX != 0; }
+bool narx_available() {
+  return LANCIO_SELECT_HAVE_NARX != 0;
+}
 
 std::vector<Config> sample_configs(Kind kind, int n, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -184,15 +227,16 @@ std::vector<Config> sample_configs(Kind kind, int n, std::uint64_t seed) {
 
 std::string describe(const Config& c) {
   if (c.kind == Kind::lstm)
-    return fmt::format("hidden {:>2} lr {:.3e} beta1 {:.4f} beta2 {:.4f} wd {:.3e} window {:>2}", c.hidden, c.lr,
-                       c.beta1, c.beta2, c.weight_decay, c.window);
+    return fmt::format("hidden {:>2} lr {:.3e} beta1 {:.4f} beta2 {:.4f} wd {:.3e} window {:>2}", c.hidden,
+                       c.lr, c.beta1, c.beta2, c.weight_decay, c.window);
   return fmt::format("hidden {:>2} ny {} nu {}", c.hidden, c.ny, c.nu);
 }
 
 nlohmann::json to_json(const Config& c) {
   if (c.kind == Kind::lstm)
-    return {{"kind", "lstm"}, {"hidden", c.hidden},        {"lr", c.lr},       {"beta1", c.beta1},
-            {"beta2", c.beta2}, {"weight_decay", c.weight_decay}, {"window", c.window}};
+    return {{"kind", "lstm"},    {"hidden", c.hidden}, {"lr", c.lr},
+            {"beta1", c.beta1},  {"beta2", c.beta2},   {"weight_decay", c.weight_decay},
+            {"window", c.window}};
   return {{"kind", "narx"}, {"hidden", c.hidden}, {"ny", c.ny}, {"nu", c.nu}};
 }
 
@@ -200,61 +244,113 @@ Result run(const std::vector<dataset::Trial>& train_trials, const std::vector<da
            const Options& o) {
   if (o.trials < 1 || o.repeat < 1 || o.jobs < 1)
     throw std::invalid_argument("select: --trials, --repeat and --jobs must be >= 1");
-  if (train_trials.empty() || val_trials.empty()) throw std::invalid_argument("select: empty training or held-out set");
+  if (train_trials.empty() || val_trials.empty())
+    throw std::invalid_argument("select: empty training or held-out set");
   if (o.kind == Kind::narx && !narx_available())
     throw std::runtime_error("select: this build has no NARX trainer (host/narx is not linked in)");
   const auto t0 = Clock::now();
   const std::vector<Config> configs = sample_configs(o.kind, o.trials, o.seed);
-  const std::vector<lstm::Sequence> tr = lstm::sequences_of(train_trials), va = lstm::sequences_of(val_trials);
+  const std::vector<lstm::Sequence> tr = lstm::sequences_of(train_trials),
+                                    va = lstm::sequences_of(val_trials);
+  const bool gathering = !o.ranks || o.ranks->rank() == 0;
 
   const int tasks = o.trials * o.repeat;
-  std::vector<RunOutput> outputs(static_cast<std::size_t>(tasks));
-  std::vector<std::string> errors(static_cast<std::size_t>(tasks));
-  std::atomic<int> next{0};
-  std::mutex print_mutex;
-  int done = 0;
-  auto worker = [&] {
-    for (int t = next.fetch_add(1); t < tasks; t = next.fetch_add(1)) {
-      const int ci = t / o.repeat, ri = t % o.repeat;
-      const Config& c = configs[static_cast<std::size_t>(ci)];
-      const std::uint64_t seed = run_seed(o.seed, ci, ri);
-      RunOutput ro;
-      try {
-#if LANCIO_SELECT_HAVE_NARX
-        ro = c.kind == Kind::lstm ? run_lstm(c, seed, tr, va, o) : run_narx(c, seed, train_trials, val_trials, o);
-#else
-        ro = run_lstm(c, seed, tr, va, o);
-#endif
-      } catch (const std::exception& e) {
-        errors[static_cast<std::size_t>(t)] = e.what();
-        ro.run.seed = seed;
-        ro.run.val_loss = std::numeric_limits<double>::quiet_NaN();
-        ro.run.stop = "error";
+  std::vector<detail::RunRecord> outputs(static_cast<std::size_t>(tasks));
+  std::vector<bool> have(static_cast<std::size_t>(tasks), false);
+  Result r;
+  std::optional<detail::Journal> journal;
+  std::exception_ptr journal_failed;
+  if (gathering && !o.journal.empty()) {
+    try {
+      journal.emplace(o.journal, detail::search_identity(o, detail::data_digest(train_trials, val_trials)),
+                      o.resume);
+      r.warning = journal->warning();
+      for (const std::string& line : journal->take_records()) {
+        detail::RunRecord rec = detail::decode_record(line);
+        // Runs beyond this search's --trials / --repeat stay in the journal for a larger search.
+        if (rec.config < 0 || rec.config >= o.trials || rec.repeat < 0 || rec.repeat >= o.repeat) continue;
+        const auto t = static_cast<std::size_t>(rec.config * o.repeat + rec.repeat);
+        if (have[t]) continue;
+        if (rec.run.seed != run_seed(o.seed, rec.config, rec.repeat))
+          throw std::runtime_error(fmt::format("{}: config {} run {} has seed {}, this search gives it {}",
+                                               o.journal, rec.config, rec.repeat, rec.run.seed,
+                                               run_seed(o.seed, rec.config, rec.repeat)));
+        outputs[t] = std::move(rec);
+        have[t] = true;
+        ++r.resumed;
       }
-      std::lock_guard<std::mutex> lk(print_mutex);
-      ++done;
-      if (o.progress) {
-        const double el = std::chrono::duration<double>(Clock::now() - t0).count();
-        fmt::print(*o.progress,
-                   "[{}/{}] config {} run {}: val {:.4e}, rmse {:.2f} mm, {} epochs ({}), {:.1f} s; elapsed {}, eta {}\n",
-                   done, tasks, ci, ri, ro.run.val_loss, ro.run.rmse_mm, ro.run.epochs, ro.run.stop, ro.run.seconds,
-                   duration_text(el), duration_text(el / done * (tasks - done)));
-        if (!errors[static_cast<std::size_t>(t)].empty())
-          fmt::print(*o.progress, "  error: {}\n", errors[static_cast<std::size_t>(t)]);
-        o.progress->flush();
-      }
-      outputs[static_cast<std::size_t>(t)] = std::move(ro);
+    } catch (...) {
+      journal_failed = std::current_exception();
     }
+  }
+  // Under MPI every rank learns whether rank 0 could open and read the journal (else the others would wait
+  // for ever).
+  if (o.ranks && !o.ranks->all(!journal_failed) && !journal_failed) throw detail::StoppedByRank0();
+  if (journal_failed) std::rethrow_exception(journal_failed);
+  if (o.progress && r.resumed > 0)
+    fmt::print(*o.progress, "resumed {} of {} runs from {}\n", r.resumed, tasks, o.journal);
+
+  detail::Work work;
+  for (int t = 0; t < tasks; ++t)
+    if (!have[static_cast<std::size_t>(t)]) work.tasks.push_back(t);
+  work.compute = [&](int t) {
+    const int ci = t / o.repeat, ri = t % o.repeat;
+    const Config& c = configs[static_cast<std::size_t>(ci)];
+    const std::uint64_t seed = run_seed(o.seed, ci, ri);
+    detail::RunRecord rec;
+    rec.config = ci;
+    rec.repeat = ri;
+    try {
+#if LANCIO_SELECT_HAVE_NARX
+      RunOutput ro = c.kind == Kind::lstm ? run_lstm(c, seed, tr, va, o)
+                                          : run_narx(c, seed, train_trials, val_trials, o);
+#else
+      RunOutput ro = run_lstm(c, seed, tr, va, o);
+#endif
+      rec.run = std::move(ro.run);
+      rec.model = std::move(ro.model);
+    } catch (const std::exception& e) {
+      rec.error = e.what();
+      rec.run = Run{};
+      rec.run.seed = seed;
+      rec.run.val_loss = std::numeric_limits<double>::quiet_NaN();
+      rec.run.stop = "error";
+    }
+    return detail::encode_record(rec, c);
   };
-  {
-    std::vector<std::thread> pool;
-    const int j = std::min(o.jobs, tasks);
-    for (int k = 1; k < j; ++k) pool.emplace_back(worker);
-    worker();
-    for (auto& th : pool) th.join();
+  const std::size_t to_train = work.tasks.size();
+  std::size_t done = 0;
+  work.collect = [&](int t, std::string&& line, int rank) {
+    if (journal) {
+      journal->append(line);
+      runs_kept.store(journal->runs());
+    }
+    detail::RunRecord rec = detail::decode_record(line);
+    const std::size_t ut = static_cast<std::size_t>(t);
+    ++done;
+    if (o.progress) {
+      const double el = std::chrono::duration<double>(Clock::now() - t0).count();
+      const std::string where =
+          o.ranks && o.ranks->size() > 1 ? fmt::format(" (rank {})", rank) : std::string();
+      fmt::print(*o.progress,
+                 "[{}/{}] config {} run {}{}: val {:.4e}, rmse {:.2f} mm, {} epochs ({}), {:.1f} s; elapsed "
+                 "{}, eta {}\n",
+                 done, to_train, rec.config, rec.repeat, where, rec.run.val_loss, rec.run.rmse_mm,
+                 rec.run.epochs, rec.run.stop, rec.run.seconds, duration_text(el),
+                 duration_text(el / static_cast<double>(done) * static_cast<double>(to_train - done)));
+      if (!rec.error.empty()) fmt::print(*o.progress, "  error: {}\n", rec.error);
+      o.progress->flush();
+    }
+    outputs[ut] = std::move(rec);
+    have[ut] = true;
+  };
+  if (journal) runs_kept.store(journal->runs());
+  detail::run_tasks(work, o.jobs, o.ranks);
+  if (!gathering) {
+    r.gathered = false;
+    return r;
   }
 
-  Result r;
   r.train_trials = train_trials.size();
   r.val_trials = val_trials.size();
   for (int ci = 0; ci < o.trials; ++ci) {
@@ -286,8 +382,7 @@ Result run(const std::vector<dataset::Trial>& train_trials, const std::vector<da
   std::stable_sort(r.leaderboard.begin(), r.leaderboard.end(),
                    [](const Entry& a, const Entry& b) { return a.mean_val < b.mean_val; });
   const Entry& top = r.leaderboard.front();
-  auto& best_out = outputs[static_cast<std::size_t>(top.index * o.repeat + top.best_run)];
-  r.best = std::move(best_out.model);
+  r.best = std::move(outputs[static_cast<std::size_t>(top.index * o.repeat + top.best_run)].model);
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return r;
 }
@@ -338,13 +433,14 @@ nlohmann::json to_json(const Result& r, const Options& o) {
 }
 
 std::string format_leaderboard(const Result& r) {
-  std::string s = fmt::format("{:>4} {:>6}  {:<24} {:<24} {:>6}  config\n", "rank", "cfg", "val loss (mean ± sd)",
-                              "free-run rmse mm", "epochs");
+  std::string s = fmt::format("{:>4} {:>6}  {:<24} {:<24} {:>6}  config\n", "rank", "cfg",
+                              "val loss (mean ± sd)", "free-run rmse mm", "epochs");
   for (std::size_t rank = 0; rank < r.leaderboard.size(); ++rank) {
     const Entry& e = r.leaderboard[rank];
     s += fmt::format("{:>4} {:>6}  {:<24} {:<24} {:>6.1f}  {}\n", rank + 1, e.index,
                      fmt::format("{:.4e} ± {:.2e}", e.mean_val, e.sd_val),
-                     fmt::format("{:.2f} ± {:.2f}", e.mean_rmse_mm, e.sd_rmse_mm), e.mean_epochs, describe(e.config));
+                     fmt::format("{:.2f} ± {:.2f}", e.mean_rmse_mm, e.sd_rmse_mm), e.mean_epochs,
+                     describe(e.config));
   }
   return s;
 }
@@ -356,18 +452,24 @@ CLI::App* add_select(CLI::App& app, SelectArgs& a) {
   s->add_option("--data", a.data, "babbling dataset (LNCD)")->required()->check(CLI::ExistingFile);
   s->add_option("--trials", o.trials, "configurations to try (default 20)")->check(CLI::Range(1, 100000));
   s->add_option("--repeat", o.repeat, "trainings per configuration (default 3)")->check(CLI::Range(1, 1000));
-  s->add_option("--jobs", o.jobs, "configurations trained in parallel (default 1; results do not depend on it)")
+  s->add_option("--jobs", o.jobs,
+                "runs trained in parallel (per MPI rank; default 1; results do not depend on it)")
       ->check(CLI::Range(1, 1024));
   s->add_option("--seed", o.seed, "search seed: configurations and run seeds (default 1)");
   s->add_option("--out", a.out, "write the best model here (LNCM)");
   s->add_option("--leaderboard", a.leaderboard, "write the leaderboard as JSON here");
   s->add_option("--max-epochs", o.max_epochs, "LSTM: at most this many epochs per run (default 1000)")
       ->check(CLI::Range(1, 1000000));
-  s->add_option("--patience", o.patience, "LSTM: early-stopping patience (default 20)")->check(CLI::Range(1, 1000000));
+  s->add_option("--patience", o.patience, "LSTM: early-stopping patience (default 20)")
+      ->check(CLI::Range(1, 1000000));
   s->add_option("--narx-epochs", o.narx_epochs, "NARX: open-loop LM epochs (default: the trainer's)")
       ->check(CLI::Range(1, 1000000));
-  s->add_option("--ratio", o.ratio, "training share of the trials, by trial (default 0.7)")->check(CLI::Range(0.01, 0.99));
+  s->add_option("--ratio", o.ratio, "training share of the trials, by trial (default 0.7)")
+      ->check(CLI::Range(0.01, 0.99));
   s->add_option("--split-seed", o.split_seed, "seed of the train/held-out split (default 0)");
+  s->add_option("--journal", o.journal,
+                "append every finished run (with its model) to this file as it ends; required under mpirun");
+  s->add_flag("--resume", o.resume, "continue the search of --journal: train only the runs it does not hold");
   s->add_flag("--quiet", a.quiet, "no per-run progress");
   return s;
 }
@@ -375,38 +477,104 @@ CLI::App* add_select(CLI::App& app, SelectArgs& a) {
 int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& err) {
   Options o = a.options;
   o.kind = a.kind == "narx" ? Kind::narx : Kind::lstm;
-  o.progress = a.quiet ? nullptr : &err;
+  if (o.resume && o.journal.empty()) {
+    fmt::print(err,
+               "lancio: select: --resume needs --journal FILE (the journal of the search to continue)\n");
+    return 2;
+  }
+  // Under an MPI launcher: join the ranks. Every rank parses the same arguments, so every check before the
+  // first collective gives the same answer everywhere.
+  std::unique_ptr<detail::Ranks> ranks;
+  if (detail::Ranks::launched()) {
+    if (!detail::Ranks::available()) {
+      const char* n = std::getenv("OMPI_COMM_WORLD_SIZE");
+      if (!n) n = std::getenv("PMI_SIZE");
+      if (!n || std::atoi(n) > 1) {
+        fmt::print(
+            err,
+            "lancio: select: started by an MPI launcher, but this lancio was built without MPI: every "
+            "process "
+            "would run the whole search and write the same files (install libopenmpi-dev and rebuild, or run "
+            "one process)\n");
+        return 1;
+      }
+    } else {
+      try {
+        ranks = std::make_unique<detail::Ranks>();
+      } catch (const std::exception& e) {
+        fmt::print(err, "lancio: select: {}\n", e.what());
+        return 1;
+      }
+      if (ranks->size() == 1) ranks.reset();  // one rank: this process alone
+    }
+  }
+  const bool rank0 = !ranks || ranks->rank() == 0;
+  const std::string who = ranks && !rank0 ? fmt::format("lancio: rank {}: ", ranks->rank()) : "lancio: ";
+  if (ranks && o.journal.empty()) {
+    if (rank0)
+      fmt::print(
+          err,
+          "lancio: select: under mpirun give --journal FILE, so that a rank that dies does not lose the "
+          "finished runs\n");
+    return 2;
+  }
+  o.ranks = ranks.get();
+  o.progress = a.quiet || !rank0 ? nullptr : &err;
   if (o.kind == Kind::narx && !narx_available()) {
-    fmt::print(err, "lancio: select narx: this build has no NARX trainer (host/narx)\n");
+    if (rank0) fmt::print(err, "lancio: select narx: this build has no NARX trainer (host/narx)\n");
     return 1;
   }
   std::vector<dataset::Trial> trials;
+  bool loaded = false;
   try {
     dataset::DatasetReader reader(a.data);
-    err << reader.report().warning;
+    if (rank0) err << reader.report().warning;
     trials = reader.trials();
+    loaded = true;
   } catch (const std::exception& e) {
-    fmt::print(err, "lancio: {}\n", e.what());
-    return 1;
+    fmt::print(err, "{}{}\n", who, e.what());
   }
-  if (trials.size() < 2) {
-    fmt::print(err, "lancio: {} has {} readable kept trials; selection needs at least 2\n", a.data,
+  if (loaded && trials.size() < 2) {
+    fmt::print(err, "{}{} has {} readable kept trials; selection needs at least 2\n", who, a.data,
                trials.size());
-    return 1;
+    loaded = false;
   }
+  if (ranks && !ranks->all(loaded)) return 1;
+  if (!loaded) return 1;
   const dataset::Split sp = dataset::split(trials, o.ratio, o.split_seed);
-  fmt::print(err, "select {}: {} configurations x {} runs on {} trials ({} train, {} held out), {} jobs, seed {}\n",
-             a.kind, o.trials, o.repeat, trials.size(), sp.train.size(), sp.test.size(), o.jobs, o.seed);
+  if (ranks) {
+    // Every rank must train on the same trials (a node that reads another file would spoil the search).
+    const std::uint64_t mine = detail::data_digest(sp.train, sp.test);
+    const bool same = ranks->broadcast(mine) == mine;
+    if (!same) fmt::print(err, "{}{} differs from rank 0's\n", who, a.data);
+    if (!ranks->all(same)) {
+      if (rank0)
+        fmt::print(err, "lancio: select: the ranks did not read the same data; nothing was trained\n");
+      return 1;
+    }
+  }
+  if (rank0) {
+    fmt::print(
+        err,
+        "select {}: {} configurations x {} runs on {} trials ({} train, {} held out), {} jobs{}, seed {}\n",
+        a.kind, o.trials, o.repeat, trials.size(), sp.train.size(), sp.test.size(), o.jobs,
+        ranks ? fmt::format(" on each of {} MPI ranks", ranks->size()) : std::string(), o.seed);
+    if (!o.journal.empty()) keep_journal_on_signals(o.journal);
+  }
   Result r;
   try {
     r = run(sp.train, sp.test, o);
+  } catch (const detail::StoppedByRank0&) {
+    return 1;
   } catch (const std::invalid_argument& e) {
-    fmt::print(err, "lancio: {}\n", e.what());
+    if (rank0) fmt::print(err, "lancio: {}\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    fmt::print(err, "lancio: {}\n", e.what());
+    fmt::print(err, "{}{}\n", who, e.what());
     return 1;
   }
+  if (!r.gathered) return 0;
+  err << r.warning;
   const nlohmann::json j = to_json(r, o);
   if (json)
     out << j.dump(2) << "\n";

@@ -3,7 +3,8 @@
 // --repeat R --jobs J [--seed S] [--out BEST]`.
 //
 // Ranges (thesis 4.3, 'rnn_ml_adam.search_holdout'):
-//   LSTM: lr 1e-4..1e-2 log-uniform, hidden 30..90 (integer, uniform), beta1 0.7..1 (uniform, capped at 0.999:
+//   LSTM: lr 1e-4..1e-2 log-uniform, hidden 30..90 (integer, uniform), beta1 0.7..1 (uniform, capped at
+//   0.999:
 //         beta1 = 1 stops Adam), beta2 0.9..0.98, weight decay 1e-8..1e-5 log-uniform, window 8/16/32;
 //         eps 1e-8, patience 20, max epochs 1000, batch 1.
 //   NARX: the thesis tuned it by hand (hidden size and tapped delays); we sample hidden 5..40, ny 1..4,
@@ -16,7 +17,12 @@
 // and the palm RMSE in mm. The leaderboard ranks configurations by mean val loss; the best model is the best
 // run of the best configuration.
 // Determinism: configurations and run seeds depend only on --seed; each run trains single-threaded, so the
-// leaderboard is identical for any --jobs.
+// leaderboard and the best model are identical for any --jobs and any number of MPI ranks.
+// Journal (--journal FILE): every finished run is appended to FILE as it ends (with its model), so a crash
+// loses none; --resume reads FILE and trains only the runs it does not hold (src/journal.hpp). MPI: under
+// mpirun (or srun), rank 0 hands out the runs one at a time to whichever rank's thread is idle (its own
+// threads too), gathers the results and writes the outputs; the other ranks only train (src/workers.hpp). A
+// rank that dies ends the whole run; the journal keeps what rank 0 had gathered.
 #include <CLI/CLI.hpp>
 #include <cstdint>
 #include <iosfwd>
@@ -33,6 +39,10 @@ struct Trial;
 }
 
 namespace lancio::select {
+
+namespace detail {
+class Ranks;
+}
 
 enum class Kind { lstm, narx };
 
@@ -83,7 +93,10 @@ struct Options {
   int narx_epochs = 0;    // 0: the NARX trainer's default
   double ratio = 0.7;
   std::uint64_t split_seed = 0;
-  std::ostream* progress = nullptr;  // a line per finished run
+  std::ostream* progress = nullptr;      // a line per finished run
+  std::string journal;                   // every finished run appended here (rank 0); empty: none
+  bool resume = false;                   // read `journal` first and train only the runs it does not hold
+  const detail::Ranks* ranks = nullptr;  // the MPI ranks this search runs on; null: this process only
 };
 
 struct Result {
@@ -91,11 +104,16 @@ struct Result {
   std::unique_ptr<model::Model> best;
   double seconds = 0;
   std::size_t train_trials = 0, val_trials = 0;
+  std::size_t resumed = 0;  // runs read back from the journal
+  bool gathered = true;     // false on MPI ranks other than 0: they hold no result
+  std::string warning;      // e.g. a torn journal line cut on resume
 };
 
 // Runs the search on a training and a held-out set of trials. Throws std::invalid_argument on bad options
-// or empty data, std::runtime_error if NARX is asked for and not available.
-Result run(const std::vector<dataset::Trial>& train, const std::vector<dataset::Trial>& val, const Options& o);
+// or empty data, std::runtime_error if NARX is asked for and not available, or if the journal cannot be
+// created, read or written (or belongs to another search).
+Result run(const std::vector<dataset::Trial>& train, const std::vector<dataset::Trial>& val,
+           const Options& o);
 
 nlohmann::json to_json(const Result& r, const Options& o);
 std::string format_leaderboard(const Result& r);
@@ -111,7 +129,8 @@ struct SelectArgs {
 CLI::App* add_select(CLI::App& app, SelectArgs& args);
 // Reads the dataset, splits it, searches, prints the leaderboard (JSON if `json`) to `out`, writes the
 // leaderboard JSON to args.leaderboard and the best model to args.out if given. Progress goes to `err`.
-// Returns 0, 1 (bad data / cannot write / NARX unavailable), 2 (bad option).
+// Under an MPI launcher it joins the ranks (rank 0 prints and writes; the others only train).
+// Returns 0, 1 (bad data / cannot write / NARX unavailable / a journal of another search), 2 (bad option).
 int run_select(const SelectArgs& args, bool json, std::ostream& out, std::ostream& err);
 
 }  // namespace lancio::select
