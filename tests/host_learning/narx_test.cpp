@@ -27,14 +27,18 @@ double rel_error(const VectorXd& analytic, const VectorXd& fd) {
 nx::NarxNet random_net(int hidden, int ny, int nu, std::uint64_t seed, bool command_integral = false) {
   nx::NarxNet n = lancio::testing::make_teacher(hidden, ny, nu, seed, true, command_integral);
   std::mt19937_64 rng(seed + 17);
-  for (Eigen::Index i = 0; i < n.parameters().size(); ++i) n.parameters()[i] += lancio::testing::unif(rng, -0.3, 0.3);
+  for (Eigen::Index i = 0; i < n.parameters().size(); ++i)
+    n.parameters()[i] += lancio::testing::unif(rng, -0.3, 0.3);
   for (int j = 0; j < robot::kArmJoints; ++j) n.input_norm.offset[j] = lancio::testing::unif(rng, -2, 2);
   // Keep the output feedback weak enough for a stable (non-chaotic) closed loop: in a chaotic one, rounding
-  // differences of 1 ulp grow without bound and no finite-difference or cross-implementation check means much.
-  for (int j = 0; j < 7 && command_integral; ++j) n.integral_norm.offset[j] = lancio::testing::unif(rng, -1, 1);
+  // differences of 1 ulp grow without bound and no finite-difference or cross-implementation check means
+  // much.
+  for (int j = 0; j < 7 && command_integral; ++j)
+    n.integral_norm.offset[j] = lancio::testing::unif(rng, -1, 1);
   const auto l = n.layout();
   for (int h = 0; h < hidden; ++h)
-    for (int i = 0; i < 3 * ny; ++i) n.parameters()[static_cast<Eigen::Index>(l.w1) + h * l.regressors + i] *= 0.5;
+    for (int i = 0; i < 3 * ny; ++i)
+      n.parameters()[static_cast<Eigen::Index>(l.w1) + h * l.regressors + i] *= 0.5;
   return n;
 }
 
@@ -79,7 +83,8 @@ TEST(Narx, WeightJacobianMatchesFiniteDifferences) {
     b.parameters()[p] -= h;
     F.col(p) = (a.forward(r) - b.forward(r)) / (2 * h);
   }
-  for (int o = 0; o < 3; ++o) EXPECT_LE(rel_error(J.row(o).transpose(), F.row(o).transpose()), 1e-5) << "output " << o;
+  for (int o = 0; o < 3; ++o)
+    EXPECT_LE(rel_error(J.row(o).transpose(), F.row(o).transpose()), 1e-5) << "output " << o;
   const MatrixXd Jr = net.jacobian_regressor(r);
   for (int i = 0; i < net.regressors(); ++i) {
     VectorXd ra = r, rb = r;
@@ -92,7 +97,9 @@ TEST(Narx, WeightJacobianMatchesFiniteDifferences) {
 
 class NarxBoth : public ::testing::TestWithParam<bool> {};  // without / with the command integral
 INSTANTIATE_TEST_SUITE_P(Regressors, NarxBoth, ::testing::Values(false, true),
-                         [](const ::testing::TestParamInfo<bool>& p) { return p.param ? "command_integral" : "plain"; });
+                         [](const ::testing::TestParamInfo<bool>& p) {
+                           return p.param ? "command_integral" : "plain";
+                         });
 
 TEST_P(NarxBoth, RolloutCommandGradientMatchesFiniteDifferences) {
   nx::NarxNet net = random_net(8, 2, 2, 3, GetParam());
@@ -162,7 +169,8 @@ TEST_P(NarxBoth, RolloutWeightGradientsBpttAndForwardSensitivityMatchFiniteDiffe
 }
 
 TEST_P(NarxBoth, HostForwardPassMatchesFirmwareKernel) {
-  for (auto [hidden, ny, nu] : {std::tuple{20, 2, 2}, std::tuple{7, 1, 1}, std::tuple{33, 4, 3}, std::tuple{64, 8, 8}}) {
+  for (auto [hidden, ny, nu] :
+       {std::tuple{20, 2, 2}, std::tuple{7, 1, 1}, std::tuple{33, 4, 3}, std::tuple{64, 8, 8}}) {
     nx::NarxNet net = random_net(hidden, ny, nu, static_cast<std::uint64_t>(hidden), GetParam());
     // Through the file format, as the controller gets it.
     const auto m = net.to_model_ptr();
@@ -203,10 +211,82 @@ TEST_P(NarxBoth, HostForwardPassMatchesFirmwareKernel) {
     for (std::size_t k = 0; k + 1 < K; ++k) {
       const auto y = kernel->step(t.steps[k].command, t.steps[k].palm);
       const auto yh = net.denormalise_palm(net.forward(net.open_loop_regressor(t, k)));
-      for (int a = 0; a < 3; ++a) worst = std::max(worst, std::abs(y[a] - yh[a]) / std::max(std::abs(yh[a]), 1e-12));
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, std::abs(y[a] - yh[a]) / std::max(std::abs(yh[a]), 1e-12));
     }
     EXPECT_LE(worst, 1e-6) << "open loop, hidden " << hidden;
   }
+}
+
+// The open-loop normal equations, accumulated from the Jacobian's Kronecker structure without forming it,
+// equal J^T J, J^T e and the SSE summed from the per-sample Jacobian rows (NarxNet::jacobian_params), on 1
+// and 3 threads, with and without the command integral.
+TEST_P(NarxBoth, OpenLoopNormalEquationsEqualTheJacobianProducts) {
+  const bool integral = GetParam();
+  const nx::NarxNet net = random_net(6, integral ? 1 : 2, 3, 41, integral);
+  // Data from another network, so that the residuals are far from zero.
+  const auto trials =
+      lancio::testing::teacher_trials(random_net(6, integral ? 1 : 2, 3, 42, integral), 4, 60, 9);
+  const int np = net.parameter_count();
+  MatrixXd jtj = MatrixXd::Zero(np, np), jac(3, np);
+  VectorXd jte = VectorXd::Zero(np);
+  double sse = 0;
+  for (const auto& t : trials)
+    for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) {
+      const VectorXd r = net.open_loop_regressor(t, k);
+      net.jacobian_params(r, jac);
+      const Eigen::Vector3d e = net.forward(r) - net.normalise_palm(t.steps[k + 1].palm);
+      jtj += jac.transpose() * jac;
+      jte += jac.transpose() * e;
+      sse += e.squaredNorm();
+    }
+  for (int threads : {1, 3}) {
+    const nx::NormalEquations ne = nx::open_loop_normal_equations(net, trials, threads);
+    ASSERT_EQ(ne.jtj.rows(), np);
+    EXPECT_LE((ne.jtj - jtj).cwiseAbs().maxCoeff(), 1e-12 * jtj.cwiseAbs().maxCoeff())
+        << threads << " threads";
+    EXPECT_LE((ne.jtj - ne.jtj.transpose()).cwiseAbs().maxCoeff(), 0.0);
+    EXPECT_LE((ne.jte - jte).cwiseAbs().maxCoeff(), 1e-12 * jte.cwiseAbs().maxCoeff());
+    EXPECT_NEAR(ne.sse, sse, 1e-12 * sse);
+  }
+  EXPECT_GT(sse, 0.0);
+}
+
+// The closed-loop normal equations (rows gathered across windows into blocks) equal the products of each
+// window's sensitivity matrix (rollout_jacobian_params); trials shorter than the horizon are one window each,
+// from the rest state. J^T J is summed from single-precision block products: equal to float rounding; J^T e
+// and the SSE are double.
+TEST_P(NarxBoth, ClosedLoopNormalEquationsEqualTheSensitivityProducts) {
+  const bool integral = GetParam();
+  const nx::NarxNet net = random_net(5, 2, 2, 51, integral);
+  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 52, integral), 5, 120, 4);
+  const int np = net.parameter_count();
+  MatrixXd jtj = MatrixXd::Zero(np, np);
+  VectorXd jte = VectorXd::Zero(np);
+  double sse = 0;
+  for (const auto& t : trials) {
+    std::vector<nx::Vec7> u;
+    for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) u.push_back(t.steps[k].command);
+    const auto start = nx::rest_state(net, t.steps[0].palm);
+    const MatrixXd S = nx::rollout_jacobian_params(net, start, u);
+    const nx::Rollout ro = nx::rollout(net, start, u);
+    VectorXd e(3 * static_cast<Eigen::Index>(u.size()));
+    for (std::size_t k = 0; k < u.size(); ++k)
+      e.segment<3>(3 * static_cast<Eigen::Index>(k)) =
+          net.normalise_palm(ro.palm[k]) - net.normalise_palm(t.steps[k + 1].palm);
+    jtj += S.transpose() * S;
+    jte += S.transpose() * e;
+    sse += e.squaredNorm();
+  }
+  for (int threads : {1, 3}) {
+    const nx::NormalEquations ne = nx::closed_loop_normal_equations(net, trials, 200, 200, threads);
+    ASSERT_EQ(ne.jtj.rows(), np);
+    EXPECT_LE((ne.jtj - jtj).cwiseAbs().maxCoeff(), 1e-6 * jtj.cwiseAbs().maxCoeff())
+        << threads << " threads";
+    EXPECT_LE((ne.jte - jte).cwiseAbs().maxCoeff(), 1e-10 * jte.cwiseAbs().maxCoeff());
+    EXPECT_NEAR(ne.sse, sse, 1e-10 * sse);
+  }
+  EXPECT_GT(sse, 0.0);
 }
 
 TEST(Narx, LevenbergMarquardtLearnsATeacherToNearZeroError) {
@@ -234,7 +314,7 @@ TEST(Narx, LevenbergMarquardtLearnsATeacherToNearZeroError) {
   ASSERT_TRUE(r.one_step.has_value());
   EXPECT_LT(r.one_step->mean_mm, 0.002) << progress.str();
   EXPECT_LT(r.one_step->max_mm, 0.05) << progress.str();
-  EXPECT_LT(r.free_run[1].pooled.max_mm, 0.05) << progress.str();  // free run, first second
+  EXPECT_LT(r.free_run[1].pooled.max_mm, 0.05) << progress.str();   // free run, first second
   EXPECT_LT(r.free_run[3].pooled.mean_mm, 0.01) << progress.str();  // free run, whole trials
   EXPECT_LT(rep.open_train_mse, 1e-9);
   EXPECT_NE(progress.str().find("ETA"), std::string::npos);
@@ -258,7 +338,8 @@ TEST(Narx, TrainingIsDeterministicForASeedWhateverTheThreadCount) {
   o.seed = 99;
   const nx::NarxNet a = nx::train_narx(trials, o), b = nx::train_narx(trials, o);
   EXPECT_EQ(a.parameters(), b.parameters());
-  // Bit-identical on 1, 3 and more threads than parts too: the work is split into fixed parts, reduced in order.
+  // Bit-identical on 1, 3 and more threads than parts too: the work is split into fixed parts, reduced in
+  // order.
   for (int threads : {1, 3, 2 * nx::kTrainParts}) {
     o.threads = threads;
     EXPECT_EQ(nx::train_narx(trials, o).parameters(), a.parameters()) << threads << " threads";
@@ -291,6 +372,6 @@ TEST(Narx, TheCommandIntegralIsLearnedWhereThePostureMatters) {
   const auto rw = lancio::eval::evaluate(*with.to_model_ptr(), trials);
   const auto rn = lancio::eval::evaluate(*without.to_model_ptr(), trials);
   ASSERT_TRUE(rw.one_step && rn.one_step);
-  EXPECT_LT(rw.free_run[3].pooled.mean_mm, 0.1);                            // whole trials, free run
+  EXPECT_LT(rw.free_run[3].pooled.mean_mm, 0.1);  // whole trials, free run
   EXPECT_GT(rn.free_run[3].pooled.mean_mm, 10 * rw.free_run[3].pooled.mean_mm);
 }
