@@ -490,12 +490,10 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
       const char* n = std::getenv("OMPI_COMM_WORLD_SIZE");
       if (!n) n = std::getenv("PMI_SIZE");
       if (!n || std::atoi(n) > 1) {
-        fmt::print(
-            err,
-            "lancio: select: started by an MPI launcher, but this lancio was built without MPI: every "
-            "process "
-            "would run the whole search and write the same files (install libopenmpi-dev and rebuild, or run "
-            "one process)\n");
+        fmt::print(err,
+                   "lancio: select: started by an MPI launcher, but this lancio was built without MPI: every "
+                   "process would run the whole search and write the same files (install libopenmpi-dev and "
+                   "rebuild, or run one process)\n");
         return 1;
       }
     } else {
