@@ -72,8 +72,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     case command::Type::telemetry: {
       LANCIO_FUZZ_CHECK(command::parse_telemetry(m.payload, sample, error));
-      std::vector<std::uint8_t> again(command::kTelemetryBytes);
-      LANCIO_FUZZ_CHECK(command::write_telemetry(sample, again) == command::kTelemetryBytes);
+      // Both layouts parse; each writes back as the version it came in.
+      const std::uint8_t version = m.payload.size() == command::kTelemetryBytesV1 ? 1 : 2;
+      std::vector<std::uint8_t> again(m.payload.size());
+      LANCIO_FUZZ_CHECK(command::write_telemetry(sample, again, version) == m.payload.size());
       LANCIO_FUZZ_CHECK(std::equal(again.begin(), again.end(), m.payload.begin()));
       break;
     }

@@ -68,6 +68,34 @@ TEST(Eval, OffsetModelHasTheOffsetAsError) {
   EXPECT_EQ(r.free_run[2].at_end.samples, 4u);  // 250 steps >= 2 s
 }
 
+TEST(Eval, PeakVelocityErrorIsTheVelocityMissAtTheFastestTick) {
+  const nx::NarxNet teacher = lancio::testing::make_teacher(6, 2, 2, 4);
+  auto trials = lancio::testing::teacher_trials(teacher, 4, 200, 2);
+  const auto m = teacher.to_model_ptr();
+  // On the teacher's own trials the kernel is bit-exact: whatever tick is fastest, no velocity error.
+  const auto exact = ev::evaluate(*m, trials);
+  EXPECT_EQ(exact.peak_velocity.rms_m_s, 0.0);
+  EXPECT_EQ(exact.peak_velocity.max_m_s, 0.0);
+  // A palm that never moves is not a throw: no trial counts.
+  auto still = trials;
+  for (auto& t : still)
+    for (auto& st : t.steps) st.palm = t.steps[0].palm;
+  EXPECT_EQ(ev::evaluate(*m, still).peak_velocity.trials, 0u);
+  // The measured palm moved 1.2 m/s faster in X than the model says from step 0 on: every measured velocity
+  // is off by exactly that, so whichever tick is fastest, the model misses its velocity by 1.2 m/s.
+  for (auto& t : trials)
+    for (std::size_t k = 0; k < t.steps.size(); ++k) t.steps[k].palm[0] += 1.2 * 0.01 * static_cast<double>(k);
+  const auto r = ev::evaluate(*m, trials);
+  EXPECT_EQ(r.peak_velocity.trials, 4u);
+  EXPECT_NEAR(r.peak_velocity.rms_m_s, 1.2, 1e-9);
+  EXPECT_NEAR(r.peak_velocity.median_m_s, 1.2, 1e-9);
+  EXPECT_NEAR(r.peak_velocity.max_m_s, 1.2, 1e-9);
+  EXPECT_GT(r.peak_velocity.speed_median_m_s, 1.0);
+  const auto text = ev::to_text(r);
+  EXPECT_NE(text.find("palm velocity at the peak speed"), std::string::npos) << text;
+  EXPECT_NE(ev::to_json(r).find("\"peak_velocity\""), std::string::npos);
+}
+
 TEST(Eval, CliWritesJsonAndSvgPlots) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / ("lancio_eval_test_" + std::to_string(::getpid()));

@@ -78,11 +78,34 @@ EvalResult evaluate(const model::Model& m, const std::vector<dataset::Trial>& tr
   };
   const Spec specs[] = {{"0.5s", 0.5}, {"1s", 1.0}, {"2s", 2.0}, {"trial", 0.0}};
   std::vector<std::vector<double>> pooled(4), at_end(4);
-  std::vector<double> one;
+  std::vector<double> one, peak_errors, peak_speeds;
   const bool narx = m.kind == model::Kind::narx;
   for (const auto& t : trials) {
     const auto fr = free_run(m, t);
     r.predictions += fr.size();
+    // fr[k] predicts steps[k + 1]; the velocity at step k (1 <= k, k + 1 < size) from k - 1 and k + 1, with
+    // the predicted palm at step 0 the measured one (the free run starts there).
+    auto predicted = [&](std::size_t k) { return k == 0 ? t.steps[0].palm : fr[k - 1]; };
+    std::size_t fastest = 0;
+    double fastest_v2 = 0;
+    for (std::size_t k = 1; k + 1 < t.steps.size() && k < fr.size(); ++k) {
+      double v2 = 0;
+      for (int a = 0; a < 3; ++a) {
+        const double v = (t.steps[k + 1].palm[a] - t.steps[k - 1].palm[a]) / (2 * dt);
+        v2 += v * v;
+      }
+      if (v2 > fastest_v2) fastest_v2 = v2, fastest = k;
+    }
+    if (fastest > 0 && std::sqrt(fastest_v2) >= PeakVelocity::kFastTrialMS) {
+      double e2 = 0;
+      for (int a = 0; a < 3; ++a) {
+        const double vm = (t.steps[fastest + 1].palm[a] - t.steps[fastest - 1].palm[a]) / (2 * dt);
+        const double vp = (predicted(fastest + 1)[a] - predicted(fastest - 1)[a]) / (2 * dt);
+        e2 += (vp - vm) * (vp - vm);
+      }
+      peak_errors.push_back(std::sqrt(e2));
+      peak_speeds.push_back(std::sqrt(fastest_v2));
+    }
     for (std::size_t i = 0; i < 4; ++i) {
       const std::size_t n =
           specs[i].seconds > 0 ? static_cast<std::size_t>(std::lround(specs[i].seconds / dt)) : fr.size();
@@ -105,6 +128,22 @@ EvalResult evaluate(const model::Model& m, const std::vector<dataset::Trial>& tr
     r.free_run.push_back(w);
   }
   if (narx) r.one_step = stats_of(std::move(one));
+  if (!peak_errors.empty()) {
+    PeakVelocity& pv = r.peak_velocity;
+    pv.trials = peak_errors.size();
+    double s2 = 0;
+    for (const double e : peak_errors) s2 += e * e;
+    pv.rms_m_s = std::sqrt(s2 / static_cast<double>(pv.trials));
+    std::sort(peak_errors.begin(), peak_errors.end());
+    std::sort(peak_speeds.begin(), peak_speeds.end());
+    auto at = [](const std::vector<double>& v, double q) {
+      return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+    };
+    pv.median_m_s = at(peak_errors, 0.5);
+    pv.p90_m_s = at(peak_errors, 0.9);
+    pv.max_m_s = peak_errors.back();
+    pv.speed_median_m_s = at(peak_speeds, 0.5);
+  }
   return r;
 }
 
@@ -190,6 +229,15 @@ std::string to_json(const EvalResult& r) {
     fr[w.name] = {{"seconds", w.seconds}, {"steps", w.steps}, {"pooled", stats_json(w.pooled)},
                   {"at_end", stats_json(w.at_end)}};
   j["free_run"] = fr;
+  const PeakVelocity& pv = r.peak_velocity;
+  j["peak_velocity"] = pv.trials == 0 ? nlohmann::json(nullptr)
+                                      : nlohmann::json{{"trials", pv.trials},
+                                                       {"min_peak_speed_m_s", PeakVelocity::kFastTrialMS},
+                                                       {"rms_m_s", pv.rms_m_s},
+                                                       {"median_m_s", pv.median_m_s},
+                                                       {"p90_m_s", pv.p90_m_s},
+                                                       {"max_m_s", pv.max_m_s},
+                                                       {"speed_median_m_s", pv.speed_median_m_s}};
   return j.dump(2);
 }
 
@@ -207,6 +255,12 @@ std::string to_text(const EvalResult& r) {
                        w.at_end.max_mm, w.at_end.samples);
     s += '\n';
   }
+  const PeakVelocity& pv = r.peak_velocity;
+  if (pv.trials > 0)
+    s += fmt::format(
+        "  palm velocity at the peak speed (free run, {} trials faster than {} m/s, median peak {:.2f} m/s): error "
+        "rms {:.3f} m/s, median {:.3f}, p90 {:.3f}, max {:.3f}\n",
+        pv.trials, PeakVelocity::kFastTrialMS, pv.speed_median_m_s, pv.rms_m_s, pv.median_m_s, pv.p90_m_s, pv.max_m_s);
   return s;
 }
 

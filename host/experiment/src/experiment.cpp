@@ -233,6 +233,7 @@ class Experiment {
                  {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
                  {"config", a_.config.empty() ? "default" : a_.config}};
     if (is_reach_) settings_["compensation"] = a_.compensation;
+    if (!is_reach_ && a_.throw_compensation != "off") settings_["compensation"] = a_.throw_compensation;
     if (primitive_) {
       if (!a_.envelope.empty()) {
         try {
@@ -407,6 +408,7 @@ class Experiment {
         s.prim = planner::plan_throw_primitive(*lm.forward, o);
         s.steps = static_cast<int>(s.prim->commands.rows());
         p = planner::to_plan(*s.prim, lm.info.fingerprint);
+        if (a_.throw_compensation == "on") p->correction = plan::Correction::on;
         summary = planner::to_json(*s.prim);
         s.planned = planned_of(s.prim->solve, 0, base + ".lncp");
         s.planned.warnings.insert(s.planned.warnings.begin(), "guess: " + source);
@@ -884,6 +886,11 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
   a.throw_cmd->add_option(
       "--targets", a.targets_file,
       "CSV name,x,y,z (m) (default: five floor targets, Y = 0, 0.2-0.5 m forward of the setup palm)");
+  a.throw_cmd
+      ->add_option("--compensation", a.throw_compensation,
+                   "on: lancio-rt corrects the throw online through its burst, from the tracker's palm against "
+                   "the plan's predicted palm; off: open loop (default off)")
+      ->check(CLI::IsMember({"on", "off"}));
   a.throw_cmd->add_option("--steps", a.steps, "plan steps of the knot planner (default 100)")->check(CLI::Range(2, 1000));
   a.throw_cmd
       ->add_option("--planner", a.planner,

@@ -39,11 +39,23 @@ struct Window {
   ErrorStats at_end;  // the error at the window's last step, one per trial long enough
 };
 
+// The palm velocity at each trial's fastest tick, free run against measured (central differences over two steps):
+// what a throw needs from a model is its velocity where the ball leaves, and a throw releases at or near the
+// palm's peak speed. Only trials whose peak speed is at least kFastTrialMS count (slow reach babbling is not a
+// throw).
+struct PeakVelocity {
+  static constexpr double kFastTrialMS = 0.5;
+  std::size_t trials = 0;
+  double rms_m_s = 0, median_m_s = 0, p90_m_s = 0, max_m_s = 0;  // |v_model - v_measured|
+  double speed_median_m_s = 0;                                    // the measured peak speeds
+};
+
 struct EvalResult {
   std::string kind;  // "narx" | "lstm"
   std::size_t trials = 0, predictions = 0;
   std::optional<ErrorStats> one_step;  // NARX only
   std::vector<Window> free_run;        // 0.5 s, 1 s, 2 s, whole trial
+  PeakVelocity peak_velocity;          // trials = 0 when no trial is fast
 };
 
 // Predictions of the firmware kernel for one trial: pred[k] predicts steps[k+1].palm (size steps-1).

@@ -373,6 +373,9 @@ struct ExperimentArgs {
   // The throw planner: "primitive" (the default: release-delay robust, from the envelope's nearest throw or
   // random primitives, with the model's landing calibration) or "knots" (the thesis's formulation).
   std::string planner = "primitive", envelope;
+  // throw: "off" (the default: the plans are not corrected) | "on" (lancio-rt corrects the throw online, through
+  // the burst, as it corrects a reach)
+  std::string throw_compensation = "off";
   bool no_calibration = false;
   // Set by callers that run an experiment themselves (lancio throw calibrate): the task without a parsed
   // subcommand, and the targets given directly.
