@@ -71,11 +71,15 @@ stage "3/6 held-out free run of both models (the firmware kernel)"
 "$CLI" --json eval --model "$OUT/lstm.lncm" --data "$OUT/test.lncd" >"$OUT/eval-lstm.json"
 done_stage eval
 
-stage "4/6 reach: the thesis's ten targets x 50/100/200 steps x both models, run by lancio-rt on lancio-sim"
+stage "4/6 reach: the thesis's ten targets x 50/100/200 steps x both models, run by lancio-rt on lancio-sim, corrected online (the headline) and open loop (as the thesis ran them)"
 resume=()
 [[ -f "$OUT/reach/results.json" ]] && resume=(--resume)
 "$WITH_VCAN" "$CLI" --json experiment reach --model "$OUT/narx.lncm" --model "$OUT/lstm.lncm" --out "$OUT/reach" \
-  --profile "$PROFILE" "${resume[@]}" >"$OUT/reach-summary.json"
+  --profile "$PROFILE" --compensation on "${resume[@]}" >"$OUT/reach-summary.json"
+resume=()
+[[ -f "$OUT/reach-open/results.json" ]] && resume=(--resume)
+"$WITH_VCAN" "$CLI" --json experiment reach --model "$OUT/narx.lncm" --model "$OUT/lstm.lncm" --out "$OUT/reach-open" \
+  --profile "$PROFILE" --compensation off "${resume[@]}" >"$OUT/reach-open-summary.json"
 done_stage reach
 
 stage "5/6 throw: throw babbling ($THROW_TRIALS trials), an NFIR model of the throw regime, the envelope, practice throws, then five floor targets 0.2-0.5 m ahead"

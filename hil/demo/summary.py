@@ -33,14 +33,25 @@ for kind, e in evals.items():
     fr = e["free_run"]
     lines.append(f"{kind.upper():5} held-out free run, mean palm error: "
                  + ", ".join(f"{w} {fr[w]['pooled']['mean_mm']:.1f} mm" for w in ("0.5s", "1s", "2s") if w in fr))
-lines.append("reach (success = final palm error <= 9 mm, from TRUTH frames):")
-for m in reach["models"]:
+reach_open = load("reach-open-summary.json") if os.path.exists(os.path.join(out, "reach-open-summary.json")) else None
+
+
+def reach_cells(m):
     cells = []
     for h in m["horizons"]:
         rate = "n/a" if h["success_rate"] is None else f"{h['success_rate'] * 100:.0f} %"
         cells.append(f"{h['steps']} steps {h['successes']}/{h['runs']} ({rate}, median {mm(h['median_error_m'])} mm, "
                      f"max {mm(h['max_error_m'])} mm)")
-    lines.append(f"  {m['kind'].upper():5} " + "; ".join(cells))
+    return "; ".join(cells)
+
+
+lines.append("reach, corrected online by lancio-rt (success = final palm error <= 9 mm, from TRUTH frames):")
+for m in reach["models"]:
+    lines.append(f"  {m['kind'].upper():5} " + reach_cells(m))
+if reach_open:
+    lines.append("reach, open loop (--compensation off, as the thesis ran them):")
+    for m in reach_open["models"]:
+        lines.append(f"  {m['kind'].upper():5} " + reach_cells(m))
 tinfo = load("throws-info.json")
 nfir = load("eval-nfir.json")
 env = load("envelope-summary.json")
@@ -80,8 +91,9 @@ def section(sub):
 with open(os.path.join(out, "report.md"), "w") as f:
     f.write("# lancio demo report\n\n```\n" + summary + "\n```\n\n")
     f.write("Datasets, models, plans and logs are in this directory for reuse: babble.lncd (train.lncd / test.lncd), "
-            "narx.lncm, lstm.lncm, reach/; throws.lncd, nfir.lncm, envelope/, calibrate/, throw.lncm (the model it throws with, "
+            "narx.lncm, lstm.lncm, reach/ (corrected online), reach-open/ (open loop); throws.lncd, nfir.lncm, envelope/, calibrate/, throw.lncm (the model it throws with, "
             "its calibration and envelope inside) and throw/ (results.json, plans/, runs/ with the CAN logs, plots/).\n")
     f.write(section("reach"))
+    f.write(section("reach-open"))
     f.write(section("throw"))
 print(summary)

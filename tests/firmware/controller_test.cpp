@@ -241,6 +241,67 @@ TEST(Faults, JointLimit) {
   expect_zero_velocity_sent(rig);
 }
 
+TEST(Faults, AJointStoppedPastItsLimitIsBroughtBackByTheNextSetupMove) {
+  // A joint that faults at speed stops a little past its soft limit. A reset must not re-latch the fault while
+  // the arm holds there, or nothing could bring it back: the next plan's setup move does.
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  drift_joint(rig, 3, 105);  // soft max 104, stop 106
+  rig.robot->step(0);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::joint_limit);
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(100);
+  ASSERT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_FALSE(rig.c->supervisor().faulted());
+  start_plan(rig, make_plan(100));
+  int last_step = -1;
+  for (int i = 0; i < 2000 && rig.c->state() == rt::State::running; ++i) {
+    rig.tick();
+    last_step = std::max(last_step, rig.last.plan_step);
+  }
+  EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  EXPECT_FALSE(rig.c->supervisor().faulted()) << rig.c->supervisor().fault().reason;
+  EXPECT_LT(rig.robot->q_[3], 104.0);
+  EXPECT_EQ(last_step, 99);  // the plan ran to its end
+}
+
+TEST(Faults, ARecoveringJointThatMovesFurtherOutFaultsAgain) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  drift_joint(rig, 3, 105);
+  rig.robot->step(0);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::joint_limit);
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(30);
+  ASSERT_FALSE(rig.c->supervisor().faulted());
+  rig.robot->q_[3] = rig.robot->target_[3] = 105.3;  // within the reading tolerance: still recovering
+  rig.ticks(5);
+  ASSERT_FALSE(rig.c->supervisor().faulted()) << rig.c->supervisor().fault().reason;
+  rig.robot->q_[3] = rig.robot->target_[3] = 105.8;  // further out
+  rig.ticks(5);
+  expect_fault(rig, rt::FaultCode::joint_limit);
+  EXPECT_NE(std::string(rig.c->supervisor().fault().reason).find("further outside"), std::string::npos)
+      << rig.c->supervisor().fault().reason;
+}
+
+TEST(Faults, AJointReadBeyondItsStopStaysAFaultAfterReset) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(300));
+  drift_joint(rig, 3, 110);  // the stop is at 106: not a joint that overshot
+  rig.robot->q_[3] = rig.robot->target_[3] = 110;
+  rig.robot->step(0);
+  rig.tick();
+  expect_fault(rig, rt::FaultCode::joint_limit);
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(30);
+  expect_fault(rig, rt::FaultCode::joint_limit);
+}
+
 TEST(Faults, CommandLimitIsCheckedBeforeSending) {
   rt::RtConfig cfg;
   Rig rig(cfg);
@@ -714,21 +775,21 @@ TEST(Modes, AfterAFaultAndAResetEveryCommandMatchesTheBoardsModes) {
   rig.tick();
   ASSERT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit);
   EXPECT_EQ(rig.robot->wrong_mode_, 0u);
-  // The reset puts every board in position mode; the fault comes back once holding (the joint is still beyond
-  // its limit), and its reaction must not send velocity commands to boards now in position mode.
-  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
-  rig.ticks(100);
-  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit)
-      << rig.c->supervisor().fault().reason;
-  EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";
-  for (int i = 0; i < 5; ++i) {  // someone brings the joint back inside its limits
-    rig.robot->q_[3] = rig.robot->target_[3] = 104 - i;
-    rig.tick();
-  }
+  // The reset puts every board in position mode. The joint is still beyond its limit: the fault comes back if
+  // it moves further out (here: someone pushes it), and that fault's reaction must not send velocity commands
+  // to boards now in position mode.
   EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
   rig.ticks(30);
   ASSERT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
-  start_plan(rig, make_plan(100));
+  rig.robot->q_[3] = rig.robot->target_[3] = 105.8;
+  rig.ticks(5);
+  EXPECT_EQ(rig.c->supervisor().fault().code, rt::FaultCode::joint_limit)
+      << rig.c->supervisor().fault().reason;
+  EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";
+  EXPECT_TRUE(rig.request(rt::RequestType::reset).accepted);
+  rig.ticks(30);
+  ASSERT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+  start_plan(rig, make_plan(100));  // its setup move brings the joint back inside
   for (int i = 0; i < 200 && rig.c->state() == rt::State::running; ++i) rig.tick();
   EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
   EXPECT_EQ(rig.robot->wrong_mode_, 0u) << "commands sent that do not match the boards' modes";

@@ -68,8 +68,8 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   (void)supervisor_.check_bus(events, tx_failures_, last_tx_error_, tick_);
   (void)supervisor_.check_readings(boards_, tick_);
   const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
-  if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_);
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
+  if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_, executing);
   // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or configuring: an
   // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
   // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
@@ -404,6 +404,7 @@ Response Controller::handle(const Request& request) {
     case RequestType::reset:
       if (supervisor_.faulted() && state_ != State::stopped) {
         supervisor_.reset();
+        supervisor_.begin_recovery(boards_);
         tx_.clear();
         boards_.append_configuration(tx_);
         (void)transmit();

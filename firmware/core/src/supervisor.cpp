@@ -1,5 +1,6 @@
 #include "lancio/rt/supervisor.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -35,13 +36,44 @@ bool Supervisor::in_zone(const std::array<double, 3>& p) const {
          p[1] <= config_.zone_y_max && p[2] >= config_.zone_z_min && p[2] <= config_.zone_z_max;
 }
 
-bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick) {
+void Supervisor::begin_recovery(const BoardManager& boards) {
+  for (int j = 0; j < robot::kArmJoints; ++j) {
+    const auto i = static_cast<std::size_t>(j);
+    allowed_min_deg_[i] = config_.soft_min_deg[i];
+    allowed_max_deg_[i] = config_.soft_max_deg[i];
+    const JointState& js = boards.joint(j);
+    if (!js.position_known) continue;
+    const double q = js.position_deg;
+    if (q > config_.soft_max_deg[i] && q <= robot::kHardwareMaxDeg[i] + kRecoveryToleranceDeg)
+      allowed_max_deg_[i] = q + kRecoveryToleranceDeg;
+    if (q < config_.soft_min_deg[i] && q >= robot::kHardwareMinDeg[i] - kRecoveryToleranceDeg)
+      allowed_min_deg_[i] = q - kRecoveryToleranceDeg;
+  }
+}
+
+bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick, bool executing) {
   bool ok = true;
   for (int j = 0; j < robot::kArmJoints; ++j) {
+    const auto i = static_cast<std::size_t>(j);
     const JointState& js = boards.joint(j);
-    if (js.position_known && (js.position_deg < config_.soft_min_deg[j] || js.position_deg > config_.soft_max_deg[j])) {
-      latch(FaultCode::joint_limit, tick, "joint %d at %.2f deg, outside its soft limits [%.1f, %.1f]", j,
-            js.position_deg, config_.soft_min_deg[j], config_.soft_max_deg[j]);
+    if (!js.position_known) continue;
+    const double q = js.position_deg;
+    if (executing) {  // a plan's steps: the soft limits, and any recovery is over
+      allowed_min_deg_[i] = config_.soft_min_deg[i];
+      allowed_max_deg_[i] = config_.soft_max_deg[i];
+    } else {  // a recovering joint's bound follows it back in, never out
+      allowed_max_deg_[i] = std::max(config_.soft_max_deg[i], std::min(allowed_max_deg_[i], q + kRecoveryToleranceDeg));
+      allowed_min_deg_[i] = std::min(config_.soft_min_deg[i], std::max(allowed_min_deg_[i], q - kRecoveryToleranceDeg));
+    }
+    if (q < allowed_min_deg_[i] || q > allowed_max_deg_[i]) {
+      const bool recovering = allowed_min_deg_[i] < config_.soft_min_deg[i] || allowed_max_deg_[i] > config_.soft_max_deg[i];
+      if (recovering)
+        latch(FaultCode::joint_limit, tick,
+              "joint %d at %.2f deg moved further outside its soft limits [%.1f, %.1f] while recovering", j, q,
+              config_.soft_min_deg[i], config_.soft_max_deg[i]);
+      else
+        latch(FaultCode::joint_limit, tick, "joint %d at %.2f deg, outside its soft limits [%.1f, %.1f]", j, q,
+              config_.soft_min_deg[i], config_.soft_max_deg[i]);
       ok = false;
     }
   }

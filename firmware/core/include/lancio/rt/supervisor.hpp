@@ -25,7 +25,11 @@ struct Fault {
 class Supervisor {
  public:
   // Configure time.
-  void configure(const RtConfig& config) { config_ = config; }
+  void configure(const RtConfig& config) {
+    config_ = config;
+    allowed_min_deg_ = config.soft_min_deg;
+    allowed_max_deg_ = config.soft_max_deg;
+  }
 
   bool faulted() const { return fault_.code != FaultCode::none; }
   const Fault& fault() const { return fault_; }
@@ -36,12 +40,22 @@ class Supervisor {
   bool latch(FaultCode code, std::uint64_t tick, const char* fmt, ...) __attribute__((format(printf, 4, 5)));
   // Real-time safe. Clears the latched fault.
   void reset() { fault_ = {}; }
+  // Real-time safe. Called with reset(): a joint the fault left outside its soft limits (a joint that faulted
+  // at speed stops a little past its limit) but inside its stops (robot::kHardwareMin/MaxDeg, plus
+  // kRecoveryToleranceDeg) may stay out there while no plan executes, as long as it moves no further out;
+  // the bound follows it back in. The next plan's setup move (a position move to the setup posture, inside
+  // the limits) brings it back, so a joint_limit fault does not lock the arm out. A joint outside its stops
+  // stays a fault after reset: that reading is wrong, or the arm is.
+  void begin_recovery(const BoardManager& boards);
+  // The reading noise a recovering joint is allowed beyond where it was (deg).
+  static constexpr double kRecoveryToleranceDeg = 0.5;
 
   // The checks: each returns true when everything is fine, else latches and returns false. Real-time safe.
 
   // Joint soft limits of the arm (measured), board STATUS faults (hwFault or fault bits, board-reported bus-off),
-  // and board silence (no POSITION frame for config.silence_ticks ticks).
-  bool check_boards(const BoardManager& boards, std::uint64_t tick);
+  // and board silence (no POSITION frame for config.silence_ticks ticks). While `executing` (a plan's steps),
+  // the soft limits exactly; otherwise a joint being recovered (begin_recovery) is held to its bound.
+  bool check_boards(const BoardManager& boards, std::uint64_t tick, bool executing = true);
   // CAN error frames, receive errors (interface down / missing, bus-off), frames of another bus master
   // (foreign_master), and tx_failures consecutive ticks of frames the bus would not queue (tx_error: the last
   // send error).
@@ -66,6 +80,8 @@ class Supervisor {
  private:
   RtConfig config_{};
   Fault fault_{};
+  // Where each arm joint may be now (deg): its soft limits, or wider while it is recovered after a reset.
+  robot::PerArmJoint<double> allowed_min_deg_ = robot::kSoftMinDeg, allowed_max_deg_ = robot::kSoftMaxDeg;
   std::uint64_t later_faults_ = 0;
 };
 
