@@ -1,5 +1,7 @@
 #include "lancio/rt/supervisor.hpp"
 
+#include <linux/can/error.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdarg>
@@ -8,11 +10,14 @@
 namespace lancio::rt {
 
 namespace {
-// linux/can/error.h classes and controller bits (the same values as socketcan/error_frame.hpp's err::).
-constexpr std::uint32_t kErrTxTimeout = 0x001, kErrCtrl = 0x004, kErrProt = 0x008, kErrTrx = 0x010,
-                        kErrNoAck = 0x020, kErrBusOff = 0x040, kErrBusError = 0x080;
-constexpr std::uint8_t kCtrlRxOverflow = 0x01, kCtrlTxOverflow = 0x02, kCtrlRxWarning = 0x04, kCtrlTxWarning = 0x08,
-                       kCtrlRxPassive = 0x10, kCtrlTxPassive = 0x20;
+// The error classes and controller bits of a CAN error frame are the kernel's (linux/can/error.h); the boards'
+// STATUS can_status bits below are the iCub protocol's.
+constexpr std::uint32_t kErrTxTimeout = CAN_ERR_TX_TIMEOUT, kErrCtrl = CAN_ERR_CRTL, kErrProt = CAN_ERR_PROT,
+                        kErrTrx = CAN_ERR_TRX, kErrNoAck = CAN_ERR_ACK, kErrBusOff = CAN_ERR_BUSOFF,
+                        kErrBusError = CAN_ERR_BUSERROR;
+constexpr std::uint8_t kCtrlRxOverflow = CAN_ERR_CRTL_RX_OVERFLOW, kCtrlTxOverflow = CAN_ERR_CRTL_TX_OVERFLOW,
+                       kCtrlRxWarning = CAN_ERR_CRTL_RX_WARNING, kCtrlTxWarning = CAN_ERR_CRTL_TX_WARNING,
+                       kCtrlRxPassive = CAN_ERR_CRTL_RX_PASSIVE, kCtrlTxPassive = CAN_ERR_CRTL_TX_PASSIVE;
 constexpr std::uint8_t kBoardCanWarning = 0x01, kBoardCanPassive = 0x02, kBoardCanBusOff = 0x04;  // STATUS can_status
 }  // namespace
 
