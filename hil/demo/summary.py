@@ -63,8 +63,10 @@ if env.get("ahead_m"):
                  f"{env['ahead_m'][1]:.2f} m ahead of the setup palm")
 if cal:
     c = cal["calibration"]
+    chosen = cal.get("chosen", "linear")
+    kept = "no calibration kept (none beat the model alone)" if chosen == "none" else f"the {chosen} calibration kept"
     lines.append(f"calibration: {c['throws']} practice throws, rms miss {c['rms_before_m'] * 1e3:.0f} mm by the model "
-                 f"alone, {c['rms_after_m'] * 1e3:.0f} mm corrected")
+                 f"alone, {c['rms_after_m'] * 1e3:.0f} mm held out (leave one out): {kept}")
     lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, calibrated):")
 else:
     lines.append("throw (landing error of the ball, from BALL frames; nfir.lncm, NOT calibrated: the calibration failed)")

@@ -195,6 +195,43 @@ TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
   EXPECT_NEAR(a[1], b[1], 1e-12);
 }
 
+TEST(Calibration, TheChoiceKeepsWhatPredictsHeldOutThrowsAndNothingWhenNoiseIsAllThereIs) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::normal_distribution<double> noise(0, 0.05);
+  auto make = [&](bool learnable) {
+    std::vector<PracticeThrow> throws;
+    for (int i = 0; i < 24; ++i) {
+      PracticeThrow t;
+      t.release_p = {0.3 + 0.02 * u(rng), 0.6 + 0.02 * u(rng), 0.15 + 0.02 * u(rng)};
+      t.release_v = {0.2 * u(rng), 1.2 + 0.2 * u(rng), 1.0 + 0.3 * u(rng)};
+      t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+      t.landing = t.predicted_landing;
+      if (learnable) {  // 8 % faster forward than the model says: a function of the release state
+        Vec3 v = t.release_v;
+        v[2] *= 1.08;
+        t.landing = land(t.release_p, v, 0.0).point;
+      } else {  // zero-mean scatter no calibration can predict
+        t.landing[0] += noise(rng);
+        t.landing[2] += noise(rng);
+      }
+      throws.push_back(t);
+    }
+    return throws;
+  };
+  const CalibrationChoice learn = choose_calibration(make(true), 0.15);
+  EXPECT_EQ(learn.chosen, "linear");
+  EXPECT_FALSE(learn.calibration.empty());
+  ASSERT_EQ(learn.loo_rms_m.size(), 4u);
+  EXPECT_LT(learn.calibration.rms_after_m, 0.2 * learn.rms_model_m);
+  const CalibrationChoice noisy = choose_calibration(make(false), 0.15);
+  EXPECT_EQ(noisy.chosen, "none");
+  EXPECT_TRUE(noisy.calibration.empty());
+  EXPECT_DOUBLE_EQ(noisy.calibration.rms_after_m, noisy.rms_model_m);
+  for (const auto& [name, rms] : noisy.loo_rms_m) EXPECT_GE(rms, noisy.rms_model_m) << name;
+  EXPECT_THROW(choose_calibration(std::vector<PracticeThrow>(2), 0.15), std::invalid_argument);
+}
+
 TEST(Envelope, HullContainsAndSignedDistance) {
   const std::vector<Vec2> pts{{0, 0}, {1, 0}, {1, 1}, {0, 1}, {0.5, 0.5}, {0.2, 0.9}};
   const auto hull = convex_hull(pts);

@@ -438,7 +438,8 @@ class CalibrateJob {
     fs::create_directories(a_.out);
     std::string attachment = planner::attachment_with_envelope(mf.attachment, envelope_);
     std::vector<throwing::PracticeThrow> practice;
-    std::optional<throwing::Calibration> cal;
+    std::optional<throwing::Calibration> cal;  // the one the next round throws with (none: the model alone)
+    std::optional<throwing::CalibrationChoice> choice;
     json rounds = json::array();
     for (int r = 0; r < a_.rounds; ++r) {
       // The model this round throws with: the calibration so far (none in the first round).
@@ -460,7 +461,9 @@ class CalibrateJob {
       ea.resume = a_.resume;
       ea.quiet = a_.quiet;
       say(fmt::format("round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
-                      cal ? fmt::format(" with the calibration of {} throws", cal->throws) : ", no calibration yet"));
+                      cal      ? fmt::format(" with the {} calibration of {} throws", choice->chosen, cal->throws)
+                      : choice ? ", no calibration (none beat the model alone)"
+                               : ", no calibration yet"));
       std::ostringstream summary;
       const int rc = run_experiment(ea, endpoint_, false, summary, err_);
       if (rc != kExitOk) {
@@ -483,36 +486,56 @@ class CalibrateJob {
         p.landing = *t.landing;
         practice.push_back(p);
       }
-      if (practice.empty()) throw InputError("no practice throw landed with a measured release: nothing to fit");
-      cal = a_.bandwidth_m > 0 ? throwing::fit_local_calibration(practice, a_.bandwidth_m, a_.lambda)
-                               : throwing::fit_calibration(practice, a_.lambda);
-      cal->fitted_with = fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}",
-                                     practice.size(), r + 1, a_.profile, a_.seed);
+      if (practice.size() < 3)
+        throw InputError(fmt::format("{} practice throws landed with a measured release: at least 3 are needed to fit "
+                                     "and check a calibration",
+                                     practice.size()));
+      choice = throwing::choose_calibration(practice, a_.bandwidth_m, a_.lambda);
+      choice->calibration.fitted_with =
+          fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}; leave-one-out "
+                      "choice: {}",
+                      practice.size(), r + 1, a_.profile, a_.seed, choice_text(*choice));
+      cal.reset();
+      if (choice->chosen != "none") cal = choice->calibration;
       std::sort(errors.begin(), errors.end());
       const double median = errors.empty() ? NAN : errors[errors.size() / 2];
-      say(fmt::format("round {}/{}: landing error median {:.0f} mm; calibration on {} throws: rms miss {:.0f} mm by the model "
-                      "alone, {:.0f} mm corrected{}",
-                      r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
-                      cal->is_local() ? " (leave-one-out, refitted around each)" : ""));
+      say(fmt::format("round {}/{}: landing error median {:.0f} mm; {} practice throws: rms miss {:.0f} mm by the model "
+                      "alone; held out (leave one out): {}; keeping {}",
+                      r + 1, a_.rounds, median * 1e3, practice.size(), choice->rms_model_m * 1e3, choice_text(*choice),
+                      choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
+      json loo = json::object();
+      for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
       rounds.push_back({{"round", r + 1}, {"throws", targets.size()}, {"landed", errors.size()},
                         {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
-                        {"calibration_throws", cal->throws}, {"rms_model_m", cal->rms_before_m},
-                        {"rms_corrected_m", cal->rms_after_m}, {"results", (fs::path(ea.out) / "results.json").string()}});
+                        {"calibration_throws", static_cast<int>(practice.size())}, {"rms_model_m", choice->rms_model_m},
+                        {"rms_corrected_m", choice->calibration.rms_after_m}, {"chosen", choice->chosen},
+                        {"leave_one_out_rms_m", loo}, {"results", (fs::path(ea.out) / "results.json").string()}});
     }
-    planner::write_model_file(a_.out_model, *mf.model, planner::attachment_with_calibration(attachment, *cal));
+    planner::write_model_file(a_.out_model, *mf.model, cal ? planner::attachment_with_calibration(attachment, *cal) : attachment);
     if (json_) {
-      out_ << json{{"model", a_.out_model}, {"rounds", rounds}, {"calibration", json::parse(throwing::to_json(*cal))}}.dump(2)
+      json c = json::parse(throwing::to_json(choice->calibration));
+      c["throws"] = static_cast<int>(practice.size());  // fitted on (or, for "none", checked on)
+      out_ << json{{"model", a_.out_model}, {"rounds", rounds}, {"chosen", choice->chosen}, {"calibration", c}}.dump(2)
            << "\n";
     } else {
-      out_ << fmt::format("throw calibrate: wrote {} (calibration of {} practice throws: rms miss {:.0f} mm -> {:.0f} mm "
-                          "on them; the envelope of {} landings)\n",
-                          a_.out_model, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
+      out_ << fmt::format("throw calibrate: wrote {} ({} of {} practice throws: rms miss {:.0f} mm by the model alone, "
+                          "{:.0f} mm held out; the envelope of {} landings)\n",
+                          a_.out_model,
+                          choice->chosen == "none" ? std::string("no calibration: none beat the model alone on")
+                                                   : "the " + choice->chosen + " calibration",
+                          practice.size(), choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3,
                           std::count_if(envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
     }
     return kExitOk;
   }
 
  private:
+  static std::string choice_text(const throwing::CalibrationChoice& c) {
+    std::string s;
+    for (const auto& [name, rms] : c.loo_rms_m) s += fmt::format("{}{} {:.0f} mm", s.empty() ? "" : ", ", name, rms * 1e3);
+    return s;
+  }
+
   // Round r's targets: uniform inside the envelope at least margin inside its edge (and in --ahead), at least
   // --min-distance from every target to avoid and from each other.
   std::vector<ReachTarget> practice_targets(int round) const {
@@ -613,7 +636,9 @@ CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& a) {
   a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")->check(CLI::NonNegativeNumber);
   a.calibrate_cmd->add_option("--bandwidth", a.bandwidth_m,
                               "refit the calibration around each target, practice throws weighted by their landing's "
-                              "distance to it with this scale, m (default 0.15; 0: one fit for the whole floor)")
+                              "distance to it with this scale, m (default 0.15; 0: no local candidate). The "
+                              "calibration kept is the candidate (none, offset, linear, local) with the smallest "
+                              "leave-one-out miss on the practice throws")
       ->check(CLI::NonNegativeNumber);
   a.calibrate_cmd->add_option("--side", a.side,
                               "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");

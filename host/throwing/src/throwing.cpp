@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <optional>
 #include <cmath>
 #include <numbers>
 #include <fstream>
@@ -335,6 +336,49 @@ Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, doub
     c.rms_after_m = std::sqrt(after / static_cast<double>(throws.size()));
   }
   return c;
+}
+
+CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda) {
+  if (throws.size() < 3) throw std::invalid_argument("choose_calibration: fewer than 3 practice throws");
+  const double n = static_cast<double>(throws.size());
+  auto miss2 = [](const PracticeThrow& t, const Vec2& corr) {
+    const double ex = t.landing[0] - t.predicted_landing[0] - corr[0], ez = t.landing[2] - t.predicted_landing[2] - corr[1];
+    return ex * ex + ez * ez;
+  };
+  // Leave one out of a global fit with ridge weight `lam` (a huge one leaves the bias only: the mean miss).
+  auto loo_global = [&](double lam) {
+    double sum = 0;
+    for (std::size_t i = 0; i < throws.size(); ++i) {
+      std::vector<PracticeThrow> others = throws;
+      others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
+      const Calibration c = fit_calibration(others, lam);
+      sum += miss2(throws[i], c.correction(throws[i].release_p, throws[i].release_v));
+    }
+    return std::sqrt(sum / n);
+  };
+  constexpr double kOffsetOnly = 1e12;
+  CalibrationChoice out;
+  double none = 0;
+  for (const auto& t : throws) none += miss2(t, {0, 0});
+  out.rms_model_m = std::sqrt(none / n);
+  out.loo_rms_m.emplace_back("none", out.rms_model_m);
+  out.loo_rms_m.emplace_back("offset", loo_global(kOffsetOnly));
+  out.loo_rms_m.emplace_back("linear", loo_global(lambda));
+  std::optional<Calibration> local;
+  if (bandwidth_m > 0) {
+    local = fit_local_calibration(throws, bandwidth_m, lambda);
+    out.loo_rms_m.emplace_back("local", local->rms_after_m);
+  }
+  const auto best = std::min_element(out.loo_rms_m.begin(), out.loo_rms_m.end(),
+                                     [](const auto& a, const auto& b) { return a.second < b.second; });
+  out.chosen = best->first;
+  if (out.chosen == "offset") out.calibration = fit_calibration(throws, kOffsetOnly);
+  if (out.chosen == "linear") out.calibration = fit_calibration(throws, lambda);
+  if (out.chosen == "local") out.calibration = *local;
+  // What the stored calibration reports: the model alone and the held-out miss of the choice.
+  out.calibration.rms_before_m = out.rms_model_m;
+  out.calibration.rms_after_m = best->second;
+  return out;
 }
 
 std::string to_json(const Calibration& c) {

@@ -154,6 +154,19 @@ Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lam
                             const std::vector<double>& weights = {});
 // fit_calibration, keeping the throws for local(): rms_after_m is the leave-one-out miss of the local refit.
 Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda = 1e-3);
+// Which calibration to keep: the one that predicts practice throws it was not fitted on best. Each candidate's
+// leave-one-out miss (each practice throw corrected by the candidate fitted on the others): "none" (the model
+// alone), "offset" (the mean miss), "linear" (fit_calibration) and, with bandwidth_m > 0, "local"
+// (fit_local_calibration). A calibration that does not beat the model alone on held-out throws is not kept: a
+// model's error that is no function of the release state it can learn is better left uncorrected than
+// corrected by noise. Throws std::invalid_argument for fewer than 3 practice throws.
+struct CalibrationChoice {
+  std::string chosen;                                   // "none" | "offset" | "linear" | "local"
+  Calibration calibration;                              // empty() for "none"
+  double rms_model_m = 0;                               // the practice throws' miss by the model alone
+  std::vector<std::pair<std::string, double>> loo_rms_m;  // every candidate's leave-one-out miss, in the order above
+};
+CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda = 1e-3);
 std::string to_json(const Calibration& c);
 Calibration calibration_from_json(const std::string& text);  // throws std::invalid_argument naming the field
 
