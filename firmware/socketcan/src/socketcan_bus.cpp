@@ -1,9 +1,9 @@
 #include "lancio/socketcan/socketcan_bus.hpp"
 
 #include <fcntl.h>
-#include <net/if.h>  // before linux/can.h: glibc and kernel if.h must not both be included
 #include <linux/can.h>
 #include <linux/can/raw.h>
+#include <net/if.h>  // glibc's if.h, never linux/if.h: the two must not both be included
 #include <net/if_arp.h>
 #include <poll.h>
 #include <sys/ioctl.h>
@@ -84,18 +84,21 @@ struct SocketCanBus::Buffers {
   }
 };
 
-std::string_view SocketCanBus::last_open_error() { return std::string_view(t_open_error.data()); }
+std::string_view SocketCanBus::last_open_error() {
+  return std::string_view(t_open_error.data());
+}
 
 Result<std::unique_ptr<SocketCanBus>> SocketCanBus::open(std::string_view ifname, const Options& options) {
   t_open_error[0] = '\0';
   const int name_len = static_cast<int>(std::min<std::size_t>(ifname.size(), 64));
   if (ifname.empty() || ifname.size() >= IFNAMSIZ || ifname.find('\0') != std::string_view::npos) {
-    set_open_error("bad CAN interface name '%.*s' (1 to %d characters)", name_len, ifname.data(), IFNAMSIZ - 1);
+    set_open_error("bad CAN interface name '%.*s' (1 to %d characters)", name_len, ifname.data(),
+                   IFNAMSIZ - 1);
     return Errc::invalid_argument;
   }
   if (options.filters.size() > kMaxFilters) {
-    set_open_error("%s: %zu receive filters, at most %zu", std::string(ifname).c_str(), options.filters.size(),
-                   kMaxFilters);
+    set_open_error("%s: %zu receive filters, at most %zu", std::string(ifname).c_str(),
+                   options.filters.size(), kMaxFilters);
     return Errc::invalid_argument;
   }
   std::array<char, IFNAMSIZ> name{};
@@ -105,8 +108,9 @@ Result<std::unique_ptr<SocketCanBus>> SocketCanBus::open(std::string_view ifname
   if (fd.get() < 0) {
     const int e = errno;
     if (e == EAFNOSUPPORT || e == EPROTONOSUPPORT) {
-      set_open_error("CAN interface '%s' does not exist: this kernel has no SocketCAN (%s); run under hil/with-vcan",
-                     name.data(), std::strerror(e));
+      set_open_error(
+          "CAN interface '%s' does not exist: this kernel has no SocketCAN (%s); run under hil/with-vcan",
+          name.data(), std::strerror(e));
       return Errc::interface_missing;
     }
     set_open_error("CAN interface '%s': socket(PF_CAN, CAN_RAW) failed: %s", name.data(), std::strerror(e));
@@ -207,11 +211,15 @@ Errc SocketCanBus::map_errno(int e) {
 #if EWOULDBLOCK != EAGAIN
     case EWOULDBLOCK:
 #endif
-    case ENOBUFS: return Errc::would_block;
+    case ENOBUFS:
+      return Errc::would_block;
     case ENETDOWN:
-    case ENXIO: return Errc::interface_down;
-    case ENODEV: return Errc::interface_missing;
-    default: return Errc::bus_error;
+    case ENXIO:
+      return Errc::interface_down;
+    case ENODEV:
+      return Errc::interface_missing;
+    default:
+      return Errc::bus_error;
   }
 }
 
@@ -225,15 +233,17 @@ Status SocketCanBus::apply_filters(std::span<const Filter> filters) {
   } else {
     for (std::size_t i = 0; i < n; ++i) k[i] = to_kernel(filters[i]);
   }
-  if (::setsockopt(fd_, SOL_CAN_RAW, CAN_RAW_FILTER, k.data(), static_cast<socklen_t>(n * sizeof(can_filter))) <
-      0) {
+  if (::setsockopt(fd_, SOL_CAN_RAW, CAN_RAW_FILTER, k.data(),
+                   static_cast<socklen_t>(n * sizeof(can_filter))) < 0) {
     last_errno_ = errno;
     return Errc::bus_error;
   }
   return {};
 }
 
-Status SocketCanBus::set_filters(std::span<const Filter> filters) { return apply_filters(filters); }
+Status SocketCanBus::set_filters(std::span<const Filter> filters) {
+  return apply_filters(filters);
+}
 
 Status SocketCanBus::set_error_mask(std::uint32_t mask) {
   const can_err_mask_t m = mask & CAN_ERR_MASK;
@@ -246,7 +256,8 @@ Status SocketCanBus::set_error_mask(std::uint32_t mask) {
 
 Result<std::size_t> SocketCanBus::send(std::span<const can::Frame> frames) {
   for (const can::Frame& f : frames) {
-    // Standard ids only; an id carrying CAN_ERR_FLAG is an error frame (the HIL sim injects bus-off this way).
+    // Standard ids only; an id carrying CAN_ERR_FLAG is an error frame (the HIL sim injects bus-off this
+    // way).
     const bool error_frame = (f.id & CAN_ERR_FLAG) != 0 && (f.id & ~(CAN_ERR_FLAG | CAN_ERR_MASK)) == 0;
     if ((f.id > CAN_SFF_MASK && !error_frame) || f.len > CAN_MAX_DLEN) return Errc::invalid_argument;
   }
@@ -299,7 +310,7 @@ Result<std::size_t> SocketCanBus::receive(std::span<can::Frame> out, std::span<c
     for (int i = 0; i < r; ++i) {
       const mmsghdr& m = b.rx_msg[static_cast<std::size_t>(i)];
       const can_frame& k = b.rx[static_cast<std::size_t>(i)];
-      if (m.msg_len != sizeof(can_frame)) continue;          // not a classic frame (CAN FD is never enabled)
+      if (m.msg_len != sizeof(can_frame)) continue;  // not a classic frame (CAN FD is never enabled)
       const bool is_error = (k.can_id & CAN_ERR_FLAG) != 0;
       if (!is_error && (k.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG)) != 0) continue;  // filtered anyway
       can::Frame& f = out[got];
@@ -313,7 +324,8 @@ Result<std::size_t> SocketCanBus::receive(std::span<can::Frame> out, std::span<c
         if (c->cmsg_type == SCM_TIMESTAMPNS && c->cmsg_len >= CMSG_LEN(sizeof(timespec))) {
           timespec ts;
           std::memcpy(&ts, CMSG_DATA(c), sizeof ts);
-          stamp = static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(ts.tv_nsec);
+          stamp =
+              static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + static_cast<std::int64_t>(ts.tv_nsec);
         } else if (c->cmsg_type == SO_RXQ_OVFL && c->cmsg_len >= CMSG_LEN(sizeof(std::uint32_t))) {
           std::memcpy(&rx_dropped_, CMSG_DATA(c), sizeof rx_dropped_);
         }
@@ -346,7 +358,8 @@ Result<bool> SocketCanBus::wait_readable(std::int64_t timeout_ns) {
     int so_error = 0;
     socklen_t len = sizeof so_error;
     if ((p.revents & POLLNVAL) != 0) return map_errno(EBADF);
-    if (::getsockopt(fd_, SOL_SOCKET, SO_ERROR, &so_error, &len) == 0 && so_error != 0) return map_errno(so_error);
+    if (::getsockopt(fd_, SOL_SOCKET, SO_ERROR, &so_error, &len) == 0 && so_error != 0)
+      return map_errno(so_error);
     return map_errno(EIO);
   }
   return false;

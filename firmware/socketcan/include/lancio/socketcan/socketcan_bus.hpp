@@ -38,11 +38,11 @@ struct Filter {
 struct Options {
   std::span<const Filter> filters{};  // at most kMaxFilters; empty = receive every standard frame
   bool error_frames = true;           // deliver error frames (CAN_RAW_ERR_FILTER) with RxMeta::error_frame
-  std::uint32_t error_mask = err::all;
-  bool loopback = true;               // other sockets on this host see our frames (CAN_RAW_LOOPBACK)
-  bool receive_own_frames = false;    // this socket sees its own frames (CAN_RAW_RECV_OWN_MSGS)
-  int receive_buffer_bytes = 0;       // SO_RCVBUF, 0 = kernel default
-  int send_buffer_bytes = 0;          // SO_SNDBUF, 0 = kernel default
+  std::uint32_t error_mask = CAN_ERR_MASK;  // CAN_ERR_* classes to deliver; every class
+  bool loopback = true;                     // other sockets on this host see our frames (CAN_RAW_LOOPBACK)
+  bool receive_own_frames = false;          // this socket sees its own frames (CAN_RAW_RECV_OWN_MSGS)
+  int receive_buffer_bytes = 0;             // SO_RCVBUF, 0 = kernel default
+  int send_buffer_bytes = 0;                // SO_SNDBUF, 0 = kernel default
 };
 
 class SocketCanBus final : public can::Bus {
@@ -59,10 +59,10 @@ class SocketCanBus final : public can::Bus {
   SocketCanBus(const SocketCanBus&) = delete;
   SocketCanBus& operator=(const SocketCanBus&) = delete;
 
-  // Real-time safe. Sends the frames in order, up to kMaxBatch per sendmmsg. Returns how many the kernel queued
-  // (fewer than frames.size() when its queue filled up). Errors, when nothing was queued: would_block (queue
-  // full: ENOBUFS / EAGAIN), interface_down (ENETDOWN, ENXIO), interface_missing (ENODEV), bus_error (other,
-  // see last_errno()), invalid_argument (a frame with id > 0x7FF or len > 8: nothing is sent).
+  // Real-time safe. Sends the frames in order, up to kMaxBatch per sendmmsg. Returns how many the kernel
+  // queued (fewer than frames.size() when its queue filled up). Errors, when nothing was queued: would_block
+  // (queue full: ENOBUFS / EAGAIN), interface_down (ENETDOWN, ENXIO), interface_missing (ENODEV), bus_error
+  // (other, see last_errno()), invalid_argument (a frame with id > 0x7FF or len > 8: nothing is sent).
   Result<std::size_t> send(std::span<const can::Frame> frames) override;
 
   // Real-time safe. Receives up to out.size() frames that are waiting (0 when none), up to kMaxBatch per
@@ -73,13 +73,13 @@ class SocketCanBus final : public can::Bus {
   Result<std::size_t> receive(std::span<can::Frame> out, std::span<can::RxMeta> meta) override;
 
   // Real-time safe. Waits up to timeout_ns (< 0: forever, 0: just looks) for a frame to be readable (ppoll).
-  // false on timeout or when a signal interrupted the wait. A pending socket error (the interface went down) is
-  // reported as its error code.
+  // false on timeout or when a signal interrupted the wait. A pending socket error (the interface went down)
+  // is reported as its error code.
   Result<bool> wait_readable(std::int64_t timeout_ns) override;
 
   // Configure time (one setsockopt; no heap). Replaces the receive filters; empty = every standard frame.
   Status set_filters(std::span<const Filter> filters);
-  // Configure time. Which error classes are delivered (err:: bits; 0 = none).
+  // Configure time. Which error classes are delivered (CAN_ERR_* class bits; 0 = none).
   Status set_error_mask(std::uint32_t mask);
 
   // Real-time safe accessors.
@@ -102,7 +102,7 @@ class SocketCanBus final : public can::Bus {
   int ifindex_ = 0;
   int last_errno_ = 0;
   std::uint32_t rx_dropped_ = 0;
-  std::array<char, 16> name_{};     // IFNAMSIZ
+  std::array<char, 16> name_{};    // IFNAMSIZ
   std::unique_ptr<Buffers> bufs_;  // the mmsghdr / iovec / frame / control arrays, allocated at open
 };
 
