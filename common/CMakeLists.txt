@@ -7,3 +7,4 @@ target_link_libraries(lancio_common PUBLIC Eigen3::Eigen)
 set(LANCIO_DBC_FILE ${CMAKE_CURRENT_SOURCE_DIR}/lancio.dbc CACHE INTERNAL "lancio DBC file")
 
 add_subdirectory(config)  # lancio::config: lancio-rt's TOML file, loaded and validated (needs toml++)
+add_subdirectory(socketcan)  # lancio::socketcan: the SocketCAN driver of lancio-rt, lancio-sim and the host's recorder

@@ -1,5 +1,5 @@
 #pragma once
-// The small bus interface everything above the driver sees. firmware/socketcan implements it on SocketCAN;
+// The small bus interface everything above the driver sees. common/socketcan implements it on SocketCAN;
 // tests implement it in memory. Real-time safe: implementations must not allocate or lock in these calls.
 #include <cstddef>
 #include <span>
