@@ -49,9 +49,7 @@ if(LANCIO_BUILD_TESTS)
     find_package(GTest REQUIRED)
   endif()
   include(GoogleTest)
-  if(EXISTS ${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)
-    include(${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)  # lancio_add_hil_test(): runs a test through hil/with-vcan
-  endif()
+  include(${CMAKE_SOURCE_DIR}/cmake/LancioHil.cmake)  # lancio_add_hil_test(): runs a test through hil/with-vcan
 endif()
 if(LANCIO_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

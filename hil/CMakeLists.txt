@@ -1,9 +1,9 @@
 # HIL test bed: ODE arm model, board emulation, the lancio-sim binary, the bus-master client and demo, and
-# with-vcan (a script, not a target).
+# with-vcan (a script, not a target). Every module is part of the build (a missing folder is a configure error).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ODE REQUIRED IMPORTED_TARGET ode)
-foreach(module arm boards sim client demo)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
-endforeach()
+add_subdirectory(arm)
+add_subdirectory(boards)
+add_subdirectory(sim)
+add_subdirectory(client)
+add_subdirectory(demo)

@@ -1,39 +1,26 @@
 # host/: the `lancio` workstation CLI (upload, start, abort, status, reset, run, inspect, plan import, and the verbs
-# of the modules below).
-# One module per folder: client (command protocol over UNIX/TCP, HMAC), planio (CSV import, inspect), cli.
+# of the modules below). One module per folder; every one is part of the build (a missing folder is a configure
+# error, never a silently smaller CLI).
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LANCIO_HOST_SODIUM REQUIRED IMPORTED_TARGET libsodium)
-
-add_subdirectory(client)
-add_subdirectory(planio)
-add_subdirectory(throwing)
-# Learning: datasets, NARX training, evaluation.
-foreach(_lancio_learning_dir dataset narx eval)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${_lancio_learning_dir}/CMakeLists.txt)
-    add_subdirectory(${_lancio_learning_dir})
-  endif()
-endforeach()
-# LSTM training and model selection.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/lstm/CMakeLists.txt AND TARGET lancio::dataset)
-  add_subdirectory(lstm)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/select/CMakeLists.txt)
-    add_subdirectory(select)
-  endif()
-endif()
-# Motor babbling: plans run by lancio-rt, telemetry recorded into a dataset.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/babble/CMakeLists.txt AND TARGET lancio::dataset)
-  add_subdirectory(babble)
-endif()
-# Planning and experiments: reach / throw by NLopt through the learned models, experiments on lancio-sim.
 find_package(NLopt REQUIRED)
-if(TARGET lancio::narx AND TARGET lancio::host_lstm)
-  add_subdirectory(planner)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/experiment/CMakeLists.txt)
-    add_subdirectory(experiment)
-  endif()
-endif()
+
+add_subdirectory(client)  # the command protocol over UNIX/TCP, HMAC
+add_subdirectory(planio)  # plan CSV import, inspect
+add_subdirectory(throwing)
+# Learning: datasets, NARX training, evaluation, LSTM training, model selection.
+add_subdirectory(dataset)
+add_subdirectory(narx)
+add_subdirectory(eval)
+add_subdirectory(lstm)
+add_subdirectory(select)
+# Motor babbling: plans run by lancio-rt, telemetry recorded into a dataset.
+add_subdirectory(babble)
+# Planning and experiments: reach / throw by NLopt through the learned models, experiments on lancio-sim.
+add_subdirectory(planner)
+add_subdirectory(experiment)
 # The CLI last: it links the learning modules' subcommands.
 add_subdirectory(cli)

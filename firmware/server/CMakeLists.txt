@@ -2,18 +2,6 @@
 # by default, TCP only with a key (HMAC-SHA256 per message, libsodium), strictly increasing sequences. Hands
 # requests to the loop through rt::Mailbox / rt::PlanStore (firmware/core, header-only). Not real-time itself.
 
-# Interim, until common/CMakeLists.txt lists them: the format sources the server, the host and the tests need.
-# (The lead adds `src/command.cpp` — and plan/model/crc32 if still missing — to add_library(lancio_common ...);
-# this block then does nothing.)
-get_target_property(_lancio_common_sources lancio_common SOURCES)
-foreach(_src command.cpp plan.cpp model.cpp crc32.cpp)
-  if(NOT "src/${_src}" IN_LIST _lancio_common_sources
-     AND NOT "${PROJECT_SOURCE_DIR}/common/src/${_src}" IN_LIST _lancio_common_sources
-     AND EXISTS "${PROJECT_SOURCE_DIR}/common/src/${_src}")
-    target_sources(lancio_common PRIVATE "${PROJECT_SOURCE_DIR}/common/src/${_src}")
-  endif()
-endforeach()
-
 # libsodium for the HMAC. Without it (e.g. a cross build with only the C/C++ runtime) the server is built
 # UNIX-socket only and refuses a key / TCP at start with a clear message.
 find_package(PkgConfig QUIET)

@@ -5,13 +5,5 @@ target_include_directories(lancio_hil_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(lancio_hil_client PUBLIC lancio::common PRIVATE lancio::socketcan)
 target_compile_features(lancio_hil_client PUBLIC cxx_std_20)
 
-# Where SimProcess finds lancio-sim by default ($LANCIO_SIM overrides at run time). Deferred to the end
-# of the top-level configure so it works whatever order hil/ adds its folders in.
-function(_lancio_hil_client_find_sim)
-  if(TARGET lancio-sim)
-    target_compile_definitions(lancio_hil_client PRIVATE LANCIO_SIM_PATH="$<TARGET_FILE:lancio-sim>")
-  else()
-    message(STATUS "lancio_hil_client: no lancio-sim target; set LANCIO_SIM at run time")
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${CMAKE_SOURCE_DIR} CALL _lancio_hil_client_find_sim)
+# Where SimProcess finds lancio-sim by default ($LANCIO_SIM overrides at run time; hil/sim comes first).
+target_compile_definitions(lancio_hil_client PRIVATE LANCIO_SIM_PATH="$<TARGET_FILE:lancio-sim>")

@@ -1,20 +1,8 @@
 # lancio-hil-demo: lancio-sim in lockstep on vcan0, a scripted arm motion over CAN, the palm path.
 # Run: hil/with-vcan build/default/hil/demo/lancio-hil-demo
-if(NOT TARGET lancio::socketcan)
-  message(STATUS "lancio-hil-demo: no lancio::socketcan target yet, demo not built")
-  return()
-endif()
-find_package(CLI11 QUIET CONFIG)
+find_package(CLI11 REQUIRED CONFIG)
 find_package(fmt REQUIRED)
 add_executable(lancio-hil-demo main.cpp)
-target_link_libraries(lancio-hil-demo PRIVATE lancio::hil_client lancio::socketcan fmt::fmt)
-if(TARGET CLI11::CLI11)
-  target_link_libraries(lancio-hil-demo PRIVATE CLI11::CLI11)
-endif()
+target_link_libraries(lancio-hil-demo PRIVATE lancio::hil_client lancio::socketcan fmt::fmt CLI11::CLI11)
 # Build the simulator with the demo (the demo finds it through the path lancio_hil_client baked in).
-function(_lancio_hil_demo_needs_sim)
-  if(TARGET lancio-sim)
-    add_dependencies(lancio-hil-demo lancio-sim)
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${CMAKE_SOURCE_DIR} CALL _lancio_hil_demo_needs_sim)
+add_dependencies(lancio-hil-demo lancio-sim)

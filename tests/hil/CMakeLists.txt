@@ -1,14 +1,6 @@
 # HIL tests: real CAN frames between the test (a bus master, lancio::hil_client) and lancio-sim, on vcan0.
 # Every test is a ctest test with label `hil`, run through hil/with-vcan (its own bus, or its own UML guest).
 # Run: ctest --test-dir build/default -L hil   (or: cmake --build build/default --target hil_tests first)
-if(NOT TARGET lancio::socketcan OR NOT TARGET lancio::hil_client)
-  message(STATUS "tests/hil: lancio::socketcan or lancio::hil_client missing, HIL tests not built")
-  return()
-endif()
-if(NOT COMMAND lancio_add_hil_test AND EXISTS ${PROJECT_SOURCE_DIR}/cmake/LancioHil.cmake)
-  include(${PROJECT_SOURCE_DIR}/cmake/LancioHil.cmake)
-endif()
-
 add_executable(hil_tests
   test_boards.cpp test_velocity.cpp test_limits.cpp test_torque.cpp test_hand.cpp test_lockstep.cpp
   test_calibration.cpp test_malformed.cpp)
@@ -18,18 +10,8 @@ target_link_libraries(hil_tests PRIVATE lancio::hil_client lancio::socketcan GTe
 add_executable(hil_bench hil_bench.cpp)
 target_link_libraries(hil_bench PRIVATE lancio::hil_client lancio::socketcan)
 
-function(_lancio_hil_tests_need_sim)
-  if(TARGET lancio-sim)
-    add_dependencies(hil_tests lancio-sim)
-    add_dependencies(hil_bench lancio-sim)
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${CMAKE_SOURCE_DIR} CALL _lancio_hil_tests_need_sim)
-
-if(NOT COMMAND lancio_add_hil_test)
-  message(STATUS "tests/hil: lancio_add_hil_test (cmake/LancioHil.cmake) missing, HIL tests not registered")
-  return()
-endif()
+add_dependencies(hil_tests lancio-sim)
+add_dependencies(hil_bench lancio-sim)
 
 # One ctest test per case, so that ctest -j runs them side by side (each in its own with-vcan bus); the cases
 # inside one registration run one after the other in one process.
@@ -48,7 +30,5 @@ while(_cases)
 endwhile()
 
 # The bus format held against can-utils (cansend, candump), which nobody here wrote.
-if(TARGET lancio-sim)
-  lancio_add_hil_test(NAME hil.cansend_candump
-    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cansend_candump.sh $<TARGET_FILE:lancio-sim> TIMEOUT 120)
-endif()
+lancio_add_hil_test(NAME hil.cansend_candump
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cansend_candump.sh $<TARGET_FILE:lancio-sim> TIMEOUT 120)

@@ -1,6 +1,4 @@
 # In-process tests of the simulator: ODE arm, board emulation, simulator core (no CAN needed).
-foreach(part arm boards sim)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
-    add_subdirectory(${part})
-  endif()
-endforeach()
+add_subdirectory(arm)
+add_subdirectory(boards)
+add_subdirectory(sim)

@@ -2,12 +2,6 @@
 #  - socketcan_error_frame_test: pure functions (error-frame decoding), a plain unit test (label socketcan).
 #  - socketcan_test: SocketCanBus on a real vcan interface; one ctest test run inside hil/with-vcan (label hil).
 #  - socketcan_bench: throughput and round-trip figures (Google Benchmark; run it through hil/with-vcan).
-if(NOT TARGET lancio::socketcan)
-  return()
-endif()
-if(NOT COMMAND lancio_add_hil_test AND NOT CMAKE_CROSSCOMPILING)
-  include(${PROJECT_SOURCE_DIR}/cmake/LancioHil.cmake)
-endif()
 
 add_executable(socketcan_error_frame_test error_frame_test.cpp)
 target_link_libraries(socketcan_error_frame_test PRIVATE lancio::socketcan GTest::gtest_main)
