@@ -9,5 +9,5 @@ target_compile_features(lancio_eval PUBLIC cxx_std_20)
 add_library(lancio_learning_cli STATIC src/learning_cli.cpp)
 add_library(lancio::learning_cli ALIAS lancio_learning_cli)
 target_include_directories(lancio_learning_cli PUBLIC include)
-target_link_libraries(lancio_learning_cli PUBLIC CLI11::CLI11 lancio::narx lancio::eval lancio::dataset)
+target_link_libraries(lancio_learning_cli PUBLIC lancio::host_commands CLI11::CLI11 lancio::narx lancio::eval lancio::dataset)
 

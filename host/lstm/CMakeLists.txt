@@ -3,6 +3,6 @@
 add_library(lancio_host_lstm STATIC src/lstm.cpp src/train.cpp src/cli.cpp)
 add_library(lancio::host_lstm ALIAS lancio_host_lstm)
 target_include_directories(lancio_host_lstm PUBLIC include)
-target_link_libraries(lancio_host_lstm PUBLIC lancio::common lancio::dataset Eigen3::Eigen CLI11::CLI11
+target_link_libraries(lancio_host_lstm PUBLIC lancio::common lancio::host_commands lancio::dataset Eigen3::Eigen CLI11::CLI11
   PRIVATE fmt::fmt nlohmann_json::nlohmann_json Threads::Threads)
 target_compile_features(lancio_host_lstm PUBLIC cxx_std_20)

@@ -7,7 +7,7 @@ option(LANCIO_WITH_MPI "lancio select over MPI when an MPI library is found" ON)
 add_library(lancio_host_select STATIC src/select.cpp src/journal.cpp src/workers.cpp)
 add_library(lancio::host_select ALIAS lancio_host_select)
 target_include_directories(lancio_host_select PUBLIC include)
-target_link_libraries(lancio_host_select PUBLIC lancio::common lancio::host_lstm CLI11::CLI11
+target_link_libraries(lancio_host_select PUBLIC lancio::common lancio::host_commands lancio::host_lstm CLI11::CLI11
   nlohmann_json::nlohmann_json PRIVATE lancio::dataset fmt::fmt Threads::Threads PkgConfig::LANCIO_HOST_SODIUM)
 if(TARGET lancio::narx)
   target_link_libraries(lancio_host_select PRIVATE lancio::narx)

@@ -21,7 +21,8 @@ using babble::GeneratorConfig;
 
 TEST(Generator, SinusoidsPerFifth) {
   // 500 trials: 1 for 0..99, 2 for 100..199, ..., 5 for 400..499.
-  for (std::uint32_t i = 0; i < 500; ++i) EXPECT_EQ(babble::sinusoids_for(i, 500), 1 + static_cast<int>(i / 100)) << i;
+  for (std::uint32_t i = 0; i < 500; ++i)
+    EXPECT_EQ(babble::sinusoids_for(i, 500), 1 + static_cast<int>(i / 100)) << i;
   // 6 trials: 1,1,2,3,4,5 (fifths of a count not divisible by 5).
   const int want6[] = {1, 1, 2, 3, 4, 5};
   for (std::uint32_t i = 0; i < 6; ++i) EXPECT_EQ(babble::sinusoids_for(i, 6), want6[i]);
@@ -81,7 +82,8 @@ TEST(Generator, StartsFromRest) {
   // After the fade-in the reference is the plain sum.
   const double t = 1.0;
   double sum = 0;
-  for (const auto& s : r.joints[2].sinusoids) sum += s.amplitude * std::sin(2 * std::numbers::pi * s.freq_hz * t + s.phase_rad);
+  for (const auto& s : r.joints[2].sinusoids)
+    sum += s.amplitude * std::sin(2 * std::numbers::pi * s.freq_hz * t + s.phase_rad);
   EXPECT_DOUBLE_EQ(r.value(2, t), sum);
 }
 
@@ -95,7 +97,8 @@ TEST(Generator, DeterministicInSeedAndIndex) {
   EXPECT_NE(host::serialize_plan(*a), host::serialize_plan(*other));
   GeneratorConfig c2 = c;
   c2.seed = 2;
-  EXPECT_NE(host::serialize_plan(*a), host::serialize_plan(*babble::make_plan(c2, babble::make_reference(c2, 42))));
+  EXPECT_NE(host::serialize_plan(*a),
+            host::serialize_plan(*babble::make_plan(c2, babble::make_reference(c2, 42))));
   std::set<std::uint64_t> seeds;
   for (std::uint32_t i = 0; i < 1000; ++i) seeds.insert(babble::trial_seed(1, i));
   EXPECT_EQ(seeds.size(), 1000u);
@@ -116,7 +119,8 @@ TEST(Generator, VelocityAndTorqueModes) {
   const auto r = babble::make_reference(c, 3);
   const auto t = babble::make_plan(c, r);
   for (int j = 0; j < robot::kArmJoints; ++j)
-    EXPECT_EQ(t->modes[static_cast<std::size_t>(j)], j < 3 ? plan::JointMode::torque : plan::JointMode::velocity);
+    EXPECT_EQ(t->modes[static_cast<std::size_t>(j)],
+              j < 3 ? plan::JointMode::torque : plan::JointMode::velocity);
   for (int j = 0; j < 3; ++j) {
     const auto& jr = r.joints[static_cast<std::size_t>(j)];
     EXPECT_LE(jr.amplitude_sum(), 1.5 + 1e-12);
@@ -128,7 +132,8 @@ TEST(Generator, VelocityAndTorqueModes) {
   // The velocity joints of the mixed mode are the same draws as in velocity mode (per-joint draw order).
   const auto rv = babble::make_reference(GeneratorConfig{}, 3);
   for (int j = 3; j < 7; ++j)
-    EXPECT_EQ(r.joints[static_cast<std::size_t>(j)].sinusoids[0].freq_hz, rv.joints[static_cast<std::size_t>(j)].sinusoids[0].freq_hz);
+    EXPECT_EQ(r.joints[static_cast<std::size_t>(j)].sinusoids[0].freq_hz,
+              rv.joints[static_cast<std::size_t>(j)].sinusoids[0].freq_hz);
 }
 
 TEST(Generator, PlansPassTheControllersChecks) {
@@ -148,7 +153,8 @@ TEST(Generator, PlansPassTheControllersChecks) {
     EXPECT_EQ(parsed->steps, 1000);
     EXPECT_EQ(parsed->model_fingerprint, 0u);
     EXPECT_FALSE(parsed->has_release());
-    for (int k = 0; k < parsed->steps; ++k) EXPECT_EQ(parsed->predicted_palm[static_cast<std::size_t>(k)], host::kSetupPalm);
+    for (int k = 0; k < parsed->steps; ++k)
+      EXPECT_EQ(parsed->predicted_palm[static_cast<std::size_t>(k)], host::kSetupPalm);
   }
 }
 
@@ -181,7 +187,7 @@ TEST(Generator, DescriptionRoundTripAndChecks) {
 // `lancio babble --config FILE`: lancio-rt's file, validated as lancio-rt does, and the session's commands
 // held to its command limits; both refused before anything connects or is written.
 struct BabbleRun {
-  int code = 0;
+  host::ExitCode code = host::ExitCode::ok;
   std::string err;
 };
 BabbleRun babble_with(const std::string& config_text, double amplitude_deg_s) {
@@ -209,13 +215,13 @@ BabbleRun babble_with(const std::string& config_text, double amplitude_deg_s) {
 
 TEST(BabbleConfig, ABadConfigFileIsRefusedNamingTheKey) {
   const BabbleRun r = babble_with("[server]\nlisten = \"tcp:0.0.0.0:99999\"\n", 30);
-  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.code, host::ExitCode::refused);
   EXPECT_NE(r.err.find("server.listen"), std::string::npos) << r.err;
 }
 
 TEST(BabbleConfig, AmplitudesAboveTheConfiguredCommandLimitsAreRefused) {
   const BabbleRun r = babble_with("[arm]\nmax_velocity_deg_s = [200, 200, 200, 200, 40, 100, 100]\n", 60);
-  EXPECT_EQ(r.code, 2);
+  EXPECT_EQ(r.code, host::ExitCode::usage);
   EXPECT_NE(r.err.find("joint 4's command limit 40 deg/s (arm.max_velocity_deg_s)"), std::string::npos)
       << r.err;
 }

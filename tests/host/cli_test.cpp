@@ -1,5 +1,5 @@
-// The `lancio` CLI in-process against a real command server and a fake loop: exit codes, JSON output, run with
-// telemetry, TCP with a key and persisted sequences, plan import and inspect.
+// The `lancio` CLI in-process against a real command server and a fake loop: exit codes, JSON output, run
+// with telemetry, TCP with a key and persisted sequences, plan import and inspect.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -16,7 +16,7 @@ namespace lancio::test {
 namespace {
 
 struct CliResult {
-  int code = -1;
+  host::ExitCode code = host::ExitCode::refused;
   std::string out, err;
   nlohmann::json json() const { return nlohmann::json::parse(out); }
 };
@@ -60,7 +60,8 @@ class CliTest : public ::testing::Test {
     server = std::make_unique<rt::CommandServer>(config, *mailbox, *store);
     server->start();
     loop = std::make_unique<FakeLoop>(
-        *mailbox, *store, [this](const rt::TelemetryRecord& r) { server->publish(std::span(&r, 1)); }, run_ticks);
+        *mailbox, *store, [this](const rt::TelemetryRecord& r) { server->publish(std::span(&r, 1)); },
+        run_ticks);
   }
   void TearDown() override {
     loop.reset();
@@ -81,21 +82,55 @@ class CliTest : public ::testing::Test {
 };
 
 TEST_F(CliTest, ExitCodes) {
-  EXPECT_EQ(lancio({"--socket", dir.file("none.sock"), "status"}).code, host::kExitConnect);
-  EXPECT_EQ(lancio({"frobnicate"}).code, host::kExitUsage);
-  EXPECT_EQ(lancio({}).code, host::kExitUsage);
-  EXPECT_EQ(lancio({"--tcp", "127.0.0.1:1", "status"}).code, host::kExitUsage);  // no key
-  EXPECT_EQ(lancio({"--help"}).code, host::kExitOk);
-  EXPECT_EQ(lancio({"inspect", dir.file("missing")}).code, host::kExitUsage);
+  EXPECT_EQ(lancio({"--socket", dir.file("none.sock"), "status"}).code, host::ExitCode::cannot_connect);
+  EXPECT_EQ(lancio({"frobnicate"}).code, host::ExitCode::usage);
+  EXPECT_EQ(lancio({}).code, host::ExitCode::usage);
+  EXPECT_EQ(lancio({"--tcp", "127.0.0.1:1", "status"}).code, host::ExitCode::usage);  // no key
+  EXPECT_EQ(lancio({"--help"}).code, host::ExitCode::ok);
+  EXPECT_EQ(lancio({"inspect", dir.file("missing")}).code, host::ExitCode::usage);
   const auto r = lancio({"--key", dir.file("missing"), "status"});
-  EXPECT_EQ(r.code, host::kExitRejected);
+  EXPECT_EQ(r.code, host::ExitCode::refused);
   EXPECT_NE(r.err.find("cannot open"), std::string::npos) << r.err;
+}
+
+TEST_F(CliTest, HelpListsEveryExitCode) {
+  // Scripts read the codes from `lancio --help`: every one the verbs return, interrupted (babble,
+  // experiments, throw jobs on SIGINT) included.
+  const auto r = lancio({"--help"});
+  ASSERT_EQ(r.code, host::ExitCode::ok);
+  for (const auto code : {host::ExitCode::ok, host::ExitCode::refused, host::ExitCode::usage,
+                          host::ExitCode::cannot_connect, host::ExitCode::interrupted}) {
+    const std::string entry = std::to_string(host::exit_status(code)) + " " + host::to_string(code);
+    EXPECT_NE(r.out.find(entry), std::string::npos) << entry << " missing from:\n" << r.out;
+  }
+}
+
+TEST_F(CliTest, EveryModuleVerbRunsThroughTheOneRegistry) {
+  // A verb of each module that registers its own (learning, LSTM training, selection, planning, babbling)
+  // runs its module's code: a file that is not a dataset or model is refused there, a missing controller is
+  // reported as such, and none of them ends as a usage error (no verb parsed without running).
+  const auto junk = write_file(dir.file("junk.bin"), std::vector<std::uint8_t>{'n', 'o', 'p', 'e'});
+  const std::vector<std::vector<std::string>> refused = {
+      {"dataset", "info", junk},
+      {"eval", "--model", junk, "--data", junk},
+      {"train", "narx", "--data", junk, "--out", dir.file("n.lncm")},
+      {"train", "lstm", "--data", junk, "--out", dir.file("l.lncm"), "--quiet"},
+      {"select", "lstm", "--data", junk, "--quiet"},
+      {"plan", "reach", "--model", junk, "--target", "0.1,0.5,0.3", "--out", dir.file("r.plan"), "--quiet"},
+  };
+  for (const auto& args : refused) {
+    const auto r = lancio(args);
+    EXPECT_EQ(r.code, host::ExitCode::refused) << args[0] << " " << args[1] << ": " << r.err;
+  }
+  const auto babble = lancio(
+      {"--socket", dir.file("none.sock"), "babble", "--out", dir.file("b.lncd"), "--trials", "1", "--quiet"});
+  EXPECT_EQ(babble.code, host::ExitCode::cannot_connect) << babble.err;
 }
 
 TEST_F(CliTest, UploadStatusStartJson) {
   start();
   auto r = lancio(with_socket({"--json", "upload", plan_path}));
-  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
   auto j = r.json();
   EXPECT_EQ(j["request"], "upload");
   EXPECT_EQ(j["accepted"], true);
@@ -104,16 +139,16 @@ TEST_F(CliTest, UploadStatusStartJson) {
   EXPECT_EQ(j["status"]["plan_steps"], 50);
   EXPECT_EQ(j["status"]["plan_fingerprint"], host::hex64(host::plan_fingerprint(host::read_file(plan_path))));
   r = lancio(with_socket({"status", "--json"}));  // --json after the subcommand works too
-  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
   j = r.json();
   EXPECT_EQ(j["status"]["state"], "ready");
   EXPECT_TRUE(j["status"]["fault"].is_null());
   EXPECT_EQ(j["status"]["measured_palm"].size(), 3u);
   r = lancio(with_socket({"start"}));
-  EXPECT_EQ(r.code, host::kExitOk) << r.err;
+  EXPECT_EQ(r.code, host::ExitCode::ok) << r.err;
   EXPECT_NE(r.out.find("start: accepted"), std::string::npos) << r.out;
-  EXPECT_EQ(lancio(with_socket({"abort"})).code, host::kExitOk);
-  EXPECT_EQ(lancio(with_socket({"reset"})).code, host::kExitOk);
+  EXPECT_EQ(lancio(with_socket({"abort"})).code, host::ExitCode::ok);
+  EXPECT_EQ(lancio(with_socket({"reset"})).code, host::ExitCode::ok);
 }
 
 TEST_F(CliTest, RefusedUploadExits1WithTheReason) {
@@ -122,8 +157,10 @@ TEST_F(CliTest, RefusedUploadExits1WithTheReason) {
   p->commands[7][2] = 99.0;
   write_file(dir.file("bad.plan"), bytes_of(*p));
   const auto r = lancio(with_socket({"upload", dir.file("bad.plan")}));
-  EXPECT_EQ(r.code, host::kExitRejected);
-  EXPECT_NE(r.err.find("upload: refused (invalid_plan): plan commands[7][2]: velocity above the joint's limit"), std::string::npos)
+  EXPECT_EQ(r.code, host::ExitCode::refused);
+  EXPECT_NE(
+      r.err.find("upload: refused (invalid_plan): plan commands[7][2]: velocity above the joint's limit"),
+      std::string::npos)
       << r.err;
   EXPECT_FALSE(store->has_active());
 }
@@ -132,7 +169,7 @@ TEST_F(CliTest, RunWaitsPrintsTheOutcomeAndSavesTelemetry) {
   start(40);
   const auto csv = dir.file("run.csv");
   const auto r = lancio(with_socket({"--json", "run", plan_path, "--telemetry", csv, "--poll", "0.01"}));
-  ASSERT_EQ(r.code, host::kExitOk) << r.err << r.out;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err << r.out;
   const auto j = r.json();
   EXPECT_EQ(j["outcome"], "done");
   EXPECT_EQ(j["steps"], 50);
@@ -143,7 +180,8 @@ TEST_F(CliTest, RunWaitsPrintsTheOutcomeAndSavesTelemetry) {
   EXPECT_TRUE(j["fault"].is_null());
   EXPECT_GT(j["telemetry"]["records"].get<int>(), 0);
   const auto text = read_text(csv);
-  EXPECT_EQ(text.rfind("tick,time_s,state,phase,fault,plan_step,flags,ball_state,cmd0,", 0), 0u) << text.substr(0, 100);
+  EXPECT_EQ(text.rfind("tick,time_s,state,phase,fault,plan_step,flags,ball_state,cmd0,", 0), 0u)
+      << text.substr(0, 100);
   EXPECT_GT(std::count(text.begin(), text.end(), '\n'), 10);
 }
 
@@ -151,27 +189,27 @@ TEST_F(CliTest, RunWithAFaultExits1) {
   start(40);
   loop->latch_fault();
   const auto r = lancio(with_socket({"run", plan_path}));
-  EXPECT_EQ(r.code, host::kExitRejected);
+  EXPECT_EQ(r.code, host::ExitCode::refused);
   EXPECT_NE(r.err.find("fault latched"), std::string::npos) << r.err;
 }
 
 TEST_F(CliTest, TcpWithKeyAndPersistedSequences) {
   start(0, true);
   const std::string port = std::to_string(server->tcp_port());
-  const std::vector<std::string> base = {"--tcp", "127.0.0.1:" + port, "--key", config.key_path, "--state-dir",
-                                         dir.file("state")};
+  const std::vector<std::string> base = {"--tcp",         "127.0.0.1:" + port, "--key",
+                                         config.key_path, "--state-dir",       dir.file("state")};
   auto args = base;
   args.push_back("status");
-  for (int i = 0; i < 3; ++i) ASSERT_EQ(lancio(args).code, host::kExitOk) << lancio(args).err;
-  // The counter file holds the last sequence used; a sequence from the future (another host with a fast clock)
-  // carries the counter forward instead of being replayed.
+  for (int i = 0; i < 3; ++i) ASSERT_EQ(lancio(args).code, host::ExitCode::ok) << lancio(args).err;
+  // The counter file holds the last sequence used; a sequence from the future (another host with a fast
+  // clock) carries the counter forward instead of being replayed.
   host::SequenceSource probe(test_key(), dir.file("state"));
   const auto file = probe.state_file();
   ASSERT_FALSE(file.empty());
   const std::uint64_t stored = std::stoull(read_text(file));
   EXPECT_GT(stored, 0u);
   std::ofstream(file) << (stored + 5'000'000'000'000ull) << "\n";
-  EXPECT_EQ(lancio(args).code, host::kExitOk);
+  EXPECT_EQ(lancio(args).code, host::ExitCode::ok);
   EXPECT_EQ(std::stoull(read_text(file)), stored + 5'000'000'000'001ull);
   // Over TCP, a wrong key: the server refuses it, and its answer does not verify with our key either: exit 3.
   auto wrong = test_key();
@@ -181,7 +219,7 @@ TEST_F(CliTest, TcpWithKeyAndPersistedSequences) {
   bad[3] = wrong_key;
   bad.push_back("status");
   const auto r = lancio(bad);
-  EXPECT_EQ(r.code, host::kExitConnect);
+  EXPECT_EQ(r.code, host::ExitCode::cannot_connect);
   EXPECT_NE(r.err.find("wrong HMAC tag"), std::string::npos) << r.err;
 }
 
@@ -192,25 +230,25 @@ TEST_F(CliTest, PlanImportAndInspect) {
   const auto out = dir.file("imported.plan");
   auto r = lancio({"--json", "plan", "import", dir.file("in.csv"), "--out", out, "--modes", "v,v,v,v,t,t,t",
                    "--release-step", "55", "--lead", "0.46", "--dt", "0.01", "--target", "0.3,0.7,1.5"});
-  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
   auto j = r.json();
   EXPECT_EQ(j["steps"], 60);
   EXPECT_EQ(j["release_step"], 55);
   EXPECT_EQ(j["modes"][6], "torque");
   EXPECT_DOUBLE_EQ(j["target"][2].get<double>(), 1.5);
   r = lancio({"inspect", out});
-  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
   EXPECT_EQ(r.json()["kind"], "plan");
   EXPECT_EQ(r.json()["file"], out);
   // Bad CSV: exit 1 and FILE:LINE:COLUMN.
   const std::string bad = "0,1,2,3,4,5,6,7\n1,1,2,3,4,5,6\n";
   write_file(dir.file("bad.csv"), std::span(reinterpret_cast<const std::uint8_t*>(bad.data()), bad.size()));
   r = lancio({"plan", "import", dir.file("bad.csv"), "--out", dir.file("x.plan")});
-  EXPECT_EQ(r.code, host::kExitRejected);
+  EXPECT_EQ(r.code, host::ExitCode::refused);
   EXPECT_NE(r.err.find(dir.file("bad.csv") + ":2:1: 7 fields"), std::string::npos) << r.err;
   // Bad option value: usage.
   r = lancio({"plan", "import", dir.file("in.csv"), "--out", dir.file("x.plan"), "--modes", "v,v"});
-  EXPECT_EQ(r.code, host::kExitUsage);
+  EXPECT_EQ(r.code, host::ExitCode::usage);
 }
 
 TEST_F(CliTest, APlanThatNamesAModelIsRefusedWithoutIt) {
@@ -221,7 +259,7 @@ TEST_F(CliTest, APlanThatNamesAModelIsRefusedWithoutIt) {
   write_file(named, bytes_of(*p));
   for (const char* verb : {"upload", "run"}) {
     const auto r = lancio(with_socket({verb, named}));
-    EXPECT_EQ(r.code, host::kExitUsage) << verb;
+    EXPECT_EQ(r.code, host::ExitCode::usage) << verb;
     EXPECT_NE(r.err.find("was made with model 0123456789abcdef (its model_fingerprint): give --model MODEL"),
               std::string::npos)
         << r.err;
@@ -230,24 +268,24 @@ TEST_F(CliTest, APlanThatNamesAModelIsRefusedWithoutIt) {
   EXPECT_FALSE(store->has_active());  // nothing was sent
   // On purpose: accepted, and said loudly.
   const auto r = lancio(with_socket({"upload", named, "--no-model"}));
-  EXPECT_EQ(r.code, host::kExitOk) << r.err;
+  EXPECT_EQ(r.code, host::ExitCode::ok) << r.err;
   EXPECT_NE(
       r.err.find("WARNING: --no-model: " + named + " names model 0123456789abcdef, and runs WITHOUT it"),
       std::string::npos)
       << r.err;
   EXPECT_TRUE(store->has_active());
   EXPECT_EQ(lancio(with_socket({"upload", named, "--no-model", "--model-ref", "plan"})).code,
-            host::kExitUsage);
+            host::ExitCode::usage);
   // A plan with no model (model_fingerprint 0) needs none of this.
   const auto plain = lancio(with_socket({"upload", plan_path}));
-  EXPECT_EQ(plain.code, host::kExitOk);
+  EXPECT_EQ(plain.code, host::ExitCode::ok);
   EXPECT_EQ(plain.err, "");
 }
 
 TEST_F(CliTest, StatusShowsTheCounters) {
   start();
   auto r = lancio(with_socket({"--json", "status"}));
-  ASSERT_EQ(r.code, host::kExitOk) << r.err;
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
   const auto j = r.json();
   EXPECT_EQ(j["request"], "status");
   EXPECT_EQ(j["status"]["state"], "ready");

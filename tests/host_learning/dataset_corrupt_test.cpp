@@ -162,17 +162,18 @@ TEST(DatasetCorrupt, OneBitInEachRegionOfARecordCostsThatRecordOnly) {
           << what;
 
       std::ostringstream out, err;
-      EXPECT_EQ(ds::cli_info(p, true, out, err), 1) << what;
+      EXPECT_EQ(ds::cli_info(p, true, out, err), lancio::host::ExitCode::refused) << what;
       EXPECT_NE(out.str().find("\"skipped_records\": 1"), std::string::npos) << what;
       EXPECT_NE(err.str().find("--allow-skipped"), std::string::npos) << err.str();
       std::ostringstream out2, err2;
-      EXPECT_EQ(ds::cli_info(p, false, out2, err2, /*allow_skipped=*/true), 0) << what;
+      EXPECT_EQ(ds::cli_info(p, false, out2, err2, /*allow_skipped=*/true), lancio::host::ExitCode::ok)
+          << what;
       EXPECT_NE(out2.str().find("1 unreadable"), std::string::npos) << out2.str();
 
       // split: the readable kept trials, said loudly.
       const fs::path tr = temp_path("tr.lncd"), te = temp_path("te.lncd");
       std::ostringstream out3, err3;
-      ASSERT_EQ(ds::cli_split(p, tr, te, 0.5, 3, out3, err3), 0) << err3.str();
+      ASSERT_EQ(ds::cli_split(p, tr, te, 0.5, 3, out3, err3), lancio::host::ExitCode::ok) << err3.str();
       EXPECT_NE(err3.str().find("WARNING"), std::string::npos) << what;
       std::size_t kept = 0;
       for (std::size_t i = 0; i < s.trials.size(); ++i) kept += i != victim && s.trials[i].meta.kept;
@@ -251,7 +252,7 @@ TEST(DatasetCorrupt, DamagedFileHeaderIsRefusedAndLeftAlone) {
     EXPECT_THROW(ds::DatasetWriter::resume(p), ds::DatasetError) << "byte " << at;
     EXPECT_EQ(bytes_of(p), b);
     std::ostringstream out, err;
-    EXPECT_EQ(ds::cli_info(p, false, out, err), 1);
+    EXPECT_EQ(ds::cli_info(p, false, out, err), lancio::host::ExitCode::refused);
     EXPECT_NE(err.str().find("error:"), std::string::npos);
   }
 }
@@ -287,7 +288,7 @@ TEST(DatasetCorrupt, RepairMovesTheUnreadableBytesAside) {
   for (const auto& e : fs::directory_iterator(p.parent_path()))
     if (e.path().filename().string().rfind("repair_flip.lncd.", 0) == 0) fs::remove(e.path());
   std::ostringstream out, err;
-  ASSERT_EQ(ds::cli_repair(p, out, err), 0) << err.str();
+  ASSERT_EQ(ds::cli_repair(p, out, err), lancio::host::ExitCode::ok) << err.str();
   ds::DatasetReader r(p);
   EXPECT_TRUE(r.report().warning.empty()) << r.report().warning;
   ASSERT_EQ(r.all_trials().size(), 6u);
@@ -301,7 +302,7 @@ TEST(DatasetCorrupt, RepairMovesTheUnreadableBytesAside) {
   const auto moved2 = bytes_of(p.string() + ".unreadable-at-" + std::to_string(s.start[7]));
   EXPECT_EQ(moved2.size(), 17u);
   std::ostringstream out2, err2;
-  EXPECT_EQ(ds::cli_repair(p, out2, err2), 0);
+  EXPECT_EQ(ds::cli_repair(p, out2, err2), lancio::host::ExitCode::ok);
   EXPECT_NE(out2.str().find("nothing to repair"), std::string::npos);
 }
 
@@ -309,7 +310,8 @@ TEST(DatasetCorrupt, SplitOfFewerThanTwoReadableTrialsIsAnError) {
   const fs::path p = temp_path("one.lncd");
   ds::write_dataset(p, {}, {make_trial(0, 10), make_trial(1, 10, false)});
   std::ostringstream out, err;
-  EXPECT_EQ(ds::cli_split(p, temp_path("a.lncd"), temp_path("b.lncd"), 0.7, 1, out, err), 1);
+  EXPECT_EQ(ds::cli_split(p, temp_path("a.lncd"), temp_path("b.lncd"), 0.7, 1, out, err),
+            lancio::host::ExitCode::refused);
   EXPECT_NE(err.str().find("1 readable kept trial"), std::string::npos) << err.str();
   EXPECT_FALSE(fs::exists(temp_path("a.lncd")));
 }

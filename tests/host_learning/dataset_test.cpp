@@ -119,7 +119,8 @@ TEST(Dataset, TornLastRecordIsDroppedAtEveryCutPoint) {
   const auto start3 = fs::file_size(two);
   std::ifstream in(p, std::ios::binary);
   std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  for (std::uintmax_t cut : {start3 + 1, start3 + 4, start3 + 7, start3 + 8, start3 + 100, full - 4, full - 1}) {
+  for (std::uintmax_t cut :
+       {start3 + 1, start3 + 4, start3 + 7, start3 + 8, start3 + 100, full - 4, full - 1}) {
     const fs::path c = temp_path("cut.lncd");
     std::ofstream(c, std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(cut));
     ds::DatasetReader r(c);
@@ -134,9 +135,9 @@ TEST(Dataset, TornLastRecordIsDroppedAtEveryCutPoint) {
 TEST(Dataset, GarbageAppendedIsDetected) {
   const fs::path p = write_three("garbage.lncd");
   const auto size = fs::file_size(p);
-  for (const std::string& junk : {std::string("x"), std::string("TRL1\xff\xff\xff\x7f garbage"),
-                                 std::string("TRL1\x30\x00\x00\x00") + std::string(200, '\0'),
-                                 std::string(5000, '\xab')}) {
+  for (const std::string& junk :
+       {std::string("x"), std::string("TRL1\xff\xff\xff\x7f garbage"),
+        std::string("TRL1\x30\x00\x00\x00") + std::string(200, '\0'), std::string(5000, '\xab')}) {
     const fs::path g = temp_path("g.lncd");
     fs::copy_file(p, g, fs::copy_options::overwrite_existing);
     std::ofstream(g, std::ios::binary | std::ios::app) << junk;
@@ -201,11 +202,11 @@ TEST(Dataset, CliSplitInfoAndCsv) {
   const fs::path p = write_three("cli.lncd");
   std::ostringstream out, err;
   const fs::path a = temp_path("a.lncd"), b = temp_path("b.lncd"), csv = temp_path("x.csv");
-  ASSERT_EQ(ds::cli_split(p, a, b, 0.5, 7, out, err), 0) << err.str();
+  ASSERT_EQ(ds::cli_split(p, a, b, 0.5, 7, out, err), lancio::host::ExitCode::ok) << err.str();
   EXPECT_EQ(ds::DatasetReader(a).trials().size() + ds::DatasetReader(b).trials().size(), 2u);
-  ASSERT_EQ(ds::cli_info(p, true, out, err), 0);
+  ASSERT_EQ(ds::cli_info(p, true, out, err), lancio::host::ExitCode::ok);
   EXPECT_NE(out.str().find("\"discarded\": 1"), std::string::npos) << out.str();
-  ASSERT_EQ(ds::cli_export_csv(p, csv, out, err), 0);
+  ASSERT_EQ(ds::cli_export_csv(p, csv, out, err), lancio::host::ExitCode::ok);
   std::ifstream f(csv);
   std::string line;
   std::getline(f, line);
@@ -213,14 +214,14 @@ TEST(Dataset, CliSplitInfoAndCsv) {
   std::size_t rows = 0;
   while (std::getline(f, line)) ++rows;
   EXPECT_EQ(rows, 150u);
-  EXPECT_EQ(ds::cli_info(temp_path("missing.lncd"), false, out, err), 1);
+  EXPECT_EQ(ds::cli_info(temp_path("missing.lncd"), false, out, err), lancio::host::ExitCode::refused);
 }
 
 TEST(Dataset, CliMergeConcatenatesAndRefusesWhatItCannotDo) {
   const fs::path a = write_three("merge-a.lncd"), b = write_three("merge-b.lncd");
   const fs::path m = temp_path("merged.lncd");
   std::ostringstream out, err;
-  ASSERT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), 0) << err.str();
+  ASSERT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), lancio::host::ExitCode::ok) << err.str();
   ds::DatasetReader r(m);
   ASSERT_EQ(r.all_trials().size(), 6u);  // kept and discarded, in input order
   EXPECT_EQ(r.trials().size(), 4u);
@@ -230,7 +231,7 @@ TEST(Dataset, CliMergeConcatenatesAndRefusesWhatItCannotDo) {
   EXPECT_NE(r.info().description.find("merge-b.lncd"), std::string::npos);
   // An existing output is refused and left as it was.
   const auto size = fs::file_size(m);
-  EXPECT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), 1);
+  EXPECT_EQ(ds::cli_merge({a.string(), b.string()}, m, out, err), lancio::host::ExitCode::refused);
   EXPECT_NE(err.str().find("exists"), std::string::npos) << err.str();
   EXPECT_EQ(fs::file_size(m), size);
   // A different step is refused, nothing written.
@@ -240,7 +241,7 @@ TEST(Dataset, CliMergeConcatenatesAndRefusesWhatItCannotDo) {
     w.append(make_trial(0, 10));
   }
   std::ostringstream err2;
-  EXPECT_EQ(ds::cli_merge({a.string(), c.string()}, m2, out, err2), 1);
+  EXPECT_EQ(ds::cli_merge({a.string(), c.string()}, m2, out, err2), lancio::host::ExitCode::refused);
   EXPECT_NE(err2.str().find("20000"), std::string::npos) << err2.str();
   EXPECT_FALSE(fs::exists(m2));
 }

@@ -46,8 +46,8 @@ TEST(Eval, PerfectModelHasZeroError) {
 }
 
 TEST(Eval, OffsetModelHasTheOffsetAsError) {
-  // Without output feedback the prediction depends on the commands only, so an output offset of d shifts every
-  // prediction (one step and free run) by exactly d.
+  // Without output feedback the prediction depends on the commands only, so an output offset of d shifts
+  // every prediction (one step and free run) by exactly d.
   const nx::NarxNet teacher = lancio::testing::make_teacher(5, 2, 2, 6, /*output_feedback=*/false);
   const auto trials = lancio::testing::teacher_trials(teacher, 4, 250, 3);
   nx::NarxNet shifted = teacher;
@@ -84,7 +84,8 @@ TEST(Eval, PeakVelocityErrorIsTheVelocityMissAtTheFastestTick) {
   // The measured palm moved 1.2 m/s faster in X than the model says from step 0 on: every measured velocity
   // is off by exactly that, so whichever tick is fastest, the model misses its velocity by 1.2 m/s.
   for (auto& t : trials)
-    for (std::size_t k = 0; k < t.steps.size(); ++k) t.steps[k].palm[0] += 1.2 * 0.01 * static_cast<double>(k);
+    for (std::size_t k = 0; k < t.steps.size(); ++k)
+      t.steps[k].palm[0] += 1.2 * 0.01 * static_cast<double>(k);
   const auto r = ev::evaluate(*m, trials);
   EXPECT_EQ(r.peak_velocity.trials, 4u);
   EXPECT_NEAR(r.peak_velocity.rms_m_s, 1.2, 1e-9);
@@ -106,10 +107,12 @@ TEST(Eval, CliWritesJsonAndSvgPlots) {
   const auto m = teacher.to_model_ptr();
   std::vector<std::uint8_t> bytes(lancio::model::serialized_size(*m));
   ASSERT_EQ(lancio::model::serialize(*m, bytes), bytes.size());
-  std::ofstream(dir / "m.lncm", std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()),
-                                                        static_cast<std::streamsize>(bytes.size()));
+  std::ofstream(dir / "m.lncm", std::ios::binary)
+      .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   std::ostringstream out, err;
-  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {1, 2, 9}, dir / "plots", out, err), 0) << err.str();
+  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {1, 2, 9}, dir / "plots", out, err),
+            lancio::host::ExitCode::ok)
+      << err.str();
   EXPECT_NE(out.str().find("\"free_run\""), std::string::npos);
   EXPECT_NE(err.str().find("no kept trial with index 9"), std::string::npos);
   std::ifstream svg(dir / "plots" / "trial_1.svg");
@@ -117,7 +120,8 @@ TEST(Eval, CliWritesJsonAndSvgPlots) {
   EXPECT_EQ(text.rfind("<svg", 0), 0u);
   EXPECT_NE(text.find("<polyline"), std::string::npos);
   EXPECT_TRUE(fs::exists(dir / "plots" / "trial_2.svg"));
-  EXPECT_EQ(ev::cli_eval(dir / "d.lncd", dir / "d.lncd", false, {}, {}, out, err), 1);  // not a model
+  EXPECT_EQ(ev::cli_eval(dir / "d.lncd", dir / "d.lncd", false, {}, {}, out, err),
+            lancio::host::ExitCode::refused);  // not a model
 }
 
 // Zero usable trials is an error, not "0.000 mm"; an unreadable record is said loudly and the rest evaluated.
@@ -133,19 +137,21 @@ TEST(Eval, CliRefusesZeroTrialsAndWarnsOfSkippedRecords) {
       .write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   lancio::dataset::write_dataset(dir / "empty.lncd", {}, {});
   std::ostringstream out, err;
-  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "empty.lncd", true, {}, {}, out, err), 1);
+  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "empty.lncd", true, {}, {}, out, err),
+            lancio::host::ExitCode::refused);
   EXPECT_NE(err.str().find("no readable kept trial"), std::string::npos) << err.str();
   EXPECT_EQ(out.str(), "");
   // One-step trials: no later palm to predict.
   auto short_trials = lancio::testing::teacher_trials(teacher, 2, 1, 4);
   lancio::dataset::write_dataset(dir / "short.lncd", {}, short_trials);
   std::ostringstream out2, err2;
-  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "short.lncd", false, {}, {}, out2, err2), 1);
+  EXPECT_EQ(ev::cli_eval(dir / "m.lncm", dir / "short.lncd", false, {}, {}, out2, err2),
+            lancio::host::ExitCode::refused);
   EXPECT_NE(err2.str().find("nothing to evaluate"), std::string::npos) << err2.str();
   // The same for training.
   std::ostringstream out3, err3;
   EXPECT_EQ(nx::cli_train((dir / "empty.lncd").string(), (dir / "t.lncm").string(), {}, false, out3, err3),
-            1);
+            lancio::host::ExitCode::refused);
   EXPECT_NE(err3.str().find("no readable kept trial"), std::string::npos) << err3.str();
   EXPECT_FALSE(fs::exists(dir / "t.lncm"));
   // One damaged record of three: a WARNING naming it, the other two evaluated.
@@ -161,7 +167,9 @@ TEST(Eval, CliRefusesZeroTrialsAndWarnsOfSkippedRecords) {
     f.put(static_cast<char>(c ^ 0x20));
   }
   std::ostringstream out4, err4;
-  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {}, {}, out4, err4), 0) << err4.str();
+  ASSERT_EQ(ev::cli_eval(dir / "m.lncm", dir / "d.lncd", true, {}, {}, out4, err4),
+            lancio::host::ExitCode::ok)
+      << err4.str();
   EXPECT_NE(err4.str().find("WARNING"), std::string::npos) << err4.str();
   EXPECT_NE(err4.str().find("1 unreadable record"), std::string::npos) << err4.str();
   EXPECT_NE(out4.str().find("\"trials\": 2"), std::string::npos) << out4.str();

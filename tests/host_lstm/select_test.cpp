@@ -98,15 +98,18 @@ TEST(Select, CliWritesLeaderboardAndBestModel) {
   const auto data = dir / "d.lncd", best = dir / "best.lncm", board = dir / "board.json";
   dataset::write_dataset(data, {}, lstm::test::make_trials(8, 30, 2));
   CLI::App app;
+  host::Commands commands(app);
   SelectArgs a;
-  auto* sub = add_select(app, a);
+  auto* sub = add_select(commands, a);
   app.parse("select lstm --data " + data.string() +
                 " --trials 2 --repeat 2 --jobs 2 --seed 3 --max-epochs 2 --out " + best.string() +
                 " --leaderboard " + board.string() + " --quiet",
             false);
   ASSERT_TRUE(sub->parsed());
   std::ostringstream so, se;
-  ASSERT_EQ(run_select(a, false, so, se), 0) << se.str();
+  const host::Commands::Run* run = commands.selected();
+  ASSERT_NE(run, nullptr);
+  ASSERT_EQ((*run)(host::Context{false, so, se, {}}), host::ExitCode::ok) << se.str();
   EXPECT_NE(so.str().find("rank"), std::string::npos) << so.str();
   EXPECT_TRUE(std::filesystem::exists(best));
   const auto m = lstm::load_model(best);
@@ -121,7 +124,7 @@ TEST(Select, CliWritesLeaderboardAndBestModel) {
   if (!narx_available()) {
     SelectArgs n = a;
     n.kind = "narx";
-    EXPECT_EQ(run_select(n, false, so, se), 1);
+    EXPECT_EQ(run_select(n, false, so, se), host::ExitCode::refused);
   }
   std::filesystem::remove_all(dir);
 }

@@ -42,8 +42,8 @@ TEST(LstmTrain, LearnsASyntheticArmFromZeroState) {
   EXPECT_NEAR(after.loss, r.best_val_loss, 1e-12 * std::max(1.0, r.best_val_loss));
   EXPECT_LT(after.loss, before / 10.0) << "before " << before << " after " << after.loss;
   EXPECT_GT(r.best_epoch, 0);
-  std::printf("synthetic arm: val loss %.4g -> %.4g (x%.0f), free-run rmse %.2f mm, best epoch %d of %d\n", before,
-              after.loss, before / after.loss, after.rmse_m * 1e3, r.best_epoch, r.epochs);
+  std::printf("synthetic arm: val loss %.4g -> %.4g (x%.0f), free-run rmse %.2f mm, best epoch %d of %d\n",
+              before, after.loss, before / after.loss, after.rmse_m * 1e3, r.best_epoch, r.epochs);
   // The palm moves by a few cm in these trials; the free run should be within a few mm.
   EXPECT_LT(after.rmse_m, 0.005) << after.rmse_m;
   // The model passes the format's checks.
@@ -127,16 +127,16 @@ TEST(LstmTrain, CliTrainsAndWritesAModel) {
   a.options.max_epochs = 3;
   a.quiet = true;
   std::ostringstream so, se;
-  ASSERT_EQ(run_train_lstm(a, true, so, se), 0) << se.str();
+  ASSERT_EQ(run_train_lstm(a, true, so, se), host::ExitCode::ok) << se.str();
   EXPECT_NE(so.str().find("\"val_rmse_mm\""), std::string::npos) << so.str();
   const auto m = load_model(out);
   EXPECT_EQ(m->kind, model::Kind::lstm);
   EXPECT_EQ(m->hidden, 8);
   // Through CLI11 as `lancio train lstm` would parse it.
   CLI::App app;
-  auto* tr = app.add_subcommand("train");
+  host::Commands commands(app);
   TrainLstmArgs b;
-  auto* sub = add_train_lstm(*tr, b);
+  auto* sub = add_train_lstm(commands, b);
   const std::string cmd = "train lstm --data " + data.string() + " --out " + out.string() +
                           " --hidden 5 --window 8 --max-epochs 2 --state reset --seed 9 --quiet";
   app.parse(cmd, false);
@@ -144,9 +144,12 @@ TEST(LstmTrain, CliTrainsAndWritesAModel) {
   EXPECT_EQ(b.options.hidden, 5);
   EXPECT_EQ(b.options.window, 8);
   EXPECT_EQ(b.state, "reset");
-  EXPECT_EQ(run_train_lstm(b, false, so, se), 0) << se.str();
+  // The verb runs run_train_lstm(b) when it is the one given.
+  const host::Commands::Run* run = commands.selected();
+  ASSERT_NE(run, nullptr);
+  EXPECT_EQ((*run)(host::Context{false, so, se, {}}), host::ExitCode::ok) << se.str();
   b.data = (dir / "missing.lncd").string();
-  EXPECT_EQ(run_train_lstm(b, false, so, se), 1);
+  EXPECT_EQ(run_train_lstm(b, false, so, se), host::ExitCode::refused);
   std::filesystem::remove_all(dir);
 }
 

@@ -4,22 +4,22 @@
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstring>
-#include <optional>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
 
-#include <CLI/CLI.hpp>
 #include <fmt/core.h>
 #include <fmt/ostream.h>
+#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "lancio/common/quote.hpp"
@@ -35,9 +35,13 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using command::Type;
 
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
-std::string_view state_of(const command::StatusInfo& s) { return command::text_of(s.state_name); }
+std::string_view state_of(const command::StatusInfo& s) {
+  return command::text_of(s.state_name);
+}
 
 // Why a session stops (exit 1) with the dataset kept as it is.
 struct Stop : std::runtime_error {
@@ -75,7 +79,7 @@ class Session {
     discarded_ = discarded0;
     t0_ = Clock::now();
     first_tick_ = last_tick_ = subscribed.status.tick;
-    auto finish = [&](int code, std::string message) {
+    auto finish = [&](host::ExitCode code, std::string message) {
       r.exit_code = code;
       r.message = std::move(message);
       r.trials_in_file = writer.trials_in_file();
@@ -100,11 +104,12 @@ class Session {
         int attempts = 0;
         for (;;) {
           Outcome out = run_trial(i);
-          if (out.kind == Outcome::interrupted) return finish(130, "interrupted");
+          if (out.kind == Outcome::interrupted) return finish(host::ExitCode::interrupted, "interrupted");
           if (out.kind == Outcome::retry) {
             ++retried_;
             line(fmt::format("trial {}: {}: running it again", i, out.why));
-            if (++attempts > o_.retries) throw Stop(fmt::format("trial {}: {} ({} runs)", i, out.why, attempts));
+            if (++attempts > o_.retries)
+              throw Stop(fmt::format("trial {}: {} ({} runs)", i, out.why, attempts));
             continue;
           }
           auto& t = out.assembler->trial();
@@ -116,7 +121,8 @@ class Session {
             if (o_.keep_before_s >= 0 && t.steps.size() >= margin + std::max<std::size_t>(minimum, 2)) {
               t.steps.resize(t.steps.size() - margin);
               t.meta.kept = true;
-              t.meta.reason = fmt::format("truncated {:.2f} s before it was interrupted: {}", o_.keep_before_s, out.why);
+              t.meta.reason =
+                  fmt::format("truncated {:.2f} s before it was interrupted: {}", o_.keep_before_s, out.why);
               ++truncated_;
             } else {
               t.meta.kept = false;
@@ -138,9 +144,9 @@ class Session {
         }
       }
     } catch (const Stop& e) {
-      return finish(1, e.what());
+      return finish(host::ExitCode::refused, e.what());
     }
-    return finish(0, "");
+    return finish(host::ExitCode::ok, "");
   }
 
  private:
@@ -220,12 +226,14 @@ class Session {
       if (state == "fault") {
         if (reset_sent && seconds_since(t0) > 1.0) {
           // Reset re-latched the fault: the cause persists (e.g. the arm held outside the safety zone).
-          throw Stop(fmt::format("lancio-rt faults again after reset: {}: {} (bring the arm back, restart lancio-rt, "
-                                 "then `lancio babble --resume`)",
-                                 command::text_of(s.fault_name), command::text_of(s.fault_reason)));
+          throw Stop(fmt::format(
+              "lancio-rt faults again after reset: {}: {} (bring the arm back, restart lancio-rt, "
+              "then `lancio babble --resume`)",
+              command::text_of(s.fault_name), command::text_of(s.fault_reason)));
         }
         if (!reset_sent) {
-          line(fmt::format("lancio-rt fault {}: {}: reset", command::text_of(s.fault_name), command::text_of(s.fault_reason)));
+          line(fmt::format("lancio-rt fault {}: {}: reset", command::text_of(s.fault_name),
+                           command::text_of(s.fault_reason)));
           const auto rr = c_.request(Type::reset);
           if (!rr.accepted()) throw Stop("reset refused: " + rr.reason);
           reset_sent = true;
@@ -239,7 +247,8 @@ class Session {
     }
   }
 
-  // Consumes the telemetry that arrived (waiting up to `wait` for the first), keeping the latest dropped count.
+  // Consumes the telemetry that arrived (waiting up to `wait` for the first), keeping the latest dropped
+  // count.
   void drain(std::chrono::milliseconds wait) {
     auto t = c_.next_telemetry(wait);
     while (t) {
@@ -380,7 +389,8 @@ class Session {
     if (run > 0 && done_ < total_) {
       const double left = (static_cast<double>(total_ - done_)) * wall / static_cast<double>(run);
       const long s = std::lround(left);
-      eta = s >= 3600 ? fmt::format("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60) : fmt::format("{:02}:{:02}", s / 60, s % 60);
+      eta = s >= 3600 ? fmt::format("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+                      : fmt::format("{:02}:{:02}", s / 60, s % 60);
     } else if (done_ >= total_) {
       eta = "00:00";
     }
@@ -389,26 +399,31 @@ class Session {
   void draw_bar() {
     constexpr int kWidth = 30;
     const int filled = total_ ? static_cast<int>(kWidth * done_ / total_) : kWidth;
-    *o_.progress << fmt::format("\r\033[K[{}{}] {}/{}  kept {}  discarded {}  {}", std::string(static_cast<std::size_t>(filled), '#'),
-                                std::string(static_cast<std::size_t>(kWidth - filled), '.'), done_, total_, kept_,
-                                discarded_, rate_text());
+    *o_.progress << fmt::format("\r\033[K[{}{}] {}/{}  kept {}  discarded {}  {}",
+                                std::string(static_cast<std::size_t>(filled), '#'),
+                                std::string(static_cast<std::size_t>(kWidth - filled), '.'), done_, total_,
+                                kept_, discarded_, rate_text());
     bar_shown_ = true;
   }
   void progress(const dataset::Trial* t) {
     if (!o_.progress) return;
     if (o_.progress_tty) {
       if (t && !t->meta.kept) {
-        line(fmt::format("trial {} discarded after {} steps: {}", t->meta.index, t->steps.size(), t->meta.reason));
+        line(fmt::format("trial {} discarded after {} steps: {}", t->meta.index, t->steps.size(),
+                         t->meta.reason));
         return;
       }
       draw_bar();
     } else if (t) {
-      *o_.progress << fmt::format("babble: trial {}/{} (index {}, {} sinusoids) {}: kept {}, discarded {}, {}\n", done_,
-                                  total_, t->meta.index, static_cast<int>(t->meta.sinusoids),
-                                  t->meta.kept ? "kept" : fmt::format("discarded after {} steps: {}", t->steps.size(), t->meta.reason),
-                                  kept_, discarded_, rate_text());
+      *o_.progress << fmt::format(
+          "babble: trial {}/{} (index {}, {} sinusoids) {}: kept {}, discarded {}, {}\n", done_, total_,
+          t->meta.index, static_cast<int>(t->meta.sinusoids),
+          t->meta.kept ? "kept"
+                       : fmt::format("discarded after {} steps: {}", t->steps.size(), t->meta.reason),
+          kept_, discarded_, rate_text());
     } else {
-      *o_.progress << fmt::format("babble: {} of {} trials to run ({} in the file)\n", total_ - done_, total_, done_);
+      *o_.progress << fmt::format("babble: {} of {} trials to run ({} in the file)\n", total_ - done_, total_,
+                                  done_);
     }
     o_.progress->flush();
   }
@@ -426,20 +441,23 @@ class Session {
   const std::function<bool()>& interrupted_;
   host::Connection c_;
   std::uint64_t dropped_ = 0;
-  std::uint64_t simulated_ticks_ = 0;            // ticks of plan steps recorded this run
+  std::uint64_t simulated_ticks_ = 0;             // ticks of plan steps recorded this run
   std::uint64_t first_tick_ = 0, last_tick_ = 0;  // lancio-rt's ticks at the start and the last record
-  std::size_t total_ = 0, done_ = 0, kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0, retried_ = 0;
+  std::size_t total_ = 0, done_ = 0, kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0,
+              retried_ = 0;
   std::size_t truncated_ = 0;
   double recorded_s_ = 0, kept_s_ = 0;
   Clock::time_point t0_;
   bool bar_shown_ = false;
   bool first_ready_ = true;  // the session's first make_ready: a running plan there is someone else's
-  std::string throws_path_;  // the throws regime's released balls, one JSON line per trial (DATASET.throws.jsonl)
+  std::string
+      throws_path_;  // the throws regime's released balls, one JSON line per trial (DATASET.throws.jsonl)
 };
 
 }  // namespace
 
-SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoint, const std::function<bool()>& interrupted) {
+SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoint,
+                          const std::function<bool()>& interrupted) {
   check(o.generator);
   if (!(o.zone_margin_m >= 0)) throw std::invalid_argument("--zone-margin-m: must be >= 0");
   if (!(o.lookahead_s >= 0)) throw std::invalid_argument("--lookahead: must be >= 0");
@@ -471,11 +489,14 @@ SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoin
   return s.run(*writer, kept, discarded, std::move(reasons));
 }
 
-// ---- CLI ----------------------------------------------------------------------------------------------------------
+// ---- CLI
+// ----------------------------------------------------------------------------------------------------------
 
 namespace {
 std::atomic<bool> g_sigint{false};
-extern "C" void babble_on_sigint(int) { g_sigint.store(true); }
+extern "C" void babble_on_sigint(int) {
+  g_sigint.store(true);
+}
 
 std::array<double, kTorqueShoulderJoints> parse_offsets(const std::string& text) {
   std::array<double, kTorqueShoulderJoints> v{};
@@ -483,7 +504,8 @@ std::array<double, kTorqueShoulderJoints> parse_offsets(const std::string& text)
   std::string item;
   int n = 0;
   while (std::getline(ss, item, ',')) {
-    if (n >= kTorqueShoulderJoints) throw std::invalid_argument("--torque-offset-nm: 3 values (joints 0,1,2)");
+    if (n >= kTorqueShoulderJoints)
+      throw std::invalid_argument("--torque-offset-nm: 3 values (joints 0,1,2)");
     std::size_t used = 0;
     try {
       v[static_cast<std::size_t>(n)] = std::stod(item, &used);
@@ -498,79 +520,99 @@ std::array<double, kTorqueShoulderJoints> parse_offsets(const std::string& text)
 }
 }  // namespace
 
-CLI::App* add_babble(CLI::App& app, BabbleArgs& a) {
+CLI::App* add_babble(host::Commands& commands, BabbleArgs& a) {
   SessionOptions& s = a.session;
   GeneratorConfig& g = s.generator;
-  auto* b = app.add_subcommand(
-      "babble",
-      "motor babbling: one plan per trial run by lancio-rt (sums of n random sinusoids per joint), the telemetry "
-      "recorded into a crash-safe dataset; trials that leave the safety zone or near a joint limit are discarded");
+  auto* b = commands.add(
+      commands.root(), "babble",
+      "motor babbling: one plan per trial run by lancio-rt (sums of n random sinusoids per joint), the "
+      "telemetry "
+      "recorded into a crash-safe dataset; trials that leave the safety zone or near a joint limit are "
+      "discarded",
+      [&a](const host::Context& c) { return run_babble(a, c.endpoint(), c.json, c.out, c.err); });
   b->add_option("--out", s.out, "dataset file to write (LNCD)")->required();
   auto gen = [&](CLI::Option* opt, const char* field) {
     a.generator_options.emplace_back(opt, field);
     return opt;
   };
-  gen(b->add_option("--trials", g.trials, "trials in the session (default 500)")->check(CLI::Range(1, 1000000)), "trials");
-  gen(b->add_option("--seed", g.seed, "session seed: trial i's plan depends on (seed, i) only (default 1)"), "seed");
-  gen(b->add_option("--steps", g.steps, "steps of 10 ms per trial (default 500 = 5 s)")->check(CLI::Range(1, plan::kMaxSteps)),
+  gen(b->add_option("--trials", g.trials, "trials in the session (default 500)")
+          ->check(CLI::Range(1, 1000000)),
+      "trials");
+  gen(b->add_option("--seed", g.seed, "session seed: trial i's plan depends on (seed, i) only (default 1)"),
+      "seed");
+  gen(b->add_option("--steps", g.steps, "steps of 10 ms per trial (default 500 = 5 s)")
+          ->check(CLI::Range(1, plan::kMaxSteps)),
       "steps");
   gen(b->add_option("--max-amplitude-deg-s", g.max_amplitude_deg_s,
                     "velocity joints: bound of the sum of the sinusoids' amplitudes, deg/s (default 30)")
           ->check(CLI::Range(0.001, 100.0)),
       "max_amplitude_deg_s");
-  gen(b->add_option("--max-amplitude-nm", g.max_amplitude_nm, "torque joints: bound of the sum of the amplitudes, Nm (default 1)")
+  gen(b->add_option("--max-amplitude-nm", g.max_amplitude_nm,
+                    "torque joints: bound of the sum of the amplitudes, Nm (default 1)")
           ->check(CLI::Range(0.001, 8.0)),
       "max_amplitude_nm");
-  gen(b->add_option("--freq-min", g.freq_min_hz, "lowest sinusoid frequency, Hz (default 0.5)")->check(CLI::PositiveNumber),
+  gen(b->add_option("--freq-min", g.freq_min_hz, "lowest sinusoid frequency, Hz (default 0.5)")
+          ->check(CLI::PositiveNumber),
       "freq_min_hz");
-  gen(b->add_option("--freq-max", g.freq_max_hz, "highest sinusoid frequency, Hz (default 2)")->check(CLI::PositiveNumber),
+  gen(b->add_option("--freq-max", g.freq_max_hz, "highest sinusoid frequency, Hz (default 2)")
+          ->check(CLI::PositiveNumber),
       "freq_max_hz");
   gen(b->add_flag("--torque-shoulders", g.torque_shoulders,
                   "torque mode (Nm) on the shoulder joints 0-2, velocity on 3-6 (the thesis's mixed mode)"),
       "torque_shoulders");
   gen(b->add_option("--torque-offset-nm", a.torque_offset_text,
-                    "with --torque-shoulders: the holding torques of joints 0,1,2 added to their references (default 0,0,0)"),
+                    "with --torque-shoulders: the holding torques of joints 0,1,2 added to their references "
+                    "(default 0,0,0)"),
       "torque_offset_nm");
   gen(b->add_option("--joint-margin-deg", g.joint_margin_deg,
                     "interrupt a trial when a joint comes this close to its soft limit, deg (default 5)")
           ->check(CLI::Range(0.0, 45.0)),
       "joint_margin_deg");
   gen(b->add_option("--regime", g.regime,
-                    "sinusoids (the thesis's babbling) or throws (fast bursts from run-up postures, some with the ball "
+                    "sinusoids (the thesis's babbling) or throws (fast bursts from run-up postures, some "
+                    "with the ball "
                     "released; its landings in DATASET.throws.jsonl)")
           ->check(CLI::IsMember({"sinusoids", "throws"})),
       "regime");
   gen(b->add_option("--throw-speed", a.throw_speed_text,
-                    "throws: the first burst shape's peak as a share of each joint's speed limit, MIN,MAX (default 0.5,1)"),
+                    "throws: the first burst shape's peak as a share of each joint's speed limit, MIN,MAX "
+                    "(default 0.5,1)"),
       "throw_speed");
-  gen(b->add_option("--throw-runup-deg", g.throw_runup_deg,
-                    "throws: run-up postures within this of the setup posture, deg (wrists a third; default 35)")
+  gen(b->add_option(
+           "--throw-runup-deg", g.throw_runup_deg,
+           "throws: run-up postures within this of the setup posture, deg (wrists a third; default 35)")
           ->check(CLI::Range(0.0, 90.0)),
       "throw_runup_deg");
-  gen(b->add_option("--throw-shapes", g.throw_max_shapes, "throws: at most this many burst shapes (1..4, default 3)")
+  gen(b->add_option("--throw-shapes", g.throw_max_shapes,
+                    "throws: at most this many burst shapes (1..4, default 3)")
           ->check(CLI::Range(1, 4)),
       "throw_max_shapes");
-  gen(b->add_option("--throw-release", g.throw_release, "throws: share of the trials that release the ball (default 0.5)")
+  gen(b->add_option("--throw-release", g.throw_release,
+                    "throws: share of the trials that release the ball (default 0.5)")
           ->check(CLI::Range(0.0, 1.0)),
       "throw_release");
   b->add_option(
       "--config", a.config_path,
       "lancio-rt's TOML configuration (validated as lancio-rt does): the setup posture, soft limits, command "
       "limits and safety zone the trials are made for (default: lancio-rt's defaults)");
-  b->add_option("--zone-margin-m", s.zone_margin_m,
-                "interrupt a trial when the palm comes this close to the safety zone's Y bounds, m (default 0.02)")
+  b->add_option(
+       "--zone-margin-m", s.zone_margin_m,
+       "interrupt a trial when the palm comes this close to the safety zone's Y bounds, m (default 0.02)")
       ->check(CLI::Range(0.0, 0.1));
-  a.lookahead_option = b->add_option("--lookahead", s.lookahead_s,
-                                     "the palm and joints extrapolated this far (s) by their velocity must stay out of "
-                                     "the margins too (default 0.2; throws 0.02)")
-                           ->check(CLI::Range(0.0, 1.0));
-  b->add_option("--keep-before-s", s.keep_before_s,
-                "an interrupted trial keeps its steps up to this long before the interruption as a shorter kept trial "
-                "(default 0.2; -1: discard it whole, as the thesis)")
+  a.lookahead_option =
+      b->add_option("--lookahead", s.lookahead_s,
+                    "the palm and joints extrapolated this far (s) by their velocity must stay out of "
+                    "the margins too (default 0.2; throws 0.02)")
+          ->check(CLI::Range(0.0, 1.0));
+  b->add_option(
+       "--keep-before-s", s.keep_before_s,
+       "an interrupted trial keeps its steps up to this long before the interruption as a shorter kept trial "
+       "(default 0.2; -1: discard it whole, as the thesis)")
       ->check(CLI::Range(-1.0, 5.0));
   b->add_option("--keep-min-s", s.keep_min_s, "... when at least this much remains (default 0.5)")
       ->check(CLI::Range(0.02, 60.0));
-  b->add_option("--retries", s.retries, "runs of a trial again after a fault that is not its doing (default 2)")
+  b->add_option("--retries", s.retries,
+                "runs of a trial again after a fault that is not its doing (default 2)")
       ->check(CLI::Range(0, 100));
   b->add_flag("--resume", s.resume, "continue the dataset's session (its parameters) up to --trials");
   b->add_flag("--quiet", a.quiet, "no progress on stderr");
@@ -605,32 +647,48 @@ GeneratorConfig resumed_config(const BabbleArgs& a, const GeneratorConfig& given
   for (const auto& [opt, field] : a.generator_options) {
     if (opt->count() == 0) continue;
     bool same = true;
-    if (field == "trials") same = given.trials == file.trials;
-    else if (field == "seed") same = given.seed == file.seed;
-    else if (field == "steps") same = given.steps == file.steps;
-    else if (field == "max_amplitude_deg_s") same = given.max_amplitude_deg_s == file.max_amplitude_deg_s;
-    else if (field == "max_amplitude_nm") same = given.max_amplitude_nm == file.max_amplitude_nm;
-    else if (field == "freq_min_hz") same = given.freq_min_hz == file.freq_min_hz;
-    else if (field == "freq_max_hz") same = given.freq_max_hz == file.freq_max_hz;
-    else if (field == "torque_shoulders") same = given.torque_shoulders == file.torque_shoulders;
-    else if (field == "torque_offset_nm") same = given.torque_offset_nm == file.torque_offset_nm;
-    else if (field == "joint_margin_deg") same = given.joint_margin_deg == file.joint_margin_deg;
-    else if (field == "regime") same = given.regime == file.regime;
+    if (field == "trials")
+      same = given.trials == file.trials;
+    else if (field == "seed")
+      same = given.seed == file.seed;
+    else if (field == "steps")
+      same = given.steps == file.steps;
+    else if (field == "max_amplitude_deg_s")
+      same = given.max_amplitude_deg_s == file.max_amplitude_deg_s;
+    else if (field == "max_amplitude_nm")
+      same = given.max_amplitude_nm == file.max_amplitude_nm;
+    else if (field == "freq_min_hz")
+      same = given.freq_min_hz == file.freq_min_hz;
+    else if (field == "freq_max_hz")
+      same = given.freq_max_hz == file.freq_max_hz;
+    else if (field == "torque_shoulders")
+      same = given.torque_shoulders == file.torque_shoulders;
+    else if (field == "torque_offset_nm")
+      same = given.torque_offset_nm == file.torque_offset_nm;
+    else if (field == "joint_margin_deg")
+      same = given.joint_margin_deg == file.joint_margin_deg;
+    else if (field == "regime")
+      same = given.regime == file.regime;
     else if (field == "throw_speed")
       same = given.throw_speed_min == file.throw_speed_min && given.throw_speed_max == file.throw_speed_max;
-    else if (field == "throw_runup_deg") same = given.throw_runup_deg == file.throw_runup_deg;
-    else if (field == "throw_max_shapes") same = given.throw_max_shapes == file.throw_max_shapes;
-    else if (field == "throw_release") same = given.throw_release == file.throw_release;
+    else if (field == "throw_runup_deg")
+      same = given.throw_runup_deg == file.throw_runup_deg;
+    else if (field == "throw_max_shapes")
+      same = given.throw_max_shapes == file.throw_max_shapes;
+    else if (field == "throw_release")
+      same = given.throw_release == file.throw_release;
     if (!same)
-      throw std::invalid_argument(fmt::format("--resume: {} differs from the dataset's session ({}): resume continues "
-                                              "that session; start a new dataset to change it",
-                                              opt->get_name(), nlohmann::json::parse(describe(file)).at(field).dump()));
+      throw std::invalid_argument(
+          fmt::format("--resume: {} differs from the dataset's session ({}): resume continues "
+                      "that session; start a new dataset to change it",
+                      opt->get_name(), nlohmann::json::parse(describe(file)).at(field).dump()));
   }
   return file;
 }
 }  // namespace
 
-int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out, std::ostream& err) {
+host::ExitCode run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                          std::ostream& err) {
   SessionOptions o = a.session;
   rt::RtConfig controller;  // what lancio-rt enforces: its --config file, or its defaults
   try {
@@ -653,9 +711,10 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
       o.generator.throw_speed_min = lo;
       o.generator.throw_speed_max = hi;
     }
-    // Throws are fast: extrapolating the palm by its speed over 0.2 s would interrupt every burst. lancio-rt's
-    // own zone and joint supervision still stops one that leaves.
-    if (o.generator.throws() && a.lookahead_option != nullptr && a.lookahead_option->count() == 0) o.lookahead_s = 0.02;
+    // Throws are fast: extrapolating the palm by its speed over 0.2 s would interrupt every burst.
+    // lancio-rt's own zone and joint supervision still stops one that leaves.
+    if (o.generator.throws() && a.lookahead_option != nullptr && a.lookahead_option->count() == 0)
+      o.lookahead_s = 0.02;
     if (o.resume) {
       const GeneratorConfig given = o.generator;
       o.generator = resumed_config(a, o.generator);
@@ -673,19 +732,20 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
     check_command_limits(o.generator, controller);
   } catch (const std::invalid_argument& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
-    return 2;
+    return host::ExitCode::usage;
   } catch (const config::ConfigError& e) {
     fmt::print(err, "lancio: babble: config {}\n", e.what());
-    return 1;
+    return host::ExitCode::refused;
   } catch (const dataset::DatasetError& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
-    return 1;
+    return host::ExitCode::refused;
   }
   o.progress = a.quiet ? nullptr : &err;
   o.progress_tty = &err == &std::cerr && ::isatty(STDERR_FILENO) == 1;
 
   g_sigint.store(false);
-  struct sigaction sa {}, old {};
+  struct sigaction sa {
+  }, old{};
   sa.sa_handler = babble_on_sigint;
   sigemptyset(&sa.sa_mask);
   sa.sa_flags = 0;
@@ -700,13 +760,15 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
     r = run_session(o, endpoint, [] { return g_sigint.load(); });
   } catch (const dataset::DatasetError& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
-    return 1;
+    return host::ExitCode::refused;
   }
   const double speed = r.wall_s > 0 ? r.simulated_s / r.wall_s : 0.0;  // controller (simulated) s per wall s
   if (json) {
     nlohmann::json j;
     j["out"] = o.out;
-    j["outcome"] = r.exit_code == 0 ? "done" : r.exit_code == 130 ? "interrupted" : "stopped";
+    j["outcome"] = r.exit_code == host::ExitCode::ok            ? "done"
+                   : r.exit_code == host::ExitCode::interrupted ? "interrupted"
+                                                                : "stopped";
     j["message"] = r.message;
     j["trials_requested"] = o.generator.trials;
     j["trials_in_file"] = r.trials_in_file;
@@ -727,20 +789,23 @@ int run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool json, std::os
                      {"controller_s_per_wall_s", speed}};
     out << j.dump(2) << '\n';
   } else {
-    fmt::print(out, "{}: {} of {} trials: {} kept, {} discarded\n", o.out, r.trials_in_file, o.generator.trials, r.kept,
-               r.discarded);
+    fmt::print(out, "{}: {} of {} trials: {} kept, {} discarded\n", o.out, r.trials_in_file,
+               o.generator.trials, r.kept, r.discarded);
     for (const auto& [k, v] : r.discard_reasons) fmt::print(out, "  discarded: {}: {}\n", k, v);
     fmt::print(out,
-               "this run: {} kept ({} of them truncated before an interruption), {} discarded, {} re-run; {:.1f} s of "
-               "{:.1f} s measured kept ({:.1f} %); {:.1f} s wall, {:.1f} s of controller time ({:.1f} s of plan steps, "
+               "this run: {} kept ({} of them truncated before an interruption), {} discarded, {} re-run; "
+               "{:.1f} s of "
+               "{:.1f} s measured kept ({:.1f} %); {:.1f} s wall, {:.1f} s of controller time ({:.1f} s of "
+               "plan steps, "
                "the rest setup moves): {:.2f} controller s per wall s\n",
                r.run_kept, r.run_truncated, r.run_discarded, r.retried, r.run_kept_s, r.run_recorded_s,
-               r.run_recorded_s > 0 ? 100.0 * r.run_kept_s / r.run_recorded_s : 0.0, r.wall_s, r.simulated_s, r.plan_s,
-               speed);
+               r.run_recorded_s > 0 ? 100.0 * r.run_kept_s / r.run_recorded_s : 0.0, r.wall_s, r.simulated_s,
+               r.plan_s, speed);
   }
-  if (r.exit_code == 130) fmt::print(err, "lancio: babble: interrupted: the plan was aborted, {} trials kept in {}\n",
-                                     r.trials_in_file, o.out);
-  if (r.exit_code == 1) fmt::print(err, "lancio: babble: stopped: {}\n", r.message);
+  if (r.exit_code == host::ExitCode::interrupted)
+    fmt::print(err, "lancio: babble: interrupted: the plan was aborted, {} trials kept in {}\n",
+               r.trials_in_file, o.out);
+  if (r.exit_code == host::ExitCode::refused) fmt::print(err, "lancio: babble: stopped: {}\n", r.message);
   return r.exit_code;
 }
 

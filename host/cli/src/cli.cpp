@@ -1,14 +1,14 @@
+#include "lancio/host/cli.hpp"
 #include "lancio/host/babble.hpp"
 #include "lancio/host/experiment.hpp"
-#include "lancio/host/planner.hpp"
 #include "lancio/host/learning_cli.hpp"
 #include "lancio/host/lstm_cli.hpp"
+#include "lancio/host/planner.hpp"
 #include "lancio/host/select.hpp"
-#include "lancio/host/cli.hpp"
 
-#include <CLI/CLI.hpp>
 #include <fmt/core.h>
 #include <fmt/ostream.h>
+#include <CLI/CLI.hpp>
 
 #include <atomic>
 #include <cmath>
@@ -32,12 +32,15 @@ namespace {
 using nlohmann::json;
 
 std::atomic<bool> g_interrupted{false};
-extern "C" void on_sigint(int) { g_interrupted.store(true); }
+extern "C" void on_sigint(int) {
+  g_interrupted.store(true);
+}
 
 constexpr double kSuccessToleranceM = 0.009;  // a reach succeeds within 9 mm (docs/design.md "Reaching")
 
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+// A bad option or combination of options (exit usage).
+struct UsageError : std::invalid_argument {
+  using std::invalid_argument::invalid_argument;
 };
 
 struct Globals {
@@ -114,11 +117,14 @@ void print_counters_text(std::ostream& out, const command::Counters& k) {
              k.clients_evicted, k.clients_refused);
 }
 
-std::string vec_text(const std::array<double, 3>& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f}) m", v[0], v[1], v[2]); }
+std::string vec_text(const std::array<double, 3>& v) {
+  return fmt::format("({:.4f}, {:.4f}, {:.4f}) m", v[0], v[1], v[2]);
+}
 
 void print_status_text(std::ostream& out, const command::StatusInfo& s) {
   fmt::print(out, "state: {} ({})", command::text_of(s.state_name), command::text_of(s.phase_name));
-  if (s.fault) fmt::print(out, "  fault: {}: {}", command::text_of(s.fault_name), command::text_of(s.fault_reason));
+  if (s.fault)
+    fmt::print(out, "  fault: {}: {}", command::text_of(s.fault_name), command::text_of(s.fault_reason));
   fmt::print(out, "\n");
   if (s.has_plan) {
     fmt::print(out, "plan: {:016x}, {} steps", s.plan_fingerprint, s.plan_steps);
@@ -132,21 +138,22 @@ void print_status_text(std::ostream& out, const command::StatusInfo& s) {
 }
 
 // Prints one answer; returns the exit code for it.
-int report(const Globals& g, std::ostream& out, std::ostream& err, const Answer& a) {
+ExitCode report(const Globals& g, std::ostream& out, std::ostream& err, const Answer& a) {
   if (g.json) {
     out << answer_json(a).dump(2) << "\n";
   } else if (a.accepted()) {
     fmt::print(out, "{}: accepted\n", command::to_string(a.request));
     print_status_text(out, a.status);
   } else {
-    fmt::print(err, "{}: refused ({}): {}\n", command::to_string(a.request), command::to_string(a.code), a.reason);
+    fmt::print(err, "{}: refused ({}): {}\n", command::to_string(a.request), command::to_string(a.code),
+               a.reason);
   }
-  return a.accepted() ? kExitOk : kExitRejected;
+  return a.accepted() ? ExitCode::ok : ExitCode::refused;
 }
 
 // `lancio status`: the state and the counters. A controller that does not know the counters request yet (it
 // closes the connection) is asked for the state alone, and the counters are reported as unknown.
-int cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
+ExitCode cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
   const Endpoint endpoint = endpoint_of(g);
   std::optional<command::Counters> counters;
   std::optional<Answer> answer;
@@ -167,9 +174,9 @@ int cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
     json j = answer_json(*answer);
     j["counters"] = counters_json(counters);
     out << j.dump(2) << "\n";
-    return answer->accepted() ? kExitOk : kExitRejected;
+    return answer->accepted() ? ExitCode::ok : ExitCode::refused;
   }
-  const int rc = report(g, out, err, *answer);
+  const ExitCode rc = report(g, out, err, *answer);
   if (answer->accepted() && counters) print_counters_text(out, *counters);
   return rc;
 }
@@ -202,8 +209,10 @@ UploadInput read_upload(const std::string& plan_path, const ModelArgs& m, std::o
     in.source = command::ModelSource::inline_bytes;
   } else if (!m.model_ref.empty()) {
     in.source = command::ModelSource::reference;
-    in.reference = m.model_ref == "plan" ? in.plan->model_fingerprint : std::strtoull(m.model_ref.c_str(), nullptr, 16);
-    if (in.reference == 0) throw UsageError("--model-ref: a 16-hex-digit fingerprint, or 'plan' (the plan's model)");
+    in.reference =
+        m.model_ref == "plan" ? in.plan->model_fingerprint : std::strtoull(m.model_ref.c_str(), nullptr, 16);
+    if (in.reference == 0)
+      throw UsageError("--model-ref: a 16-hex-digit fingerprint, or 'plan' (the plan's model)");
   } else if (in.plan->model_fingerprint != 0) {
     // Without its model lancio-rt runs the plan with no in-loop prediction: no model safety-zone or deviation
     // check. Only on purpose.
@@ -223,8 +232,8 @@ UploadInput read_upload(const std::string& plan_path, const ModelArgs& m, std::o
   return in;
 }
 
-// The telemetry recorder of `run`: a second connection subscribed to the stream, written as CSV (the columns of
-// lancio-rt's own telemetry CSV export).
+// The telemetry recorder of `run`: a second connection subscribed to the stream, written as CSV (the columns
+// of lancio-rt's own telemetry CSV export).
 class TelemetryRecorder {
  public:
   TelemetryRecorder(const Endpoint& endpoint, const std::string& path) : path_(path) {
@@ -285,12 +294,21 @@ class TelemetryRecorder {
   }
   void write(const command::TelemetrySample& t) {
     auto num = [](double v) { return std::isnan(v) ? std::string("nan") : fmt::format("{:.9g}", v); };
-    std::string s = fmt::format("{},{:.6f},{},{},{},{},{},{}", t.tick, static_cast<double>(t.time_ns) * 1e-9, t.state,
-                                t.phase, t.fault, t.plan_step, t.flags, t.ball_state);
-    for (double v : t.commands) { s += ','; s += num(v); }
-    for (double v : t.joint_deg) { s += ','; s += num(v); }
+    std::string s = fmt::format("{},{:.6f},{},{},{},{},{},{}", t.tick, static_cast<double>(t.time_ns) * 1e-9,
+                                t.state, t.phase, t.fault, t.plan_step, t.flags, t.ball_state);
+    for (double v : t.commands) {
+      s += ',';
+      s += num(v);
+    }
+    for (double v : t.joint_deg) {
+      s += ',';
+      s += num(v);
+    }
     for (const auto* v3 : {&t.measured_palm, &t.predicted_palm, &t.plan_palm, &t.ball})
-      for (double v : *v3) { s += ','; s += num(v); }
+      for (double v : *v3) {
+        s += ',';
+        s += num(v);
+      }
     for (double v : t.correction) {
       s += ',';
       s += num(v);
@@ -312,8 +330,8 @@ class TelemetryRecorder {
   std::string error_;
 };
 
-int cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::string& plan_path, const ModelArgs& m,
-            const std::string& telemetry_path, double run_timeout_s, double poll_s) {
+ExitCode cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::string& plan_path,
+                 const ModelArgs& m, const std::string& telemetry_path, double run_timeout_s, double poll_s) {
   auto in = read_upload(plan_path, m, err);
   const Endpoint endpoint = endpoint_of(g);
   Connection c(endpoint);
@@ -403,13 +421,16 @@ int cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::s
     j["fault"] = s.fault ? json(std::string(command::text_of(s.fault_name))) : json(nullptr);
     j["fault_reason"] = std::string(command::text_of(s.fault_reason));
     if (recorder)
-      j["telemetry"] = {{"file", telemetry_path}, {"records", recorder->records()}, {"dropped", recorder->dropped()},
+      j["telemetry"] = {{"file", telemetry_path},
+                        {"records", recorder->records()},
+                        {"dropped", recorder->dropped()},
                         {"error", recorder->error().empty() ? json(nullptr) : json(recorder->error())}};
     j["status"] = status_json(s);
     out << j.dump(2) << "\n";
   } else {
     fmt::print(out, "{}: {} ({} steps, {} ticks)\n", plan_path, outcome, in.plan->steps, s.tick - start_tick);
-    if (s.fault) fmt::print(out, "fault: {}: {}\n", command::text_of(s.fault_name), command::text_of(s.fault_reason));
+    if (s.fault)
+      fmt::print(out, "fault: {}: {}\n", command::text_of(s.fault_name), command::text_of(s.fault_reason));
     fmt::print(out, "target: {}\n", vec_text(target));
     if (s.palm_valid) fmt::print(out, "final palm: {}\n", vec_text(s.measured_palm));
     if (s.ball_known) fmt::print(out, "ball: {}\n", vec_text(s.ball));
@@ -423,101 +444,170 @@ int cmd_run(const Globals& g, std::ostream& out, std::ostream& err, const std::s
       if (!recorder->error().empty()) fmt::print(err, "telemetry: {}\n", recorder->error());
     }
   }
-  return ok ? kExitOk : kExitRejected;
+  return ok ? ExitCode::ok : ExitCode::refused;
 }
 
-}  // namespace
+// ---- the controller commands: upload, start, abort, status, reset, run ----
+struct ControllerArgs {
+  ModelArgs model;
+  std::string plan_path, telemetry_path;
+  double run_timeout = 0, poll_s = 0.05;
+};
 
-int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
-  CLI::App app{"lancio: the workstation CLI of the lancio controller (plans, models, lancio-rt)", "lancio"};
-  app.require_subcommand(1);
-  app.fallthrough();
-  app.footer(
-      "Exit codes: 0 ok, 1 refused / fault / bad input file, 2 usage, 3 cannot connect.\n"
-      "The controller: --socket PATH (default /run/lancio/lancio-rt.sock, $LANCIO_SOCKET), or --tcp HOST:PORT with\n"
-      "--key FILE ($LANCIO_TCP, $LANCIO_KEY).");
-  Globals g;
-  app.add_option("--socket", g.socket, "lancio-rt's UNIX socket")->envname("LANCIO_SOCKET");
-  app.add_option("--tcp", g.tcp, "HOST:PORT: talk to lancio-rt over TCP (needs --key)")->envname("LANCIO_TCP");
-  app.add_option("--key", g.key_path, "key file (32 raw bytes or 64 hex chars, not readable by others)")
-      ->envname("LANCIO_KEY");
-  app.add_option("--state-dir", g.state_dir, "where sequence counters live (default ~/.local/state/lancio)");
-  app.add_option("--timeout", g.timeout_s, "seconds to wait for each answer")->check(CLI::PositiveNumber);
-  app.add_flag("--json", g.json, "print results as JSON");
-
-  ModelArgs model_args;
-  std::string plan_path;
-  auto* upload = app.add_subcommand("upload", "upload a plan (and its model) to lancio-rt");
-  upload->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
-  auto* model_opt = upload->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
+void add_controller_commands(Commands& commands, const Globals& g, ControllerArgs& a) {
+  CLI::App& app = commands.root();
+  auto* upload =
+      commands.add(app, "upload", "upload a plan (and its model) to lancio-rt", [&g, &a](const Context& c) {
+        auto in = read_upload(a.plan_path, a.model, c.err);
+        Connection connection(c.endpoint());
+        return report(g, c.out, c.err,
+                      connection.upload(in.plan_bytes, in.source, in.model_bytes, in.reference));
+      });
+  upload->add_option("PLAN", a.plan_path, "plan file")->required()->check(CLI::ExistingFile);
+  auto* model_opt = upload->add_option("--model", a.model.model_path, "send this model with the plan")
+                        ->check(CLI::ExistingFile);
   auto* model_ref_opt = upload
-                            ->add_option("--model-ref", model_args.model_ref,
+                            ->add_option("--model-ref", a.model.model_ref,
                                          "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
                             ->excludes(model_opt);
   upload
-      ->add_flag("--no-model", model_args.no_model,
+      ->add_flag("--no-model", a.model.no_model,
                  "upload a plan that names a model without it: no in-loop prediction (refused otherwise)")
       ->excludes(model_opt)
       ->excludes(model_ref_opt);
 
-  auto* start = app.add_subcommand("start", "run the uploaded plan");
-  auto* abort = app.add_subcommand("abort", "stop the running plan (hold position)");
-  auto* status = app.add_subcommand("status", "print lancio-rt's state");
-  auto* reset = app.add_subcommand("reset", "clear a latched fault");
+  auto simple = [&g](command::Type type) {
+    return [&g, type](const Context& c) {
+      Connection connection(c.endpoint());
+      return report(g, c.out, c.err, connection.request(type));
+    };
+  };
+  commands.add(app, "start", "run the uploaded plan", simple(command::Type::start));
+  commands.add(app, "abort", "stop the running plan (hold position)", simple(command::Type::abort));
+  commands.add(app, "status", "print lancio-rt's state",
+               [&g](const Context& c) { return cmd_status(g, c.out, c.err); });
+  commands.add(app, "reset", "clear a latched fault", simple(command::Type::reset));
 
-  std::string telemetry_path;
-  double run_timeout = 0, poll_s = 0.05;
-  auto* run = app.add_subcommand("run", "upload PLAN, start it, wait for the end, print the outcome");
-  run->add_option("PLAN", plan_path, "plan file")->required()->check(CLI::ExistingFile);
-  auto* run_model = run->add_option("--model", model_args.model_path, "send this model with the plan")->check(CLI::ExistingFile);
-  auto* run_model_ref = run->add_option("--model-ref", model_args.model_ref,
+  auto* run = commands.add(
+      app, "run", "upload PLAN, start it, wait for the end, print the outcome", [&g, &a](const Context& c) {
+        return cmd_run(g, c.out, c.err, a.plan_path, a.model, a.telemetry_path, a.run_timeout, a.poll_s);
+      });
+  run->add_option("PLAN", a.plan_path, "plan file")->required()->check(CLI::ExistingFile);
+  auto* run_model = run->add_option("--model", a.model.model_path, "send this model with the plan")
+                        ->check(CLI::ExistingFile);
+  auto* run_model_ref = run->add_option("--model-ref", a.model.model_ref,
                                         "use a model lancio-rt holds: FINGERPRINT (hex) or 'plan'")
                             ->excludes(run_model);
-  run->add_flag("--no-model", model_args.no_model,
+  run->add_flag("--no-model", a.model.no_model,
                 "run a plan that names a model without it: no in-loop prediction (refused otherwise)")
       ->excludes(run_model)
       ->excludes(run_model_ref);
-  run->add_option("--telemetry", telemetry_path, "save the run's telemetry as CSV");
-  run->add_option("--run-timeout", run_timeout, "seconds before aborting (default: plan duration + 60)");
-  run->add_option("--poll", poll_s, "status poll period, s")->check(CLI::Range(0.001, 10.0));
+  run->add_option("--telemetry", a.telemetry_path, "save the run's telemetry as CSV");
+  run->add_option("--run-timeout", a.run_timeout, "seconds before aborting (default: plan duration + 60)");
+  run->add_option("--poll", a.poll_s, "status poll period, s")->check(CLI::Range(0.001, 10.0));
+}
 
+// ---- plan and model files: inspect, plan import ----
+struct FileArgs {
   std::string inspect_path;
   bool full = false;
-  auto* inspect = app.add_subcommand("inspect", "print a plan or model file as JSON");
-  inspect->add_option("FILE", inspect_path, "plan (LNCP) or model (LNCM) file")->required()->check(CLI::ExistingFile);
-  inspect->add_flag("--full", full, "also every step (plan) or weight (model)");
-
-  auto* plan_cmd = app.add_subcommand("plan", "plan files");
-  plan_cmd->require_subcommand(1);
-  std::string csv_path, out_path, modes_text, target_text;
+  std::string csv_path, out_path, modes_text, target_text, correction_text;
   ImportOptions import_options;
-  auto* import = plan_cmd->add_subcommand("import", "build a plan from per-step commands in a CSV (plans made elsewhere)");
-  import->add_option("CSV", csv_path, "rows: step,c0..c6[,px,py,pz]")->required()->check(CLI::ExistingFile);
-  import->add_option("--out", out_path, "plan file to write")->required();
-  import->add_option("--modes", modes_text, "7 joint modes, v (velocity, deg/s) or t (torque, Nm); default all v");
-  import->add_option("--release-step", import_options.release_step, "step at which the ball leaves the hand");
+};
+
+ExitCode cmd_import(const FileArgs& a, const Context& c) {
+  ImportOptions options = a.import_options;
+  try {
+    if (!a.modes_text.empty()) options.modes = parse_modes(a.modes_text);
+    if (!a.target_text.empty()) options.target = parse_vector3(a.target_text, "--target");
+    if (!a.correction_text.empty()) options.correction = parse_correction(a.correction_text);
+  } catch (const ImportError& e) {
+    throw UsageError(e.what());
+  }
+  const auto bytes = read_file(a.csv_path);
+  const auto p = import_csv(std::string(bytes.begin(), bytes.end()), a.csv_path, options);
+  const auto plan_bytes = serialize_plan(*p);
+  write_file(a.out_path, plan_bytes);
+  if (c.json) {
+    c.out << inspect_bytes(plan_bytes, a.out_path).dump(2) << "\n";
+  } else {
+    fmt::print(
+        c.out, "{}: {} steps, dt {} s, {} -> {}\n", a.out_path, p->steps, p->dt_us * 1e-6,
+        p->has_release() ? fmt::format("release at step {}", p->release_step) : std::string("no release"),
+        hex64(plan_fingerprint(plan_bytes)));
+  }
+  return ExitCode::ok;
+}
+
+void add_file_commands(Commands& commands, FileArgs& a) {
+  auto* inspect =
+      commands.add(commands.root(), "inspect", "print a plan or model file as JSON", [&a](const Context& c) {
+        c.out << inspect_bytes(read_file(a.inspect_path), a.inspect_path, a.full).dump(2) << "\n";
+        return ExitCode::ok;
+      });
+  inspect->add_option("FILE", a.inspect_path, "plan (LNCP) or model (LNCM) file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  inspect->add_flag("--full", a.full, "also every step (plan) or weight (model)");
+
+  CLI::App* plan_cmd = commands.group(commands.root(), "plan", "plan files");
+  auto* import =
+      commands.add(*plan_cmd, "import", "build a plan from per-step commands in a CSV (plans made elsewhere)",
+                   [&a](const Context& c) { return cmd_import(a, c); });
+  import->add_option("CSV", a.csv_path, "rows: step,c0..c6[,px,py,pz]")->required()->check(CLI::ExistingFile);
+  import->add_option("--out", a.out_path, "plan file to write")->required();
+  import->add_option("--modes", a.modes_text,
+                     "7 joint modes, v (velocity, deg/s) or t (torque, Nm); default all v");
+  import->add_option("--release-step", a.import_options.release_step,
+                     "step at which the ball leaves the hand");
   import->add_option(
-      "--lead", import_options.lead_s,
+      "--lead", a.import_options.lead_s,
       fmt::format("hand-open lead before the release step, s (default {})", robot::kHandOpenLeadS));
-  import->add_option("--dt", import_options.dt_s, "plan step, s (default 0.01)");
-  import->add_option("--target", target_text, "x,y,z target, m (default: the last predicted palm)");
-  std::string correction_text;
+  import->add_option("--dt", a.import_options.dt_s, "plan step, s (default 0.01)");
+  import->add_option("--target", a.target_text, "x,y,z target, m (default: the last predicted palm)");
   import->add_option(
-      "--correction", correction_text,
+      "--correction", a.correction_text,
       "auto | on | off: whether lancio-rt may correct the plan online toward its px,py,pz (default "
       "auto: an imported plan is not corrected)");
+}
 
-  // Planning: reach / throw through a learned model, and the planners' benchmark.
-  planner::CliArgs pa;
+// ---- planning: plan reach, plan throw, plan bench (through a learned model) ----
+struct PlanArgs {
+  planner::CliArgs planner;
   std::string bench_targets, bench_knots = "0,10";
-  auto add_common = [&](CLI::App* c, const char* default_steps) {
-    c->add_option("--model", pa.model_path, "model file (LNCM, narx or lstm)")->required()->check(CLI::ExistingFile);
-    c->add_option("--config", pa.config_path, "lancio-rt's TOML configuration: command bounds, limits, safety zone");
+};
+
+// `plan bench` over the experiments' targets: Table 4.1 (or --targets, read and checked by host/experiment)
+// and the five floor targets of a throw experiment.
+ExitCode cmd_plan_bench(const PlanArgs& a, const Context& c) {
+  auto named = [](const std::vector<experiment::ReachTarget>& ts) {
+    std::vector<planner::NamedPoint> v;
+    for (const auto& t : ts) v.push_back({t.name, t.xyz});
+    return v;
+  };
+  const auto& pa = a.planner;
+  const auto reach = named(a.bench_targets.empty() ? experiment::thesis_targets()
+                                                   : experiment::read_targets_csv(a.bench_targets));
+  const planner::Vec3 setup = pa.config_path.empty() ? planner::Limits{}.setup_palm
+                                                     : planner::limits_from_config(pa.config_path).setup_palm;
+  return planner::cli_plan_bench(pa, reach, named(experiment::default_throw_targets(setup)), a.bench_knots,
+                                 c.json, c.out, c.err);
+}
+
+void add_plan_commands(Commands& commands, PlanArgs& a) {
+  planner::CliArgs& pa = a.planner;
+  auto add_common = [&pa](CLI::App* c, const char* default_steps) {
+    c->add_option("--model", pa.model_path, "model file (LNCM, narx or lstm)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    c->add_option("--config", pa.config_path,
+                  "lancio-rt's TOML configuration: command bounds, limits, safety zone");
     c->add_option("--horizon", pa.horizon_s, std::string("horizon, s (default ") + default_steps + " steps)");
     c->add_option("--steps", pa.steps, "horizon in 10 ms steps (instead of --horizon)");
     c->add_option("--beta", pa.beta, "weight of the command variation (default 0.005 NARX, 0.001 LSTM)");
     c->add_option("--algorithm", pa.algorithm, "slsqp | ccsaq | mma | lbfgs")->capture_default_str();
-    c->add_option("--knots", pa.knots, "command knots per joint, linearly interpolated (0: one per step; default 10)");
+    c->add_option("--knots", pa.knots,
+                  "command knots per joint, linearly interpolated (0: one per step; default 10)");
     c->add_option("--joints", pa.joints, "joints the plan moves, e.g. 0,1,3")->capture_default_str();
     c->add_option("--max-command-deg-s", pa.max_command_deg_s, "also bound every command by this, deg/s");
     c->add_option("--model-range", pa.model_range_sigma,
@@ -525,150 +615,139 @@ int cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
         ->capture_default_str();
     c->add_option("--max-evaluations", pa.max_evaluations, "objective evaluations (default 400)");
     c->add_option("--max-palm-speed", pa.max_palm_speed_m_s,
-                  "keep the predicted palm slower than this, m/s (0: off): the model is only right where it was trained")
+                  "keep the predicted palm slower than this, m/s (0: off): the model is only right where it "
+                  "was trained")
         ->capture_default_str();
     c->add_option("--max-seconds", pa.max_seconds, "wall-time limit of the optimisation (default 120)");
     c->add_flag("--rest-ends", pa.rest_ends,
-                "the command variation also counts the steps from rest and back to rest (default: eq. 2.15 as written)");
+                "the command variation also counts the steps from rest and back to rest (default: eq. 2.15 "
+                "as written)");
     c->add_flag("--quiet", pa.quiet, "no progress lines");
   };
-  auto* reach_cmd = plan_cmd->add_subcommand("reach", "plan a reach: the palm at TARGET at the end of the horizon");
+  CLI::App* plan_cmd = commands.group(commands.root(), "plan", "plan files");
+  auto* reach_cmd =
+      commands.add(*plan_cmd, "reach", "plan a reach: the palm at TARGET at the end of the horizon",
+                   [&pa](const Context& c) { return planner::cli_plan_reach(pa, c.json, c.out, c.err); });
   add_common(reach_cmd, "100");
   reach_cmd->add_option("--target", pa.target, "x,y,z, m (world frame)")->required();
   reach_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
-  reach_cmd->add_option("--tolerance", pa.tolerance_m, "refuse above this predicted final error, m (default 0.009)");
+  reach_cmd->add_option("--tolerance", pa.tolerance_m,
+                        "refuse above this predicted final error, m (default 0.009)");
   reach_cmd->add_flag("--force", pa.force, "write the plan even if the target is refused");
-  auto* throw_cmd = plan_cmd->add_subcommand("throw", "plan a throw: release the ball so that it flies to TARGET");
+  auto* throw_cmd =
+      commands.add(*plan_cmd, "throw", "plan a throw: release the ball so that it flies to TARGET",
+                   [&pa](const Context& c) { return planner::cli_plan_throw(pa, c.json, c.out, c.err); });
   add_common(throw_cmd, "100");
   throw_cmd->add_option("--target", pa.target, "x,y,z, m (world frame; Y = 0 is the floor)")->required();
   throw_cmd->add_option("--out", pa.out_path, "plan file to write (and PLAN.json)")->required();
-  throw_cmd->add_option("--planner", pa.planner,
-                        "primitive (default: a throw primitive robust to the hand's release delay, from --config) or "
-                        "knots (per-knot commands: the thesis's formulation)")
+  throw_cmd
+      ->add_option(
+          "--planner", pa.planner,
+          "primitive (default: a throw primitive robust to the hand's release delay, from --config) or "
+          "knots (per-knot commands: the thesis's formulation)")
       ->check(CLI::IsMember({"primitive", "knots"}));
-  throw_cmd->add_option("--envelope", pa.envelope_path,
-                        "lancio throw envelope's envelope.json: a target outside it is refused, its nearest throw is "
-                        "the guess");
+  throw_cmd->add_option(
+      "--envelope", pa.envelope_path,
+      "lancio throw envelope's envelope.json: a target outside it is refused, its nearest throw is "
+      "the guess");
   throw_cmd->add_option("--primitive", pa.primitive_path, "start from this throw primitive (JSON) instead");
-  throw_cmd->add_flag("--no-calibration", pa.no_calibration, "ignore the landing calibration in the model file");
+  throw_cmd->add_flag("--no-calibration", pa.no_calibration,
+                      "ignore the landing calibration in the model file");
   throw_cmd->add_option("--ball-offset", pa.ball_offset,
                         "knots: ball centre - palm centre while held, x,y,z m (default 0)");
-  throw_cmd->add_option("--lead", pa.lead_s, "hand-open lead before the release step, s")->capture_default_str();
-  throw_cmd->add_option("--delay", pa.delay_s,
-                        "knots: expected hand-open command to ball release, s (primitive: [hand] release_delay_* of "
-                        "--config)")
+  throw_cmd->add_option("--lead", pa.lead_s, "hand-open lead before the release step, s")
+      ->capture_default_str();
+  throw_cmd
+      ->add_option(
+          "--delay", pa.delay_s,
+          "knots: expected hand-open command to ball release, s (primitive: [hand] release_delay_* of "
+          "--config)")
       ->capture_default_str();
   throw_cmd->add_option("--tolerance", pa.tolerance_m, "refuse above this predicted miss, m (default 0.05)");
   throw_cmd->add_flag("--force", pa.force, "write the plan even if the target is refused");
-  auto* bench_cmd = plan_cmd->add_subcommand("bench", "reach plan wall time per horizon, algorithm and parametrisation");
+  auto* bench_cmd =
+      commands.add(*plan_cmd, "bench", "reach plan wall time per horizon, algorithm and parametrisation",
+                   [&a](const Context& c) { return cmd_plan_bench(a, c); });
   add_common(bench_cmd, "50, 100 and 200");
-  bench_cmd->add_option("--targets", bench_targets, "CSV name,x,y,z (default: the thesis's ten)")->check(CLI::ExistingFile);
-  bench_cmd->add_option("--knots-list", bench_knots, "parametrisations to compare (0 = per step)")->capture_default_str();
+  bench_cmd->add_option("--targets", a.bench_targets, "CSV name,x,y,z (default: the thesis's ten)")
+      ->check(CLI::ExistingFile);
+  bench_cmd->add_option("--knots-list", a.bench_knots, "parametrisations to compare (0 = per step)")
+      ->capture_default_str();
+}
 
-  // Learning: dataset, train, eval — defined in host/eval/learning_cli.
-  LearningCommands learning(app);
+}  // namespace
+
+ExitCode cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{"lancio: the workstation CLI of the lancio controller (plans, models, lancio-rt)", "lancio"};
+  app.require_subcommand(1);
+  app.fallthrough();
+  app.footer(
+      "Exit codes: 0 ok, 1 refused / fault / bad input file, 2 usage, 3 cannot connect, 130 interrupted.\n"
+      "The controller: --socket PATH (default /run/lancio/lancio-rt.sock, $LANCIO_SOCKET), or --tcp "
+      "HOST:PORT with\n"
+      "--key FILE ($LANCIO_TCP, $LANCIO_KEY).");
+  Globals g;
+  app.add_option("--socket", g.socket, "lancio-rt's UNIX socket")->envname("LANCIO_SOCKET");
+  app.add_option("--tcp", g.tcp, "HOST:PORT: talk to lancio-rt over TCP (needs --key)")
+      ->envname("LANCIO_TCP");
+  app.add_option("--key", g.key_path, "key file (32 raw bytes or 64 hex chars, not readable by others)")
+      ->envname("LANCIO_KEY");
+  app.add_option("--state-dir", g.state_dir, "where sequence counters live (default ~/.local/state/lancio)");
+  app.add_option("--timeout", g.timeout_s, "seconds to wait for each answer")->check(CLI::PositiveNumber);
+  app.add_flag("--json", g.json, "print results as JSON");
+
+  // Every verb, in the order of `lancio --help`: the controller's, the files', planning, learning, the jobs.
+  Commands commands(app);
+  ControllerArgs controller_args;
+  add_controller_commands(commands, g, controller_args);
+  FileArgs file_args;
+  add_file_commands(commands, file_args);
+  PlanArgs plan_args;
+  add_plan_commands(commands, plan_args);
+  LearningArgs learning_args;
+  add_learning(commands, learning_args);
   lstm::TrainLstmArgs train_lstm_args;
-  auto* train_lstm = lstm::add_train_lstm(learning.train_command(), train_lstm_args);
+  lstm::add_train_lstm(commands, train_lstm_args);
   select::SelectArgs select_args;
-  auto* select_cmd = select::add_select(app, select_args);
+  select::add_select(commands, select_args);
   babble::BabbleArgs babble_args;
-  auto* babble_cmd = babble::add_babble(app, babble_args);
+  babble::add_babble(commands, babble_args);
   experiment::ExperimentArgs experiment_args;
-  auto* experiment_cmd = experiment::add_experiment(app, experiment_args);
+  experiment::add_experiment(commands, experiment_args);
   experiment::ThrowJobArgs throw_job_args;
-  auto* throw_jobs_cmd = experiment::add_throw_jobs(app, throw_job_args);
+  experiment::add_throw_jobs(commands, throw_job_args);
 
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
-    return app.exit(e, out, err) == 0 ? kExitOk : kExitUsage;
+    return app.exit(e, out, err) == 0 ? ExitCode::ok : ExitCode::usage;
   } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e, out, err) == 0 ? kExitOk : kExitUsage;
+    return app.exit(e, out, err) == 0 ? ExitCode::ok : ExitCode::usage;
   } catch (const CLI::ParseError& e) {
     app.exit(e, out, err);
-    return kExitUsage;
+    return ExitCode::usage;
   }
 
+  const Context context{g.json, out, err, [&g] { return endpoint_of(g); }};
   try {
-    if (*train_lstm) return lstm::run_train_lstm(train_lstm_args, g.json, out, err);
-    if (*select_cmd) return select::run_select(select_args, g.json, out, err);
-    if (*babble_cmd) return babble::run_babble(babble_args, endpoint_of(g), g.json, out, err);
-    if (*experiment_cmd) return experiment::run_experiment(experiment_args, endpoint_of(g), g.json, out, err);
-    if (*throw_jobs_cmd) return experiment::run_throw_job(throw_job_args, endpoint_of(g), g.json, out, err);
-    if (auto rc = learning.run(g.json, out, err)) return *rc;
-    if (*reach_cmd) return planner::cli_plan_reach(pa, g.json, out, err);
-    if (*throw_cmd) return planner::cli_plan_throw(pa, g.json, out, err);
-    if (*bench_cmd) {
-      // The same targets as the experiments: Table 4.1 (or --targets, read and checked by host/experiment) and the
-      // five floor targets of a throw experiment.
-      auto named = [](const std::vector<experiment::ReachTarget>& ts) {
-        std::vector<planner::NamedPoint> v;
-        for (const auto& t : ts) v.push_back({t.name, t.xyz});
-        return v;
-      };
-      const auto reach = named(bench_targets.empty() ? experiment::thesis_targets()
-                                                     : experiment::read_targets_csv(bench_targets));
-      const planner::Vec3 setup = pa.config_path.empty() ? planner::Limits{}.setup_palm
-                                                : planner::limits_from_config(pa.config_path).setup_palm;
-      return planner::cli_plan_bench(pa, reach, named(experiment::default_throw_targets(setup)), bench_knots, g.json,
-                                     out, err);
-    }
-    if (*inspect) {
-      const auto j = inspect_bytes(read_file(inspect_path), inspect_path, full);
-      out << j.dump(2) << "\n";
-      return kExitOk;
-    }
-    if (*import) {
-      try {
-        if (!modes_text.empty()) import_options.modes = parse_modes(modes_text);
-        if (!target_text.empty()) import_options.target = parse_vector3(target_text, "--target");
-        if (!correction_text.empty()) import_options.correction = parse_correction(correction_text);
-      } catch (const ImportError& e) {
-        throw UsageError(e.what());
-      }
-      const auto bytes = read_file(csv_path);
-      const auto p = import_csv(std::string(bytes.begin(), bytes.end()), csv_path, import_options);
-      const auto plan_bytes = serialize_plan(*p);
-      write_file(out_path, plan_bytes);
-      if (g.json) {
-        out << inspect_bytes(plan_bytes, out_path).dump(2) << "\n";
-      } else {
-        fmt::print(out, "{}: {} steps, dt {} s, {} -> {}\n", out_path, p->steps, p->dt_us * 1e-6,
-                   p->has_release() ? fmt::format("release at step {}", p->release_step) : std::string("no release"),
-                   hex64(plan_fingerprint(plan_bytes)));
-      }
-      return kExitOk;
-    }
-    if (*upload) {
-      auto in = read_upload(plan_path, model_args, err);
-      Connection c(endpoint_of(g));
-      return report(g, out, err, c.upload(in.plan_bytes, in.source, in.model_bytes, in.reference));
-    }
-    if (*run) return cmd_run(g, out, err, plan_path, model_args, telemetry_path, run_timeout, poll_s);
-    if (*status) return cmd_status(g, out, err);
-    const std::pair<CLI::App*, command::Type> simple[] = {
-        {start, command::Type::start}, {abort, command::Type::abort}, {reset, command::Type::reset}};
-    for (const auto& [sub, type] : simple) {
-      if (!*sub) continue;
-      Connection c(endpoint_of(g));
-      return report(g, out, err, c.request(type));
-    }
-    return kExitUsage;
+    const Commands::Run* run = commands.selected();
+    if (run == nullptr) return ExitCode::usage;  // CLI11 requires a verb: not reached
+    return (*run)(context);
   } catch (const UsageError& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return kExitUsage;
+    return ExitCode::usage;
   } catch (const std::invalid_argument& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return kExitUsage;
+    return ExitCode::usage;
   } catch (const ConnectError& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return kExitConnect;
+    return ExitCode::cannot_connect;
   } catch (const ProtocolError& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return kExitConnect;
+    return ExitCode::cannot_connect;
   } catch (const std::exception& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return kExitRejected;
+    return ExitCode::refused;
   }
 }
 

@@ -3,4 +3,6 @@
 
 #include "lancio/host/cli.hpp"
 
-int main(int argc, char** argv) { return lancio::host::cli_main(argc, argv, std::cout, std::cerr); }
+int main(int argc, char** argv) {
+  return lancio::host::exit_status(lancio::host::cli_main(argc, argv, std::cout, std::cerr));
+}

@@ -537,8 +537,8 @@ Summary summarise(const std::vector<Trial>& all) {
   return s;
 }
 
-int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
-             bool allow_skipped) {
+host::ExitCode cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
+                        bool allow_skipped) {
   try {
     DatasetReader r(file);
     const Summary s = summarise(r.all_trials());
@@ -608,23 +608,23 @@ int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, st
           "error: {}: {} unreadable record(s): the dataset holds fewer trials than were recorded "
           "(--allow-skipped accepts that)\n",
           file.string(), rep.skipped.size());
-      return 1;
+      return host::ExitCode::refused;
     }
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 
-int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err) {
+host::ExitCode cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err) {
   try {
     const std::vector<std::uint8_t> bytes = read_file(file);
     const Parsed p = parse(bytes, file.string());
     const ReadReport& rep = p.report;
     if (rep.skipped.empty() && rep.torn_bytes == 0) {
       out << fmt::format("{}: nothing to repair ({} readable records)\n", file.string(), rep.records);
-      return 0;
+      return host::ExitCode::ok;
     }
     err << rep.warning;
     // The bad stretches first, each to its own new file: if anything fails from here on, FILE is unchanged.
@@ -649,15 +649,15 @@ int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostrea
     sync_directory_of(file);
     out << fmt::format("{}: {} readable records kept, {} bytes moved aside\n", file.string(), rep.records,
                        rep.dropped_bytes());
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 
-int cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv, std::ostream& out,
-                   std::ostream& err) {
+host::ExitCode cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv,
+                              std::ostream& out, std::ostream& err) {
   try {
     DatasetReader r(file);
     err << r.report().warning;
@@ -667,16 +667,16 @@ int cli_export_csv(const std::filesystem::path& file, const std::filesystem::pat
     f.close();
     if (!f) throw DatasetError(fmt::format("error writing {}", csv.string()));
     out << fmt::format("wrote {} ({} trials)\n", csv.string(), r.all_trials().size());
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 
-int cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
-              const std::filesystem::path& test, double ratio, std::uint64_t seed, std::ostream& out,
-              std::ostream& err) {
+host::ExitCode cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
+                         const std::filesystem::path& test, double ratio, std::uint64_t seed,
+                         std::ostream& out, std::ostream& err) {
   try {
     DatasetReader r(file);
     err << r.report().warning;
@@ -689,10 +689,10 @@ int cli_split(const std::filesystem::path& file, const std::filesystem::path& tr
     write_dataset(test, info, s.test);
     out << fmt::format("split {} kept trials (seed {}, ratio {}): {} -> {}, {} -> {}\n", r.trials().size(),
                        seed, ratio, s.train.size(), train.string(), s.test.size(), test.string());
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 
@@ -700,8 +700,8 @@ int cli_split(const std::filesystem::path& file, const std::filesystem::path& tr
 
 namespace lancio::dataset {
 
-int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
-              std::ostream& out, std::ostream& err) {
+host::ExitCode cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
+                         std::ostream& out, std::ostream& err) {
   try {
     if (std::filesystem::exists(out_path))
       throw DatasetError(out_path.string() + ": exists (merge writes a new file; nothing was changed)");
@@ -725,10 +725,10 @@ int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::pat
     write_dataset(out_path, info, all);
     out << fmt::format("merged {} datasets: {} trials ({} kept) -> {}\n", inputs.size(), all.size(), kept,
                        out_path.string());
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 

@@ -63,7 +63,8 @@ std::vector<Vec3> one_step(const model::Model& m, const dataset::Trial& t) {
   std::vector<Vec3> out;
   if (t.steps.empty()) return out;
   p->reset(t.steps[0].palm, model::Command{});
-  for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) out.push_back(p->step(t.steps[k].command, t.steps[k].palm));
+  for (std::size_t k = 0; k + 1 < t.steps.size(); ++k)
+    out.push_back(p->step(t.steps[k].command, t.steps[k].palm));
   return out;
 }
 
@@ -171,11 +172,12 @@ void write_svg(const std::filesystem::path& path, const dataset::Trial& t, const
     const double pw = W - left - right;
     auto X = [&](double tt) { return left + pw * tt / t_end; };
     auto Y = [&](double v) { return y0 + panel_h * (1.0 - (v - lo) / (hi - lo)); };
-    s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n", left, y0,
-                     pw, panel_h);
+    s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n",
+                     left, y0, pw, panel_h);
     for (int g = 0; g <= 4; ++g) {
       const double v = lo + (hi - lo) * g / 4.0;
-      s += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"end\">{:.4f}</text>\n", left - 4, Y(v) + 4, v);
+      s += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"end\">{:.4f}</text>\n", left - 4, Y(v) + 4,
+                       v);
       const double tt = t_end * g / 4.0;
       s += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{:.2f} s</text>\n", X(tt),
                        y0 + panel_h + 14, tt);
@@ -188,14 +190,17 @@ void write_svg(const std::filesystem::path& path, const dataset::Trial& t, const
     for (std::size_t k = 0; k < pred.size(); ++k)
       if (std::isfinite(pred[k][a]))
         predicted += fmt::format("{:.1f},{:.1f} ", X(static_cast<double>(k + 1) * dt), Y(pred[k][a]));
-    s += fmt::format("<polyline fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"1.5\" points=\"{}\"/>\n", actual);
+    s += fmt::format("<polyline fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"1.5\" points=\"{}\"/>\n",
+                     actual);
     s += fmt::format(
-        "<polyline fill=\"none\" stroke=\"#d62728\" stroke-width=\"1.5\" stroke-dasharray=\"6,3\" points=\"{}\"/>\n",
+        "<polyline fill=\"none\" stroke=\"#d62728\" stroke-width=\"1.5\" stroke-dasharray=\"6,3\" "
+        "points=\"{}\"/>\n",
         predicted);
   }
   const int ly = H - 14;
   s += fmt::format(
-      "<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#1f77b4\" stroke-width=\"2\"/><text x=\"{3}\" "
+      "<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#1f77b4\" stroke-width=\"2\"/><text "
+      "x=\"{3}\" "
       "y=\"{4}\">actual</text>\n<line x1=\"{5}\" y1=\"{1}\" x2=\"{6}\" y2=\"{1}\" stroke=\"#d62728\" "
       "stroke-width=\"2\" stroke-dasharray=\"6,3\"/><text x=\"{7}\" y=\"{4}\">predicted (free run)</text>\n",
       left, ly - 4, left + 30, left + 36, ly, left + 110, left + 140, left + 146);
@@ -226,7 +231,9 @@ std::string to_json(const EvalResult& r) {
   j["one_step"] = r.one_step ? stats_json(*r.one_step) : nlohmann::json(nullptr);
   nlohmann::json fr = nlohmann::json::object();
   for (const auto& w : r.free_run)
-    fr[w.name] = {{"seconds", w.seconds}, {"steps", w.steps}, {"pooled", stats_json(w.pooled)},
+    fr[w.name] = {{"seconds", w.seconds},
+                  {"steps", w.steps},
+                  {"pooled", stats_json(w.pooled)},
                   {"at_end", stats_json(w.at_end)}};
   j["free_run"] = fr;
   const PeakVelocity& pv = r.peak_velocity;
@@ -242,8 +249,8 @@ std::string to_json(const EvalResult& r) {
 }
 
 std::string to_text(const EvalResult& r) {
-  std::string s = fmt::format("{} model on {} trials ({} predictions), palm error in mm (mean / p95 / max)\n", r.kind,
-                              r.trials, r.predictions);
+  std::string s = fmt::format("{} model on {} trials ({} predictions), palm error in mm (mean / p95 / max)\n",
+                              r.kind, r.trials, r.predictions);
   if (r.one_step)
     s += fmt::format("  one step          {:8.3f} {:8.3f} {:8.3f}\n", r.one_step->mean_mm, r.one_step->p95_mm,
                      r.one_step->max_mm);
@@ -251,22 +258,24 @@ std::string to_text(const EvalResult& r) {
     s += fmt::format("  free run {:<6}   {:8.3f} {:8.3f} {:8.3f}", w.name, w.pooled.mean_mm, w.pooled.p95_mm,
                      w.pooled.max_mm);
     if (w.steps > 0)
-      s += fmt::format("   at {}: {:.3f} / {:.3f} / {:.3f} ({} trials)", w.name, w.at_end.mean_mm, w.at_end.p95_mm,
-                       w.at_end.max_mm, w.at_end.samples);
+      s += fmt::format("   at {}: {:.3f} / {:.3f} / {:.3f} ({} trials)", w.name, w.at_end.mean_mm,
+                       w.at_end.p95_mm, w.at_end.max_mm, w.at_end.samples);
     s += '\n';
   }
   const PeakVelocity& pv = r.peak_velocity;
   if (pv.trials > 0)
     s += fmt::format(
-        "  palm velocity at the peak speed (free run, {} trials faster than {} m/s, median peak {:.2f} m/s): error "
+        "  palm velocity at the peak speed (free run, {} trials faster than {} m/s, median peak {:.2f} m/s): "
+        "error "
         "rms {:.3f} m/s, median {:.3f}, p90 {:.3f}, max {:.3f}\n",
-        pv.trials, PeakVelocity::kFastTrialMS, pv.speed_median_m_s, pv.rms_m_s, pv.median_m_s, pv.p90_m_s, pv.max_m_s);
+        pv.trials, PeakVelocity::kFastTrialMS, pv.speed_median_m_s, pv.rms_m_s, pv.median_m_s, pv.p90_m_s,
+        pv.max_m_s);
   return s;
 }
 
-int cli_eval(const std::filesystem::path& model_path, const std::filesystem::path& data, bool json,
-             const std::vector<std::uint32_t>& plot_trials, const std::filesystem::path& plot_dir, std::ostream& out,
-             std::ostream& err) {
+host::ExitCode cli_eval(const std::filesystem::path& model_path, const std::filesystem::path& data, bool json,
+                        const std::vector<std::uint32_t>& plot_trials, const std::filesystem::path& plot_dir,
+                        std::ostream& out, std::ostream& err) {
   try {
     const auto m = load_model(model_path);
     dataset::DatasetReader reader(data);
@@ -295,15 +304,16 @@ int cli_eval(const std::filesystem::path& model_path, const std::filesystem::pat
           continue;
         }
         const auto path = dir / fmt::format("trial_{}.svg", idx);
-        write_svg(path, *it, free_run(*m, *it), reader.info().dt_us,
-                  fmt::format("trial {} ({}): palm, actual vs {} free run", idx, data.filename().string(), r.kind));
+        write_svg(
+            path, *it, free_run(*m, *it), reader.info().dt_us,
+            fmt::format("trial {} ({}): palm, actual vs {} free run", idx, data.filename().string(), r.kind));
         err << "wrote " << path.string() << '\n';
       }
     }
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 

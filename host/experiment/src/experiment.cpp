@@ -29,7 +29,7 @@ using detail::Interrupted;
 using detail::StackError;
 using detail::UsageError;
 
-constexpr int kExitOk = 0, kExitRefused = 1, kExitUsage = 2, kExitConnect = 3, kExitInterrupted = 130;
+using host::ExitCode;
 
 using detail::interrupted;
 using detail::SigintScope;
@@ -59,7 +59,7 @@ struct LoadedModel {
   std::unique_ptr<model::Model> model;
   std::unique_ptr<planner::ForwardModel> forward;
   std::optional<throwing::Calibration> calibration;  // from the model's attachment
-  std::optional<throwing::EnvelopeFile> envelope;     // from the model's attachment
+  std::optional<throwing::EnvelopeFile> envelope;    // from the model's attachment
 };
 
 // One run to do: which model, target, horizon; then its plan.
@@ -73,8 +73,8 @@ struct Spec {
   std::vector<std::uint8_t> plan_bytes;
   Planned planned;
   std::optional<planner::ReachResult> reach;
-  std::optional<planner::ThrowResult> thr;              // --planner knots
-  std::optional<planner::PrimitiveThrowResult> prim;    // --planner primitive
+  std::optional<planner::ThrowResult> thr;            // --planner knots
+  std::optional<planner::PrimitiveThrowResult> prim;  // --planner primitive
 };
 
 std::string refused_of(const std::vector<std::string>& warnings) {
@@ -116,7 +116,7 @@ class Experiment {
              std::ostream& err)
       : a_(a), endpoint_(endpoint), json_(json), out_(out), err_(err) {}
 
-  int run() {
+  ExitCode run() {
     is_reach_ = a_.task.empty() ? a_.reach_cmd && a_.reach_cmd->parsed() : a_.task == "reach";
     task_ = is_reach_ ? "reach" : "throw";
     primitive_ = !is_reach_ && a_.planner == "primitive";
@@ -141,10 +141,10 @@ class Experiment {
       stack.prepare();  // no controller, no binaries, no bus: said now, not after the plans
       make_dirs();
       try {
-        if (!plan_all()) return finish(kExitInterrupted);
-        const int rc = run_all(stack);
+        if (!plan_all()) return finish(ExitCode::interrupted);
+        const ExitCode rc = run_all(stack);
         stack.stop();  // lancio-rt, then lancio-sim, before the summary
-        if (rc != kExitOk) return finish(rc);
+        if (rc != ExitCode::ok) return finish(rc);
       } catch (...) {
         // The experiment stops (no controller, a file it cannot write, ...): the report of the finished runs
         // first.
@@ -155,7 +155,7 @@ class Experiment {
         throw;
       }
     }
-    return finish(kExitOk);
+    return finish(ExitCode::ok);
   }
 
  private:
@@ -223,15 +223,16 @@ class Experiment {
       ++per_kind[lm.info.kind];
       models_.push_back(std::move(lm));
     }
-    settings_ = {{"profile", a_.profile},
-                 {"seed", std::to_string(a_.seed)},
-                 {"algorithm", a_.algorithm},
-                 {"knots", a_.knots < 0 ? "default" : std::to_string(a_.knots)},
-                 {"beta", a_.beta < 0 ? "default" : num_text(a_.beta)},
-                 {"max_command_deg_s", a_.max_command_deg_s < 0 ? "default" : num_text(a_.max_command_deg_s)},
-                 {"max_palm_speed_m_s", a_.max_palm_speed_m_s < 0 ? "default" : num_text(a_.max_palm_speed_m_s)},
-                 {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
-                 {"config", a_.config.empty() ? "default" : a_.config}};
+    settings_ = {
+        {"profile", a_.profile},
+        {"seed", std::to_string(a_.seed)},
+        {"algorithm", a_.algorithm},
+        {"knots", a_.knots < 0 ? "default" : std::to_string(a_.knots)},
+        {"beta", a_.beta < 0 ? "default" : num_text(a_.beta)},
+        {"max_command_deg_s", a_.max_command_deg_s < 0 ? "default" : num_text(a_.max_command_deg_s)},
+        {"max_palm_speed_m_s", a_.max_palm_speed_m_s < 0 ? "default" : num_text(a_.max_palm_speed_m_s)},
+        {"max_evaluations", a_.max_evaluations < 0 ? "default" : std::to_string(a_.max_evaluations)},
+        {"config", a_.config.empty() ? "default" : a_.config}};
     if (is_reach_) settings_["compensation"] = a_.compensation;
     if (!is_reach_ && a_.throw_compensation != "off") settings_["compensation"] = a_.throw_compensation;
     if (primitive_) {
@@ -351,8 +352,8 @@ class Experiment {
     auto same = [&](const auto& run) {
       return run.id == s.id && run.model_fingerprint == models_[s.model].info.fingerprint &&
              (primitive_ || run.steps == s.steps) && run.target.xyz == s.target.xyz &&
-             run.executed.outcome != "lost" &&
-             run.executed.outcome != "ended_early" && run.executed.outcome != "not_run";
+             run.executed.outcome != "lost" && run.executed.outcome != "ended_early" &&
+             run.executed.outcome != "not_run";
     };
     if (is_reach_) return std::any_of(results_.reach.begin(), results_.reach.end(), same);
     return std::any_of(results_.throws.begin(), results_.throws.end(), same);
@@ -442,18 +443,19 @@ class Experiment {
   }
 
   // Runs every planned run; returns the exit code.
-  int run_all(detail::Stack& stack) {
+  ExitCode run_all(detail::Stack& stack) {
     std::unique_ptr<detail::Runner> runner;
     bool warned_no_can = false;
     const auto t0 = Clock::now();
     std::size_t ran = 0;
     try {
       for (std::size_t i = 0; i < specs_.size(); ++i) {
-        if (interrupted()) return kExitInterrupted;
+        if (interrupted()) return ExitCode::interrupted;
         Spec& s = specs_[i];
         const std::uint64_t seed = a_.seed;
-        // One stack for every run: after a throw lancio-rt closes the hand in its setup move and lancio-sim puts
-        // the ball back into it (a landed ball, fingers closed), so the next throw starts with the ball held.
+        // One stack for every run: after a throw lancio-rt closes the hand in its setup move and lancio-sim
+        // puts the ball back into it (a landed ball, fingers closed), so the next throw starts with the ball
+        // held.
         if (!stack.is_open()) {
           stack.open(seed);
           runner.reset();
@@ -518,7 +520,7 @@ class Experiment {
           o.executed.can_log = can_log;
           if (!recorder->error().empty()) say(fmt::format("{}: CAN recorder: {}", s.id, recorder->error()));
         }
-        if (o.interrupted) return kExitInterrupted;  // the partial run is not recorded
+        if (o.interrupted) return ExitCode::interrupted;  // the partial run is not recorded
         o.executed.sim_seed = stack.own() ? seed : 0;
         ++ran;
         record(s, o);
@@ -531,9 +533,9 @@ class Experiment {
         }
       }
     } catch (const Interrupted&) {
-      return kExitInterrupted;
+      return ExitCode::interrupted;
     }
-    return kExitOk;
+    return ExitCode::ok;
   }
 
   // The connection's error, and which of our children died and how (it may take a moment to become a zombie).
@@ -692,7 +694,8 @@ class Experiment {
           const throwing::Landing b = throwing::land(*m.palm_release_point, *m.ball_release_velocity, plane);
           r.ballistic_landing = b.point;
           // The model's palm at the instant the ball actually left, and where that would have thrown it.
-          const throwing::PalmAt at = throwing::palm_at(*predicted, limits_.setup_palm, *m.release_time_s, kTickS);
+          const throwing::PalmAt at =
+              throwing::palm_at(*predicted, limits_.setup_palm, *m.release_time_s, kTickS);
           r.model_release_point = at.p;
           r.model_release_velocity = at.v;
           Vec3 l = throwing::land(at.p, at.v, plane).point;
@@ -757,7 +760,8 @@ class Experiment {
       const ThrowRun& r = *std::find_if(results_.throws.begin(), results_.throws.end(),
                                         [&](const ThrowRun& x) { return x.id == s.id; });
       body = fmt::format(
-          "{} miss {:.1f} mm, landing error {} (model {}, timing {}), hand-open lead {} ticks, release delay {}",
+          "{} miss {:.1f} mm, landing error {} (model {}, timing {}), hand-open lead {} ticks, release delay "
+          "{}",
           r.planner == "primitive" ? "expected" : "predicted",
           (r.planner == "primitive" ? r.expected_miss_m : r.predicted_miss_m) * 1000.0, mm(r.landing_error_m),
           mm(r.model_error_m), mm(r.timing_error_m), r.lead_ticks ? std::to_string(*r.lead_ticks) : "–",
@@ -776,7 +780,7 @@ class Experiment {
     return report;
   }
 
-  int finish(int rc) {
+  ExitCode finish(ExitCode rc) {
     // The report from whatever results.json holds (also after an interruption: every finished run is in it).
     const std::string report = write_report();
     if (!fs::exists(results_path())) write_file_atomic(results_path(), to_json(results_));
@@ -785,7 +789,7 @@ class Experiment {
     else
       out_ << fmt::format("{} experiment: {}, report {}\n", task_, results_path(), report)
            << summary_text(results_, task_);
-    if (rc == kExitInterrupted)
+    if (rc == ExitCode::interrupted)
       fmt::print(err_,
                  "lancio: experiment: interrupted: the running plan was aborted; {} keeps every finished run "
                  "(--resume continues)\n",
@@ -828,7 +832,9 @@ void add_common(CLI::App* c, ExperimentArgs& a) {
                 "lancio-sim's profile when the experiment starts it: ideal | icub (default ideal)")
       ->check(CLI::IsMember({"ideal", "icub"}));
   c->add_option("--seed", a.seed, "lancio-sim's seed (a throw uses seed + the run's index; default 1)");
-  c->add_option("--algorithm", a.algorithm, "NLopt algorithm: slsqp | ccsaq | mma | lbfgs (default lbfgs, chosen by `lancio plan bench`)");
+  c->add_option(
+      "--algorithm", a.algorithm,
+      "NLopt algorithm: slsqp | ccsaq | mma | lbfgs (default lbfgs, chosen by `lancio plan bench`)");
   c->add_option(
       "--knots", a.knots,
       "command knots per joint (0: one per step, the thesis's formulation; default: the planner's)");
@@ -861,15 +867,18 @@ void add_common(CLI::App* c, ExperimentArgs& a) {
 
 }  // namespace
 
-CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
-  auto* e = app.add_subcommand(
-      "experiment",
-      "reach / throw experiments on lancio-rt (started with lancio-sim when none answers): plan, "
-      "run, measure from the CAN log, results.json, report.md, plots");
-  e->require_subcommand(1);
-  a.reach_cmd = e->add_subcommand(
-      "reach",
-      "reach each target at each horizon with each model (the thesis's Tables 4.2-4.13); success at 9 mm");
+CLI::App* add_experiment(host::Commands& commands, ExperimentArgs& a) {
+  auto* e =
+      commands.group(commands.root(), "experiment",
+                     "reach / throw experiments on lancio-rt (started with lancio-sim when none answers): "
+                     "plan, run, measure from the CAN log, results.json, report.md, plots");
+  const host::Commands::Run run = [&a](const host::Context& c) {
+    return run_experiment(a, c.endpoint(), c.json, c.out, c.err);
+  };
+  a.reach_cmd = commands.add(
+      *e, "reach",
+      "reach each target at each horizon with each model (the thesis's Tables 4.2-4.13); success at 9 mm",
+      run);
   add_common(a.reach_cmd, a);
   a.reach_cmd->add_option("--targets", a.targets_file,
                           "CSV name,x,y,z (m) (default: the thesis's Table 4.1, ten targets)");
@@ -880,26 +889,30 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
           "on: lancio-rt corrects the reach online (its default for a model's reach); off: the plans "
           "say not to, open loop as the thesis (default on)")
       ->check(CLI::IsMember({"on", "off"}));
-  a.throw_cmd =
-      e->add_subcommand("throw", "throw the ball at targets outside the workspace; landing from BALL frames");
+  a.throw_cmd = commands.add(
+      *e, "throw", "throw the ball at targets outside the workspace; landing from BALL frames", run);
   add_common(a.throw_cmd, a);
   a.throw_cmd->add_option(
       "--targets", a.targets_file,
       "CSV name,x,y,z (m) (default: five floor targets, Y = 0, 0.2-0.5 m forward of the setup palm)");
   a.throw_cmd
-      ->add_option("--compensation", a.throw_compensation,
-                   "on: lancio-rt corrects the throw online through its burst, from the tracker's palm against "
-                   "the plan's predicted palm; off: open loop (default off)")
+      ->add_option(
+          "--compensation", a.throw_compensation,
+          "on: lancio-rt corrects the throw online through its burst, from the tracker's palm against "
+          "the plan's predicted palm; off: open loop (default off)")
       ->check(CLI::IsMember({"on", "off"}));
-  a.throw_cmd->add_option("--steps", a.steps, "plan steps of the knot planner (default 100)")->check(CLI::Range(2, 1000));
+  a.throw_cmd->add_option("--steps", a.steps, "plan steps of the knot planner (default 100)")
+      ->check(CLI::Range(2, 1000));
   a.throw_cmd
-      ->add_option("--planner", a.planner,
-                   "primitive (default: a throw primitive robust to the release delay, with the model's landing "
-                   "calibration) | knots (the thesis's formulation)")
+      ->add_option(
+          "--planner", a.planner,
+          "primitive (default: a throw primitive robust to the release delay, with the model's landing "
+          "calibration) | knots (the thesis's formulation)")
       ->check(CLI::IsMember({"primitive", "knots"}));
-  a.throw_cmd->add_option("--envelope", a.envelope,
-                          "the throwing envelope (lancio throw envelope's envelope.json; default: the one stored in "
-                          "the model by lancio throw calibrate, if any): the guess, and a check of each target");
+  a.throw_cmd->add_option(
+      "--envelope", a.envelope,
+      "the throwing envelope (lancio throw envelope's envelope.json; default: the one stored in "
+      "the model by lancio throw calibrate, if any): the guess, and a check of each target");
   a.throw_cmd->add_flag("--no-calibration", a.no_calibration,
                         "plan without the landing calibration stored in the model");
   a.throw_cmd->add_option("--ball-offset", a.ball_offset,
@@ -919,18 +932,18 @@ CLI::App* add_experiment(CLI::App& app, ExperimentArgs& a) {
 
 namespace {
 // The exit status of an error that ended an experiment (the codes of experiment.hpp).
-int exit_code_of(const std::exception& e) {
+ExitCode exit_code_of(const std::exception& e) {
   if (dynamic_cast<const UsageError*>(&e) || dynamic_cast<const std::invalid_argument*>(&e))
-    return kExitUsage;  // parse_horizons and friends throw invalid_argument
+    return ExitCode::usage;  // parse_horizons and friends throw invalid_argument
   if (dynamic_cast<const StackError*>(&e) || dynamic_cast<const host::ConnectError*>(&e) ||
       dynamic_cast<const host::ProtocolError*>(&e))
-    return kExitConnect;
-  return kExitRefused;  // InputError, planner::PlanRefused, anything else
+    return ExitCode::cannot_connect;
+  return ExitCode::refused;  // InputError, planner::PlanRefused, anything else
 }
 }  // namespace
 
-int run_experiment(ExperimentArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
-                   std::ostream& err) {
+ExitCode run_experiment(ExperimentArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                        std::ostream& err) {
   try {
     Experiment x(a, endpoint, json, out, err);
     return x.run();

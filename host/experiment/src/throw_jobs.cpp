@@ -1,5 +1,5 @@
-// `lancio throw envelope` and `lancio throw calibrate` (experiment.hpp): the throwing envelope measured on the
-// stack, and the landing calibration learned from practice throws.
+// `lancio throw envelope` and `lancio throw calibrate` (experiment.hpp): the throwing envelope measured on
+// the stack, and the landing calibration learned from practice throws.
 #include <fmt/format.h>
 #include <fmt/ostream.h>
 
@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <numbers>
 #include <nlohmann/json.hpp>
+#include <numbers>
 #include <ostream>
 #include <sstream>
 
@@ -30,7 +30,7 @@ using json = nlohmann::json;
 using detail::StackError;
 using detail::UsageError;
 
-constexpr int kExitOk = 0, kExitRefused = 1, kExitUsage = 2, kExitConnect = 3, kExitInterrupted = 130;
+using host::ExitCode;
 
 // splitmix64: the practice targets depend on the seed only.
 std::uint64_t mix(std::uint64_t x) {
@@ -77,15 +77,18 @@ planner::Limits limits_of(const ThrowJobArgs& a) {
   return a.config.empty() ? planner::Limits{} : planner::limits_from_config(a.config);
 }
 
-// ---- the envelope --------------------------------------------------------------------------------------------
+// ---- the envelope
+// --------------------------------------------------------------------------------------------
 class EnvelopeJob {
  public:
-  EnvelopeJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out, std::ostream& err)
+  EnvelopeJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out,
+              std::ostream& err)
       : a_(a), endpoint_(endpoint), json_(as_json), out_(out), err_(err) {}
 
-  int run() {
+  ExitCode run() {
     if (a_.out.empty()) throw UsageError("--out: the envelope's directory");
-    if (a_.throws < 3 || a_.throws > 10000) throw UsageError(fmt::format("--throws: {} is outside 3..10000", a_.throws));
+    if (a_.throws < 3 || a_.throws > 10000)
+      throw UsageError(fmt::format("--throws: {} is outside 3..10000", a_.throws));
     limits_ = limits_of(a_);
     file_.setup_palm = limits_.setup_palm;
     file_.envelope.plane_y = 0.0;
@@ -100,7 +103,7 @@ class EnvelopeJob {
     fam.release_share = 1.0;  // every throw of the sweep lets the ball go
     fam.release_delay_mean_s = limits_.release_delay.mean_s;
     const std::vector<throwing::Primitive> sweep = choose_sweep(fam);
-    int rc = kExitOk;
+    ExitCode rc = ExitCode::ok;
     if (static_cast<int>(file_.throws.size()) < a_.throws) {
       detail::SigintScope sigint;
       detail::Stack stack(stack_options(a_, endpoint_, err_, (fs::path(a_.out) / "logs").string()));
@@ -111,7 +114,7 @@ class EnvelopeJob {
       const std::size_t before = file_.throws.size();
       for (int i = static_cast<int>(file_.throws.size()); i < a_.throws; ++i) {
         if (detail::interrupted()) {
-          rc = kExitInterrupted;
+          rc = ExitCode::interrupted;
           break;
         }
         throwing::EnvelopeThrow et =
@@ -122,9 +125,10 @@ class EnvelopeJob {
                            static_cast<double>(file_.throws.size() - before);
         const auto& t = file_.throws.back();
         say(fmt::format("throw {}/{}: {}; ETA {:.0f} s", i + 1, a_.throws,
-                        t.landed ? fmt::format("landed at X {:.3f}, Z {:.3f} m ({:.3f} m ahead of the setup palm)",
-                                               t.landing[0], t.landing[2], t.landing[2] - limits_.setup_palm[2])
-                                 : "no landing: " + last_problem_,
+                        t.landed
+                            ? fmt::format("landed at X {:.3f}, Z {:.3f} m ({:.3f} m ahead of the setup palm)",
+                                          t.landing[0], t.landing[2], t.landing[2] - limits_.setup_palm[2])
+                            : "no landing: " + last_problem_,
                         per * (a_.throws - i - 1)));
       }
       stack.stop();
@@ -140,12 +144,14 @@ class EnvelopeJob {
 
   // The throws of the sweep. Without a model: the first --throws random primitives of the family. With one:
   // --candidates of them predicted through it, those whose palm stays inside the zone (with a margin: a throw
-  // that leaves it is a fault, not a landing) kept, and --throws of those chosen by farthest-point sampling of
-  // their predicted landings, starting from the farthest ahead, so the sweep spreads over the floor and reaches
-  // its edges instead of piling up where random throws land most often.
+  // that leaves it is a fault, not a landing) kept, and --throws of those chosen by farthest-point sampling
+  // of their predicted landings, starting from the farthest ahead, so the sweep spreads over the floor and
+  // reaches its edges instead of piling up where random throws land most often.
   std::vector<throwing::Primitive> choose_sweep(const throwing::PrimitiveFamily& fam) {
     std::vector<throwing::Primitive> out;
-    auto candidate = [&](int i) { return throwing::random_primitive(fam, a_.seed * 1000003ull + static_cast<std::uint64_t>(i)); };
+    auto candidate = [&](int i) {
+      return throwing::random_primitive(fam, a_.seed * 1000003ull + static_cast<std::uint64_t>(i));
+    };
     if (a_.model.empty()) {
       for (int i = 0; i < a_.throws; ++i) out.push_back(candidate(i));
       return out;
@@ -177,8 +183,10 @@ class EnvelopeJob {
       if (!l.reaches) continue;
       kept.push_back({std::move(p), {l.point[0], l.point[2]}});
     }
-    say(fmt::format("{} of {} random primitives stay inside the zone through the model", kept.size(), a_.candidates));
-    if (kept.empty()) throw InputError("no candidate throw stays inside the zone through the model: more --candidates?");
+    say(fmt::format("{} of {} random primitives stay inside the zone through the model", kept.size(),
+                    a_.candidates));
+    if (kept.empty())
+      throw InputError("no candidate throw stays inside the zone through the model: more --candidates?");
     std::vector<double> nearest(kept.size(), std::numeric_limits<double>::infinity());
     std::size_t next = 0;
     for (std::size_t i = 1; i < kept.size(); ++i)
@@ -195,8 +203,8 @@ class EnvelopeJob {
       next = far;
     }
     // The edge: a throw planned through the model at a target far beyond reach in each of --directions
-    // directions around the setup palm (the planner gets as close as the speeds, the zone and the joint limits
-    // let it: the farthest landing that way).
+    // directions around the setup palm (the planner gets as close as the speeds, the zone and the joint
+    // limits let it: the farthest landing that way).
     std::vector<throwing::Primitive> directed;
     for (int d = 0; d < a_.directions; ++d) {
       const double angle = 2 * std::numbers::pi * d / a_.directions;
@@ -204,13 +212,15 @@ class EnvelopeJob {
                      limits_.setup_palm[2] + a_.reach_m * std::cos(angle)};
       planner::ThrowGuessOptions g;
       g.seed = a_.seed + static_cast<std::uint64_t>(d);
-      planner::PrimitiveThrowOptions o = planner::primitive_throw_options(*fm, far, limits_, nullptr, nullptr, g);
+      planner::PrimitiveThrowOptions o =
+          planner::primitive_throw_options(*fm, far, limits_, nullptr, nullptr, g);
       o.force = true;
       o.max_seconds = 20;
       const planner::PrimitiveThrowResult r = planner::plan_throw_primitive(*fm, o);
-      say(fmt::format("direction {}/{} ({:.0f} deg from ahead): the model lands it at X {:.3f}, Z {:.3f} m ({:.1f} s)", d + 1,
-                      a_.directions, angle * 180 / std::numbers::pi, r.predicted_landing[0], r.predicted_landing[2],
-                      r.solve.seconds));
+      say(fmt::format(
+          "direction {}/{} ({:.0f} deg from ahead): the model lands it at X {:.3f}, Z {:.3f} m ({:.1f} s)",
+          d + 1, a_.directions, angle * 180 / std::numbers::pi, r.predicted_landing[0],
+          r.predicted_landing[2], r.solve.seconds));
       directed.push_back(r.primitive);
     }
     out.insert(out.begin(), directed.begin(), directed.end());
@@ -220,8 +230,7 @@ class EnvelopeJob {
 
   void load() {
     if (!fs::exists(path())) return;
-    if (!a_.resume)
-      throw UsageError(path() + " exists: --resume continues its sweep, or give another --out");
+    if (!a_.resume) throw UsageError(path() + " exists: --resume continues its sweep, or give another --out");
     try {
       file_ = throwing::read_envelope(path());
     } catch (const std::invalid_argument& e) {
@@ -241,7 +250,8 @@ class EnvelopeJob {
       }
     }
     if (file_.setup_palm != limits_.setup_palm)
-      throw UsageError(fmt::format("--resume: {} was measured from another setup palm; give another --out", path()));
+      throw UsageError(
+          fmt::format("--resume: {} was measured from another setup palm; give another --out", path()));
   }
 
   void hull() {
@@ -275,9 +285,10 @@ class EnvelopeJob {
     last_problem_.clear();
     et.primitive = prim;
     if (o.executed.outcome != "done") {
-      last_problem_ = fmt::format("{}{}{}", o.executed.outcome,
-                                  o.executed.fault.empty() ? "" : " (" + o.executed.fault + ": " + o.executed.fault_reason + ")",
-                                  o.executed.message.empty() ? "" : ": " + o.executed.message);
+      last_problem_ = fmt::format(
+          "{}{}{}", o.executed.outcome,
+          o.executed.fault.empty() ? "" : " (" + o.executed.fault + ": " + o.executed.fault_reason + ")",
+          o.executed.message.empty() ? "" : ": " + o.executed.message);
       return et;
     }
     const RunLog log = RunLog::read(log_path);
@@ -287,14 +298,16 @@ class EnvelopeJob {
       return et;
     }
     const auto ticks = detail::complete_ticks(o.step_ticks);
-    if (m.hand_open_tick && !ticks.empty()) et.primitive.hand_open_step = static_cast<int>(*m.hand_open_tick - ticks.front());
+    if (m.hand_open_tick && !ticks.empty())
+      et.primitive.hand_open_step = static_cast<int>(*m.hand_open_tick - ticks.front());
     et.landing = *m.landing;
     et.target = *m.landing;
     et.landed = true;
     // The check by ballistics: the parabola from the measured release state against the BALL landing.
     if (m.palm_release_point && m.ball_release_velocity) {
       const auto b = throwing::land(*m.palm_release_point, *m.ball_release_velocity, file_.envelope.plane_y);
-      ballistic_check_m_ = std::max(ballistic_check_m_, std::hypot(b.point[0] - et.landing[0], b.point[2] - et.landing[2]));
+      ballistic_check_m_ =
+          std::max(ballistic_check_m_, std::hypot(b.point[0] - et.landing[0], b.point[2] - et.landing[2]));
       ++ballistic_checked_;
     }
     return et;
@@ -318,8 +331,10 @@ class EnvelopeJob {
       }
     for (const auto& t : marked_targets()) {
       const bool in = file_.envelope.boundary.size() >= 3 && file_.envelope.contains({t.xyz[0], t.xyz[2]});
-      v.marks.push_back({"default target " + t.name + (in ? "" : " (outside)"), in ? "#000000" : "#d62728",
-                         {t.xyz[2], t.xyz[0]}, 'x'});
+      v.marks.push_back({"default target " + t.name + (in ? "" : " (outside)"),
+                         in ? "#000000" : "#d62728",
+                         {t.xyz[2], t.xyz[0]},
+                         'x'});
     }
     const std::string svg = render_views(
         fmt::format("throwing envelope: {} of {} throws landed", landed(), file_.throws.size()), {v});
@@ -327,7 +342,8 @@ class EnvelopeJob {
   }
 
   int landed() const {
-    return static_cast<int>(std::count_if(file_.throws.begin(), file_.throws.end(), [](const auto& t) { return t.landed; }));
+    return static_cast<int>(
+        std::count_if(file_.throws.begin(), file_.throws.end(), [](const auto& t) { return t.landed; }));
   }
 
   void report() {
@@ -338,7 +354,8 @@ class EnvelopeJob {
     j["landed"] = landed();
     double zmin = 1e9, zmax = -1e9, xmin = 1e9, xmax = -1e9;
     for (const auto& p : file_.envelope.boundary)
-      zmin = std::min(zmin, p[1]), zmax = std::max(zmax, p[1]), xmin = std::min(xmin, p[0]), xmax = std::max(xmax, p[0]);
+      zmin = std::min(zmin, p[1]), zmax = std::max(zmax, p[1]), xmin = std::min(xmin, p[0]),
+      xmax = std::max(xmax, p[0]);
     double area = 0;
     const auto& b = file_.envelope.boundary;
     for (std::size_t i = 0; i < b.size(); ++i) {
@@ -357,30 +374,38 @@ class EnvelopeJob {
     for (const auto& t : marked_targets()) {
       const bool have = b.size() >= 3;
       const double d = have ? file_.envelope.signed_distance({t.xyz[0], t.xyz[2]}) : 0.0;
-      j["targets"].push_back({{"target", t.name}, {"xyz", t.xyz}, {"inside", have && d >= 0},
+      j["targets"].push_back({{"target", t.name},
+                              {"xyz", t.xyz},
+                              {"inside", have && d >= 0},
                               {"distance_to_edge_m", have ? json(d) : json(nullptr)}});
     }
     if (json_) {
       out_ << j.dump(2) << "\n";
       return;
     }
-    out_ << fmt::format("throw envelope: {} of {} throws landed; {} ({}), {}\n", landed(), file_.throws.size(), path(),
-                        b.size() >= 3 ? fmt::format("{} boundary points, {:.3f} m^2", b.size(), std::abs(area) / 2)
-                                      : "fewer than 3 landings: no region",
-                        j["svg"].get<std::string>());
+    out_ << fmt::format(
+        "throw envelope: {} of {} throws landed; {} ({}), {}\n", landed(), file_.throws.size(), path(),
+        b.size() >= 3 ? fmt::format("{} boundary points, {:.3f} m^2", b.size(), std::abs(area) / 2)
+                      : "fewer than 3 landings: no region",
+        j["svg"].get<std::string>());
     if (b.size() >= 3)
-      out_ << fmt::format("  reaches {:.3f} .. {:.3f} m ahead of the setup palm (Z {:.3f} .. {:.3f} m), X {:.3f} .. {:.3f} m\n",
-                          zmin - limits_.setup_palm[2], zmax - limits_.setup_palm[2], zmin, zmax, xmin, xmax);
+      out_ << fmt::format(
+          "  reaches {:.3f} .. {:.3f} m ahead of the setup palm (Z {:.3f} .. {:.3f} m), X {:.3f} .. {:.3f} "
+          "m\n",
+          zmin - limits_.setup_palm[2], zmax - limits_.setup_palm[2], zmin, zmax, xmin, xmax);
     if (ballistic_checked_)
-      out_ << fmt::format("  ballistics from the measured release states agree with the BALL landings to {:.1f} mm (max of {})\n",
-                          ballistic_check_m_ * 1e3, ballistic_checked_);
+      out_ << fmt::format(
+          "  ballistics from the measured release states agree with the BALL landings to {:.1f} mm (max of "
+          "{})\n",
+          ballistic_check_m_ * 1e3, ballistic_checked_);
     for (const auto& t : j["targets"])
-      out_ << fmt::format("  default target {}: {}\n", t["target"].get<std::string>(),
-                          t["distance_to_edge_m"].is_null()
-                              ? "–"
-                              : fmt::format("{} ({:.0f} mm {} the edge)", t["inside"].get<bool>() ? "inside" : "OUTSIDE",
-                                            std::abs(t["distance_to_edge_m"].get<double>()) * 1e3,
-                                            t["inside"].get<bool>() ? "inside" : "beyond"));
+      out_ << fmt::format(
+          "  default target {}: {}\n", t["target"].get<std::string>(),
+          t["distance_to_edge_m"].is_null()
+              ? "–"
+              : fmt::format("{} ({:.0f} mm {} the edge)", t["inside"].get<bool>() ? "inside" : "OUTSIDE",
+                            std::abs(t["distance_to_edge_m"].get<double>()) * 1e3,
+                            t["inside"].get<bool>() ? "inside" : "beyond"));
   }
 
   void say(const std::string& line) const {
@@ -399,18 +424,22 @@ class EnvelopeJob {
   int ballistic_checked_ = 0;
 };
 
-// ---- the calibration -----------------------------------------------------------------------------------------
+// ---- the calibration
+// -----------------------------------------------------------------------------------------
 class CalibrateJob {
  public:
-  CalibrateJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out, std::ostream& err)
+  CalibrateJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out,
+               std::ostream& err)
       : a_(a), endpoint_(endpoint), json_(as_json), out_(out), err_(err) {}
 
-  int run() {
+  ExitCode run() {
     if (a_.model.empty()) throw UsageError("--model: the model to calibrate");
     if (a_.out.empty()) throw UsageError("--out: the calibration's working directory (practice rounds)");
     if (a_.out_model.empty()) throw UsageError("--out-model: the calibrated model file to write");
-    if (a_.practice < 1 || a_.practice > 1000) throw UsageError(fmt::format("--practice: {} is outside 1..1000", a_.practice));
-    if (a_.rounds < 1 || a_.rounds > 20) throw UsageError(fmt::format("--rounds: {} is outside 1..20", a_.rounds));
+    if (a_.practice < 1 || a_.practice > 1000)
+      throw UsageError(fmt::format("--practice: {} is outside 1..1000", a_.practice));
+    if (a_.rounds < 1 || a_.rounds > 20)
+      throw UsageError(fmt::format("--rounds: {} is outside 1..20", a_.rounds));
     limits_ = limits_of(a_);
     planner::ModelFile mf;
     try {
@@ -427,8 +456,9 @@ class CalibrateJob {
     } else if (mf.envelope) {
       envelope_ = *mf.envelope;
     } else {
-      throw UsageError("--envelope: the model holds no envelope; measure one with `lancio throw envelope` and give its "
-                       "envelope.json");
+      throw UsageError(
+          "--envelope: the model holds no envelope; measure one with `lancio throw envelope` and give its "
+          "envelope.json");
     }
     if (!a_.ahead.empty()) ahead_ = parse_range(a_.ahead, "--ahead");
     if (!a_.side.empty()) side_ = parse_range(a_.side, "--side");
@@ -459,13 +489,15 @@ class CalibrateJob {
       ea.can = a_.can;
       ea.resume = a_.resume;
       ea.quiet = a_.quiet;
-      say(fmt::format("round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
-                      cal ? fmt::format(" with the calibration of {} throws", cal->throws) : ", no calibration yet"));
+      say(fmt::format(
+          "round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
+          cal ? fmt::format(" with the calibration of {} throws", cal->throws) : ", no calibration yet"));
       std::ostringstream summary;
-      const int rc = run_experiment(ea, endpoint_, false, summary, err_);
-      if (rc != kExitOk) {
-        fmt::print(err_, "lancio: throw calibrate: round {} stopped ({}): {} keeps its throws; --resume continues\n", r + 1,
-                   rc, ea.out);
+      const ExitCode rc = run_experiment(ea, endpoint_, false, summary, err_);
+      if (rc != ExitCode::ok) {
+        fmt::print(
+            err_, "lancio: throw calibrate: round {} stopped ({}): {} keeps its throws; --resume continues\n",
+            r + 1, host::exit_status(rc), ea.out);
         return rc;
       }
       std::ifstream in((fs::path(ea.out) / "results.json").string());
@@ -483,33 +515,47 @@ class CalibrateJob {
         p.landing = *t.landing;
         practice.push_back(p);
       }
-      if (practice.empty()) throw InputError("no practice throw landed with a measured release: nothing to fit");
+      if (practice.empty())
+        throw InputError("no practice throw landed with a measured release: nothing to fit");
       cal = a_.bandwidth_m > 0 ? throwing::fit_local_calibration(practice, a_.bandwidth_m, a_.lambda)
                                : throwing::fit_calibration(practice, a_.lambda);
-      cal->fitted_with = fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}",
-                                     practice.size(), r + 1, a_.profile, a_.seed);
+      cal->fitted_with =
+          fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}",
+                      practice.size(), r + 1, a_.profile, a_.seed);
       std::sort(errors.begin(), errors.end());
       const double median = errors.empty() ? NAN : errors[errors.size() / 2];
-      say(fmt::format("round {}/{}: landing error median {:.0f} mm; calibration on {} throws: rms miss {:.0f} mm by the model "
-                      "alone, {:.0f} mm corrected{}",
-                      r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
-                      cal->is_local() ? " (leave-one-out, refitted around each)" : ""));
-      rounds.push_back({{"round", r + 1}, {"throws", targets.size()}, {"landed", errors.size()},
+      say(fmt::format(
+          "round {}/{}: landing error median {:.0f} mm; calibration on {} throws: rms miss {:.0f} mm by the "
+          "model "
+          "alone, {:.0f} mm corrected{}",
+          r + 1, a_.rounds, median * 1e3, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
+          cal->is_local() ? " (leave-one-out, refitted around each)" : ""));
+      rounds.push_back({{"round", r + 1},
+                        {"throws", targets.size()},
+                        {"landed", errors.size()},
                         {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
-                        {"calibration_throws", cal->throws}, {"rms_model_m", cal->rms_before_m},
-                        {"rms_corrected_m", cal->rms_after_m}, {"results", (fs::path(ea.out) / "results.json").string()}});
+                        {"calibration_throws", cal->throws},
+                        {"rms_model_m", cal->rms_before_m},
+                        {"rms_corrected_m", cal->rms_after_m},
+                        {"results", (fs::path(ea.out) / "results.json").string()}});
     }
-    planner::write_model_file(a_.out_model, *mf.model, planner::attachment_with_calibration(attachment, *cal));
+    planner::write_model_file(a_.out_model, *mf.model,
+                              planner::attachment_with_calibration(attachment, *cal));
     if (json_) {
-      out_ << json{{"model", a_.out_model}, {"rounds", rounds}, {"calibration", json::parse(throwing::to_json(*cal))}}.dump(2)
+      out_ << json{{"model", a_.out_model},
+                   {"rounds", rounds},
+                   {"calibration", json::parse(throwing::to_json(*cal))}}
+                  .dump(2)
            << "\n";
     } else {
-      out_ << fmt::format("throw calibrate: wrote {} (calibration of {} practice throws: rms miss {:.0f} mm -> {:.0f} mm "
-                          "on them; the envelope of {} landings)\n",
-                          a_.out_model, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
-                          std::count_if(envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
+      out_ << fmt::format(
+          "throw calibrate: wrote {} (calibration of {} practice throws: rms miss {:.0f} mm -> {:.0f} mm "
+          "on them; the envelope of {} landings)\n",
+          a_.out_model, cal->throws, cal->rms_before_m * 1e3, cal->rms_after_m * 1e3,
+          std::count_if(envelope_.throws.begin(), envelope_.throws.end(),
+                        [](const auto& t) { return t.landed; }));
     }
-    return kExitOk;
+    return ExitCode::ok;
   }
 
  private:
@@ -519,20 +565,28 @@ class CalibrateJob {
     double xl = 1e9, xh = -1e9, zl = 1e9, zh = -1e9;
     for (const auto& p : envelope_.envelope.boundary)
       xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
-    if (ahead_) zl = std::max(zl, limits_.setup_palm[2] + ahead_->first), zh = std::min(zh, limits_.setup_palm[2] + ahead_->second);
-    if (side_) xl = std::max(xl, limits_.setup_palm[0] + side_->first), xh = std::min(xh, limits_.setup_palm[0] + side_->second);
+    if (ahead_)
+      zl = std::max(zl, limits_.setup_palm[2] + ahead_->first),
+      zh = std::min(zh, limits_.setup_palm[2] + ahead_->second);
+    if (side_)
+      xl = std::max(xl, limits_.setup_palm[0] + side_->first),
+      xh = std::min(xh, limits_.setup_palm[0] + side_->second);
     std::uint64_t state = mix(a_.seed * 7919u + static_cast<std::uint64_t>(round) + 0x70726163ull);
     std::vector<ReachTarget> out;
     for (int tries = 0; static_cast<int>(out.size()) < a_.practice && tries < 200000; ++tries) {
-      const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y, zl + (zh - zl) * uniform(state)};
-      if (!(zh > zl) || !(xh > xl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m) continue;
+      const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y,
+                   zl + (zh - zl) * uniform(state)};
+      if (!(zh > zl) || !(xh > xl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m)
+        continue;
       auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < a_.min_distance_m; };
-      if (std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
+      if (std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
+        continue;
       if (std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
       out.push_back({fmt::format("P{}-{:02}", round + 1, out.size() + 1), p});
     }
     if (out.empty())
-      throw UsageError("no practice target fits inside the envelope (with --margin, --ahead, --side and --min-distance)");
+      throw UsageError(
+          "no practice target fits inside the envelope (with --margin, --ahead, --side and --min-distance)");
     return out;
   }
 
@@ -553,74 +607,102 @@ class CalibrateJob {
 
 void add_stack_options(CLI::App* c, ThrowJobArgs& a) {
   c->add_option("--out", a.out, "the job's directory (created)")->required();
-  c->add_option("--profile", a.profile, "lancio-sim's profile when the job starts it: ideal | icub (default ideal)")
+  c->add_option("--profile", a.profile,
+                "lancio-sim's profile when the job starts it: ideal | icub (default ideal)")
       ->check(CLI::IsMember({"ideal", "icub"}));
   c->add_option("--seed", a.seed, "seed of the throws (and lancio-sim's; default 1)");
   c->add_option("--config", a.config, "lancio-rt's TOML configuration (speeds, zone, joint limits, hand)");
-  c->add_option("--sim", a.sim_path, "lancio-sim binary (default: beside lancio, in its build tree, or on $PATH)");
-  c->add_option("--rt", a.rt_path, "lancio-rt binary (default: beside lancio, in its build tree, or on $PATH)");
-  c->add_option("--can", a.can, "CAN interface (default $LANCIO_CAN, else vcan0)")->envname("LANCIO_CAN")->default_val("vcan0");
+  c->add_option("--sim", a.sim_path,
+                "lancio-sim binary (default: beside lancio, in its build tree, or on $PATH)");
+  c->add_option("--rt", a.rt_path,
+                "lancio-rt binary (default: beside lancio, in its build tree, or on $PATH)");
+  c->add_option("--can", a.can, "CAN interface (default $LANCIO_CAN, else vcan0)")
+      ->envname("LANCIO_CAN")
+      ->default_val("vcan0");
   c->add_flag("--resume", a.resume, "continue the job in --out");
   c->add_flag("--quiet", a.quiet, "no progress on stderr");
 }
 
-int exit_code_of(const std::exception& e) {
-  if (dynamic_cast<const UsageError*>(&e) || dynamic_cast<const std::invalid_argument*>(&e)) return kExitUsage;
+ExitCode exit_code_of(const std::exception& e) {
+  if (dynamic_cast<const UsageError*>(&e) || dynamic_cast<const std::invalid_argument*>(&e))
+    return ExitCode::usage;
   if (dynamic_cast<const StackError*>(&e) || dynamic_cast<const host::ConnectError*>(&e) ||
       dynamic_cast<const host::ProtocolError*>(&e))
-    return kExitConnect;
-  if (dynamic_cast<const detail::Interrupted*>(&e)) return kExitInterrupted;
-  return kExitRefused;
+    return ExitCode::cannot_connect;
+  if (dynamic_cast<const detail::Interrupted*>(&e)) return ExitCode::interrupted;
+  return ExitCode::refused;
 }
 
 }  // namespace
 
-CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& a) {
-  auto* t = app.add_subcommand("throw", "the throwing envelope and the landing calibration, measured on lancio-rt");
-  t->require_subcommand(1);
-  a.envelope_cmd = t->add_subcommand(
-      "envelope", "sweep random throw primitives on the stack, record their landings: envelope.json, envelope.svg");
+CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
+  auto* t = commands.group(commands.root(), "throw",
+                           "the throwing envelope and the landing calibration, measured on lancio-rt");
+  const host::Commands::Run run = [&a](const host::Context& c) {
+    return run_throw_job(a, c.endpoint(), c.json, c.out, c.err);
+  };
+  a.envelope_cmd = commands.add(
+      *t, "envelope",
+      "sweep random throw primitives on the stack, record their landings: envelope.json, envelope.svg", run);
   add_stack_options(a.envelope_cmd, a);
   a.envelope_cmd->add_option("--throws", a.throws, "throws in the sweep (default 48)");
-  a.envelope_cmd->add_option("--model", a.model,
-                             "screen the sweep through this model (LNCM): keep throws it predicts inside the zone, "
-                             "spread them over their predicted landings (default: plain random primitives)");
-  a.envelope_cmd->add_option("--candidates", a.candidates, "random primitives screened with --model (default 1500)");
-  a.envelope_cmd->add_option("--directions", a.directions,
-                             "--model: of the throws, this many planned towards the edge, one per direction (default 12)")
+  a.envelope_cmd->add_option(
+      "--model", a.model,
+      "screen the sweep through this model (LNCM): keep throws it predicts inside the zone, "
+      "spread them over their predicted landings (default: plain random primitives)");
+  a.envelope_cmd->add_option("--candidates", a.candidates,
+                             "random primitives screened with --model (default 1500)");
+  a.envelope_cmd
+      ->add_option(
+          "--directions", a.directions,
+          "--model: of the throws, this many planned towards the edge, one per direction (default 12)")
       ->check(CLI::NonNegativeNumber);
-  a.envelope_cmd->add_option("--reach", a.reach_m, "--model: the directed throws aim this far from the setup palm, m (default 1.5)")
+  a.envelope_cmd
+      ->add_option("--reach", a.reach_m,
+                   "--model: the directed throws aim this far from the setup palm, m (default 1.5)")
       ->check(CLI::PositiveNumber);
-  a.envelope_cmd->add_option("--margin", a.margin_m, "--model: the predicted palm this far inside the zone, m (default 0.03)")
+  a.envelope_cmd
+      ->add_option("--margin", a.margin_m,
+                   "--model: the predicted palm this far inside the zone, m (default 0.03)")
       ->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd = t->add_subcommand(
-      "calibrate", "practice throws inside the envelope, fit the landing calibration, write the calibrated model");
+  a.calibrate_cmd = commands.add(
+      *t, "calibrate",
+      "practice throws inside the envelope, fit the landing calibration, write the calibrated model", run);
   add_stack_options(a.calibrate_cmd, a);
   a.calibrate_cmd->add_option("--model", a.model, "the model to calibrate (LNCM)")->required();
   a.calibrate_cmd->add_option("--out-model", a.out_model, "the calibrated model to write (LNCM)")->required();
   a.calibrate_cmd->add_option("--envelope", a.envelope, "envelope.json (default: the one the model holds)");
   a.calibrate_cmd->add_option("--practice", a.practice, "practice throws per round (default 12)");
   a.calibrate_cmd->add_option("--rounds", a.rounds, "rounds (default 2; each refits on every throw so far)");
-  a.calibrate_cmd->add_option("--avoid", a.avoid_file,
-                              "CSV name,x,y,z of targets the practice must not use (the default throw targets always)");
-  a.calibrate_cmd->add_option("--min-distance", a.min_distance_m,
-                              "practice targets at least this far from those and from each other, m (default 0.05)")
+  a.calibrate_cmd->add_option(
+      "--avoid", a.avoid_file,
+      "CSV name,x,y,z of targets the practice must not use (the default throw targets always)");
+  a.calibrate_cmd
+      ->add_option("--min-distance", a.min_distance_m,
+                   "practice targets at least this far from those and from each other, m (default 0.05)")
       ->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--margin", a.margin_m, "practice targets this far inside the envelope's edge, m (default 0.03)")
+  a.calibrate_cmd
+      ->add_option("--margin", a.margin_m,
+                   "practice targets this far inside the envelope's edge, m (default 0.03)")
       ->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--ahead", a.ahead,
-                              "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
-  a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--bandwidth", a.bandwidth_m,
-                              "refit the calibration around each target, practice throws weighted by their landing's "
-                              "distance to it with this scale, m (default 0.15; 0: one fit for the whole floor)")
+  a.calibrate_cmd->add_option(
+      "--ahead", a.ahead,
+      "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
+  a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")
       ->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--side", a.side,
-                              "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");
+  a.calibrate_cmd
+      ->add_option("--bandwidth", a.bandwidth_m,
+                   "refit the calibration around each target, practice throws weighted by their landing's "
+                   "distance to it with this scale, m (default 0.15; 0: one fit for the whole floor)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd->add_option(
+      "--side", a.side,
+      "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");
   return t;
 }
 
-int run_throw_job(ThrowJobArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out, std::ostream& err) {
+ExitCode run_throw_job(ThrowJobArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                       std::ostream& err) {
   try {
     if (a.envelope_cmd && a.envelope_cmd->parsed()) return EnvelopeJob(a, endpoint, json, out, err).run();
     return CalibrateJob(a, endpoint, json, out, err).run();

@@ -12,8 +12,8 @@
 
 namespace lancio::narx {
 
-int cli_train(const std::string& data, const std::string& out_path, const TrainOptions& options, bool json,
-              std::ostream& out, std::ostream& err, const std::string& init_model) {
+host::ExitCode cli_train(const std::string& data, const std::string& out_path, const TrainOptions& options,
+                         bool json, std::ostream& out, std::ostream& err, const std::string& init_model) {
   try {
     dataset::DatasetReader reader(data);
     err << reader.report().warning;
@@ -29,7 +29,8 @@ int cli_train(const std::string& data, const std::string& out_path, const TrainO
       model::ModelError e;
       if (!model::parse(b, *m, e))
         throw std::runtime_error(fmt::format("{}: bad model: {} {}", init_model, e.field, e.reason));
-      if (m->kind != model::Kind::narx) throw std::runtime_error(fmt::format("{}: not a NARX model", init_model));
+      if (m->kind != model::Kind::narx)
+        throw std::runtime_error(fmt::format("{}: not a NARX model", init_model));
       if (m->dt_us != reader.info().dt_us)
         throw std::runtime_error(fmt::format("{}: model step {} us differs from the data's {} us", init_model,
                                              m->dt_us, reader.info().dt_us));
@@ -65,7 +66,8 @@ int cli_train(const std::string& data, const std::string& out_path, const TrainO
       j["trials"] = reader.trials().size();
       j["open_epochs"] = rep.open_epochs;
       j["open_train_mse"] = rep.open_train_mse;
-      j["open_val_mse"] = std::isnan(rep.open_val_mse) ? nlohmann::json(nullptr) : nlohmann::json(rep.open_val_mse);
+      j["open_val_mse"] =
+          std::isnan(rep.open_val_mse) ? nlohmann::json(nullptr) : nlohmann::json(rep.open_val_mse);
       j["open_stop"] = rep.stop_reason_open;
       j["closed_epochs"] = rep.closed_epochs;
       j["closed_train_mse"] = rep.closed_train_mse;
@@ -79,15 +81,16 @@ int cli_train(const std::string& data, const std::string& out_path, const TrainO
           "{}: NARX hidden {} ny {} nu {}{} ({} weights), fingerprint {:016x}\n"
           "open loop: {} epochs ({}), train mse {:.4g}, val mse {:.4g} (normalised)\n"
           "closed loop: {} epochs ({}), train mse {:.4g}, val mse {:.4g}; {:.1f} s\n",
-          out_path, o.hidden, o.ny, o.nu, o.command_integral ? " + command integral" : "", net.parameter_count(), fp,
-          rep.open_epochs, rep.stop_reason_open, rep.open_train_mse, rep.open_val_mse, rep.closed_epochs,
+          out_path, o.hidden, o.ny, o.nu, o.command_integral ? " + command integral" : "",
+          net.parameter_count(), fp, rep.open_epochs, rep.stop_reason_open, rep.open_train_mse,
+          rep.open_val_mse, rep.closed_epochs,
           rep.stop_reason_closed.empty() ? "skipped" : rep.stop_reason_closed, rep.closed_train_mse,
           rep.closed_val_mse, rep.seconds);
     }
-    return 0;
+    return host::ExitCode::ok;
   } catch (const std::exception& e) {
     err << "error: " << e.what() << '\n';
-    return 1;
+    return host::ExitCode::refused;
   }
 }
 

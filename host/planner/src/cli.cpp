@@ -1,11 +1,11 @@
 // `lancio plan reach|throw|bench`: load the model, plan, write PLAN + PLAN.json, print the summary.
-#include <algorithm>
-#include <cmath>
 #include <fmt/format.h>
 #include <fmt/ostream.h>
+#include <algorithm>
+#include <cmath>
 #include <nlohmann/json.hpp>
-#include <ostream>
 #include <optional>
+#include <ostream>
 #include <sstream>
 
 #include "lancio/common/quote.hpp"
@@ -16,7 +16,7 @@ namespace lancio::planner {
 namespace {
 
 using json = nlohmann::json;
-constexpr int kExitOk = 0, kExitRefused = 1, kExitUsage = 2;
+using host::ExitCode;
 
 struct Usage : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -72,8 +72,9 @@ void apply_tuning(const CliArgs& a, CommonOptions& o) {
 void common_from(const CliArgs& a, CommonOptions& o, int default_steps) {
   if (!a.config_path.empty()) o.limits = limits_from_config(a.config_path);
   if (a.steps > 0 && a.horizon_s > 0) throw Usage("give --steps or --horizon, not both");
-  o.steps = a.steps > 0 ? a.steps
-                        : (a.horizon_s > 0 ? static_cast<int>(std::lround(a.horizon_s / kDt)) : default_steps);
+  o.steps = a.steps > 0
+                ? a.steps
+                : (a.horizon_s > 0 ? static_cast<int>(std::lround(a.horizon_s / kDt)) : default_steps);
   o.algorithm = parse_algorithm(a.algorithm);
   apply_tuning(a, o);
 }
@@ -111,10 +112,14 @@ struct BenchRow {
     variables = s.variables;
     reached += error_m <= kSuccessToleranceM;
   }
-  double max_seconds() const { return seconds.empty() ? 0 : *std::max_element(seconds.begin(), seconds.end()); }
+  double max_seconds() const {
+    return seconds.empty() ? 0 : *std::max_element(seconds.begin(), seconds.end());
+  }
 };
 
-std::string knots_text(int k) { return k == 0 ? std::string("per step") : std::to_string(k); }
+std::string knots_text(int k) {
+  return k == 0 ? std::string("per step") : std::to_string(k);
+}
 
 void write_outputs(const std::string& out_path, const plan::Plan& p, const std::string& summary) {
   if (out_path.empty()) throw Usage("--out is required");
@@ -124,21 +129,21 @@ void write_outputs(const std::string& out_path, const plan::Plan& p, const std::
 }
 
 template <typename F>
-int guarded(std::ostream& err, F&& f) {
+ExitCode guarded(std::ostream& err, F&& f) {
   try {
     return f();
   } catch (const Usage& e) {
     err << "lancio: " << e.what() << "\n";
-    return kExitUsage;
+    return ExitCode::usage;
   } catch (const PlanRefused& e) {
     err << "lancio: refused: " << e.what() << "\n";
-    return kExitRefused;
+    return ExitCode::refused;
   } catch (const std::invalid_argument& e) {
     err << "lancio: " << e.what() << "\n";
-    return kExitRefused;
+    return ExitCode::refused;
   } catch (const std::runtime_error& e) {
     err << "lancio: " << e.what() << "\n";
-    return kExitRefused;
+    return ExitCode::refused;
   }
 }
 
@@ -148,7 +153,7 @@ void print_warnings(const Solve& s, std::ostream& err) {
 
 }  // namespace
 
-int cli_plan_reach(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
+host::ExitCode cli_plan_reach(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);
     ReachOptions o;
@@ -167,19 +172,21 @@ int cli_plan_reach(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
     } else {
       const auto K = r.predicted.rows();
       fmt::print(out,
-                 "{}: reach ({:.4f}, {:.4f}, {:.4f}) in {} steps ({:.2f} s): predicted final ({:.4f}, {:.4f}, {:.4f}), "
+                 "{}: reach ({:.4f}, {:.4f}, {:.4f}) in {} steps ({:.2f} s): predicted final ({:.4f}, "
+                 "{:.4f}, {:.4f}), "
                  "error {:.2f} mm; {} {} variables, {} evaluations, {:.2f} s ({})\n",
-                 a.out_path, r.target[0], r.target[1], r.target[2], K, static_cast<double>(K) * kDt, r.predicted(K - 1, 0),
-                 r.predicted(K - 1, 1), r.predicted(K - 1, 2), r.predicted_error_m * 1e3, r.solve.algorithm,
-                 r.solve.variables, r.solve.evaluations, r.solve.seconds, r.solve.nlopt_result);
+                 a.out_path, r.target[0], r.target[1], r.target[2], K, static_cast<double>(K) * kDt,
+                 r.predicted(K - 1, 0), r.predicted(K - 1, 1), r.predicted(K - 1, 2),
+                 r.predicted_error_m * 1e3, r.solve.algorithm, r.solve.variables, r.solve.evaluations,
+                 r.solve.seconds, r.solve.nlopt_result);
     }
-    return kExitOk;
+    return ExitCode::ok;
   });
 }
 
 namespace {
 // The knot planner (the thesis's formulation): `lancio plan throw --planner knots`.
-int cli_plan_throw_knots(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
+host::ExitCode cli_plan_throw_knots(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);
     ThrowOptions o;
@@ -199,26 +206,29 @@ int cli_plan_throw_knots(const CliArgs& a, bool json_out, std::ostream& out, std
     if (json_out) {
       out << summary << "\n";
     } else {
-      fmt::print(out,
-                 "{}: throw to ({:.3f}, {:.3f}, {:.3f}): release step {} (hand open at step {}, ball expected to "
-                 "leave at step {}) from ({:.3f}, {:.3f}, {:.3f}) at ({:.2f}, {:.2f}, {:.2f}) m/s; predicted landing "
-                 "({:.3f}, {:.3f}, {:.3f}), miss {:.1f} mm; {:.2f} s ({})\n",
-                 a.out_path, r.target[0], r.target[1], r.target[2], r.release_step,
-                 r.release_step - static_cast<int>(std::lround(r.hand_open_lead_s / kDt)), r.leave_step,
-                 r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0],
-                 r.release_velocity[1], r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1],
-                 r.predicted_landing[2], r.predicted_miss_m * 1e3, r.solve.seconds, r.solve.nlopt_result);
+      fmt::print(
+          out,
+          "{}: throw to ({:.3f}, {:.3f}, {:.3f}): release step {} (hand open at step {}, ball expected to "
+          "leave at step {}) from ({:.3f}, {:.3f}, {:.3f}) at ({:.2f}, {:.2f}, {:.2f}) m/s; predicted "
+          "landing "
+          "({:.3f}, {:.3f}, {:.3f}), miss {:.1f} mm; {:.2f} s ({})\n",
+          a.out_path, r.target[0], r.target[1], r.target[2], r.release_step,
+          r.release_step - static_cast<int>(std::lround(r.hand_open_lead_s / kDt)), r.leave_step,
+          r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0],
+          r.release_velocity[1], r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1],
+          r.predicted_landing[2], r.predicted_miss_m * 1e3, r.solve.seconds, r.solve.nlopt_result);
     }
-    return kExitOk;
+    return ExitCode::ok;
   });
 }
 
 }  // namespace
 
-int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
+host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostream& err) {
   if (a.planner == "knots") return cli_plan_throw_knots(a, json_out, out, err);
   return guarded(err, [&] {
-    if (a.planner != "primitive") throw Usage("--planner: primitive or knots, not " + quote_user_text(a.planner));
+    if (a.planner != "primitive")
+      throw Usage("--planner: primitive or knots, not " + quote_user_text(a.planner));
     if (a.model_path.empty()) throw Usage("--model is required");
     if (a.target.empty()) throw Usage("--target is required");
     const ModelFile mf = read_model_file(a.model_path);
@@ -256,7 +266,9 @@ int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
     if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
     o.hand_open_lead_s = a.lead_s;
     o.force = a.force;
-    if (!a.quiet) err << fmt::format("plan throw: starting from {}{}\n", source, cal ? "; with the model's calibration" : "");
+    if (!a.quiet)
+      err << fmt::format("plan throw: starting from {}{}\n", source,
+                         cal ? "; with the model's calibration" : "");
     const PrimitiveThrowResult r = plan_throw_primitive(*fm, o);
     const std::string summary = to_json(r);
     write_outputs(a.out_path, *to_plan(r, fm->fingerprint()), summary);
@@ -264,27 +276,29 @@ int cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out, std::ostr
     if (json_out) {
       out << summary << "\n";
     } else {
-      fmt::print(out,
-                 "{}: throw to ({:.3f}, {:.3f}, {:.3f}): hand open at step {}, release step {}; ball from ({:.3f}, "
-                 "{:.3f}, {:.3f}) at ({:.2f}, {:.2f}, {:.2f}) m/s (mean delay); predicted landing ({:.3f}, {:.3f}, "
-                 "{:.3f}); expected miss over the release delay {:.1f} mm (spread {:.1f} mm){}; {:.2f} s\n",
-                 a.out_path, r.target[0], r.target[1], r.target[2], r.primitive.hand_open_step, r.release_step,
-                 r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0], r.release_velocity[1],
-                 r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1], r.predicted_landing[2],
-                 r.expected_miss_m * 1e3, r.landing_spread_m * 1e3, r.calibrated ? ", calibrated" : "",
-                 r.solve.seconds);
+      fmt::print(
+          out,
+          "{}: throw to ({:.3f}, {:.3f}, {:.3f}): hand open at step {}, release step {}; ball from ({:.3f}, "
+          "{:.3f}, {:.3f}) at ({:.2f}, {:.2f}, {:.2f}) m/s (mean delay); predicted landing ({:.3f}, {:.3f}, "
+          "{:.3f}); expected miss over the release delay {:.1f} mm (spread {:.1f} mm){}; {:.2f} s\n",
+          a.out_path, r.target[0], r.target[1], r.target[2], r.primitive.hand_open_step, r.release_step,
+          r.release_point[0], r.release_point[1], r.release_point[2], r.release_velocity[0],
+          r.release_velocity[1], r.release_velocity[2], r.predicted_landing[0], r.predicted_landing[1],
+          r.predicted_landing[2], r.expected_miss_m * 1e3, r.landing_spread_m * 1e3,
+          r.calibrated ? ", calibrated" : "", r.solve.seconds);
     }
-    return kExitOk;
+    return ExitCode::ok;
   });
 }
 
-int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
-                   const std::vector<NamedPoint>& throw_targets, const std::string& knots_list, bool json_out,
-                   std::ostream& out, std::ostream& err) {
+host::ExitCode cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
+                              const std::vector<NamedPoint>& throw_targets, const std::string& knots_list,
+                              bool json_out, std::ostream& out, std::ostream& err) {
   return guarded(err, [&] {
     const auto m = load(a.model_path);
     const std::vector<int> knots = parse_knots_list(knots_list);
-    const std::vector<int> horizons = a.steps > 0 ? std::vector<int>{a.steps} : std::vector<int>{50, 100, 200};
+    const std::vector<int> horizons =
+        a.steps > 0 ? std::vector<int>{a.steps} : std::vector<int>{50, 100, 200};
     const std::vector<std::string> algorithms = {"slsqp", "ccsaq", "mma", "lbfgs"};
     Limits limits;
     if (!a.config_path.empty()) limits = limits_from_config(a.config_path);
@@ -301,8 +315,10 @@ int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_target
 
     json rows = json::array();
     if (!json_out)
-      fmt::print(out, "| steps | algorithm | knots | variables | median s | max s | median evals | reached (pred. <= 9 mm) | median pred. error mm |\n"
-                      "|---|---|---|---|---|---|---|---|---|\n");
+      fmt::print(out,
+                 "| steps | algorithm | knots | variables | median s | max s | median evals | reached (pred. "
+                 "<= 9 mm) | median pred. error mm |\n"
+                 "|---|---|---|---|---|---|---|---|---|\n");
     for (int steps : horizons)
       for (int kn : knots)
         for (const auto& alg : algorithms) {
@@ -314,14 +330,20 @@ int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_target
             const auto r = plan_reach(*fm, o);
             row.add(r.solve, r.predicted_error_m);
             if (!a.quiet)
-              err << fmt::format("bench: {} steps, {} knots, {}, target {}: {:.3f} s, {} evaluations, {:.2f} mm\n",
-                                 steps, kn, alg, t.name, r.solve.seconds, r.solve.evaluations,
-                                 r.predicted_error_m * 1e3);
+              err << fmt::format(
+                  "bench: {} steps, {} knots, {}, target {}: {:.3f} s, {} evaluations, {:.2f} mm\n", steps,
+                  kn, alg, t.name, r.solve.seconds, r.solve.evaluations, r.predicted_error_m * 1e3);
           }
-          rows.push_back({{"steps", steps}, {"algorithm", alg}, {"knots", kn}, {"variables", row.variables},
-                          {"median_s", median(row.seconds)}, {"max_s", row.max_seconds()},
-                          {"median_evaluations", median(row.evaluations)}, {"reached", row.reached},
-                          {"targets", reach_targets.size()}, {"median_predicted_error_mm", median(row.error_mm)}});
+          rows.push_back({{"steps", steps},
+                          {"algorithm", alg},
+                          {"knots", kn},
+                          {"variables", row.variables},
+                          {"median_s", median(row.seconds)},
+                          {"max_s", row.max_seconds()},
+                          {"median_evaluations", median(row.evaluations)},
+                          {"reached", row.reached},
+                          {"targets", reach_targets.size()},
+                          {"median_predicted_error_mm", median(row.error_mm)}});
           if (!json_out)
             fmt::print(out, "| {} | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {}/{} | {:.2f} |\n", steps, alg,
                        knots_text(kn), row.variables, median(row.seconds), row.max_seconds(),
@@ -329,11 +351,14 @@ int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_target
           out.flush();
         }
 
-    // Throw plan time at 100 steps (the throw experiment's default horizon), each algorithm and parametrisation.
+    // Throw plan time at 100 steps (the throw experiment's default horizon), each algorithm and
+    // parametrisation.
     json throw_rows = json::array();
     if (!json_out && !throw_targets.empty())
-      fmt::print(out, "\n| throw | algorithm | knots | variables | median s | max s | median evals | median predicted miss mm |\n"
-                      "|---|---|---|---|---|---|---|---|\n");
+      fmt::print(out,
+                 "\n| throw | algorithm | knots | variables | median s | max s | median evals | median "
+                 "predicted miss mm |\n"
+                 "|---|---|---|---|---|---|---|---|\n");
     for (int kn : knots)
       for (const auto& alg : algorithms) {
         if (throw_targets.empty()) break;
@@ -345,18 +370,23 @@ int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_target
           const auto r = plan_throw(*fm, o);
           row.add(r.solve, r.predicted_miss_m);
         }
-        throw_rows.push_back({{"task", "throw"}, {"steps", 100}, {"algorithm", alg}, {"knots", kn},
-                              {"variables", row.variables}, {"median_s", median(row.seconds)},
-                              {"max_s", row.max_seconds()}, {"median_evaluations", median(row.evaluations)},
+        throw_rows.push_back({{"task", "throw"},
+                              {"steps", 100},
+                              {"algorithm", alg},
+                              {"knots", kn},
+                              {"variables", row.variables},
+                              {"median_s", median(row.seconds)},
+                              {"max_s", row.max_seconds()},
+                              {"median_evaluations", median(row.evaluations)},
                               {"median_predicted_miss_mm", median(row.error_mm)}});
         if (!json_out)
-          fmt::print(out, "| 100 steps | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {:.1f} |\n", alg, knots_text(kn),
-                     row.variables, median(row.seconds), row.max_seconds(), median(row.evaluations),
-                     median(row.error_mm));
+          fmt::print(out, "| 100 steps | {} | {} | {} | {:.3f} | {:.3f} | {:.0f} | {:.1f} |\n", alg,
+                     knots_text(kn), row.variables, median(row.seconds), row.max_seconds(),
+                     median(row.evaluations), median(row.error_mm));
         out.flush();
       }
     if (json_out) out << json{{"reach", rows}, {"throw", throw_rows}}.dump(2) << "\n";
-    return kExitOk;
+    return ExitCode::ok;
   });
 }
 

@@ -445,9 +445,11 @@ std::string format_leaderboard(const Result& r) {
   return s;
 }
 
-CLI::App* add_select(CLI::App& app, SelectArgs& a) {
+CLI::App* add_select(host::Commands& commands, SelectArgs& a) {
   Options& o = a.options;
-  auto* s = app.add_subcommand("select", "model selection by random search over the thesis's ranges");
+  auto* s =
+      commands.add(commands.root(), "select", "model selection by random search over the thesis's ranges",
+                   [&a](const host::Context& c) { return run_select(a, c.json, c.out, c.err); });
   s->add_option("KIND", a.kind, "narx or lstm")->required()->check(CLI::IsMember({"narx", "lstm"}));
   s->add_option("--data", a.data, "babbling dataset (LNCD)")->required()->check(CLI::ExistingFile);
   s->add_option("--trials", o.trials, "configurations to try (default 20)")->check(CLI::Range(1, 100000));
@@ -474,13 +476,13 @@ CLI::App* add_select(CLI::App& app, SelectArgs& a) {
   return s;
 }
 
-int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& err) {
+host::ExitCode run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& err) {
   Options o = a.options;
   o.kind = a.kind == "narx" ? Kind::narx : Kind::lstm;
   if (o.resume && o.journal.empty()) {
     fmt::print(err,
                "lancio: select: --resume needs --journal FILE (the journal of the search to continue)\n");
-    return 2;
+    return host::ExitCode::usage;
   }
   // Under an MPI launcher: join the ranks. Every rank parses the same arguments, so every check before the
   // first collective gives the same answer everywhere.
@@ -494,14 +496,14 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
                    "lancio: select: started by an MPI launcher, but this lancio was built without MPI: every "
                    "process would run the whole search and write the same files (install libopenmpi-dev and "
                    "rebuild, or run one process)\n");
-        return 1;
+        return host::ExitCode::refused;
       }
     } else {
       try {
         ranks = std::make_unique<detail::Ranks>();
       } catch (const std::exception& e) {
         fmt::print(err, "lancio: select: {}\n", e.what());
-        return 1;
+        return host::ExitCode::refused;
       }
       if (ranks->size() == 1) ranks.reset();  // one rank: this process alone
     }
@@ -514,13 +516,13 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
           err,
           "lancio: select: under mpirun give --journal FILE, so that a rank that dies does not lose the "
           "finished runs\n");
-    return 2;
+    return host::ExitCode::usage;
   }
   o.ranks = ranks.get();
   o.progress = a.quiet || !rank0 ? nullptr : &err;
   if (o.kind == Kind::narx && !narx_available()) {
     if (rank0) fmt::print(err, "lancio: select narx: this build has no NARX trainer (host/narx)\n");
-    return 1;
+    return host::ExitCode::refused;
   }
   std::vector<dataset::Trial> trials;
   bool loaded = false;
@@ -537,8 +539,8 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
                trials.size());
     loaded = false;
   }
-  if (ranks && !ranks->all(loaded)) return 1;
-  if (!loaded) return 1;
+  if (ranks && !ranks->all(loaded)) return host::ExitCode::refused;
+  if (!loaded) return host::ExitCode::refused;
   const dataset::Split sp = dataset::split(trials, o.ratio, o.split_seed);
   if (ranks) {
     // Every rank must train on the same trials (a node that reads another file would spoil the search).
@@ -548,7 +550,7 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
     if (!ranks->all(same)) {
       if (rank0)
         fmt::print(err, "lancio: select: the ranks did not read the same data; nothing was trained\n");
-      return 1;
+      return host::ExitCode::refused;
     }
   }
   if (rank0) {
@@ -563,15 +565,15 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
   try {
     r = run(sp.train, sp.test, o);
   } catch (const detail::StoppedByRank0&) {
-    return 1;
+    return host::ExitCode::refused;
   } catch (const std::invalid_argument& e) {
     if (rank0) fmt::print(err, "lancio: {}\n", e.what());
-    return 2;
+    return host::ExitCode::usage;
   } catch (const std::exception& e) {
     fmt::print(err, "{}{}\n", who, e.what());
-    return 1;
+    return host::ExitCode::refused;
   }
-  if (!r.gathered) return 0;
+  if (!r.gathered) return host::ExitCode::ok;
   err << r.warning;
   const nlohmann::json j = to_json(r, o);
   if (json)
@@ -592,9 +594,9 @@ int run_select(const SelectArgs& a, bool json, std::ostream& out, std::ostream& 
     }
   } catch (const std::exception& e) {
     fmt::print(err, "lancio: {}\n", e.what());
-    return 1;
+    return host::ExitCode::refused;
   }
-  return 0;
+  return host::ExitCode::ok;
 }
 
 }  // namespace lancio::select

@@ -46,6 +46,7 @@
 
 #include "lancio/common/plan.hpp"
 #include "lancio/common/robot.hpp"
+#include "lancio/host/exit_code.hpp"
 
 namespace lancio::dataset {
 
@@ -200,22 +201,22 @@ Summary summarise(const std::vector<Trial>& all_trials);
 // Command-line entry points (`lancio dataset ...`). Return the process exit status; messages go to out/err.
 // Every one prints describe_problems() of its input(s) on err.
 // `info`: exit 1 when records were skipped (the counts and places are printed) unless allow_skipped.
-int cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
-             bool allow_skipped = false);
-int cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv, std::ostream& out,
-                   std::ostream& err);
+host::ExitCode cli_info(const std::filesystem::path& file, bool json, std::ostream& out, std::ostream& err,
+                        bool allow_skipped = false);
+host::ExitCode cli_export_csv(const std::filesystem::path& file, const std::filesystem::path& csv,
+                              std::ostream& out, std::ostream& err);
 // `lancio dataset merge A B ... --out C`: every record (kept and discarded) of the inputs in order into a new
 // file; the inputs must share dt_us; the description records each input's name and description. Trial indices
 // are kept as they were (they may repeat across inputs: a merged file is for training, not for --resume).
-int cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
-              std::ostream& out, std::ostream& err);
+host::ExitCode cli_merge(const std::vector<std::string>& inputs, const std::filesystem::path& out_path,
+                         std::ostream& out, std::ostream& err);
 // `repair FILE`: moves every skipped record and a torn tail aside, each to FILE.unreadable-at-OFFSET (raw
 // bytes), then replaces FILE (atomically: a new file, fsync, rename) by its header and readable records,
 // unchanged. Nothing to repair: exit 0, FILE untouched.
-int cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err);
+host::ExitCode cli_repair(const std::filesystem::path& file, std::ostream& out, std::ostream& err);
 // `split`: an error (exit 1) when fewer than 2 kept trials can be read.
-int cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
-              const std::filesystem::path& test, double ratio, std::uint64_t seed, std::ostream& out,
-              std::ostream& err);
+host::ExitCode cli_split(const std::filesystem::path& file, const std::filesystem::path& train,
+                         const std::filesystem::path& test, double ratio, std::uint64_t seed,
+                         std::ostream& out, std::ostream& err);
 
 }  // namespace lancio::dataset

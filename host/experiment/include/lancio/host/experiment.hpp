@@ -51,6 +51,7 @@
 #include "lancio/common/protocol.hpp"
 #include "lancio/common/robot.hpp"
 #include "lancio/host/client.hpp"
+#include "lancio/host/commands.hpp"
 
 namespace CLI {
 class App;
@@ -83,11 +84,11 @@ std::vector<ReachTarget> thesis_targets();
 // does not parse or is not finite, a bad or duplicate name, no target at all.
 std::vector<ReachTarget> parse_targets_csv(std::string_view text, const std::string& file);
 std::vector<ReachTarget> read_targets_csv(const std::string& path);
-// The five floor targets of a throw experiment: Y = 0, Z = setup Z + 0.2, 0.275, 0.35, 0.425, 0.5 m (the span the
-// throws are asked to cover, in equal steps), X = setup X + 0.05, -0.05, 0.1, 0, 0.05 m (alternating within 0.1 m
-// of the setup palm, so a calibration cannot fit one line through them); all inside the envelope `lancio throw
-// envelope` measures with the default configuration (docs/performance.md gives their distances to its edge).
-// Names T1 .. T5.
+// The five floor targets of a throw experiment: Y = 0, Z = setup Z + 0.2, 0.275, 0.35, 0.425, 0.5 m (the span
+// the throws are asked to cover, in equal steps), X = setup X + 0.05, -0.05, 0.1, 0, 0.05 m (alternating
+// within 0.1 m of the setup palm, so a calibration cannot fit one line through them); all inside the envelope
+// `lancio throw envelope` measures with the default configuration (docs/performance.md gives their distances
+// to its edge). Names T1 .. T5.
 std::vector<ReachTarget> default_throw_targets(const Vec3& setup_palm);
 // "50,100,200" -> {50, 100, 200}: each 2..1000 steps, no duplicates. Throws std::invalid_argument naming the
 // item.
@@ -195,12 +196,14 @@ struct ThrowRun {
   // The primitive planner (planner "primitive"; "knots" is the thesis's formulation, without these).
   std::string planner = "knots";
   int hand_open_step = -1;
-  double expected_miss_m = 0;    // over the release-delay distribution (the planner's cost)
-  double landing_spread_m = 0;   // the landing's sd over that distribution, as the planner predicts it
-  bool calibrated = false;       // planned with the model's landing calibration
-  std::optional<double> envelope_distance_m;  // the target's signed distance to the envelope's edge (> 0 inside)
+  double expected_miss_m = 0;   // over the release-delay distribution (the planner's cost)
+  double landing_spread_m = 0;  // the landing's sd over that distribution, as the planner predicts it
+  bool calibrated = false;      // planned with the model's landing calibration
+  std::optional<double>
+      envelope_distance_m;  // the target's signed distance to the envelope's edge (> 0 inside)
   // The release as measured (BALL and TRUTH frames): the instant the ball's parabola leaves the palm's path,
-  // the release delay after the hand-open tick began, the ball's release velocity, the palm's at that instant.
+  // the release delay after the hand-open tick began, the ball's release velocity, the palm's at that
+  // instant.
   std::optional<double> release_time_s, release_delay_s;  // plan time (step k spans [k, k+1) * 10 ms) / s
   std::optional<Vec3> ball_release_velocity, palm_release_velocity;
   // The model's palm at the measured release instant, the landing it implies (calibrated if the plan was),
@@ -208,8 +211,8 @@ struct ThrowRun {
   std::optional<Vec3> model_release_point, model_release_velocity, model_landing, planned_landing_at_release,
       ballistic_landing;
   // The miss split: the model's error (landing - planned_landing_at_release) and the release timing's
-  // (planned_landing_at_release - predicted_landing: where the model says the actual release instant moved it),
-  // distances on the target's plane (X, Z).
+  // (planned_landing_at_release - predicted_landing: where the model says the actual release instant moved
+  // it), distances on the target's plane (X, Z).
   std::optional<double> model_error_m, timing_error_m;
   std::optional<double> release_velocity_error_m_s;  // |model_release_velocity - palm_release_velocity|
   std::vector<Vec3> ball_path;                       // BALL positions from the release to the landing
@@ -359,7 +362,7 @@ struct ExperimentArgs {
   std::string out, targets_file, horizons = "50,100,200", profile = "ideal";
   std::uint64_t seed = 1;
   std::string algorithm = "lbfgs";
-  int knots = -1, max_evaluations = -1;  // < 0: the planner's defaults
+  int knots = -1, max_evaluations = -1;                               // < 0: the planner's defaults
   double beta = -1, max_command_deg_s = -1, max_palm_speed_m_s = -1;  // < 0: the planner's defaults
   std::string config, sim_path, rt_path, can;
   bool resume = false, quiet = false;
@@ -373,8 +376,8 @@ struct ExperimentArgs {
   // The throw planner: "primitive" (the default: release-delay robust, from the envelope's nearest throw or
   // random primitives, with the model's landing calibration) or "knots" (the thesis's formulation).
   std::string planner = "primitive", envelope;
-  // throw: "off" (the default: the plans are not corrected) | "on" (lancio-rt corrects the throw online, through
-  // the burst, as it corrects a reach)
+  // throw: "off" (the default: the plans are not corrected) | "on" (lancio-rt corrects the throw online,
+  // through the burst, as it corrects a reach)
   std::string throw_compensation = "off";
   bool no_calibration = false;
   // Set by callers that run an experiment themselves (lancio throw calibrate): the task without a parsed
@@ -385,44 +388,51 @@ struct ExperimentArgs {
   CLI::App* reach_cmd = nullptr;
   CLI::App* throw_cmd = nullptr;
 };
-// Adds `experiment` with its `reach` and `throw` subcommands and every option; returns `experiment`.
-CLI::App* add_experiment(CLI::App& app, ExperimentArgs& args);
-// Runs the parsed one. Progress on err (one line per run), the summary on out (JSON if json). Exit codes: 0
-// done, 1 refused / bad file / the experiment stopped (results.json keeps every finished run), 2 bad option,
-// 3 cannot reach or start a controller, 130 SIGINT (the running plan aborted, results.json kept).
-int run_experiment(ExperimentArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
-                   std::ostream& err);
+// Adds the verbs `experiment reach` and `experiment throw` with every option (bound to args, which must
+// outlive the parse and the run) to commands; returns the group `experiment`. The verbs run
+// run_experiment(args).
+CLI::App* add_experiment(host::Commands& commands, ExperimentArgs& args);
+// Runs the parsed one. Progress on err (one line per run), the summary on out (JSON if json). Returns ok
+// (done), refused (refused / bad file / the experiment stopped: results.json keeps every finished run), usage
+// (bad option), cannot_connect (cannot reach or start a controller), interrupted (SIGINT: the running plan
+// aborted, results.json kept).
+host::ExitCode run_experiment(ExperimentArgs& args, const host::Endpoint& endpoint, bool json,
+                              std::ostream& out, std::ostream& err);
 
-// ---- `lancio throw envelope` and `lancio throw calibrate` ----------------------------------------------------
-// envelope: a sweep of random throw primitives (the family lancio babbles throws with, every one releasing the
-//   ball) executed on the stack (lancio-rt on lancio-sim when none answers), their landings read from the BALL
-//   frames; the convex hull of the landings of throws that ran to the end without a fault is the envelope:
-//   where this arm, with this configuration's speeds, zone and joint limits, can put the ball. Writes
-//   OUT/envelope.json (after every throw, so --resume continues) and OUT/envelope.svg (the floor from above:
-//   the region, the landings, the setup palm, the default targets).
+// ---- `lancio throw envelope` and `lancio throw calibrate`
+// ---------------------------------------------------- envelope: a sweep of random throw primitives (the
+// family lancio babbles throws with, every one releasing the
+//   ball) executed on the stack (lancio-rt on lancio-sim when none answers), their landings read from the
+//   BALL frames; the convex hull of the landings of throws that ran to the end without a fault is the
+//   envelope: where this arm, with this configuration's speeds, zone and joint limits, can put the ball.
+//   Writes OUT/envelope.json (after every throw, so --resume continues) and OUT/envelope.svg (the floor from
+//   above: the region, the landings, the setup palm, the default targets).
 // calibrate: practice throws at random targets inside the envelope (never within --min-distance of the
 //   targets to avoid: the default throw targets and --avoid), planned by the primitive planner with the
 //   calibration so far, run and measured as `lancio experiment throw` does (OUT/round-N/), the landing
 //   calibration fitted on every practice throw so far at its measured release instant; --rounds times. Writes
-//   --out-model: the model with the calibration and the envelope in its attachment, so `lancio experiment throw
+//   --out-model: the model with the calibration and the envelope in its attachment, so `lancio experiment
+//   throw
 //   --model` and `lancio plan throw --model` use both with no other flag.
 struct ThrowJobArgs {
   std::string out, profile = "ideal", config, sim_path, rt_path, can;
   std::uint64_t seed = 1;
   bool resume = false, quiet = false;
-  int throws = 48, candidates = 1500, directions = 12;     // envelope
+  int throws = 48, candidates = 1500, directions = 12;  // envelope
   double reach_m = 1.5;
-  std::string model, envelope, out_model, avoid_file;      // calibrate
+  std::string model, envelope, out_model, avoid_file;  // calibrate
   int practice = 12, rounds = 2;
   double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3, bandwidth_m = 0.15;
-  std::string ahead, side;  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm  // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
+  std::string ahead,
+      side;  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm  //
+             // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
   CLI::App* envelope_cmd = nullptr;
   CLI::App* calibrate_cmd = nullptr;
 };
-// Adds `throw` with `envelope` and `calibrate`; returns `throw`.
-CLI::App* add_throw_jobs(CLI::App& app, ThrowJobArgs& args);
+// Adds the verbs `throw envelope` and `throw calibrate` (options bound to args) to commands; returns `throw`.
+CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& args);
 // Exit codes as run_experiment's.
-int run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
-                  std::ostream& err);
+host::ExitCode run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
+                             std::ostream& err);
 
 }  // namespace lancio::experiment

@@ -80,7 +80,7 @@ double open_loop_mse(const NarxNet& net, const std::vector<dataset::Trial>& tria
 
 // `lancio train narx --data D --out M [...]`. Returns the exit status.
 // init_model: optional model file to start from (TrainOptions::init).
-int cli_train(const std::string& data, const std::string& out_path, const TrainOptions& options, bool json,
-              std::ostream& out, std::ostream& err, const std::string& init_model = {});
+host::ExitCode cli_train(const std::string& data, const std::string& out_path, const TrainOptions& options,
+                         bool json, std::ostream& out, std::ostream& err, const std::string& init_model = {});
 
 }  // namespace lancio::narx

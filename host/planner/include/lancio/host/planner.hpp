@@ -8,38 +8,40 @@
 // linearly interpolated in between
 // (u = B c with a fixed K x n interpolation matrix B, so dL/dc = B^T dL/du). Bounds |u_j| <= max_command[j].
 //
-// The model. ForwardModel runs the same equations as the firmware kernel (host/narx NarxNet rollout, host/lstm
-// Rollout; both agree with common/inference.hpp to ~1e-15) from the setup posture at rest; row k of the
-// predicted trajectory Y (K x 3, m) is the palm after u(k). The gradient of the whole rollout w.r.t. every
-// command is back-propagation through time (the adjoint), never finite differences.
+// The model. ForwardModel runs the same equations as the firmware kernel (host/narx NarxNet rollout,
+// host/lstm Rollout; both agree with common/inference.hpp to ~1e-15) from the setup posture at rest; row k of
+// the predicted trajectory Y (K x 3, m) is the palm after u(k). The gradient of the whole rollout w.r.t.
+// every command is back-propagation through time (the adjoint), never finite differences.
 //
 // Costs (units: metres for positions, rad/s for velocity commands, Nm for torque ones inside the cost):
 //   reach:  ||Y(K-1) - x_des||^2 + beta * ||U(1:K-1) - U(0:K-2)||_2              (thesis eq. 2.15-2.16)
-//   throw:  min_k D_k + beta * ||U(1:K-1) - U(0:K-2)||_2, D_k = min_T>=0 ||P_k(T) - x_des||^2      (eq. 2.18-2.22)
+//   throw:  min_k D_k + beta * ||U(1:K-1) - U(0:K-2)||_2, D_k = min_T>=0 ||P_k(T) - x_des||^2 (eq. 2.18-2.22)
 // where ||.||_2 is the 2-norm of the whole stacked difference vector as in eq. 2.15 (smoothed near 0 as
-// sqrt(s^2 + eps^2) so the gradient exists at the all-zero start), and P_k(T) = b_k + v_k T - g T^2/2 e_Y is the
-// ball's parabola from the ball centre b_k = Y(k) + ball_offset and the velocity v_k = (Y(k) - Y(k-1)) / dt.
-// With `rest_ends` (off by default) the differences also include u(-1) = 0 -> u(0) and u(K-1) -> u(K) = 0 (the arm
-// is at rest before the plan and lancio-rt stops it after). Measured on lancio-sim with the thesis's beta that
-// variant trades 10-16 mm of final error for the gentler start, so the default is eq. 2.15 as written: the boards'
-// acceleration limit (5000 deg/s^2) shapes the first step, and the models predict it (see docs/performance.md).
-// Command bounds: lancio-rt's max_velocity_deg_s, and `max_command_deg_s` if given, and by default the range the
-// model was trained on, |offset| + model_range_sigma * scale of its input normalisation per joint (babbling with a
-// 30 deg/s amplitude gives ~11 deg/s scale, so ~28 deg/s): outside it the model extrapolates.
-// Both costs add penalties (weight 1e3, quadratic in the violation) that keep the predicted palm inside the
-// safety zone minus a margin and the integrated joint excursion q_setup + dt * cumsum(u) inside the soft joint
-// limits minus a margin (lancio-rt would refuse or fault on either), and the predicted palm speed
-// |Y(k) - Y(k-1)| / dt below max_palm_speed_m_s: a learned model is only right where its babbling went, and an
-// optimiser finds the model's errors first. Measured: a throw planned without this bound through a NARX trained on
-// palm speeds up to 0.49 m/s asked for 2-4 m/s and lancio-rt stopped every one on model deviation.
+// sqrt(s^2 + eps^2) so the gradient exists at the all-zero start), and P_k(T) = b_k + v_k T - g T^2/2 e_Y is
+// the ball's parabola from the ball centre b_k = Y(k) + ball_offset and the velocity v_k = (Y(k) - Y(k-1)) /
+// dt. With `rest_ends` (off by default) the differences also include u(-1) = 0 -> u(0) and u(K-1) -> u(K) = 0
+// (the arm is at rest before the plan and lancio-rt stops it after). Measured on lancio-sim with the thesis's
+// beta that variant trades 10-16 mm of final error for the gentler start, so the default is eq. 2.15 as
+// written: the boards' acceleration limit (5000 deg/s^2) shapes the first step, and the models predict it
+// (see docs/performance.md). Command bounds: lancio-rt's max_velocity_deg_s, and `max_command_deg_s` if
+// given, and by default the range the model was trained on, |offset| + model_range_sigma * scale of its input
+// normalisation per joint (babbling with a 30 deg/s amplitude gives ~11 deg/s scale, so ~28 deg/s): outside
+// it the model extrapolates. Both costs add penalties (weight 1e3, quadratic in the violation) that keep the
+// predicted palm inside the safety zone minus a margin and the integrated joint excursion q_setup + dt *
+// cumsum(u) inside the soft joint limits minus a margin (lancio-rt would refuse or fault on either), and the
+// predicted palm speed |Y(k) - Y(k-1)| / dt below max_palm_speed_m_s: a learned model is only right where its
+// babbling went, and an optimiser finds the model's errors first. Measured: a throw planned without this
+// bound through a NARX trained on palm speeds up to 0.49 m/s asked for 2-4 m/s and lancio-rt stopped every
+// one on model deviation.
 //
 // Release timing (throw). lancio-rt fires the hand-open command `hand_open_lead_s` (0.46 s, the thesis's
 // bound: the hand needs at most 0.425 s) before the plan's release step. The simulated (and the thesis's
 // measured) hand lets the ball go `hand_open_delay_s` (0.37 s mean) after the command, ballistically with the
-// palm's velocity at that instant. The throw cost therefore scores the parabola of the step the ball is expected
-// to leave at, k_leave, and the plan's release_step is k_leave + round((lead - delay) / dt): the step by which
-// the hand is surely open, the thesis's "release point" the 0.46 s lead counts back from. k_leave ranges over
-// [round(delay / dt), K-1 - round((lead - delay) / dt)], so the hand-open command is never before step 0.
+// palm's velocity at that instant. The throw cost therefore scores the parabola of the step the ball is
+// expected to leave at, k_leave, and the plan's release_step is k_leave + round((lead - delay) / dt): the
+// step by which the hand is surely open, the thesis's "release point" the 0.46 s lead counts back from.
+// k_leave ranges over [round(delay / dt), K-1 - round((lead - delay) / dt)], so the hand-open command is
+// never before step 0.
 #include <Eigen/Core>
 #include <array>
 #include <chrono>
@@ -55,6 +57,7 @@
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
 #include "lancio/common/robot.hpp"
+#include "lancio/host/exit_code.hpp"
 #include "lancio/host/throwing.hpp"
 
 namespace lancio::planner {
@@ -114,11 +117,11 @@ struct Limits {
   Vec7 soft_max_deg = robot::kSoftMaxDeg;
   Vec3 setup_palm = robot::kSetupPalm;
   double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
-  double zone_margin_m = 0.01;      // the predicted palm is kept this far inside the zone
-  double joint_margin_deg = 3.0;    // and the integrated joints this far inside the soft limits
+  double zone_margin_m = 0.01;    // the predicted palm is kept this far inside the zone
+  double joint_margin_deg = 3.0;  // and the integrated joints this far inside the soft limits
   // The hand ([hand] release_delay_*): what the throw planner weighs a landing over.
-  throwing::ReleaseDelay release_delay{robot::kReleaseDelayMeanS, robot::kReleaseDelaySdS, robot::kReleaseDelayMinS,
-                                       robot::kReleaseDelayMaxS};
+  throwing::ReleaseDelay release_delay{robot::kReleaseDelayMeanS, robot::kReleaseDelaySdS,
+                                       robot::kReleaseDelayMinS, robot::kReleaseDelayMaxS};
 };
 // Reads lancio-rt's TOML configuration with lancio-rt's own loader and validation
 // (lancio/config/rt_config_file.hpp), so a file lancio-rt refuses is refused here too, and takes [arm]
@@ -128,22 +131,24 @@ struct Limits {
 Limits limits_from_config(const std::string& toml_path);
 
 struct CommonOptions {
-  int steps = 100;                    // horizon K (<= plan::kMaxSteps)
-  double beta = -1;                   // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
-  Algorithm algorithm = Algorithm::lbfgs;  // measured fastest and most accurate (docs/performance.md "Planning")
-  int knots = 10;                     // 0: one variable per step and joint (the thesis's formulation)
+  int steps = 100;   // horizon K (<= plan::kMaxSteps)
+  double beta = -1;  // < 0: the default for the model kind (reach: NARX 0.005, LSTM 0.001)
+  Algorithm algorithm =
+      Algorithm::lbfgs;  // measured fastest and most accurate (docs/performance.md "Planning")
+  int knots = 10;        // 0: one variable per step and joint (the thesis's formulation)
   robot::PerArmJoint<bool> joints{true, true, true, true, true, true, true};  // which joints the plan moves
-  double max_command_deg_s = -1;      // <= 0: Limits::max_command only; else also |u| <= this
-  double model_range_sigma = 2.5;     // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
-  bool rest_ends = false;             // smoothness also includes the steps from rest and back to rest
-  double max_palm_speed_m_s = 0.5;    // predicted palm speed bound (penalty); <= 0: off. Default: about the fastest
-                                      // palm motion of `make demo`'s babbling (0.49 m/s); raise it with faster data
-  int max_evaluations = 400;          // objective + gradient evaluations (NLopt maxeval)
+  double max_command_deg_s = -1;   // <= 0: Limits::max_command only; else also |u| <= this
+  double model_range_sigma = 2.5;  // also |u_j| <= |offset_j| + this * scale_j (model input); <= 0: off
+  bool rest_ends = false;          // smoothness also includes the steps from rest and back to rest
+  double max_palm_speed_m_s =
+      0.5;                    // predicted palm speed bound (penalty); <= 0: off. Default: about the fastest
+                              // palm motion of `make demo`'s babbling (0.49 m/s); raise it with faster data
+  int max_evaluations = 400;  // objective + gradient evaluations (NLopt maxeval)
   double ftol_rel = 1e-10, xtol_rel = 1e-8;
-  double max_seconds = 120;           // NLopt maxtime
-  bool force = false;                 // plan even when the target is refused (the message becomes a warning)
+  double max_seconds = 120;  // NLopt maxtime
+  bool force = false;        // plan even when the target is refused (the message becomes a warning)
   Limits limits;
-  std::ostream* progress = nullptr;   // one line per 50 evaluations: evaluation, cost, predicted error
+  std::ostream* progress = nullptr;  // one line per 50 evaluations: evaluation, cost, predicted error
 };
 
 struct ReachOptions : CommonOptions {
@@ -154,22 +159,22 @@ struct ReachOptions : CommonOptions {
 struct ThrowOptions : CommonOptions {
   ThrowOptions() { steps = 100; }
   Vec3 target{};
-  Vec3 ball_offset{0, 0, 0};          // ball centre - palm centre (m, world frame) while held
+  Vec3 ball_offset{0, 0, 0};  // ball centre - palm centre (m, world frame) while held
   double hand_open_lead_s =
       robot::kHandOpenLeadS;  // written into the plan; lancio-rt fires the hand-open this early
   double hand_open_delay_s = robot::kReleaseDelayMeanS;  // expected command-to-release time of the hand
   double gravity = kGravity;
-  double tolerance_m = 0.05;          // refuse if the predicted miss (closest approach) is above (unless force)
+  double tolerance_m = 0.05;  // refuse if the predicted miss (closest approach) is above (unless force)
 };
 
 // ---- results ---------------------------------------------------------------------------------------------
 struct Solve {
-  std::string algorithm;          // "slsqp", ...
+  std::string algorithm;  // "slsqp", ...
   int variables = 0, evaluations = 0;
-  double seconds = 0;             // wall time of the optimisation
-  double cost = 0;                // final objective
-  double smoothness = 0;          // ||dU||_2 term before beta (rad/s)
-  std::string nlopt_result;       // e.g. "FTOL_REACHED", "MAXEVAL_REACHED"
+  double seconds = 0;                 // wall time of the optimisation
+  double cost = 0;                    // final objective
+  double smoothness = 0;              // ||dU||_2 term before beta (rad/s)
+  std::string nlopt_result;           // e.g. "FTOL_REACHED", "MAXEVAL_REACHED"
   std::vector<std::string> warnings;  // refusals overridden by --force, penalties left active
 };
 
@@ -185,13 +190,13 @@ struct ReachResult {
 struct ThrowResult {
   RowMatrix commands, predicted;
   Vec3 target{};
-  int leave_step = -1;            // the step the ball is expected to leave at (its parabola was scored)
-  int release_step = -1;          // the plan's release step (leave_step + (lead - delay) / dt)
-  Vec3 release_point{};           // ball centre at leave_step (m)
-  Vec3 release_velocity{};        // m/s at leave_step
-  Vec3 predicted_landing{};       // where the parabola crosses the target's height (Y = target Y)
-  double flight_time_s = 0;       // to the closest approach
-  double predicted_miss_m = 0;    // sqrt(D_throw): closest approach of the best parabola to the target
+  int leave_step = -1;          // the step the ball is expected to leave at (its parabola was scored)
+  int release_step = -1;        // the plan's release step (leave_step + (lead - delay) / dt)
+  Vec3 release_point{};         // ball centre at leave_step (m)
+  Vec3 release_velocity{};      // m/s at leave_step
+  Vec3 predicted_landing{};     // where the parabola crosses the target's height (Y = target Y)
+  double flight_time_s = 0;     // to the closest approach
+  double predicted_miss_m = 0;  // sqrt(D_throw): closest approach of the best parabola to the target
   double hand_open_lead_s = robot::kHandOpenLeadS;
   double beta = 0;
   Solve solve;
@@ -201,22 +206,22 @@ struct ThrowResult {
 ReachResult plan_reach(ForwardModel& model, const ReachOptions& options);
 ThrowResult plan_throw(ForwardModel& model, const ThrowOptions& options);
 
-// The plan files lancio-rt runs (all joints in velocity mode; predicted palm = the rollout; fingerprint of the
-// model; reach: no release; throw: release_step and hand_open_lead). The plan format has no field for the
+// The plan files lancio-rt runs (all joints in velocity mode; predicted palm = the rollout; fingerprint of
+// the model; reach: no release; throw: release_step and hand_open_lead). The plan format has no field for the
 // throw's release point, velocity and predicted landing: those go into the JSON beside the plan (to_json).
 std::unique_ptr<plan::Plan> to_plan(const ReachResult& r, std::uint64_t model_fingerprint);
 std::unique_ptr<plan::Plan> to_plan(const ThrowResult& r, std::uint64_t model_fingerprint);
 std::string to_json(const ReachResult& r);  // summary (no per-step arrays)
 std::string to_json(const ThrowResult& r);
 
-// ---- cost pieces (exposed for the unit tests) ----------------------------------------------------------------
-// Closest approach of the parabola b + v T - g T^2/2 e_Y (T >= 0) to x: returns min_T ||P(T) - x||^2 and writes
-// T* and the gradients w.r.t. b and v (envelope theorem: dD/dT = 0 at an interior T*, T* = 0 at the boundary).
+// ---- cost pieces (exposed for the unit tests)
+// ---------------------------------------------------------------- Closest approach of the parabola b + v T -
+// g T^2/2 e_Y (T >= 0) to x: returns min_T ||P(T) - x||^2 and writes T* and the gradients w.r.t. b and v
+// (envelope theorem: dD/dT = 0 at an interior T*, T* = 0 at the boundary).
 double parabola_distance2(const Vec3& b, const Vec3& v, const Vec3& x, double g, double* t_star = nullptr,
                           Vec3* d_b = nullptr, Vec3* d_v = nullptr);
-// The smoothed 2-norm of the stacked differences of U's rows (in rad/s for velocity commands) and its gradient
-// w.r.t. U (per deg/s). eps in rad/s.
-// rest_ends: also the differences u(0) - 0 and 0 - u(K-1).
+// The smoothed 2-norm of the stacked differences of U's rows (in rad/s for velocity commands) and its
+// gradient w.r.t. U (per deg/s). eps in rad/s. rest_ends: also the differences u(0) - 0 and 0 - u(K-1).
 double smoothness(const RowMatrix& U_deg, RowMatrix* dU = nullptr, double eps = 1e-6, bool rest_ends = false);
 // The command bound per joint the options give for this model (deg/s).
 Vec7 command_bounds(const ForwardModel& model, const CommonOptions& options);
@@ -236,65 +241,69 @@ class Objective {
 std::unique_ptr<Objective> reach_objective(ForwardModel& model, const ReachOptions& options);
 std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptions& options);
 
-// ---- throws by primitive (the default throw planner) ---------------------------------------------------------
-// The plan is a throw primitive (lancio/host/throwing.hpp): run-up displacement and burst peak per planned joint,
-// 14 variables at most, its step counts those of the initial guess. The cost is the expected squared landing miss
-// (X and Z on the target's plane) over the hand's release-delay distribution (quadrature of `delay`), the ball
-// leaving at h dt + delay with the palm's state at that instant (throwing::palm_at of the model's predicted
-// trajectory), the landing corrected by the calibration if one is given; plus the safety-zone and joint-limit
-// penalties of the knot planner. The hand-open step h is searched around the initial guess's (or, when it has
-// none, so that the mean release falls at the burst's peak): screened at the guess, the best three optimised by
-// L-BFGS with the analytic gradient (BPTT through the model, the primitive's linear bases), the best polished
-// at its neighbours. The plan's release_step is h + round(lead / dt), so lancio-rt sends the hand-open in tick h.
+// ---- throws by primitive (the default throw planner)
+// --------------------------------------------------------- The plan is a throw primitive
+// (lancio/host/throwing.hpp): run-up displacement and burst peak per planned joint, 14 variables at most, its
+// step counts those of the initial guess. The cost is the expected squared landing miss (X and Z on the
+// target's plane) over the hand's release-delay distribution (quadrature of `delay`), the ball leaving at h
+// dt + delay with the palm's state at that instant (throwing::palm_at of the model's predicted trajectory),
+// the landing corrected by the calibration if one is given; plus the safety-zone and joint-limit penalties of
+// the knot planner. The hand-open step h is searched around the initial guess's (or, when it has none, so
+// that the mean release falls at the burst's peak): screened at the guess, the best three optimised by L-BFGS
+// with the analytic gradient (BPTT through the model, the primitive's linear bases), the best polished at its
+// neighbours. The plan's release_step is h + round(lead / dt), so lancio-rt sends the hand-open in tick h.
 struct PrimitiveThrowOptions {
   Vec3 target{};
-  throwing::Primitive initial;          // the guess (e.g. the nearest envelope primitive)
-  throwing::ReleaseDelay delay;          // the hand (robot description)
+  throwing::Primitive initial;   // the guess (e.g. the nearest envelope primitive)
+  throwing::ReleaseDelay delay;  // the hand (robot description)
   int delay_nodes = 9;
-  double hand_open_lead_s = 0.46;        // must cover the longest delay
-  int hand_open_search = 8;              // hand-open steps screened: the guess's +- this
+  double hand_open_lead_s = 0.46;                           // must cover the longest delay
+  int hand_open_search = 8;                                 // hand-open steps screened: the guess's +- this
   Vec7 max_burst_deg_s{200, 200, 200, 200, 100, 100, 100};  // also bounded by limits.max_command
-  double max_runup_deg = 40;             // per joint, and inside the soft limits minus limits.joint_margin_deg
-  // Stay near the guess: regularisation * sum_j ((runup_j - guess_j) / 10 deg)^2 + ((burst_j - guess_j) / 50 deg/s)^2
-  // (m^2, added to the expected squared miss). Throws have more joints than the landing has coordinates; without
-  // it the optimiser wanders along the directions that do not move the landing, following the model's errors, and
-  // neighbouring targets get unrelated plans (whose errors a calibration cannot learn).
+  double max_runup_deg = 40;  // per joint, and inside the soft limits minus limits.joint_margin_deg
+  // Stay near the guess: regularisation * sum_j ((runup_j - guess_j) / 10 deg)^2 + ((burst_j - guess_j) / 50
+  // deg/s)^2 (m^2, added to the expected squared miss). Throws have more joints than the landing has
+  // coordinates; without it the optimiser wanders along the directions that do not move the landing,
+  // following the model's errors, and neighbouring targets get unrelated plans (whose errors a calibration
+  // cannot learn).
   double regularisation = 1e-5;
-  bool plan_runup = true;                // false: keep the guess's run-up posture, plan the burst only
+  bool plan_runup = true;  // false: keep the guess's run-up posture, plan the burst only
   std::array<bool, 7> joints{true, true, true, true, true, true, true};
   const throwing::Calibration* calibration = nullptr;
   const throwing::Envelope* envelope = nullptr;  // a target outside it is refused (unless force)
   Limits limits;
-  int max_evaluations = 200;             // per optimisation
+  int max_evaluations = 200;  // per optimisation
   double max_seconds = 30;
-  double tolerance_m = 0.05;             // refuse when the expected miss is larger (unless force)
+  double tolerance_m = 0.05;  // refuse when the expected miss is larger (unless force)
   bool force = false;
 };
 struct PrimitiveThrowResult {
-  throwing::Primitive primitive;         // with its hand_open_step
-  RowMatrix commands, predicted;         // K x 7 (deg/s), K x 3 (m)
+  throwing::Primitive primitive;  // with its hand_open_step
+  RowMatrix commands, predicted;  // K x 7 (deg/s), K x 3 (m)
   Vec3 target{};
-  int release_step = -1;                 // hand_open_step + round(lead / dt)
+  int release_step = -1;  // hand_open_step + round(lead / dt)
   double hand_open_lead_s = 0.46;
   Vec3 release_point{}, release_velocity{};  // the palm at the mean delay
-  Vec3 predicted_landing{};              // from them (calibrated if a calibration was given)
+  Vec3 predicted_landing{};                  // from them (calibrated if a calibration was given)
   double flight_time_s = 0;
-  double expected_miss_m = 0;            // sqrt of the expected squared miss over the delay distribution
-  double nominal_miss_m = 0;             // at the mean delay
-  double landing_spread_m = 0;           // sd of the landing over the delay distribution (release timing)
+  double expected_miss_m = 0;   // sqrt of the expected squared miss over the delay distribution
+  double nominal_miss_m = 0;    // at the mean delay
+  double landing_spread_m = 0;  // sd of the landing over the delay distribution (release timing)
   bool calibrated = false;
-  std::optional<double> envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
+  std::optional<double>
+      envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
   Solve solve;
 };
 PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveThrowOptions& options);
 
-// ---- a model file as the host reads and writes it (with its attachment) ---------------------------------------
+// ---- a model file as the host reads and writes it (with its attachment)
+// ---------------------------------------
 struct ModelFile {
   std::unique_ptr<model::Model> model;
-  std::vector<std::uint8_t> bytes;                 // the file
-  std::string attachment;                          // its attachment (JSON text), "" if none
+  std::vector<std::uint8_t> bytes;                   // the file
+  std::string attachment;                            // its attachment (JSON text), "" if none
   std::optional<throwing::Calibration> calibration;  // the attachment's "throw_calibration"
-  std::optional<throwing::EnvelopeFile> envelope;     // the attachment's "throw_envelope"
+  std::optional<throwing::EnvelopeFile> envelope;    // the attachment's "throw_envelope"
 };
 // Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration or envelope in the
 // attachment).
@@ -307,13 +316,14 @@ std::string attachment_with_envelope(const std::string& attachment, const throwi
 // Writes model + attachment to path atomically (path.tmp, fsync, rename). Throws std::runtime_error.
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment);
 
-// ---- where a throw plan starts -------------------------------------------------------------------------------
-// The primitive options for a target from the limits (their release-delay distribution), an envelope (optional:
-// its nearest landed throw is the guess, and a target outside it is refused) and a calibration (optional). With
-// no envelope the guess is the best of `candidates` random primitives of the babbling family
-// (throwing::random_primitive) by their predicted landing through the model. The guess gets at least
-// min_shapes burst shapes (zero ones added: a second shape lets the planner shape the burst for the release
-// delay). source: where the guess came from (text).
+// ---- where a throw plan starts
+// ------------------------------------------------------------------------------- The primitive options for a
+// target from the limits (their release-delay distribution), an envelope (optional: its nearest landed throw
+// is the guess, and a target outside it is refused) and a calibration (optional). With no envelope the guess
+// is the best of `candidates` random primitives of the babbling family (throwing::random_primitive) by their
+// predicted landing through the model. The guess gets at least min_shapes burst shapes (zero ones added: a
+// second shape lets the planner shape the burst for the release delay). source: where the guess came from
+// (text).
 struct ThrowGuessOptions {
   int candidates = 64;
   int min_shapes = 2;
@@ -325,7 +335,8 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
                                               const ThrowGuessOptions& guess, std::string* source = nullptr);
 // The objective plan_throw_primitive minimises at a fixed hand-open step (variables: run-up then burst of the
 // planned joints; the cost in m^2, not scaled), for tests that compare its gradient with finite differences.
-std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model, const PrimitiveThrowOptions& options,
+std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model,
+                                                     const PrimitiveThrowOptions& options,
                                                      int hand_open_step);
 std::unique_ptr<plan::Plan> to_plan(const PrimitiveThrowResult& r, std::uint64_t model_fingerprint);
 std::string to_json(const PrimitiveThrowResult& r);
@@ -344,23 +355,25 @@ struct CliArgs {
          delay_s = robot::kReleaseDelayMeanS, tolerance_m = -1;
   bool force = false, quiet = false, rest_ends = false;
   // throw: the planner ("primitive", the default, or "knots": the thesis's formulation), an envelope
-  // (lancio throw envelope's JSON), a guess (a primitive JSON file), and whether to use the model's calibration.
+  // (lancio throw envelope's JSON), a guess (a primitive JSON file), and whether to use the model's
+  // calibration.
   std::string planner = "primitive", envelope_path, primitive_path;
   bool no_calibration = false;
   std::uint64_t guess_seed = 1;
 };
-int cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
-int cli_plan_throw(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
-// `lancio plan bench --model M`: reach plan wall time for 50/100/200 steps (or --steps) x every algorithm x the
-// parametrisations of knots_list ("0,10": per step and 10 knots) over reach_targets, then throw plan time at 100
-// steps over throw_targets (none: no throw rows); a Markdown table on out (JSON with --json). The caller supplies
-// the targets (`lancio` passes the experiments' defaults: host/experiment's Table 4.1 and floor targets).
+host::ExitCode cli_plan_reach(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
+host::ExitCode cli_plan_throw(const CliArgs& a, bool json, std::ostream& out, std::ostream& err);
+// `lancio plan bench --model M`: reach plan wall time for 50/100/200 steps (or --steps) x every algorithm x
+// the parametrisations of knots_list ("0,10": per step and 10 knots) over reach_targets, then throw plan time
+// at 100 steps over throw_targets (none: no throw rows); a Markdown table on out (JSON with --json). The
+// caller supplies the targets (`lancio` passes the experiments' defaults: host/experiment's Table 4.1 and
+// floor targets).
 struct NamedPoint {
   std::string name;
   Vec3 xyz{};
 };
-int cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
-                   const std::vector<NamedPoint>& throw_targets, const std::string& knots_list, bool json,
-                   std::ostream& out, std::ostream& err);
+host::ExitCode cli_plan_bench(const CliArgs& a, const std::vector<NamedPoint>& reach_targets,
+                              const std::vector<NamedPoint>& throw_targets, const std::string& knots_list,
+                              bool json, std::ostream& out, std::ostream& err);
 
 }  // namespace lancio::planner

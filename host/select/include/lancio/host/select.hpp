@@ -33,6 +33,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lancio/common/model.hpp"
+#include "lancio/host/commands.hpp"
 
 namespace lancio::dataset {
 struct Trial;
@@ -125,12 +126,14 @@ struct SelectArgs {
   Options options;
   bool quiet = false;
 };
-// Adds `select` (with every option) to `app` and returns it.
-CLI::App* add_select(CLI::App& app, SelectArgs& args);
+// Adds `select` (with every option, bound to args, which must outlive the parse and the run) to commands and
+// returns it; when it is the verb given, it runs run_select(args).
+CLI::App* add_select(host::Commands& commands, SelectArgs& args);
 // Reads the dataset, splits it, searches, prints the leaderboard (JSON if `json`) to `out`, writes the
 // leaderboard JSON to args.leaderboard and the best model to args.out if given. Progress goes to `err`.
 // Under an MPI launcher it joins the ranks (rank 0 prints and writes; the others only train).
-// Returns 0, 1 (bad data / cannot write / NARX unavailable / a journal of another search), 2 (bad option).
-int run_select(const SelectArgs& args, bool json, std::ostream& out, std::ostream& err);
+// Returns ok, refused (bad data / cannot write / NARX unavailable / a journal of another search), usage (bad
+// option).
+host::ExitCode run_select(const SelectArgs& args, bool json, std::ostream& out, std::ostream& err);
 
 }  // namespace lancio::select
