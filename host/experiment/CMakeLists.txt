@@ -3,7 +3,7 @@
 # (lancio::socketcan, listen only) and measures from that log, results.json, report.md, SVG plots. Host only.
 add_library(lancio_experiment STATIC
   src/targets.cpp src/canlog.cpp src/results.cpp src/report.cpp src/svg.cpp
-  src/process.cpp src/recorder.cpp src/stack.cpp src/runner.cpp src/experiment.cpp src/sigint.cpp src/throw_jobs.cpp)
+  src/process.cpp src/recorder.cpp src/stack.cpp src/runner.cpp src/experiment.cpp src/sigint.cpp src/throw_jobs.cpp src/stack_cli.cpp)
 add_library(lancio::experiment ALIAS lancio_experiment)
 target_include_directories(lancio_experiment PUBLIC include)
 target_link_libraries(lancio_experiment PUBLIC lancio::common lancio::host_commands lancio::host_client

@@ -25,6 +25,9 @@ lancio_add_hil_test(NAME rt_hil_mute_board TIMEOUT 60 LABELS rt_hil COMMAND bash
 # ip link set vcan0 down mid-plan for 0.5 s: a fault, no crash, no spinning; up + lancio reset: a new plan runs.
 lancio_add_hil_test(NAME rt_hil_interface_down TIMEOUT 60 LABELS rt_hil COMMAND bash ${_dir}/ifdown.sh ${_args})
 
+# lancio stack (the one launcher of lancio-sim + lancio-rt for scripts) and hil/demo/with-stack, its wrapper.
+lancio_add_hil_test(NAME rt_hil_stack TIMEOUT 120 LABELS rt_hil COMMAND bash ${_dir}/stack.sh ${_args})
+
 # Realtime mode (no lockstep): a 200-step plan on absolute deadlines against lancio-sim --mode realtime, at the
 # wall clock's pace (inside user-mode Linux with the silence tolerance of realtime_uml.toml).
 lancio_add_hil_test(NAME rt_hil_realtime TIMEOUT 60 LABELS rt_hil realtime COMMAND bash ${_dir}/realtime.sh ${_args})

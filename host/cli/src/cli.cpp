@@ -716,6 +716,8 @@ ExitCode cli_main(int argc, char** argv, std::ostream& out, std::ostream& err) {
   experiment::add_experiment(commands, experiment_args);
   experiment::ThrowJobArgs throw_job_args;
   experiment::add_throw_jobs(commands, throw_job_args);
+  experiment::StackArgs stack_args;
+  experiment::add_stack(commands, stack_args);
 
   try {
     app.parse(argc, argv);

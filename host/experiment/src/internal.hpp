@@ -138,6 +138,11 @@ struct StackOptions {
   std::string can, profile, sim_path, rt_path, config, logs_dir;
   std::ostream* progress = nullptr;
   Interrupt interrupted;
+  // A lancio-rt that answers at endpoint is used; false: always start our own.
+  bool use_running = true;
+  // lancio-sim --log and lancio-rt --log-can into logs_dir (the experiments measure from them).
+  bool log_can = true;
+  std::string who = "experiment";  // the prefix of its progress lines
 };
 
 class Stack {

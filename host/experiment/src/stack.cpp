@@ -49,7 +49,7 @@ Stack::~Stack() {
 }
 
 void Stack::say(const std::string& line) const {
-  if (o_.progress) *o_.progress << "experiment: " << line << '\n' << std::flush;
+  if (o_.progress) *o_.progress << o_.who << ": " << line << '\n' << std::flush;
 }
 
 std::string Stack::describe() const {
@@ -65,20 +65,22 @@ std::string Stack::describe() const {
 void Stack::prepare() {
   if (prepared_) return;
   // A controller that answers is used as it is (a robot, or a stack someone started).
-  try {
-    host::Connection c(o_.endpoint);
-    const auto a = c.request(command::Type::status);
-    own_ = false;
-    prepared_ = true;
-    say(fmt::format("using {} (state {})", describe(), command::text_of(a.status.state_name)));
-    return;
-  } catch (const host::ConnectError& e) {
-    if (!o_.endpoint.tcp.empty())  // a remote controller was asked for explicitly: do not start one instead
+  if (o_.use_running) {
+    try {
+      host::Connection c(o_.endpoint);
+      const auto a = c.request(command::Type::status);
+      own_ = false;
+      prepared_ = true;
+      say(fmt::format("using {} (state {})", describe(), command::text_of(a.status.state_name)));
+      return;
+    } catch (const host::ConnectError& e) {
+      if (!o_.endpoint.tcp.empty())  // a remote controller was asked for explicitly: do not start one instead
+        throw StackError(e.what());
+      say(fmt::format("no lancio-rt at {} ({}): the experiment starts lancio-sim and lancio-rt on {}",
+                      o_.endpoint.unix_path, e.what(), o_.can));
+    } catch (const host::ProtocolError& e) {
       throw StackError(e.what());
-    say(fmt::format("no lancio-rt at {} ({}): the experiment starts lancio-sim and lancio-rt on {}",
-                    o_.endpoint.unix_path, e.what(), o_.can));
-  } catch (const host::ProtocolError& e) {
-    throw StackError(e.what());
+    }
   }
   own_ = true;
   sim_bin_ = find_program("lancio-sim", o_.sim_path, "../../hil/sim/lancio-sim", "--sim");
@@ -142,25 +144,20 @@ void Stack::start_own(std::uint64_t seed) {
   const std::string rt_out = (fs::path(o_.logs_dir) / "rt.out").string();
   // No --quiet: lancio-sim prints "lockstep on IF" (the sign it is on the bus) only without it, and its
   // events (hand-open command, release, landing point) are worth having in sim.out.
-  std::vector<std::string> sim_argv = {
-      sim_bin_,
-      "--can",
-      o_.can,
-      "--mode",
-      "lockstep",
-      "--profile",
-      o_.profile,
-      "--seed",
-      std::to_string(seed),
-      "--log",
-      (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string()};
+  std::vector<std::string> sim_argv = {sim_bin_,   "--can",    o_.can,
+                                       "--mode",   "lockstep", "--profile",
+                                       o_.profile, "--seed",   std::to_string(seed)};
+  if (o_.log_can)
+    sim_argv.insert(sim_argv.end(),
+                    {"--log", (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string()});
   // The arm starts at lancio-rt's setup posture.
   if (!o_.config.empty()) sim_argv.insert(sim_argv.end(), {"--config", o_.config});
   std::vector<std::string> rt_argv = {rt_bin_};
   if (!o_.config.empty()) rt_argv.insert(rt_argv.end(), {"--config", o_.config});
-  rt_argv.insert(rt_argv.end(),
-                 {"--can", o_.can, "--mode", "lockstep", "--no-realtime", "--socket", sock, "--log-can",
-                  (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string()});
+  rt_argv.insert(rt_argv.end(), {"--can", o_.can, "--mode", "lockstep", "--no-realtime", "--socket", sock});
+  if (o_.log_can)
+    rt_argv.insert(rt_argv.end(),
+                   {"--log-can", (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string()});
 
   const auto t0 = Clock::now();
   const std::size_t sim_from = mark(sim_out, sim_argv, starts_);

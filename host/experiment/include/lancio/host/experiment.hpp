@@ -435,4 +435,23 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& args);
 host::ExitCode run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
                              std::ostream& err);
 
+// ---- `lancio stack -- CMD...`
+// ---------------------------------------------------------------------------------- The one launcher of the
+// HIL stack for scripts (hil/demo/with-stack, the HIL tests): lancio-sim and lancio-rt in lockstep on the CAN
+// interface, started and made ready as the experiments start theirs (lancio-rt answering and holding the
+// setup posture), then CMD with LANCIO_SOCKET=lancio-rt's socket (so `lancio` run by CMD talks to it), then
+// both stopped (lancio-rt first). Run it where the CAN interface exists (hil/with-vcan).
+struct StackArgs {
+  std::string profile = "ideal", config, sim_path, rt_path, can, logs_dir;
+  std::uint64_t seed = 1;
+  bool log_can = false, quiet = false;
+  std::vector<std::string> command;  // CMD and its arguments
+};
+// Adds the verb `stack` (options bound to args) to commands.
+CLI::App* add_stack(host::Commands& commands, StackArgs& args);
+// Returns CMD's exit status as it is (as env(1) does: the one place a host verb returns a code that is not
+// one of ExitCode's), or cannot_connect when the stack does not start (the logs stay), usage for a bad --sim
+// / --rt.
+host::ExitCode run_stack(const StackArgs& args, std::ostream& err);
+
 }  // namespace lancio::experiment
