@@ -113,12 +113,30 @@ class TickRig {
   }
 
   rt::Controller& controller() { return *c_; }
+
+  // Not timed: fills the staged slot with the rig's plan and model as the command server does (after its own
+  // parse and checks) and posts the upload, so that the next tick() handles it.
+  void post_upload() {
+    rt::LoadedPlan* slot = store_->acquire_staged();
+    if (!slot) die("no staged slot");
+    slot->plan = *plan_;
+    slot->has_model = model_ != nullptr;
+    if (model_) slot->model = *model_;
+    slot->plan_fingerprint = 42;
+    if (!mailbox_->post({rt::RequestType::upload, 3})) die("mailbox busy");
+  }
+  // Not timed: the loop's answer to the upload posted last (dies when there is none or it was refused).
+  void expect_upload_accepted() {
+    rt::Response r;
+    if (!mailbox_->wait_response(r, std::chrono::nanoseconds(0))) die("upload not answered");
+    if (!r.accepted) die("upload refused:", r.reason);
+  }
   // Whether the last tick's plan step went out with a correction computed (beyond the deadband).
   bool corrected() const { return c_->compensating() && c_->last_correction().applied; }
   std::int64_t now() const { return now_; }
 
-  // Between ticks (not timed): starts the plan again when it ended and runs the ticks up to the next plan step
-  // that is not the last one, so that the next tick() streams a plan step and runs the model.
+  // Between ticks (not timed): starts the plan again when it ended and runs the ticks up to the next plan
+  // step that is not the last one, so that the next tick() streams a plan step and runs the model.
   void to_next_plan_step() {
     for (int guard = 0; guard < 100000; ++guard) {
       const rt::State st = c_->state();

@@ -7,8 +7,10 @@
 //
 // Each benchmark iteration is one plan-streaming tick, timed alone with clock_gettime(CLOCK_MONOTONIC)
 // (UseManualTime: the fake boards' step, the telemetry pop and the plan restarts between ticks are not
-// timed). Google Benchmark reports the mean; the counters p50_us, p99_us, p999_us and max_us are percentiles
-// of the same iterations (100 000 by default).
+// timed). BM_UploadTick times the tick that answers an upload instead (the controller ready, the staged slot
+// filled and the upload posted between ticks, as the command server does). Google Benchmark reports the mean;
+// the counters p50_us, p99_us, p999_us and max_us are percentiles of the same iterations (100 000 by
+// default).
 //
 //   build/r5/tests/bench/rt_tick_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
@@ -60,6 +62,29 @@ void BM_Tick(benchmark::State& state, bench::ModelChoice choice, bool compensate
   state.counters["plans"] = rig->plans_started();
 }
 
+// The tick that takes an upload from the mailbox (the controller ready, no plan running): the staged slot is
+// filled and the upload posted between ticks, as the command server does; the timed tick answers it.
+void BM_UploadTick(benchmark::State& state, bench::ModelChoice choice) {
+  auto rig = std::make_unique<bench::TickRig>(choice);
+  std::vector<std::int64_t> samples;
+  samples.reserve(static_cast<std::size_t>(state.max_iterations));
+  for (auto _ : state) {
+    rig->post_upload();
+    const std::int64_t t0 = now_ns();
+    rig->tick();
+    const std::int64_t t1 = now_ns();
+    state.SetIterationTime(static_cast<double>(t1 - t0) * 1e-9);
+    samples.push_back(t1 - t0);
+    rig->expect_upload_accepted();
+    rig->after_tick();
+  }
+  std::sort(samples.begin(), samples.end());
+  state.counters["p50_us"] = percentile_us(samples, 0.50);
+  state.counters["p99_us"] = percentile_us(samples, 0.99);
+  state.counters["p999_us"] = percentile_us(samples, 0.999);
+  state.counters["max_us"] = samples.empty() ? 0 : static_cast<double>(samples.back()) * 1e-3;
+}
+
 BENCHMARK_CAPTURE(BM_Tick, narx_h20_d2, bench::ModelChoice::narx, false)
     ->UseManualTime()
     ->Iterations(100000)
@@ -87,6 +112,18 @@ BENCHMARK_CAPTURE(BM_Tick, narx_h32_d3_compensated, bench::ModelChoice::narx32, 
 BENCHMARK_CAPTURE(BM_Tick, lstm_41_compensated, bench::ModelChoice::lstm, true)
     ->UseManualTime()
     ->Iterations(100000)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_UploadTick, narx_h32_d3, bench::ModelChoice::narx32)
+    ->UseManualTime()
+    ->Iterations(10000)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_UploadTick, lstm_41, bench::ModelChoice::lstm)
+    ->UseManualTime()
+    ->Iterations(10000)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_UploadTick, plan_only, bench::ModelChoice::none)
+    ->UseManualTime()
+    ->Iterations(10000)
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
