@@ -107,6 +107,7 @@ class TickRig {
     slot->has_model = model_ != nullptr;
     if (model_) slot->model = *model_;
     slot->plan_fingerprint = 42;
+    rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());
     store_->mark_posted();
     const rt::Response up = c_->handle({rt::RequestType::upload, 1});
     if (!up.accepted) die("upload:", up.reason);
@@ -123,6 +124,7 @@ class TickRig {
     slot->has_model = model_ != nullptr;
     if (model_) slot->model = *model_;
     slot->plan_fingerprint = 42;
+    rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());  // the server's work (absent in the old code)
     if (!mailbox_->post({rt::RequestType::upload, 3})) die("mailbox busy");
   }
   // Not timed: the loop's answer to the upload posted last (dies when there is none or it was refused).

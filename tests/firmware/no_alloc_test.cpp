@@ -102,7 +102,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   {
     Armed armed;
     for (int round = 0; round < 60 && rig.c->ticks() < 14000; ++round) {  // each run also closes the hand
-      // Upload through the mailbox (the loop validates, configures the predictor and swaps: no allocation).
+      // Upload through the mailbox (prepared as the server does; the loop swaps it in: no allocation).
       const bool correct = round % 2 == 1;
       rig.robot->palm_from_joints_ = correct;
       rt::LoadedPlan* slot = rig.store->acquire_staged();
@@ -110,6 +110,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
       slot->plan = correct ? *corrected : *p;
       slot->model = correct ? *linear : *m;
       slot->has_model = true;
+      rt::prepare_upload(*slot, rig.config.plan_limits());  // the server's part
       ASSERT_TRUE(rig.mailbox->post({rt::RequestType::upload, 1}));
       (void)rig.c->tick(rig.now);
       rig.robot->step(0.01);

@@ -103,6 +103,7 @@ struct Rig {
     slot->has_model = m != nullptr;
     if (m) slot->model = *m;
     slot->plan_fingerprint = 42;
+    rt::prepare_upload(*slot, config.plan_limits());  // as the command server does
     return request(rt::RequestType::upload);
   }
   void run_until_execute() {

@@ -166,6 +166,7 @@ void stage_plan(const AppOptions& o) {
     }
     slot->has_model = true;
   }
+  rt::prepare_upload(*slot, o.cfg.controller.plan_limits());  // a refusal is the upload's answer in the loop
   g_store.mark_posted();
 }
 

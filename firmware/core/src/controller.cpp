@@ -11,7 +11,8 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 }  // namespace
 
-Controller::Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log)
+Controller::Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry,
+                       CanLogRing* can_log)
     : bus_(bus), plans_(plans), mailbox_(mailbox), telemetry_(telemetry), can_log_(can_log) {}
 
 void Controller::configure(const RtConfig& config) {
@@ -67,12 +68,14 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   // 2. supervise what was measured
   (void)supervisor_.check_bus(events, tx_failures_, last_tx_error_, tick_);
   (void)supervisor_.check_readings(boards_, tick_);
-  const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
+  const bool supervising_boards =
+      state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
   if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_);
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
-  // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or configuring: an
-  // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
-  // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
+  // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or
+  // configuring: an arm held just outside the zone after a zone fault must not re-latch it on every reset, or
+  // it could never be brought back (the next plan's setup move, a position move to the known-safe setup
+  // posture, does that).
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
   // While the plan is corrected, the measured palm is held to the reference the correction steers to (the
   // in-loop model then predicts the plan's own palm: it steps on the plan's commands).
@@ -108,14 +111,17 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
           } else {
             executor_.start_setup(nullptr, boards_, tx_, tick_);
           }
-        } else if (tick_ - configure_tick_ > static_cast<std::uint64_t>(config_.steps_for(config_.configure_timeout_s))) {
+        } else if (tick_ - configure_tick_ >
+                   static_cast<std::uint64_t>(config_.steps_for(config_.configure_timeout_s))) {
           // Name the first board that is not streaming as expected.
           for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) {
             const BoardState& bs = boards_.board(b);
             const JointState& a0 = boards_.joint(can::joint_of(b, 0));
             const JointState& a1 = boards_.joint(can::joint_of(b, 1));
             if (!bs.position_seen || bs.last_position_tick <= configure_tick_) {
-              (void)supervisor_.latch(FaultCode::configuration, tick_, "board %u sent no POSITION frame within %.1f s of its configuration", b, config_.configure_timeout_s);
+              (void)supervisor_.latch(FaultCode::configuration, tick_,
+                                      "board %u sent no POSITION frame within %.1f s of its configuration", b,
+                                      config_.configure_timeout_s);
               break;
             }
             if (!a0.position_known || !a1.position_known) {
@@ -125,9 +131,13 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
                   config_.configure_timeout_s);
               break;
             }
-            if (!bs.status_seen || a0.mode != can::ControlMode::position || a1.mode != can::ControlMode::position) {
-              (void)supervisor_.latch(FaultCode::configuration, tick_, "board %u did not report position mode on both axes within %.1f s (modes 0x%02x 0x%02x)", b,
-                                      config_.configure_timeout_s, static_cast<unsigned>(a0.mode), static_cast<unsigned>(a1.mode));
+            if (!bs.status_seen || a0.mode != can::ControlMode::position ||
+                a1.mode != can::ControlMode::position) {
+              (void)supervisor_.latch(
+                  FaultCode::configuration, tick_,
+                  "board %u did not report position mode on both axes within %.1f s (modes 0x%02x 0x%02x)", b,
+                  config_.configure_timeout_s, static_cast<unsigned>(a0.mode),
+                  static_cast<unsigned>(a1.mode));
               break;
             }
           }
@@ -135,17 +145,21 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
       } else {
         step = executor_.advance(boards_, tick_);
         if (step.timed_out)
-          (void)supervisor_.latch(FaultCode::setup_timeout, tick_, "start-up move to the setup posture did not settle in %.1f s", config_.setup_timeout_s);
+          (void)supervisor_.latch(FaultCode::setup_timeout, tick_,
+                                  "start-up move to the setup posture did not settle in %.1f s",
+                                  config_.setup_timeout_s);
         else if (step.settled)
           state_ = State::ready;
       }
     } else if (state_ == State::running) {
       step = executor_.advance(boards_, tick_);
       if (step.timed_out) {
-        (void)supervisor_.latch(FaultCode::setup_timeout, tick_, "move to the setup posture did not settle in %.1f s", config_.setup_timeout_s);
+        (void)supervisor_.latch(FaultCode::setup_timeout, tick_,
+                                "move to the setup posture did not settle in %.1f s",
+                                config_.setup_timeout_s);
       } else if (step.settled && step.step == 0) {
         // The plan starts now: the in-loop model starts from the setup palm at rest.
-        if (predictor_ready_) predictor_.reset(config_.setup_palm, model::Command{});
+        if (predictor_ready()) predictor().reset(config_.setup_palm, model::Command{});
         model_palm_valid_ = plan_palm_valid_ = next_reference_valid_ = false;
       }
       if (step.step >= 0 && !supervisor_.faulted()) {
@@ -157,8 +171,8 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
         if (compensating_) correction = compensate(step.step, step.commands);
         (void)supervisor_.check_commands(step.commands, p.modes, tick_);
         (void)supervisor_.check_predicted(p.predicted_palm[step.step], "plan", tick_);
-        if (predictor_ready_) {
-          const model::Palm y = predictor_.step(compensating_ ? planned : step.commands);
+        if (predictor_ready()) {
+          const model::Palm y = predictor().step(compensating_ ? planned : step.commands);
           new_model_palm = y;
           new_model_valid = true;
           last_model_palm_ = y;
@@ -224,7 +238,7 @@ CorrectionStep Controller::compensate(int step, robot::PerArmJoint<double>& comm
   robot::PerArmJoint<double> joints;
   for (int j = 0; j < robot::kArmJoints; ++j)
     joints[j] = boards_.joint(j).position_known ? boards_.joint(j).position_deg : kNaN;
-  return compensator_.correct(p, step, predictor_, boards_.palm(), joints, commands);
+  return compensator_.correct(p, step, plans_.active().predictor, boards_.palm(), joints, commands);
 }
 
 Status Controller::transmit() {
@@ -322,46 +336,23 @@ Response Controller::handle_upload(const Request& request) {
     respond_refused(r, "upload: no plan staged (the server must fill the staged slot first)");
     return r;
   }
+  const LoadedPlan& staged = plans_.staged();
   if (supervisor_.faulted()) {
     respond_refused(r, "plan refused, reset first: fault latched (%s: %s)",
                     std::string_view(to_string(supervisor_.fault().code)).data(), supervisor_.fault().reason);
   } else if (state_ != State::ready && state_ != State::holding) {
     respond_refused(r, "plan refused: controller is %s (plans are accepted when ready or holding)",
                     std::string_view(to_string(state_)).data());
+  } else if (!staged.prepared) {
+    respond_refused(r,
+                    "upload: the staged plan was not prepared (prepare_upload) by whoever filled the slot");
+  } else if (staged.refusal[0] != '\0') {
+    respond_refused(r, "%s", staged.refusal);
   } else {
-    LoadedPlan& staged = plans_.staged_mutable();
-    plan::PlanError pe;
-    model::ModelError me;
-    if (!plan::validate(staged.plan, config_.plan_limits(), pe)) {
-      if (pe.joint >= 0)
-        respond_refused(r, "plan refused: %.*s (step %d, joint %d): %.*s", static_cast<int>(pe.field.size()), pe.field.data(),
-                        pe.index, pe.joint, static_cast<int>(pe.reason.size()), pe.reason.data());
-      else
-        respond_refused(r, "plan refused: %.*s: %.*s", static_cast<int>(pe.field.size()), pe.field.data(),
-                        static_cast<int>(pe.reason.size()), pe.reason.data());
-    } else if (!staged.has_model && staged.plan.correction == plan::Correction::on) {
-      respond_refused(
-          r,
-          "plan refused: it asks for online correction (correction on), which runs through its model: "
-          "upload it with the model");
-    } else if (staged.has_model && staged.model.dt_us != staged.plan.dt_us) {
-      respond_refused(r, "plan refused: model step %u us differs from the plan's %u us", staged.model.dt_us, staged.plan.dt_us);
-    } else if (staged.has_model && staged.plan.model_fingerprint != 0 &&
-               model::fingerprint(staged.model) != staged.plan.model_fingerprint) {
-      respond_refused(r, "plan refused: the model's fingerprint %016llx is not the plan's %016llx",
-                      static_cast<unsigned long long>(model::fingerprint(staged.model)),
-                      static_cast<unsigned long long>(staged.plan.model_fingerprint));
-    } else if (staged.has_model && !predictor_.configure(staged.model, &me)) {
-      respond_refused(r, "plan refused: model %.*s: %.*s", static_cast<int>(me.field.size()), me.field.data(),
-                      static_cast<int>(me.reason.size()), me.reason.data());
-      predictor_ready_ = false;  // the previous model is no longer bound for sure
-    } else {
-      predictor_ready_ = staged.has_model;
-      plans_.accept_staged();
-      r.accepted = true;
-      fill_status(r.status);
-      return r;
-    }
+    plans_.accept_staged();  // O(1): the prepared slot (plan, model, bound predictor) becomes the active one
+    r.accepted = true;
+    fill_status(r.status);
+    return r;
   }
   plans_.reject_staged();
   fill_status(r.status);
@@ -374,12 +365,15 @@ Response Controller::handle(const Request& request) {
   r.id = request.id;
   r.accepted = true;
   switch (request.type) {
-    case RequestType::upload: break;
-    case RequestType::status: break;
+    case RequestType::upload:
+      break;
+    case RequestType::status:
+      break;
     case RequestType::start:
       if (supervisor_.faulted())
         respond_refused(r, "start refused, reset first: fault latched (%s: %s)",
-                        std::string_view(to_string(supervisor_.fault().code)).data(), supervisor_.fault().reason);
+                        std::string_view(to_string(supervisor_.fault().code)).data(),
+                        supervisor_.fault().reason);
       else if (!plans_.has_active())
         respond_refused(r, "start refused: no plan uploaded");
       else if (state_ != State::ready && state_ != State::holding)
@@ -390,7 +384,7 @@ Response Controller::handle(const Request& request) {
         (void)transmit();
         state_ = State::running;
         compensating_ =
-            predictor_ready_ && config_.compensation.enabled && plans_.active().plan.may_correct();
+            predictor_ready() && config_.compensation.enabled && plans_.active().plan.may_correct();
         last_correction_ = {};
         next_reference_valid_ = false;
         hand_opened_ = false;
@@ -466,7 +460,7 @@ void Controller::fill_status(StatusReport& s) const {
     s.predicted_palm[a] = last_model_palm_[a];
     s.ball[a] = boards_.ball()[a];
   }
-  s.predicted_valid = predictor_ready_ && state_ == State::running;
+  s.predicted_valid = predictor_ready() && state_ == State::running;
   s.ball_known = boards_.ball_known();
   s.ball_state = static_cast<std::uint8_t>(boards_.ball_state());
   const PlausibilityCounts& pc = boards_.plausibility();

@@ -779,6 +779,9 @@ bool CommandServer::dispatch(Client& c) {
       return done(ResultCode::invalid_model, "the model's step (dt_us) differs from the plan's");
     }
     slot->plan_fingerprint = plan_fingerprint(u.plan);
+    // The rest of the loop's checks and the predictor's binding, here rather than on the loop; a refusal found
+    // here is the loop's answer (after its own state checks).
+    prepare_upload(*slot, config_.limits);
   }
   if (!mailbox_.post(request)) {
     if (type == Type::upload) store_.release_staged();

@@ -1,8 +1,8 @@
 #pragma once
-// Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox, execute,
-// infer, transmit, record. Time and the bus are passed in; the app owns the clock (realtime deadlines or lockstep).
-// Configuration apart from workspace: everything is sized at construction; configure() binds, tick() never
-// allocates or resizes.
+// Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox,
+// execute, infer, transmit, record. Time and the bus are passed in; the app owns the clock (realtime
+// deadlines or lockstep). Configuration apart from workspace: everything is sized at construction;
+// configure() binds, tick() never allocates or resizes.
 //
 //   Controller c(bus, store, &mailbox, &telemetry, &can_log);   // big: static storage or one heap allocation
 //   c.configure(config);                                         // configure time
@@ -31,13 +31,15 @@ namespace lancio::rt {
 class Controller {
  public:
   // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log).
-  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log);
+  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry,
+             CanLogRing* can_log);
 
   // Configure time.
   void configure(const RtConfig& config);
   const RtConfig& config() const { return config_; }
 
-  // Start-up, not real-time (waits for replies). See BoardManager::discover. State discovering during the call.
+  // Start-up, not real-time (waits for replies). See BoardManager::discover. State discovering during the
+  // call.
   Status discover(std::span<char> why);
   // Configure time. Sends every board its configuration (limits, velocity timeout, broadcast policy, position
   // mode); state configuring until every board streams POSITION and STATUS in position mode, then the move to
@@ -50,10 +52,14 @@ class Controller {
 
   // Real-time safe. Receives pending frames between ticks (lockstep: while waiting for TICK_DONE).
   void drain() { boards_.drain(bus_, can_log_); }
-  // Real-time safe. Handles one request as the mailbox's would be, on the loop thread between ticks (the app's
-  // --plan path and tests). Upload expects the store's staged slot filled and posted.
+  // Real-time safe. Handles one request as the mailbox's would be, on the loop thread between ticks (the
+  // app's
+  // --plan path and tests). Upload expects the store's staged slot filled, prepared (prepare_upload) and
+  // posted: it checks the controller's state and swaps the slot in (O(1)), or refuses with the slot's
+  // refusal.
   Response handle(const Request& request);
-  // Real-time safe. Latches a fault from outside the tick (the app: lockstep timeout); reacts in the next tick.
+  // Real-time safe. Latches a fault from outside the tick (the app: lockstep timeout); reacts in the next
+  // tick.
   void latch_fault(FaultCode code, const char* reason);
   // Real-time safe. Safe stop (SIGINT/SIGTERM): zero velocity, hold position, state stopped. Sends at once.
   [[nodiscard]] Status safe_stop();
@@ -88,6 +94,9 @@ class Controller {
   // The correction of plan step `step` (its commands in `commands`), when the plan is corrected.
   CorrectionStep compensate(int step, robot::PerArmJoint<double>& commands) const;
   bool boards_streaming() const;
+  // The active plan's model in the loop (bound by prepare_upload before the plan was accepted).
+  bool predictor_ready() const { return plans_.has_active() && plans_.active().has_model; }
+  model::Predictor& predictor() { return plans_.active_mutable().predictor; }
 
   can::Bus& bus_;
   PlanStore& plans_;
@@ -99,8 +108,6 @@ class Controller {
   BoardManager boards_;
   Supervisor supervisor_;
   PlanExecutor executor_;
-  model::Predictor predictor_;
-  bool predictor_ready_ = false;
   Compensator compensator_;
   bool compensating_ = false;
   CorrectionStep last_correction_{};

@@ -5,26 +5,29 @@
 //   server thread (one)                                   loop thread (one)
 //   -------------------                                   -----------------
 //   LoadedPlan* slot = store.acquire_staged();            each tick:
-//   parse + validate into *slot (or release_staged())       Request r;
+//   parse + check into *slot (or release_staged())          Request r;
+//   prepare_upload(*slot, limits)
 //   mailbox.post({RequestType::upload, id})                 if (mailbox.poll(r)) { ... handle ...
 //   mailbox.wait_response(resp, 1s)                            upload: store.accept_staged() (O(1) swap)
 //                                                                      or store.reject_staged()
 //                                                              mailbox.respond(resp); }
 //
-// Ownership of the two plan slots is carried by one atomic state (free -> filling -> posted -> free): the server
-// writes the staged slot only between acquire_staged() and the post of its Upload, the loop reads it only after
-// it saw that Upload. The active slot is the loop's alone. A loop that rejects an upload leaves the active plan
-// untouched and the staged slot free again.
+// Ownership of the two plan slots is carried by one atomic state (free -> filling -> posted -> free): the
+// server writes the staged slot only between acquire_staged() and the post of its Upload, the loop reads it
+// only after it saw that Upload. The active slot is the loop's alone. A loop that rejects an upload leaves
+// the active plan untouched and the staged slot free again.
 #include <array>
 #include <atomic>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <span>
 #include <string_view>
 #include <thread>
 
+#include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
 
@@ -74,22 +77,38 @@ enum class FaultCode : std::uint16_t {
 
 constexpr std::string_view to_string(FaultCode f) {
   switch (f) {
-    case FaultCode::none: return "none";
-    case FaultCode::joint_limit: return "joint_limit";
-    case FaultCode::command_limit: return "command_limit";
-    case FaultCode::safety_zone_measured: return "safety_zone_measured";
-    case FaultCode::safety_zone_predicted: return "safety_zone_predicted";
-    case FaultCode::board_silent: return "board_silent";
-    case FaultCode::can_error: return "can_error";
-    case FaultCode::bus_off: return "bus_off";
-    case FaultCode::interface_down: return "interface_down";
-    case FaultCode::model_deviation: return "model_deviation";
-    case FaultCode::board_fault: return "board_fault";
-    case FaultCode::setup_timeout: return "setup_timeout";
-    case FaultCode::tracker_silent: return "tracker_silent";
-    case FaultCode::lockstep_timeout: return "lockstep_timeout";
-    case FaultCode::discovery: return "discovery";
-    case FaultCode::configuration: return "configuration";
+    case FaultCode::none:
+      return "none";
+    case FaultCode::joint_limit:
+      return "joint_limit";
+    case FaultCode::command_limit:
+      return "command_limit";
+    case FaultCode::safety_zone_measured:
+      return "safety_zone_measured";
+    case FaultCode::safety_zone_predicted:
+      return "safety_zone_predicted";
+    case FaultCode::board_silent:
+      return "board_silent";
+    case FaultCode::can_error:
+      return "can_error";
+    case FaultCode::bus_off:
+      return "bus_off";
+    case FaultCode::interface_down:
+      return "interface_down";
+    case FaultCode::model_deviation:
+      return "model_deviation";
+    case FaultCode::board_fault:
+      return "board_fault";
+    case FaultCode::setup_timeout:
+      return "setup_timeout";
+    case FaultCode::tracker_silent:
+      return "tracker_silent";
+    case FaultCode::lockstep_timeout:
+      return "lockstep_timeout";
+    case FaultCode::discovery:
+      return "discovery";
+    case FaultCode::configuration:
+      return "configuration";
     case FaultCode::foreign_master:
       return "foreign_master";
     case FaultCode::implausible_reading:
@@ -99,23 +118,35 @@ constexpr std::string_view to_string(FaultCode f) {
 }
 constexpr std::string_view to_string(State s) {
   switch (s) {
-    case State::boot: return "boot";
-    case State::discovering: return "discovering";
-    case State::configuring: return "configuring";
-    case State::ready: return "ready";
-    case State::running: return "running";
-    case State::holding: return "holding";
-    case State::fault: return "fault";
-    case State::stopped: return "stopped";
+    case State::boot:
+      return "boot";
+    case State::discovering:
+      return "discovering";
+    case State::configuring:
+      return "configuring";
+    case State::ready:
+      return "ready";
+    case State::running:
+      return "running";
+    case State::holding:
+      return "holding";
+    case State::fault:
+      return "fault";
+    case State::stopped:
+      return "stopped";
   }
   return "unknown";
 }
 constexpr std::string_view to_string(Phase p) {
   switch (p) {
-    case Phase::none: return "none";
-    case Phase::setup_move: return "setup_move";
-    case Phase::execute: return "execute";
-    case Phase::final_hold: return "final_hold";
+    case Phase::none:
+      return "none";
+    case Phase::setup_move:
+      return "setup_move";
+    case Phase::execute:
+      return "execute";
+    case Phase::final_hold:
+      return "final_hold";
   }
   return "unknown";
 }
@@ -129,13 +160,65 @@ inline void copy_text(char (&out)[N], std::string_view text) {
 }
 
 // ---- plans ------------------------------------------------------------------------------------------------
-// A plan with the model that made it, as the loop runs it. Big (about 640 KB): static storage only.
+// A plan with the model that made it, as the loop runs it. Big (about 640 KB): static storage only. Whoever
+// fills the staged slot (the command server, lancio-rt's --plan) also prepares it (prepare_upload below): the
+// loop's upload then only checks its own state and swaps the slot in. Not copyable: the predictor points at
+// `model`.
 struct LoadedPlan {
+  LoadedPlan() = default;
+  LoadedPlan(const LoadedPlan&) = delete;
+  LoadedPlan& operator=(const LoadedPlan&) = delete;
+
   plan::Plan plan;
   model::Model model;
-  bool has_model = false;             // false: no in-loop prediction (telemetry's predicted palm is NaN)
+  bool has_model = false;              // false: no in-loop prediction (telemetry's predicted palm is NaN)
   std::uint64_t plan_fingerprint = 0;  // set by whoever fills the slot: plan_fingerprint(bytes) of the upload
+  // Set by prepare_upload.
+  bool prepared = false;   // prepare_upload ran on what the slot holds now
+  char refusal[128] = {};  // why the loop must refuse it ("" = acceptable), as the upload's answer says it
+  model::Predictor
+      predictor;  // bound to `model` when has_model and accepted; stepped by the loop once active
 };
+
+// Prepares a filled staged slot for the loop, on the thread that filled it (not the loop: O(plan + model)):
+// checks the plan against the controller's limits and the model against the plan (its step, its fingerprint,
+// the online correction it asks for) and binds the predictor to the model. What it finds wrong goes into
+// slot.refusal, which the loop answers the upload with (after its own checks: a latched fault, a running
+// plan). No allocation.
+inline void prepare_upload(LoadedPlan& slot, const plan::PlanLimits& limits) {
+  slot.prepared = true;
+  slot.refusal[0] = '\0';
+  char* out = slot.refusal;
+  constexpr std::size_t n = sizeof slot.refusal;
+  plan::PlanError pe;
+  model::ModelError me;
+  const plan::Plan& p = slot.plan;
+  if (!plan::validate(p, limits, pe)) {
+    if (pe.joint >= 0)
+      std::snprintf(out, n, "plan refused: %.*s (step %d, joint %d): %.*s", static_cast<int>(pe.field.size()),
+                    pe.field.data(), pe.index, pe.joint, static_cast<int>(pe.reason.size()),
+                    pe.reason.data());
+    else
+      std::snprintf(out, n, "plan refused: %.*s: %.*s", static_cast<int>(pe.field.size()), pe.field.data(),
+                    static_cast<int>(pe.reason.size()), pe.reason.data());
+  } else if (!slot.has_model && p.correction == plan::Correction::on) {
+    std::snprintf(
+        out, n, "%s",
+        "plan refused: it asks for online correction (correction on), which runs through its model: "
+        "upload it with the model");
+  } else if (slot.has_model && slot.model.dt_us != p.dt_us) {
+    std::snprintf(out, n, "plan refused: model step %u us differs from the plan's %u us", slot.model.dt_us,
+                  p.dt_us);
+  } else if (slot.has_model && p.model_fingerprint != 0 &&
+             model::fingerprint(slot.model) != p.model_fingerprint) {
+    std::snprintf(out, n, "plan refused: the model's fingerprint %016llx is not the plan's %016llx",
+                  static_cast<unsigned long long>(model::fingerprint(slot.model)),
+                  static_cast<unsigned long long>(p.model_fingerprint));
+  } else if (slot.has_model && !slot.predictor.configure(slot.model, &me)) {
+    std::snprintf(out, n, "plan refused: model %.*s: %.*s", static_cast<int>(me.field.size()),
+                  me.field.data(), static_cast<int>(me.reason.size()), me.reason.data());
+  }
+}
 
 // FNV-1a 64 of a plan's bytes, never 0 (0 = "no plan"). Not for the loop (O(bytes)), but no allocation.
 inline std::uint64_t plan_fingerprint(std::span<const std::uint8_t> bytes) {
@@ -154,8 +237,11 @@ class PlanStore {
   // slot is already acquired). Lock-free.
   LoadedPlan* acquire_staged() {
     Slot expected = Slot::free;
-    if (!staged_state_.compare_exchange_strong(expected, Slot::filling, std::memory_order_acquire)) return nullptr;
-    return &slots_[staged_index()];
+    if (!staged_state_.compare_exchange_strong(expected, Slot::filling, std::memory_order_acquire))
+      return nullptr;
+    LoadedPlan& slot = slots_[staged_index()];
+    slot.prepared = false;  // until prepare_upload has seen what is filled in now
+    return &slot;
   }
   // Server thread. Gives the acquired slot back without posting (parse or validation failed).
   void release_staged() {
@@ -166,8 +252,7 @@ class PlanStore {
   void mark_posted() { staged_state_.store(Slot::posted, std::memory_order_release); }
   bool staged_posted() const { return staged_state_.load(std::memory_order_acquire) == Slot::posted; }
 
-  // Loop. The staged slot of a posted upload (to validate against the controller's limits before accepting).
-  // Real-time safe.
+  // Loop. The staged slot of a posted upload (prepared by whoever filled it). Real-time safe.
   const LoadedPlan& staged() const { return slots_[staged_index()]; }
   LoadedPlan& staged_mutable() { return slots_[staged_index()]; }
   // Loop. Makes the staged slot active (O(1), no copy); the old active slot becomes the free staged slot.
@@ -176,13 +261,18 @@ class PlanStore {
     active_.store(staged_index(), std::memory_order_relaxed);
     staged_state_.store(Slot::free, std::memory_order_release);
   }
-  // Loop. Refuses the posted upload: the active plan is untouched, the staged slot free again. Real-time safe.
+  // Loop. Refuses the posted upload: the active plan is untouched, the staged slot free again. Real-time
+  // safe.
   void reject_staged() { staged_state_.store(Slot::free, std::memory_order_release); }
 
   // Loop. Whether a plan was ever accepted, and the active one. Real-time safe.
   bool has_active() const { return active_.load(std::memory_order_relaxed) >= 0; }
-  const LoadedPlan& active() const { return slots_[active_.load(std::memory_order_relaxed) < 0 ? 0 : active_.load(std::memory_order_relaxed)]; }
-  LoadedPlan& active_mutable() { return slots_[active_.load(std::memory_order_relaxed) < 0 ? 0 : active_.load(std::memory_order_relaxed)]; }
+  const LoadedPlan& active() const {
+    return slots_[active_.load(std::memory_order_relaxed) < 0 ? 0 : active_.load(std::memory_order_relaxed)];
+  }
+  LoadedPlan& active_mutable() {
+    return slots_[active_.load(std::memory_order_relaxed) < 0 ? 0 : active_.load(std::memory_order_relaxed)];
+  }
 
  private:
   enum class Slot : std::uint8_t { free, filling, posted };
@@ -195,7 +285,7 @@ class PlanStore {
 
 // ---- requests and responses -------------------------------------------------------------------------------
 enum class RequestType : std::uint8_t {
-  upload = 0,  // the staged slot holds a parsed plan: validate against the controller's limits, accept or refuse
+  upload = 0,  // the staged slot holds a parsed, prepared plan (prepare_upload): accept it or refuse
   start = 1,   // run the active plan (move to setup, settle, execute, hold)
   abort = 2,   // stop the running plan now: zero velocity, hold position (state holding; no fault)
   status = 3,  // just report
@@ -210,12 +300,12 @@ struct Request {
 struct StatusReport {
   State state = State::boot;
   Phase phase = Phase::none;
-  std::uint64_t tick = 0;        // loop ticks since start
-  std::int32_t plan_step = -1;   // the step executing, -1 when none
-  std::int32_t plan_steps = 0;   // steps of the active plan (0: none)
-  bool has_plan = false;         // an accepted plan is active
+  std::uint64_t tick = 0;       // loop ticks since start
+  std::int32_t plan_step = -1;  // the step executing, -1 when none
+  std::int32_t plan_steps = 0;  // steps of the active plan (0: none)
+  bool has_plan = false;        // an accepted plan is active
   FaultCode fault = FaultCode::none;
-  char fault_reason[96] = {};    // e.g. "joint 3 at 107.2 deg, soft limit [15, 106]"
+  char fault_reason[96] = {};           // e.g. "joint 3 at 107.2 deg, soft limit [15, 106]"
   std::uint64_t plan_fingerprint = 0;   // LoadedPlan::plan_fingerprint of the active plan
   std::uint64_t model_fingerprint = 0;  // the plan's model_fingerprint
   std::uint64_t overruns = 0;           // real-time deadlines missed (skipped, never bursted)
@@ -225,9 +315,9 @@ struct StatusReport {
   double measured_palm[3] = {0, 0, 0};  // m, world frame: the tracker's last PALM
   bool predicted_valid = false;         // the in-loop model ran this tick
   double predicted_palm[3] = {0, 0, 0};
-  bool ball_known = false;              // a BALL frame (HIL) was received
-  std::uint8_t ball_state = 0;          // can::BallState: 0 held, 1 flying, 2 landed
-  double ball[3] = {0, 0, 0};           // m
+  bool ball_known = false;      // a BALL frame (HIL) was received
+  std::uint8_t ball_state = 0;  // can::BallState: 0 held, 1 flying, 2 landed
+  double ball[3] = {0, 0, 0};   // m
   // Readings dropped as physically impossible since start (BoardManager::plausibility()).
   std::uint64_t implausible_joint = 0;   // arm joint positions that jumped further than the joint can move
   std::uint64_t implausible_palm = 0;    // PALM positions that jumped further than the palm can move
@@ -237,7 +327,7 @@ struct StatusReport {
 };
 
 struct Response {
-  std::uint32_t id = 0;   // the Request's id
+  std::uint32_t id = 0;  // the Request's id
   bool accepted = false;
   char reason[128] = {};  // why it was refused ("" when accepted), e.g. "commands[12][3]: exceeds 80 deg/s"
   StatusReport status;    // the state right after the request was handled
@@ -274,7 +364,9 @@ class Mailbox {
     }
   }
   // Server thread. Whether a posted request is still unanswered.
-  bool pending() const { return resp_seq_.load(std::memory_order_acquire) != req_seq_.load(std::memory_order_acquire); }
+  bool pending() const {
+    return resp_seq_.load(std::memory_order_acquire) != req_seq_.load(std::memory_order_acquire);
+  }
 
   // Loop, once per tick. Takes the posted request, if any and not yet taken. Real-time safe (atomics only).
   bool poll(Request& out) {
@@ -326,10 +418,10 @@ class Mailbox {
   PlanStore* store_;
   Request request_{};
   Response response_{};
-  std::atomic<std::uint32_t> req_seq_{0};   // written by the server
-  std::atomic<std::uint32_t> resp_seq_{0};  // written by the loop
-  std::uint32_t taken_ = 0;                 // loop only
-  StatusReport abort_status_{};             // written by the loop before abort_resp_
+  std::atomic<std::uint32_t> req_seq_{0};     // written by the server
+  std::atomic<std::uint32_t> resp_seq_{0};    // written by the loop
+  std::uint32_t taken_ = 0;                   // loop only
+  StatusReport abort_status_{};               // written by the loop before abort_resp_
   std::atomic<std::uint32_t> abort_req_{0};   // written by the server
   std::atomic<std::uint32_t> abort_resp_{0};  // written by the loop
   std::uint32_t abort_taken_ = 0;             // loop only
