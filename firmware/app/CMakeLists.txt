@@ -5,10 +5,18 @@ if(NOT LANCIO_CLI11_INCLUDE)
   # lancio-rt is the product: a missing header library is an install step to fix (make deps), never a silent skip.
   message(FATAL_ERROR "lancio-rt needs CLI11 (libcli11-dev): run `make deps`")
 endif()
+
+# lancio::rt_app — the loop (lancio/rt/loop.hpp: rt::Loop, the realtime and lockstep pacers, the development
+# flags' run), the loop's log ring and the periodic timer (also used by tests/bench); the zero-allocation test
+# runs this loop.
+add_library(lancio_rt_app src/loop.cpp)
+add_library(lancio::rt_app ALIAS lancio_rt_app)
+target_include_directories(lancio_rt_app PUBLIC include)
+target_link_libraries(lancio_rt_app PUBLIC lancio::rt_core lancio::rt_telemetry)
+
 add_executable(lancio-rt src/main.cpp)
 target_include_directories(lancio-rt SYSTEM PRIVATE ${LANCIO_CLI11_INCLUDE})
-target_include_directories(lancio-rt PRIVATE include)  # lancio/rt/periodic_timer.hpp (also used by tests/bench)
-target_link_libraries(lancio-rt PRIVATE lancio::config lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
+target_link_libraries(lancio-rt PRIVATE lancio::config lancio::rt_app lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
 if(TARGET lancio_rt_server)
   target_link_libraries(lancio-rt PRIVATE lancio::rt_server)
   target_compile_definitions(lancio-rt PRIVATE LANCIO_RT_HAVE_SERVER=1)

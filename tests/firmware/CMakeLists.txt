@@ -4,9 +4,9 @@ if(TARGET lancio_rt_core)
   target_link_libraries(rt_core_test PRIVATE lancio::rt_core GTest::gtest_main)
   gtest_discover_tests(rt_core_test)
 
-  # Own binary: it replaces malloc / operator new with counting hooks.
+  # Own binary: it replaces malloc / operator new with counting hooks. Runs the controller and lancio-rt's loop.
   add_executable(rt_no_alloc_test no_alloc_test.cpp)
-  target_link_libraries(rt_no_alloc_test PRIVATE lancio::rt_core GTest::gtest_main)
+  target_link_libraries(rt_no_alloc_test PRIVATE lancio::rt_app lancio::rt_core GTest::gtest_main)
   gtest_discover_tests(rt_no_alloc_test)
 endif()
 if(TARGET lancio_rt_telemetry)

@@ -3,12 +3,16 @@
 // through the mailbox, a plan with a model and a release (hand-open), telemetry, faults and resets, aborts by
 // the abort path, implausible readings (dropped), a foreign master's frame, a lost mode switch sent again,
 // and every other run corrected online (the model's Jacobian and the damped least squares each tick) on an
-// arm whose palm is off the plan's.
+// arm whose palm is off the plan's; then lancio-rt's loop itself (rt::Loop: the controller's tick and the log
+// lines of its state changes and faults, and the development flags' plan run).
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <new>
+#include <string>
 
+#include "lancio/rt/loop.hpp"
 #include "rig.hpp"
 
 extern "C" void* __libc_malloc(std::size_t);
@@ -36,23 +40,37 @@ extern "C" void* realloc(void* p, std::size_t n) {
   note();
   return __libc_realloc(p, n);
 }
-extern "C" void free(void* p) { __libc_free(p); }
+extern "C" void free(void* p) {
+  __libc_free(p);
+}
 
 void* operator new(std::size_t n) {
   note();
   if (void* p = __libc_malloc(n ? n : 1)) return p;
   throw std::bad_alloc();
 }
-void* operator new[](std::size_t n) { return operator new(n); }
+void* operator new[](std::size_t n) {
+  return operator new(n);
+}
 void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
   note();
   return __libc_malloc(n ? n : 1);
 }
-void* operator new[](std::size_t n, const std::nothrow_t&) noexcept { return operator new(n, std::nothrow); }
-void operator delete(void* p) noexcept { __libc_free(p); }
-void operator delete[](void* p) noexcept { __libc_free(p); }
-void operator delete(void* p, std::size_t) noexcept { __libc_free(p); }
-void operator delete[](void* p, std::size_t) noexcept { __libc_free(p); }
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  return operator new(n, std::nothrow);
+}
+void operator delete(void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p) noexcept {
+  __libc_free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  __libc_free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  __libc_free(p);
+}
 
 using namespace lancio;
 
@@ -178,4 +196,184 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
   EXPECT_GE(counts.implausible_palm, 10u);
   EXPECT_GE(counts.foreign_frames, 5u);
   EXPECT_GE(rig.c->executor().resent(), 5u);
+}
+
+// lancio-rt's loop itself (rt::Loop, firmware/app): the same ticks as the product's loop runs them, with the
+// log lines of every state change and fault (the names of some, e.g. safety_zone_measured, are longer than
+// std::string's short buffer). The pacer stands for the bus mode and the command server: between ticks it
+// advances the fake robot and the fake clock, and posts what a client would ask for (upload, start, abort by
+// the abort path, reset after a fault) through the mailbox.
+class ClientPacer final : public rt::Pacer {
+ public:
+  // client false: only the robot and the clock (a run the development flags drive).
+  ClientPacer(test::Rig& rig, std::atomic<bool>& stop, std::uint64_t stop_at_tick, bool client = true)
+      : rig_(rig), stop_(stop), stop_at_(stop_at_tick), client_(client) {
+    test::make_constant_model(*model_, robot::kSetupPalm);
+    *plan_ = test::make_plan(300, 250);
+    plan_->model_fingerprint = model::fingerprint(*model_);
+  }
+
+  void begin(rt::Controller&) override {}
+  rt::TickTime next_tick(rt::Controller&) override { return {rig_.now, false}; }
+  void after_stop(rt::Controller&) override {}
+
+  void after_tick(rt::Controller& c) override {
+    rig_.robot->step(0.01);
+    rig_.now += 10000000;
+    rt::TelemetryRecord r;
+    while (rig_.telemetry->pop(r))
+      if (r.flags & rt::telemetry_flags::fault_latched) ++faults;
+    if (c.ticks() >= stop_at_) stop_.store(true);
+    if (!client_ || rig_.mailbox->pending()) return;  // the loop answers in its next tick
+    if (awaiting_) {
+      rt::Response resp;
+      if (!rig_.mailbox->wait_response(resp, std::chrono::nanoseconds(0))) return;
+      awaiting_ = false;
+      if (!resp.accepted) ++refused;
+      if (awaited_ == rt::RequestType::upload) uploaded_ = resp.accepted;
+    }
+    const int kind =
+        runs % 4;  // 0: implausible readings, 1: aborted, 2: to the end, 3: out of the safety zone
+    switch (c.state()) {
+      case rt::State::fault:
+        rig_.robot->muted_[1] = false;
+        rig_.robot->palm_ = robot::kSetupPalm;  // learned again after the reset
+        post(rt::RequestType::reset);
+        ++resets;
+        break;
+      case rt::State::ready:
+      case rt::State::holding:
+        if (!uploaded_) {
+          rt::LoadedPlan* slot = rig_.store->acquire_staged();
+          ASSERT_NE(slot, nullptr);
+          slot->plan = *plan_;
+          slot->model = *model_;
+          slot->has_model = true;
+          slot->plan_fingerprint = 42;
+          rt::prepare_upload(*slot, rig_.config.plan_limits());
+          post(rt::RequestType::upload);
+        } else {
+          post(rt::RequestType::start);
+          uploaded_ = false;
+          ++runs;
+          steps_ = 0;
+        }
+        break;
+      case rt::State::running:
+        if (c.phase() != rt::Phase::execute) break;
+        ++steps_;
+        if (kind == 0 && steps_ >= 50) {  // board 2 sends garbage instead of its positions
+          rig_.robot->muted_[1] = true;
+          rig_.robot->push_position(2, 0, 500.0 + 10.0 * steps_);
+        }
+        if (kind == 1 && steps_ == 100) {
+          ASSERT_TRUE(rig_.mailbox->post_abort());
+          ++aborts;
+        }
+        if (kind == 3 && steps_ >= 50)
+          rig_.robot->palm_[1] -= 0.04;  // out of the zone (y >= 0.47) in 3 ticks
+        break;
+      default:
+        break;
+    }
+  }
+
+  std::size_t faults = 0, resets = 0, runs = 0, aborts = 0, refused = 0;
+
+ private:
+  void post(rt::RequestType type) {
+    ASSERT_TRUE(rig_.mailbox->post({type, 9}));
+    awaiting_ = true;
+    awaited_ = type;
+  }
+
+  test::Rig& rig_;
+  std::atomic<bool>& stop_;
+  std::uint64_t stop_at_;
+  bool client_;
+  std::unique_ptr<model::Model> model_ = std::make_unique<model::Model>();
+  std::unique_ptr<plan::Plan> plan_ = std::make_unique<plan::Plan>();
+  bool awaiting_ = false, uploaded_ = false;
+  rt::RequestType awaited_ = rt::RequestType::status;
+  int steps_ = 0;
+};
+
+TEST(NoAlloc, AppLoopTenThousandTicksWithStateChangesFaultsAndResets) {
+  rt::RtConfig cfg;
+  cfg.model_deviation_m = 0.5;  // the palm leaves the zone before it is that far from the model's
+  test::Rig rig(cfg);
+  rig.to_ready();
+  std::atomic<bool> stop{false};
+  ClientPacer pacer(rig, stop, rig.c->ticks() + 10000);
+  rt::LoopLog log;
+  rt::Loop loop(*rig.c, log, pacer, stop);
+  int exit_code = -1;
+  t_allocs = 0;
+  {
+    Armed armed;
+    exit_code = loop.run();
+  }
+  EXPECT_EQ(t_allocs, 0u);
+  EXPECT_EQ(exit_code, 0);
+  EXPECT_GE(pacer.runs, 25u);
+  EXPECT_GE(pacer.aborts, 6u);
+  EXPECT_GE(pacer.resets, 12u);
+  EXPECT_EQ(pacer.refused, 0u);
+  // The log lines were written (the logger thread prints them): both long fault names among them.
+  std::size_t starts = 0, to_fault = 0, zone = 0, implausible = 0;
+  rt::LoopLog::Line line;
+  while (log.pop(line)) {
+    const std::string text = line.text;
+    if (text.find(" -> running") != std::string::npos) ++starts;
+    if (text.find(" -> fault") != std::string::npos) ++to_fault;
+    if (text.rfind("FAULT safety_zone_measured: ", 0) == 0) ++zone;
+    if (text.rfind("FAULT implausible_reading: joint 2: 3 implausible positions", 0) == 0) ++implausible;
+  }
+  EXPECT_EQ(log.dropped(), 0u);
+  EXPECT_LE(starts, pacer.runs);  // the last start may be posted after the last tick
+  EXPECT_GE(starts + 1, pacer.runs);
+  EXPECT_EQ(to_fault, pacer.resets);
+  EXPECT_GE(zone, 6u);
+  EXPECT_GE(implausible, 6u);
+  EXPECT_EQ(zone + implausible, pacer.resets);
+}
+
+// The development flags' run (lancio-rt --plan --exit-after-plan): the staged plan started once ready, held,
+// then the exit; no allocation either.
+TEST(NoAlloc, AppLoopDevPlanRun) {
+  test::Rig rig;
+  rig.to_ready();
+  auto m = std::make_unique<model::Model>();
+  test::make_constant_model(*m, robot::kSetupPalm);
+  rt::LoadedPlan* slot = rig.store->acquire_staged();
+  ASSERT_NE(slot, nullptr);
+  slot->plan = test::make_plan(200, 150);
+  slot->plan.model_fingerprint = model::fingerprint(*m);
+  slot->model = *m;
+  slot->has_model = true;
+  rt::prepare_upload(*slot, rig.config.plan_limits());
+  rig.store->mark_posted();
+  std::atomic<bool> stop{false};
+  ClientPacer pacer(rig, stop, rig.c->ticks() + 5000, false);
+  rt::DevRunOptions options;
+  options.plan_staged = true;
+  options.exit_after_plan = true;
+  options.hold_after_plan_ticks = 50;
+  rt::DevRun dev(options, *rig.store);
+  rt::LoopLog log;
+  rt::Loop loop(*rig.c, log, pacer, stop, &dev);
+  int exit_code = -1;
+  t_allocs = 0;
+  {
+    Armed armed;
+    exit_code = loop.run();
+  }
+  EXPECT_EQ(t_allocs, 0u);
+  EXPECT_EQ(exit_code, 0);
+  EXPECT_EQ(rig.c->state(), rt::State::holding);
+  EXPECT_GE(rig.c->ticks() - rig.c->plan_done_tick(), 50u);
+  rt::LoopLog::Line line;
+  bool started = false;
+  while (log.pop(line)) started = started || std::string(line.text).rfind("plan started: 200 steps", 0) == 0;
+  EXPECT_TRUE(started);
 }

@@ -1,6 +1,6 @@
-// lancio-rt: the real-time controller (firmware/README.md). Flags + TOML config, lifecycle (discover,
-// configure, hold at setup, plans, hold, fault, reset), the loop (absolute deadlines or HIL lockstep), the
-// threads (telemetry writer, CAN log writer, command server, a logger), SIGINT/SIGTERM safe stop.
+// lancio-rt: the real-time controller (firmware/README.md). Flags + TOML config, then App: start-up
+// (discover, configure, the threads: telemetry writer, CAN log writer, command server, a logger), the loop
+// (rt::Loop, lancio/rt/loop.hpp: absolute deadlines or HIL lockstep), SIGINT/SIGTERM safe stop.
 #include <CLI/CLI.hpp>
 
 #include <pthread.h>
@@ -28,9 +28,10 @@
 #include "lancio/config/rt_config_file.hpp"
 #include "lancio/rt/can_log.hpp"
 #include "lancio/rt/controller.hpp"
+#include "lancio/rt/loop.hpp"
+#include "lancio/rt/loop_log.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/periodic_timer.hpp"
-#include "lancio/rt/spsc_ring.hpp"
 #include "lancio/rt/telemetry.hpp"
 #include "lancio/socketcan/socketcan_bus.hpp"
 #ifdef LANCIO_RT_HAVE_SERVER
@@ -42,29 +43,16 @@ namespace {
 using namespace lancio;
 
 std::atomic<bool> g_stop{false};
-extern "C" void on_signal(int) { g_stop.store(true); }
+extern "C" void on_signal(int) {
+  g_stop.store(true);
+}
 
 // Everything big lives in static storage: the loop never allocates.
 rt::PlanStore g_store;
 rt::Mailbox g_mailbox(&g_store);
 rt::TelemetryRing g_telemetry;
 rt::CanLogRing g_can_log;
-
-// Log lines from the loop thread (state changes, faults): formatted into a fixed ring, printed by a thread.
-struct LogLine {
-  char text[200];
-};
-rt::SpscRing<LogLine, 256> g_log;
-template <typename... A>
-void loop_log(const char* fmt, A... args) {
-  LogLine l;
-  std::snprintf(l.text, sizeof l.text, fmt, args...);
-  (void)g_log.push(l);
-}
-void print_log() {
-  LogLine l;
-  while (g_log.pop(l)) std::fprintf(stderr, "lancio-rt: %s\n", l.text);
-}
+rt::LoopLog g_log;  // the loop's log lines, printed by the logger thread
 
 struct AppOptions {
   std::string config_path;
@@ -80,7 +68,9 @@ struct AppOptions {
   bool exit_when_ready = false;
 };
 
-[[noreturn]] void fail(const std::string& msg) { throw std::runtime_error(msg); }
+[[noreturn]] void fail(const std::string& msg) {
+  throw std::runtime_error(msg);
+}
 
 // The flags that set a key of the configuration file: given on the command line, they win over the file.
 struct Override {
@@ -176,7 +166,8 @@ void setup_realtime(const AppOptions& o) {
   const rt::RealtimeSetup r =
       rt::setup_realtime(o.cfg.realtime.priority, o.cfg.realtime.cpu, o.cfg.realtime.lock_memory);
   if (r.mlock_errno != 0)
-    std::fprintf(stderr, "lancio-rt: warning: mlockall failed (%s): page faults may delay ticks\n", std::strerror(r.mlock_errno));
+    std::fprintf(stderr, "lancio-rt: warning: mlockall failed (%s): page faults may delay ticks\n",
+                 std::strerror(r.mlock_errno));
   if (!r.fifo)
     std::fprintf(stderr,
                  "lancio-rt: warning: SCHED_FIFO priority %d not permitted: running with normal scheduling\n",
@@ -185,243 +176,204 @@ void setup_realtime(const AppOptions& o) {
     std::fprintf(stderr, "lancio-rt: warning: cannot pin the loop to CPU %d\n", o.cfg.realtime.cpu);
 }
 
-using rt::mono_ns;
+// lancio-rt from the bus to the safe stop. setup(): the bus, the writer threads, the controller, discovery,
+// the command server, the --plan, the logger thread, the signals, real-time scheduling, the boards'
+// configuration. loop(): rt::Loop (lancio/rt/loop.hpp) in the bus mode's pace. shutdown(): the safe stop, the
+// threads, the stop line.
+class App {
+ public:
+  explicit App(const AppOptions& o)
+      : o_(o),
+        config_(o.cfg.controller),
+        lockstep_(o.cfg.bus.mode == "lockstep"),
+        telemetry_(g_telemetry),
+        can_writer_(g_can_log) {}
+  ~App() {
+    logger_run_.store(false);
+    if (logger_.joinable()) logger_.join();
+  }
+  App(const App&) = delete;
+  App& operator=(const App&) = delete;
 
-// Lockstep: TICK for the tick just run, then receive until its TICK_DONE (bounded). Real-time safe.
-// Returns ok, timeout (no TICK_DONE in time), or the bus error that kept the TICK from going out.
-Errc lockstep_exchange(can::Bus& bus, rt::Controller& c, std::uint32_t tick, std::uint32_t dt_us, int timeout_ms,
-                       rt::CanLogRing* log) {
-  const can::Frame f = can::encode(can::TickFrame{tick, dt_us});
-  const auto sent = bus.send(std::span<const can::Frame>(&f, 1));
-  if (log && sent.ok() && sent.value() == 1) (void)log->push({rt::realtime_now_ns(), f, true, false});
-  if (!sent.ok() || sent.value() != 1) {
-    // No TICK went out (interface down, queue full), so no TICK_DONE will come: wait one period before the
-    // next tick instead of spinning (the loop would otherwise tick as fast as the CPU allows).
-    const timespec period{0, static_cast<long>(dt_us) * 1000};
-    (void)clock_nanosleep(CLOCK_MONOTONIC, 0, &period, nullptr);
-    return sent.ok() ? Errc::would_block : sent.error();
+  // Start-up, not real-time. false: lancio-rt cannot run (said why on stderr; what was started is stopped).
+  // Throws std::runtime_error for a --plan or --model it cannot read.
+  bool setup() {
+    if (!open_bus()) return false;
+    telemetry_.start({o_.cfg.telemetry.file, o_.cfg.telemetry.csv, 20});
+    if (!o_.cfg.bus.log_can.empty()) {
+      can_writer_.start(o_.cfg.bus.log_can, o_.cfg.bus.can);
+      can_log_ = &g_can_log;
+    }
+    controller_ = std::make_unique<rt::Controller>(*bus_, g_store, &g_mailbox, &g_telemetry, can_log_);
+    controller_->configure(config_);
+    if (!discover()) {
+      telemetry_.stop();
+      can_writer_.stop();
+      return false;
+    }
+    start_server();
+    if (!o_.plan_path.empty()) stage_plan(o_);
+    // Log lines of the loop are printed by this thread (no stdio on the loop thread).
+    logger_ = std::thread([this] {
+      while (logger_run_.load()) {
+        g_log.write_pending(stderr);
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    });
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    setup_realtime(o_);
+    if (lockstep_)
+      pacer_ = std::make_unique<rt::LockstepPacer>(*bus_, config_.dt_us, o_.cfg.bus.lockstep_timeout_ms,
+                                                   can_log_, g_stop);
+    else
+      pacer_ = std::make_unique<rt::RealtimePacer>(static_cast<std::int64_t>(config_.dt_us) * 1000, g_stop);
+    if (!controller_->begin(0))
+      std::fprintf(stderr, "lancio-rt: could not send the board configuration on %s\n",
+                   o_.cfg.bus.can.c_str());
+    pacer_->begin(*controller_);
+    return true;
   }
-  const std::int64_t deadline = mono_ns() + static_cast<std::int64_t>(timeout_ms) * 1000000;
-  for (;;) {
-    c.drain();
-    if (c.boards().tick_done_seen(tick)) return Errc::ok;
-    const std::int64_t left = deadline - mono_ns();
-    if (left <= 0 || g_stop.load()) return Errc::timeout;
-    (void)bus.wait_readable(left);
+
+  // The loop, until SIGINT/SIGTERM or a development flag ends it: the exit code.
+  int loop() {
+    rt::DevRunOptions d;
+    d.plan_staged = !o_.plan_path.empty();
+    d.exit_after_plan = o_.exit_after_plan;
+    d.hold_after_plan_ticks = static_cast<std::uint64_t>(config_.steps_for(o_.hold_after_plan_s));
+    d.max_ticks = o_.max_ticks;
+    d.exit_when_ready = o_.exit_when_ready;
+    rt::DevRun dev(d, g_store);
+    const bool any_dev = d.plan_staged || d.exit_after_plan || d.max_ticks != 0 || d.exit_when_ready;
+    rt::Loop loop(*controller_, g_log, *pacer_, g_stop, any_dev ? &dev : nullptr);
+    return loop.run();
   }
-}
+
+  // Safe stop (zero velocities, hold; in lockstep one more TICK so that the simulator applies it), then the
+  // threads, then the stop line.
+  void shutdown() {
+    (void)controller_->safe_stop();
+    pacer_->after_stop(*controller_);
+    logger_run_.store(false);
+    logger_.join();
+    g_log.write_pending(stderr);
+#ifdef LANCIO_RT_HAVE_SERVER
+    if (server_) {
+      telemetry_.clear_subscriber();
+      server_->stop();
+    }
+#endif
+    telemetry_.stop();
+    can_writer_.stop();
+    print_stop_line();
+  }
+
+ private:
+  bool open_bus() {
+    auto opened = socketcan::SocketCanBus::open(o_.cfg.bus.can, socketcan::Options{});
+    if (!opened) {
+      std::fprintf(stderr, "lancio-rt: %s\n",
+                   std::string(socketcan::SocketCanBus::last_open_error()).c_str());
+      return false;
+    }
+    bus_ = std::move(opened.value());
+    return true;
+  }
+
+  bool discover() {
+    char why[512];
+    std::fprintf(stderr, "lancio-rt: discovering boards 1-8 on %s (%s mode)\n", o_.cfg.bus.can.c_str(),
+                 o_.cfg.bus.mode.c_str());
+    if (!controller_->discover(why)) {
+      std::fprintf(stderr, "lancio-rt: discovery failed on %s: %s\n", o_.cfg.bus.can.c_str(), why);
+      return false;
+    }
+    for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) {
+      const auto& info = controller_->boards().board(b).info;
+      std::fprintf(stderr, "lancio-rt: board %u: type %u fw %u.%u build %u\n", b,
+                   static_cast<unsigned>(info.type), info.fw_major, info.fw_minor, info.build);
+    }
+    return true;
+  }
+
+  void start_server() {
+    const bool wanted = !o_.cfg.server.socket.empty() || !o_.cfg.server.listen.empty();
+#ifdef LANCIO_RT_HAVE_SERVER
+    if (!wanted) return;
+    rt::CommandServerConfig sc;
+    sc.unix_path = o_.cfg.server.socket;
+    sc.tcp_listen = o_.cfg.server.listen;
+    sc.key_path = o_.cfg.server.key;
+    sc.limits = config_.plan_limits();
+    sc.first_message_timeout =
+        std::chrono::milliseconds(static_cast<long>(o_.cfg.server.first_message_timeout_s * 1000));
+    sc.idle_timeout = std::chrono::milliseconds(static_cast<long>(o_.cfg.server.idle_timeout_s * 1000));
+    sc.max_clients = o_.cfg.server.max_clients;
+    sc.reserved_clients = o_.cfg.server.reserved_clients;
+    // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from
+    // our own wall clock refuses any signed message recorded before this start (a host whose clock is behind
+    // is told so by the "replayed sequence" reason: keep both clocks on NTP).
+    if (!o_.cfg.server.key.empty()) sc.initial_sequence = static_cast<std::uint64_t>(rt::realtime_now_ns());
+    // In lockstep under user-mode Linux a loop answer may take longer than on a robot.
+    if (lockstep_) sc.loop_timeout = std::chrono::milliseconds(10000);
+    server_ = std::make_unique<rt::CommandServer>(sc, g_mailbox, g_store);
+    server_->start();
+    telemetry_.set_subscriber(
+        [s = server_.get()](std::span<const rt::TelemetryRecord> r) { return s->publish(r); });
+    std::fprintf(stderr, "lancio-rt: command server on %s%s%s\n", o_.cfg.server.socket.c_str(),
+                 o_.cfg.server.socket.empty() || o_.cfg.server.listen.empty() ? "" : " and ",
+                 o_.cfg.server.listen.c_str());
+#else
+    if (wanted)
+      std::fprintf(
+          stderr,
+          "lancio-rt: warning: built without the command server (firmware/server): --socket/--listen "
+          "ignored\n");
+#endif
+  }
+
+  void print_stop_line() {
+    rt::StatusReport s;
+    controller_->fill_status(s);
+    std::fprintf(
+        stderr,
+        "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written "
+        "/ %llu dropped, CAN log drops %llu; implausible readings dropped: %llu joint, %llu palm, %llu "
+        "status; foreign master frames %llu; resent commands %llu\n",
+        static_cast<unsigned long long>(s.tick), std::string(rt::to_string(controller_->state())).c_str(),
+        std::string(rt::to_string(s.fault)).c_str(), s.fault_reason[0] ? ": " : "", s.fault_reason,
+        static_cast<unsigned long long>(s.overruns), static_cast<unsigned long long>(telemetry_.written()),
+        static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops),
+        static_cast<unsigned long long>(s.implausible_joint),
+        static_cast<unsigned long long>(s.implausible_palm),
+        static_cast<unsigned long long>(s.unconfirmed_status),
+        static_cast<unsigned long long>(s.foreign_frames),
+        static_cast<unsigned long long>(s.resent_commands));
+  }
+
+  const AppOptions& o_;
+  const rt::RtConfig& config_;
+  const bool lockstep_;
+  std::unique_ptr<socketcan::SocketCanBus> bus_;
+  rt::TelemetryWriter telemetry_;
+  rt::CanLogWriter can_writer_;
+  rt::CanLogRing* can_log_ = nullptr;  // &g_can_log with --log-can
+  std::unique_ptr<rt::Controller> controller_;
+#ifdef LANCIO_RT_HAVE_SERVER
+  std::unique_ptr<rt::CommandServer> server_;
+#endif
+  std::atomic<bool> logger_run_{true};
+  std::thread logger_;
+  std::unique_ptr<rt::Pacer> pacer_;
+};
 
 int run(const AppOptions& o) {
-  const rt::RtConfig& config = o.cfg.controller;
-  const bool lockstep = o.cfg.bus.mode == "lockstep";
-  socketcan::Options bus_opts;
-  auto opened = socketcan::SocketCanBus::open(o.cfg.bus.can, bus_opts);
-  if (!opened) {
-    std::fprintf(stderr, "lancio-rt: %s\n", std::string(socketcan::SocketCanBus::last_open_error()).c_str());
-    return 1;
-  }
-  can::Bus& bus = *opened.value();
-
-  rt::TelemetryWriter telemetry(g_telemetry);
-  telemetry.start({o.cfg.telemetry.file, o.cfg.telemetry.csv, 20});
-  rt::CanLogWriter can_writer(g_can_log);
-  rt::CanLogRing* can_log = nullptr;
-  if (!o.cfg.bus.log_can.empty()) {
-    can_writer.start(o.cfg.bus.log_can, o.cfg.bus.can);
-    can_log = &g_can_log;
-  }
-
-  auto controller = std::make_unique<rt::Controller>(bus, g_store, &g_mailbox, &g_telemetry, can_log);
-  controller->configure(config);
-  char why[512];
-  std::fprintf(stderr, "lancio-rt: discovering boards 1-8 on %s (%s mode)\n", o.cfg.bus.can.c_str(),
-               o.cfg.bus.mode.c_str());
-  if (!controller->discover(why)) {
-    std::fprintf(stderr, "lancio-rt: discovery failed on %s: %s\n", o.cfg.bus.can.c_str(), why);
-    telemetry.stop();
-    can_writer.stop();
-    return 1;
-  }
-  for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) {
-    const auto& info = controller->boards().board(b).info;
-    std::fprintf(stderr, "lancio-rt: board %u: type %u fw %u.%u build %u\n", b, static_cast<unsigned>(info.type),
-                 info.fw_major, info.fw_minor, info.build);
-  }
-
-#ifdef LANCIO_RT_HAVE_SERVER
-  std::unique_ptr<rt::CommandServer> server;
-  if (!o.cfg.server.socket.empty() || !o.cfg.server.listen.empty()) {
-    rt::CommandServerConfig sc;
-    sc.unix_path = o.cfg.server.socket;
-    sc.tcp_listen = o.cfg.server.listen;
-    sc.key_path = o.cfg.server.key;
-    sc.limits = config.plan_limits();
-    sc.first_message_timeout = std::chrono::milliseconds(static_cast<long>(o.cfg.server.first_message_timeout_s * 1000));
-    sc.idle_timeout = std::chrono::milliseconds(static_cast<long>(o.cfg.server.idle_timeout_s * 1000));
-    sc.max_clients = o.cfg.server.max_clients;
-    sc.reserved_clients = o.cfg.server.reserved_clients;
-    // The server forgets sequences when it restarts. Hosts sign with wall-clock nanoseconds, so starting from our
-    // own wall clock refuses any signed message recorded before this start (a host whose clock is behind is told
-    // so by the "replayed sequence" reason: keep both clocks on NTP).
-    if (!o.cfg.server.key.empty()) sc.initial_sequence = static_cast<std::uint64_t>(rt::realtime_now_ns());
-    // In lockstep under user-mode Linux a loop answer may take longer than on a robot.
-    if (lockstep) sc.loop_timeout = std::chrono::milliseconds(10000);
-    server = std::make_unique<rt::CommandServer>(sc, g_mailbox, g_store);
-    server->start();
-    telemetry.set_subscriber([s = server.get()](std::span<const rt::TelemetryRecord> r) { return s->publish(r); });
-    std::fprintf(stderr, "lancio-rt: command server on %s%s%s\n", o.cfg.server.socket.c_str(),
-                 o.cfg.server.socket.empty() || o.cfg.server.listen.empty() ? "" : " and ",
-                 o.cfg.server.listen.c_str());
-  }
-#else
-  if (!o.cfg.server.socket.empty() || !o.cfg.server.listen.empty())
-    std::fprintf(stderr, "lancio-rt: warning: built without the command server (firmware/server): --socket/--listen ignored\n");
-#endif
-
-  bool plan_staged = false;
-  if (!o.plan_path.empty()) {
-    stage_plan(o);
-    plan_staged = true;
-  }
-
-  // Log lines of the loop are printed by this thread (no stdio on the loop thread).
-  std::atomic<bool> logger_run{true};
-  std::thread logger([&] {
-    while (logger_run.load()) {
-      print_log();
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-  });
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
-  setup_realtime(o);
-
-  const std::int64_t period_ns = static_cast<std::int64_t>(config.dt_us) * 1000;
-  rt::PeriodicTimer timer(period_ns, mono_ns());  // absolute deadlines (realtime mode)
-  const std::int64_t t0 = timer.deadline_ns();
-  if (!controller->begin(0)) {
-    std::fprintf(stderr, "lancio-rt: could not send the board configuration on %s\n", o.cfg.bus.can.c_str());
-  }
-  if (lockstep)
-    (void)lockstep_exchange(bus, *controller, 0, config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
-
-  rt::State last_state = controller->state();
-  rt::FaultCode last_fault = rt::FaultCode::none;
-  bool plan_started = false;
-  int exit_code = 0;
-  std::uint64_t ready_ticks = 0;
-  for (;;) {
-    if (g_stop.load()) break;
-    bool overrun = false;
-    std::int64_t now;
-    if (lockstep) {
-      now = static_cast<std::int64_t>(controller->ticks()) * period_ns;
-    } else {
-      now = mono_ns();
-      if (const std::int64_t missed = timer.skip_missed(now); missed > 0) {  // count and skip, never burst
-        controller->add_overruns(static_cast<std::uint64_t>(missed));
-        overrun = true;
-      }
-      now -= t0;
-    }
-    (void)controller->tick(now, overrun);
-
-    const rt::State st = controller->state();
-    if (st != last_state) {
-      loop_log("tick %llu: %s -> %s", static_cast<unsigned long long>(controller->ticks()),
-               std::string(rt::to_string(last_state)).c_str(), std::string(rt::to_string(st)).c_str());
-      last_state = st;
-    }
-    if (controller->supervisor().fault().code != last_fault) {
-      last_fault = controller->supervisor().fault().code;
-      if (last_fault != rt::FaultCode::none)
-        loop_log("FAULT %s: %s", std::string(rt::to_string(last_fault)).c_str(), controller->supervisor().fault().reason);
-    }
-    if (o.exit_when_ready && st == rt::State::ready && ++ready_ticks > 20) break;
-    if (plan_staged && !plan_started && st == rt::State::ready) {
-      const rt::Response up = controller->handle({rt::RequestType::upload, 1});
-      if (!up.accepted) {
-        loop_log("%s", up.reason);
-        exit_code = 2;
-        break;
-      }
-      const rt::Response go = controller->handle({rt::RequestType::start, 2});
-      if (!go.accepted) {
-        loop_log("%s", go.reason);
-        exit_code = 2;
-        break;
-      }
-      plan_started = true;
-      loop_log("plan started: %d steps, release step %d, hand-open at step %d", g_store.active().plan.steps,
-               g_store.active().plan.release_step, controller->executor().hand_open_step());
-    }
-    if (o.exit_after_plan && plan_started) {
-      if (st == rt::State::fault) {
-        exit_code = 3;
-        break;
-      }
-      if (st == rt::State::holding && controller->plan_done_tick() != 0 &&
-          controller->ticks() - controller->plan_done_tick() >= static_cast<std::uint64_t>(config.steps_for(o.hold_after_plan_s)))
-        break;
-    }
-    if (o.max_ticks != 0 && controller->ticks() >= o.max_ticks) break;
-
-    if (lockstep) {
-      const Errc ls = lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks()),
-                                        config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
-      if (ls != Errc::ok && !g_stop.load()) {
-        char reason[96];
-        const auto tick = static_cast<unsigned long long>(controller->ticks());
-        if (ls == Errc::timeout) {
-          std::snprintf(reason, sizeof reason, "no TICK_DONE for tick %llu within %d ms", tick,
-                        o.cfg.bus.lockstep_timeout_ms);
-          controller->latch_fault(rt::FaultCode::lockstep_timeout, reason);
-        } else {
-          // The TICK itself could not be sent: say why (an interface down is that fault, not a timeout).
-          std::snprintf(reason, sizeof reason, "TICK for tick %llu not sent: %s", tick, std::string(to_string(ls)).c_str());
-          controller->latch_fault(ls == Errc::interface_down || ls == Errc::interface_missing ? rt::FaultCode::interface_down
-                                  : ls == Errc::bus_off                                     ? rt::FaultCode::bus_off
-                                                                                            : rt::FaultCode::lockstep_timeout,
-                                  reason);
-        }
-      }
-    } else {
-      timer.sleep_to_next([] { return g_stop.load(); });
-    }
-  }
-
-  // Safe stop: zero velocities, hold; in lockstep one more TICK so the simulator applies it.
-  (void)controller->safe_stop();
-  if (lockstep)
-    (void)lockstep_exchange(bus, *controller, static_cast<std::uint32_t>(controller->ticks() + 1),
-                            config.dt_us, o.cfg.bus.lockstep_timeout_ms, can_log);
-  logger_run.store(false);
-  logger.join();
-  print_log();
-#ifdef LANCIO_RT_HAVE_SERVER
-  if (server) {
-    telemetry.clear_subscriber();
-    server->stop();
-  }
-#endif
-  telemetry.stop();
-  can_writer.stop();
-  rt::StatusReport s;
-  controller->fill_status(s);
-  std::fprintf(stderr,
-               "lancio-rt: stopped after %llu ticks: state %s, fault %s%s%s, overruns %llu, telemetry %llu written / "
-               "%llu dropped, CAN log drops %llu; implausible readings dropped: %llu joint, %llu palm, %llu status; "
-               "foreign master frames %llu; resent commands %llu\n",
-               static_cast<unsigned long long>(s.tick), std::string(rt::to_string(controller->state())).c_str(),
-               std::string(rt::to_string(s.fault)).c_str(), s.fault_reason[0] ? ": " : "", s.fault_reason,
-               static_cast<unsigned long long>(s.overruns), static_cast<unsigned long long>(telemetry.written()),
-               static_cast<unsigned long long>(s.telemetry_drops), static_cast<unsigned long long>(s.can_log_drops),
-               static_cast<unsigned long long>(s.implausible_joint), static_cast<unsigned long long>(s.implausible_palm),
-               static_cast<unsigned long long>(s.unconfirmed_status), static_cast<unsigned long long>(s.foreign_frames),
-               static_cast<unsigned long long>(s.resent_commands));
+  App app(o);
+  if (!app.setup()) return 1;
+  const int exit_code = app.loop();
+  app.shutdown();
   return exit_code;
 }
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -451,13 +403,18 @@ int main(int argc, char** argv) {
   app.add_option("--cpu", flags.realtime.cpu, "pin the loop to this CPU (-1: no affinity)")
       ->capture_default_str();
   app.add_flag("--no-realtime", o.no_realtime, "do not try SCHED_FIFO / mlockall / affinity");
-  app.add_flag("--check-config", o.check_config,
-               "load and validate --config and the flags, print the result, exit (0 = valid); touches no bus");
+  app.add_flag(
+      "--check-config", o.check_config,
+      "load and validate --config and the flags, print the result, exit (0 = valid); touches no bus");
   auto* dev = "Development / tests";
-  app.add_option("--plan", o.plan_path, "run this plan file once ready (as an upload + start would)")->group(dev);
+  app.add_option("--plan", o.plan_path, "run this plan file once ready (as an upload + start would)")
+      ->group(dev);
   app.add_option("--model", o.model_path, "the model file of --plan (in-loop prediction)")->group(dev);
-  app.add_flag("--exit-after-plan", o.exit_after_plan, "exit once the --plan ran and held (exit 3 on a fault)")->group(dev);
-  app.add_option("--hold-after-plan-s", o.hold_after_plan_s, "hold this long after the plan before exiting")->group(dev);
+  app.add_flag("--exit-after-plan", o.exit_after_plan,
+               "exit once the --plan ran and held (exit 3 on a fault)")
+      ->group(dev);
+  app.add_option("--hold-after-plan-s", o.hold_after_plan_s, "hold this long after the plan before exiting")
+      ->group(dev);
   app.add_option("--max-ticks", o.max_ticks, "exit after this many ticks")->group(dev);
   app.add_flag("--exit-when-ready", o.exit_when_ready, "exit once holding at the setup posture")->group(dev);
   CLI11_PARSE(app, argc, argv);
