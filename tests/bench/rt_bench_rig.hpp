@@ -79,7 +79,8 @@ class TickRig {
   explicit TickRig(ModelChoice choice, bool compensate = false) {
     rt::RtConfig cfg;
     cfg.discovery_timeout_ms = 5;
-    c_ = std::make_unique<rt::Controller>(*robot_, *store_, mailbox_.get(), telemetry_.get(), nullptr);
+    c_ = std::make_unique<rt::Controller>(*robot_, *store_, mailbox_.get(), telemetry_.get(), nullptr,
+                                          test::kTestClocks);
     c_->configure(cfg);
     dt_s_ = cfg.dt_us * 1e-6;
     dt_ns_ = static_cast<std::int64_t>(cfg.dt_us) * 1000;
@@ -130,7 +131,7 @@ class TickRig {
   // Not timed: the loop's answer to the upload posted last (dies when there is none or it was refused).
   void expect_upload_accepted() {
     rt::Response r;
-    if (!mailbox_->wait_response(r, std::chrono::nanoseconds(0))) die("upload not answered");
+    if (!mailbox_->take_response(r)) die("upload not answered");
     if (!r.accepted) die("upload refused:", r.reason);
   }
   // Whether the last tick's plan step went out with a correction computed (beyond the deadband).

@@ -20,7 +20,8 @@ void expect_fault(Rig& rig, rt::FaultCode code) {
   // Refuses plans and starts until reset.
   const rt::Response up = rig.upload(make_plan(50));
   EXPECT_FALSE(up.accepted);
-  EXPECT_NE(std::string(up.reason).find("reset first"), std::string::npos) << up.reason << " / " << rig.c->supervisor().fault().reason;
+  EXPECT_NE(std::string(up.reason).find("reset first"), std::string::npos)
+      << up.reason << " / " << rig.c->supervisor().fault().reason;
   EXPECT_NE(rig.store->acquire_staged(), nullptr);  // the staged slot is free again
   rig.store->release_staged();
   EXPECT_FALSE(rig.request(rt::RequestType::start).accepted);
@@ -82,7 +83,68 @@ TEST(Discovery, WrongBoardTypeIsNamed) {
   rig.robot->types_[1] = can::BoardType::dc4;
   char why[256];
   EXPECT_FALSE(rig.c->discover(why).ok());
-  EXPECT_NE(std::string(why).find("board 2 answered as 4DC (type 3), expected BLL (type 4)"), std::string::npos) << why;
+  EXPECT_NE(std::string(why).find("board 2 answered as 4DC (type 3), expected BLL (type 4)"),
+            std::string::npos)
+      << why;
+}
+
+// The core reads no clock: discovery's deadlines and the CAN log's stamps are the caller's clocks'. Here a
+// fake steady clock that jumps 2 ms at every read and a fake wall clock that counts its reads.
+namespace fake_clock {
+std::int64_t steady = 0;
+std::int64_t wall_reads = 0;
+std::int64_t steady_ns() {
+  return steady += 2000000;
+}
+std::int64_t wall_ns() {
+  return 1700000000000000000 + ++wall_reads;
+}
+}  // namespace fake_clock
+
+TEST(Clocks, DiscoveryWaitsOnTheCallersClock) {
+  // Board 3 never answers: each try lasts discovery_timeout_ms on the caller's clock, whatever real time
+  // passes.
+  auto robot = std::make_unique<test::FakeRobot>();
+  robot->answers_discovery_[2] = false;
+  auto store = std::make_unique<rt::PlanStore>();
+  rt::RtConfig config;
+  config.discovery_timeout_ms = 1000;
+  config.foreign_master_listen_ms = 1000;
+  rt::Controller c(*robot, *store, nullptr, nullptr, nullptr, {&fake_clock::steady_ns, &fake_clock::wall_ns});
+  c.configure(config);
+  fake_clock::steady = 0;
+  char why[256];
+  EXPECT_FALSE(c.discover(why).ok());
+  EXPECT_NE(std::string(why).find("board 3 (4DC, joints 4-5) did not answer"), std::string::npos) << why;
+  // 1 s of listening and discovery_tries x 1 s of waiting, in 2 ms reads.
+  EXPECT_GE(fake_clock::steady, std::int64_t{1000000000} * (1 + config.discovery_tries));
+}
+
+TEST(Clocks, CanLogIsStampedWithTheCallersWallClock) {
+  auto robot = std::make_unique<test::FakeRobot>();
+  auto store = std::make_unique<rt::PlanStore>();
+  auto can_log = std::make_unique<rt::CanLogRing>();
+  rt::Controller c(*robot, *store, nullptr, nullptr, can_log.get(),
+                   {&fake_clock::steady_ns, &fake_clock::wall_ns});
+  rt::RtConfig config;
+  config.discovery_timeout_ms = 5;
+  config.foreign_master_listen_ms = 5;
+  c.configure(config);
+  char why[256];
+  ASSERT_TRUE(c.discover(why).ok()) << why;
+  ASSERT_TRUE(c.begin(0).ok());
+  robot->step(0.01);
+  (void)c.tick(10000000);
+  rt::CanLogEntry e;
+  std::size_t sent = 0, received = 0;
+  while (can_log->pop(e)) {
+    EXPECT_GT(e.timestamp_ns, 1700000000000000000) << "frame 0x" << std::hex << e.frame.id;
+    EXPECT_LE(e.timestamp_ns, 1700000000000000000 + fake_clock::wall_reads);
+    ++(e.sent ? sent : received);
+  }
+  EXPECT_GT(sent, 8u);  // the board-info requests, the configuration
+  EXPECT_GT(received,
+            16u);  // the replies, one period's POSITION and STATUS (the fake bus gives no kernel stamp)
 }
 
 TEST(Lifecycle, ConfiguresAndHoldsAtSetup) {
@@ -137,7 +199,8 @@ TEST(Executor, RunsAPlanWithHandOpenAndHolds) {
       ++steps_seen;
       // The commands of this step went out as VELOCITY_MOVE raw values / SET_DESIRED_TORQUE.
       const int k = rig.last.plan_step;
-      EXPECT_EQ(rig.robot->last_velocity_raw_[0], can::velocity_move_raw(p.commands[k][0] * can::kTicksPerDegree));
+      EXPECT_EQ(rig.robot->last_velocity_raw_[0],
+                can::velocity_move_raw(p.commands[k][0] * can::kTicksPerDegree));
       EXPECT_EQ(rig.robot->last_torque_raw_[5], can::torque_raw(5, 0.25));
       EXPECT_EQ(rig.robot->modes_[5], can::ControlMode::torque);
     }
@@ -153,16 +216,18 @@ TEST(Executor, RunsAPlanWithHandOpenAndHolds) {
   EXPECT_EQ(rig.c->phase(), rt::Phase::final_hold);
   for (int j = 0; j < robot::kArmJoints; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
   for (int j = 8; j < 16; ++j) EXPECT_NEAR(rig.robot->target_[j], 10, 0.01);
-  // A second run is accepted from holding; its setup move closes the hand first (the next ball is put in it) and
-  // the plan starts only once the hand is closed.
+  // A second run is accepted from holding; its setup move closes the hand first (the next ball is put in it)
+  // and the plan starts only once the hand is closed.
   const auto hand_moves = rig.robot->position_moves_hand_;
   EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
   EXPECT_EQ(rig.robot->position_moves_hand_ - hand_moves, 9u);
   const rt::RtConfig cfg;
-  for (int h = 0; h < 9; ++h) EXPECT_NEAR(rig.robot->target_[7 + h], cfg.hand_closed_deg[h], 0.01) << "hand joint " << h;
+  for (int h = 0; h < 9; ++h)
+    EXPECT_NEAR(rig.robot->target_[7 + h], cfg.hand_closed_deg[h], 0.01) << "hand joint " << h;
   rig.run_until_execute();
   for (int h = 0; h < 9; ++h)
-    EXPECT_NEAR(rig.robot->q_[7 + h], cfg.hand_closed_deg[h], cfg.settle_tolerance_deg) << "closed before the plan";
+    EXPECT_NEAR(rig.robot->q_[7 + h], cfg.hand_closed_deg[h], cfg.settle_tolerance_deg)
+        << "closed before the plan";
   EXPECT_FALSE(rig.c->executor().hand_open());
 }
 
@@ -211,7 +276,7 @@ TEST(Mailbox, UploadRefusedWhileRunningAndOnePending) {
   EXPECT_FALSE(rig.mailbox->post({rt::RequestType::status, 2}));  // one in flight
   rig.tick();
   rt::Response resp;
-  EXPECT_TRUE(rig.mailbox->wait_response(resp, std::chrono::nanoseconds(0)));
+  EXPECT_TRUE(rig.mailbox->take_response(resp));
   EXPECT_EQ(resp.id, 1u);
   EXPECT_EQ(resp.status.state, rt::State::running);
 }
@@ -812,7 +877,7 @@ TEST(Abort, TheAbortPathActsInTheNextTickBesideARequestInFlight) {
   EXPECT_EQ(s.state, rt::State::holding);
   EXPECT_EQ(rig.c->state(), rt::State::holding);
   rt::Response r;
-  EXPECT_TRUE(rig.mailbox->wait_response(r, std::chrono::nanoseconds(0)));
+  EXPECT_TRUE(rig.mailbox->take_response(r));
   EXPECT_EQ(r.id, 9u);
   for (int j = 0; j < 7; ++j) EXPECT_EQ(rig.robot->modes_[j], can::ControlMode::position);
 }

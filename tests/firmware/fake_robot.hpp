@@ -3,6 +3,7 @@
 // commands, move their joints (POSITION_MOVE at its speed, VELOCITY_MOVE, torque ignored), and on step() send
 // POSITION / STATUS frames and the tracker's PALM. Fixed-size storage only: no allocation after construction.
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <span>
@@ -11,8 +12,18 @@
 #include "lancio/common/bus.hpp"
 #include "lancio/common/protocol.hpp"
 #include "lancio/common/robot.hpp"
+#include "lancio/rt/clocks.hpp"
 
 namespace lancio::test {
+
+// The clocks the tests give the controller (it reads none itself): the steady clock for discovery's
+// deadlines; no CAN log stamps.
+inline std::int64_t steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+inline constexpr rt::Clocks kTestClocks{&steady_ns, nullptr};
 
 class FakeRobot final : public can::Bus {
  public:
@@ -89,7 +100,8 @@ class FakeRobot final : public can::Bus {
       }
     }
     if (tracker_on_) {
-      can::PalmFrame pf{can::palm_units(palm_[0]), can::palm_units(palm_[1]), can::palm_units(palm_[2]), seq_++};
+      can::PalmFrame pf{can::palm_units(palm_[0]), can::palm_units(palm_[1]), can::palm_units(palm_[2]),
+                        seq_++};
       push(can::encode(pf));
     }
   }
@@ -122,7 +134,9 @@ class FakeRobot final : public can::Bus {
   int lose_count_ = 0;
 
   void clear_sent() { sent_count_ = 0; }
-  std::span<const can::Frame> sent() const { return {sent_.data(), sent_count_ < kSentLog ? sent_count_ : kSentLog}; }
+  std::span<const can::Frame> sent() const {
+    return {sent_.data(), sent_count_ < kSentLog ? sent_count_ : kSentLog};
+  }
   template <typename M>
   int count_sent() const {
     int n = 0;
@@ -141,8 +155,9 @@ class FakeRobot final : public can::Bus {
   std::array<std::int32_t, 16> last_torque_raw_{};
   std::array<bool, 8> muted_{};
   std::array<bool, 8> answers_discovery_{true, true, true, true, true, true, true, true};
-  std::array<can::BoardType, 8> types_{can::BoardType::bll, can::BoardType::bll, can::BoardType::dc4, can::BoardType::dc4,
-                                       can::BoardType::dc4, can::BoardType::dc4, can::BoardType::dc4, can::BoardType::dc4};
+  std::array<can::BoardType, 8> types_{can::BoardType::bll, can::BoardType::bll, can::BoardType::dc4,
+                                       can::BoardType::dc4, can::BoardType::dc4, can::BoardType::dc4,
+                                       can::BoardType::dc4, can::BoardType::dc4};
   std::array<double, 3> palm_{};
   // A linear arm: when on, step() puts the palm at SETUP + palm_offset_ + palm_per_deg_ (q - setup posture).
   bool palm_from_joints_ = false;

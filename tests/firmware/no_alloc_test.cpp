@@ -133,7 +133,7 @@ TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
       (void)rig.c->tick(rig.now);
       rig.robot->step(0.01);
       rt::Response resp;
-      ASSERT_TRUE(rig.mailbox->wait_response(resp, std::chrono::nanoseconds(0)));
+      ASSERT_TRUE(rig.mailbox->take_response(resp));
       ASSERT_TRUE(resp.accepted) << resp.reason;
       if (round % 5 ==
           0) {  // joint 2's mode switches (to position for setup, to velocity) get lost: sent again
@@ -227,7 +227,7 @@ class ClientPacer final : public rt::Pacer {
     if (!client_ || rig_.mailbox->pending()) return;  // the loop answers in its next tick
     if (awaiting_) {
       rt::Response resp;
-      if (!rig_.mailbox->wait_response(resp, std::chrono::nanoseconds(0))) return;
+      if (!rig_.mailbox->take_response(resp)) return;
       awaiting_ = false;
       if (!resp.accepted) ++refused;
       if (awaited_ == rt::RequestType::upload) uploaded_ = resp.accepted;

@@ -65,7 +65,8 @@ struct Rig {
     config.discovery_timeout_ms = 5;
     if (config.foreign_master_listen_ms == rt::RtConfig{}.foreign_master_listen_ms)
       config.foreign_master_listen_ms = 5;
-    c = std::make_unique<rt::Controller>(*robot, *store, mailbox.get(), telemetry.get(), nullptr);
+    c = std::make_unique<rt::Controller>(*robot, *store, mailbox.get(), telemetry.get(), nullptr,
+                                         kTestClocks);
     c->configure(config);
   }
   // One loop tick, then the robot advances one period (as lancio-sim after TICK).
@@ -92,7 +93,7 @@ struct Rig {
     EXPECT_TRUE(mailbox->post({type, 7}));
     tick();
     rt::Response r;
-    EXPECT_TRUE(mailbox->wait_response(r, std::chrono::nanoseconds(0)));
+    EXPECT_TRUE(mailbox->take_response(r));
     return r;
   }
   rt::Response upload(const plan::Plan& p, const model::Model* m = nullptr) {

@@ -204,7 +204,8 @@ class App {
       can_writer_.start(o_.cfg.bus.log_can, o_.cfg.bus.can);
       can_log_ = &g_can_log;
     }
-    controller_ = std::make_unique<rt::Controller>(*bus_, g_store, &g_mailbox, &g_telemetry, can_log_);
+    controller_ = std::make_unique<rt::Controller>(*bus_, g_store, &g_mailbox, &g_telemetry, can_log_,
+                                                   rt::Clocks{&rt::mono_ns, &rt::realtime_now_ns});
     controller_->configure(config_);
     if (!discover()) {
       telemetry_.stop();

@@ -1,6 +1,5 @@
 #include "lancio/rt/board_manager.hpp"
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -11,9 +10,12 @@ namespace lancio::rt {
 namespace {
 const char* type_name(can::BoardType t) {
   switch (t) {
-    case can::BoardType::bll: return "BLL";
-    case can::BoardType::dc4: return "4DC";
-    case can::BoardType::foc2: return "2FOC";
+    case can::BoardType::bll:
+      return "BLL";
+    case can::BoardType::dc4:
+      return "4DC";
+    case can::BoardType::foc2:
+      return "2FOC";
   }
   return "?";
 }
@@ -67,13 +69,15 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
   for (auto& b : boards_) b.discovered = false;
   const std::uint64_t foreign_before = counts_.foreign_frames;
   // Another master's frames: whoever drives these boards now sends commands or TICKs. Before ours go out.
+  if (clocks_.monotonic_ns == nullptr) {
+    append(why, "internal: discovery needs the caller's monotonic clock (BoardManager::set_clocks)");
+    return Errc::invalid_argument;
+  }
   if (config_.foreign_master_listen_ms > 0) {
-    const auto until =
-        std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.foreign_master_listen_ms);
+    const std::int64_t until =
+        clocks_.monotonic_ns() + static_cast<std::int64_t>(config_.foreign_master_listen_ms) * 1000000;
     for (;;) {
-      const auto left =
-          std::chrono::duration_cast<std::chrono::nanoseconds>(until - std::chrono::steady_clock::now())
-              .count();
+      const std::int64_t left = left_until(until);
       if (left <= 0 || counts_.foreign_frames > foreign_before) break;
       const auto readable = bus.wait_readable(left);
       if (!readable.ok()) {
@@ -115,21 +119,24 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
     if (n == 0) break;
     const auto sent = bus.send(std::span<const can::Frame>(requests.data(), n));
     if (log)
-      for (std::size_t i = 0; i < n; ++i) (void)log->push({realtime_now_ns(), requests[i], true, false});
+      for (std::size_t i = 0; i < n; ++i) (void)log->push({clocks_.wall_ns(), requests[i], true, false});
     if (!sent.ok()) {
-      append(why, "could not send the board-info requests: %s", std::string_view(to_string(sent.error())).data());
+      append(why, "could not send the board-info requests: %s",
+             std::string_view(to_string(sent.error())).data());
       return sent.error();
     }
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(config_.discovery_timeout_ms);
+    const std::int64_t deadline =
+        clocks_.monotonic_ns() + static_cast<std::int64_t>(config_.discovery_timeout_ms) * 1000000;
     for (;;) {
       bool all = true;
       for (std::uint8_t b = can::kFirstBoard; b <= can::kLastBoard; ++b) all = all && answered(b);
       if (all) break;
-      const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - std::chrono::steady_clock::now()).count();
+      const std::int64_t left = left_until(deadline);
       if (left <= 0) break;
       const auto readable = bus.wait_readable(left);
       if (!readable.ok()) {
-        append(why, "waiting for board-info replies: %s", std::string_view(to_string(readable.error())).data());
+        append(why, "waiting for board-info replies: %s",
+               std::string_view(to_string(readable.error())).data());
         return readable.error();
       }
       if (readable.value()) drain(bus, log);
@@ -141,14 +148,15 @@ Status BoardManager::discover(can::Bus& bus, std::span<char> why, CanLogRing* lo
     const BoardState& s = boards_[b - 1];
     const int j0 = can::joint_of(b, 0);
     if (!s.discovered) {
-      append(why, "%sboard %u (%s, joints %d-%d) did not answer the bootloader board-info request (%d x %d ms)",
+      append(why,
+             "%sboard %u (%s, joints %d-%d) did not answer the bootloader board-info request (%d x %d ms)",
              ok ? "" : "; ", b, type_name(can::expected_board_type(b)), j0, j0 + 1, config_.discovery_tries,
              config_.discovery_timeout_ms);
       ok = false;
     } else if (!answered(b)) {
-      append(why, "%sboard %u answered as %s (type %u), expected %s (type %u)", ok ? "" : "; ", b, type_name(s.info.type),
-             static_cast<unsigned>(s.info.type), type_name(can::expected_board_type(b)),
-             static_cast<unsigned>(can::expected_board_type(b)));
+      append(why, "%sboard %u answered as %s (type %u), expected %s (type %u)", ok ? "" : "; ", b,
+             type_name(s.info.type), static_cast<unsigned>(s.info.type),
+             type_name(can::expected_board_type(b)), static_cast<unsigned>(can::expected_board_type(b)));
       ok = false;
     }
   }
@@ -194,14 +202,15 @@ void BoardManager::drain(can::Bus& bus, CanLogRing* log) {
   for (int batch = 0; batch < 64; ++batch) {  // bounded: at most 4096 frames per call
     const auto got = bus.receive(std::span<can::Frame>(rx_), std::span<can::RxMeta>(rx_meta_));
     if (!got.ok()) {
-      if (got.error() != Errc::would_block && events_.receive_error == Errc::ok) events_.receive_error = got.error();
+      if (got.error() != Errc::would_block && events_.receive_error == Errc::ok)
+        events_.receive_error = got.error();
       return;
     }
     const std::size_t n = got.value();
     for (std::size_t i = 0; i < n; ++i) {
       ingest(rx_[i], rx_meta_[i]);
       if (log) {
-        const std::int64_t ts = rx_meta_[i].timestamp_ns != 0 ? rx_meta_[i].timestamp_ns : realtime_now_ns();
+        const std::int64_t ts = rx_meta_[i].timestamp_ns != 0 ? rx_meta_[i].timestamp_ns : clocks_.wall_ns();
         (void)log->push({ts, rx_[i], false, rx_meta_[i].error_frame});
       }
     }

@@ -12,8 +12,10 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 }  // namespace
 
 Controller::Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry,
-                       CanLogRing* can_log)
-    : bus_(bus), plans_(plans), mailbox_(mailbox), telemetry_(telemetry), can_log_(can_log) {}
+                       CanLogRing* can_log, const Clocks& clocks)
+    : bus_(bus), plans_(plans), mailbox_(mailbox), telemetry_(telemetry), can_log_(can_log), clocks_(clocks) {
+  boards_.set_clocks(clocks);
+}
 
 void Controller::configure(const RtConfig& config) {
   config_ = config;
@@ -257,7 +259,7 @@ Status Controller::transmit() {
     done += r.value();
   }
   if (can_log_ != nullptr) {
-    const std::int64_t ts = realtime_now_ns();
+    const std::int64_t ts = clocks_.wall_ns();
     for (std::size_t i = 0; i < done; ++i) (void)can_log_->push({ts, tx_.frames[i], true, false});
   }
   // Sent (or given up on): a later transmit() in the same tick must not send these frames again (a request

@@ -804,7 +804,7 @@ bool CommandServer::dispatch(Client& c) {
 void CommandServer::finish_pending() {
   if (!pending_.active) return;
   Response response;
-  if (mailbox_.wait_response(response, std::chrono::nanoseconds(0))) {
+  if (mailbox_.take_response(response)) {
     pending_.active = false;
     last_status_ = response.status;
     if (response.accepted && pending_.model_inline) {

@@ -20,6 +20,7 @@
 #include "lancio/common/protocol.hpp"
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/can_log.hpp"
+#include "lancio/rt/clocks.hpp"
 
 namespace lancio::rt {
 
@@ -70,8 +71,8 @@ struct BusEvents {
   std::uint32_t error_classes = 0;  // OR of the CAN_ERR_* class bits of error frames received
   std::uint8_t error_ctrl = 0;      // OR of the controller-problem bytes (data[1]) of error frames
   std::uint32_t error_frames = 0;
-  Errc receive_error = Errc::ok;    // the first receive() error
-  std::uint32_t undecodable = 0;    // frames protocol decode rejected (counted, not a fault)
+  Errc receive_error = Errc::ok;     // the first receive() error
+  std::uint32_t undecodable = 0;     // frames protocol decode rejected (counted, not a fault)
   std::uint32_t foreign_frames = 0;  // frames only a bus master sends (another master's)
   can::Frame foreign_frame{};        // the first of them
 };
@@ -91,22 +92,25 @@ class BoardManager {
  public:
   // Configure time.
   void configure(const RtConfig& config) { config_ = config; }
+  // Configure time. The caller's clocks (discovery's deadlines, the CAN log's stamps).
+  void set_clocks(const Clocks& clocks) { clocks_ = clocks; }
 
   // Start-up, not real-time (waits on the bus; no allocation). Listens config.foreign_master_listen_ms for
   // another bus master first, then asks each board 1..8 for its bootloader info (config.discovery_tries tries
   // of discovery_timeout_ms; a board that answers with the wrong type is asked again, a corrupted reply must
   // not stop the start). Fails with a message naming the other master's frames, every missing board and every
   // board of the wrong type (the message is written into why, NUL-terminated); foreign_master_seen() then
-  // says which kind of failure it was.
+  // says which kind of failure it was. Needs the monotonic clock of set_clocks.
   Status discover(can::Bus& bus, std::span<char> why, CanLogRing* log = nullptr);
   bool foreign_master_seen() const { return discovery_foreign_; }
 
-  // Configure time (or a reset in the loop: real-time safe, only encodes frames). Appends the configuration of
-  // every board: soft limits, max velocity and velocity timeout of the arm joints, broadcast policy per board,
-  // position mode for every joint (the boards then hold where they are).
+  // Configure time (or a reset in the loop: real-time safe, only encodes frames). Appends the configuration
+  // of every board: soft limits, max velocity and velocity timeout of the arm joints, broadcast policy per
+  // board, position mode for every joint (the boards then hold where they are).
   void append_configuration(TxBuffer& tx) const;
 
-  // Real-time safe. The tick that frames received from now on are stamped with (the tick that will supervise them).
+  // Real-time safe. The tick that frames received from now on are stamped with (the tick that will supervise
+  // them).
   void set_stamp_tick(std::uint64_t tick) { stamp_tick_ = tick; }
   // Real-time safe. Marks every board as seen at `tick` (a grace period after configure or reset).
   void refresh_seen(std::uint64_t tick);
@@ -143,6 +147,8 @@ class BoardManager {
   }
 
  private:
+  // Nanoseconds until deadline_ns on the caller's monotonic clock.
+  std::int64_t left_until(std::int64_t deadline_ns) const { return deadline_ns - clocks_.monotonic_ns(); }
   void ingest_position(const can::PositionFrame& p);
   void ingest_status(const can::StatusFrame& s);
   void ingest_palm(const can::PalmFrame& p);
@@ -150,6 +156,7 @@ class BoardManager {
   double seconds_between(std::uint64_t earlier_tick) const;
 
   RtConfig config_{};
+  Clocks clocks_{};
   std::array<JointState, can::kAllJoints> joints_{};
   // A first reading of an arm joint / the palm waits here until the next one agrees with it.
   std::array<bool, robot::kArmJoints> candidate_valid_{};

@@ -1,10 +1,10 @@
 #pragma once
 // Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox,
-// execute, infer, transmit, record. Time and the bus are passed in; the app owns the clock (realtime
-// deadlines or lockstep). Configuration apart from workspace: everything is sized at construction;
-// configure() binds, tick() never allocates or resizes.
+// execute, infer, transmit, record. Time and the bus are passed in; the app owns the clocks (realtime
+// deadlines or lockstep; lancio/rt/clocks.hpp): nothing here reads one. Configuration apart from workspace:
+// everything is sized at construction; configure() binds, tick() never allocates or resizes.
 //
-//   Controller c(bus, store, &mailbox, &telemetry, &can_log);   // big: static storage or one heap allocation
+//   Controller c(bus, store, &mailbox, &telemetry, &can_log, {mono_ns, realtime_ns});  // big: static or heap
 //   c.configure(config);                                         // configure time
 //   if (!c.discover(why)) ...                                    // start-up: boards 1..8
 //   c.begin(now);                                                // sends the board configuration
@@ -20,6 +20,7 @@
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/can_log.hpp"
+#include "lancio/rt/clocks.hpp"
 #include "lancio/rt/compensator.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/plan_executor.hpp"
@@ -30,9 +31,10 @@ namespace lancio::rt {
 
 class Controller {
  public:
-  // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log).
-  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry,
-             CanLogRing* can_log);
+  // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log). clocks: the caller's
+  // (the core reads no clock): discovery's deadlines, the CAN log's stamps.
+  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log,
+             const Clocks& clocks);
 
   // Configure time.
   void configure(const RtConfig& config);
@@ -103,6 +105,7 @@ class Controller {
   Mailbox* mailbox_;
   TelemetryRing* telemetry_;
   CanLogRing* can_log_;
+  Clocks clocks_;
 
   RtConfig config_{};
   BoardManager boards_;

@@ -8,7 +8,7 @@
 //   parse + check into *slot (or release_staged())          Request r;
 //   prepare_upload(*slot, limits)
 //   mailbox.post({RequestType::upload, id})                 if (mailbox.poll(r)) { ... handle ...
-//   mailbox.wait_response(resp, 1s)                            upload: store.accept_staged() (O(1) swap)
+//   mailbox.take_response(resp) until true                     upload: store.accept_staged() (O(1) swap)
 //                                                                      or store.reject_staged()
 //                                                              mailbox.respond(resp); }
 //
@@ -18,14 +18,12 @@
 // the active plan untouched and the staged slot free again.
 #include <array>
 #include <atomic>
-#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <span>
 #include <string_view>
-#include <thread>
 
 #include "lancio/common/inference.hpp"
 #include "lancio/common/model.hpp"
@@ -349,19 +347,13 @@ class Mailbox {
     req_seq_.store(posted + 1, std::memory_order_release);
     return true;
   }
-  // Server thread. Waits up to timeout for the answer to the last post (sleeping in 100 us steps; not for the
-  // loop). false on timeout: the request stays posted, call again to keep waiting.
-  bool wait_response(Response& out, std::chrono::nanoseconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    const std::uint32_t want = req_seq_.load(std::memory_order_relaxed);
-    for (;;) {
-      if (resp_seq_.load(std::memory_order_acquire) == want) {
-        out = response_;
-        return true;
-      }
-      if (std::chrono::steady_clock::now() >= deadline) return false;
-      std::this_thread::sleep_for(std::chrono::microseconds(100));
-    }
+  // Server thread. The answer to the last post, if the loop gave it: false while it is still pending (call
+  // again later; the server polls it between its socket events, with its own deadline). Lock-free, never
+  // blocks.
+  bool take_response(Response& out) const {
+    if (resp_seq_.load(std::memory_order_acquire) != req_seq_.load(std::memory_order_relaxed)) return false;
+    out = response_;
+    return true;
   }
   // Server thread. Whether a posted request is still unanswered.
   bool pending() const {
