@@ -51,13 +51,15 @@ class RealtimePacer final : public Pacer {
   // The first tick runs at once; loop time 0 is now.
   RealtimePacer(std::int64_t period_ns, const std::atomic<bool>& stop)
       : timer_(period_ns, mono_ns()), t0_(timer_.deadline_ns()), stop_(stop) {}
+  // Real-time safe (nothing to do: the first deadline is now).
   void begin(Controller&) override {}
-  // Real-time safe.
+  // Real-time safe: one clock read.
   TickTime next_tick(Controller& c) override;
   // Real-time safe: one clock_nanosleep to the next deadline.
   void after_tick(Controller&) override {
     timer_.sleep_to_next([this] { return stop_.load(); });
   }
+  // Real-time safe (nothing to do: the safe stop went out at once).
   void after_stop(Controller&) override {}
 
  private:

@@ -2,8 +2,8 @@
 // The real-time loop's clock (docs/design.md "Realtime mode"): absolute deadlines on CLOCK_MONOTONIC with
 // clock_nanosleep (TIMER_ABSTIME), missed deadlines counted and skipped (never caught up in a burst), and the
 // process set-up (mlockall, SCHED_FIFO, CPU affinity) when permitted. Header-only; used by lancio-rt's loop
-// (app/src/loop.cpp, RealtimePacer) and by the wake-up latency tool (tests/bench/wakeup_latency.cpp), so both measure the
-// same code.
+// (app/src/loop.cpp, RealtimePacer) and by the wake-up latency tool (tests/bench/wakeup_latency.cpp), so both
+// measure the same code.
 //
 //   PeriodicTimer timer(period_ns, mono_ns());
 //   for (;;) {
