@@ -267,6 +267,53 @@ TEST(Mailbox, RefusedUploadLeavesActivePlanAndFreesSlot) {
   rig.store->release_staged();
 }
 
+TEST(Mailbox, UploadOfAnUnpreparedSlotIsRefused) {
+  // The loop binds nothing itself: a slot filled without prepare_upload (or refilled after it) is refused,
+  // and the active plan stays.
+  Rig rig;
+  rig.to_ready();
+  ASSERT_TRUE(rig.upload(make_plan(50)).accepted);
+  rt::LoadedPlan* slot = rig.store->acquire_staged();
+  ASSERT_NE(slot, nullptr);
+  slot->plan = make_plan(60);
+  const rt::Response r = rig.request(rt::RequestType::upload);
+  EXPECT_FALSE(r.accepted);
+  EXPECT_NE(std::string(r.reason).find("not prepared"), std::string::npos) << r.reason;
+  EXPECT_EQ(rig.store->active().plan.steps, 50);
+  // A slot prepared once and acquired again is unprepared until prepare_upload sees it again.
+  slot = rig.store->acquire_staged();
+  ASSERT_NE(slot, nullptr);
+  rt::prepare_upload(*slot, rig.config.plan_limits());
+  rig.store->release_staged();
+  slot = rig.store->acquire_staged();
+  ASSERT_NE(slot, nullptr);
+  EXPECT_FALSE(rig.request(rt::RequestType::upload).accepted);
+}
+
+TEST(Mailbox, ARefusedModelLeavesTheActivePlansModelBound) {
+  // The predictor is bound in the staged slot: a model refused at upload does not unbind the active plan's.
+  Rig rig;
+  rig.to_ready();
+  auto m = std::make_unique<model::Model>();
+  test::make_constant_model(*m, robot::kSetupPalm);
+  plan::Plan p = make_plan(100);
+  p.model_fingerprint = model::fingerprint(*m);
+  ASSERT_TRUE(rig.upload(p, m.get()).accepted);
+  auto bad = std::make_unique<model::Model>(*m);
+  bad->weights[0] = std::nan("");  // refused by the kernel's configure (and without a fingerprint: 0)
+  plan::Plan q = make_plan(100);
+  q.model_fingerprint = model::fingerprint(*bad);
+  ASSERT_EQ(q.model_fingerprint, 0u);
+  const rt::Response r = rig.upload(q, bad.get());
+  EXPECT_FALSE(r.accepted);
+  EXPECT_NE(std::string(r.reason).find("plan refused: model"), std::string::npos) << r.reason;
+  ASSERT_TRUE(rig.request(rt::RequestType::start).accepted);
+  rig.run_until_execute();
+  rig.ticks(3);
+  EXPECT_TRUE(rig.last.flags &
+              rt::telemetry_flags::predicted_valid);  // the active plan's model still predicts
+}
+
 TEST(Mailbox, UploadRefusedWhileRunningAndOnePending) {
   Rig rig;
   rig.to_ready();

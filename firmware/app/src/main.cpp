@@ -3,16 +3,11 @@
 // (rt::Loop, lancio/rt/loop.hpp: absolute deadlines or HIL lockstep), SIGINT/SIGTERM safe stop.
 #include <CLI/CLI.hpp>
 
-#include <pthread.h>
-#include <sched.h>
-#include <sys/mman.h>
-
 #include <atomic>
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
-#include <ctime>
 #include <fstream>
 #include <iterator>
 #include <memory>
