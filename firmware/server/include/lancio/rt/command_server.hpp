@@ -5,9 +5,10 @@
 // (remembered across connections; replays and old sequences refused with "replayed sequence"). Requests reach
 // the real-time loop only through rt::Mailbox and rt::PlanStore (lock-free, the loop never waits for this
 // thread); at most one request is in flight, others wait their turn, except `abort`, which takes the
-// mailbox's own abort path and never waits behind another request. Uploads are parsed and validated here
-// (plan::parse, plan::validate with the controller's limits, model::parse) into the store's staged slot;
-// anything refused leaves the active plan and the state untouched and is answered with the reason.
+// mailbox's own abort path and never waits behind another request. Uploads are parsed, validated and prepared
+// here (plan::parse, plan::validate with the controller's limits, model::parse, rt::prepare_upload: the model
+// checked against the plan and the predictor bound) into the store's staged slot, so that the loop only swaps
+// it in; anything refused leaves the active plan and the state untouched and is answered with the reason.
 //
 // Every request is answered with one `result`, then one `status_report` (the state the loop reported with its
 // answer, or the latest state the server knows when the request was refused before reaching the loop).
