@@ -79,7 +79,8 @@ class TickRig {
   explicit TickRig(ModelChoice choice, bool compensate = false) {
     rt::RtConfig cfg;
     cfg.discovery_timeout_ms = 5;
-    c_ = std::make_unique<rt::Controller>(*robot_, *store_, mailbox_.get(), telemetry_.get(), nullptr);
+    c_ = std::make_unique<rt::Controller>(*robot_, *store_, mailbox_.get(), telemetry_.get(), nullptr,
+                                          test::kTestClocks);
     c_->configure(cfg);
     dt_s_ = cfg.dt_us * 1e-6;
     dt_ns_ = static_cast<std::int64_t>(cfg.dt_us) * 1000;
@@ -107,18 +108,38 @@ class TickRig {
     slot->has_model = model_ != nullptr;
     if (model_) slot->model = *model_;
     slot->plan_fingerprint = 42;
+    rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());
     store_->mark_posted();
     const rt::Response up = c_->handle({rt::RequestType::upload, 1});
     if (!up.accepted) die("upload:", up.reason);
   }
 
   rt::Controller& controller() { return *c_; }
+
+  // Not timed: fills the staged slot with the rig's plan and model as the command server does (after its own
+  // parse and checks) and posts the upload, so that the next tick() handles it.
+  void post_upload() {
+    rt::LoadedPlan* slot = store_->acquire_staged();
+    if (!slot) die("no staged slot");
+    slot->plan = *plan_;
+    slot->has_model = model_ != nullptr;
+    if (model_) slot->model = *model_;
+    slot->plan_fingerprint = 42;
+    rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());  // the server's work (absent in the old code)
+    if (!mailbox_->post({rt::RequestType::upload, 3})) die("mailbox busy");
+  }
+  // Not timed: the loop's answer to the upload posted last (dies when there is none or it was refused).
+  void expect_upload_accepted() {
+    rt::Response r;
+    if (!mailbox_->take_response(r)) die("upload not answered");
+    if (!r.accepted) die("upload refused:", r.reason);
+  }
   // Whether the last tick's plan step went out with a correction computed (beyond the deadband).
   bool corrected() const { return c_->compensating() && c_->last_correction().applied; }
   std::int64_t now() const { return now_; }
 
-  // Between ticks (not timed): starts the plan again when it ended and runs the ticks up to the next plan step
-  // that is not the last one, so that the next tick() streams a plan step and runs the model.
+  // Between ticks (not timed): starts the plan again when it ended and runs the ticks up to the next plan
+  // step that is not the last one, so that the next tick() streams a plan step and runs the model.
   void to_next_plan_step() {
     for (int guard = 0; guard < 100000; ++guard) {
       const rt::State st = c_->state();

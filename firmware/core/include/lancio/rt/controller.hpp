@@ -1,10 +1,10 @@
 #pragma once
-// Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox, execute,
-// infer, transmit, record. Time and the bus are passed in; the app owns the clock (realtime deadlines or lockstep).
-// Configuration apart from workspace: everything is sized at construction; configure() binds, tick() never
-// allocates or resizes.
+// Controller: lancio-rt's tick (firmware/README.md "One tick"): drain, supervise, handle the mailbox,
+// execute, infer, transmit, record. Time and the bus are passed in; the app owns the clocks (realtime
+// deadlines or lockstep; lancio/rt/clocks.hpp): nothing here reads one. Configuration apart from workspace:
+// everything is sized at construction; configure() binds, tick() never allocates or resizes.
 //
-//   Controller c(bus, store, &mailbox, &telemetry, &can_log);   // big: static storage or one heap allocation
+//   Controller c(bus, store, &mailbox, &telemetry, &can_log, {mono_ns, realtime_ns});  // big: static or heap
 //   c.configure(config);                                         // configure time
 //   if (!c.discover(why)) ...                                    // start-up: boards 1..8
 //   c.begin(now);                                                // sends the board configuration
@@ -20,6 +20,7 @@
 #include "lancio/common/rt_config.hpp"
 #include "lancio/rt/board_manager.hpp"
 #include "lancio/rt/can_log.hpp"
+#include "lancio/rt/clocks.hpp"
 #include "lancio/rt/compensator.hpp"
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/plan_executor.hpp"
@@ -30,14 +31,17 @@ namespace lancio::rt {
 
 class Controller {
  public:
-  // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log).
-  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log);
+  // mailbox, telemetry and can_log may be null (no server, no telemetry, no CAN log). clocks: the caller's
+  // (the core reads no clock): discovery's deadlines, the CAN log's stamps.
+  Controller(can::Bus& bus, PlanStore& plans, Mailbox* mailbox, TelemetryRing* telemetry, CanLogRing* can_log,
+             const Clocks& clocks);
 
   // Configure time.
   void configure(const RtConfig& config);
   const RtConfig& config() const { return config_; }
 
-  // Start-up, not real-time (waits for replies). See BoardManager::discover. State discovering during the call.
+  // Start-up, not real-time (waits for replies). See BoardManager::discover. State discovering during the
+  // call.
   Status discover(std::span<char> why);
   // Configure time. Sends every board its configuration (limits, velocity timeout, broadcast policy, position
   // mode); state configuring until every board streams POSITION and STATUS in position mode, then the move to
@@ -50,10 +54,14 @@ class Controller {
 
   // Real-time safe. Receives pending frames between ticks (lockstep: while waiting for TICK_DONE).
   void drain() { boards_.drain(bus_, can_log_); }
-  // Real-time safe. Handles one request as the mailbox's would be, on the loop thread between ticks (the app's
-  // --plan path and tests). Upload expects the store's staged slot filled and posted.
+  // Real-time safe. Handles one request as the mailbox's would be, on the loop thread between ticks (the
+  // app's
+  // --plan path and tests). Upload expects the store's staged slot filled, prepared (prepare_upload) and
+  // posted: it checks the controller's state and swaps the slot in (O(1)), or refuses with the slot's
+  // refusal.
   Response handle(const Request& request);
-  // Real-time safe. Latches a fault from outside the tick (the app: lockstep timeout); reacts in the next tick.
+  // Real-time safe. Latches a fault from outside the tick (the app: lockstep timeout); reacts in the next
+  // tick.
   void latch_fault(FaultCode code, const char* reason);
   // Real-time safe. Safe stop (SIGINT/SIGTERM): zero velocity, hold position, state stopped. Sends at once.
   [[nodiscard]] Status safe_stop();
@@ -88,19 +96,21 @@ class Controller {
   // The correction of plan step `step` (its commands in `commands`), when the plan is corrected.
   CorrectionStep compensate(int step, robot::PerArmJoint<double>& commands) const;
   bool boards_streaming() const;
+  // The active plan's model in the loop (bound by prepare_upload before the plan was accepted).
+  bool predictor_ready() const { return plans_.has_active() && plans_.active().has_model; }
+  model::Predictor& predictor() { return plans_.active_mutable().predictor; }
 
   can::Bus& bus_;
   PlanStore& plans_;
   Mailbox* mailbox_;
   TelemetryRing* telemetry_;
   CanLogRing* can_log_;
+  Clocks clocks_;
 
   RtConfig config_{};
   BoardManager boards_;
   Supervisor supervisor_;
   PlanExecutor executor_;
-  model::Predictor predictor_;
-  bool predictor_ready_ = false;
   Compensator compensator_;
   bool compensating_ = false;
   CorrectionStep last_correction_{};
