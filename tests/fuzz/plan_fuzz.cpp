@@ -20,7 +20,10 @@ static int one_input(const std::uint8_t* data, std::size_t size) {
     return 0;
   }
   const std::size_t n = plan::serialize(*plan, buffer);
-  LANCIO_FUZZ_CHECK(n == size);
+  // A plan is written in the oldest version that holds it: a version-2 input whose correction is automatic
+  // comes back as version 1, 4 bytes shorter (no flags word); every other plan byte for byte as long.
+  const bool v2_automatic = size >= 6 && (data[4] | (data[5] << 8)) == 2 && plan->correction == plan::Correction::automatic;
+  LANCIO_FUZZ_CHECK(n == (v2_automatic ? size - 4 : size));
   LANCIO_FUZZ_CHECK(plan::parse(std::span<const std::uint8_t>(buffer.data(), n), *again, error));
   LANCIO_FUZZ_CHECK(again->steps == plan->steps && again->dt_us == plan->dt_us &&
                     again->release_step == plan->release_step && again->model_fingerprint == plan->model_fingerprint);
