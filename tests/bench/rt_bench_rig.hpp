@@ -102,13 +102,7 @@ class TickRig {
       for (int k = 0; k < kPlanSteps; ++k) plan_->predicted_palm[k][0] += k % 2 ? 0.002 : -0.002;
     }
     if (model_) plan_->model_fingerprint = model::fingerprint(*model_);
-    rt::LoadedPlan* slot = store_->acquire_staged();
-    if (!slot) die("no staged slot");
-    slot->plan = *plan_;
-    slot->has_model = model_ != nullptr;
-    if (model_) slot->model = *model_;
-    slot->plan_fingerprint = 42;
-    rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());
+    stage_upload();
     store_->mark_posted();
     const rt::Response up = c_->handle({rt::RequestType::upload, 1});
     if (!up.accepted) die("upload:", up.reason);
@@ -116,9 +110,8 @@ class TickRig {
 
   rt::Controller& controller() { return *c_; }
 
-  // Not timed: fills the staged slot with the rig's plan and model as the command server does (after its own
-  // parse and checks) and posts the upload, so that the next tick() handles it.
-  void post_upload() {
+  // Not timed: the staged slot filled with the rig's plan and model and prepared, as the command server does.
+  void stage_upload() {
     rt::LoadedPlan* slot = store_->acquire_staged();
     if (!slot) die("no staged slot");
     slot->plan = *plan_;
@@ -126,6 +119,12 @@ class TickRig {
     if (model_) slot->model = *model_;
     slot->plan_fingerprint = 42;
     rt::prepare_upload(*slot, rt::RtConfig{}.plan_limits());  // the server's work (absent in the old code)
+  }
+
+  // Not timed: fills the staged slot with the rig's plan and model as the command server does (after its own
+  // parse and checks) and posts the upload, so that the next tick() handles it.
+  void post_upload() {
+    stage_upload();
     if (!mailbox_->post({rt::RequestType::upload, 3})) die("mailbox busy");
   }
   // Not timed: the loop's answer to the upload posted last (dies when there is none or it was refused).

@@ -86,26 +86,22 @@ EvalResult evaluate(const model::Model& m, const std::vector<dataset::Trial>& tr
     r.predictions += fr.size();
     // fr[k] predicts steps[k + 1]; the velocity at step k (1 <= k, k + 1 < size) from k - 1 and k + 1, with
     // the predicted palm at step 0 the measured one (the free run starts there).
+    auto measured = [&](std::size_t k) { return t.steps[k].palm; };
     auto predicted = [&](std::size_t k) { return k == 0 ? t.steps[0].palm : fr[k - 1]; };
+    auto velocity = [&](const auto& palm, std::size_t k) {
+      Vec3 v;
+      for (int a = 0; a < 3; ++a) v[a] = (palm(k + 1)[a] - palm(k - 1)[a]) / (2 * dt);
+      return v;
+    };
+    auto norm = [](const Vec3& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); };
     std::size_t fastest = 0;
-    double fastest_v2 = 0;
-    for (std::size_t k = 1; k + 1 < t.steps.size() && k < fr.size(); ++k) {
-      double v2 = 0;
-      for (int a = 0; a < 3; ++a) {
-        const double v = (t.steps[k + 1].palm[a] - t.steps[k - 1].palm[a]) / (2 * dt);
-        v2 += v * v;
-      }
-      if (v2 > fastest_v2) fastest_v2 = v2, fastest = k;
-    }
-    if (fastest > 0 && std::sqrt(fastest_v2) >= PeakVelocity::kFastTrialMS) {
-      double e2 = 0;
-      for (int a = 0; a < 3; ++a) {
-        const double vm = (t.steps[fastest + 1].palm[a] - t.steps[fastest - 1].palm[a]) / (2 * dt);
-        const double vp = (predicted(fastest + 1)[a] - predicted(fastest - 1)[a]) / (2 * dt);
-        e2 += (vp - vm) * (vp - vm);
-      }
-      peak_errors.push_back(std::sqrt(e2));
-      peak_speeds.push_back(std::sqrt(fastest_v2));
+    double fastest_speed = 0;
+    for (std::size_t k = 1; k + 1 < t.steps.size() && k < fr.size(); ++k)
+      if (const double s = norm(velocity(measured, k)); s > fastest_speed) fastest_speed = s, fastest = k;
+    if (fastest > 0 && fastest_speed >= PeakVelocity::kFastTrialMS) {
+      const Vec3 vm = velocity(measured, fastest), vp = velocity(predicted, fastest);
+      peak_errors.push_back(norm({vp[0] - vm[0], vp[1] - vm[1], vp[2] - vm[2]}));
+      peak_speeds.push_back(fastest_speed);
     }
     for (std::size_t i = 0; i < 4; ++i) {
       const std::size_t n =

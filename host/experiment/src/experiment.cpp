@@ -127,15 +127,7 @@ class Experiment {
     say(fmt::format("{}: {} runs to do ({} in {})", task_, todo, done_before_, results_path()));
     if (todo > 0) {
       SigintScope sigint;
-      detail::StackOptions so;
-      so.endpoint = endpoint_;
-      so.can = a_.can;
-      so.profile = a_.profile;
-      so.sim_path = a_.sim_path;
-      so.rt_path = a_.rt_path;
-      so.config = a_.config;
-      so.logs_dir = sub("logs");
-      so.progress = a_.quiet ? nullptr : &err_;
+      detail::StackOptions so = detail::stack_options_of(a_, endpoint_, sub("logs"), err_);
       so.interrupted = interrupted;
       detail::Stack stack(so);
       stack.prepare();  // no controller, no binaries, no bus: said now, not after the plans

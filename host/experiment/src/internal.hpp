@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -144,6 +145,23 @@ struct StackOptions {
   bool log_can = true;
   std::string who = "experiment";  // the prefix of its progress lines
 };
+
+// The stack options every job takes from its command line the same way (--socket/--tcp, --can, --profile,
+// --sim, --rt, --config, --quiet); the caller sets what differs (use_running, log_can, who, interrupted).
+template <typename JobArgs>
+StackOptions stack_options_of(const JobArgs& a, const host::Endpoint& endpoint, std::string logs_dir,
+                              std::ostream& err) {
+  StackOptions so;
+  so.endpoint = endpoint;
+  so.can = a.can;
+  so.profile = a.profile;
+  so.sim_path = a.sim_path;
+  so.rt_path = a.rt_path;
+  so.config = a.config.empty() ? "" : std::filesystem::absolute(a.config).string();
+  so.logs_dir = std::move(logs_dir);
+  so.progress = a.quiet ? nullptr : &err;
+  return so;
+}
 
 class Stack {
  public:

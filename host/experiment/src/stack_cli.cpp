@@ -105,14 +105,7 @@ host::ExitCode run_stack(const StackArgs& a, std::ostream& err) {
     logs = tmpl;
     temporary = true;
   }
-  detail::StackOptions so;
-  so.can = a.can;
-  so.profile = a.profile;
-  so.sim_path = a.sim_path;
-  so.rt_path = a.rt_path;
-  so.config = a.config.empty() ? "" : fs::absolute(a.config).string();
-  so.logs_dir = logs;
-  so.progress = a.quiet ? nullptr : &err;
+  detail::StackOptions so = detail::stack_options_of(a, host::Endpoint{}, logs, err);
   so.use_running = false;
   so.log_can = a.log_can;
   so.who = "stack";

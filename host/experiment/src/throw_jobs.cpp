@@ -60,15 +60,7 @@ std::pair<double, double> parse_range(const std::string& text, const char* optio
 
 detail::StackOptions stack_options(const ThrowJobArgs& a, const host::Endpoint& endpoint, std::ostream& err,
                                    const std::string& logs) {
-  detail::StackOptions so;
-  so.endpoint = endpoint;
-  so.can = a.can;
-  so.profile = a.profile;
-  so.sim_path = a.sim_path;
-  so.rt_path = a.rt_path;
-  so.config = a.config.empty() ? "" : fs::absolute(a.config).string();
-  so.logs_dir = logs;
-  so.progress = a.quiet ? nullptr : &err;
+  detail::StackOptions so = detail::stack_options_of(a, endpoint, logs, err);
   so.interrupted = detail::interrupted;
   return so;
 }
@@ -491,7 +483,7 @@ class CalibrateJob {
       ea.resume = a_.resume;
       ea.quiet = a_.quiet;
       say(fmt::format("round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
-                      cal      ? fmt::format(" with the {} calibration of {} throws", choice->chosen, cal->throws)
+                      cal ? fmt::format(" with the {} calibration of {} throws", choice->chosen, cal->throws)
                       : choice ? ", no calibration (none beat the model alone)"
                                : ", no calibration yet"));
       std::ostringstream summary;
@@ -518,44 +510,58 @@ class CalibrateJob {
         practice.push_back(p);
       }
       if (practice.size() < 3)
-        throw InputError(fmt::format("{} practice throws landed with a measured release: at least 3 are needed to fit "
-                                     "and check a calibration",
-                                     practice.size()));
+        throw InputError(
+            fmt::format("{} practice throws landed with a measured release: at least 3 are needed to fit "
+                        "and check a calibration",
+                        practice.size()));
       choice = throwing::choose_calibration(practice, a_.bandwidth_m, a_.lambda);
-      choice->calibration.fitted_with =
-          fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}; leave-one-out "
-                      "choice: {}",
-                      practice.size(), r + 1, a_.profile, a_.seed, choice_text(*choice));
+      choice->calibration.fitted_with = fmt::format(
+          "lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}; leave-one-out "
+          "choice: {}",
+          practice.size(), r + 1, a_.profile, a_.seed, choice_text(*choice));
       cal.reset();
       if (choice->chosen != "none") cal = choice->calibration;
       std::sort(errors.begin(), errors.end());
       const double median = errors.empty() ? NAN : errors[errors.size() / 2];
-      say(fmt::format("round {}/{}: landing error median {:.0f} mm; {} practice throws: rms miss {:.0f} mm by the model "
-                      "alone; held out (leave one out): {}; keeping {}",
-                      r + 1, a_.rounds, median * 1e3, practice.size(), choice->rms_model_m * 1e3, choice_text(*choice),
-                      choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
+      say(fmt::format(
+          "round {}/{}: landing error median {:.0f} mm; {} practice throws: rms miss {:.0f} mm by the model "
+          "alone; held out (leave one out): {}; keeping {}",
+          r + 1, a_.rounds, median * 1e3, practice.size(), choice->rms_model_m * 1e3, choice_text(*choice),
+          choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
       json loo = json::object();
       for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
-      rounds.push_back({{"round", r + 1}, {"throws", targets.size()}, {"landed", errors.size()},
+      rounds.push_back({{"round", r + 1},
+                        {"throws", targets.size()},
+                        {"landed", errors.size()},
                         {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
-                        {"calibration_throws", static_cast<int>(practice.size())}, {"rms_model_m", choice->rms_model_m},
-                        {"rms_corrected_m", choice->calibration.rms_after_m}, {"chosen", choice->chosen},
-                        {"leave_one_out_rms_m", loo}, {"results", (fs::path(ea.out) / "results.json").string()}});
+                        {"calibration_throws", static_cast<int>(practice.size())},
+                        {"rms_model_m", choice->rms_model_m},
+                        {"rms_corrected_m", choice->calibration.rms_after_m},
+                        {"chosen", choice->chosen},
+                        {"leave_one_out_rms_m", loo},
+                        {"results", (fs::path(ea.out) / "results.json").string()}});
     }
-    planner::write_model_file(a_.out_model, *mf.model, cal ? planner::attachment_with_calibration(attachment, *cal) : attachment);
+    planner::write_model_file(a_.out_model, *mf.model,
+                              cal ? planner::attachment_with_calibration(attachment, *cal) : attachment);
     if (json_) {
       json c = json::parse(throwing::to_json(choice->calibration));
       c["throws"] = static_cast<int>(practice.size());  // fitted on (or, for "none", checked on)
-      out_ << json{{"model", a_.out_model}, {"rounds", rounds}, {"chosen", choice->chosen}, {"calibration", c}}.dump(2)
+      out_ << json{{"model", a_.out_model},
+                   {"rounds", rounds},
+                   {"chosen", choice->chosen},
+                   {"calibration", c}}
+                  .dump(2)
            << "\n";
     } else {
-      out_ << fmt::format("throw calibrate: wrote {} ({} of {} practice throws: rms miss {:.0f} mm by the model alone, "
-                          "{:.0f} mm held out; the envelope of {} landings)\n",
-                          a_.out_model,
-                          choice->chosen == "none" ? std::string("no calibration: none beat the model alone on")
-                                                   : "the " + choice->chosen + " calibration",
-                          practice.size(), choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3,
-                          std::count_if(envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
+      out_ << fmt::format(
+          "throw calibrate: wrote {} ({} of {} practice throws: rms miss {:.0f} mm by the model alone, "
+          "{:.0f} mm held out; the envelope of {} landings)\n",
+          a_.out_model,
+          choice->chosen == "none" ? std::string("no calibration: none beat the model alone on")
+                                   : "the " + choice->chosen + " calibration",
+          practice.size(), choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3,
+          std::count_if(envelope_.throws.begin(), envelope_.throws.end(),
+                        [](const auto& t) { return t.landed; }));
     }
     return ExitCode::ok;
   }
@@ -563,7 +569,8 @@ class CalibrateJob {
  private:
   static std::string choice_text(const throwing::CalibrationChoice& c) {
     std::string s;
-    for (const auto& [name, rms] : c.loo_rms_m) s += fmt::format("{}{} {:.0f} mm", s.empty() ? "" : ", ", name, rms * 1e3);
+    for (const auto& [name, rms] : c.loo_rms_m)
+      s += fmt::format("{}{} {:.0f} mm", s.empty() ? "" : ", ", name, rms * 1e3);
     return s;
   }
 
@@ -693,14 +700,17 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
       ->add_option("--margin", a.margin_m,
                    "practice targets this far inside the envelope's edge, m (default 0.03)")
       ->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--ahead", a.ahead,
-                              "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
-  a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")->check(CLI::NonNegativeNumber);
-  a.calibrate_cmd->add_option("--bandwidth", a.bandwidth_m,
-                              "refit the calibration around each target, practice throws weighted by their landing's "
-                              "distance to it with this scale, m (default 0.15; 0: no local candidate). The "
-                              "calibration kept is the candidate (none, offset, linear, local) with the smallest "
-                              "leave-one-out miss on the practice throws")
+  a.calibrate_cmd->add_option(
+      "--ahead", a.ahead,
+      "MIN,MAX: practice only this far ahead (Z) of the setup palm, m (default: all the envelope)");
+  a.calibrate_cmd->add_option("--lambda", a.lambda, "ridge weight of the fit (default 1e-3)")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd
+      ->add_option("--bandwidth", a.bandwidth_m,
+                   "refit the calibration around each target, practice throws weighted by their landing's "
+                   "distance to it with this scale, m (default 0.15; 0: no local candidate). The "
+                   "calibration kept is the candidate (none, offset, linear, local) with the smallest "
+                   "leave-one-out miss on the practice throws")
       ->check(CLI::NonNegativeNumber);
   a.calibrate_cmd->add_option(
       "--side", a.side,

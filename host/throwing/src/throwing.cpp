@@ -4,10 +4,10 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
-#include <optional>
 #include <cmath>
-#include <numbers>
 #include <fstream>
+#include <numbers>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -20,14 +20,17 @@ namespace {
 constexpr double kDt = 0.01;  // s: the plan step (the primitive's excursion is integrated with it)
 
 // Raised cosine over n steps sampled at the step middles: 0.5 (1 - cos(2 pi (i + 0.5) / n)); sums to n / 2.
-double raised_cosine(int i, int n) { return 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (i + 0.5) / n)); }
+double raised_cosine(int i, int n) {
+  return 0.5 * (1.0 - std::cos(2.0 * std::numbers::pi * (i + 0.5) / n));
+}
 
 }  // namespace
 
 // ---- primitive ----
 void check(const Primitive& p, int max_steps) {
   auto range = [](const char* field, int v, int lo, int hi) {
-    if (v < lo || v > hi) throw std::invalid_argument(fmt::format("primitive {}: {} is outside {}..{}", field, v, lo, hi));
+    if (v < lo || v > hi)
+      throw std::invalid_argument(fmt::format("primitive {}: {} is outside {}..{}", field, v, lo, hi));
   };
   range("runup_steps", p.runup_steps, 10, 500);
   range("pause_steps", p.pause_steps, 0, 200);
@@ -35,19 +38,23 @@ void check(const Primitive& p, int max_steps) {
   range("burst shapes", p.shapes(), 1, 4);
   range("tail_steps", p.tail_steps, 0, 300);
   if (p.steps() > max_steps)
-    throw std::invalid_argument(fmt::format("primitive: {} steps, more than a plan holds ({})", p.steps(), max_steps));
+    throw std::invalid_argument(
+        fmt::format("primitive: {} steps, more than a plan holds ({})", p.steps(), max_steps));
   if (p.hand_open_step >= p.steps())
-    throw std::invalid_argument(fmt::format("primitive hand_open_step: {} is beyond its {} steps", p.hand_open_step, p.steps()));
+    throw std::invalid_argument(
+        fmt::format("primitive hand_open_step: {} is beyond its {} steps", p.hand_open_step, p.steps()));
   for (int j = 0; j < 7; ++j) {
     bool finite = std::isfinite(p.runup_deg[j]);
     for (const Vec7& b : p.burst) finite = finite && std::isfinite(b[j]);
-    if (!finite) throw std::invalid_argument(fmt::format("primitive: joint {} has a non-finite parameter", j));
+    if (!finite)
+      throw std::invalid_argument(fmt::format("primitive: joint {} has a non-finite parameter", j));
   }
 }
 
 std::string to_json(const Primitive& p) {
-  nlohmann::json j = {{"runup_deg", p.runup_deg},     {"burst_deg_s", p.burst},       {"runup_steps", p.runup_steps},
-                      {"pause_steps", p.pause_steps}, {"burst_steps", p.burst_steps}, {"tail_steps", p.tail_steps},
+  nlohmann::json j = {{"runup_deg", p.runup_deg},          {"burst_deg_s", p.burst},
+                      {"runup_steps", p.runup_steps},      {"pause_steps", p.pause_steps},
+                      {"burst_steps", p.burst_steps},      {"tail_steps", p.tail_steps},
                       {"hand_open_step", p.hand_open_step}};
   return j.dump();
 }
@@ -138,7 +145,8 @@ Primitive random_primitive(const PrimitiveFamily& c, std::uint64_t seed) {
     const double vmax = c.max_velocity_deg_s[j];
     const double a0 = (uniform(st, 0, 1) < 0.5 ? -1 : 1) * uniform(st, c.speed_min, c.speed_max) * vmax;
     p.burst[0][j] = a0;
-    for (int i = 1; i < shapes; ++i) p.burst[static_cast<std::size_t>(i)][j] = uniform(st, -0.5, 0.5) * std::abs(a0);
+    for (int i = 1; i < shapes; ++i)
+      p.burst[static_cast<std::size_t>(i)][j] = uniform(st, -0.5, 0.5) * std::abs(a0);
     // Where two shapes overlap their sum stays within the speed limit.
     for (std::size_t i = 1; i < p.burst.size(); ++i) {
       const double prev = std::abs(p.burst[i - 1][j]), cur = std::abs(p.burst[i][j]);
@@ -188,8 +196,8 @@ Landing land(const Vec3& p, const Vec3& v, double plane_y, double g) {
   l.flight_s = t;
   l.point = {p[0] + v[0] * t, l.reaches ? plane_y : p[1] + v[1] * t - 0.5 * g * t * t, p[2] + v[2] * t};
   for (int a : {0, 2}) {
-    l.jacobian(a, a) = 1.0;          // d/dp_a
-    l.jacobian(a, 3 + a) = t;        // d/dv_a
+    l.jacobian(a, a) = 1.0;    // d/dp_a
+    l.jacobian(a, 3 + a) = t;  // d/dv_a
     l.jacobian(a, 1) = v[a] * dt_dpy;
     l.jacobian(a, 4) = v[a] * dt_dvy;
   }
@@ -249,19 +257,22 @@ Vec2 Calibration::correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double,
   return {c[0], c[1]};
 }
 
-Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda, const std::vector<double>& weights) {
+Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda,
+                            const std::vector<double>& weights) {
   if (throws.empty()) throw std::invalid_argument("fit_calibration: no practice throws");
   if (!weights.empty() && weights.size() != throws.size())
     throw std::invalid_argument("fit_calibration: one weight per throw");
   const auto n = static_cast<Eigen::Index>(throws.size());
   Eigen::VectorXd wt = Eigen::VectorXd::Ones(n);
-  for (Eigen::Index i = 0; i < n && !weights.empty(); ++i) wt[i] = std::max(0.0, weights[static_cast<std::size_t>(i)]);
+  for (Eigen::Index i = 0; i < n && !weights.empty(); ++i)
+    wt[i] = std::max(0.0, weights[static_cast<std::size_t>(i)]);
   const double total = wt.sum();
   if (!(total > 0)) throw std::invalid_argument("fit_calibration: every weight is 0");
   Calibration c;
   c.lambda = lambda;
   for (Eigen::Index i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a) c.p_ref[a] += wt[i] * throws[static_cast<std::size_t>(i)].release_p[a] / total;
+    for (int a = 0; a < 3; ++a)
+      c.p_ref[a] += wt[i] * throws[static_cast<std::size_t>(i)].release_p[a] / total;
   Eigen::MatrixXd phi(n, 7);
   Eigen::MatrixXd r(n, 2);
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -296,11 +307,14 @@ Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lam
 }
 
 namespace {
-std::vector<double> local_weights(const std::vector<PracticeThrow>& throws, const Vec3& target, double bandwidth) {
+std::vector<double> local_weights(const std::vector<PracticeThrow>& throws, const Vec3& target,
+                                  double bandwidth) {
   std::vector<double> w;
   for (const auto& t : throws) {
-    const double d2 = (t.landing[0] - target[0]) * (t.landing[0] - target[0]) + (t.landing[2] - target[2]) * (t.landing[2] - target[2]);
-    w.push_back(std::exp(-d2 / (2 * bandwidth * bandwidth)) + 1e-6);  // never all 0: far from every throw, the mean
+    const double d2 = (t.landing[0] - target[0]) * (t.landing[0] - target[0]) +
+                      (t.landing[2] - target[2]) * (t.landing[2] - target[2]);
+    w.push_back(std::exp(-d2 / (2 * bandwidth * bandwidth)) +
+                1e-6);  // never all 0: far from every throw, the mean
   }
   return w;
 }
@@ -315,46 +329,53 @@ Calibration Calibration::local(const Vec3& target) const {
   return c;
 }
 
-Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda) {
+namespace {
+double miss2(const PracticeThrow& t, const Vec2& corr) {
+  const double ex = t.landing[0] - t.predicted_landing[0] - corr[0],
+               ez = t.landing[2] - t.predicted_landing[2] - corr[1];
+  return ex * ex + ez * ez;
+}
+// The rms miss of each practice throw corrected by `fit(others, held_out)`, a calibration fitted without it.
+template <typename Fit>
+double leave_one_out_rms(const std::vector<PracticeThrow>& throws, Fit fit) {
+  double sum = 0;
+  for (std::size_t i = 0; i < throws.size(); ++i) {
+    std::vector<PracticeThrow> others = throws;
+    others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
+    const PracticeThrow& t = throws[i];
+    sum += miss2(t, fit(others, t).correction(t.release_p, t.release_v));
+  }
+  return std::sqrt(sum / static_cast<double>(throws.size()));
+}
+}  // namespace
+
+Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
+                                  double lambda) {
   Calibration c = fit_calibration(throws, lambda);
   c.samples = throws;
   c.bandwidth_m = bandwidth_m;
   // Leave one out: each practice throw corrected by the local fit of the others around its own landing.
-  double before = 0, after = 0;
-  for (std::size_t i = 0; i < throws.size() && throws.size() > 1; ++i) {
-    std::vector<PracticeThrow> others = throws;
-    others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
-    const auto& t = throws[i];
-    const Calibration l = fit_calibration(others, lambda, local_weights(others, t.landing, bandwidth_m));
-    const Vec2 corr = l.correction(t.release_p, t.release_v);
-    const double ex = t.landing[0] - t.predicted_landing[0], ez = t.landing[2] - t.predicted_landing[2];
-    before += ex * ex + ez * ez;
-    after += (ex - corr[0]) * (ex - corr[0]) + (ez - corr[1]) * (ez - corr[1]);
-  }
   if (throws.size() > 1) {
+    double before = 0;
+    for (const auto& t : throws) before += miss2(t, {0, 0});
     c.rms_before_m = std::sqrt(before / static_cast<double>(throws.size()));
-    c.rms_after_m = std::sqrt(after / static_cast<double>(throws.size()));
+    c.rms_after_m =
+        leave_one_out_rms(throws, [&](const std::vector<PracticeThrow>& others, const PracticeThrow& t) {
+          return fit_calibration(others, lambda, local_weights(others, t.landing, bandwidth_m));
+        });
   }
   return c;
 }
 
-CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda) {
+CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
+                                     double lambda) {
   if (throws.size() < 3) throw std::invalid_argument("choose_calibration: fewer than 3 practice throws");
   const double n = static_cast<double>(throws.size());
-  auto miss2 = [](const PracticeThrow& t, const Vec2& corr) {
-    const double ex = t.landing[0] - t.predicted_landing[0] - corr[0], ez = t.landing[2] - t.predicted_landing[2] - corr[1];
-    return ex * ex + ez * ez;
-  };
   // Leave one out of a global fit with ridge weight `lam` (a huge one leaves the bias only: the mean miss).
   auto loo_global = [&](double lam) {
-    double sum = 0;
-    for (std::size_t i = 0; i < throws.size(); ++i) {
-      std::vector<PracticeThrow> others = throws;
-      others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
-      const Calibration c = fit_calibration(others, lam);
-      sum += miss2(throws[i], c.correction(throws[i].release_p, throws[i].release_v));
-    }
-    return std::sqrt(sum / n);
+    return leave_one_out_rms(throws, [&](const std::vector<PracticeThrow>& others, const PracticeThrow&) {
+      return fit_calibration(others, lam);
+    });
   };
   constexpr double kOffsetOnly = 1e12;
   CalibrationChoice out;
@@ -398,8 +419,10 @@ std::string to_json(const Calibration& c) {
   j["lambda"] = c.lambda;
   j["samples"] = nlohmann::json::array();
   for (const auto& t : c.samples)
-    j["samples"].push_back({{"release_p", t.release_p}, {"release_v", t.release_v},
-                            {"predicted_landing", t.predicted_landing}, {"landing", t.landing}});
+    j["samples"].push_back({{"release_p", t.release_p},
+                            {"release_v", t.release_v},
+                            {"predicted_landing", t.predicted_landing},
+                            {"landing", t.landing}});
   return j.dump();
 }
 
@@ -411,7 +434,8 @@ Calibration calibration_from_json(const std::string& text) {
     if (!w.is_array() || w.size() != 2) throw std::invalid_argument("throw calibration w: expected 2 rows");
     for (int r = 0; r < 2; ++r) {
       const auto& row = w.at(static_cast<std::size_t>(r));
-      if (!row.is_array() || row.size() != 7) throw std::invalid_argument("throw calibration w: expected 7 columns");
+      if (!row.is_array() || row.size() != 7)
+        throw std::invalid_argument("throw calibration w: expected 7 columns");
       for (int f = 0; f < 7; ++f) {
         c.w(r, f) = row.at(static_cast<std::size_t>(f)).get<double>();
         if (!std::isfinite(c.w(r, f))) throw std::invalid_argument("throw calibration w: not finite");
@@ -424,11 +448,12 @@ Calibration calibration_from_json(const std::string& text) {
     c.fitted_with = j.value("fitted_with", std::string());
     c.bandwidth_m = j.value("bandwidth_m", 0.0);
     c.lambda = j.value("lambda", 1e-3);
-    if (!(c.bandwidth_m >= 0) || !(c.lambda >= 0)) throw std::invalid_argument("throw calibration: bandwidth_m and lambda must be >= 0");
+    if (!(c.bandwidth_m >= 0) || !(c.lambda >= 0))
+      throw std::invalid_argument("throw calibration: bandwidth_m and lambda must be >= 0");
     if (j.contains("samples"))
       for (const auto& t : j.at("samples")) {
-        PracticeThrow p{t.at("release_p").get<Vec3>(), t.at("release_v").get<Vec3>(), t.at("predicted_landing").get<Vec3>(),
-                        t.at("landing").get<Vec3>()};
+        PracticeThrow p{t.at("release_p").get<Vec3>(), t.at("release_v").get<Vec3>(),
+                        t.at("predicted_landing").get<Vec3>(), t.at("landing").get<Vec3>()};
         for (const Vec3* v : {&p.release_p, &p.release_v, &p.predicted_landing, &p.landing})
           for (double x : *v)
             if (!std::isfinite(x)) throw std::invalid_argument("throw calibration samples: not finite");
@@ -478,7 +503,8 @@ bool Envelope::contains(const Vec2& x) const {
   for (std::size_t i = 0, j = boundary.size() - 1; i < boundary.size(); j = i++) {
     const Vec2& a = boundary[i];
     const Vec2& b = boundary[j];
-    if ((a[1] > x[1]) != (b[1] > x[1]) && x[0] < (b[0] - a[0]) * (x[1] - a[1]) / (b[1] - a[1]) + a[0]) inside = !inside;
+    if ((a[1] > x[1]) != (b[1] > x[1]) && x[0] < (b[0] - a[0]) * (x[1] - a[1]) / (b[1] - a[1]) + a[0])
+      inside = !inside;
   }
   return inside;
 }
@@ -525,7 +551,8 @@ EnvelopeFile envelope_from_json(const std::string& text, const std::string& file
   try {
     const auto j = nlohmann::json::parse(text);
     if (j.value("format", std::string()) != "lancio throw envelope 1")
-      throw std::invalid_argument(file + ": not a lancio throw envelope (its \"format\" is not \"lancio throw envelope 1\")");
+      throw std::invalid_argument(
+          file + ": not a lancio throw envelope (its \"format\" is not \"lancio throw envelope 1\")");
     e.envelope.plane_y = j.at("plane_y").get<double>();
     for (const auto& p : j.at("boundary")) e.envelope.boundary.push_back(p.get<Vec2>());
     e.setup_palm = j.at("setup_palm").get<Vec3>();
@@ -546,7 +573,8 @@ EnvelopeFile envelope_from_json(const std::string& text, const std::string& file
   }
   if (e.envelope.boundary.size() < 3) throw std::invalid_argument(file + ": boundary: fewer than 3 points");
   for (const auto& p : e.envelope.boundary)
-    if (!std::isfinite(p[0]) || !std::isfinite(p[1])) throw std::invalid_argument(file + ": boundary: not finite");
+    if (!std::isfinite(p[0]) || !std::isfinite(p[1]))
+      throw std::invalid_argument(file + ": boundary: not finite");
   return e;
 }
 
@@ -565,13 +593,16 @@ std::unique_ptr<plan::Plan> bare_plan(const Primitive& prim, const Vec3& palm, s
   p->modes.fill(plan::JointMode::velocity);
   const RowMatrix u = prim.commands();
   for (int k = 0; k < prim.steps(); ++k) {
-    for (int j = 0; j < 7; ++j) p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = u(k, j);
+    for (int j = 0; j < 7; ++j)
+      p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = u(k, j);
     p->predicted_palm[static_cast<std::size_t>(k)] = palm;
   }
   p->target = palm;
   if (prim.hand_open_step >= 0) {
-    const long lead_steps = std::lround(static_cast<double>(p->hand_open_lead_us) / static_cast<double>(dt_us));
-    p->release_step = static_cast<std::int32_t>(std::min<long>(prim.hand_open_step + lead_steps, prim.steps() - 1));
+    const long lead_steps =
+        std::lround(static_cast<double>(p->hand_open_lead_us) / static_cast<double>(dt_us));
+    p->release_step =
+        static_cast<std::int32_t>(std::min<long>(prim.hand_open_step + lead_steps, prim.steps() - 1));
   }
   return p;
 }
