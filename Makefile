@@ -24,7 +24,7 @@ CROSS_DEPS := g++-aarch64-linux-gnu qemu-user googletest cmake ninja-build pkg-c
 PACKAGE_ARCHS := arm64
 PACKAGE_DEPS := dpkg-dev file lintian binutils systemd libc6:arm64 libstdc++6:arm64 libgcc-s1:arm64
 
-.PHONY: all deps deps-cross deps-fuzz deps-package deps-graph fuzz configure build test unit hil asan cross cross-test \
+.PHONY: all deps deps-cross deps-fuzz deps-package deps-format deps-graph fuzz configure build test unit hil asan cross cross-test \
         package package-test demo hil-demo format format-check graph-configure graph graph-check clean
 
 all: build
@@ -55,6 +55,10 @@ deps:
 
 deps-cross:
 	$(call install-missing,deps-cross,$(CROSS_DEPS))
+
+# The formatter the committed .clang-format is written for (Debian 12: clang-format 14).
+deps-format:
+	$(call install-missing,deps-format,clang-format)
 
 deps-package:
 	$(call add-architectures,deps-package,$(PACKAGE_ARCHS))
@@ -113,10 +117,11 @@ demo: build
 hil-demo: build
 	hil/with-vcan $(BUILD)/hil/demo/lancio-hil-demo --sim $(BUILD)/hil/sim/lancio-sim
 
-format:
+format: deps-format
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i
 
-format-check:
+# CI runs it: every C++ file as `make format` leaves it.
+format-check: deps-format
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format --dry-run --Werror
 
 clean:

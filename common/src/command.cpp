@@ -35,7 +35,8 @@ bool fail(CommandError& e, std::string_view field, std::string_view reason) {
 constexpr std::size_t kOffMagic = 0, kOffVersion = 4, kOffType = 6, kOffFlags = 7, kOffSequence = 8,
                       kOffLength = 16, kOffReserved = 20;
 static_assert(kOffReserved + 4 == kHeaderBytes);
-static_assert(plan::kMaxBytes + model::kMaxBytes + 13 <= kMaxPayload, "an upload of the largest plan and model fits");
+static_assert(plan::kMaxBytes + model::kMaxBytes + 13 <= kMaxPayload,
+              "an upload of the largest plan and model fits");
 
 bool known_type(std::uint8_t t) {
   switch (static_cast<Type>(t)) {
@@ -94,15 +95,24 @@ int hex_value(std::uint8_t c) {
 
 std::string_view to_string(Type t) {
   switch (t) {
-    case Type::upload: return "upload";
-    case Type::start: return "start";
-    case Type::abort: return "abort";
-    case Type::status: return "status";
-    case Type::reset: return "reset";
-    case Type::subscribe: return "subscribe";
-    case Type::result: return "result";
-    case Type::status_report: return "status_report";
-    case Type::telemetry: return "telemetry";
+    case Type::upload:
+      return "upload";
+    case Type::start:
+      return "start";
+    case Type::abort:
+      return "abort";
+    case Type::status:
+      return "status";
+    case Type::reset:
+      return "reset";
+    case Type::subscribe:
+      return "subscribe";
+    case Type::result:
+      return "result";
+    case Type::status_report:
+      return "status_report";
+    case Type::telemetry:
+      return "telemetry";
     case Type::counters:
       return "counters";
     case Type::counters_report:
@@ -113,16 +123,26 @@ std::string_view to_string(Type t) {
 
 std::string_view to_string(ResultCode c) {
   switch (c) {
-    case ResultCode::accepted: return "accepted";
-    case ResultCode::malformed: return "malformed";
-    case ResultCode::unauthenticated: return "unauthenticated";
-    case ResultCode::replayed: return "replayed";
-    case ResultCode::invalid_plan: return "invalid_plan";
-    case ResultCode::invalid_model: return "invalid_model";
-    case ResultCode::refused: return "refused";
-    case ResultCode::busy: return "busy";
-    case ResultCode::timeout: return "timeout";
-    case ResultCode::unsupported: return "unsupported";
+    case ResultCode::accepted:
+      return "accepted";
+    case ResultCode::malformed:
+      return "malformed";
+    case ResultCode::unauthenticated:
+      return "unauthenticated";
+    case ResultCode::replayed:
+      return "replayed";
+    case ResultCode::invalid_plan:
+      return "invalid_plan";
+    case ResultCode::invalid_model:
+      return "invalid_model";
+    case ResultCode::refused:
+      return "refused";
+    case ResultCode::busy:
+      return "busy";
+    case ResultCode::timeout:
+      return "timeout";
+    case ResultCode::unsupported:
+      return "unsupported";
   }
   return "unknown";
 }
@@ -136,7 +156,8 @@ bool parse_header(std::span<const std::uint8_t> bytes, Header& out, CommandError
   const std::uint8_t* p = bytes.data();
   if (std::memcmp(p + kOffMagic, kMagic.data(), kMagic.size()) != 0)
     return fail(error, "magic", "not a lancio command message (expected LNCC)");
-  if (get_u16(p + kOffVersion) != kVersion) return fail(error, "version", "unsupported message version (expected 1)");
+  if (get_u16(p + kOffVersion) != kVersion)
+    return fail(error, "version", "unsupported message version (expected 1)");
   const std::uint8_t type = p[kOffType];
   if (!known_type(type)) return fail(error, "type", "unknown message type");
   const std::uint8_t flags = p[kOffFlags];
@@ -200,8 +221,9 @@ bool parse_message(std::span<const std::uint8_t> bytes, MessageView& out, Comman
   Header h;
   if (!parse_header(bytes, h, error)) return false;
   if (bytes.size() != message_size(h))
-    return fail(error, "size", bytes.size() < message_size(h) ? "shorter than its payload_length says"
-                                                               : "longer than its payload_length says");
+    return fail(error, "size",
+                bytes.size() < message_size(h) ? "shorter than its payload_length says"
+                                               : "longer than its payload_length says");
   const auto payload = bytes.subspan(kHeaderBytes, h.payload_length);
   // Check the payload's own layout so that a parsed message is always usable.
   switch (h.type) {
@@ -235,16 +257,19 @@ bool parse_message(std::span<const std::uint8_t> bytes, MessageView& out, Comman
       if (!parse_counters(payload, c, error)) return false;
       break;
     }
-    default: break;
+    default:
+      break;
   }
   out.header = h;
   out.payload = payload;
   out.signing_input = bytes.first(kHeaderBytes + h.payload_length);
-  out.tag = h.is_signed() ? bytes.subspan(kHeaderBytes + h.payload_length, kTagBytes) : std::span<const std::uint8_t>{};
+  out.tag = h.is_signed() ? bytes.subspan(kHeaderBytes + h.payload_length, kTagBytes)
+                          : std::span<const std::uint8_t>{};
   return true;
 }
 
-std::size_t write_message(const Header& header, std::span<const std::uint8_t> payload, std::span<std::uint8_t> out) {
+std::size_t write_message(const Header& header, std::span<const std::uint8_t> payload,
+                          std::span<std::uint8_t> out) {
   if (payload.size() > kMaxPayload || payload.size() != header.payload_length) return 0;
   const std::size_t size = message_size(header);
   if (out.size() < size) return 0;
@@ -319,7 +344,8 @@ bool parse_upload(std::span<const std::uint8_t> payload, UploadView& out, Comman
       u.model_reference = get_u64(rest.data());
       if (u.model_reference == 0) return fail(error, "model", "reference fingerprint is zero");
       break;
-    default: return fail(error, "model_source", "must be none (0), inline (1) or reference (2)");
+    default:
+      return fail(error, "model_source", "must be none (0), inline (1) or reference (2)");
   }
   u.model_source = static_cast<ModelSource>(source);
   out = u;
@@ -327,7 +353,8 @@ bool parse_upload(std::span<const std::uint8_t> payload, UploadView& out, Comman
 }
 
 // ---- result ----
-std::size_t write_result(Type request, ResultCode code, std::string_view reason, std::span<std::uint8_t> out) {
+std::size_t write_result(Type request, ResultCode code, std::string_view reason,
+                         std::span<std::uint8_t> out) {
   const std::size_t n = reason.size() < kMaxReasonBytes ? reason.size() : kMaxReasonBytes;
   if (out.size() < kResultFixed + n) return 0;
   std::uint8_t* p = out.data();
@@ -336,7 +363,8 @@ std::size_t write_result(Type request, ResultCode code, std::string_view reason,
   put_u16(p + 2, static_cast<std::uint16_t>(n));
   for (std::size_t i = 0; i < n; ++i) {
     const char c = reason[i];
-    p[kResultFixed + i] = (c >= 0x20 && c < 0x7f) ? static_cast<std::uint8_t>(c) : static_cast<std::uint8_t>('?');
+    p[kResultFixed + i] =
+        (c >= 0x20 && c < 0x7f) ? static_cast<std::uint8_t>(c) : static_cast<std::uint8_t>('?');
   }
   return kResultFixed + n;
 }
@@ -346,12 +374,15 @@ bool parse_result(std::span<const std::uint8_t> payload, ResultView& out, Comman
   const std::uint8_t* p = payload.data();
   if (!known_type(p[0]) || !is_request(static_cast<Type>(p[0])))
     return fail(error, "request", "is not a request type");
-  if (p[1] > static_cast<std::uint8_t>(ResultCode::unsupported)) return fail(error, "code", "unknown result code");
+  if (p[1] > static_cast<std::uint8_t>(ResultCode::unsupported))
+    return fail(error, "code", "unknown result code");
   const std::uint16_t n = get_u16(p + 2);
   if (n > kMaxReasonBytes) return fail(error, "reason_length", "exceeds 256");
-  if (kResultFixed + n != payload.size()) return fail(error, "reason_length", "does not match the payload length");
+  if (kResultFixed + n != payload.size())
+    return fail(error, "reason_length", "does not match the payload length");
   for (std::size_t i = 0; i < n; ++i)
-    if (p[kResultFixed + i] < 0x20 || p[kResultFixed + i] >= 0x7f) return fail(error, "reason", "is not printable ASCII");
+    if (p[kResultFixed + i] < 0x20 || p[kResultFixed + i] >= 0x7f)
+      return fail(error, "reason", "is not printable ASCII");
   if (p[1] != static_cast<std::uint8_t>(ResultCode::accepted) && n == 0)
     return fail(error, "reason", "a refusal must say why");
   out.request = static_cast<Type>(p[0]);
@@ -366,8 +397,8 @@ std::size_t write_status(const StatusInfo& s, std::span<std::uint8_t> out) {
   std::uint8_t* p = out.data();
   p[0] = s.state;
   p[1] = s.phase;
-  p[2] = static_cast<std::uint8_t>((s.has_plan ? 1 : 0) | (s.palm_valid ? 2 : 0) | (s.predicted_valid ? 4 : 0) |
-                                   (s.ball_known ? 8 : 0));
+  p[2] = static_cast<std::uint8_t>((s.has_plan ? 1 : 0) | (s.palm_valid ? 2 : 0) |
+                                   (s.predicted_valid ? 4 : 0) | (s.ball_known ? 8 : 0));
   p[3] = s.ball_state;
   put_u16(p + 4, s.fault);
   put_u16(p + 6, 0);
@@ -533,14 +564,16 @@ bool parse_key(std::span<const std::uint8_t> contents, Key& out, CommandError& e
     return true;
   }
   std::size_t n = contents.size();
-  while (n > 0 && (contents[n - 1] == '\n' || contents[n - 1] == '\r' || contents[n - 1] == ' ' || contents[n - 1] == '\t'))
+  while (n > 0 && (contents[n - 1] == '\n' || contents[n - 1] == '\r' || contents[n - 1] == ' ' ||
+                   contents[n - 1] == '\t'))
     --n;
   if (n < 2 * kKeyBytes) {
     if (contents.size() < kKeyBytes)
       return fail(error, "key", "too short: expected 32 raw bytes or 64 hexadecimal characters");
     return fail(error, "key", "neither 32 raw bytes nor 64 hexadecimal characters (too short for hex)");
   }
-  if (n > 2 * kKeyBytes) return fail(error, "key", "too long: expected 32 raw bytes or 64 hexadecimal characters");
+  if (n > 2 * kKeyBytes)
+    return fail(error, "key", "too long: expected 32 raw bytes or 64 hexadecimal characters");
   Key k{};
   for (std::size_t i = 0; i < kKeyBytes; ++i) {
     const int hi = hex_value(contents[2 * i]), lo = hex_value(contents[2 * i + 1]);

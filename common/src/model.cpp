@@ -26,7 +26,7 @@ constexpr std::size_t kOffMagic = 0, kOffVersion = 4, kOffKind = 6, kOffFlags = 
                       kOffReserved16 = 18, kOffDt = 20, kOffWeightCount = 24;
 static_assert(kOffWeightCount + 4 == kHeaderBytes);
 constexpr std::size_t kOffNorm = kHeaderBytes;
-constexpr std::size_t kAttachmentFrameBytes = 12;  // magic, length, CRC
+constexpr std::size_t kAttachmentFrameBytes = 12;                 // magic, length, CRC
 static_assert(kMaxWeights == lstm_layout(kMaxLstmHidden).count);  // 4*128*(7+128+1) + 3*128 + 3
 
 bool fail(ModelError& e, std::string_view field, std::string_view reason, int index = -1) {
@@ -70,8 +70,12 @@ bool check_dt(std::uint32_t dt_us, ModelError& error) {
 
 // Normalisation values in file order: input offset, input scale, output offset, output scale, and with the
 // command integral, integral offset, integral scale.
-int norm_values(bool integral) { return 2 * (kInputs + kOutputs) + (integral ? 2 * kInputs : 0); }
-std::size_t norm_bytes(bool integral) { return kNormBytes + (integral ? kIntegralNormBytes : 0); }
+int norm_values(bool integral) {
+  return 2 * (kInputs + kOutputs) + (integral ? 2 * kInputs : 0);
+}
+std::size_t norm_bytes(bool integral) {
+  return kNormBytes + (integral ? kIntegralNormBytes : 0);
+}
 
 template <typename Get>
 bool check_normalisation(Get get, bool integral, ModelError& error) {
@@ -173,7 +177,9 @@ struct HashSink {
   }
 };
 
-std::uint16_t network_version(const Model& m) { return m.command_integral ? 2 : 1; }
+std::uint16_t network_version(const Model& m) {
+  return m.command_integral ? 2 : 1;
+}
 
 }  // namespace
 
@@ -229,7 +235,8 @@ bool parse(std::span<const std::uint8_t> bytes, Model& out, ModelError& error,
            std::span<const std::uint8_t>* attachment) {
   // Pass 1: check everything without touching `out`.
   if (bytes.size() < kOffNorm + kNormBytes + 4) return fail(error, "size", "shorter than the model header");
-  if (bytes.size() > kMaxBytes) return fail(error, "size", "larger than the largest model (LSTM-128 + attachment)");
+  if (bytes.size() > kMaxBytes)
+    return fail(error, "size", "larger than the largest model (LSTM-128 + attachment)");
   const std::uint8_t* p = bytes.data();
   if (std::memcmp(p + kOffMagic, kMagic.data(), kMagic.size()) != 0)
     return fail(error, "magic", "not a lancio model (expected LNCM)");
@@ -266,7 +273,8 @@ bool parse(std::span<const std::uint8_t> bytes, Model& out, ModelError& error,
       return fail(error, "attachment", "bytes after the model are not an attachment (expected LNCX)");
     const std::uint32_t len = get_u32(rest.data() + 4);
     if (len > kMaxAttachmentBytes) return fail(error, "attachment", "larger than 64 KiB");
-    if (rest.size() != kAttachmentFrameBytes + len) return fail(error, "attachment", "length does not match the file");
+    if (rest.size() != kAttachmentFrameBytes + len)
+      return fail(error, "attachment", "length does not match the file");
     if (crc32(rest.subspan(4, 4 + len)) != get_u32(rest.data() + 8 + len))
       return fail(error, "attachment", "CRC does not match the contents");
     att = rest.subspan(8, len);

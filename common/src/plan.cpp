@@ -74,7 +74,8 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   if (bytes.size() < kHeaderBytesV1 + 4) return fail(error, "size", "shorter than the plan header");
   if (bytes.size() > kMaxBytes) return fail(error, "size", "larger than the largest plan (1000 steps)");
   const std::uint8_t* p = bytes.data();
-  if (std::memcmp(p + kOffMagic, kMagic.data(), kMagic.size()) != 0) return fail(error, "magic", "not a lancio plan (expected LNCP)");
+  if (std::memcmp(p + kOffMagic, kMagic.data(), kMagic.size()) != 0)
+    return fail(error, "magic", "not a lancio plan (expected LNCP)");
   const std::uint16_t version = get_u16(p + kOffVersion);
   if (version != 1 && version != 2)
     return fail(error, "version", "unsupported plan version (expected 1 or 2)");
@@ -91,7 +92,8 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   if (dt_us == 0 || dt_us > 1000000) return fail(error, "dt_us", "must be in 1..1000000 us");
   for (int j = 0; j < robot::kArmJoints; ++j) {
     const std::uint8_t m = p[kOffModes + j];
-    if (m != static_cast<std::uint8_t>(JointMode::velocity) && m != static_cast<std::uint8_t>(JointMode::torque))
+    if (m != static_cast<std::uint8_t>(JointMode::velocity) &&
+        m != static_cast<std::uint8_t>(JointMode::torque))
       return fail(error, "modes", "must be velocity (2) or torque (3)", -1, j);
   }
   const std::uint8_t has_release = p[kOffHasRelease];
@@ -101,10 +103,12 @@ bool parse(std::span<const std::uint8_t> bytes, Plan& out, PlanError& error) {
   if (has_release) {
     if (release < 0 || release >= steps) return fail(error, "release_step", "outside the plan's steps");
     const auto lead_steps = static_cast<std::int64_t>(std::llround(static_cast<double>(lead_us) / dt_us));
-    if (release - lead_steps < 0) return fail(error, "hand_open_lead_us", "opens the hand before the plan starts");
+    if (release - lead_steps < 0)
+      return fail(error, "hand_open_lead_us", "opens the hand before the plan starts");
   }
   for (int a = 0; a < 3; ++a)
-    if (!std::isfinite(get_f64(p + kOffTarget + 8 * a))) return fail(error, "target", "is not a finite number", -1, a);
+    if (!std::isfinite(get_f64(p + kOffTarget + 8 * a)))
+      return fail(error, "target", "is not a finite number", -1, a);
   const std::uint32_t flags = version >= 2 ? get_u32(p + kOffFlags) : 0;
   if ((flags & ~kFlagsCorrectionMask) != 0)
     return fail(error, "flags", "unknown bits set (only bits 0-1, correction)");

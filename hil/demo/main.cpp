@@ -3,7 +3,8 @@
 // Starts lancio-sim in lockstep on $LANCIO_CAN (default vcan0), checks that the 8 boards answer with their
 // types, drives a scripted 2 s motion of the arm from the setup posture through the CAN protocol (velocity
 // moves on shoulder pitch, elbow and wrist pitch, then a stop), prints the palm path every 100 ms and a
-// summary. Exit 0 on success. Run it where vcan0 exists:  hil/with-vcan build/default/hil/demo/lancio-hil-demo
+// summary. Exit 0 on success. Run it where vcan0 exists:  hil/with-vcan
+// build/default/hil/demo/lancio-hil-demo
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,8 +12,8 @@
 #include <memory>
 #include <string>
 
-#include <CLI/CLI.hpp>
 #include <fmt/core.h>
+#include <CLI/CLI.hpp>
 
 #include "lancio/hil/client.hpp"
 #include "lancio/hil/sim_process.hpp"
@@ -23,8 +24,8 @@ using lancio::can::ControlMode;
 using lancio::hil::Vec3;
 
 struct Step {
-  double until_s;          // this segment ends at
-  double v[3];             // deg/s for shoulder pitch (0), elbow (3), wrist pitch (5)
+  double until_s;  // this segment ends at
+  double v[3];     // deg/s for shoulder pitch (0), elbow (3), wrist pitch (5)
 };
 constexpr int kMovedJoints[3] = {0, 3, 5};
 constexpr Step kScript[] = {
@@ -76,8 +77,8 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
   for (int i = 0; i < 3; ++i) q0[i] = first.position(kMovedJoints[i]);
   for (int j : kMovedJoints) master.set_mode(j, ControlMode::velocity);
 
-  fmt::print("\npalm path (tracker PALM frames, world frame, Y up)\n{:>6} {:>8} {:>8} {:>8}\n", "t [s]", "x [m]",
-             "y [m]", "z [m]");
+  fmt::print("\npalm path (tracker PALM frames, world frame, Y up)\n{:>6} {:>8} {:>8} {:>8}\n", "t [s]",
+             "x [m]", "y [m]", "z [m]");
   fmt::print("{:6.2f} {:8.4f} {:8.4f} {:8.4f}\n", 0.0, start.x, start.y, start.z);
   double path = 0, farthest = 0;
   Vec3 prev = start;
@@ -97,7 +98,8 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
       path += lancio::hil::distance(prev, st.palm);
       farthest = std::max(farthest, lancio::hil::distance(start, st.palm));
       prev = st.palm;
-      if (ticks % 10 == 0) fmt::print("{:6.2f} {:8.4f} {:8.4f} {:8.4f}\n", t, st.palm.x, st.palm.y, st.palm.z);
+      if (ticks % 10 == 0)
+        fmt::print("{:6.2f} {:8.4f} {:8.4f} {:8.4f}\n", t, st.palm.x, st.palm.y, st.palm.z);
     }
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
@@ -115,13 +117,14 @@ int run(const std::string& iface, const std::string& sim_path, const std::string
 
   const int status = sim.stop();
   fmt::print("\nsummary\n");
-  fmt::print("  ticks {} ({:.2f} s simulated) in {:.3f} s wall: {:.1f}x real time\n", ticks, t, wall, t / wall);
+  fmt::print("  ticks {} ({:.2f} s simulated) in {:.3f} s wall: {:.1f}x real time\n", ticks, t, wall,
+             t / wall);
   fmt::print("  frames received {} ({:.1f} per tick), undecodable {}, ticks without PALM {}\n", frames,
              static_cast<double>(frames) / ticks, undecodable, palm_missing);
-  fmt::print("  palm start ({:.4f}, {:.4f}, {:.4f}) end ({:.4f}, {:.4f}, {:.4f}) m\n", start.x, start.y, start.z,
-             end.palm.x, end.palm.y, end.palm.z);
-  fmt::print("  palm path length {:.4f} m, farthest from start {:.4f} m, end-start {:.4f} m\n", path, farthest,
-             lancio::hil::distance(start, end.palm));
+  fmt::print("  palm start ({:.4f}, {:.4f}, {:.4f}) end ({:.4f}, {:.4f}, {:.4f}) m\n", start.x, start.y,
+             start.z, end.palm.x, end.palm.y, end.palm.z);
+  fmt::print("  palm path length {:.4f} m, farthest from start {:.4f} m, end-start {:.4f} m\n", path,
+             farthest, lancio::hil::distance(start, end.palm));
   for (int i = 0; i < 3; ++i)
     fmt::print("  joint {}: {:8.3f} -> {:8.3f} deg\n", kMovedJoints[i], q0[i], end.position(kMovedJoints[i]));
   fmt::print("  joints moved at most {:.4f} deg in 0.1 s after the stop\n", creep);

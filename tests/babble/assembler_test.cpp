@@ -11,7 +11,9 @@ using namespace lancio;
 using V = babble::TrialAssembler::Verdict;
 namespace tf = command::telemetry_flag;
 
-babble::Limits limits() { return babble::limits_of(babble::GeneratorConfig{}, 0.005, 0.1); }
+babble::Limits limits() {
+  return babble::limits_of(babble::GeneratorConfig{}, 0.005, 0.1);
+}
 
 command::TelemetrySample at_step(std::uint64_t tick, int step) {
   command::TelemetrySample s;
@@ -50,8 +52,8 @@ TEST(Assembler, RecordsEveryStepInOrder) {
   EXPECT_EQ(t.meta.index, 9u);
   ASSERT_EQ(t.steps.size(), 5u);
   for (int k = 0; k < 5; ++k) {
-    EXPECT_DOUBLE_EQ(t.steps[static_cast<std::size_t>(k)].command[2], k * 0.1 + 2);  // u(k)
-    EXPECT_DOUBLE_EQ(t.steps[static_cast<std::size_t>(k)].joints[0], -30 + k * 0.01);  // q(k)
+    EXPECT_DOUBLE_EQ(t.steps[static_cast<std::size_t>(k)].command[2], k * 0.1 + 2);     // u(k)
+    EXPECT_DOUBLE_EQ(t.steps[static_cast<std::size_t>(k)].joints[0], -30 + k * 0.01);   // q(k)
     EXPECT_DOUBLE_EQ(t.steps[static_cast<std::size_t>(k)].palm[1], 0.5582 + k * 1e-4);  // y(k)
   }
   EXPECT_EQ(a.first_tick(), 103u);
@@ -165,8 +167,10 @@ TEST(Assembler, ClassifiesFaults) {
   const auto l = limits();
   EXPECT_EQ(babble::classify_fault("safety_zone_measured", "measured palm ...", {0.1, 0.46, 0.2}, l),
             "left the safety zone (Y below 0.47 m)");
-  EXPECT_EQ(babble::classify_fault("safety_zone_measured", "", {0.1, 0.81, 0.2}, l), "left the safety zone (Y above 0.80 m)");
-  EXPECT_EQ(babble::classify_fault("joint_limit", "joint 3 at 104.2 deg, outside its soft limits [17.0, 104.0]", {}, l),
+  EXPECT_EQ(babble::classify_fault("safety_zone_measured", "", {0.1, 0.81, 0.2}, l),
+            "left the safety zone (Y above 0.80 m)");
+  EXPECT_EQ(babble::classify_fault("joint_limit",
+                                   "joint 3 at 104.2 deg, outside its soft limits [17.0, 104.0]", {}, l),
             "near the limit of joint 3");
   EXPECT_FALSE(babble::classify_fault("board_silent", "board 3 ...", {}, l).has_value());
   EXPECT_FALSE(babble::classify_fault("tracker_silent", "", {}, l).has_value());

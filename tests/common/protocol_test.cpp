@@ -1,6 +1,6 @@
 // lancio::common protocol: unit conversions, golden frames worked out by hand from the tables of
-// docs/design.md "CAN protocol", round trips, decode errors, random frames, and no allocation on the real-time
-// paths.
+// docs/design.md "CAN protocol", round trips, decode errors, random frames, and no allocation on the
+// real-time paths.
 #include "lancio/common/protocol.hpp"
 
 #include <gtest/gtest.h>

@@ -141,12 +141,13 @@ TEST(Report, ErrorsPerHorizonAndPerTarget) {
 TEST(Report, ThrowTable) {
   const std::string md = render_report(fabricated());
   EXPECT_TRUE(has(md, "## Throw")) << md;
-  EXPECT_TRUE(
-      has(md,
-          "| T3 | (0.1141, 0.0000, 0.7639) | (0.1141, 0.0000, 0.7439) | 20.0 | (0.1141, 0.0000, 0.7500) | 16.0 | 46 | "
-          "0.371 | 0.10, 2.00, 1.50 | 0.10, 1.90, 1.50 | 12.0 | 9.0 | done |"))
+  EXPECT_TRUE(has(md,
+                  "| T3 | (0.1141, 0.0000, 0.7639) | (0.1141, 0.0000, 0.7439) | 20.0 | (0.1141, 0.0000, "
+                  "0.7500) | 16.0 | 46 | "
+                  "0.371 | 0.10, 2.00, 1.50 | 0.10, 1.90, 1.50 | 12.0 | 9.0 | done |"))
       << md;
-  EXPECT_TRUE(has(md, "Landing error over 2 landings: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 (50 %)"))
+  EXPECT_TRUE(has(
+      md, "Landing error over 2 landings: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 (50 %)"))
       << md;
 }
 

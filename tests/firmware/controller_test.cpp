@@ -354,8 +354,8 @@ TEST(Faults, JointLimit) {
 }
 
 TEST(Faults, AJointStoppedPastItsLimitIsBroughtBackByTheNextSetupMove) {
-  // A joint that faults at speed stops a little past its soft limit. A reset must not re-latch the fault while
-  // the arm holds there, or nothing could bring it back: the next plan's setup move does.
+  // A joint that faults at speed stops a little past its soft limit. A reset must not re-latch the fault
+  // while the arm holds there, or nothing could bring it back: the next plan's setup move does.
   Rig rig;
   rig.to_ready();
   start_plan(rig, make_plan(300));

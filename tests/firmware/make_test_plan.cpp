@@ -1,5 +1,5 @@
-// rt_make_test_plan OUT.plan [steps] [release_step] [amplitude_deg_s]: writes a small velocity plan (sinusoids
-// from the setup posture, predicted palm = the setup palm) for lancio-rt's --plan in HIL runs.
+// rt_make_test_plan OUT.plan [steps] [release_step] [amplitude_deg_s]: writes a small velocity plan
+// (sinusoids from the setup posture, predicted palm = the setup palm) for lancio-rt's --plan in HIL runs.
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -9,7 +9,8 @@
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: rt_make_test_plan OUT.plan [steps=150] [release_step=120] [amplitude_deg_s=10]\n");
+    std::fprintf(stderr,
+                 "usage: rt_make_test_plan OUT.plan [steps=150] [release_step=120] [amplitude_deg_s=10]\n");
     return 2;
   }
   const int steps = argc > 2 ? std::atoi(argv[2]) : 150;

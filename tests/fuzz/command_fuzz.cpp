@@ -1,6 +1,6 @@
 // Fuzz target: the command message parsers (common/command.hpp) on arbitrary bytes: stream framing, whole
-// messages, every payload layout, the plan and model inside an upload, key files. Invariants: never crashes or
-// reads outside the input; a parsed message is rewritten byte for byte by write_message.
+// messages, every payload layout, the plan and model inside an upload, key files. Invariants: never crashes
+// or reads outside the input; a parsed message is rewritten byte for byte by write_message.
 #include <memory>
 #include <vector>
 
@@ -44,7 +44,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   LANCIO_FUZZ_CHECK(m.signing_input.size() + m.tag.size() == size);
   const std::size_t n = command::write_message(m.header, m.payload, buffer);
   LANCIO_FUZZ_CHECK(n == size);
-  LANCIO_FUZZ_CHECK(std::equal(buffer.begin(), buffer.begin() + static_cast<std::ptrdiff_t>(m.signing_input.size()),
+  LANCIO_FUZZ_CHECK(std::equal(buffer.begin(),
+                               buffer.begin() + static_cast<std::ptrdiff_t>(m.signing_input.size()),
                                m.signing_input.begin()));
   switch (m.header.type) {
     case command::Type::upload: {
@@ -52,15 +53,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       plan::PlanError pe;
       (void)plan::parse(upload.plan, *plan, pe);
       model::ModelError me;
-      if (upload.model_source == command::ModelSource::inline_bytes) (void)model::parse(upload.model, *model, me);
+      if (upload.model_source == command::ModelSource::inline_bytes)
+        (void)model::parse(upload.model, *model, me);
       break;
     }
     case command::Type::result: {
       LANCIO_FUZZ_CHECK(command::parse_result(m.payload, result, error));
       std::vector<std::uint8_t> again(4 + command::kMaxReasonBytes);
       const std::size_t r = command::write_result(result.request, result.code, result.reason, again);
-      LANCIO_FUZZ_CHECK(r == m.payload.size() && std::equal(again.begin(), again.begin() + static_cast<std::ptrdiff_t>(r),
-                                                             m.payload.begin()));
+      LANCIO_FUZZ_CHECK(
+          r == m.payload.size() &&
+          std::equal(again.begin(), again.begin() + static_cast<std::ptrdiff_t>(r), m.payload.begin()));
       break;
     }
     case command::Type::status_report: {
@@ -87,7 +90,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       LANCIO_FUZZ_CHECK(std::equal(again.begin(), again.end(), m.payload.begin()));
       break;
     }
-    default: LANCIO_FUZZ_CHECK(m.payload.empty());
+    default:
+      LANCIO_FUZZ_CHECK(m.payload.empty());
   }
   return 0;
 }

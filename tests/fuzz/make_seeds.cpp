@@ -1,5 +1,5 @@
-// Writes the tiny seed corpora of the fuzz targets into DIR/<target>/ (run: lancio_fuzz_seeds tests/fuzz/corpus).
-// Kept small on purpose: a few valid inputs per parser; libFuzzer finds the rest.
+// Writes the tiny seed corpora of the fuzz targets into DIR/<target>/ (run: lancio_fuzz_seeds
+// tests/fuzz/corpus). Kept small on purpose: a few valid inputs per parser; libFuzzer finds the rest.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -14,9 +14,11 @@
 
 using namespace lancio;
 
-static void save(const std::filesystem::path& dir, const std::string& name, const std::vector<std::uint8_t>& b) {
+static void save(const std::filesystem::path& dir, const std::string& name,
+                 const std::vector<std::uint8_t>& b) {
   std::filesystem::create_directories(dir);
-  std::ofstream(dir / name, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+  std::ofstream(dir / name, std::ios::binary)
+      .write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
 }
 
 static std::vector<std::uint8_t> plan_bytes(int steps, bool release) {
@@ -74,7 +76,8 @@ int main(int argc, char** argv) {
   const auto plan = plan_bytes(1, false);
   save(root / "command", "status", message(command::Type::status, {}, false));
   save(root / "command", "start_signed", message(command::Type::start, {}, true));
-  for (auto [name, source] : {std::pair{"upload", command::ModelSource::none}, std::pair{"upload_model", command::ModelSource::inline_bytes},
+  for (auto [name, source] : {std::pair{"upload", command::ModelSource::none},
+                              std::pair{"upload_model", command::ModelSource::inline_bytes},
                               std::pair{"upload_ref", command::ModelSource::reference}}) {
     command::UploadView u;
     u.plan = plan;
@@ -86,7 +89,8 @@ int main(int argc, char** argv) {
     save(root / "command", name, message(command::Type::upload, p, false));
   }
   std::vector<std::uint8_t> r(64);
-  r.resize(command::write_result(command::Type::upload, command::ResultCode::invalid_plan, "plan crc: bad", r));
+  r.resize(
+      command::write_result(command::Type::upload, command::ResultCode::invalid_plan, "plan crc: bad", r));
   save(root / "command", "result", message(command::Type::result, r, true));
   command::StatusInfo s;
   command::set_text(s.state_name, "ready");
@@ -100,12 +104,14 @@ int main(int argc, char** argv) {
   save(root / "command", "telemetry", message(command::Type::telemetry, tb, false));
 
   // CAN: [id lo, id hi, len, data...] for a few decodable frames.
-  const can::Message msgs[] = {can::VelocityMove{}, can::PositionFrame{}, can::StatusFrame{}, can::PalmFrame{},
-                               can::TickFrame{}, can::BoardInfoReply{}, can::SetControlMode{}};
+  const can::Message msgs[] = {can::VelocityMove{},  can::PositionFrame{}, can::StatusFrame{},
+                               can::PalmFrame{},     can::TickFrame{},     can::BoardInfoReply{},
+                               can::SetControlMode{}};
   int i = 0;
   for (const auto& m : msgs) {
     const can::Frame f = can::encode(m);
-    std::vector<std::uint8_t> b = {static_cast<std::uint8_t>(f.id), static_cast<std::uint8_t>(f.id >> 8), f.len};
+    std::vector<std::uint8_t> b = {static_cast<std::uint8_t>(f.id), static_cast<std::uint8_t>(f.id >> 8),
+                                   f.len};
     b.insert(b.end(), f.data.begin(), f.data.begin() + f.len);
     save(root / "can_decode", "frame" + std::to_string(i++), b);
   }

@@ -1,5 +1,6 @@
-// Fuzz target: model::parse on arbitrary bytes, raw and with the CRC resealed. Invariants: never crashes; a parsed model passes check(),
-// serializes to bytes of the same size that parse again, with the same fingerprint.
+// Fuzz target: model::parse on arbitrary bytes, raw and with the CRC resealed. Invariants: never crashes; a
+// parsed model passes check(), serializes to bytes of the same size that parse again, with the same
+// fingerprint.
 #include <memory>
 #include <vector>
 

@@ -1,5 +1,6 @@
-// Fuzz target: plan::parse (and plan::validate) on arbitrary bytes, raw and with the CRC resealed. Invariants: never crashes or reads outside
-// the input; a parsed plan serializes to bytes that parse again to the same plan.
+// Fuzz target: plan::parse (and plan::validate) on arbitrary bytes, raw and with the CRC resealed.
+// Invariants: never crashes or reads outside the input; a parsed plan serializes to bytes that parse again to
+// the same plan.
 #include <cstring>
 #include <memory>
 #include <vector>
@@ -22,12 +23,15 @@ static int one_input(const std::uint8_t* data, std::size_t size) {
   const std::size_t n = plan::serialize(*plan, buffer);
   // A plan is written in the oldest version that holds it: a version-2 input whose correction is automatic
   // comes back as version 1, 4 bytes shorter (no flags word); every other plan byte for byte as long.
-  const bool v2_automatic = size >= 6 && (data[4] | (data[5] << 8)) == 2 && plan->correction == plan::Correction::automatic;
+  const bool v2_automatic =
+      size >= 6 && (data[4] | (data[5] << 8)) == 2 && plan->correction == plan::Correction::automatic;
   LANCIO_FUZZ_CHECK(n == (v2_automatic ? size - 4 : size));
   LANCIO_FUZZ_CHECK(plan::parse(std::span<const std::uint8_t>(buffer.data(), n), *again, error));
   LANCIO_FUZZ_CHECK(again->steps == plan->steps && again->dt_us == plan->dt_us &&
-                    again->release_step == plan->release_step && again->model_fingerprint == plan->model_fingerprint);
-  LANCIO_FUZZ_CHECK(std::memcmp(again->commands.data(), plan->commands.data(), sizeof(double) * 7 * plan->steps) == 0);
+                    again->release_step == plan->release_step &&
+                    again->model_fingerprint == plan->model_fingerprint);
+  LANCIO_FUZZ_CHECK(
+      std::memcmp(again->commands.data(), plan->commands.data(), sizeof(double) * 7 * plan->steps) == 0);
   plan::PlanLimits limits;
   limits.max_velocity_deg_s.fill(100.0);
   limits.max_torque_nm.fill(5.0);

@@ -1,5 +1,6 @@
-// Replay driver for compilers without libFuzzer (GCC): runs a fuzz target over the files and directories given
-// on the command line (the committed seed corpora), so the targets build and their invariants hold everywhere.
+// Replay driver for compilers without libFuzzer (GCC): runs a fuzz target over the files and directories
+// given on the command line (the committed seed corpora), so the targets build and their invariants hold
+// everywhere.
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>

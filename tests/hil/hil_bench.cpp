@@ -47,10 +47,11 @@ void report(const char* what, Figures f) {
   auto pct = [&](double p) { return f.rtt_us[static_cast<std::size_t>(p * (n - 1))]; };
   double sum = 0;
   for (double x : f.rtt_us) sum += x;
-  std::printf("%-34s %6zu ticks  %7.2f s sim  %7.3f s wall  speed %6.2fx  frames/tick %5.1f\n", what, f.rtt_us.size(),
-              f.sim_s, f.wall_s, f.sim_s / f.wall_s, f.frames_per_tick);
-  std::printf("%-34s send (commands + TICK) -> TICK_DONE us: mean %.0f  median %.0f  p90 %.0f  p99 %.0f  max %.0f\n", "", sum / n,
-              pct(0.5), pct(0.9), pct(0.99), f.rtt_us.back());
+  std::printf("%-34s %6zu ticks  %7.2f s sim  %7.3f s wall  speed %6.2fx  frames/tick %5.1f\n", what,
+              f.rtt_us.size(), f.sim_s, f.wall_s, f.sim_s / f.wall_s, f.frames_per_tick);
+  std::printf(
+      "%-34s send (commands + TICK) -> TICK_DONE us: mean %.0f  median %.0f  p90 %.0f  p99 %.0f  max %.0f\n",
+      "", sum / n, pct(0.5), pct(0.9), pct(0.99), f.rtt_us.back());
 }
 
 }  // namespace

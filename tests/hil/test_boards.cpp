@@ -22,7 +22,8 @@ TEST(HilBoards, EveryBoardAnswersBoardInfoWithItsType) {
   for (int j = 0; j < can::kAllJoints; ++j) {
     const auto mode = s.m().get_control_mode(j);
     ASSERT_TRUE(mode.has_value()) << "joint " << j;
-    EXPECT_EQ(*mode, can::ControlMode::position) << "joint " << j << " should start holding the setup posture";
+    EXPECT_EQ(*mode, can::ControlMode::position)
+        << "joint " << j << " should start holding the setup posture";
   }
   // The encoder reply agrees with the POSITION frames of the next tick (nothing moves while holding).
   robot::PerArmJoint<double> encoder{};

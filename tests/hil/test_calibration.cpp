@@ -48,8 +48,8 @@ TEST(HilCalibration, IcubRepeatabilityMatchesTheThesis) {
     const Final f = run_sequence(seed);
     palms.push_back(f.palm);
     truths.push_back(f.truth);
-    std::printf("seed %2u: palm (%.4f, %.4f, %.4f) truth (%.4f, %.4f, %.4f) m\n", seed, f.palm.x, f.palm.y, f.palm.z,
-                f.truth.x, f.truth.y, f.truth.z);
+    std::printf("seed %2u: palm (%.4f, %.4f, %.4f) truth (%.4f, %.4f, %.4f) m\n", seed, f.palm.x, f.palm.y,
+                f.palm.z, f.truth.x, f.truth.y, f.truth.z);
   }
   const auto [pm, ps] = spread(palms);
   const auto [tm, ts] = spread(truths);

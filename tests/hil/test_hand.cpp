@@ -19,9 +19,9 @@ struct Throw {
   double delay_s = 0;       // hand-open command -> first BALL frame "flying" (middle of that tick)
   double sim_delay_s = -1;  // what the sim's event line says ("ball free in D s"), -1 if none
   bool landed = false;
-  Vec3 landing;             // BALL frame with state 2
-  std::string output;       // the sim's stdout/stderr
-  std::string log;          // the sim's candump log
+  Vec3 landing;        // BALL frame with state 2
+  std::string output;  // the sim's stdout/stderr
+  std::string log;     // the sim's candump log
 };
 
 void open_hand(Master& m) {
@@ -38,7 +38,8 @@ Throw drop_ball(unsigned seed, const std::string& log_path = {}) {
     EXPECT_EQ(s.m().tick().ball_state, can::BallState::held) << "seed " << seed << ": ball not held at rest";
   }
   open_hand(s.m());
-  const std::uint32_t command_tick = s.m().next_tick();  // the tick that applies the command starts at tick*dt
+  const std::uint32_t command_tick =
+      s.m().next_tick();  // the tick that applies the command starts at tick*dt
   std::optional<std::uint32_t> flying_tick;
   for (int i = 0; i < 150 && !t.landed; ++i) {
     const auto& st = s.m().tick();
@@ -53,7 +54,8 @@ Throw drop_ball(unsigned seed, const std::string& log_path = {}) {
   s.sim->stop();
   t.output = s.sim->output();
   std::smatch ev;
-  if (std::regex_search(t.output, ev, std::regex(R"(ball free in ([0-9.]+) s)"))) t.sim_delay_s = std::stod(ev[1]);
+  if (std::regex_search(t.output, ev, std::regex(R"(ball free in ([0-9.]+) s)")))
+    t.sim_delay_s = std::stod(ev[1]);
   if (!log_path.empty()) {
     std::ifstream in(log_path);
     std::stringstream ss;
@@ -71,8 +73,9 @@ TEST(HilHand, ReleaseDelayOverTwentySeedsAndTheBallLands) {
     ASSERT_GT(t.delay_s, 0) << "seed " << seed << ": the ball was never released\n" << t.output;
     EXPECT_TRUE(t.landed) << "seed " << seed << ": the ball did not land within 1.5 s";
     EXPECT_NEAR(t.landing.y, 0.0, 0.05) << "seed " << seed << ": landed above the floor?";
-    std::printf("seed %2u: release delay %.3f s on the bus (sim says %.3f s), landed at (%.4f, %.4f, %.4f) m\n", seed,
-                t.delay_s, t.sim_delay_s, t.landing.x, t.landing.y, t.landing.z);
+    std::printf(
+        "seed %2u: release delay %.3f s on the bus (sim says %.3f s), landed at (%.4f, %.4f, %.4f) m\n", seed,
+        t.delay_s, t.sim_delay_s, t.landing.x, t.landing.y, t.landing.z);
     // The bus measurement has the tick's resolution: within half a tick (+1 ms step) of what the sim drew.
     if (t.sim_delay_s >= 0) {
       EXPECT_NEAR(t.delay_s, t.sim_delay_s, 0.006) << "seed " << seed;
@@ -81,8 +84,8 @@ TEST(HilHand, ReleaseDelayOverTwentySeedsAndTheBallLands) {
     max_delay = std::max(max_delay, t.delay_s);
   }
   const double m = mean(delays);
-  std::printf("release delay: mean %.4f s, sd %.4f s, max %.3f s (tick resolution 0.01 s)\n", m, stddev(delays),
-              max_delay);
+  std::printf("release delay: mean %.4f s, sd %.4f s, max %.3f s (tick resolution 0.01 s)\n", m,
+              stddev(delays), max_delay);
   EXPECT_GE(m, 0.35);
   EXPECT_LE(m, 0.39);
   EXPECT_LE(max_delay, 0.425);
@@ -112,7 +115,8 @@ TEST(HilHand, LandingPointIsInTheLogAndTheSummary) {
   // The exit summary names the landing point ("ball=landed(x,y,z)m"), the same the BALL frame said.
   std::smatch m;
   ASSERT_TRUE(std::regex_search(t.output, m, std::regex(R"(landed\(([-0-9.]+),([-0-9.]+),([-0-9.]+)\))")))
-      << "no landing point in the summary:\n" << t.output;
+      << "no landing point in the summary:\n"
+      << t.output;
   EXPECT_NEAR(std::stod(m[1]), t.landing.x, 2e-4);
   EXPECT_NEAR(std::stod(m[2]), t.landing.y, 2e-4);
   EXPECT_NEAR(std::stod(m[3]), t.landing.z, 2e-4);

@@ -38,7 +38,8 @@ TEST(HilLimits, VelocityMovesIntoBothLimitsStopAtTheLimits) {
   Session s(options());
   for (int j = 0; j < robot::kArmJoints; ++j) s.m().set_mode(j, can::ControlMode::velocity);
   Extremes e;
-  // 100 deg/s for 2.5 s each way covers every range (the largest, shoulder roll, is 151 deg) with time to spare.
+  // 100 deg/s for 2.5 s each way covers every range (the largest, shoulder roll, is 151 deg) with time to
+  // spare.
   for (double dir : {+1.0, -1.0}) {
     for (int i = 0; i < 250; ++i) {
       for (int j = 0; j < robot::kArmJoints; ++j) s.m().velocity_move(j, dir * 100.0, 1000.0);

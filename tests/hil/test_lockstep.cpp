@@ -35,7 +35,8 @@ TEST(HilLockstep, ThousandTicksRunFasterThanRealTime) {
   for (int i = 0; i < 1000; ++i) s.m().tick();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double simulated = s.m().time_s() - sim0;
-  std::printf("1000 ticks: %.2f s simulated in %.3f s wall: speed factor %.1f\n", simulated, wall, simulated / wall);
+  std::printf("1000 ticks: %.2f s simulated in %.3f s wall: speed factor %.1f\n", simulated, wall,
+              simulated / wall);
   EXPECT_NEAR(simulated, 10.0, 1e-9);
   EXPECT_GT(simulated / wall, 1.0);
 }

@@ -1,5 +1,5 @@
-// (e) Torque mode on shoulder pitch (joint 0): the joint moves the way the torque pushes, and gravity pulls it
-// (palm down) at zero torque.
+// (e) Torque mode on shoulder pitch (joint 0): the joint moves the way the torque pushes, and gravity pulls
+// it (palm down) at zero torque.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -10,9 +10,10 @@ namespace lancio::hil::test {
 namespace {
 
 struct Outcome {
-  double dq = 0;        // deg, change of shoulder pitch
-  double dy = 0;        // m, change of the palm height (TRUTH)
-  double torque = 0;    // Nm, what the TORQUE frame reported after the first tick (slow enough for the motor to give it)
+  double dq = 0;  // deg, change of shoulder pitch
+  double dy = 0;  // m, change of the palm height (TRUTH)
+  double torque =
+      0;  // Nm, what the TORQUE frame reported after the first tick (slow enough for the motor to give it)
 };
 
 // From the setup posture: joint 0 in torque mode at `nm` for `ticks`; the other joints keep holding.

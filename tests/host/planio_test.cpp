@@ -11,7 +11,8 @@ namespace lancio::host {
 namespace {
 
 std::string csv(int steps, bool palm = false, bool header = true) {
-  std::string s = header ? (palm ? "step,c0,c1,c2,c3,c4,c5,c6,px,py,pz\n" : "step,c0,c1,c2,c3,c4,c5,c6\n") : "";
+  std::string s =
+      header ? (palm ? "step,c0,c1,c2,c3,c4,c5,c6,px,py,pz\n" : "step,c0,c1,c2,c3,c4,c5,c6\n") : "";
   for (int k = 0; k < steps; ++k) {
     s += std::to_string(k);
     for (int j = 0; j < robot::kArmJoints; ++j) {
@@ -72,7 +73,9 @@ TEST(PlanImport, PalmColumnsModesReleaseLeadDt) {
 }
 
 TEST(PlanImport, CommentsBlankLinesAndCrlf) {
-  std::string text = "# exported by a planner\r\n\r\nstep,c0,c1,c2,c3,c4,c5,c6\r\n0,1,2,3,4,5,6,7\r\n  \r\n1, 1 ,2,3,4,5,6,+7\r\n";
+  std::string text =
+      "# exported by a planner\r\n\r\nstep,c0,c1,c2,c3,c4,c5,c6\r\n0,1,2,3,4,5,6,7\r\n  \r\n1, 1 "
+      ",2,3,4,5,6,+7\r\n";
   const auto p = import_csv(text, "in.csv", {});
   EXPECT_EQ(p->steps, 2);
   EXPECT_EQ(p->commands[1][0], 1.0);
@@ -84,15 +87,19 @@ TEST(PlanImport, BadFilesNameLineAndColumn) {
             "in.csv:3:7: c2: 'abc' is not a number");
   EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\n2,1,2,3,4,5,6,7\n"),
             "in.csv:2:1: step: expected 1, got '2' (steps count 0, 1, 2, ... in order)");
-  EXPECT_EQ(import_error("0,1,2,3,4,5,6\n"), "in.csv:1:1: 7 fields; expected step,c0..c6 (8) or step,c0..c6,px,py,pz (11)");
-  EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\n1,1,2,3,4,5,6,7,0.1,0.5,0.2\n"), "in.csv:2:1: 11 fields, but the first row had 8");
+  EXPECT_EQ(import_error("0,1,2,3,4,5,6\n"),
+            "in.csv:1:1: 7 fields; expected step,c0..c6 (8) or step,c0..c6,px,py,pz (11)");
+  EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\n1,1,2,3,4,5,6,7,0.1,0.5,0.2\n"),
+            "in.csv:2:1: 11 fields, but the first row had 8");
   EXPECT_EQ(import_error("0,1,2,3,4,5,6,nan\n"), "in.csv:1:15: c6: is not finite");
   EXPECT_EQ(import_error("0,1,2,3,4,5,6,\n"), "in.csv:1:15: c6: '' is not a number");
   EXPECT_EQ(import_error("# nothing\n"), "in.csv: no steps (expected rows step,c0..c6[,px,py,pz])");
-  EXPECT_EQ(import_error("a,b\n"), "in.csv:1:1: header has 2 columns; expected step,c0..c6 (8) or step,c0..c6,px,py,pz (11)");
+  EXPECT_EQ(import_error("a,b\n"),
+            "in.csv:1:1: header has 2 columns; expected step,c0..c6 (8) or step,c0..c6,px,py,pz (11)");
   EXPECT_EQ(import_error(csv(1001)), "in.csv:1002:1: more than 1000 steps");
   // A header anywhere but first is a bad number.
-  EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\nstep,c0,c1,c2,c3,c4,c5,c6\n"), "in.csv:2:1: step: 'step' is not a number");
+  EXPECT_EQ(import_error("0,1,2,3,4,5,6,7\nstep,c0,c1,c2,c3,c4,c5,c6\n"),
+            "in.csv:2:1: step: 'step' is not a number");
 }
 
 TEST(PlanImport, AHugeFieldIsNotEchoedBack) {
@@ -175,8 +182,8 @@ TEST(Inspect, ModelJsonFields) {
 }
 
 TEST(Inspect, AModelsFingerprintLeavesItsAttachmentOut) {
-  // A calibrated model carries its calibration after the CRC; plans name the model, so inspect must report the
-  // model's fingerprint, the one lancio-rt checks a plan against, not a hash of the file.
+  // A calibrated model carries its calibration after the CRC; plans name the model, so inspect must report
+  // the model's fingerprint, the one lancio-rt checks a plan against, not a hash of the file.
   auto m = std::make_unique<model::Model>();
   m->kind = model::Kind::lstm;
   m->hidden = 8;

@@ -1,10 +1,12 @@
-// lancio-sim-babble (test utility): a synthetic babbling dataset made by simulating the arm directly (ArmWorld
-// + the boards' emulation in velocity mode, no bus), before `lancio babble` exists. Per trial: the arm is reset
-// to the setup posture and held 1 s in position mode, then every arm joint is switched to velocity mode and
-// driven by the derivative of its own sum of n sinusoids (a position reference, n = 1 for the first fifth of the trials ... 5 for the last), one
-// VELOCITY_MOVE per 10 ms tick (acceleration 5000 deg/s^2, lancio-rt's default). A trial that leaves the safety
-// zone (Y outside [0.47, 0.80] m) or comes within 3 deg of a joint limit is interrupted and stored as discarded.
-// Palm: the ideal profile's truth (no noise). Usage: lancio-sim-babble --out FILE [--trials 100] [--steps 500]
+// lancio-sim-babble (test utility): a synthetic babbling dataset made by simulating the arm directly
+// (ArmWorld
+// + the boards' emulation in velocity mode, no bus), before `lancio babble` exists. Per trial: the arm is
+// reset to the setup posture and held 1 s in position mode, then every arm joint is switched to velocity mode
+// and driven by the derivative of its own sum of n sinusoids (a position reference, n = 1 for the first fifth
+// of the trials ... 5 for the last), one VELOCITY_MOVE per 10 ms tick (acceleration 5000 deg/s^2, lancio-rt's
+// default). A trial that leaves the safety zone (Y outside [0.47, 0.80] m) or comes within 3 deg of a joint
+// limit is interrupted and stored as discarded. Palm: the ideal profile's truth (no noise). Usage:
+// lancio-sim-babble --out FILE [--trials 100] [--steps 500]
 // [--seed 1] [--amplitude 20] [--resume]
 #include <CLI/CLI.hpp>
 #include <cmath>
@@ -24,7 +26,9 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 using sim::WorldPlant;
 
-can::Axis axis_of(int joint) { return {can::board_of_joint(joint), can::axis_of_joint(joint)}; }
+can::Axis axis_of(int joint) {
+  return {can::board_of_joint(joint), can::axis_of_joint(joint)};
+}
 
 double unif(std::mt19937_64& rng, double lo, double hi) {
   return lo + (hi - lo) * static_cast<double>(rng() >> 11) * 0x1.0p-53;
@@ -52,8 +56,9 @@ int main(int argc, char** argv) {
     bc.upper_rad[j] = sim::ArmWorld::upper_limit(j);
   }
   dataset::DatasetInfo info;
-  info.description = "{\"source\":\"lancio-sim-babble\",\"profile\":\"ideal\",\"seed\":" + std::to_string(seed) +
-                     ",\"amplitude_deg\":" + std::to_string(amplitude) + ",\"steps\":" + std::to_string(steps) + "}";
+  info.description =
+      "{\"source\":\"lancio-sim-babble\",\"profile\":\"ideal\",\"seed\":" + std::to_string(seed) +
+      ",\"amplitude_deg\":" + std::to_string(amplitude) + ",\"steps\":" + std::to_string(steps) + "}";
   std::unique_ptr<dataset::DatasetWriter> w;
   std::size_t first = 0;
   try {
@@ -87,7 +92,8 @@ int main(int argc, char** argv) {
     };
     step_ms(1000);  // settle in the setup posture
     for (int j = 0; j < robot::kArmJoints; ++j)
-      boards.handle(can::encode(can::SetControlMode{axis_of(j), can::ControlMode::velocity}), plant, ms * 1e-3, frames);
+      boards.handle(can::encode(can::SetControlMode{axis_of(j), can::ControlMode::velocity}), plant,
+                    ms * 1e-3, frames);
 
     dataset::Trial t;
     t.meta.index = static_cast<std::uint32_t>(i);
@@ -97,11 +103,14 @@ int main(int argc, char** argv) {
     // Position references q_ref(t) = setup + sum_i A_i (sin(2 pi f_i t + phi_i) - sin phi_i), the sum's
     // amplitude bounded per joint (its room to the nearer limit, at most `amplitude` deg); the command is its
     // derivative (deg/s), faded in over the first 0.2 s so each trial starts from rest.
-    struct Sine { double f, phase, a; };
+    struct Sine {
+      double f, phase, a;
+    };
     std::vector<Sine> sines[7];
     const auto setup = sim::ArmWorld::setup_posture();
     for (int j = 0; j < robot::kArmJoints; ++j) {
-      const double room = std::min(sim::ArmWorld::upper_limit(j) - setup[j], setup[j] - sim::ArmWorld::lower_limit(j)) / kDeg;
+      const double room =
+          std::min(sim::ArmWorld::upper_limit(j) - setup[j], setup[j] - sim::ArmWorld::lower_limit(j)) / kDeg;
       const double bound = std::min(amplitude, 0.45 * room);
       double sum = 0;
       for (int s = 0; s < t.meta.sinusoids; ++s) {
@@ -117,7 +126,8 @@ int main(int argc, char** argv) {
       const double tk = k * 0.01;
       for (int j = 0; j < robot::kArmJoints; ++j) {
         double v = 0;
-        for (const auto& sn : sines[j]) v += sn.a * 2 * std::numbers::pi * sn.f * std::cos(2 * std::numbers::pi * sn.f * tk + sn.phase);
+        for (const auto& sn : sines[j])
+          v += sn.a * 2 * std::numbers::pi * sn.f * std::cos(2 * std::numbers::pi * sn.f * tk + sn.phase);
         const double fade = tk < 0.2 ? 0.5 - 0.5 * std::cos(std::numbers::pi * tk / 0.2) : 1.0;
         s.command[j] = fade * v;
         s.joints[j] = world.position(j) / kDeg;
@@ -140,7 +150,8 @@ int main(int argc, char** argv) {
         break;
       }
       for (int j = 0; j < robot::kArmJoints; ++j)
-        boards.handle(can::encode(can::VelocityMove{axis_of(j), can::velocity_move_raw(s.command[j] * can::kTicksPerDegree), acc}),
+        boards.handle(can::encode(can::VelocityMove{
+                          axis_of(j), can::velocity_move_raw(s.command[j] * can::kTicksPerDegree), acc}),
                       plant, ms * 1e-3, frames);
       frames.clear();
       step_ms(10);
@@ -150,6 +161,7 @@ int main(int argc, char** argv) {
     std::cerr << "trial " << i << ": " << (t.meta.kept ? "kept" : "discarded (" + t.meta.reason + ")") << ", "
               << t.steps.size() << " steps\n";
   }
-  std::cerr << "wrote " << out << ": " << kept << " kept of " << (trials - static_cast<int>(first)) << " new trials\n";
+  std::cerr << "wrote " << out << ": " << kept << " kept of " << (trials - static_cast<int>(first))
+            << " new trials\n";
   return 0;
 }

@@ -1,7 +1,7 @@
 #pragma once
 // Synthetic data for the learning tests: smooth babbling-like commands (sums of sinusoids per joint) and palm
-// trajectories produced by a known "teacher" NARX run through the firmware kernel (common/inference.hpp), so a
-// perfect model exists and the data follow the dataset.hpp time conventions exactly.
+// trajectories produced by a known "teacher" NARX run through the firmware kernel (common/inference.hpp), so
+// a perfect model exists and the data follow the dataset.hpp time conventions exactly.
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -31,14 +31,16 @@ inline std::vector<dataset::Vec7> babble_commands(std::size_t steps, int sinusoi
   for (std::size_t k = 0; k < steps; ++k)
     for (int j = 0; j < robot::kArmJoints; ++j) {
       double v = 0;
-      for (const auto& p : params[j]) v += p[2] * std::sin(6.283185307 * p[0] * 0.01 * static_cast<double>(k) + p[1]);
+      for (const auto& p : params[j])
+        v += p[2] * std::sin(6.283185307 * p[0] * 0.01 * static_cast<double>(k) + p[1]);
       u[k][j] = v;
     }
   return u;
 }
 
 // A small random teacher NARX in physical units around the setup posture.
-// With command_integral, its integral regressors see the commanded joint displacement (deg) on a 10 deg scale.
+// With command_integral, its integral regressors see the commanded joint displacement (deg) on a 10 deg
+// scale.
 inline narx::NarxNet make_teacher(int hidden, int ny, int nu, std::uint64_t seed, bool output_feedback = true,
                                   bool command_integral = false) {
   narx::NarxNet t(hidden, ny, nu, command_integral);

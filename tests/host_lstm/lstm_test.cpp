@@ -21,7 +21,9 @@ Matrix random_matrix(Eigen::Index r, Eigen::Index c, std::mt19937_64& rng, doubl
 }
 
 // A loss with a non-trivial gradient everywhere: L = sum(W ⊙ y) + 0.5 * |y|^2.
-double loss_of(const Matrix& y, const Matrix& w) { return (w.array() * y.array()).sum() + 0.5 * y.squaredNorm(); }
+double loss_of(const Matrix& y, const Matrix& w) {
+  return (w.array() * y.array()).sum() + 0.5 * y.squaredNorm();
+}
 
 // Relative error of a gradient against finite differences: per component, relative to the component or
 // (for components near zero) to 1e-3 of the largest one.
@@ -172,7 +174,8 @@ TEST(LstmKernelAgreement, HostForwardMatchesFirmwareKernel) {
   for (int hidden : {41, 128}) {
     const auto m = random_model(hidden, 100 + static_cast<std::uint64_t>(hidden));
     // Through the file format, as the firmware would receive it.
-    const auto path = std::filesystem::temp_directory_path() / ("lancio_lstm_kernel_" + std::to_string(hidden) + ".lncm");
+    const auto path =
+        std::filesystem::temp_directory_path() / ("lancio_lstm_kernel_" + std::to_string(hidden) + ".lncm");
     save_model(path, *m);
     const auto loaded = load_model(path);
     std::filesystem::remove(path);

@@ -13,7 +13,9 @@
 
 namespace lancio::lstm::test {
 
-inline double u01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+inline double u01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 inline std::vector<dataset::Trial> make_trials(int n, int steps, std::uint64_t seed, double noise_m = 0.0) {
   std::mt19937_64 rng(seed);
@@ -37,7 +39,7 @@ inline std::vector<dataset::Trial> make_trials(int n, int steps, std::uint64_t s
     for (int j = 0; j < robot::kArmJoints; ++j)
       for (int s = 0; s < ns; ++s) {
         amp[j][s] = 15.0 * (2 * u01(rng) - 1) / ns;  // deg/s
-        freq[j][s] = 0.2 + 1.3 * u01(rng);  // Hz
+        freq[j][s] = 0.2 + 1.3 * u01(rng);           // Hz
       }
     double q[7] = {}, v[7] = {};
     for (int k = 0; k < steps; ++k) {

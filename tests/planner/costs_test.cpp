@@ -457,8 +457,8 @@ TEST_P(ObjectiveTest, ReachGradientMatchesFiniteDifferences) {
               1e-10 * vr);
   EXPECT_LT(test::relative_error(gr, fd_gradient(*objr, x, 1e-4)), 1e-4);
 
-  // 6. The palm speed bound: active at x (a bound below the fastest predicted step), it raises the cost by the
-  // documented penalty and its gradient is right.
+  // 6. The palm speed bound: active at x (a bound below the fastest predicted step), it raises the cost by
+  // the documented penalty and its gradient is right.
   const RowMatrix Ys = fm_->predict(obj->commands_of(x));
   double fastest = 0;
   for (Eigen::Index k = 0; k < Ys.rows(); ++k) {

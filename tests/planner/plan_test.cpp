@@ -233,8 +233,8 @@ TEST(CommandBounds, LimitsOptionAndModelRange) {
 }
 
 TEST(CommandBounds, NonPositiveMaxCommandIsOff) {
-  // The header: max_command_deg_s "<= 0: Limits::max_command only" (a bound of 0 would plan nothing), a positive
-  // value bounds every joint.
+  // The header: max_command_deg_s "<= 0: Limits::max_command only" (a bound of 0 would plan nothing), a
+  // positive value bounds every joint.
   auto m = make_model(false);
   auto fm = ForwardModel::create(*m, kSetupPalm);
   ReachOptions o;

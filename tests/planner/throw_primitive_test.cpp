@@ -1,6 +1,6 @@
 // plan_throw_primitive: the objective's gradient against finite differences, throws through a kinematic model
-// (the palm = forward kinematics of the integrated commands: what a perfect learned model of a stiff arm would
-// predict) that land on their targets, the release-time robustness, the calibration's effect, refusals.
+// (the palm = forward kinematics of the integrated commands: what a perfect learned model of a stiff arm
+// would predict) that land on their targets, the release-time robustness, the calibration's effect, refusals.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -28,7 +28,8 @@ class KinematicModel final : public ForwardModel {
     }
     return Y;
   }
-  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU, RowMatrix* Y_out) override {
+  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU,
+                           RowMatrix* Y_out) override {
     const RowMatrix Y = predict(U);
     RowMatrix dY = RowMatrix::Zero(Y.rows(), 3);
     const double value = loss(Y, dY);
@@ -43,7 +44,8 @@ class KinematicModel final : public ForwardModel {
           auto a = q, b = q;
           a[j] += 1e-6;
           b[j] -= 1e-6;
-          const Eigen::Vector3d d = (sim::palm_forward_kinematics(a) - sim::palm_forward_kinematics(b)) / 2e-6;
+          const Eigen::Vector3d d =
+              (sim::palm_forward_kinematics(a) - sim::palm_forward_kinematics(b)) / 2e-6;
           g[static_cast<std::size_t>(k)][j] = dY.row(k).dot(d.transpose()) * kDeg * kDt;
         }
       }
@@ -98,7 +100,9 @@ TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
   auto obj = primitive_throw_objective(m, o, h);
   ASSERT_EQ(obj->variables(), 14);
   std::vector<double> x(14);
-  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = o.initial.burst[0][j];
+  for (int j = 0; j < 7; ++j)
+    x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j],
+    x[static_cast<std::size_t>(7 + j)] = o.initial.burst[0][j];
   std::vector<double> g;
   obj->evaluate(x, &g);
   for (int i = 0; i < 14; ++i) {
@@ -134,10 +138,13 @@ TEST(PrimitiveThrow, TheRobustPlanMissesLessOverTheReleaseDelay) {
   PrimitiveThrowOptions o = options(target, 0.025);
   auto obj = primitive_throw_objective(m, o, nominal.primitive.hand_open_step);
   std::vector<double> x(14);
-  for (int j = 0; j < 7; ++j) x[static_cast<std::size_t>(j)] = nominal.primitive.runup_deg[j], x[static_cast<std::size_t>(7 + j)] = nominal.primitive.burst[0][j];
+  for (int j = 0; j < 7; ++j)
+    x[static_cast<std::size_t>(j)] = nominal.primitive.runup_deg[j],
+    x[static_cast<std::size_t>(7 + j)] = nominal.primitive.burst[0][j];
   const double nominal_expected = std::sqrt(obj->evaluate(x, nullptr));
-  std::printf("expected miss over the delay (sd 25 ms): nominal plan %.1f mm, robust plan %.1f mm (spread %.1f mm)\n",
-              nominal_expected * 1e3, robust.expected_miss_m * 1e3, robust.landing_spread_m * 1e3);
+  std::printf(
+      "expected miss over the delay (sd 25 ms): nominal plan %.1f mm, robust plan %.1f mm (spread %.1f mm)\n",
+      nominal_expected * 1e3, robust.expected_miss_m * 1e3, robust.landing_spread_m * 1e3);
   EXPECT_LT(robust.expected_miss_m, nominal_expected);
   EXPECT_LT(robust.expected_miss_m, 0.05);
 }
@@ -152,7 +159,8 @@ TEST(PrimitiveThrow, RefusesATargetOutsideTheEnvelopeNamingTheDistance) {
     (void)plan_throw_primitive(m, o);
     FAIL() << "not refused";
   } catch (const PlanRefused& err) {
-    EXPECT_NE(std::string(err.what()).find("outside the throwing envelope, 200 mm beyond its edge"), std::string::npos)
+    EXPECT_NE(std::string(err.what()).find("outside the throwing envelope, 200 mm beyond its edge"),
+              std::string::npos)
         << err.what();
   }
   o.force = true;

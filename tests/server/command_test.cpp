@@ -11,7 +11,8 @@ namespace {
 
 using namespace lancio::command;
 
-std::vector<std::uint8_t> message(Type type, std::uint64_t seq, std::span<const std::uint8_t> payload, bool sign = false) {
+std::vector<std::uint8_t> message(Type type, std::uint64_t seq, std::span<const std::uint8_t> payload,
+                                  bool sign = false) {
   Header h;
   h.type = type;
   h.sequence = seq;
@@ -219,10 +220,10 @@ TEST(CommandFormat, MalformedMessagesAreRefusedByName) {
       {"type", [](auto& b) { b[6] = 0x42; }},
       {"flags", [](auto& b) { b[7] = 0x80; }},
       {"reserved", [](auto& b) { b[21] = 1; }},
-      {"payload_length", [](auto& b) { b[16] = 1; }},           // status takes no payload
-      {"payload_length", [](auto& b) { b[18] = 0x11; }},        // > 1 MiB
-      {"size", [](auto& b) { b.push_back(0); }},                // trailing byte
-      {"size", [](auto& b) { b.resize(10); }},                  // truncated header
+      {"payload_length", [](auto& b) { b[16] = 1; }},     // status takes no payload
+      {"payload_length", [](auto& b) { b[18] = 0x11; }},  // > 1 MiB
+      {"size", [](auto& b) { b.push_back(0); }},          // trailing byte
+      {"size", [](auto& b) { b.resize(10); }},            // truncated header
   };
   for (const auto& c : cases) {
     auto b = good;
@@ -292,9 +293,12 @@ TEST(CommandFormat, TagCoversHeaderAndPayload) {
     auto b = msg;
     const std::size_t at = rng() % (b.size() - kTagBytes);
     b[at] ^= static_cast<std::uint8_t>(1u << (rng() % 8));
-    EXPECT_FALSE(rt::auth::verify(test_key(), signing_input(b), std::span<const std::uint8_t>(b).last(kTagBytes))) << at;
+    EXPECT_FALSE(
+        rt::auth::verify(test_key(), signing_input(b), std::span<const std::uint8_t>(b).last(kTagBytes)))
+        << at;
   }
-  EXPECT_TRUE(rt::auth::verify(test_key(), signing_input(msg), std::span<const std::uint8_t>(msg).last(kTagBytes)));
+  EXPECT_TRUE(
+      rt::auth::verify(test_key(), signing_input(msg), std::span<const std::uint8_t>(msg).last(kTagBytes)));
 }
 
 TEST(CommandFormat, SequenceWindowAcceptsStrictlyIncreasing) {

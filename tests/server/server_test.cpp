@@ -39,7 +39,9 @@ class ServerTest : public ::testing::Test {
     c.set_key(test_key());
     return c;
   }
-  std::uint64_t active_fingerprint() const { return store->has_active() ? store->active().plan_fingerprint : 0; }
+  std::uint64_t active_fingerprint() const {
+    return store->has_active() ? store->active().plan_fingerprint : 0;
+  }
 
   TempDir dir;
   rt::CommandServerConfig config;
@@ -69,7 +71,7 @@ TEST_F(ServerTest, SocketHasMode0660WhateverTheUmask) {
   const mode_t old = ::umask(0);
   start_server();
   ::umask(old);
-  struct stat st{};
+  struct stat st {};
   ASSERT_EQ(::stat(config.unix_path.c_str(), &st), 0);
   EXPECT_TRUE(S_ISSOCK(st.st_mode));
   EXPECT_EQ(st.st_mode & 0777, 0660u);
@@ -339,7 +341,8 @@ TEST_F(ServerTest, KeyFileProblemsAreClearErrors) {
     hex += buf;
   }
   hex += "\n";
-  config.key_path = write_file(dir.file("hex"), std::span(reinterpret_cast<const std::uint8_t*>(hex.data()), hex.size()));
+  config.key_path =
+      write_file(dir.file("hex"), std::span(reinterpret_cast<const std::uint8_t*>(hex.data()), hex.size()));
   start_server();
   auto c = tcp_client();
   EXPECT_EQ(c.request(Type::status, 1).code, ResultCode::accepted);

@@ -1,6 +1,7 @@
 #pragma once
-// Helpers for the command server tests: plans, key files, a raw client that speaks common/command.hpp (so tests
-// can also send broken messages), and a fake loop that serves the Mailbox the way lancio-rt's loop does.
+// Helpers for the command server tests: plans, key files, a raw client that speaks common/command.hpp (so
+// tests can also send broken messages), and a fake loop that serves the Mailbox the way lancio-rt's loop
+// does.
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -30,10 +31,10 @@
 #include "lancio/rt/mailbox.hpp"
 #include "lancio/rt/telemetry.hpp"
 
-// Tests of keys, signing and TCP need the HMAC (libsodium); a build without it (the aarch64 cross build) refuses
-// them at start, which other tests check, so these are skipped there rather than failed.
-#define LANCIO_REQUIRE_HMAC() \
-  do {                                                                                       \
+// Tests of keys, signing and TCP need the HMAC (libsodium); a build without it (the aarch64 cross build)
+// refuses them at start, which other tests check, so these are skipped there rather than failed.
+#define LANCIO_REQUIRE_HMAC()                                                                 \
+  do {                                                                                        \
     if (!::lancio::rt::auth::available()) GTEST_SKIP() << "built without libsodium: no HMAC"; \
   } while (0)
 
@@ -90,7 +91,8 @@ struct TempDir {
   std::string file(const std::string& name) const { return (path / name).string(); }
 };
 
-inline std::string write_file(const std::string& path, std::span<const std::uint8_t> bytes, mode_t mode = 0600) {
+inline std::string write_file(const std::string& path, std::span<const std::uint8_t> bytes,
+                              mode_t mode = 0600) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, mode);
   if (fd >= 0) {
     [[maybe_unused]] const ssize_t n = ::write(fd, bytes.data(), bytes.size());
@@ -158,7 +160,8 @@ class RawClient {
   void set_key(const command::Key& key) { key_ = key; }
 
   // Builds a message (signed if a key is set, unless sign == false).
-  std::vector<std::uint8_t> build(command::Type type, std::uint64_t seq, std::span<const std::uint8_t> payload,
+  std::vector<std::uint8_t> build(command::Type type, std::uint64_t seq,
+                                  std::span<const std::uint8_t> payload,
                                   std::optional<bool> sign = std::nullopt) const {
     command::Header h;
     h.type = type;
@@ -192,7 +195,8 @@ class RawClient {
     command::CommandError e;
     if (!command::parse_header(buf, h, e)) return std::nullopt;
     buf.resize(command::message_size(h));
-    if (!read_exact(buf.data() + command::kHeaderBytes, buf.size() - command::kHeaderBytes, timeout)) return std::nullopt;
+    if (!read_exact(buf.data() + command::kHeaderBytes, buf.size() - command::kHeaderBytes, timeout))
+      return std::nullopt;
     Received r;
     r.header = h;
     r.bytes = std::move(buf);
@@ -285,8 +289,8 @@ inline std::vector<std::uint8_t> upload_payload(std::span<const std::uint8_t> pl
 // a fault is latched, start needs a plan, reset clears the fault.
 class FakeLoop {
  public:
-  FakeLoop(rt::Mailbox& mailbox, rt::PlanStore& store, std::function<void(const rt::TelemetryRecord&)> tick_hook = {},
-           int ticks_per_run = 0)
+  FakeLoop(rt::Mailbox& mailbox, rt::PlanStore& store,
+           std::function<void(const rt::TelemetryRecord&)> tick_hook = {}, int ticks_per_run = 0)
       : run_ticks(ticks_per_run), on_tick(std::move(tick_hook)), mailbox_(mailbox), store_(store) {
     thread_ = std::thread([this] { run(); });
   }
@@ -348,8 +352,12 @@ class FakeLoop {
             state_ = rt::State::holding;
             remaining_ = 0;
             break;
-          case rt::RequestType::reset: fault_.store(false); state_ = rt::State::ready; break;
-          case rt::RequestType::status: break;
+          case rt::RequestType::reset:
+            fault_.store(false);
+            state_ = rt::State::ready;
+            break;
+          case rt::RequestType::status:
+            break;
         }
         fill(resp.status);
         mailbox_.respond(resp);

@@ -1,8 +1,8 @@
 // SocketCanBus speed on a vcan interface ($LANCIO_CAN, default vcan0). Run it through hil/with-vcan:
 //   hil/with-vcan build/h1/tests/socketcan/socketcan_bench
 // BM_Throughput/N: one socket sends N frames in one send(), another receives them all (frames/s = items/s).
-// BM_RoundTrip{Thread,Process}: request frame -> responder (another thread / another process) -> response frame,
-// measured at the requester (one iteration = one round trip).
+// BM_RoundTrip{Thread,Process}: request frame -> responder (another thread / another process) -> response
+// frame, measured at the requester (one iteration = one round trip).
 #include <benchmark/benchmark.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -38,7 +38,8 @@ std::unique_ptr<SocketCanBus> open_bus(std::span<const Filter> filters = {}) {
   o.error_frames = false;
   auto r = SocketCanBus::open(can_name(), o);
   if (!r) {
-    std::fprintf(stderr, "socketcan_bench: %s (run through hil/with-vcan)\n", SocketCanBus::last_open_error().data());
+    std::fprintf(stderr, "socketcan_bench: %s (run through hil/with-vcan)\n",
+                 SocketCanBus::last_open_error().data());
     std::exit(2);
   }
   return std::move(r.value());
@@ -52,7 +53,8 @@ void BM_Throughput(benchmark::State& state) {
   std::array<Frame, lancio::socketcan::kMaxBatch> out{};
   std::array<Frame, lancio::socketcan::kMaxBatch> in{};
   std::array<lancio::can::RxMeta, lancio::socketcan::kMaxBatch> meta{};
-  for (std::size_t i = 0; i < n; ++i) out[i] = Frame{static_cast<std::uint32_t>(0x100 + i % 256), 8, {1, 2, 3, 4, 5, 6, 7, 8}};
+  for (std::size_t i = 0; i < n; ++i)
+    out[i] = Frame{static_cast<std::uint32_t>(0x100 + i % 256), 8, {1, 2, 3, 4, 5, 6, 7, 8}};
   for (auto _ : state) {
     auto s = tx->send(std::span(out).first(n));
     if (!s || s.value() != n) {

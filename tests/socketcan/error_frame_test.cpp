@@ -31,7 +31,8 @@ TEST(ErrorFrame, BusOff) {
 TEST(ErrorFrame, ControllerPassiveAndWarningWithCounters) {
   // What the mcp251x / sja1000 drivers send when the TX error counter passes 127.
   const auto e = decode_error_frame(
-      error_frame(CAN_ERR_CRTL | CAN_ERR_CNT, {0, CAN_ERR_CRTL_TX_PASSIVE | CAN_ERR_CRTL_RX_WARNING, 0, 0, 0, 0, 130, 97}));
+      error_frame(CAN_ERR_CRTL | CAN_ERR_CNT,
+                  {0, CAN_ERR_CRTL_TX_PASSIVE | CAN_ERR_CRTL_RX_WARNING, 0, 0, 0, 0, 130, 97}));
   EXPECT_TRUE(e.tx_passive);
   EXPECT_TRUE(e.rx_warning);
   EXPECT_FALSE(e.rx_passive);
@@ -44,13 +45,15 @@ TEST(ErrorFrame, ControllerPassiveAndWarningWithCounters) {
 }
 
 TEST(ErrorFrame, WarningOnly) {
-  const auto e = decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_TX_WARNING, 0, 0, 0, 0, 0, 0}));
+  const auto e =
+      decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_TX_WARNING, 0, 0, 0, 0, 0, 0}));
   EXPECT_TRUE(e.tx_warning);
   EXPECT_EQ(e.state, ControllerState::error_warning);
 }
 
 TEST(ErrorFrame, OverflowIsAnErrorWithoutState) {
-  const auto e = decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_RX_OVERFLOW, 0, 0, 0, 0, 0, 0}));
+  const auto e =
+      decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_RX_OVERFLOW, 0, 0, 0, 0, 0, 0}));
   EXPECT_TRUE(e.rx_overflow);
   EXPECT_FALSE(e.tx_overflow);
   EXPECT_EQ(e.state, ControllerState::unknown);
@@ -73,7 +76,8 @@ TEST(ErrorFrame, LostArbitrationBit) {
 
 TEST(ErrorFrame, ProtocolViolation) {
   const auto e = decode_error_frame(
-      error_frame(CAN_ERR_PROT | CAN_ERR_BUSERROR, {0, 0, CAN_ERR_PROT_FORM | CAN_ERR_PROT_TX, CAN_ERR_PROT_LOC_CRC_SEQ, 0, 0, 0, 0}));
+      error_frame(CAN_ERR_PROT | CAN_ERR_BUSERROR,
+                  {0, 0, CAN_ERR_PROT_FORM | CAN_ERR_PROT_TX, CAN_ERR_PROT_LOC_CRC_SEQ, 0, 0, 0, 0}));
   EXPECT_TRUE(e.bus_error);
   EXPECT_EQ(e.protocol_type, CAN_ERR_PROT_FORM | CAN_ERR_PROT_TX);
   EXPECT_EQ(e.protocol_location, CAN_ERR_PROT_LOC_CRC_SEQ);
@@ -81,7 +85,8 @@ TEST(ErrorFrame, ProtocolViolation) {
 }
 
 TEST(ErrorFrame, Transceiver) {
-  const auto e = decode_error_frame(error_frame(CAN_ERR_TRX, {0, 0, 0, 0, CAN_ERR_TRX_CANH_SHORT_TO_GND, 0, 0, 0}));
+  const auto e =
+      decode_error_frame(error_frame(CAN_ERR_TRX, {0, 0, 0, 0, CAN_ERR_TRX_CANH_SHORT_TO_GND, 0, 0, 0}));
   EXPECT_EQ(e.transceiver_status, CAN_ERR_TRX_CANH_SHORT_TO_GND);
 }
 
@@ -91,7 +96,8 @@ TEST(ErrorFrame, RecoveryIsNotAnError) {
   EXPECT_EQ(restarted.state, ControllerState::error_active);
   EXPECT_EQ(restarted.errc(), Errc::ok);
 
-  const auto active = decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_ACTIVE, 0, 0, 0, 0, 0, 0}));
+  const auto active =
+      decode_error_frame(error_frame(CAN_ERR_CRTL, {0, CAN_ERR_CRTL_ACTIVE, 0, 0, 0, 0, 0, 0}));
   EXPECT_TRUE(active.back_to_active);
   EXPECT_EQ(active.state, ControllerState::error_active);
   EXPECT_EQ(active.errc(), Errc::ok);

@@ -47,13 +47,14 @@ Frame make(std::uint32_t id, std::uint8_t len, std::uint8_t seed) {
 }
 
 std::int64_t realtime_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
 
 // Receives until `want` frames arrived or `timeout_ms` passed.
-std::size_t receive_n(SocketCanBus& bus, std::vector<Frame>& frames, std::vector<RxMeta>& meta, std::size_t want,
-                      int timeout_ms = 5000) {
+std::size_t receive_n(SocketCanBus& bus, std::vector<Frame>& frames, std::vector<RxMeta>& meta,
+                      std::size_t want, int timeout_ms = 5000) {
   frames.resize(want);
   meta.resize(want);
   std::size_t got = 0;
@@ -77,7 +78,9 @@ std::size_t receive_n(SocketCanBus& bus, std::vector<Frame>& frames, std::vector
   return got;
 }
 
-bool run(const std::string& cmd) { return std::system((cmd + " >/dev/null 2>&1").c_str()) == 0; }
+bool run(const std::string& cmd) {
+  return std::system((cmd + " >/dev/null 2>&1").c_str()) == 0;
+}
 
 // A vcan interface of our own, to take down and up without disturbing anyone on $LANCIO_CAN.
 class OwnInterface {
@@ -125,7 +128,8 @@ TEST(SocketCan, RoundTripOfABatchOf100) {
   EXPECT_GT(tx->interface_index(), 0);
 
   std::vector<Frame> sent;
-  for (std::uint32_t i = 0; i < 100; ++i) sent.push_back(make(i * 17 % 0x800, static_cast<std::uint8_t>(i % 9), static_cast<std::uint8_t>(i)));
+  for (std::uint32_t i = 0; i < 100; ++i)
+    sent.push_back(make(i * 17 % 0x800, static_cast<std::uint8_t>(i % 9), static_cast<std::uint8_t>(i)));
   const std::int64_t before = realtime_ns();
   auto s = tx->send(sent);  // more than kMaxBatch: two sendmmsg calls
   ASSERT_TRUE(s.ok()) << lancio::to_string(s.error());
@@ -185,8 +189,9 @@ TEST(SocketCan, FiltersDropOtherIds) {
   auto tx = open_or_die(can_name());
   ASSERT_TRUE(rx && tx);
 
-  const std::array<Frame, 7> frames{make(0x100, 1, 0), make(0x200, 1, 1), make(0x105, 1, 2), make(0x7FE, 1, 3),
-                                    make(0x7FF, 1, 4), make(0x110, 1, 5), make(0x10F, 1, 6)};
+  const std::array<Frame, 7> frames{make(0x100, 1, 0), make(0x200, 1, 1), make(0x105, 1, 2),
+                                    make(0x7FE, 1, 3), make(0x7FF, 1, 4), make(0x110, 1, 5),
+                                    make(0x10F, 1, 6)};
   ASSERT_EQ(tx->send(frames).value(), frames.size());
   std::vector<Frame> got;
   std::vector<RxMeta> meta;

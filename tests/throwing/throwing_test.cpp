@@ -1,5 +1,5 @@
-// lancio::throwing: the primitive's commands, ballistics and its Jacobian, the palm between ticks, the release-delay
-// quadrature, the landing calibration's fit, the envelope geometry.
+// lancio::throwing: the primitive's commands, ballistics and its Jacobian, the palm between ticks, the
+// release-delay quadrature, the landing calibration's fit, the envelope geometry.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -32,7 +32,8 @@ TEST(Primitive, RunUpEndsAtItsPostureAndTheBurstStartsAndEndsAtRest) {
     // The burst moves the joint by peak x duration / 2.
     EXPECT_NEAR(q(p.steps() - 1, j) - p.runup_deg[j], p.burst[0][j] * p.burst_steps * 0.01 / 2, 1e-9);
     EXPECT_LT(std::abs(u(p.burst_start(), j)), 0.02 * std::abs(p.burst[0][j]) + 1e-12) << "starts near rest";
-    EXPECT_NEAR(std::abs(u(p.burst_start() + p.burst_steps / 2, j)), std::abs(p.burst[0][j]), 0.01 * std::abs(p.burst[0][j]));
+    EXPECT_NEAR(std::abs(u(p.burst_start() + p.burst_steps / 2, j)), std::abs(p.burst[0][j]),
+                0.01 * std::abs(p.burst[0][j]));
     EXPECT_EQ(u(p.steps() - 1, j), 0.0);
   }
   // Two shapes: the second starts half a shape later and adds its own displacement.
@@ -78,7 +79,8 @@ TEST(Ballistics, LandingMatchesAStepwiseFlightAndItsJacobianFiniteDifferences) {
     (c < 3 ? pa[c] : va[c - 3]) += h;
     (c < 3 ? pb[c] : vb[c - 3]) -= h;
     const Landing a = land(pa, va, 0.0), b = land(pb, vb, 0.0);
-    for (int r : {0, 2}) EXPECT_NEAR(l.jacobian(r, c), (a.point[r] - b.point[r]) / (2 * h), 1e-6) << r << "," << c;
+    for (int r : {0, 2})
+      EXPECT_NEAR(l.jacobian(r, c), (a.point[r] - b.point[r]) / (2 * h), 1e-6) << r << "," << c;
   }
   // Below the plane and going down: no crossing ahead.
   EXPECT_FALSE(land({0, -0.1, 0}, {0, -1, 0}, 0.0).reaches);
@@ -86,7 +88,9 @@ TEST(Ballistics, LandingMatchesAStepwiseFlightAndItsJacobianFiniteDifferences) {
 
 TEST(PalmAt, ExactOnAQuadraticTrajectoryBetweenTicks) {
   const double dt = 0.01;
-  auto y_of = [](double t) { return Vec3{0.1 + 0.3 * t - 2.0 * t * t, 0.5 + 1.1 * t + 4.0 * t * t, 0.2 - 0.7 * t}; };
+  auto y_of = [](double t) {
+    return Vec3{0.1 + 0.3 * t - 2.0 * t * t, 0.5 + 1.1 * t + 4.0 * t * t, 0.2 - 0.7 * t};
+  };
   RowMatrix Y(50, 3);
   for (int k = 0; k < 50; ++k) {
     const Vec3 y = y_of((k + 1) * dt);
@@ -159,8 +163,8 @@ TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
 }
 
 TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
-  // Two regions of the floor whose model errors differ (4 cm short ahead, 3 cm to the side across the body): one
-  // fit for the whole floor averages them, the refit around each target learns its own.
+  // Two regions of the floor whose model errors differ (4 cm short ahead, 3 cm to the side across the body):
+  // one fit for the whole floor averages them, the refit around each target learns its own.
   std::vector<PracticeThrow> throws;
   for (int region = 0; region < 2; ++region)
     for (int i = 0; i < 8; ++i) {
@@ -169,8 +173,10 @@ TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
       t.release_v = {region ? 1.2 : 0.1, 1.3, 1.0 + 0.02 * i};
       t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
       t.landing = t.predicted_landing;
-      if (region == 0) t.landing[2] -= 0.04;
-      else t.landing[0] += 0.03;
+      if (region == 0)
+        t.landing[2] -= 0.04;
+      else
+        t.landing[0] += 0.03;
       throws.push_back(t);
     }
   const Calibration global = fit_calibration(throws, 1.0);  // strong ridge: the slope cannot separate them

@@ -339,7 +339,8 @@ void check_server(const Server& s) {
   if (s.max_clients < 2 || s.max_clients > 1024)
     refuse("server.max_clients", std::to_string(s.max_clients) + ": must be within 2..1024");
   if (s.reserved_clients < 1 || s.reserved_clients >= s.max_clients)
-    refuse("server.reserved_clients", std::to_string(s.reserved_clients) + ": must be within 1..max_clients - 1 (" +
+    refuse("server.reserved_clients", std::to_string(s.reserved_clients) +
+                                          ": must be within 1..max_clients - 1 (" +
                                           std::to_string(s.max_clients - 1) + ")");
 }
 
@@ -408,17 +409,19 @@ void check_hand(const rt::RtConfig& r) {
                                         "] (POSITION_MOVE's speed field)");
   for (std::size_t h = 0; h < robot::kHandJoints; ++h)
     if (r.hand_closed_deg[h] < robot::kHandMinDeg[h] || r.hand_closed_deg[h] > robot::kHandMaxDeg[h])
-      refuse(indexed("hand.closed_deg", h),
-             num(r.hand_closed_deg[h]) + " deg is outside joint " + std::to_string(robot::kHandFirstJoint + h) +
-                 "'s limits [" + num(robot::kHandMinDeg[h]) + ", " + num(robot::kHandMaxDeg[h]) + "]");
+      refuse(indexed("hand.closed_deg", h), num(r.hand_closed_deg[h]) + " deg is outside joint " +
+                                                std::to_string(robot::kHandFirstJoint + h) + "'s limits [" +
+                                                num(robot::kHandMinDeg[h]) + ", " +
+                                                num(robot::kHandMaxDeg[h]) + "]");
   if (!(r.hand_close_speed_deg_s > 0) || r.hand_close_speed_deg_s > position_move_speed_max_deg_s())
     refuse("hand.close_speed_deg_s", num(r.hand_close_speed_deg_s) + " deg/s: must be within (0, " +
-                                         num(position_move_speed_max_deg_s()) + "] (POSITION_MOVE's speed field)");
+                                         num(position_move_speed_max_deg_s()) +
+                                         "] (POSITION_MOVE's speed field)");
   if (!(r.release_delay_min_s > 0 && r.release_delay_min_s <= r.release_delay_mean_s &&
         r.release_delay_mean_s <= r.release_delay_max_s && r.release_delay_max_s < 10))
-    refuse("hand.release_delay_mean_s", "the release delay must satisfy 0 < min <= mean <= max < 10 s (min " +
-                                            num(r.release_delay_min_s) + ", mean " + num(r.release_delay_mean_s) +
-                                            ", max " + num(r.release_delay_max_s) + ")");
+    refuse("hand.release_delay_mean_s",
+           "the release delay must satisfy 0 < min <= mean <= max < 10 s (min " + num(r.release_delay_min_s) +
+               ", mean " + num(r.release_delay_mean_s) + ", max " + num(r.release_delay_max_s) + ")");
   if (!(r.release_delay_sd_s >= 0 && r.release_delay_sd_s < 10))
     refuse("hand.release_delay_sd_s", num(r.release_delay_sd_s) + " s: must be within [0, 10)");
 }
@@ -431,7 +434,8 @@ void check_safety(const rt::RtConfig& r) {
   at_least("safety.tracker_silence_ticks", r.tracker_silence_ticks, 1);
   at_least("safety.tx_fail_ticks", r.tx_fail_ticks, 1);
   if (r.implausible_readings < 1 || r.implausible_readings > 1000)
-    refuse("safety.implausible_readings", std::to_string(r.implausible_readings) + ": must be within 1..1000");
+    refuse("safety.implausible_readings",
+           std::to_string(r.implausible_readings) + ": must be within 1..1000");
   if (!(r.reading_speed_factor >= 1 && r.reading_speed_factor <= 100))
     refuse("safety.reading_speed_factor", num(r.reading_speed_factor) + ": must be within 1..100");
   if (!(r.reading_slack_deg >= 0 && r.reading_slack_deg <= 90))
@@ -441,7 +445,8 @@ void check_safety(const rt::RtConfig& r) {
   if (!(r.palm_slack_m >= 0 && r.palm_slack_m <= 1))
     refuse("safety.palm_slack_m", num(r.palm_slack_m) + " m: must be within 0..1");
   if (r.foreign_master_listen_ms < 0 || r.foreign_master_listen_ms > 60000)
-    refuse("discovery.listen_ms", std::to_string(r.foreign_master_listen_ms) + " ms: must be within 0..60000");
+    refuse("discovery.listen_ms",
+           std::to_string(r.foreign_master_listen_ms) + " ms: must be within 0..60000");
 }
 
 void check_setup(const rt::RtConfig& r) {

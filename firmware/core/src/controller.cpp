@@ -70,12 +70,14 @@ Status Controller::tick(std::int64_t now_ns, bool overrun) {
   // 2. supervise what was measured
   (void)supervisor_.check_bus(events, tx_failures_, last_tx_error_, tick_);
   (void)supervisor_.check_readings(boards_, tick_);
-  const bool supervising_boards = state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
+  const bool supervising_boards =
+      state_ != State::configuring && state_ != State::boot && state_ != State::discovering;
   const bool executing = state_ == State::running && executor_.phase() == Phase::execute;
   if (supervising_boards) (void)supervisor_.check_boards(boards_, tick_, executing);
-  // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or configuring: an
-  // arm held just outside the zone after a zone fault must not re-latch it on every reset, or it could never be
-  // brought back (the next plan's setup move, a position move to the known-safe setup posture, does that).
+  // The measured palm is held to the safety zone while a plan moves the arm. Not while holding or
+  // configuring: an arm held just outside the zone after a zone fault must not re-latch it on every reset, or
+  // it could never be brought back (the next plan's setup move, a position move to the known-safe setup
+  // posture, does that).
   if (executing) (void)supervisor_.check_measured_palm(boards_, true, tick_);
   // While the plan is corrected, the measured palm is held to the reference the correction steers to (the
   // in-loop model then predicts the plan's own palm: it steps on the plan's commands).

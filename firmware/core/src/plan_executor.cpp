@@ -5,7 +5,9 @@
 namespace lancio::rt {
 
 namespace {
-can::Axis axis(int j) { return {can::board_of_joint(j), can::axis_of_joint(j)}; }
+can::Axis axis(int j) {
+  return {can::board_of_joint(j), can::axis_of_joint(j)};
+}
 }  // namespace
 
 void PlanExecutor::configure(const RtConfig& config) {
@@ -54,12 +56,14 @@ void PlanExecutor::resend(const BoardManager& boards, TxBuffer& tx, std::uint64_
 
 int PlanExecutor::hand_open_step_for(const plan::Plan& p) const {
   if (!p.has_release()) return -1;
-  const long lead_steps = std::lround(static_cast<double>(p.hand_open_lead_us) / static_cast<double>(p.dt_us));
+  const long lead_steps =
+      std::lround(static_cast<double>(p.hand_open_lead_us) / static_cast<double>(p.dt_us));
   const long s = p.release_step - lead_steps;
   return s < 0 ? 0 : static_cast<int>(s);
 }
 
-void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick) {
+void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx,
+                               std::uint64_t tick) {
   plan_ = plan;
   phase_ = Phase::setup_move;
   setup_start_tick_ = tick;
@@ -84,12 +88,14 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
     mode_tick_[j] = tick;
     setup_from_deg_[j] = boards.joint(j).position_deg;
     setup_speed_[j] = speed;
-    tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]), can::position_move_speed_raw(speed)});
+    tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]),
+                              can::position_move_speed_raw(speed)});
   }
   closing_hand_ = hand_open_sent_;
   if (closing_hand_) {
     for (int h = 0; h < robot::kHandJoints; ++h)
-      tx.push(can::PositionMove{axis(robot::kHandFirstJoint + h), can::degrees_to_ticks(config_.hand_closed_deg[h]),
+      tx.push(can::PositionMove{axis(robot::kHandFirstJoint + h),
+                                can::degrees_to_ticks(config_.hand_closed_deg[h]),
                                 can::position_move_speed_raw(config_.hand_close_speed_deg_s)});
   }
 }
@@ -106,7 +112,8 @@ ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
       bool near = true;
       for (int j = 0; j < robot::kArmJoints; ++j) {
         const JointState& js = boards.joint(j);
-        near = near && js.position_known && std::fabs(js.position_deg - config_.setup_deg[j]) <= config_.settle_tolerance_deg;
+        near = near && js.position_known &&
+               std::fabs(js.position_deg - config_.setup_deg[j]) <= config_.settle_tolerance_deg;
       }
       for (int h = 0; closing_hand_ && h < robot::kHandJoints; ++h) {
         const JointState& js = boards.joint(robot::kHandFirstJoint + h);
@@ -115,7 +122,8 @@ ExecStep PlanExecutor::advance(const BoardManager& boards, std::uint64_t tick) {
       }
       settle_count_ = near ? settle_count_ + 1 : 0;
       if (settle_count_ < config_.settle_ticks) {
-        if (tick - setup_start_tick_ > static_cast<std::uint64_t>(config_.steps_for(config_.setup_timeout_s))) s.timed_out = true;
+        if (tick - setup_start_tick_ > static_cast<std::uint64_t>(config_.steps_for(config_.setup_timeout_s)))
+          s.timed_out = true;
         return s;
       }
       s.settled = true;
@@ -157,7 +165,8 @@ void PlanExecutor::emit(const ExecStep& s, TxBuffer& tx) {
     if (torque)
       tx.push(can::SetDesiredTorque{axis(j), can::torque_raw(j, s.commands[j])});
     else
-      tx.push(can::VelocityMove{axis(j), can::velocity_move_raw(s.commands[j] * can::kTicksPerDegree), acc_raw_});
+      tx.push(
+          can::VelocityMove{axis(j), can::velocity_move_raw(s.commands[j] * can::kTicksPerDegree), acc_raw_});
   }
   if (s.hand_open) {
     hand_open_sent_ = true;

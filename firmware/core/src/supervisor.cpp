@@ -10,15 +10,16 @@
 namespace lancio::rt {
 
 namespace {
-// The error classes and controller bits of a CAN error frame are the kernel's (linux/can/error.h); the boards'
-// STATUS can_status bits below are the iCub protocol's.
+// The error classes and controller bits of a CAN error frame are the kernel's (linux/can/error.h); the
+// boards' STATUS can_status bits below are the iCub protocol's.
 constexpr std::uint32_t kErrTxTimeout = CAN_ERR_TX_TIMEOUT, kErrCtrl = CAN_ERR_CRTL, kErrProt = CAN_ERR_PROT,
                         kErrTrx = CAN_ERR_TRX, kErrNoAck = CAN_ERR_ACK, kErrBusOff = CAN_ERR_BUSOFF,
                         kErrBusError = CAN_ERR_BUSERROR;
 constexpr std::uint8_t kCtrlRxOverflow = CAN_ERR_CRTL_RX_OVERFLOW, kCtrlTxOverflow = CAN_ERR_CRTL_TX_OVERFLOW,
                        kCtrlRxWarning = CAN_ERR_CRTL_RX_WARNING, kCtrlTxWarning = CAN_ERR_CRTL_TX_WARNING,
                        kCtrlRxPassive = CAN_ERR_CRTL_RX_PASSIVE, kCtrlTxPassive = CAN_ERR_CRTL_TX_PASSIVE;
-constexpr std::uint8_t kBoardCanWarning = 0x01, kBoardCanPassive = 0x02, kBoardCanBusOff = 0x04;  // STATUS can_status
+constexpr std::uint8_t kBoardCanWarning = 0x01, kBoardCanPassive = 0x02,
+                       kBoardCanBusOff = 0x04;  // STATUS can_status
 }  // namespace
 
 bool Supervisor::latch(FaultCode code, std::uint64_t tick, const char* fmt, ...) {
@@ -67,18 +68,21 @@ bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick, bo
       allowed_min_deg_[i] = config_.soft_min_deg[i];
       allowed_max_deg_[i] = config_.soft_max_deg[i];
     } else {  // a recovering joint's bound follows it back in, never out
-      allowed_max_deg_[i] = std::max(config_.soft_max_deg[i], std::min(allowed_max_deg_[i], q + kRecoveryToleranceDeg));
-      allowed_min_deg_[i] = std::min(config_.soft_min_deg[i], std::max(allowed_min_deg_[i], q - kRecoveryToleranceDeg));
+      allowed_max_deg_[i] =
+          std::max(config_.soft_max_deg[i], std::min(allowed_max_deg_[i], q + kRecoveryToleranceDeg));
+      allowed_min_deg_[i] =
+          std::min(config_.soft_min_deg[i], std::max(allowed_min_deg_[i], q - kRecoveryToleranceDeg));
     }
     if (q < allowed_min_deg_[i] || q > allowed_max_deg_[i]) {
-      const bool recovering = allowed_min_deg_[i] < config_.soft_min_deg[i] || allowed_max_deg_[i] > config_.soft_max_deg[i];
+      const bool recovering =
+          allowed_min_deg_[i] < config_.soft_min_deg[i] || allowed_max_deg_[i] > config_.soft_max_deg[i];
       if (recovering)
         latch(FaultCode::joint_limit, tick,
-              "joint %d at %.2f deg moved further outside its soft limits [%.1f, %.1f] while recovering", j, q,
-              config_.soft_min_deg[i], config_.soft_max_deg[i]);
+              "joint %d at %.2f deg moved further outside its soft limits [%.1f, %.1f] while recovering", j,
+              q, config_.soft_min_deg[i], config_.soft_max_deg[i]);
       else
-        latch(FaultCode::joint_limit, tick, "joint %d at %.2f deg, outside its soft limits [%.1f, %.1f]", j, q,
-              config_.soft_min_deg[i], config_.soft_max_deg[i]);
+        latch(FaultCode::joint_limit, tick, "joint %d at %.2f deg, outside its soft limits [%.1f, %.1f]", j,
+              q, config_.soft_min_deg[i], config_.soft_max_deg[i]);
       ok = false;
     }
   }
@@ -86,8 +90,8 @@ bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick, bo
     const JointState& js = boards.joint(j);
     if (js.status_known && (js.mode == can::ControlMode::hw_fault || js.fault != 0)) {
       latch(FaultCode::board_fault, tick, "board %u axis %u (joint %d) reports %s (fault bits 0x%02x)",
-            can::board_of_joint(j), can::axis_of_joint(j), j, js.mode == can::ControlMode::hw_fault ? "hwFault" : "a fault",
-            js.fault);
+            can::board_of_joint(j), can::axis_of_joint(j), j,
+            js.mode == can::ControlMode::hw_fault ? "hwFault" : "a fault", js.fault);
       ok = false;
     }
   }
@@ -103,7 +107,8 @@ bool Supervisor::check_boards(const BoardManager& boards, std::uint64_t tick, bo
       latch(FaultCode::can_error, tick, "board %u reports CAN error-warning", b);
       ok = false;
     }
-    if (tick >= bs.last_position_tick && tick - bs.last_position_tick >= static_cast<std::uint64_t>(config_.silence_ticks)) {
+    if (tick >= bs.last_position_tick &&
+        tick - bs.last_position_tick >= static_cast<std::uint64_t>(config_.silence_ticks)) {
       // A board that reports bus-off in a STATUS and then falls silent confirms it by its silence.
       if (boards.reported_bus_off(b))
         latch(FaultCode::bus_off, tick,
@@ -123,9 +128,10 @@ bool Supervisor::check_bus(const BusEvents& e, int tx_failures, Errc tx_error, s
   bool ok = true;
   auto rx_fault = [&](Errc err, const char* where) {
     if (err == Errc::ok || err == Errc::would_block) return;
-    const FaultCode code = err == Errc::bus_off                                                  ? FaultCode::bus_off
-                           : err == Errc::interface_down || err == Errc::interface_missing ? FaultCode::interface_down
-                                                                                             : FaultCode::can_error;
+    const FaultCode code = err == Errc::bus_off ? FaultCode::bus_off
+                           : err == Errc::interface_down || err == Errc::interface_missing
+                               ? FaultCode::interface_down
+                               : FaultCode::can_error;
     latch(code, tick, "CAN %s failed: %s", where, std::string_view(to_string(err)).data());
     ok = false;
   };
@@ -140,20 +146,22 @@ bool Supervisor::check_bus(const BusEvents& e, int tx_failures, Errc tx_error, s
   if (e.error_frames > 0) {
     const std::uint32_t c = e.error_classes;
     const std::uint8_t ctrl = e.error_ctrl;
-    const bool passive = (c & kErrCtrl) && (ctrl & (kCtrlRxPassive | kCtrlTxPassive | kCtrlRxOverflow | kCtrlTxOverflow));
+    const bool passive =
+        (c & kErrCtrl) && (ctrl & (kCtrlRxPassive | kCtrlTxPassive | kCtrlRxOverflow | kCtrlTxOverflow));
     const bool warning = (c & kErrCtrl) && (ctrl & (kCtrlRxWarning | kCtrlTxWarning));
     if (c & kErrBusOff) {
       latch(FaultCode::bus_off, tick, "CAN controller bus-off (error frame)");
       ok = false;
     } else if ((c & (kErrTxTimeout | kErrProt | kErrTrx | kErrNoAck | kErrBusError)) || passive ||
                (warning && config_.fault_on_error_warning)) {
-      latch(FaultCode::can_error, tick, "CAN error frame(s): %u, classes 0x%03x, controller 0x%02x", e.error_frames,
-            static_cast<unsigned>(c), ctrl);
+      latch(FaultCode::can_error, tick, "CAN error frame(s): %u, classes 0x%03x, controller 0x%02x",
+            e.error_frames, static_cast<unsigned>(c), ctrl);
       ok = false;
     }
   }
   if (tx_failures >= config_.tx_fail_ticks) {
-    if (tx_error == Errc::interface_down || tx_error == Errc::interface_missing || tx_error == Errc::bus_off) {
+    if (tx_error == Errc::interface_down || tx_error == Errc::interface_missing ||
+        tx_error == Errc::bus_off) {
       rx_fault(tx_error, "send");
     } else {
       latch(FaultCode::can_error, tick, "CAN send: frames not queued for %d ticks (%s)", tx_failures,
@@ -193,8 +201,9 @@ bool Supervisor::check_readings(const BoardManager& boards, std::uint64_t tick) 
 bool Supervisor::check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick) {
   if (boards.palm_valid() && !in_zone(boards.palm())) {
     const auto& p = boards.palm();
-    latch(FaultCode::safety_zone_measured, tick, "measured palm (%.4f, %.4f, %.4f) m outside the safety zone (Y %.2f..%.2f)",
-          p[0], p[1], p[2], config_.zone_y_min, config_.zone_y_max);
+    latch(FaultCode::safety_zone_measured, tick,
+          "measured palm (%.4f, %.4f, %.4f) m outside the safety zone (Y %.2f..%.2f)", p[0], p[1], p[2],
+          config_.zone_y_min, config_.zone_y_max);
     return false;
   }
   if (need_tracker && config_.require_tracker) {
@@ -224,16 +233,19 @@ bool Supervisor::check_commands(const robot::PerArmJoint<double>& commands,
 
 bool Supervisor::check_predicted(const std::array<double, 3>& p, const char* what, std::uint64_t tick) {
   if (in_zone(p)) return true;
-  latch(FaultCode::safety_zone_predicted, tick, "%s-predicted palm (%.4f, %.4f, %.4f) m outside the safety zone", what,
-        p[0], p[1], p[2]);
+  latch(FaultCode::safety_zone_predicted, tick,
+        "%s-predicted palm (%.4f, %.4f, %.4f) m outside the safety zone", what, p[0], p[1], p[2]);
   return false;
 }
 
-bool Supervisor::check_deviation(const std::array<double, 3>& m, const std::array<double, 3>& p, std::uint64_t tick) {
+bool Supervisor::check_deviation(const std::array<double, 3>& m, const std::array<double, 3>& p,
+                                 std::uint64_t tick) {
   if (config_.model_deviation_m <= 0) return true;
-  const double d = std::sqrt((m[0] - p[0]) * (m[0] - p[0]) + (m[1] - p[1]) * (m[1] - p[1]) + (m[2] - p[2]) * (m[2] - p[2]));
+  const double d = std::sqrt((m[0] - p[0]) * (m[0] - p[0]) + (m[1] - p[1]) * (m[1] - p[1]) +
+                             (m[2] - p[2]) * (m[2] - p[2]));
   if (d <= config_.model_deviation_m) return true;
-  latch(FaultCode::model_deviation, tick, "|measured - predicted palm| = %.4f m beyond %.4f m", d, config_.model_deviation_m);
+  latch(FaultCode::model_deviation, tick, "|measured - predicted palm| = %.4f m beyond %.4f m", d,
+        config_.model_deviation_m);
   return false;
 }
 

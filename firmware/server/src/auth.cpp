@@ -26,7 +26,7 @@ command::Key load_key_file(const std::string& path) {
   const std::string what = "key file " + path + ": ";
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw std::runtime_error(what + "cannot open: " + std::strerror(errno));
-  struct stat st{};
+  struct stat st {};
   if (::fstat(fd, &st) != 0) {
     const int e = errno;
     ::close(fd);
@@ -36,7 +36,8 @@ command::Key load_key_file(const std::string& path) {
     ::close(fd);
     throw std::runtime_error(what + "is not a regular file");
   }
-  if (const auto problem = command::key_mode_problem(static_cast<std::uint32_t>(st.st_mode)); !problem.empty()) {
+  if (const auto problem = command::key_mode_problem(static_cast<std::uint32_t>(st.st_mode));
+      !problem.empty()) {
     ::close(fd);
     throw std::runtime_error(what + std::string(problem));
   }

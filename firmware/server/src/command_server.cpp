@@ -28,10 +28,13 @@ namespace {
 using command::ResultCode;
 using command::Type;
 
-std::string errno_text(int e) { return std::strerror(e); }
+std::string errno_text(int e) {
+  return std::strerror(e);
+}
 
 // "commands[12][3]: velocity above the joint's limit"
-std::string describe(std::string_view what, std::string_view field, std::string_view reason, int index, int joint) {
+std::string describe(std::string_view what, std::string_view field, std::string_view reason, int index,
+                     int joint) {
   std::string s(what);
   s += ' ';
   s += field;
@@ -51,11 +54,16 @@ std::string hex64(std::uint64_t v) {
 
 RequestType request_type(Type t) {
   switch (t) {
-    case Type::upload: return RequestType::upload;
-    case Type::start: return RequestType::start;
-    case Type::abort: return RequestType::abort;
-    case Type::reset: return RequestType::reset;
-    default: return RequestType::status;
+    case Type::upload:
+      return RequestType::upload;
+    case Type::start:
+      return RequestType::start;
+    case Type::abort:
+      return RequestType::abort;
+    case Type::reset:
+      return RequestType::reset;
+    default:
+      return RequestType::status;
   }
 }
 
@@ -65,12 +73,16 @@ int open_unix_listener(const std::string& path, std::uint64_t& inode) {
   addr.sun_family = AF_UNIX;
   if (path.size() >= sizeof addr.sun_path) throw std::runtime_error(what + "path longer than 107 bytes");
   std::memcpy(addr.sun_path, path.data(), path.size());
-  const auto dir = path.find_last_of('/') == std::string::npos ? std::string(".") : path.substr(0, std::max<std::size_t>(path.find_last_of('/'), 1));
-  struct stat st{};
+  const auto dir = path.find_last_of('/') == std::string::npos
+                       ? std::string(".")
+                       : path.substr(0, std::max<std::size_t>(path.find_last_of('/'), 1));
+  struct stat st {};
   if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
-    throw std::runtime_error(what + "directory " + dir + " does not exist (create it, e.g. systemd RuntimeDirectory=lancio)");
+    throw std::runtime_error(what + "directory " + dir +
+                             " does not exist (create it, e.g. systemd RuntimeDirectory=lancio)");
   if (::lstat(path.c_str(), &st) == 0) {
-    if (!S_ISSOCK(st.st_mode)) throw std::runtime_error(what + "exists and is not a socket; refusing to remove it");
+    if (!S_ISSOCK(st.st_mode))
+      throw std::runtime_error(what + "exists and is not a socket; refusing to remove it");
     // A socket file: is a server still behind it?
     const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
     if (probe < 0) throw std::runtime_error(what + "socket(): " + errno_text(errno));
@@ -78,7 +90,8 @@ int open_unix_listener(const std::string& path, std::uint64_t& inode) {
     const int e = errno;
     ::close(probe);
     if (rc == 0) throw std::runtime_error(what + "another live server is listening on it");
-    if (e != ECONNREFUSED && e != ENOENT) throw std::runtime_error(what + "cannot probe the existing socket: " + errno_text(e));
+    if (e != ECONNREFUSED && e != ENOENT)
+      throw std::runtime_error(what + "cannot probe the existing socket: " + errno_text(e));
     if (::unlink(path.c_str()) != 0 && errno != ENOENT)
       throw std::runtime_error(what + "cannot remove the stale socket: " + errno_text(errno));
   }
@@ -122,15 +135,17 @@ int open_tcp_listener(const std::string& full_spec, std::uint16_t& bound_port) {
   } else {
     port = spec;
   }
-  if (port.empty() || !std::all_of(port.begin(), port.end(), [](char c) { return c >= '0' && c <= '9'; }) || port.size() > 5 ||
-      std::stoul(port) > 65535)
-    throw std::runtime_error(what + "port must be a number in 0..65535 (formats: PORT, HOST:PORT, [V6]:PORT)");
+  if (port.empty() || !std::all_of(port.begin(), port.end(), [](char c) { return c >= '0' && c <= '9'; }) ||
+      port.size() > 5 || std::stoul(port) > 65535)
+    throw std::runtime_error(what +
+                             "port must be a number in 0..65535 (formats: PORT, HOST:PORT, [V6]:PORT)");
   addrinfo hints{};
   hints.ai_family = AF_UNSPEC;
   hints.ai_socktype = SOCK_STREAM;
   hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
   addrinfo* res = nullptr;
-  if (const int rc = ::getaddrinfo(host.empty() ? nullptr : host.c_str(), port.c_str(), &hints, &res); rc != 0)
+  if (const int rc = ::getaddrinfo(host.empty() ? nullptr : host.c_str(), port.c_str(), &hints, &res);
+      rc != 0)
     throw std::runtime_error(what + gai_strerror(rc));
   int fd = -1;
   std::string last_error = "no address";
@@ -188,7 +203,8 @@ command::StatusInfo to_status_info(const StatusReport& s) {
   command::set_text(w.state_name, to_string(s.state));
   command::set_text(w.phase_name, to_string(s.phase));
   command::set_text(w.fault_name, to_string(s.fault));
-  command::set_text(w.fault_reason, std::string_view(s.fault_reason, ::strnlen(s.fault_reason, sizeof s.fault_reason)));
+  command::set_text(w.fault_reason,
+                    std::string_view(s.fault_reason, ::strnlen(s.fault_reason, sizeof s.fault_reason)));
   return w;
 }
 
@@ -254,7 +270,9 @@ CommandServer::CommandServer(CommandServerConfig config, Mailbox& mailbox, PlanS
       cached_model_(std::make_unique<model::Model>()),
       candidate_model_(std::make_unique<model::Model>()) {}
 
-CommandServer::~CommandServer() { stop(); }
+CommandServer::~CommandServer() {
+  stop();
+}
 
 std::string config_problem(const CommandServerConfig& c) {
   if (c.max_clients < 2 || c.max_clients > 1024)
@@ -274,10 +292,12 @@ void CommandServer::start() {
   if (config_.unix_path.empty() && config_.tcp_listen.empty())
     throw std::runtime_error("command server: neither a UNIX socket path nor a TCP listen address");
   if (!config_.tcp_listen.empty() && config_.key_path.empty())
-    throw std::runtime_error("command server: TCP needs a key file (--key): every TCP message is authenticated");
+    throw std::runtime_error(
+        "command server: TCP needs a key file (--key): every TCP message is authenticated");
   if (!config_.key_path.empty()) {
     if (!auth::available())
-      throw std::runtime_error("command server: this lancio-rt was built without libsodium; keys and TCP are unavailable");
+      throw std::runtime_error(
+          "command server: this lancio-rt was built without libsodium; keys and TCP are unavailable");
     key_ = auth::load_key_file(config_.key_path);
     have_key_ = true;
   }
@@ -313,8 +333,9 @@ void CommandServer::stop() {
   if (wake_fd_ >= 0) ::close(wake_fd_);
   unix_fd_ = tcp_fd_ = wake_fd_ = -1;
   if (unix_created_) {
-    struct stat st{};
-    if (::lstat(config_.unix_path.c_str(), &st) == 0 && st.st_ino == unix_inode_) ::unlink(config_.unix_path.c_str());
+    struct stat st {};
+    if (::lstat(config_.unix_path.c_str(), &st) == 0 && st.st_ino == unix_inode_)
+      ::unlink(config_.unix_path.c_str());
     unix_created_ = false;
   }
 }
@@ -336,7 +357,8 @@ bool CommandServer::publish(std::span<const TelemetryRecord> records) {
     std::lock_guard<std::mutex> lock(telemetry_mutex_);
     const std::size_t room = kTelemetryQueueMax - std::min(kTelemetryQueueMax, telemetry_queue_.size());
     const std::size_t n = std::min(room, records.size());
-    telemetry_queue_.insert(telemetry_queue_.end(), records.begin(), records.begin() + static_cast<std::ptrdiff_t>(n));
+    telemetry_queue_.insert(telemetry_queue_.end(), records.begin(),
+                            records.begin() + static_cast<std::ptrdiff_t>(n));
     telemetry_queue_dropped_ += records.size() - n;
   }
   wake();
@@ -534,10 +556,12 @@ void CommandServer::read_client(Client& c) {
     if (c.parked || c.closing || c.dead) return;
     // Process every whole message already buffered.
     command::CommandError error;
-    const std::size_t need = command::needed_bytes(std::span<const std::uint8_t>(c.in.data(), c.in_len), error);
+    const std::size_t need =
+        command::needed_bytes(std::span<const std::uint8_t>(c.in.data(), c.in_len), error);
     if (need == 0) {
       // The header is unusable: answer once, then close (the stream's framing is lost).
-      answer(c, Type::status, 0, ResultCode::malformed, std::string(error.field) + ": " + std::string(error.reason));
+      answer(c, Type::status, 0, ResultCode::malformed,
+             std::string(error.field) + ": " + std::string(error.reason));
       c.closing = true;
       return;
     }
@@ -584,7 +608,8 @@ void CommandServer::write_client(Client& c) {
   }
 }
 
-void CommandServer::send_message(Client& c, Type type, std::uint64_t sequence, std::span<const std::uint8_t> payload) {
+void CommandServer::send_message(Client& c, Type type, std::uint64_t sequence,
+                                 std::span<const std::uint8_t> payload) {
   command::Header h;
   h.type = type;
   h.sequence = sequence;
@@ -600,7 +625,8 @@ void CommandServer::send_message(Client& c, Type type, std::uint64_t sequence, s
   write_client(c);
 }
 
-void CommandServer::answer(Client& c, Type request, std::uint64_t sequence, ResultCode code, std::string_view reason) {
+void CommandServer::answer(Client& c, Type request, std::uint64_t sequence, ResultCode code,
+                           std::string_view reason) {
   std::array<std::uint8_t, 4 + command::kMaxReasonBytes> buf{};
   const std::size_t n = command::write_result(request, code, reason, buf);
   send_message(c, Type::result, sequence, std::span<const std::uint8_t>(buf.data(), n));
@@ -644,7 +670,8 @@ void CommandServer::handle_message(Client& c, std::span<const std::uint8_t> byte
   command::Header h;
   command::CommandError error;
   if (!command::parse_header(bytes, h, error)) {  // needed_bytes() checked it already
-    answer(c, Type::status, 0, ResultCode::malformed, std::string(error.field) + ": " + std::string(error.reason));
+    answer(c, Type::status, 0, ResultCode::malformed,
+           std::string(error.field) + ": " + std::string(error.reason));
     c.closing = true;
     return;
   }
@@ -751,11 +778,13 @@ bool CommandServer::dispatch(Client& c) {
         store_.release_staged();
         return done(ResultCode::invalid_model, describe("model", me.field, me.reason, me.index, -1));
       }
-      candidate_fingerprint = model::fingerprint(*candidate_model_);  // the model's: an attachment is not part of it
+      candidate_fingerprint =
+          model::fingerprint(*candidate_model_);  // the model's: an attachment is not part of it
       if (candidate_fingerprint != wanted) {
         store_.release_staged();
         return done(ResultCode::invalid_model, "model fingerprint " + hex64(candidate_fingerprint) +
-                                                   " does not match the plan's model_fingerprint " + hex64(wanted));
+                                                   " does not match the plan's model_fingerprint " +
+                                                   hex64(wanted));
       }
       slot->model = *candidate_model_;
       slot->has_model = true;
@@ -764,7 +793,8 @@ bool CommandServer::dispatch(Client& c) {
       if (u.model_reference != wanted) {
         store_.release_staged();
         return done(ResultCode::invalid_model, "model reference " + hex64(u.model_reference) +
-                                                   " does not match the plan's model_fingerprint " + hex64(wanted));
+                                                   " does not match the plan's model_fingerprint " +
+                                                   hex64(wanted));
       }
       if (!have_cached_model_ || cached_model_fingerprint_ != u.model_reference) {
         store_.release_staged();
@@ -779,8 +809,8 @@ bool CommandServer::dispatch(Client& c) {
       return done(ResultCode::invalid_model, "the model's step (dt_us) differs from the plan's");
     }
     slot->plan_fingerprint = plan_fingerprint(u.plan);
-    // The rest of the loop's checks and the predictor's binding, here rather than on the loop; a refusal found
-    // here is the loop's answer (after its own state checks).
+    // The rest of the loop's checks and the predictor's binding, here rather than on the loop; a refusal
+    // found here is the loop's answer (after its own state checks).
     prepare_upload(*slot, config_.limits);
   }
   if (!mailbox_.post(request)) {
@@ -815,8 +845,10 @@ void CommandServer::finish_pending() {
     for (auto& c : clients_) {
       if (c->id != pending_.client_id || c->dead) continue;
       const std::string_view reason(response.reason, ::strnlen(response.reason, sizeof response.reason));
-      answer(*c, pending_.type, pending_.sequence, response.accepted ? ResultCode::accepted : ResultCode::refused,
-             response.accepted ? std::string_view{} : (reason.empty() ? std::string_view("refused by the controller") : reason));
+      answer(*c, pending_.type, pending_.sequence,
+             response.accepted ? ResultCode::accepted : ResultCode::refused,
+             response.accepted ? std::string_view{}
+                               : (reason.empty() ? std::string_view("refused by the controller") : reason));
       send_status(*c, pending_.sequence);
       if (pending_.type == Type::counters) send_counters(*c, pending_.sequence);
     }

@@ -17,11 +17,14 @@ std::int64_t realtime_now_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 
-CanLogWriter::~CanLogWriter() { stop(); }
+CanLogWriter::~CanLogWriter() {
+  stop();
+}
 
 void CanLogWriter::start(const std::string& path, const std::string& iface, int poll_ms) {
   file_ = std::fopen(path.c_str(), "w");
-  if (!file_) throw std::runtime_error("CAN log " + path + ": cannot open for writing: " + std::strerror(errno));
+  if (!file_)
+    throw std::runtime_error("CAN log " + path + ": cannot open for writing: " + std::strerror(errno));
   iface_ = iface;
   poll_ms_ = poll_ms;
   running_.store(true);

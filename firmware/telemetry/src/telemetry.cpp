@@ -13,7 +13,9 @@ void put_u16(std::uint8_t* p, std::uint16_t v) {
   p[0] = static_cast<std::uint8_t>(v & 0xFF);
   p[1] = static_cast<std::uint8_t>(v >> 8);
 }
-std::uint16_t get_u16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] | p[1] << 8); }
+std::uint16_t get_u16(const std::uint8_t* p) {
+  return static_cast<std::uint16_t>(p[0] | p[1] << 8);
+}
 
 void append_double(std::string& s, double v) {
   char buf[40];
@@ -40,7 +42,8 @@ std::string telemetry_csv_header() {
 std::string telemetry_csv_line(const TelemetryRecord& r) {
   char buf[128];
   std::snprintf(buf, sizeof buf, "%llu,%.6f,%u,%u,%u,%d,%u,%u", static_cast<unsigned long long>(r.tick),
-                static_cast<double>(r.time_ns) * 1e-9, r.state, r.phase, r.fault, r.plan_step, r.flags, r.ball_state);
+                static_cast<double>(r.time_ns) * 1e-9, r.state, r.phase, r.fault, r.plan_step, r.flags,
+                r.ball_state);
   std::string s = buf;
   for (double v : r.commands) append_double(s, v);
   for (double v : r.joint_deg) append_double(s, v);
@@ -88,22 +91,25 @@ std::vector<TelemetryRecord> read_telemetry_file(const std::string& path) {
 std::size_t export_csv(const std::string& binary_path, const std::string& csv_path) {
   const auto records = read_telemetry_file(binary_path);
   std::FILE* f = std::fopen(csv_path.c_str(), "w");
-  if (!f) throw std::runtime_error("CSV file " + csv_path + ": cannot open for writing: " + std::strerror(errno));
+  if (!f)
+    throw std::runtime_error("CSV file " + csv_path + ": cannot open for writing: " + std::strerror(errno));
   std::fprintf(f, "%s\n", telemetry_csv_header().c_str());
   for (const auto& r : records) std::fprintf(f, "%s\n", telemetry_csv_line(r).c_str());
   if (std::fclose(f) != 0) throw std::runtime_error("CSV file " + csv_path + ": write failed");
   return records.size();
 }
 
-TelemetryWriter::~TelemetryWriter() { stop(); }
+TelemetryWriter::~TelemetryWriter() {
+  stop();
+}
 
 void TelemetryWriter::start(const Options& options) {
   options_ = options;
   if (!options_.binary_path.empty()) {
     bin_ = std::fopen(options_.binary_path.c_str(), "wb");
     if (!bin_)
-      throw std::runtime_error("telemetry file " + options_.binary_path + ": cannot open for writing: " +
-                               std::strerror(errno));
+      throw std::runtime_error("telemetry file " + options_.binary_path +
+                               ": cannot open for writing: " + std::strerror(errno));
     std::uint8_t header[kTelemetryHeaderBytes] = {'L', 'N', 'C', 'T'};
     put_u16(header + 4, kTelemetryVersion);
     put_u16(header + 6, static_cast<std::uint16_t>(sizeof(TelemetryRecord)));
@@ -112,8 +118,8 @@ void TelemetryWriter::start(const Options& options) {
   if (!options_.csv_path.empty()) {
     csv_ = std::fopen(options_.csv_path.c_str(), "w");
     if (!csv_)
-      throw std::runtime_error("telemetry CSV " + options_.csv_path + ": cannot open for writing: " +
-                               std::strerror(errno));
+      throw std::runtime_error("telemetry CSV " + options_.csv_path +
+                               ": cannot open for writing: " + std::strerror(errno));
     std::fprintf(csv_, "%s\n", telemetry_csv_header().c_str());
   }
   running_.store(true);

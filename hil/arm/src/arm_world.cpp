@@ -331,7 +331,9 @@ void ArmWorld::release_ball() {
   s.ball_pos = s.release_pos;
 }
 
-void ArmWorld::grip_ball() { impl_->grab_ball(); }
+void ArmWorld::grip_ball() {
+  impl_->grab_ball();
+}
 
 void ArmWorld::step() {
   Impl& s = *impl_;

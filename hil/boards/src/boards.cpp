@@ -16,10 +16,18 @@ using can::Frame;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-double ticks_to_rad(std::int32_t ticks) { return can::ticks_to_degrees(ticks) * kDeg; }
-std::int32_t rad_to_ticks(double rad) { return can::degrees_to_ticks(rad / kDeg); }
-double ticks_per_s_to_rad(double t) { return t / can::kTicksPerDegree * kDeg; }
-double rad_to_ticks_per_s(double r) { return r / kDeg * can::kTicksPerDegree; }
+double ticks_to_rad(std::int32_t ticks) {
+  return can::ticks_to_degrees(ticks) * kDeg;
+}
+std::int32_t rad_to_ticks(double rad) {
+  return can::degrees_to_ticks(rad / kDeg);
+}
+double ticks_per_s_to_rad(double t) {
+  return t / can::kTicksPerDegree * kDeg;
+}
+double rad_to_ticks_per_s(double r) {
+  return r / kDeg * can::kTicksPerDegree;
+}
 
 template <typename T>
 T saturate(double v) {
@@ -43,11 +51,16 @@ bool is_arm(int joint) {
 
 Ignore reason_of(Errc e) {
   switch (e) {
-    case Errc::bad_length: return Ignore::bad_length;
-    case Errc::bad_address: return Ignore::bad_address;
-    case Errc::unknown_command: return Ignore::unknown_command;
-    case Errc::out_of_range: return Ignore::out_of_range;
-    default: return Ignore::unknown_message;
+    case Errc::bad_length:
+      return Ignore::bad_length;
+    case Errc::bad_address:
+      return Ignore::bad_address;
+    case Errc::unknown_command:
+      return Ignore::unknown_command;
+    case Errc::out_of_range:
+      return Ignore::out_of_range;
+    default:
+      return Ignore::unknown_message;
   }
 }
 
@@ -69,19 +82,32 @@ struct DestinationOf {
 
 std::string_view to_string(Ignore reason) {
   switch (reason) {
-    case Ignore::bad_length: return "bad_length";
-    case Ignore::bad_address: return "bad_address";
-    case Ignore::unknown_command: return "unknown_command";
-    case Ignore::unknown_message: return "unknown_message";
-    case Ignore::out_of_range: return "out_of_range";
-    case Ignore::not_for_boards: return "not_for_boards";
-    case Ignore::wrong_mode: return "wrong_mode";
-    case Ignore::rejected: return "rejected";
-    case Ignore::muted: return "muted";
-    case Ignore::error_frame: return "error_frame";
-    case Ignore::dropped: return "dropped";
-    case Ignore::bus_off: return "bus_off";
-    case Ignore::count: break;
+    case Ignore::bad_length:
+      return "bad_length";
+    case Ignore::bad_address:
+      return "bad_address";
+    case Ignore::unknown_command:
+      return "unknown_command";
+    case Ignore::unknown_message:
+      return "unknown_message";
+    case Ignore::out_of_range:
+      return "out_of_range";
+    case Ignore::not_for_boards:
+      return "not_for_boards";
+    case Ignore::wrong_mode:
+      return "wrong_mode";
+    case Ignore::rejected:
+      return "rejected";
+    case Ignore::muted:
+      return "muted";
+    case Ignore::error_frame:
+      return "error_frame";
+    case Ignore::dropped:
+      return "dropped";
+    case Ignore::bus_off:
+      return "bus_off";
+    case Ignore::count:
+      break;
   }
   return "?";
 }
@@ -109,13 +135,14 @@ BoardsConfig BoardsConfig::defaults() {
     c.upper_rad[j] = (arm ? robot::kHardwareMaxDeg[j] : robot::kHandMaxDeg[h]) * kDeg;
     c.max_velocity_rad_s[j] = (is_arm(j) ? 100.0 : 300.0) * kDeg;
   }
-  // Motor speed ceiling (icub-facts.md "Joint speed"): back-EMF 0.041 V s/rad, 100:1 reduction, and the velocity
-  // loop's PWM limit (motorPwmLimit 10000 of fullscalePWM 32000 on a 48 V supply: 15 V) give a no-load joint speed
-  // of 15 / (0.041 * 100) = 3.66 rad/s = 210 deg/s, the ~200 deg/s plateau users saw on shoulder pitch. The winding
-  // resistance is not public: the stall torque at that PWM is taken as 2 x TorqueMax (a few-ohm winding gives
-  // 14-20 Nm joint side), so a joint holds TorqueMax up to half the no-load speed and, lifting the shoulder's
-  // ~2.4 Nm gravity load, tops out near 180 deg/s. The wrists' motors have no public data: the same line is
-  // assumed (it only matters above their 100 deg/s command limit).
+  // Motor speed ceiling (icub-facts.md "Joint speed"): back-EMF 0.041 V s/rad, 100:1 reduction, and the
+  // velocity loop's PWM limit (motorPwmLimit 10000 of fullscalePWM 32000 on a 48 V supply: 15 V) give a
+  // no-load joint speed of 15 / (0.041 * 100) = 3.66 rad/s = 210 deg/s, the ~200 deg/s plateau users saw on
+  // shoulder pitch. The winding resistance is not public: the stall torque at that PWM is taken as 2 x
+  // TorqueMax (a few-ohm winding gives 14-20 Nm joint side), so a joint holds TorqueMax up to half the
+  // no-load speed and, lifting the shoulder's ~2.4 Nm gravity load, tops out near 180 deg/s. The wrists'
+  // motors have no public data: the same line is assumed (it only matters above their 100 deg/s command
+  // limit).
   for (int j = 0; j < robot::kArmJoints; ++j) {
     c.no_load_speed_rad_s[j] = 15.0 / (0.041 * 100.0);
     c.stall_torque_nm[j] = 2.0 * c.torque_max_nm[j];
@@ -253,8 +280,8 @@ bool Boards::apply(const can::Message& msg, const Plant& plant, double now, std:
           return true;
         } else if constexpr (std::is_same_v<M, can::GetEncoderPosition>) {
           const int j = joint_of(m.to);
-          out.push_back(can::encode(can::EncoderPositionReply{m.to, rad_to_ticks(plant.joint_position(j)),
-                                                              velocity_feedback_raw(plant.joint_velocity(j))}));
+          out.push_back(can::encode(can::EncoderPositionReply{
+              m.to, rad_to_ticks(plant.joint_position(j)), velocity_feedback_raw(plant.joint_velocity(j))}));
           return true;
         } else if constexpr (std::is_same_v<M, can::SetControlMode>) {
           const int j = joint_of(m.to);
@@ -288,15 +315,18 @@ bool Boards::apply(const can::Message& msg, const Plant& plant, double now, std:
         } else if constexpr (std::is_same_v<M, can::VelocityMove>) {
           Axis& a = axes_[joint_of(m.to)];
           if (a.mode != ControlMode::velocity) return reject(Ignore::wrong_mode);
-          a.vel_set = std::clamp(ticks_per_s_to_rad(can::velocity_move_from_raw(m.velocity)), -a.max_vel, a.max_vel);
-          a.acc = std::abs(ticks_per_s_to_rad(can::acceleration_move_from_raw(std::max<std::int16_t>(m.acceleration, 1))));
+          a.vel_set =
+              std::clamp(ticks_per_s_to_rad(can::velocity_move_from_raw(m.velocity)), -a.max_vel, a.max_vel);
+          a.acc = std::abs(
+              ticks_per_s_to_rad(can::acceleration_move_from_raw(std::max<std::int16_t>(m.acceleration, 1))));
           a.last_vel_cmd = now;
           return true;
         } else if constexpr (std::is_same_v<M, can::SetDesiredTorque>) {
           const int j = joint_of(m.to);
           if (!is_arm(j)) return reject(Ignore::rejected);
           Axis& a = axes_[j];
-          a.torque_ref = std::clamp(can::torque_from_raw(j, m.torque), -config_.torque_max_nm[j], config_.torque_max_nm[j]);
+          a.torque_ref = std::clamp(can::torque_from_raw(j, m.torque), -config_.torque_max_nm[j],
+                                    config_.torque_max_nm[j]);
           return true;
         } else if constexpr (std::is_same_v<M, can::StopTrajectory>) {
           const int j = joint_of(m.to);
@@ -310,7 +340,8 @@ bool Boards::apply(const can::Message& msg, const Plant& plant, double now, std:
             a.vel_set = 0;
           }
           return true;
-        } else if constexpr (std::is_same_v<M, can::SetMinPosition> || std::is_same_v<M, can::SetMaxPosition>) {
+        } else if constexpr (std::is_same_v<M, can::SetMinPosition> ||
+                             std::is_same_v<M, can::SetMaxPosition>) {
           const int j = joint_of(m.to);
           Axis& a = axes_[j];
           const double v = std::clamp(ticks_to_rad(m.position), config_.lower_rad[j], config_.upper_rad[j]);
@@ -378,8 +409,10 @@ void Boards::step(Plant& plant, double now, double dt) {
         a.vel_ref = std::clamp(a.vel_ref, -a.max_vel, a.max_vel);
         // Never run the setpoint past a soft limit: brake at the acceleration limit, stop at the limit.
         const double brake = std::max(a.acc, 1e-6);
-        if (a.vel_ref > 0) a.vel_ref = std::min(a.vel_ref, std::sqrt(2 * brake * std::max(a.max_pos - a.setpoint, 0.0)));
-        if (a.vel_ref < 0) a.vel_ref = std::max(a.vel_ref, -std::sqrt(2 * brake * std::max(a.setpoint - a.min_pos, 0.0)));
+        if (a.vel_ref > 0)
+          a.vel_ref = std::min(a.vel_ref, std::sqrt(2 * brake * std::max(a.max_pos - a.setpoint, 0.0)));
+        if (a.vel_ref < 0)
+          a.vel_ref = std::max(a.vel_ref, -std::sqrt(2 * brake * std::max(a.setpoint - a.min_pos, 0.0)));
         a.setpoint += a.vel_ref * dt;
         if (a.setpoint >= a.max_pos) {
           a.setpoint = a.max_pos;
@@ -418,7 +451,8 @@ void Boards::step(Plant& plant, double now, double dt) {
       if (u != raw && (raw > 0) == (e > 0)) a.integral = integral_before;  // anti-windup
     } else if (a.mode == ControlMode::torque) {
       u = std::clamp(a.torque_ref, -tmax, tmax);
-      if ((q >= a.max_pos && u > 0) || (q <= a.min_pos && u < 0)) u = 0;  // soft limits hold in torque mode too
+      if ((q >= a.max_pos && u > 0) || (q <= a.min_pos && u < 0))
+        u = 0;  // soft limits hold in torque mode too
     }
     u = motor_limited(u, qd, j);
     a.torque_out = u;
@@ -489,7 +523,8 @@ void Boards::emit_periodic(const Plant& plant, double now, std::vector<Frame>& o
     }
     if ((b.mask & can::bcast_bit(can::PeriodicType::status)) != 0) {
       const can::StatusFrame s = status_of(board);
-      if (!b.status_sent || !(s == b.last_status) || now - b.last_status_time >= config_.status_period_s - 1e-9) {
+      if (!b.status_sent || !(s == b.last_status) ||
+          now - b.last_status_time >= config_.status_period_s - 1e-9) {
         out.push_back(can::encode(s));
         b.status_sent = true;
         b.last_status = s;

@@ -25,7 +25,8 @@ std::string hex_id(std::uint32_t id) {
 }
 
 can::Axis axis_for(int joint) {
-  if (joint < 0 || joint >= can::kAllJoints) throw HilError("joint " + std::to_string(joint) + " is not 0..15");
+  if (joint < 0 || joint >= can::kAllJoints)
+    throw HilError("joint " + std::to_string(joint) + " is not 0..15");
   return can::Axis{can::board_of_joint(joint), can::axis_of_joint(joint)};
 }
 
@@ -47,7 +48,8 @@ std::string default_can_interface() {
 std::unique_ptr<can::Bus> open_socketcan(const std::string& iface) {
   auto opened = socketcan::SocketCanBus::open(iface);
   if (!opened.ok()) {
-    throw HilError("cannot open CAN interface " + iface + ": " + std::string(socketcan::SocketCanBus::last_open_error()) +
+    throw HilError("cannot open CAN interface " + iface + ": " +
+                   std::string(socketcan::SocketCanBus::last_open_error()) +
                    " (run it through hil/with-vcan)");
   }
   return std::move(opened.value());
@@ -61,7 +63,9 @@ struct Master::Expect {
   std::uint32_t tick = 0;
 };
 
-Master::Master(can::Bus& bus) : bus_(bus) { pending_.reserve(64); }
+Master::Master(can::Bus& bus) : bus_(bus) {
+  pending_.reserve(64);
+}
 
 Master::~Master() {
   try {
@@ -70,7 +74,9 @@ Master::~Master() {
   }
 }
 
-void Master::send(const can::Frame& frame) { pending_.push_back(frame); }
+void Master::send(const can::Frame& frame) {
+  pending_.push_back(frame);
+}
 
 void Master::flush() {
   std::size_t done = 0;
@@ -96,7 +102,9 @@ void Master::flush() {
   pending_.clear();
 }
 
-void Master::send(const can::Message& msg) { send(can::encode(msg)); }
+void Master::send(const can::Message& msg) {
+  send(can::encode(msg));
+}
 
 void Master::apply(const can::Frame& frame, const Expect* expect, bool& matched) {
   ++state_.frames;
@@ -257,7 +265,9 @@ std::optional<std::pair<double, std::int16_t>> Master::get_encoder_position(int 
   return last_encoder_reply_;
 }
 
-void Master::set_mode(int joint, can::ControlMode mode) { send(can::SetControlMode{axis_for(joint), mode}); }
+void Master::set_mode(int joint, can::ControlMode mode) {
+  send(can::SetControlMode{axis_for(joint), mode});
+}
 
 void Master::velocity_move(int joint, double deg_per_s, double acc_deg_per_s2) {
   send(can::VelocityMove{axis_for(joint), can::velocity_move_raw(deg_per_s * can::kTicksPerDegree),
@@ -274,9 +284,13 @@ void Master::torque(int joint, double newton_metres) {
   send(can::SetDesiredTorque{axis_for(joint), can::torque_raw(joint, newton_metres)});
 }
 
-void Master::stop_trajectory(int joint) { send(can::StopTrajectory{axis_for(joint)}); }
+void Master::stop_trajectory(int joint) {
+  send(can::StopTrajectory{axis_for(joint)});
+}
 
-void Master::set_vel_timeout(int joint, std::int16_t ms) { send(can::SetVelTimeout{axis_for(joint), ms}); }
+void Master::set_vel_timeout(int joint, std::int16_t ms) {
+  send(can::SetVelTimeout{axis_for(joint), ms});
+}
 
 void Master::set_bcast_policy(std::uint8_t board, std::uint32_t mask) {
   send(can::SetBcastPolicy{can::Axis{board, 0}, mask});

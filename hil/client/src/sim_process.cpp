@@ -25,7 +25,8 @@ std::string default_sim_path() {
 }
 
 SimProcess::SimProcess(SimOptions o) {
-  argv_ = {o.path, "--can", o.can, "--mode", o.mode, "--profile", o.profile, "--seed", std::to_string(o.seed)};
+  argv_ = {
+      o.path, "--can", o.can, "--mode", o.mode, "--profile", o.profile, "--seed", std::to_string(o.seed)};
   if (!o.log_file.empty()) {
     argv_.push_back("--log");
     argv_.push_back(o.log_file);
@@ -38,7 +39,8 @@ SimProcess::SimProcess(SimOptions o) {
   std::vector<char> name(templ.begin(), templ.end());
   name.push_back('\0');
   const int fd = mkstemp(name.data());
-  if (fd < 0) throw HilError("cannot create the lancio-sim output file " + templ + ": " + std::strerror(errno));
+  if (fd < 0)
+    throw HilError("cannot create the lancio-sim output file " + templ + ": " + std::strerror(errno));
   output_path_ = name.data();
 
   std::vector<char*> args;
@@ -67,7 +69,8 @@ SimProcess::~SimProcess() {
     stop();
   } catch (...) {
   }
-  if (!output_path_.empty() && std::getenv("LANCIO_KEEP_SIM_OUTPUT") == nullptr) ::unlink(output_path_.c_str());
+  if (!output_path_.empty() && std::getenv("LANCIO_KEEP_SIM_OUTPUT") == nullptr)
+    ::unlink(output_path_.c_str());
 }
 
 std::string SimProcess::command_line() const {
@@ -88,7 +91,9 @@ bool SimProcess::reap(bool block) {
   return false;
 }
 
-bool SimProcess::running() { return !reap(false); }
+bool SimProcess::running() {
+  return !reap(false);
+}
 
 int SimProcess::stop(std::chrono::milliseconds grace) {
   if (reap(false)) return status_;
@@ -114,13 +119,13 @@ void SimProcess::wait_ready(Master& master, std::chrono::milliseconds timeout) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
     if (!running()) {
-      throw HilError("lancio-sim exited (status " + std::to_string(status_) + ") before answering board info: `" +
-                     command_line() + "`\n" + output());
+      throw HilError("lancio-sim exited (status " + std::to_string(status_) +
+                     ") before answering board info: `" + command_line() + "`\n" + output());
     }
     if (master.board_info(1, std::chrono::milliseconds(100))) break;
     if (std::chrono::steady_clock::now() > deadline) {
-      throw HilError("lancio-sim did not answer board info of board 1 within " + std::to_string(timeout.count()) +
-                     " ms: `" + command_line() + "`\n" + output());
+      throw HilError("lancio-sim did not answer board info of board 1 within " +
+                     std::to_string(timeout.count()) + " ms: `" + command_line() + "`\n" + output());
     }
   }
   master.drain();

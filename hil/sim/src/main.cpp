@@ -1,6 +1,6 @@
-// lancio-sim: emulates the motor boards of the iCub-like arm on a CAN interface, with an ODE model of the arm,
-// the hand and the ball. This file only parses flags, opens the socket and runs the loop; the behaviour is
-// lancio::sim::SimCore (hil/sim/README.md).
+// lancio-sim: emulates the motor boards of the iCub-like arm on a CAN interface, with an ODE model of the
+// arm, the hand and the ball. This file only parses flags, opens the socket and runs the loop; the behaviour
+// is lancio::sim::SimCore (hil/sim/README.md).
 #include <signal.h>
 #include <time.h>
 
@@ -26,7 +26,9 @@
 namespace {
 
 volatile sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
+void on_signal(int) {
+  g_stop = 1;
+}
 
 std::int64_t realtime_ns() {
   timespec ts{};
@@ -81,10 +83,12 @@ int main(int argc, char** argv) {
          "repeatability)")
       ->check(CLI::IsMember({"ideal", "icub"}))
       ->capture_default_str();
-  app.add_option("--seed", seed, "random seed of the icub profile and of fault injection")->capture_default_str();
-  app.add_option("--log", log_path,
-                 "write every frame received and sent to FILE in candump -l format (timestamps: simulated time in "
-                 "lockstep, wall clock in realtime)");
+  app.add_option("--seed", seed, "random seed of the icub profile and of fault injection")
+      ->capture_default_str();
+  app.add_option(
+      "--log", log_path,
+      "write every frame received and sent to FILE in candump -l format (timestamps: simulated time in "
+      "lockstep, wall clock in realtime)");
   app.add_option("--drop", drop, "probability to lose each robot frame, received or sent (0..1)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
@@ -101,16 +105,19 @@ int main(int argc, char** argv) {
          "(discovery) leave at once")
       ->check(CLI::Range(0, 1000))
       ->capture_default_str();
-  app.add_option("--mute-board", mutes,
-                 "ADDR@SECONDS: from that simulated time board ADDR (1-8, or 14 = tracker) is silent: no replies, no "
-                 "periodic frames, commands not received (repeatable)");
-  app.add_option("--bus-off-at", bus_off_at,
-                 "SECONDS: the boards go bus-off: a last STATUS (can_status 0x07, tx_err 255) and a CAN error frame "
-                 "(CAN_ERR_BUSOFF), then no robot frame is sent or received (TICK_DONE/TRUTH/BALL continue)");
+  app.add_option(
+      "--mute-board", mutes,
+      "ADDR@SECONDS: from that simulated time board ADDR (1-8, or 14 = tracker) is silent: no replies, no "
+      "periodic frames, commands not received (repeatable)");
+  app.add_option(
+      "--bus-off-at", bus_off_at,
+      "SECONDS: the boards go bus-off: a last STATUS (can_status 0x07, tx_err 255) and a CAN error frame "
+      "(CAN_ERR_BUSOFF), then no robot frame is sent or received (TICK_DONE/TRUTH/BALL continue)");
   app.add_option("--corrupt", corrupt, "probability to flip one data bit of each sent robot frame (0..1)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
-  app.add_option("--duration", duration, "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
+  app.add_option("--duration", duration,
+                 "exit after this many simulated seconds (default: run until SIGINT/SIGTERM)");
   app.add_flag("--no-reload-ball", no_reload,
                "one ball per run: do not hand the ball back when the hand closes again after a landing");
   app.add_option(
@@ -154,7 +161,8 @@ int main(int argc, char** argv) {
       ok = end != t && *end == '\0' && spec.at_s >= 0;
     }
     if (!ok) {
-      std::fprintf(stderr, "lancio-sim: --mute-board '%s': expected ADDR@SECONDS, ADDR 1-8 or 14, SECONDS >= 0\n",
+      std::fprintf(stderr,
+                   "lancio-sim: --mute-board '%s': expected ADDR@SECONDS, ADDR 1-8 or 14, SECONDS >= 0\n",
                    m.c_str());
       return 2;
     }
@@ -175,7 +183,8 @@ int main(int argc, char** argv) {
   if (!log_path.empty()) {
     log.open(log_path, std::ios::out | std::ios::trunc);
     if (!log) {
-      std::fprintf(stderr, "lancio-sim: cannot write log file '%s': %s\n", log_path.c_str(), std::strerror(errno));
+      std::fprintf(stderr, "lancio-sim: cannot write log file '%s': %s\n", log_path.c_str(),
+                   std::strerror(errno));
       return 2;
     }
   }

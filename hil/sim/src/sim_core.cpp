@@ -42,17 +42,24 @@ ArmParams draw_params(const SimConfig& c) {
   std::bernoulli_distribution coin(0.5);
   for (int j = 0; j < robot::kArmJoints; ++j) {
     const double side = coin(rng) ? 1.0 : -1.0;
-    p.initial_offset_rad[j] = (c.noise.initial_offset_sd_deg[j] * n01(rng) + side * c.noise.backlash_half_deg[j]) * kDeg;
+    p.initial_offset_rad[j] =
+        (c.noise.initial_offset_sd_deg[j] * n01(rng) + side * c.noise.backlash_half_deg[j]) * kDeg;
   }
   return p;
 }
 
-bool is_hil_frame(const can::Frame& f) { return can::id_class(f.id) == can::MsgClass::hil; }
+bool is_hil_frame(const can::Frame& f) {
+  return can::id_class(f.id) == can::MsgClass::hil;
+}
 
 }  // namespace
 
-std::string_view to_string(RunMode m) { return m == RunMode::lockstep ? "lockstep" : "realtime"; }
-std::string_view to_string(Profile p) { return p == Profile::ideal ? "ideal" : "icub"; }
+std::string_view to_string(RunMode m) {
+  return m == RunMode::lockstep ? "lockstep" : "realtime";
+}
+std::string_view to_string(Profile p) {
+  return p == Profile::ideal ? "ideal" : "icub";
+}
 
 // The boards' view of ArmWorld: icub adds torque noise and a hidden encoder calibration error (the boards
 // believe they are at the setup posture; the true arm is off by initial_offset_rad).
@@ -62,7 +69,9 @@ class SimCore::ArmPlant : public Plant {
     const ArmParams& p = world.params();
     for (int j = 0; j < robot::kArmJoints; ++j) {
       offset_[j] = p.initial_offset_rad[j];
-      sd_[j] = c.profile == Profile::icub ? (j < 4 ? c.noise.torque_sd_nm_shoulder : c.noise.torque_sd_nm_wrist) : 0.0;
+      sd_[j] = c.profile == Profile::icub
+                   ? (j < 4 ? c.noise.torque_sd_nm_shoulder : c.noise.torque_sd_nm_wrist)
+                   : 0.0;
     }
   }
   double joint_position(int joint) const override {
@@ -127,11 +136,17 @@ SimCore::SimCore(const SimConfig& config, can::Bus& bus)
 
 SimCore::~SimCore() = default;
 
-double SimCore::time() const { return static_cast<double>(ms_) * 1e-3; }
+double SimCore::time() const {
+  return static_cast<double>(ms_) * 1e-3;
+}
 
-bool SimCore::finished() const { return config_.duration && time() >= *config_.duration - 1e-9; }
+bool SimCore::finished() const {
+  return config_.duration && time() >= *config_.duration - 1e-9;
+}
 
-std::optional<Eigen::Vector3d> SimCore::landing_point() const { return world_->landing_point(); }
+std::optional<Eigen::Vector3d> SimCore::landing_point() const {
+  return world_->landing_point();
+}
 
 void SimCore::event(const std::string& message) {
   if (events_) events_(message);
@@ -295,7 +310,8 @@ void SimCore::advance_ms(int n) {
       if (const auto p = world_->landing_point()) {
         landing_reported_ = true;
         char buf[128];
-        std::snprintf(buf, sizeof buf, "ball landed at (%.4f, %.4f, %.4f) m, t=%.3f s", p->x(), p->y(), p->z(), time());
+        std::snprintf(buf, sizeof buf, "ball landed at (%.4f, %.4f, %.4f) m, t=%.3f s", p->x(), p->y(),
+                      p->z(), time());
         event(buf);
       }
     }
@@ -323,13 +339,15 @@ void SimCore::send_state() {
     for (int k = 0; k < 3; ++k) meas[k] += n(tracker_rng_);
   }
   last_palm_ = meas;
-  can::PalmFrame palm{can::palm_units(meas.x()), can::palm_units(meas.y()), can::palm_units(meas.z()), palm_seq_++};
+  can::PalmFrame palm{can::palm_units(meas.x()), can::palm_units(meas.y()), can::palm_units(meas.z()),
+                      palm_seq_++};
   if (tracker_muted_) {
     ++stats_.suppressed_out;
   } else {
     emit(can::encode(palm));
   }
-  emit_hil(can::encode(can::TruthFrame{can::palm_units(truth.x()), can::palm_units(truth.y()), can::palm_units(truth.z())}));
+  emit_hil(can::encode(
+      can::TruthFrame{can::palm_units(truth.x()), can::palm_units(truth.y()), can::palm_units(truth.z())}));
   const Eigen::Vector3d b = world_->ball_position();
   emit_hil(can::encode(can::BallFrame{can::palm_units(b.x()), can::palm_units(b.y()), can::palm_units(b.z()),
                                       static_cast<can::BallState>(world_->ball_state())}));
@@ -366,7 +384,9 @@ void SimCore::emit(const can::Frame& frame) {
   put(f);
 }
 
-void SimCore::emit_hil(const can::Frame& frame) { put(frame); }
+void SimCore::emit_hil(const can::Frame& frame) {
+  put(frame);
+}
 
 void SimCore::put(const can::Frame& frame, bool error_frame) {
   tx_.push_back(frame);
@@ -477,18 +497,20 @@ void SimCore::receive(const can::Frame& frame, bool error_frame) {
 std::string SimCore::summary() const {
   std::string s;
   char buf[256];
-  std::snprintf(buf, sizeof buf, "lancio-sim: mode=%s profile=%s seed=%llu ticks=%llu sim_time=%.3fs frames_in=%llu frames_out=%llu",
-                std::string(to_string(config_.mode)).c_str(), std::string(to_string(config_.profile)).c_str(),
-                static_cast<unsigned long long>(config_.seed), static_cast<unsigned long long>(stats_.ticks), time(),
-                static_cast<unsigned long long>(stats_.frames_in), static_cast<unsigned long long>(stats_.frames_out));
+  std::snprintf(
+      buf, sizeof buf,
+      "lancio-sim: mode=%s profile=%s seed=%llu ticks=%llu sim_time=%.3fs frames_in=%llu frames_out=%llu",
+      std::string(to_string(config_.mode)).c_str(), std::string(to_string(config_.profile)).c_str(),
+      static_cast<unsigned long long>(config_.seed), static_cast<unsigned long long>(stats_.ticks), time(),
+      static_cast<unsigned long long>(stats_.frames_in), static_cast<unsigned long long>(stats_.frames_out));
   s += buf;
   s += " ignored={";
   bool first = true;
   for (int i = 0; i < kIgnoreReasons; ++i) {
     const auto c = boards_.ignored()[i];
     if (c == 0) continue;
-    std::snprintf(buf, sizeof buf, "%s%s=%llu", first ? "" : ",", std::string(to_string(static_cast<Ignore>(i))).c_str(),
-                  static_cast<unsigned long long>(c));
+    std::snprintf(buf, sizeof buf, "%s%s=%llu", first ? "" : ",",
+                  std::string(to_string(static_cast<Ignore>(i))).c_str(), static_cast<unsigned long long>(c));
     s += buf;
     first = false;
   }
@@ -496,14 +518,18 @@ std::string SimCore::summary() const {
   if (stats_.ticks_ignored) s += " ticks_ignored=" + std::to_string(stats_.ticks_ignored);
   if (stats_.dropped_out || stats_.corrupted_out || stats_.delayed_out || stats_.suppressed_out) {
     std::snprintf(buf, sizeof buf, " out_faults={dropped=%llu,corrupted=%llu,delayed=%llu,suppressed=%llu}",
-                  static_cast<unsigned long long>(stats_.dropped_out), static_cast<unsigned long long>(stats_.corrupted_out),
-                  static_cast<unsigned long long>(stats_.delayed_out), static_cast<unsigned long long>(stats_.suppressed_out));
+                  static_cast<unsigned long long>(stats_.dropped_out),
+                  static_cast<unsigned long long>(stats_.corrupted_out),
+                  static_cast<unsigned long long>(stats_.delayed_out),
+                  static_cast<unsigned long long>(stats_.suppressed_out));
     s += buf;
   }
-  if (stats_.error_frames_refused) s += " error_frames_refused=" + std::to_string(stats_.error_frames_refused);
+  if (stats_.error_frames_refused)
+    s += " error_frames_refused=" + std::to_string(stats_.error_frames_refused);
   if (stats_.reloads) s += " reloads=" + std::to_string(stats_.reloads);
   if (stats_.tx_overflow || stats_.bus_errors) {
-    std::snprintf(buf, sizeof buf, " tx_overflow=%llu bus_errors=%llu", static_cast<unsigned long long>(stats_.tx_overflow),
+    std::snprintf(buf, sizeof buf, " tx_overflow=%llu bus_errors=%llu",
+                  static_cast<unsigned long long>(stats_.tx_overflow),
                   static_cast<unsigned long long>(stats_.bus_errors));
     s += buf;
   }

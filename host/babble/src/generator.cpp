@@ -48,13 +48,14 @@ void check(const GeneratorConfig& c) {
   if (!(c.freq_min_hz > 0) || !(c.freq_max_hz >= c.freq_min_hz))
     bad("--freq-min/--freq-max: need 0 < freq-min <= freq-max");
   const double nyquist = 0.5e6 / c.dt_us;
-  if (c.freq_max_hz >= nyquist) bad(fmt::format("--freq-max: below the Nyquist frequency of the plan step ({} Hz)", nyquist));
+  if (c.freq_max_hz >= nyquist)
+    bad(fmt::format("--freq-max: below the Nyquist frequency of the plan step ({} Hz)", nyquist));
   if (!(c.joint_margin_deg >= 0)) bad("--joint-margin-deg: must be >= 0");
   if (!(c.fade_in_s >= 0)) bad("fade-in: must be >= 0");
   for (int j = 0; j < robot::kArmJoints; ++j)
     if (!(c.soft_min_deg[j] < c.setup_deg[j] && c.setup_deg[j] < c.soft_max_deg[j]))
-      bad(fmt::format("joint {}: the setup posture {} deg is not inside the soft limits [{}, {}]", j, c.setup_deg[j],
-                      c.soft_min_deg[j], c.soft_max_deg[j]));
+      bad(fmt::format("joint {}: the setup posture {} deg is not inside the soft limits [{}, {}]", j,
+                      c.setup_deg[j], c.soft_min_deg[j], c.soft_max_deg[j]));
   for (double o : c.torque_offset_nm)
     if (!std::isfinite(o)) bad("--torque-offset-nm: not finite");
   if (c.regime != "sinusoids" && c.regime != "throws") bad("--regime: sinusoids or throws");
@@ -88,7 +89,8 @@ double TrialReference::value(int joint, double t) const {
 }
 
 std::uint64_t trial_seed(std::uint64_t session_seed, std::uint32_t index) {
-  return splitmix64(splitmix64(session_seed) ^ (0x632be59bd9b4e019ull * (static_cast<std::uint64_t>(index) + 1)));
+  return splitmix64(splitmix64(session_seed) ^
+                    (0x632be59bd9b4e019ull * (static_cast<std::uint64_t>(index) + 1)));
 }
 
 int sinusoids_for(std::uint32_t index, std::uint32_t trials) {
@@ -196,7 +198,8 @@ GeneratorConfig parse_description(const std::string& text) {
     throw std::invalid_argument("the dataset's description is not JSON: not made by `lancio babble`");
   }
   if (!j.is_object() || j.value("source", std::string()) != "lancio babble")
-    throw std::invalid_argument("the dataset was not made by `lancio babble` (its description has no \"source\": \"lancio babble\")");
+    throw std::invalid_argument(
+        "the dataset was not made by `lancio babble` (its description has no \"source\": \"lancio babble\")");
   GeneratorConfig c;
   try {
     c.seed = j.at("seed").get<std::uint64_t>();
@@ -233,7 +236,8 @@ GeneratorConfig parse_description(const std::string& text) {
   return c;
 }
 
-// ---- telemetry -> Trial ------------------------------------------------------------------------------------------
+// ---- telemetry -> Trial
+// ------------------------------------------------------------------------------------------
 
 Limits limits_of(const GeneratorConfig& c, double zone_margin_m, double lookahead_s) {
   Limits l;
@@ -248,14 +252,17 @@ Limits limits_of(const GeneratorConfig& c, double zone_margin_m, double lookahea
 
 namespace {
 std::string zone_reason(double y, const Limits& l) {
-  return y < 0.5 * (l.zone_y_min + l.zone_y_max) ? fmt::format("left the safety zone (Y below {:.2f} m)", l.zone_y_min)
-                                                 : fmt::format("left the safety zone (Y above {:.2f} m)", l.zone_y_max);
+  return y < 0.5 * (l.zone_y_min + l.zone_y_max)
+             ? fmt::format("left the safety zone (Y below {:.2f} m)", l.zone_y_min)
+             : fmt::format("left the safety zone (Y above {:.2f} m)", l.zone_y_max);
 }
-std::string joint_reason(int j) { return fmt::format("near the limit of joint {}", j); }
+std::string joint_reason(int j) {
+  return fmt::format("near the limit of joint {}", j);
+}
 }  // namespace
 
-TrialAssembler::TrialAssembler(const dataset::TrialMeta& meta, int steps, const Limits& limits, std::uint64_t after_tick,
-                               std::uint64_t dropped_before)
+TrialAssembler::TrialAssembler(const dataset::TrialMeta& meta, int steps, const Limits& limits,
+                               std::uint64_t after_tick, std::uint64_t dropped_before)
     : steps_(steps), limits_(limits), after_tick_(after_tick), dropped_before_(dropped_before) {
   trial_.meta = meta;
   trial_.steps.reserve(static_cast<std::size_t>(steps));
@@ -298,7 +305,9 @@ TrialAssembler::Verdict TrialAssembler::feed(const command::TelemetrySample& s) 
   // Interruptions: the palm near the zone's bounds, a joint near its soft limits, now or extrapolated by the
   // last step's velocity over the lookahead (steps are one tick apart: dt of the ticks' time stamps).
   const dataset::Step* prev = trial_.steps.size() >= 2 ? &trial_.steps[trial_.steps.size() - 2] : nullptr;
-  const double ahead = prev && s.tick > prev_tick_ ? limits_.lookahead_s / (static_cast<double>(s.tick - prev_tick_) * limits_.dt_s) : 0.0;
+  const double ahead = prev && s.tick > prev_tick_
+                           ? limits_.lookahead_s / (static_cast<double>(s.tick - prev_tick_) * limits_.dt_s)
+                           : 0.0;
   prev_tick_ = s.tick;
   auto extrapolated = [&](double now, double before) { return prev ? now + (now - before) * ahead : now; };
   const double y = s.measured_palm[1];
@@ -308,7 +317,8 @@ TrialAssembler::Verdict TrialAssembler::feed(const command::TelemetrySample& s) 
   }
   const double y_ahead = prev ? extrapolated(y, prev->palm[1]) : y;
   const double y_lo = std::min(y, y_ahead), y_hi = std::max(y, y_ahead);
-  if (y_lo < limits_.zone_y_min + limits_.zone_margin_m || y_hi > limits_.zone_y_max - limits_.zone_margin_m) {
+  if (y_lo < limits_.zone_y_min + limits_.zone_margin_m ||
+      y_hi > limits_.zone_y_max - limits_.zone_margin_m) {
     reason_ = zone_reason(y_lo < limits_.zone_y_min + limits_.zone_margin_m ? y_lo : y_hi, limits_);
     return Verdict::discard;
   }

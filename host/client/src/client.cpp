@@ -21,7 +21,9 @@ namespace lancio::host {
 
 namespace {
 
-std::string errno_text(int e) { return std::strerror(e); }
+std::string errno_text(int e) {
+  return std::strerror(e);
+}
 
 std::uint64_t wall_clock_ns() {
   timespec ts{};
@@ -45,12 +47,13 @@ command::Key load_key_file(const std::string& path) {
   const std::string what = "key file " + path + ": ";
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw std::runtime_error(what + "cannot open: " + errno_text(errno));
-  struct stat st{};
+  struct stat st {};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
     ::close(fd);
     throw std::runtime_error(what + "is not a regular file");
   }
-  if (const auto problem = command::key_mode_problem(static_cast<std::uint32_t>(st.st_mode)); !problem.empty()) {
+  if (const auto problem = command::key_mode_problem(static_cast<std::uint32_t>(st.st_mode));
+      !problem.empty()) {
     ::close(fd);
     throw std::runtime_error(what + std::string(problem));
   }
@@ -141,7 +144,8 @@ Connection::Connection(const Endpoint& e)
     hints.ai_family = AF_UNSPEC;
     hints.ai_socktype = SOCK_STREAM;
     addrinfo* res = nullptr;
-    if (const int rc = ::getaddrinfo(host.empty() ? "localhost" : host.c_str(), port.c_str(), &hints, &res); rc != 0)
+    if (const int rc = ::getaddrinfo(host.empty() ? "localhost" : host.c_str(), port.c_str(), &hints, &res);
+        rc != 0)
       throw ConnectError("cannot connect to " + where_ + ": " + gai_strerror(rc));
     std::string last = "no address";
     for (addrinfo* ai = res; ai; ai = ai->ai_next) {
@@ -160,7 +164,8 @@ Connection::Connection(const Endpoint& e)
     where_ = e.unix_path;
     sockaddr_un a{};
     a.sun_family = AF_UNIX;
-    if (e.unix_path.size() >= sizeof a.sun_path) throw std::invalid_argument("socket path too long: " + e.unix_path);
+    if (e.unix_path.size() >= sizeof a.sun_path)
+      throw std::invalid_argument("socket path too long: " + e.unix_path);
     std::memcpy(a.sun_path, e.unix_path.data(), e.unix_path.size());
     fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
     if (fd_ < 0 || ::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
@@ -201,7 +206,8 @@ void Connection::send(command::Type type, std::uint64_t sequence, std::span<cons
 bool Connection::read_exact(std::uint8_t* p, std::size_t n, std::chrono::steady_clock::time_point deadline) {
   std::size_t off = 0;
   while (off < n) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       if (off == 0) return false;
       throw ConnectError("connection to " + where_ + ": timed out in the middle of a message");
@@ -226,17 +232,20 @@ std::optional<Connection::Message> Connection::receive(std::chrono::milliseconds
   if (!read_exact(m.bytes.data(), command::kHeaderBytes, deadline)) return std::nullopt;
   command::CommandError e;
   if (!command::parse_header(m.bytes, m.header, e))
-    throw ProtocolError("bad message from " + where_ + ": " + std::string(e.field) + ": " + std::string(e.reason));
+    throw ProtocolError("bad message from " + where_ + ": " + std::string(e.field) + ": " +
+                        std::string(e.reason));
   m.bytes.resize(command::message_size(m.header));
   // Once a header arrived, the rest follows at once.
   read_exact(m.bytes.data() + command::kHeaderBytes, m.bytes.size() - command::kHeaderBytes,
              std::max(deadline, std::chrono::steady_clock::now() + std::chrono::seconds(5)));
   command::MessageView v;
   if (!command::parse_message(m.bytes, v, e))
-    throw ProtocolError("bad message from " + where_ + ": " + std::string(e.field) + ": " + std::string(e.reason));
+    throw ProtocolError("bad message from " + where_ + ": " + std::string(e.field) + ": " +
+                        std::string(e.reason));
   if (v.header.is_signed()) {
     if (!key_) throw ProtocolError("the controller signs its answers but no key was given (--key)");
-    if (crypto_auth_hmacsha256_verify(v.tag.data(), v.signing_input.data(), v.signing_input.size(), key_->data()) != 0)
+    if (crypto_auth_hmacsha256_verify(v.tag.data(), v.signing_input.data(), v.signing_input.size(),
+                                      key_->data()) != 0)
       throw ProtocolError("answer from " + where_ + " has a wrong HMAC tag (another key?)");
   } else if (tcp_) {
     throw ProtocolError("unsigned answer over TCP from " + where_);
@@ -253,9 +262,11 @@ Answer Connection::request(command::Type type, std::span<const std::uint8_t> pay
   bool have_result = false;
   const auto deadline = std::chrono::steady_clock::now() + timeout_;
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     auto m = receive(std::max(left, std::chrono::milliseconds(1)));
-    if (!m) throw ConnectError("no answer from " + where_ + " within " + std::to_string(timeout_.count()) + " ms");
+    if (!m)
+      throw ConnectError("no answer from " + where_ + " within " + std::to_string(timeout_.count()) + " ms");
     command::CommandError e;
     switch (m->header.type) {
       case command::Type::telemetry: {
@@ -270,8 +281,10 @@ Answer Connection::request(command::Type type, std::span<const std::uint8_t> pay
         command::ResultView r;
         command::parse_result(m->payload(), r, e);
         // A malformed-header answer carries sequence 0; anything else must echo ours.
-        if (m->header.sequence != seq && !(m->header.sequence == 0 && r.code == command::ResultCode::malformed))
-          throw ProtocolError("answer for sequence " + std::to_string(m->header.sequence) + ", expected " + std::to_string(seq));
+        if (m->header.sequence != seq &&
+            !(m->header.sequence == 0 && r.code == command::ResultCode::malformed))
+          throw ProtocolError("answer for sequence " + std::to_string(m->header.sequence) + ", expected " +
+                              std::to_string(seq));
         a.code = r.code;
         a.reason = std::string(r.reason);
         have_result = true;
@@ -284,7 +297,8 @@ Answer Connection::request(command::Type type, std::span<const std::uint8_t> pay
         if (type == command::Type::subscribe) stream_sequence_ = seq;
         return a;
       }
-      default: throw ProtocolError("unexpected message type from " + where_);
+      default:
+        throw ProtocolError("unexpected message type from " + where_);
     }
   }
 }
@@ -338,12 +352,14 @@ std::optional<command::TelemetrySample> Connection::next_telemetry(std::chrono::
   }
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) return std::nullopt;
     auto m = receive(left);
     if (!m) return std::nullopt;
     if (m->header.type != command::Type::telemetry) continue;
-    if (m->header.sequence <= stream_sequence_) throw ProtocolError("telemetry stream sequence went backwards");
+    if (m->header.sequence <= stream_sequence_)
+      throw ProtocolError("telemetry stream sequence went backwards");
     stream_sequence_ = m->header.sequence;
     command::TelemetrySample t;
     command::CommandError e;

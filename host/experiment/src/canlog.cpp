@@ -3,8 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <variant>
 
@@ -133,7 +133,8 @@ namespace {
 void measure_release(const RunLog& log, std::uint64_t first, ThrowMeasurement& m) {
   const std::uint64_t f = *m.flying_tick;
   // The ball's state at the end of tick f, by least squares over up to 10 consecutive flying frames (the
-  // frames carry 0.1 mm; two alone would give the velocity to 1 cm/s): x(s) = a + b s, y(s) + g s^2 / 2 = a + b s.
+  // frames carry 0.1 mm; two alone would give the velocity to 1 cm/s): x(s) = a + b s, y(s) + g s^2 / 2 = a +
+  // b s.
   std::vector<std::pair<double, Vec3>> flight;
   for (const auto& b : log.ball())
     if (b.state == can::BallState::flying && b.tick >= f && b.tick < f + 10 && b.tick == f + flight.size())
@@ -167,9 +168,9 @@ void measure_release(const RunLog& log, std::uint64_t first, ThrowMeasurement& m
   if (!y0) return;
   const double t_end = static_cast<double>(f - first + 1) * kTickS;  // plan time of b1
   // The instant: where the ball's velocity (exact from its parabola) meets the palm's (the quadratic through
-  // TRUTH). Positions alone cannot tell it: the paths touch there, so their distance grows only with the square
-  // of the time off (0.1 mm after 3 ms), below the frames' resolution; the velocities part at the palm's
-  // acceleration plus g, 20-40 m/s^2 in a throw (0.1 m/s per 3 ms).
+  // TRUTH). Positions alone cannot tell it: the paths touch there, so their distance grows only with the
+  // square of the time off (0.1 mm after 3 ms), below the frames' resolution; the velocities part at the
+  // palm's acceleration plus g, 20-40 m/s^2 in a throw (0.1 m/s per 3 ms).
   auto ball_velocity_at = [&](double t) { return Vec3{v[0], v[1] - throwing::kGravity * (t - t_end), v[2]}; };
   double best_t = t_end, best = std::numeric_limits<double>::infinity();
   for (int i = 0; i <= 200; ++i) {  // 0.05 ms steps over the flying tick

@@ -37,7 +37,8 @@ std::optional<double> quantile(std::vector<double> v, double p) {
 }
 inline constexpr double kThrowHitM = 0.05;  // a throw "lands on the target" within 5 cm
 int hits(const std::vector<double>& errors) {
-  return static_cast<int>(std::count_if(errors.begin(), errors.end(), [](double e) { return e <= kThrowHitM; }));
+  return static_cast<int>(
+      std::count_if(errors.begin(), errors.end(), [](double e) { return e <= kThrowHitM; }));
 }
 std::string vel(const std::optional<Vec3>& v) {
   return v ? fmt::format("{:.2f}, {:.2f}, {:.2f}", (*v)[0], (*v)[1], (*v)[2]) : "–";
@@ -312,14 +313,14 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
       std::string plots;
       if (!plots_dir.empty() && !run.trajectory.predicted.empty())
         plots = fmt::format("[views]({0}/{1}-throw.svg) [palm]({0}/{1}-palm.svg)", plots_dir, run.id);
-      md += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", run.target.name,
-                        point(run.target.xyz), run.landing ? point(*run.landing) : "–", mm(run.landing_error_m),
-                        point(run.predicted_landing),
+      md += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                        run.target.name, point(run.target.xyz), run.landing ? point(*run.landing) : "–",
+                        mm(run.landing_error_m), point(run.predicted_landing),
                         mm(run.planner == "primitive" ? run.expected_miss_m : run.predicted_miss_m),
                         run.lead_ticks ? std::to_string(*run.lead_ticks) : "–",
                         run.release_delay_s ? fmt::format("{:.3f}", *run.release_delay_s) : "–",
-                        vel(run.model_release_velocity), vel(run.palm_release_velocity), mm(run.model_error_m),
-                        mm(run.timing_error_m), outcome_text(run.executed), plots);
+                        vel(run.model_release_velocity), vel(run.palm_release_velocity),
+                        mm(run.model_error_m), mm(run.timing_error_m), outcome_text(run.executed), plots);
       if (!run.planned.refused.empty())
         notes += fmt::format("- {}: the planner would have refused it: {}\n", run.target.name,
                              run.planned.refused);
@@ -408,7 +409,8 @@ std::string summary_json(const Results& r, std::string_view task) {
       m["p90_landing_error_m"] = nullable(quantile(errors, 0.9));
       m["max_landing_error_m"] = nullable(maximum(errors));
       m["within_5cm"] = hits(errors);
-      m["within_5cm_share"] = errors.empty() ? json(nullptr) : json(hits(errors) / static_cast<double>(errors.size()));
+      m["within_5cm_share"] =
+          errors.empty() ? json(nullptr) : json(hits(errors) / static_cast<double>(errors.size()));
       j["models"].push_back(m);
     }
   }

@@ -166,21 +166,22 @@ std::string render_views(const std::string& title, const std::vector<View>& view
     const double scale = std::min(vw, vh) / span;
     auto X = [&](double x) { return x0 + vw / 2.0 + (x - cx) * scale; };
     auto Y = [&](double y) { return top + vh / 2.0 - (y - cy) * scale; };
-    svg += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n", x0, top,
-                       vw, vh);
+    svg += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n",
+                       x0, top, vw, vh);
     svg += fmt::format("<text x=\"{}\" y=\"{}\" font-size=\"13\">{}</text>\n", x0, top - 8, escape(v.title));
     for (int g = 0; g <= 4; ++g) {
       const double xv = cx - vw / 2.0 / scale + g * (vw / scale) / 4.0;
       const double yv = cy - vh / 2.0 / scale + g * (vh / scale) / 4.0;
-      svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", X(xv), top + vh + 14,
-                         tick_label(xv, vw / scale));
+      svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", X(xv),
+                         top + vh + 14, tick_label(xv, vw / scale));
       svg += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"end\">{}</text>\n", x0 - 4, Y(yv) + 4,
                          tick_label(yv, vh / scale));
     }
-    svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", x0 + vw / 2.0, top + vh + 30,
-                       escape(v.x_label));
-    svg += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"middle\" transform=\"rotate(-90 {} {:.1f})\">{}</text>\n",
-                       x0 - 50, top + vh / 2.0, x0 - 50, top + vh / 2.0, escape(v.y_label));
+    svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", x0 + vw / 2.0,
+                       top + vh + 30, escape(v.x_label));
+    svg += fmt::format(
+        "<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"middle\" transform=\"rotate(-90 {} {:.1f})\">{}</text>\n",
+        x0 - 50, top + vh / 2.0, x0 - 50, top + vh / 2.0, escape(v.y_label));
     int ly = top + vh + 50;
     auto legend = [&](const std::string& color, const std::string& label, const std::string& glyph) {
       svg += fmt::format("{}<text x=\"{}\" y=\"{}\">{}</text>\n", glyph, x0 + 36, ly, escape(label));
@@ -190,35 +191,43 @@ std::string render_views(const std::string& title, const std::vector<View>& view
     if (v.region.size() >= 3) {
       std::string pts;
       for (const auto& q : v.region) pts += fmt::format("{:.1f},{:.1f} ", X(q[0]), Y(q[1]));
-      svg += fmt::format("<polygon points=\"{}\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\"/>\n", pts);
+      svg += fmt::format(
+          "<polygon points=\"{}\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\"/>\n", pts);
       legend("#2ca02c", v.region_label,
-             fmt::format("<rect x=\"{}\" y=\"{}\" width=\"30\" height=\"10\" fill=\"#2ca02c\" fill-opacity=\"0.15\" "
-                         "stroke=\"#2ca02c\"/>",
-                         x0, ly - 9));
+             fmt::format(
+                 "<rect x=\"{}\" y=\"{}\" width=\"30\" height=\"10\" fill=\"#2ca02c\" fill-opacity=\"0.15\" "
+                 "stroke=\"#2ca02c\"/>",
+                 x0, ly - 9));
     }
     for (const auto& p : v.paths) {
       std::string pts;
       for (const auto& q : p.points)
-        if (std::isfinite(q[0]) && std::isfinite(q[1])) pts += fmt::format("{:.1f},{:.1f} ", X(q[0]), Y(q[1]));
+        if (std::isfinite(q[0]) && std::isfinite(q[1]))
+          pts += fmt::format("{:.1f},{:.1f} ", X(q[0]), Y(q[1]));
       if (!pts.empty())
         svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\"{} points=\"{}\"/>\n",
                            escape(p.color), p.dashed ? " stroke-dasharray=\"6,3\"" : "", pts);
       legend(p.color, p.label,
-             fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"{}\" stroke-width=\"2\"{}/>", x0, ly - 4,
-                         x0 + 30, ly - 4, escape(p.color), p.dashed ? " stroke-dasharray=\"6,3\"" : ""));
+             fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"{}\" stroke-width=\"2\"{}/>",
+                         x0, ly - 4, x0 + 30, ly - 4, escape(p.color),
+                         p.dashed ? " stroke-dasharray=\"6,3\"" : ""));
     }
     auto glyph = [&](char shape, double x, double y, const std::string& color) {
       switch (shape) {
         case 'x':
-          return fmt::format("<path d=\"M{0:.1f},{1:.1f} l8,8 M{0:.1f},{2:.1f} l8,-8\" stroke=\"{3}\" stroke-width=\"2\"/>", x - 4,
-                             y - 4, y + 4, escape(color));
+          return fmt::format(
+              "<path d=\"M{0:.1f},{1:.1f} l8,8 M{0:.1f},{2:.1f} l8,-8\" stroke=\"{3}\" stroke-width=\"2\"/>",
+              x - 4, y - 4, y + 4, escape(color));
         case '+':
-          return fmt::format("<path d=\"M{0:.1f},{1:.1f} h10 M{2:.1f},{3:.1f} v10\" stroke=\"{4}\" stroke-width=\"2\"/>", x - 5, y,
-                             x, y - 5, escape(color));
+          return fmt::format(
+              "<path d=\"M{0:.1f},{1:.1f} h10 M{2:.1f},{3:.1f} v10\" stroke=\"{4}\" stroke-width=\"2\"/>",
+              x - 5, y, x, y - 5, escape(color));
         case 's':
-          return fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"8\" height=\"8\" fill=\"{}\"/>", x - 4, y - 4, escape(color));
+          return fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"8\" height=\"8\" fill=\"{}\"/>", x - 4,
+                             y - 4, escape(color));
         default:
-          return fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"{}\"/>", x, y, escape(color));
+          return fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"{}\"/>", x, y,
+                             escape(color));
       }
     };
     for (const auto& m : v.marks) {
@@ -315,12 +324,14 @@ std::string write_throw_views(const std::string& plots_dir, const ThrowRun& r, c
     view.paths.push_back({"ball, actual (BALL)", "#2ca02c", false, path_of(r.ball_path, proj)});
     view.marks.push_back({"setup palm", "#7f7f7f", proj(setup_palm), 's'});
     view.marks.push_back({"release, planned", "#d62728", proj(r.release_point), '+'});
-    if (!r.ball_path.empty()) view.marks.push_back({"release, actual", "#1f77b4", proj(r.ball_path.front()), '+'});
+    if (!r.ball_path.empty())
+      view.marks.push_back({"release, actual", "#1f77b4", proj(r.ball_path.front()), '+'});
     view.marks.push_back({"target", "#000000", proj(r.target.xyz), 'x'});
     if (r.landing) view.marks.push_back({"landing", "#2ca02c", proj(*r.landing), 'o'});
   }
   std::string head = title;
-  if (r.landing_error_m) head += fmt::format(": landed {:.0f} mm from the target", *r.landing_error_m * 1000.0);
+  if (r.landing_error_m)
+    head += fmt::format(": landed {:.0f} mm from the target", *r.landing_error_m * 1000.0);
   const std::string path = (std::filesystem::path(plots_dir) / (r.id + "-throw.svg")).string();
   std::ofstream f(path);
   f << render_views(head, views);

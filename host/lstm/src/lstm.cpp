@@ -25,13 +25,18 @@ Views views(const Vector& theta, int hidden) {
   const double* w = theta.data();
   const Eigen::Index h = hidden;
   return {ConstRowMap(w + l.w_ih, 4 * h, kInputs), ConstRowMap(w + l.w_hh, 4 * h, h),
-          ConstRowMap(w + l.w_out, kOutputs, h), ConstVecMap(w + l.b, 4 * h), ConstVecMap(w + l.b_out, kOutputs)};
+          ConstRowMap(w + l.w_out, kOutputs, h), ConstVecMap(w + l.b, 4 * h),
+          ConstVecMap(w + l.b_out, kOutputs)};
 }
 
 // The same sigmoid as model::LstmKernel (scalar std::exp), so host and firmware agree to rounding.
-inline double sigmoid(double z) { return 1.0 / (1.0 + std::exp(-z)); }
+inline double sigmoid(double z) {
+  return 1.0 / (1.0 + std::exp(-z));
+}
 
-double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+double uniform01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 }  // namespace
 
@@ -147,7 +152,8 @@ std::unique_ptr<model::Model> to_model(const Vector& theta, int hidden, const No
     throw std::invalid_argument("lstm: hidden " + std::to_string(hidden) + " outside 1.." +
                                 std::to_string(model::kMaxLstmHidden));
   if (theta.size() != parameter_count(hidden))
-    throw std::invalid_argument("lstm: parameter vector has the wrong size for hidden " + std::to_string(hidden));
+    throw std::invalid_argument("lstm: parameter vector has the wrong size for hidden " +
+                                std::to_string(hidden));
   auto m = std::make_unique<model::Model>();
   m->kind = model::Kind::lstm;
   m->hidden = static_cast<std::uint16_t>(hidden);
@@ -166,7 +172,9 @@ Vector parameters_of(const model::Model& m) {
   return ConstVecMap(m.weights.data(), count);
 }
 
-Normalisation normalisation_of(const model::Model& m) { return {m.input_norm, m.output_norm}; }
+Normalisation normalisation_of(const model::Model& m) {
+  return {m.input_norm, m.output_norm};
+}
 
 void save_model(const std::filesystem::path& path, const model::Model& m) {
   model::ModelError e;
@@ -187,7 +195,8 @@ void save_model(const std::filesystem::path& path, const model::Model& m) {
 std::unique_ptr<model::Model> load_model(const std::filesystem::path& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw std::runtime_error("cannot read " + path.string());
-  const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(f)),
+                                        std::istreambuf_iterator<char>());
   auto m = std::make_unique<model::Model>();
   model::ModelError e;
   if (!model::parse(bytes, *m, e))
@@ -210,8 +219,7 @@ RowMatrix Rollout::forward(const Eigen::Ref<const RowMatrix>& U) {
   const Eigen::Index K = U.rows();
   Matrix x(kInputs, K);
   for (Eigen::Index k = 0; k < K; ++k)
-    for (int j = 0; j < kInputs; ++j)
-      x(j, k) = (U(k, j) - norm_.input.offset[j]) / norm_.input.scale[j];
+    for (int j = 0; j < kInputs; ++j) x(j, k) = (U(k, j) - norm_.input.offset[j]) / norm_.input.scale[j];
   const Vector zero = Vector::Zero(hidden_);
   Matrix yn;
   lstm::forward(theta_, hidden_, x, zero, zero, tape_, yn);
@@ -238,8 +246,8 @@ RowMatrix Rollout::command_gradient(const Eigen::Ref<const RowMatrix>& dL_dY) co
   return dU;
 }
 
-double Rollout::loss_and_gradient(const Eigen::Ref<const RowMatrix>& U, const TrajectoryLoss& loss, RowMatrix* dL_dU,
-                                  RowMatrix* Y) {
+double Rollout::loss_and_gradient(const Eigen::Ref<const RowMatrix>& U, const TrajectoryLoss& loss,
+                                  RowMatrix* dL_dU, RowMatrix* Y) {
   const RowMatrix y = forward(U);
   RowMatrix dy = RowMatrix::Zero(y.rows(), kOutputs);
   const double l = loss(y, dy);

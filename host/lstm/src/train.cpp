@@ -17,7 +17,9 @@ namespace lancio::lstm {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+double since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
 // Normalised copies of the sequences.
 struct Normed {
@@ -136,7 +138,9 @@ Normalisation fit_normalisation(const std::vector<Sequence>& train) {
   return n;
 }
 
-std::unique_ptr<model::Model> TrainResult::model() const { return to_model(theta, hidden, norm); }
+std::unique_ptr<model::Model> TrainResult::model() const {
+  return to_model(theta, hidden, norm);
+}
 
 TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Sequence>& val_seqs,
                   const TrainOptions& o, const std::function<void(const EpochReport&)>& progress) {
@@ -145,8 +149,9 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
   if (!(o.lr > 0) || !(o.beta1 >= 0 && o.beta1 < 1) || !(o.beta2 >= 0 && o.beta2 < 1) || !(o.eps > 0) ||
       !(o.weight_decay >= 0) || o.window < 1 || o.batch < 1 || o.patience < 1 || o.max_epochs < 1 ||
       !(o.clip >= 0) || o.threads < 1)
-    throw std::invalid_argument("lstm: bad training options (lr > 0, 0 <= beta < 1, eps > 0, wd >= 0, window, "
-                                "batch, patience, max-epochs, threads >= 1)");
+    throw std::invalid_argument(
+        "lstm: bad training options (lr > 0, 0 <= beta < 1, eps > 0, wd >= 0, window, "
+        "batch, patience, max-epochs, threads >= 1)");
   check_sequences(train_seqs, "training");
   check_sequences(val_seqs, "validation");
 
@@ -185,7 +190,8 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
   for (int epoch = 1; epoch <= o.max_epochs; ++epoch) {
     const auto te = Clock::now();
     for (int i = ntrain - 1; i > 0; --i)
-      std::swap(order[static_cast<std::size_t>(i)], order[static_cast<std::size_t>(rng() % (static_cast<std::uint64_t>(i) + 1))]);
+      std::swap(order[static_cast<std::size_t>(i)],
+                order[static_cast<std::size_t>(rng() % (static_cast<std::uint64_t>(i) + 1))]);
     double epoch_sse = 0, epoch_elems = 0;
     bool diverged = false;
     for (int b0 = 0; b0 < ntrain && !diverged; b0 += B) {
@@ -209,8 +215,8 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
           if (len <= 0) return;
           Matrix y;
           const bool carry = o.state == StateMode::carry;
-          forward(theta, o.hidden, tr.x[id].middleCols(w0, len), carry ? hs[slot] : zero, carry ? cs[slot] : zero,
-                  tapes[slot], y);
+          forward(theta, o.hidden, tr.x[id].middleCols(w0, len), carry ? hs[slot] : zero,
+                  carry ? cs[slot] : zero, tapes[slot], y);
           const Matrix err = y - tr.t[id].middleCols(w0, len);
           sse[slot] = err.squaredNorm();
           elems[slot] = static_cast<double>(err.size());
@@ -255,7 +261,7 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
     rep.max_epochs = o.max_epochs;
     rep.train_loss = epoch_elems > 0 ? epoch_sse / epoch_elems : 0.0;
     rep.val_loss = diverged || !theta.allFinite() ? std::numeric_limits<double>::quiet_NaN()
-                                                   : free_run_loss(pool, theta, o.hidden, va);
+                                                  : free_run_loss(pool, theta, o.hidden, va);
     r.epochs = epoch;
     const bool bad = !std::isfinite(rep.val_loss) || !std::isfinite(rep.train_loss);
     if (!bad && rep.val_loss < r.best_val_loss) {
@@ -269,7 +275,8 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
     rep.seconds = since(te);
     rep.elapsed = since(t0);
     const double per_epoch = rep.elapsed / epoch;
-    rep.eta_patience = std::max(0, std::min(o.patience - (epoch - r.best_epoch), o.max_epochs - epoch)) * per_epoch;
+    rep.eta_patience =
+        std::max(0, std::min(o.patience - (epoch - r.best_epoch), o.max_epochs - epoch)) * per_epoch;
     rep.eta_max = (o.max_epochs - epoch) * per_epoch;
     r.history.push_back(rep);
     if (progress) progress(rep);
@@ -347,9 +354,11 @@ FreeRunMetrics evaluate(const model::Model& mdl, const std::vector<Sequence>& se
 }
 
 std::string format_progress(const EpochReport& r) {
-  return fmt::format("epoch {:>4}/{}  train {:.4e}  val {:.4e}  best {:.4e} @{}  {:.2f} s/epoch  eta {} (patience) .. {} (max)",
-                     r.epoch, r.max_epochs, r.train_loss, r.val_loss, r.best_val_loss, r.best_epoch, r.seconds,
-                     duration_text(r.eta_patience), duration_text(r.eta_max));
+  return fmt::format(
+      "epoch {:>4}/{}  train {:.4e}  val {:.4e}  best {:.4e} @{}  {:.2f} s/epoch  eta {} (patience) .. {} "
+      "(max)",
+      r.epoch, r.max_epochs, r.train_loss, r.val_loss, r.best_val_loss, r.best_epoch, r.seconds,
+      duration_text(r.eta_patience), duration_text(r.eta_max));
 }
 
 }  // namespace lancio::lstm

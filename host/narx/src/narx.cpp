@@ -15,8 +15,12 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
-double uniform(std::mt19937_64& rng, double lo, double hi) { return lo + (hi - lo) * uniform01(rng); }
+double uniform01(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
+double uniform(std::mt19937_64& rng, double lo, double hi) {
+  return lo + (hi - lo) * uniform01(rng);
+}
 
 // Views of theta in the model layout.
 struct View {
@@ -48,18 +52,20 @@ struct Moments {
 // ---- NarxNet ----
 NarxNet::NarxNet(int hidden, int ny, int nu, bool command_integral, double dt_s)
     : hidden_(hidden), ny_(ny), nu_(nu), integral_(command_integral), dt_s_(dt_s) {
-  if (hidden < 1 || hidden > model::kMaxNarxHidden || ny < (command_integral ? 0 : 1) || ny > model::kMaxDelays ||
-      nu < 1 || nu > model::kMaxDelays)
-    throw std::invalid_argument(fmt::format(
-        "NARX dimensions out of range: hidden {} (1..{}), ny {} (1..{}, or 0 with the command integral), nu {} (1..{})",
-        hidden, model::kMaxNarxHidden, ny, model::kMaxDelays, nu, model::kMaxDelays));
+  if (hidden < 1 || hidden > model::kMaxNarxHidden || ny < (command_integral ? 0 : 1) ||
+      ny > model::kMaxDelays || nu < 1 || nu > model::kMaxDelays)
+    throw std::invalid_argument(
+        fmt::format("NARX dimensions out of range: hidden {} (1..{}), ny {} (1..{}, or 0 with the command "
+                    "integral), nu {} (1..{})",
+                    hidden, model::kMaxNarxHidden, ny, model::kMaxDelays, nu, model::kMaxDelays));
   if (!(dt_s > 0)) throw std::invalid_argument("NARX step must be > 0 s");
   theta_.setZero(static_cast<Eigen::Index>(layout().count));
 }
 
 NarxNet NarxNet::from_model(const model::Model& m) {
   if (m.kind != model::Kind::narx) throw std::invalid_argument("not a NARX model");
-  NarxNet n(m.hidden, m.output_delays, m.input_delays, m.command_integral, static_cast<double>(m.dt_us) * 1e-6);
+  NarxNet n(m.hidden, m.output_delays, m.input_delays, m.command_integral,
+            static_cast<double>(m.dt_us) * 1e-6);
   for (Eigen::Index i = 0; i < n.theta_.size(); ++i) n.theta_[i] = m.weights[static_cast<std::size_t>(i)];
   n.input_norm = m.input_norm;
   n.output_norm = m.output_norm;
@@ -91,7 +97,8 @@ void NarxNet::initialise(std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   const model::NarxLayout l = layout();
   const int R = l.regressors;
-  // Nguyen-Widrow-like: rows of W1 random directions of norm beta = 0.7 H^(1/R), biases spread in [-beta, beta].
+  // Nguyen-Widrow-like: rows of W1 random directions of norm beta = 0.7 H^(1/R), biases spread in [-beta,
+  // beta].
   const double beta = 0.7 * std::pow(static_cast<double>(hidden_), 1.0 / R);
   for (int h = 0; h < hidden_; ++h) {
     double norm = 0;
@@ -207,7 +214,8 @@ RolloutState rest_state(const NarxNet& net, const Vec3& y0, const Vec7& u_rest) 
   return s;
 }
 
-DelayLines::DelayLines(const NarxNet& net, const RolloutState& start) : net_(&net), sum_(start.command_integral) {
+DelayLines::DelayLines(const NarxNet& net, const RolloutState& start)
+    : net_(&net), sum_(start.command_integral) {
   if (start.y_history.size() != static_cast<std::size_t>(net.ny()) ||
       start.u_history.size() != static_cast<std::size_t>(net.nu() - 1))
     throw std::invalid_argument("rollout: initial state does not match the model's delays");
@@ -215,7 +223,8 @@ DelayLines::DelayLines(const NarxNet& net, const RolloutState& start) : net_(&ne
   // Before a step u_[j] = u(k-1-j); push_command shifts, then u_[0] = u(k).
   u_.assign(static_cast<std::size_t>(net.nu()), Eigen::Matrix<double, 7, 1>::Zero());
   for (int j = 1; j < net.nu(); ++j)
-    u_[static_cast<std::size_t>(j - 1)] = net.normalise_command(start.u_history[static_cast<std::size_t>(j - 1)]);
+    u_[static_cast<std::size_t>(j - 1)] =
+        net.normalise_command(start.u_history[static_cast<std::size_t>(j - 1)]);
 }
 
 void DelayLines::push_command(const Vec7& u) {
@@ -266,7 +275,8 @@ Rollout rollout(const NarxNet& net, const RolloutState& start, std::span<const V
 std::vector<Vec7> rollout_backward(const NarxNet& net, const Rollout& ro, std::span<const Vec3> dloss_dpalm,
                                    VectorXd* theta_grad) {
   const std::size_t K = ro.palm.size();
-  if (dloss_dpalm.size() != K) throw std::invalid_argument("rollout_backward: one gradient per step expected");
+  if (dloss_dpalm.size() != K)
+    throw std::invalid_argument("rollout_backward: one gradient per step expected");
   const int ny = net.ny(), nu = net.nu(), H = net.hidden(), R = net.regressors();
   const View w = view(net);
   const model::NarxLayout l = net.layout();
@@ -304,7 +314,8 @@ std::vector<Vec7> rollout_backward(const NarxNet& net, const Rollout& ro, std::s
     for (int j = 0; j < nu; ++j) {
       const std::ptrdiff_t m = static_cast<std::ptrdiff_t>(kk) - j;
       if (m < 0) continue;
-      for (int c = 0; c < 7; ++c) gu[static_cast<std::size_t>(m)][c] += dr[3 * ny + 7 * j + c] / net.input_norm.scale[c];
+      for (int c = 0; c < 7; ++c)
+        gu[static_cast<std::size_t>(m)][c] += dr[3 * ny + 7 * j + c] / net.input_norm.scale[c];
     }
     if (net.command_integral()) {
       g_integral += dr.segment<7>(net.integral_offset());
@@ -325,7 +336,8 @@ double rollout_loss_and_gradient(const NarxNet& net, const Vec3& y0, std::span<c
   return value;
 }
 
-MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, std::span<const Vec7> commands) {
+MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start,
+                                 std::span<const Vec7> commands) {
   // Forward sensitivities: d yn(k+1)/d theta = direct term + sum_i d yn/d (output block i) * sens[i].
   const int np = net.parameter_count(), ny = net.ny();
   MatrixXd out(3 * static_cast<Eigen::Index>(commands.size()), np);
@@ -340,7 +352,8 @@ MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, 
     net.jacobian_params(r, jd);
     const MatrixXd jr = net.jacobian_regressor(r);
     for (int i = 0; i < ny; ++i) jd.noalias() += jr.block(0, 3 * i, 3, 3) * sens[static_cast<std::size_t>(i)];
-    for (int i = ny - 1; i > 0; --i) std::swap(sens[static_cast<std::size_t>(i)], sens[static_cast<std::size_t>(i - 1)]);
+    for (int i = ny - 1; i > 0; --i)
+      std::swap(sens[static_cast<std::size_t>(i)], sens[static_cast<std::size_t>(i - 1)]);
     if (ny > 0) sens[0] = jd;
     out.middleRows(3 * static_cast<Eigen::Index>(k), 3) = jd;
     lines.push_output(y);

@@ -4,8 +4,8 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <charconv>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -61,7 +61,9 @@ std::string plan_error_text(const plan::PlanError& e) {
   return s + ": " + std::string(e.reason);
 }
 
-nlohmann::json vec3(const std::array<double, 3>& v) { return nlohmann::json::array({v[0], v[1], v[2]}); }
+nlohmann::json vec3(const std::array<double, 3>& v) {
+  return nlohmann::json::array({v[0], v[1], v[2]});
+}
 
 }  // namespace
 
@@ -71,13 +73,16 @@ std::string hex64(std::uint64_t v) {
   return buf;
 }
 
-std::uint64_t plan_fingerprint(std::span<const std::uint8_t> bytes) { return model::fingerprint(bytes); }
+std::uint64_t plan_fingerprint(std::span<const std::uint8_t> bytes) {
+  return model::fingerprint(bytes);
+}
 
 robot::PerArmJoint<plan::JointMode> parse_modes(const std::string& text) {
   robot::PerArmJoint<plan::JointMode> modes{};
   const auto fields = split_fields(text);
   if (fields.size() != robot::kArmJoints)
-    throw ImportError("--modes: expected 7 comma-separated modes (v or t), got " + std::to_string(fields.size()));
+    throw ImportError("--modes: expected 7 comma-separated modes (v or t), got " +
+                      std::to_string(fields.size()));
   for (std::size_t j = 0; j < fields.size(); ++j) {
     const auto& f = fields[j].text;
     if (f == "v" || f == "velocity") {
@@ -109,7 +114,8 @@ plan::Correction parse_correction(const std::string& text) {
   throw ImportError("--correction: " + quote_user_text(text) + " is not auto, on or off");
 }
 
-std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::string& name, const ImportOptions& options) {
+std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::string& name,
+                                       const ImportOptions& options) {
   auto p = std::make_unique<plan::Plan>();
   p->modes = options.modes;
   std::size_t columns = 0;
@@ -137,8 +143,8 @@ std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::strin
                         " fields; expected step,c0..c6 (8) or step,c0..c6,px,py,pz (11)");
     if (!seen_data) columns = fields.size();
     if (fields.size() != columns)
-      throw ImportError(where(name, line_no, 1) + std::to_string(fields.size()) + " fields, but the first row had " +
-                        std::to_string(columns));
+      throw ImportError(where(name, line_no, 1) + std::to_string(fields.size()) +
+                        " fields, but the first row had " + std::to_string(columns));
     seen_data = true;
     const int k = p->steps;
     if (k >= plan::kMaxSteps) throw ImportError(where(name, line_no, 1) + "more than 1000 steps");
@@ -228,10 +234,12 @@ nlohmann::json plan_json(const plan::Plan& p, bool full) {
   j["modes"] = modes;
   j["release_step"] = p.has_release() ? nlohmann::json(p.release_step) : nlohmann::json(nullptr);
   j["hand_open_lead_s"] = p.hand_open_lead_us / 1e6;
-  j["hand_open_step"] = p.has_release()
-                            ? nlohmann::json(p.release_step - std::llround(static_cast<double>(p.hand_open_lead_us) / p.dt_us))
-                            : nlohmann::json(nullptr);
-  j["model_fingerprint"] = p.model_fingerprint ? nlohmann::json(hex64(p.model_fingerprint)) : nlohmann::json(nullptr);
+  j["hand_open_step"] =
+      p.has_release()
+          ? nlohmann::json(p.release_step - std::llround(static_cast<double>(p.hand_open_lead_us) / p.dt_us))
+          : nlohmann::json(nullptr);
+  j["model_fingerprint"] =
+      p.model_fingerprint ? nlohmann::json(hex64(p.model_fingerprint)) : nlohmann::json(nullptr);
   j["correction"] = p.correction == plan::Correction::on    ? "on"
                     : p.correction == plan::Correction::off ? "off"
                                                             : "auto";
@@ -254,7 +262,8 @@ nlohmann::json plan_json(const plan::Plan& p, bool full) {
                            {"min", vec3(lo)},
                            {"max", vec3(hi)}};
     const auto& last = p.predicted_palm[p.steps - 1];
-    j["predicted_final_error_m"] = std::hypot(last[0] - p.target[0], last[1] - p.target[1], last[2] - p.target[2]);
+    j["predicted_final_error_m"] =
+        std::hypot(last[0] - p.target[0], last[1] - p.target[1], last[2] - p.target[2]);
   }
   if (full) {
     nlohmann::json cmds = nlohmann::json::array(), palm = nlohmann::json::array();
@@ -283,7 +292,9 @@ nlohmann::json model_json(const model::Model& m, bool full) {
   j["fingerprint"] = hex64(model::fingerprint(m));
   j["input_norm"] = {{"offset", m.input_norm.offset}, {"scale", m.input_norm.scale}};
   j["output_norm"] = {{"offset", m.output_norm.offset}, {"scale", m.output_norm.scale}};
-  if (full) j["weights"] = std::vector<double>(m.weights.begin(), m.weights.begin() + static_cast<std::ptrdiff_t>(m.weight_count()));
+  if (full)
+    j["weights"] = std::vector<double>(m.weights.begin(),
+                                       m.weights.begin() + static_cast<std::ptrdiff_t>(m.weight_count()));
   return j;
 }
 
@@ -295,7 +306,8 @@ nlohmann::json inspect_bytes(const std::vector<std::uint8_t>& bytes, const std::
   if (magic_is(plan::kMagic)) {
     auto p = std::make_unique<plan::Plan>();
     plan::PlanError e;
-    if (!plan::parse(bytes, *p, e)) throw std::runtime_error(name + ": not a valid plan: " + plan_error_text(e));
+    if (!plan::parse(bytes, *p, e))
+      throw std::runtime_error(name + ": not a valid plan: " + plan_error_text(e));
     j = plan_json(*p, full);
     j["fingerprint"] = hex64(plan_fingerprint(bytes));
   } else if (magic_is(model::kMagic)) {

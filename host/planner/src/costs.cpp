@@ -47,7 +47,8 @@ double parabola_distance2(const Vec3& b, const Vec3& v, const Vec3& x, double g,
   auto f = [&](double t) { return (d + vv * t + a * t * t).squaredNorm(); };
   double best_t = 0, best = f(0);
   if (g > 0) {
-    const double c3 = 2 * a.squaredNorm(), c2 = 3 * vv.dot(a), c1 = vv.squaredNorm() + 2 * d.dot(a), c0 = d.dot(vv);
+    const double c3 = 2 * a.squaredNorm(), c2 = 3 * vv.dot(a), c1 = vv.squaredNorm() + 2 * d.dot(a),
+                 c0 = d.dot(vv);
     for (double t : cubic_roots(c3, c2, c1, c0))
       if (t > 0 && f(t) < best) best = f(t), best_t = t;
   } else if (vv.squaredNorm() > 0) {  // a straight line: the closest point
@@ -66,7 +67,8 @@ double smoothness(const RowMatrix& U, RowMatrix* dU, double eps, bool rest_ends)
   const Eigen::Index K = U.rows();
   double s2 = eps * eps;
   for (Eigen::Index k = 0; k + 1 < K; ++k) s2 += ((U.row(k + 1) - U.row(k)) * kDegToRad).squaredNorm();
-  if (rest_ends && K > 0) s2 += (U.row(0) * kDegToRad).squaredNorm() + (U.row(K - 1) * kDegToRad).squaredNorm();
+  if (rest_ends && K > 0)
+    s2 += (U.row(0) * kDegToRad).squaredNorm() + (U.row(K - 1) * kDegToRad).squaredNorm();
   const double s = std::sqrt(s2);
   if (dU) {
     dU->setZero(K, U.cols());
@@ -141,7 +143,8 @@ double joint_penalty(const RowMatrix& U, const Limits& lim, RowMatrix* dU) {
   if (dU) dU->setZero(K, robot::kArmJoints);
   for (int j = 0; j < robot::kArmJoints; ++j) {
     const auto js = static_cast<std::size_t>(j);
-    const double lo = lim.soft_min_deg[js] + lim.joint_margin_deg, hi = lim.soft_max_deg[js] - lim.joint_margin_deg;
+    const double lo = lim.soft_min_deg[js] + lim.joint_margin_deg,
+                 hi = lim.soft_max_deg[js] - lim.joint_margin_deg;
     double q = lim.setup_deg[js];
     std::vector<double> dq(static_cast<std::size_t>(K), 0.0);  // dP/dq(k), per deg
     for (Eigen::Index k = 0; k < K; ++k) {

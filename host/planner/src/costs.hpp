@@ -17,7 +17,8 @@ void refuse_or_warn(bool force, const std::string& message, Solve& solve);
 nlohmann::json solve_json(const Solve& s);
 std::string nlopt_result_name(int nlopt_result);
 // A velocity-mode plan of the commands U and the predicted palm Y (no release).
-std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, const Vec3& target, std::uint64_t fingerprint);
+std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, const Vec3& target,
+                                    std::uint64_t fingerprint);
 
 // Variables x (joint-major, knot or per-step values in deg/s) <-> commands U (K x 7).
 class Parametrisation {
@@ -38,8 +39,8 @@ class Parametrisation {
   std::vector<double> bound_;  // per planned joint
 };
 
-// Quadratic penalties (planner.hpp "Costs"): the integrated joints beyond the soft limits minus the margin, and
-// the predicted palm's Y outside the safety zone minus the margin. zone_penalty adds into dY.
+// Quadratic penalties (planner.hpp "Costs"): the integrated joints beyond the soft limits minus the margin,
+// and the predicted palm's Y outside the safety zone minus the margin. zone_penalty adds into dY.
 double joint_penalty(const RowMatrix& U, const Limits& limits, RowMatrix* dU);
 double zone_penalty(const RowMatrix& Y, const Limits& limits, RowMatrix& dY);
 // Penalty on the predicted palm speed above max_speed (m/s), Y(-1) = start (the setup palm); adds into dY.

@@ -1,5 +1,5 @@
-// ForwardModel: the planner's view of a NARX or LSTM (same equations as the firmware kernels), with the gradient
-// of a trajectory loss w.r.t. every command by back-propagation through time.
+// ForwardModel: the planner's view of a NARX or LSTM (same equations as the firmware kernels), with the
+// gradient of a trajectory loss w.r.t. every command by back-propagation through time.
 #include <stdexcept>
 #include <string>
 
@@ -23,7 +23,8 @@ class NarxForward final : public ForwardModel {
     return from_rows(ro.palm);
   }
 
-  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU, RowMatrix* Y) override {
+  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU,
+                           RowMatrix* Y) override {
     const auto commands = to_rows(U);
     const auto ro = narx::rollout(net_, narx::rest_state(net_, y0_), commands);
     const RowMatrix y = from_rows(ro.palm);
@@ -71,11 +72,13 @@ class LstmForward final : public ForwardModel {
   }
   model::Kind kind() const override { return model::Kind::lstm; }
   RowMatrix predict(const RowMatrix& U) override { return rollout_.forward(U); }
-  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU, RowMatrix* Y) override {
+  double loss_and_gradient(const RowMatrix& U, const TrajectoryLoss& loss, RowMatrix* dL_dU,
+                           RowMatrix* Y) override {
     lstm::RowMatrix du;
     lstm::RowMatrix y;
     const double value = rollout_.loss_and_gradient(
-        U, [&](const lstm::RowMatrix& yy, lstm::RowMatrix& dy) { return loss(yy, dy); }, dL_dU ? &du : nullptr, &y);
+        U, [&](const lstm::RowMatrix& yy, lstm::RowMatrix& dy) { return loss(yy, dy); },
+        dL_dU ? &du : nullptr, &y);
     if (dL_dU) *dL_dU = du;
     if (Y) *Y = y;
     return value;

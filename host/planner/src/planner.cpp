@@ -19,12 +19,14 @@ using json = nlohmann::json;
 
 constexpr double kObjectiveScale = 1e4;
 
-double default_beta(model::Kind kind) { return kind == model::Kind::lstm ? 0.001 : 0.005; }
-
+double default_beta(model::Kind kind) {
+  return kind == model::Kind::lstm ? 0.001 : 0.005;
+}
 
 void check_common(const CommonOptions& o, const Vec3& target) {
   if (o.steps < 2 || o.steps > plan::kMaxSteps)
-    throw PlanRefused(fmt::format("steps: {} is outside 2..{} (the plan format's bound)", o.steps, plan::kMaxSteps));
+    throw PlanRefused(
+        fmt::format("steps: {} is outside 2..{} (the plan format's bound)", o.steps, plan::kMaxSteps));
   if (o.knots < 0 || o.knots == 1)
     throw PlanRefused(fmt::format("knots: {} (0 = one variable per step, or at least 2)", o.knots));
   if (std::none_of(o.joints.begin(), o.joints.end(), [](bool b) { return b; }))
@@ -39,10 +41,14 @@ void check_common(const CommonOptions& o, const Vec3& target) {
 
 nlopt::algorithm nlopt_of(Algorithm a) {
   switch (a) {
-    case Algorithm::slsqp: return nlopt::LD_SLSQP;
-    case Algorithm::ccsaq: return nlopt::LD_CCSAQ;
-    case Algorithm::mma: return nlopt::LD_MMA;
-    case Algorithm::lbfgs: return nlopt::LD_LBFGS;
+    case Algorithm::slsqp:
+      return nlopt::LD_SLSQP;
+    case Algorithm::ccsaq:
+      return nlopt::LD_CCSAQ;
+    case Algorithm::mma:
+      return nlopt::LD_MMA;
+    case Algorithm::lbfgs:
+      return nlopt::LD_LBFGS;
   }
   return nlopt::LD_SLSQP;
 }
@@ -52,15 +58,24 @@ nlopt::algorithm nlopt_of(Algorithm a) {
 std::string nlopt_result_name(int code) {
   const auto r = static_cast<nlopt::result>(code);
   switch (r) {
-    case nlopt::SUCCESS: return "SUCCESS";
-    case nlopt::STOPVAL_REACHED: return "STOPVAL_REACHED";
-    case nlopt::FTOL_REACHED: return "FTOL_REACHED";
-    case nlopt::XTOL_REACHED: return "XTOL_REACHED";
-    case nlopt::MAXEVAL_REACHED: return "MAXEVAL_REACHED";
-    case nlopt::MAXTIME_REACHED: return "MAXTIME_REACHED";
-    case nlopt::ROUNDOFF_LIMITED: return "ROUNDOFF_LIMITED";
-    case nlopt::FORCED_STOP: return "FORCED_STOP";
-    default: return fmt::format("NLOPT_{}", static_cast<int>(r));
+    case nlopt::SUCCESS:
+      return "SUCCESS";
+    case nlopt::STOPVAL_REACHED:
+      return "STOPVAL_REACHED";
+    case nlopt::FTOL_REACHED:
+      return "FTOL_REACHED";
+    case nlopt::XTOL_REACHED:
+      return "XTOL_REACHED";
+    case nlopt::MAXEVAL_REACHED:
+      return "MAXEVAL_REACHED";
+    case nlopt::MAXTIME_REACHED:
+      return "MAXTIME_REACHED";
+    case nlopt::ROUNDOFF_LIMITED:
+      return "ROUNDOFF_LIMITED";
+    case nlopt::FORCED_STOP:
+      return "FORCED_STOP";
+    default:
+      return fmt::format("NLOPT_{}", static_cast<int>(r));
   }
 }
 
@@ -106,8 +121,8 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
         if (grad) std::transform(g.begin(), g.end(), grad, [](double v) { return v * kObjectiveScale; });
         if (f < c.best) c.best = f, c.best_x = xv;
         if (c.progress && c.obj->evaluations() % 50 == 0)
-          *c.progress << fmt::format("{}: evaluation {}, cost {:.6g}, task {:.3g}\n", c.what, c.obj->evaluations(),
-                                     f, c.obj->last_parts().task);
+          *c.progress << fmt::format("{}: evaluation {}, cost {:.6g}, task {:.3g}\n", c.what,
+                                     c.obj->evaluations(), f, c.obj->last_parts().task);
         return f * kObjectiveScale;
       },
       &ctx);
@@ -118,7 +133,8 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
     run.solve.nlopt_result = nlopt_result_name(static_cast<int>(r));
   } catch (const nlopt::roundoff_limited&) {
     run.solve.nlopt_result = "ROUNDOFF_LIMITED";
-  } catch (const std::runtime_error& e) {  // nlopt's generic failure (e.g. SLSQP's "more than iter iterations")
+  } catch (
+      const std::runtime_error& e) {  // nlopt's generic failure (e.g. SLSQP's "more than iter iterations")
     run.solve.nlopt_result = std::string("FAILURE: ") + e.what();
   }
   if (ctx.best < std::numeric_limits<double>::infinity()) run.x = ctx.best_x;
@@ -129,22 +145,31 @@ Run optimise(PlanObjective& obj, const CommonOptions& o, const std::string& what
   run.solve.cost = obj.evaluate(run.x, nullptr);  // also refreshes last_parts() at the returned point
   run.solve.smoothness = obj.last_parts().smoothness;
   if (obj.last_parts().zone > 1e-9)
-    run.solve.warnings.push_back(fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
-                                             o.limits.zone_margin_m, obj.last_parts().zone));
+    run.solve.warnings.push_back(
+        fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
+                    o.limits.zone_margin_m, obj.last_parts().zone));
   if (obj.last_parts().speed > 1e-9)
     run.solve.warnings.push_back(fmt::format("the predicted palm is faster than {:.2f} m/s (penalty {:.3g})",
                                              o.max_palm_speed_m_s, obj.last_parts().speed));
   if (obj.last_parts().joint > 1e-9)
-    run.solve.warnings.push_back(fmt::format("a joint's integrated command nears its soft limit (penalty {:.3g})",
-                                             obj.last_parts().joint));
+    run.solve.warnings.push_back(fmt::format(
+        "a joint's integrated command nears its soft limit (penalty {:.3g})", obj.last_parts().joint));
   return run;
 }
 
-Vec3 row3(const RowMatrix& Y, Eigen::Index k) { return {Y(k, 0), Y(k, 1), Y(k, 2)}; }
-double dist(const Vec3& a, const Vec3& b) { return std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]); }
-std::string vec_text(const Vec3& v) { return fmt::format("({:.4f}, {:.4f}, {:.4f})", v[0], v[1], v[2]); }
+Vec3 row3(const RowMatrix& Y, Eigen::Index k) {
+  return {Y(k, 0), Y(k, 1), Y(k, 2)};
+}
+double dist(const Vec3& a, const Vec3& b) {
+  return std::hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+}
+std::string vec_text(const Vec3& v) {
+  return fmt::format("({:.4f}, {:.4f}, {:.4f})", v[0], v[1], v[2]);
+}
 
-std::array<double, 3> arr(const Vec3& v) { return v; }
+std::array<double, 3> arr(const Vec3& v) {
+  return v;
+}
 
 }  // namespace
 
@@ -154,8 +179,8 @@ void refuse_or_warn(bool force, const std::string& message, Solve& solve) {
 }
 
 json solve_json(const Solve& s) {
-  return {{"algorithm", s.algorithm}, {"variables", s.variables}, {"evaluations", s.evaluations},
-          {"seconds", s.seconds},     {"cost", s.cost},           {"smoothness_rad_s", s.smoothness},
+  return {{"algorithm", s.algorithm},       {"variables", s.variables}, {"evaluations", s.evaluations},
+          {"seconds", s.seconds},           {"cost", s.cost},           {"smoothness_rad_s", s.smoothness},
           {"nlopt_result", s.nlopt_result}, {"warnings", s.warnings}};
 }
 
@@ -181,23 +206,28 @@ Algorithm parse_algorithm(const std::string& name) {
 
 std::string to_string(Algorithm a) {
   switch (a) {
-    case Algorithm::slsqp: return "slsqp";
-    case Algorithm::ccsaq: return "ccsaq";
-    case Algorithm::mma: return "mma";
-    case Algorithm::lbfgs: return "lbfgs";
+    case Algorithm::slsqp:
+      return "slsqp";
+    case Algorithm::ccsaq:
+      return "ccsaq";
+    case Algorithm::mma:
+      return "mma";
+    case Algorithm::lbfgs:
+      return "lbfgs";
   }
   return "?";
 }
 
 std::unique_ptr<Objective> reach_objective(ForwardModel& model, const ReachOptions& o) {
   check_common(o, o.target);
-  return std::make_unique<ReachObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()), command_bounds(model, o));
+  return std::make_unique<ReachObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()),
+                                          command_bounds(model, o));
 }
 
 std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptions& o) {
   check_common(o, o.target);
-  auto obj =
-      std::make_unique<ThrowObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()), command_bounds(model, o));
+  auto obj = std::make_unique<ThrowObjective>(model, o, o.beta >= 0 ? o.beta : default_beta(model.kind()),
+                                              command_bounds(model, o));
   if (obj->last_leave_step() < obj->first_leave_step())
     throw PlanRefused(fmt::format(
         "steps: {} leave no release window: the ball leaves {:.2f} s after the hand-open command, which goes "
@@ -228,11 +258,12 @@ ReachResult plan_reach(ForwardModel& model, const ReachOptions& o) {
   r.predicted = model.predict(r.commands);
   r.predicted_error_m = dist(row3(r.predicted, r.predicted.rows() - 1), o.target);
   if (r.predicted_error_m > o.tolerance_m)
-    refuse_or_warn(o.force,
-                   fmt::format("target {}: the model cannot reach it in {} steps: predicted final error {:.1f} mm "
-                               "> tolerance {:.1f} mm",
-                               vec_text(o.target), o.steps, r.predicted_error_m * 1e3, o.tolerance_m * 1e3),
-                   r.solve);
+    refuse_or_warn(
+        o.force,
+        fmt::format("target {}: the model cannot reach it in {} steps: predicted final error {:.1f} mm "
+                    "> tolerance {:.1f} mm",
+                    vec_text(o.target), o.steps, r.predicted_error_m * 1e3, o.tolerance_m * 1e3),
+        r.solve);
   return r;
 }
 
@@ -263,11 +294,12 @@ ThrowResult plan_throw(ForwardModel& model, const ThrowOptions& o) {
     r.predicted_landing[is] = best.b[is] + best.v[is] * t_land + (i == 1 ? a * t_land * t_land : 0.0);
   }
   if (r.predicted_miss_m > o.tolerance_m)
-    refuse_or_warn(o.force,
-                   fmt::format("target {}: no throw within the commands' bounds reaches it: the best parabola "
-                               "passes {:.1f} mm from it (tolerance {:.1f} mm)",
-                               vec_text(o.target), r.predicted_miss_m * 1e3, o.tolerance_m * 1e3),
-                   r.solve);
+    refuse_or_warn(
+        o.force,
+        fmt::format("target {}: no throw within the commands' bounds reaches it: the best parabola "
+                    "passes {:.1f} mm from it (tolerance {:.1f} mm)",
+                    vec_text(o.target), r.predicted_miss_m * 1e3, o.tolerance_m * 1e3),
+        r.solve);
   return r;
 }
 
@@ -280,7 +312,8 @@ std::unique_ptr<plan::Plan> plan_of(const RowMatrix& U, const RowMatrix& Y, cons
   for (Eigen::Index k = 0; k < U.rows(); ++k) {
     for (int j = 0; j < robot::kArmJoints; ++j)
       p->commands[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = U(k, j);
-    for (int a = 0; a < 3; ++a) p->predicted_palm[static_cast<std::size_t>(k)][static_cast<std::size_t>(a)] = Y(k, a);
+    for (int a = 0; a < 3; ++a)
+      p->predicted_palm[static_cast<std::size_t>(k)][static_cast<std::size_t>(a)] = Y(k, a);
   }
   p->target = target;
   p->model_fingerprint = fingerprint;
@@ -313,22 +346,23 @@ std::string to_json(const ReachResult& r) {
 }
 
 std::string to_json(const ThrowResult& r) {
-  json j = {{"task", "throw"},
-            {"steps", r.predicted.rows()},
-            {"target", arr(r.target)},
-            {"leave_step", r.leave_step},
-            {"release_step", r.release_step},
-            {"hand_open_lead_s", r.hand_open_lead_s},
-            {"hand_open_step", r.release_step - static_cast<int>(std::lround(r.hand_open_lead_s / kDt))},
-            {"release_point", arr(r.release_point)},
-            {"release_velocity", arr(r.release_velocity)},
-            {"release_speed_m_s", std::hypot(r.release_velocity[0], r.release_velocity[1], r.release_velocity[2])},
-            {"flight_time_s", r.flight_time_s},
-            {"predicted_landing", arr(r.predicted_landing)},
-            {"predicted_miss_m", r.predicted_miss_m},
-            {"beta", r.beta},
-            {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
-            {"solve", solve_json(r.solve)}};
+  json j = {
+      {"task", "throw"},
+      {"steps", r.predicted.rows()},
+      {"target", arr(r.target)},
+      {"leave_step", r.leave_step},
+      {"release_step", r.release_step},
+      {"hand_open_lead_s", r.hand_open_lead_s},
+      {"hand_open_step", r.release_step - static_cast<int>(std::lround(r.hand_open_lead_s / kDt))},
+      {"release_point", arr(r.release_point)},
+      {"release_velocity", arr(r.release_velocity)},
+      {"release_speed_m_s", std::hypot(r.release_velocity[0], r.release_velocity[1], r.release_velocity[2])},
+      {"flight_time_s", r.flight_time_s},
+      {"predicted_landing", arr(r.predicted_landing)},
+      {"predicted_miss_m", r.predicted_miss_m},
+      {"beta", r.beta},
+      {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
+      {"solve", solve_json(r.solve)}};
   return j.dump(2);
 }
 
@@ -348,7 +382,8 @@ Limits limits_from_config(const std::string& path) {
   lim.setup_palm = c.setup_palm;
   lim.zone_y_min = c.zone_y_min;
   lim.zone_y_max = c.zone_y_max;
-  lim.release_delay = {c.release_delay_mean_s, c.release_delay_sd_s, c.release_delay_min_s, c.release_delay_max_s};
+  lim.release_delay = {c.release_delay_mean_s, c.release_delay_sd_s, c.release_delay_min_s,
+                       c.release_delay_max_s};
   return lim;
 }
 

@@ -1,11 +1,11 @@
-// plan_throw_primitive: a throw primitive (lancio::throwing) optimised through the learned model for the expected
-// landing miss over the hand's release-delay distribution (planner.hpp "Throws by primitive").
+// plan_throw_primitive: a throw primitive (lancio::throwing) optimised through the learned model for the
+// expected landing miss over the hand's release-delay distribution (planner.hpp "Throws by primitive").
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <nlopt.hpp>
 #include <nlohmann/json.hpp>
+#include <nlopt.hpp>
 #include <ostream>
 
 #include <fmt/format.h>
@@ -18,8 +18,8 @@ namespace {
 using throwing::Primitive;
 constexpr double kObjectiveScale = 1e4;  // NLopt sees cm^2
 
-// The task part for a fixed hand-open step: sum_i w_i |landing_i - target|^2 in X and Z (with the calibration's
-// correction), landing_i from the palm at h dt + delay_i. Adds its gradient into dY.
+// The task part for a fixed hand-open step: sum_i w_i |landing_i - target|^2 in X and Z (with the
+// calibration's correction), landing_i from the palm at h dt + delay_i. Adds its gradient into dY.
 struct LandingCost {
   const PrimitiveThrowOptions* o;
   std::vector<std::pair<double, double>> nodes;
@@ -42,16 +42,19 @@ struct LandingCost {
       const throwing::Landing l = throwing::land(s.p, s.v, o->target[1]);
       Eigen::Matrix<double, 2, 6> jc = Eigen::Matrix<double, 2, 6>::Zero();
       throwing::Vec2 corr{0, 0};
-      if (o->calibration != nullptr && !o->calibration->empty()) corr = o->calibration->correction(s.p, s.v, &jc);
+      if (o->calibration != nullptr && !o->calibration->empty())
+        corr = o->calibration->correction(s.p, s.v, &jc);
       const double ex = l.point[0] + corr[0] - o->target[0];
       const double ez = l.point[2] + corr[1] - o->target[2];
       cost += weight * (ex * ex + ez * ez);
       mx += weight * (l.point[0] + corr[0]);
       mz += weight * (l.point[2] + corr[1]);
-      m2 += weight * ((l.point[0] + corr[0]) * (l.point[0] + corr[0]) + (l.point[2] + corr[1]) * (l.point[2] + corr[1]));
+      m2 += weight * ((l.point[0] + corr[0]) * (l.point[0] + corr[0]) +
+                      (l.point[2] + corr[1]) * (l.point[2] + corr[1]));
       if (dY) {
         // d cost / d (p, v) = 2 w (ex, ez) . (d landing_xz / d (p, v) + d corr / d (p, v))
-        Eigen::Matrix<double, 1, 6> g = 2 * weight * (ex * (l.jacobian.row(0) + jc.row(0)) + ez * (l.jacobian.row(2) + jc.row(1)));
+        Eigen::Matrix<double, 1, 6> g =
+            2 * weight * (ex * (l.jacobian.row(0) + jc.row(0)) + ez * (l.jacobian.row(2) + jc.row(1)));
         for (int i = 0; i < 3; ++i) {
           if (s.index[static_cast<std::size_t>(i)] < 0) continue;  // y0 is fixed
           for (int a = 0; a < 3; ++a)
@@ -89,8 +92,8 @@ class PrimitiveObjective {
     cost_.y0 = o.limits.setup_palm;
   }
   int variables() const { return static_cast<int>(joints_.size() * (1 + bursts_.size())); }
-  // x = (run-up of the planned joints, then each burst shape's peaks of the planned joints); the other joints keep
-  // the initial primitive's.
+  // x = (run-up of the planned joints, then each burst shape's peaks of the planned joints); the other joints
+  // keep the initial primitive's.
   Primitive primitive_of(const std::vector<double>& x, int hand_open_step) const {
     Primitive p = base_;
     const std::size_t n = joints_.size();
@@ -119,13 +122,15 @@ class PrimitiveObjective {
     for (std::size_t i = 0; i < n; ++i) {
       const auto j = static_cast<std::size_t>(joints_[i]);
       // Run-up: within max_runup_deg and inside the soft limits minus the margin (from the setup posture).
-      lo[i] = std::max(-o_.max_runup_deg, o_.limits.soft_min_deg[j] + o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
-      hi[i] = std::min(o_.max_runup_deg, o_.limits.soft_max_deg[j] - o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
+      lo[i] = std::max(-o_.max_runup_deg,
+                       o_.limits.soft_min_deg[j] + o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
+      hi[i] = std::min(o_.max_runup_deg,
+                       o_.limits.soft_max_deg[j] - o_.limits.joint_margin_deg - o_.limits.setup_deg[j]);
       if (lo[i] > hi[i]) lo[i] = hi[i] = 0;
       if (!o_.plan_runup) lo[i] = hi[i] = std::clamp(o_.initial.runup_deg[j], lo[i], hi[i]);
-      // Each shape within the bound; where shapes overlap their sum may exceed it: the speed penalty of evaluate()
-      // keeps the sum inside, and fit_speeds() makes sure of it after the optimisation (lancio-rt refuses a plan
-      // above the limit).
+      // Each shape within the bound; where shapes overlap their sum may exceed it: the speed penalty of
+      // evaluate() keeps the sum inside, and fit_speeds() makes sure of it after the optimisation (lancio-rt
+      // refuses a plan above the limit).
       const double b = std::min(o_.max_burst_deg_s[j], o_.limits.max_command[j]);
       for (std::size_t s = 0; s < bursts_.size(); ++s) {
         lo[(1 + s) * n + i] = -b;
@@ -166,7 +171,8 @@ class PrimitiveObjective {
       grad->assign(x.size(), 0.0);
       for (std::size_t i = 0; i < n; ++i) {
         (*grad)[i] = dU.col(joints_[i]).dot(runup_);
-        for (std::size_t s = 0; s < bursts_.size(); ++s) (*grad)[(1 + s) * n + i] = dU.col(joints_[i]).dot(bursts_[s]);
+        for (std::size_t s = 0; s < bursts_.size(); ++s)
+          (*grad)[(1 + s) * n + i] = dU.col(joints_[i]).dot(bursts_[s]);
       }
     }
     // Regularisation toward the guess (planner.hpp).
@@ -216,14 +222,16 @@ void fit_speeds(PrimitiveObjective& obj, std::vector<double>& x, int hand_open_s
     const int j = joints[i];
     double runup = 0, burst = 0;
     for (Eigen::Index k = 0; k < U.rows(); ++k)
-      (k < p.burst_start() ? runup : burst) = std::max(k < p.burst_start() ? runup : burst, std::abs(U(k, j)));
+      (k < p.burst_start() ? runup : burst) =
+          std::max(k < p.burst_start() ? runup : burst, std::abs(U(k, j)));
     const double l = lim[static_cast<std::size_t>(j)] * (1 - 1e-6);
     if (runup > l) x[i] *= l / runup;
     if (burst > l)
       for (std::size_t s = 1; (s + 1) * n <= x.size() && s * n + i < x.size(); ++s) x[s * n + i] *= l / burst;
     if (runup > l || burst > l)
-      solve.warnings.push_back(fmt::format("joint {}: its commands reached {:.1f} deg/s; scaled to the limit {:.0f} deg/s",
-                                           j, std::max(runup, burst), lim[static_cast<std::size_t>(j)]));
+      solve.warnings.push_back(
+          fmt::format("joint {}: its commands reached {:.1f} deg/s; scaled to the limit {:.0f} deg/s", j,
+                      std::max(runup, burst), lim[static_cast<std::size_t>(j)]));
   }
 }
 
@@ -234,7 +242,8 @@ struct Attempt {
   std::string result;
 };
 
-Attempt optimise_at(PrimitiveObjective& obj, std::vector<double> x0, int h, int max_evaluations, double max_seconds) {
+Attempt optimise_at(PrimitiveObjective& obj, std::vector<double> x0, int h, int max_evaluations,
+                    double max_seconds) {
   std::vector<double> lo, hi;
   obj.bounds(lo, hi);
   for (std::size_t i = 0; i < x0.size(); ++i) x0[i] = std::clamp(x0[i], lo[i], hi[i]);
@@ -281,8 +290,12 @@ class FixedStepObjective final : public Objective {
  public:
   FixedStepObjective(ForwardModel& model, const PrimitiveThrowOptions& o, int h) : obj_(model, o), h_(h) {}
   int variables() const override { return obj_.variables(); }
-  double evaluate(const std::vector<double>& x, std::vector<double>* grad) override { return obj_.evaluate(x, h_, grad); }
-  RowMatrix commands_of(const std::vector<double>& x) const override { return obj_.primitive_of(x, h_).commands(); }
+  double evaluate(const std::vector<double>& x, std::vector<double>* grad) override {
+    return obj_.evaluate(x, h_, grad);
+  }
+  RowMatrix commands_of(const std::vector<double>& x) const override {
+    return obj_.primitive_of(x, h_).commands();
+  }
 
  private:
   PrimitiveObjective obj_;
@@ -319,10 +332,12 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
     const double d = o.envelope->signed_distance({o.target[0], o.target[2]});
     r.envelope_distance_m = d;
     if (d < 0)
-      refuse_or_warn(o.force,
-                     fmt::format("target ({:.3f}, {:.3f}, {:.3f}): outside the throwing envelope, {:.0f} mm beyond its edge",
-                                 o.target[0], o.target[1], o.target[2], -d * 1e3),
-                     r.solve);
+      refuse_or_warn(
+          o.force,
+          fmt::format(
+              "target ({:.3f}, {:.3f}, {:.3f}): outside the throwing envelope, {:.0f} mm beyond its edge",
+              o.target[0], o.target[1], o.target[2], -d * 1e3),
+          r.solve);
   }
   PrimitiveObjective obj(model, o);
   const int K = o.initial.steps();
@@ -330,7 +345,8 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   const int h_first = 0;
   const int h_last = K - 1 - lead_steps;
   if (h_last < h_first)
-    throw PlanRefused(fmt::format("primitive: {} steps leave no room for the {:.2f} s hand-open lead", K, o.hand_open_lead_s));
+    throw PlanRefused(fmt::format("primitive: {} steps leave no room for the {:.2f} s hand-open lead", K,
+                                  o.hand_open_lead_s));
   const int h0 = o.initial.hand_open_step >= 0 ? o.initial.hand_open_step
                                                : o.initial.burst_start() + o.initial.burst_span() / 2 -
                                                      static_cast<int>(std::lround(o.delay.mean_s / kDt));
@@ -339,14 +355,16 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   // 1. Screen the hand-open steps around the guess at the guess (one rollout each), 2. optimise the best few,
   // 3. polish the best at its neighbours.
   std::vector<std::pair<double, int>> screened;
-  for (int h = std::max(h_first, h0 - o.hand_open_search); h <= std::min(h_last, h0 + o.hand_open_search); ++h)
+  for (int h = std::max(h_first, h0 - o.hand_open_search); h <= std::min(h_last, h0 + o.hand_open_search);
+       ++h)
     screened.emplace_back(obj.evaluate(x0, h, nullptr), h);
   if (screened.empty()) throw PlanRefused("primitive: no hand-open step inside the plan");
   std::sort(screened.begin(), screened.end());
   Attempt best;
   const int tries = std::min<int>(3, static_cast<int>(screened.size()));
   for (int i = 0; i < tries; ++i) {
-    Attempt a = optimise_at(obj, x0, screened[static_cast<std::size_t>(i)].second, o.max_evaluations, o.max_seconds);
+    Attempt a =
+        optimise_at(obj, x0, screened[static_cast<std::size_t>(i)].second, o.max_evaluations, o.max_seconds);
     if (a.cost < best.cost) best = std::move(a);
   }
   for (int h : {best.hand_open_step - 1, best.hand_open_step + 1}) {
@@ -374,19 +392,23 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   r.flight_time_s = detail.flight_s;
   r.landing_spread_m = detail.spread_m;
   r.expected_miss_m = std::sqrt(std::max(0.0, obj.last_task()));
-  r.nominal_miss_m = std::hypot(detail.nominal_landing[0] - o.target[0], detail.nominal_landing[2] - o.target[2]);
+  r.nominal_miss_m =
+      std::hypot(detail.nominal_landing[0] - o.target[0], detail.nominal_landing[2] - o.target[2]);
   r.calibrated = o.calibration != nullptr && !o.calibration->empty();
   if (obj.last_zone() > 1e-9)
-    r.solve.warnings.push_back(fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
-                                           o.limits.zone_margin_m, obj.last_zone()));
+    r.solve.warnings.push_back(
+        fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
+                    o.limits.zone_margin_m, obj.last_zone()));
   if (obj.last_joint() > 1e-9)
-    r.solve.warnings.push_back(fmt::format("a joint's integrated command nears its soft limit (penalty {:.3g})", obj.last_joint()));
+    r.solve.warnings.push_back(
+        fmt::format("a joint's integrated command nears its soft limit (penalty {:.3g})", obj.last_joint()));
   if (r.expected_miss_m > o.tolerance_m)
-    refuse_or_warn(o.force,
-                   fmt::format("target ({:.3f}, {:.3f}, {:.3f}): the best throw found is expected to miss by {:.0f} mm "
-                               "(tolerance {:.0f} mm)",
-                               o.target[0], o.target[1], o.target[2], r.expected_miss_m * 1e3, o.tolerance_m * 1e3),
-                   r.solve);
+    refuse_or_warn(
+        o.force,
+        fmt::format("target ({:.3f}, {:.3f}, {:.3f}): the best throw found is expected to miss by {:.0f} mm "
+                    "(tolerance {:.0f} mm)",
+                    o.target[0], o.target[1], o.target[2], r.expected_miss_m * 1e3, o.tolerance_m * 1e3),
+        r.solve);
   return r;
 }
 
@@ -398,27 +420,29 @@ std::unique_ptr<plan::Plan> to_plan(const PrimitiveThrowResult& r, std::uint64_t
 }
 
 std::string to_json(const PrimitiveThrowResult& r) {
-  nlohmann::json j = {{"task", "throw"},
-                      {"planner", "primitive"},
-                      {"steps", r.predicted.rows()},
-                      {"target", r.target},
-                      {"hand_open_step", r.primitive.hand_open_step},
-                      {"release_step", r.release_step},
-                      {"hand_open_lead_s", r.hand_open_lead_s},
-                      {"release_point", r.release_point},
-                      {"release_velocity", r.release_velocity},
-                      {"release_speed_m_s", std::hypot(r.release_velocity[0], r.release_velocity[1], r.release_velocity[2])},
-                      {"flight_time_s", r.flight_time_s},
-                      {"predicted_landing", r.predicted_landing},
-                      {"expected_miss_m", r.expected_miss_m},
-                      {"nominal_miss_m", r.nominal_miss_m},
-                      {"predicted_miss_m", r.expected_miss_m},
-                      {"landing_spread_m", r.landing_spread_m},
-                      {"calibrated", r.calibrated},
-                      {"envelope_distance_m", r.envelope_distance_m ? nlohmann::json(*r.envelope_distance_m) : nlohmann::json(nullptr)},
-                      {"primitive", nlohmann::json::parse(throwing::to_json(r.primitive))},
-                      {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
-                      {"solve", solve_json(r.solve)}};
+  nlohmann::json j = {
+      {"task", "throw"},
+      {"planner", "primitive"},
+      {"steps", r.predicted.rows()},
+      {"target", r.target},
+      {"hand_open_step", r.primitive.hand_open_step},
+      {"release_step", r.release_step},
+      {"hand_open_lead_s", r.hand_open_lead_s},
+      {"release_point", r.release_point},
+      {"release_velocity", r.release_velocity},
+      {"release_speed_m_s", std::hypot(r.release_velocity[0], r.release_velocity[1], r.release_velocity[2])},
+      {"flight_time_s", r.flight_time_s},
+      {"predicted_landing", r.predicted_landing},
+      {"expected_miss_m", r.expected_miss_m},
+      {"nominal_miss_m", r.nominal_miss_m},
+      {"predicted_miss_m", r.expected_miss_m},
+      {"landing_spread_m", r.landing_spread_m},
+      {"calibrated", r.calibrated},
+      {"envelope_distance_m",
+       r.envelope_distance_m ? nlohmann::json(*r.envelope_distance_m) : nlohmann::json(nullptr)},
+      {"primitive", nlohmann::json::parse(throwing::to_json(r.primitive))},
+      {"max_abs_command_deg_s", r.commands.size() ? r.commands.cwiseAbs().maxCoeff() : 0.0},
+      {"solve", solve_json(r.solve)}};
   return j.dump(2);
 }
 

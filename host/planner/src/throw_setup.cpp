@@ -2,10 +2,10 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <algorithm>
 #include <limits>
 
 #include <fmt/format.h>
@@ -32,9 +32,11 @@ ModelFile read_model_file(const std::string& path) {
   if (!f.attachment.empty()) {
     try {
       const auto j = nlohmann::json::parse(f.attachment);
-      if (j.contains("throw_calibration")) f.calibration = throwing::calibration_from_json(j.at("throw_calibration").dump());
+      if (j.contains("throw_calibration"))
+        f.calibration = throwing::calibration_from_json(j.at("throw_calibration").dump());
       if (j.contains("throw_envelope"))
-        f.envelope = throwing::envelope_from_json(j.at("throw_envelope").dump(), path + " (its throw_envelope)");
+        f.envelope =
+            throwing::envelope_from_json(j.at("throw_envelope").dump(), path + " (its throw_envelope)");
     } catch (const nlohmann::json::exception& ex) {
       throw PlanRefused(fmt::format("{}: its attachment is not JSON: {}", path, ex.what()));
     } catch (const std::invalid_argument& ex) {
@@ -56,9 +58,12 @@ std::string attachment_with_envelope(const std::string& attachment, const throwi
   std::erase_if(kept.throws, [](const throwing::EnvelopeThrow& t) { return !t.landed; });
   throwing::Vec2 c{0, 0};
   for (const auto& p : kept.envelope.boundary) c[0] += p[0], c[1] += p[1];
-  if (!kept.envelope.boundary.empty()) c[0] /= static_cast<double>(kept.envelope.boundary.size()), c[1] /= static_cast<double>(kept.envelope.boundary.size());
+  if (!kept.envelope.boundary.empty())
+    c[0] /= static_cast<double>(kept.envelope.boundary.size()),
+        c[1] /= static_cast<double>(kept.envelope.boundary.size());
   std::sort(kept.throws.begin(), kept.throws.end(), [&](const auto& a, const auto& b) {
-    return std::hypot(a.landing[0] - c[0], a.landing[2] - c[1]) < std::hypot(b.landing[0] - c[0], b.landing[2] - c[1]);
+    return std::hypot(a.landing[0] - c[0], a.landing[2] - c[1]) <
+           std::hypot(b.landing[0] - c[0], b.landing[2] - c[1]);
   });
   for (;;) {
     j["throw_envelope"] = nlohmann::json::parse(throwing::to_json(kept));
@@ -69,11 +74,13 @@ std::string attachment_with_envelope(const std::string& attachment, const throwi
 }
 
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment) {
-  const std::span<const std::uint8_t> att(reinterpret_cast<const std::uint8_t*>(attachment.data()), attachment.size());
+  const std::span<const std::uint8_t> att(reinterpret_cast<const std::uint8_t*>(attachment.data()),
+                                          attachment.size());
   std::vector<std::uint8_t> bytes(model::serialized_size(m, att));
   if (bytes.empty() || model::serialize(m, bytes, att) != bytes.size())
-    throw std::runtime_error(fmt::format("{}: the model or its attachment ({} bytes, at most {}) cannot be written", path,
-                                         attachment.size(), model::kMaxAttachmentBytes));
+    throw std::runtime_error(
+        fmt::format("{}: the model or its attachment ({} bytes, at most {}) cannot be written", path,
+                    attachment.size(), model::kMaxAttachmentBytes));
   const std::string tmp = path + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) throw std::runtime_error(fmt::format("cannot write {}: {}", tmp, std::strerror(errno)));
@@ -96,7 +103,8 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
   o.calibration = calibration != nullptr && !calibration->empty() ? calibration : nullptr;
   o.envelope = envelope != nullptr ? &envelope->envelope : nullptr;
   std::string from;
-  const throwing::EnvelopeThrow* near = envelope != nullptr ? envelope->nearest({target[0], target[2]}) : nullptr;
+  const throwing::EnvelopeThrow* near =
+      envelope != nullptr ? envelope->nearest({target[0], target[2]}) : nullptr;
   if (near != nullptr) {
     o.initial = near->primitive;
     from = fmt::format("the envelope's throw {} (landed {:.0f} mm from the target)", near->id,
@@ -111,7 +119,8 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
     fam.release_delay_mean_s = limits.release_delay.mean_s;
     double best = std::numeric_limits<double>::infinity();
     for (int i = 0; i < g.candidates; ++i) {
-      const throwing::Primitive p = throwing::random_primitive(fam, g.seed * 1000003ull + static_cast<std::uint64_t>(i));
+      const throwing::Primitive p =
+          throwing::random_primitive(fam, g.seed * 1000003ull + static_cast<std::uint64_t>(i));
       const RowMatrix Y = model.predict(p.commands());
       const double t = p.hand_open_step * kDt + limits.release_delay.mean_s;
       const throwing::PalmAt s = throwing::palm_at(Y, limits.setup_palm, t, kDt);
@@ -121,8 +130,9 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
         if (Y(k, 1) < limits.zone_y_min || Y(k, 1) > limits.zone_y_max) miss += 10.0;
       if (miss < best) best = miss, o.initial = p;
     }
-    from = fmt::format("the best of {} random primitives through the model (predicted {:.0f} mm from the target)",
-                       g.candidates, best * 1e3);
+    from = fmt::format(
+        "the best of {} random primitives through the model (predicted {:.0f} mm from the target)",
+        g.candidates, best * 1e3);
   }
   while (o.initial.shapes() < g.min_shapes) o.initial.burst.push_back(throwing::Vec7{});
   if (source) *source = from;

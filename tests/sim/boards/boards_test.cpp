@@ -30,7 +30,9 @@ class FakePlant : public sim::Plant {
   void set_hand_joint(int j, double rad) override { q[j] = rad; }
 };
 
-can::Axis axis_of(int joint) { return {can::board_of_joint(joint), can::axis_of_joint(joint)}; }
+can::Axis axis_of(int joint) {
+  return {can::board_of_joint(joint), can::axis_of_joint(joint)};
+}
 
 sim::BoardsConfig world_config() {
   sim::BoardsConfig c = sim::BoardsConfig::defaults();
@@ -98,23 +100,28 @@ TEST(Boards, StartInPositionModeAndModeRules) {
     return r.mode;
   };
   for (int j = 0; j < 16; ++j) EXPECT_EQ(mode_of(j), can::ControlMode::position) << j;
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::velocity}), plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::velocity}), plant, 0, out));
   EXPECT_EQ(mode_of(3), can::ControlMode::velocity);
   EXPECT_EQ(mode_of(2), can::ControlMode::position);  // the other axis of the board is untouched
   // hwFault: only forceIdle is accepted, and it ends in idle.
   b.inject_fault(3);
   EXPECT_EQ(mode_of(3), can::ControlMode::hw_fault);
-  for (auto m : {can::ControlMode::position, can::ControlMode::velocity, can::ControlMode::torque, can::ControlMode::idle}) {
+  for (auto m : {can::ControlMode::position, can::ControlMode::velocity, can::ControlMode::torque,
+                 can::ControlMode::idle}) {
     EXPECT_FALSE(b.handle(can::encode(can::SetControlMode{axis_of(3), m}), plant, 0, out));
     EXPECT_EQ(mode_of(3), can::ControlMode::hw_fault);
   }
   EXPECT_EQ(b.ignored()[static_cast<int>(Ignore::rejected)], 4u);
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::force_idle}), plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::force_idle}), plant, 0, out));
   EXPECT_EQ(mode_of(3), can::ControlMode::idle);
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::torque}), plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(3), can::ControlMode::torque}), plant, 0, out));
   EXPECT_EQ(mode_of(3), can::ControlMode::torque);
   // Hand joints are kinematic: no torque mode.
-  EXPECT_FALSE(b.handle(can::encode(can::SetControlMode{axis_of(12), can::ControlMode::torque}), plant, 0, out));
+  EXPECT_FALSE(
+      b.handle(can::encode(can::SetControlMode{axis_of(12), can::ControlMode::torque}), plant, 0, out));
   EXPECT_EQ(mode_of(12), can::ControlMode::position);
 }
 
@@ -123,14 +130,17 @@ TEST(Boards, ModeSwitchResetsSetpointAndReferences) {
   Boards b;
   b.reset(plant, 0);
   std::vector<can::Frame> out;
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(1), can::ControlMode::velocity}), plant, 0, out));
-  ASSERT_TRUE(b.handle(can::encode(can::VelocityMove{axis_of(1), can::velocity_move_raw(10 * can::kTicksPerDegree),
-                                                     can::acceleration_move_raw(1000 * can::kTicksPerDegree)}),
-                       plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(1), can::ControlMode::velocity}), plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::VelocityMove{axis_of(1), can::velocity_move_raw(10 * can::kTicksPerDegree),
+                                             can::acceleration_move_raw(1000 * can::kTicksPerDegree)}),
+               plant, 0, out));
   for (int i = 0; i < 50; ++i) b.step(plant, i * 1e-3, 1e-3);
   EXPECT_GT(b.velocity_reference(1), 0.1);
   plant.q[1] = 0.5;  // the joint is somewhere else than the setpoint
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(1), can::ControlMode::position}), plant, 0.05, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(1), can::ControlMode::position}), plant, 0.05, out));
   EXPECT_DOUBLE_EQ(b.setpoint(1), 0.5);
   EXPECT_EQ(b.velocity_reference(1), 0.0);
 }
@@ -184,7 +194,8 @@ TEST_P(VelocityTracking, SpeedWithinFivePercentAfterRamp) {
   const double acc = 200;  // deg/s^2: ramp of 0.1 s at 20 deg/s
   const auto vm = can::VelocityMove{axis_of(joint), can::velocity_move_raw(deg_s * can::kTicksPerDegree),
                                     can::acceleration_move_raw(acc * can::kTicksPerDegree)};
-  const double commanded = can::velocity_move_from_raw(vm.velocity) / can::kTicksPerDegree;  // deg/s after rounding
+  const double commanded =
+      can::velocity_move_from_raw(vm.velocity) / can::kTicksPerDegree;  // deg/s after rounding
   const double ramp = std::abs(commanded) / acc;
   double worst = 0;
   for (int tick = 0; tick < 60; ++tick) {  // 0.6 s, a VELOCITY_MOVE every 10 ms
@@ -204,11 +215,11 @@ INSTANTIATE_TEST_SUITE_P(ArmJoints, VelocityTracking,
                                            VelCase{4, 20}, VelCase{5, -20}, VelCase{6, 20}, VelCase{0, 10},
                                            VelCase{3, -10}));
 
-// The motor's speed ceiling (PWM saturation against back-EMF): shoulder pitch asked for 300 deg/s while lifting
-// the arm against gravity tops out below the 210 deg/s no-load speed and lags the reference; the elbow at 150 deg/s,
-// below the line, still tracks within 5 %.
-// Drives one joint in velocity mode (acceleration 5000 deg/s^2) for `ticks` control ticks; returns the fastest
-// and the last measured speed (deg/s).
+// The motor's speed ceiling (PWM saturation against back-EMF): shoulder pitch asked for 300 deg/s while
+// lifting the arm against gravity tops out below the 210 deg/s no-load speed and lags the reference; the
+// elbow at 150 deg/s, below the line, still tracks within 5 %. Drives one joint in velocity mode
+// (acceleration 5000 deg/s^2) for `ticks` control ticks; returns the fastest and the last measured speed
+// (deg/s).
 std::pair<double, double> velocity_burst(Rig& r, int joint, double deg_s, int ticks) {
   EXPECT_TRUE(r.send(can::SetMaxVelocity{axis_of(joint), 400}));
   EXPECT_TRUE(r.send(can::SetControlMode{axis_of(joint), can::ControlMode::velocity}));
@@ -230,7 +241,8 @@ TEST(Boards, MotorSpeedCeilingUnderLoad) {
   const auto [top_pitch, last_pitch] = velocity_burst(pitch, 0, -300, 12);  // negative pitch lifts the arm
   EXPECT_GT(top_pitch, 150);
   EXPECT_LT(top_pitch, 210);
-  EXPECT_LT(pitch.boards.setpoint(0) - pitch.world.position(0), -5 * kDeg) << "the reference ran ahead: it lags";
+  EXPECT_LT(pitch.boards.setpoint(0) - pitch.world.position(0), -5 * kDeg)
+      << "the reference ran ahead: it lags";
   Rig elbow;
   elbow.settle();
   const auto [top_elbow, last_elbow] = velocity_burst(elbow, 3, 150, 12);
@@ -254,7 +266,7 @@ TEST(Boards, VelocityWatchdogStopsJoint) {
   // The last VELOCITY_MOVE came at ms 290; now is ms 300.
   r.step(39);  // ms 339: 49 ms without a command
   EXPECT_GT(r.boards.velocity_reference(j), 0);
-  r.step(1);   // ms 340: 50 ms, the watchdog fires
+  r.step(1);  // ms 340: 50 ms, the watchdog fires
   EXPECT_EQ(r.boards.velocity_reference(j), 0);
   r.step(10);  // one control tick later the joint has stopped (below 10 % of the commanded 20 deg/s)
   EXPECT_LT(std::abs(r.world.velocity(j)) / kDeg, 2.0);
@@ -269,10 +281,12 @@ TEST(Boards, VelocityWatchdogDefaultIs100ms) {
   Boards b;
   b.reset(plant, 0);
   std::vector<can::Frame> out;
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(13), can::ControlMode::velocity}), plant, 0, out));
-  ASSERT_TRUE(b.handle(can::encode(can::VelocityMove{axis_of(13), can::velocity_move_raw(20 * can::kTicksPerDegree),
-                                                     can::acceleration_move_raw(100000)}),
-                       plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(13), can::ControlMode::velocity}), plant, 0, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::VelocityMove{axis_of(13), can::velocity_move_raw(20 * can::kTicksPerDegree),
+                                             can::acceleration_move_raw(100000)}),
+               plant, 0, out));
   int stopped_at = -1;
   for (int i = 0; i < 200 && stopped_at < 0; ++i) {
     b.step(plant, i * 1e-3, 1e-3);
@@ -486,7 +500,8 @@ TEST(Boards, PeriodicFramesAndBroadcastPolicy) {
   out.clear();
   b.emit_periodic(plant, 0.02, out);
   EXPECT_EQ(out.size(), 24u);
-  ASSERT_TRUE(b.handle(can::encode(can::SetControlMode{axis_of(4), can::ControlMode::idle}), plant, 0.02, out));
+  ASSERT_TRUE(
+      b.handle(can::encode(can::SetControlMode{axis_of(4), can::ControlMode::idle}), plant, 0.02, out));
   out.clear();
   b.emit_periodic(plant, 0.03, out);
   EXPECT_EQ(out.size(), 25u);  // board 3's STATUS changed
@@ -494,14 +509,16 @@ TEST(Boards, PeriodicFramesAndBroadcastPolicy) {
   b.emit_periodic(plant, 0.11, out);
   EXPECT_EQ(out.size(), 31u);  // 100 ms since the first STATUS (board 3's came at 0.03)
   // Only POSITION on board 2.
-  ASSERT_TRUE(b.handle(can::encode(can::SetBcastPolicy{{2, 0}, can::bcast_bit(can::PeriodicType::position)}), plant, 0.11, out));
+  ASSERT_TRUE(b.handle(can::encode(can::SetBcastPolicy{{2, 0}, can::bcast_bit(can::PeriodicType::position)}),
+                       plant, 0.11, out));
   out.clear();
   b.emit_periodic(plant, 0.12, out);
   EXPECT_EQ(out.size(), 22u);  // board 2: POSITION only
   b.set_muted(5, true);
   out.clear();
   b.emit_periodic(plant, 0.13, out);
-  EXPECT_EQ(out.size(), 20u);  // board 5 muted: 6 x 3 + board 2's POSITION + board 3's STATUS (due 100 ms after 0.03)
+  EXPECT_EQ(out.size(),
+            20u);  // board 5 muted: 6 x 3 + board 2's POSITION + board 3's STATUS (due 100 ms after 0.03)
   ASSERT_FALSE(b.handle(can::encode(can::GetControlMode{{5, 0}}), plant, 0.13, out));
   EXPECT_EQ(b.ignored()[static_cast<int>(Ignore::muted)], 1u);
 }

@@ -46,7 +46,9 @@ class FakeBus : public can::Bus {
   void push(const can::Message& m) { rx.push_back(can::encode(m)); }
 };
 
-can::Axis axis_of(int joint) { return {can::board_of_joint(joint), can::axis_of_joint(joint)}; }
+can::Axis axis_of(int joint) {
+  return {can::board_of_joint(joint), can::axis_of_joint(joint)};
+}
 
 struct Harness {
   FakeBus bus;
@@ -97,7 +99,8 @@ TEST(SimCore, PollingAnsweredBeforeFirstTickAndWorldFrozen) {
   h.core.pump(0);
   ASSERT_EQ(h.bus.tx.size(), 4u);
   EXPECT_EQ(std::get<can::BoardInfoReply>(can::decode(h.bus.tx[0]).value()).type, can::BoardType::bll);
-  EXPECT_EQ(std::get<can::ControlModeReply>(can::decode(h.bus.tx[1]).value()).mode, can::ControlMode::position);
+  EXPECT_EQ(std::get<can::ControlModeReply>(can::decode(h.bus.tx[1]).value()).mode,
+            can::ControlMode::position);
   EXPECT_TRUE(std::holds_alternative<can::EncoderPositionReply>(can::decode(h.bus.tx[2]).value()));
   EXPECT_TRUE(std::holds_alternative<can::PingReply>(can::decode(h.bus.tx[3]).value()));
   EXPECT_EQ(h.core.time(), 0.0);
@@ -161,7 +164,7 @@ TEST(SimCore, WatchdogUsesSimulatedTime) {
                                can::acceleration_move_raw(10000 * can::kTicksPerDegree)});
   for (int t = 0; t < 9; ++t) h.run_tick();
   EXPECT_GT(h.core.boards().velocity_reference(1), 0);  // 90 ms
-  h.run_tick();                                          // 100 ms: default timeout
+  h.run_tick();                                         // 100 ms: default timeout
   EXPECT_EQ(h.core.boards().velocity_reference(1), 0);
 }
 
@@ -330,14 +333,15 @@ TEST(SimCore, RealtimeCatchUpSendsOneStateNotABurst) {
 TEST(SimCore, MalformedFramesCountedNeverCrash) {
   Harness h(config(sim::Profile::ideal, 1));
   h.bus.rx.push_back({can::kTickId, 3, {1, 2, 3}});  // short TICK
-  h.bus.rx.push_back({0x6F2, 4, {}});               // someone else's TICK_DONE
-  h.bus.rx.push_back({0x00C, 1, {7}});              // board 12
+  h.bus.rx.push_back({0x6F2, 4, {}});                // someone else's TICK_DONE
+  h.bus.rx.push_back({0x00C, 1, {7}});               // board 12
   h.core.pump(0);
   EXPECT_EQ(h.core.time_ms(), 0);
   EXPECT_EQ(h.core.stats().bad_ticks, 1u);
   EXPECT_EQ(h.core.ignored()[static_cast<int>(sim::Ignore::bad_address)], 1u);
   EXPECT_EQ(h.core.ignored()[static_cast<int>(sim::Ignore::not_for_boards)], 1u);
-  for (std::uint32_t id = 0; id < 0x800; id += 7) h.bus.rx.push_back({id, static_cast<std::uint8_t>(id % 9), {0xFF, 0x81}});
+  for (std::uint32_t id = 0; id < 0x800; id += 7)
+    h.bus.rx.push_back({id, static_cast<std::uint8_t>(id % 9), {0xFF, 0x81}});
   h.core.pump(0);
   h.run_tick();
   EXPECT_GT(h.core.boards().ignored_total(), 100u);
@@ -366,7 +370,8 @@ TEST(SimCore, HandOpenReleasesBallAfterDelayIdeal) {
   h.run_tick();
   bool landed = false;
   for (const auto& f : h.bus.tx)
-    if (f.id == can::kBallId) landed = std::get<can::BallFrame>(can::decode(f).value()).state == can::BallState::landed;
+    if (f.id == can::kBallId)
+      landed = std::get<can::BallFrame>(can::decode(f).value()).state == can::BallState::landed;
   EXPECT_TRUE(landed);
   EXPECT_NE(h.core.summary().find("ball=landed"), std::string::npos);
 }
@@ -391,8 +396,8 @@ TEST(SimCore, HandOpenReleaseDelayStatisticsIcub) {
   EXPECT_LE(mx, 0.425 + 1e-9);
 }
 
-// The operator hands the ball back: after a landing, closing the hand holds a new ball, and the next open throws
-// it; with reload_ball off the hand closes on nothing.
+// The operator hands the ball back: after a landing, closing the hand holds a new ball, and the next open
+// throws it; with reload_ball off the hand closes on nothing.
 TEST(SimCore, ClosingTheHandAfterALandingReloadsTheBall) {
   for (const bool reload : {true, false}) {
     sim::SimConfig c = config(sim::Profile::ideal, 1);
@@ -403,7 +408,8 @@ TEST(SimCore, ClosingTheHandAfterALandingReloadsTheBall) {
     while (!h.core.landing_point() && h.core.time() < 3) h.run_tick();
     ASSERT_TRUE(h.core.landing_point());
     static constexpr double kClosed[9] = {0, 90, 50, 50, 50, 60, 50, 70, 150};
-    for (int j = 7; j <= 15; ++j) h.bus.push(can::PositionMove{axis_of(j), can::degrees_to_ticks(kClosed[j - 7]), 1000});
+    for (int j = 7; j <= 15; ++j)
+      h.bus.push(can::PositionMove{axis_of(j), can::degrees_to_ticks(kClosed[j - 7]), 1000});
     for (int t = 0; t < 200; ++t) h.run_tick();
     EXPECT_EQ(h.core.world().ball_state() == sim::BallState::held, reload);
     EXPECT_EQ(h.core.stats().reloads, reload ? 1u : 0u);
@@ -425,9 +431,9 @@ TEST(SimCore, PartialHandOpenDoesNotRelease) {
   EXPECT_EQ(h.core.world().ball_state(), sim::BallState::held);
 }
 
-// The icub profile's calibration (hil/sim/README.md): one 1 s command sequence repeated from the setup posture in
-// 20 runs (seeds 1..20) gives final palm positions whose distances to their mean have mean 6.4 +- 1.0 mm and
-// sd 2.4 +- 1.0 mm (the thesis's repeatability).
+// The icub profile's calibration (hil/sim/README.md): one 1 s command sequence repeated from the setup
+// posture in 20 runs (seeds 1..20) gives final palm positions whose distances to their mean have mean 6.4
+// +- 1.0 mm and sd 2.4 +- 1.0 mm (the thesis's repeatability).
 TEST(SimCore, IcubRepeatabilityCalibration) {
   std::vector<Eigen::Vector3d> finals;
   for (std::uint64_t seed = 1; seed <= 20; ++seed) {
@@ -452,8 +458,10 @@ TEST(SimCore, IcubRepeatabilityCalibration) {
   for (const auto& p : finals) cov += (p - mean) * (p - mean).transpose() * 1e6;
   cov /= static_cast<double>(finals.size() - 1);
   const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvalues().cwiseSqrt();
-  std::printf("icub repeatability over 20 seeds: mean %.2f mm, sd %.2f mm (thesis: 6.4, 2.4); principal sd %.2f %.2f %.2f mm\n",
-              m, sd, ev[0], ev[1], ev[2]);
+  std::printf(
+      "icub repeatability over 20 seeds: mean %.2f mm, sd %.2f mm (thesis: 6.4, 2.4); principal sd %.2f %.2f "
+      "%.2f mm\n",
+      m, sd, ev[0], ev[1], ev[2]);
   EXPECT_NEAR(m, 6.4, 1.0);
   EXPECT_NEAR(sd, 2.4, 1.0);
 }

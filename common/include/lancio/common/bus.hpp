@@ -17,7 +17,8 @@ class Bus {
   // Real-time safe. Receives up to out.size() frames without blocking (0 when none are waiting).
   // meta may be empty or at least out.size() long.
   virtual Result<std::size_t> receive(std::span<Frame> out, std::span<RxMeta> meta) = 0;
-  // Real-time safe. Waits up to timeout_ns for a frame to be readable (the only blocking call besides the clock).
+  // Real-time safe. Waits up to timeout_ns for a frame to be readable (the only blocking call besides the
+  // clock).
   virtual Result<bool> wait_readable(std::int64_t timeout_ns) = 0;
 };
 

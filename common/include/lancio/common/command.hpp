@@ -46,8 +46,8 @@ namespace lancio::command {
 inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'C'};
 inline constexpr std::uint16_t kVersion = 1;
 inline constexpr std::size_t kHeaderBytes = 24;
-inline constexpr std::size_t kTagBytes = 32;  // HMAC-SHA256
-inline constexpr std::size_t kKeyBytes = 32;  // crypto_auth_hmacsha256_KEYBYTES
+inline constexpr std::size_t kTagBytes = 32;            // HMAC-SHA256
+inline constexpr std::size_t kKeyBytes = 32;            // crypto_auth_hmacsha256_KEYBYTES
 inline constexpr std::uint32_t kMaxPayload = 1u << 20;  // 1 MiB: a 1000-step plan plus an LSTM-128 model fit
 inline constexpr std::size_t kMaxMessageBytes = kHeaderBytes + kMaxPayload + kTagBytes;
 inline constexpr std::size_t kMaxReasonBytes = 256;
@@ -68,7 +68,9 @@ enum class Type : std::uint8_t {
   telemetry = 0x83,
   counters_report = 0x84,
 };
-constexpr bool is_request(Type t) { return (static_cast<std::uint8_t>(t) & 0x80) == 0; }
+constexpr bool is_request(Type t) {
+  return (static_cast<std::uint8_t>(t) & 0x80) == 0;
+}
 std::string_view to_string(Type t);
 
 enum class ModelSource : std::uint8_t { none = 0, inline_bytes = 1, reference = 2 };
@@ -127,17 +129,18 @@ struct MessageView {
 // plan and model bytes are plan::parse / model::parse. Does not check the tag. Real-time safe.
 bool parse_message(std::span<const std::uint8_t> bytes, MessageView& out, CommandError& error);
 
-// Writes header + payload into out (which needs message_size bytes) and zeroes the tag room if signed; returns
-// the bytes written (0 if out is too small or the payload is too long). Fill the tag afterwards with
+// Writes header + payload into out (which needs message_size bytes) and zeroes the tag room if signed;
+// returns the bytes written (0 if out is too small or the payload is too long). Fill the tag afterwards with
 // HMAC-SHA256(key, signing_input(out.first(size))). Real-time safe.
-std::size_t write_message(const Header& header, std::span<const std::uint8_t> payload, std::span<std::uint8_t> out);
+std::size_t write_message(const Header& header, std::span<const std::uint8_t> payload,
+                          std::span<std::uint8_t> out);
 // The signed part (header + payload) and the tag room of a whole signed message written by write_message.
 std::span<const std::uint8_t> signing_input(std::span<const std::uint8_t> message);
 std::span<std::uint8_t> tag_of(std::span<std::uint8_t> message);
 
 // ---- upload ----
 struct UploadView {
-  std::span<const std::uint8_t> plan;   // common/plan bytes
+  std::span<const std::uint8_t> plan;  // common/plan bytes
   ModelSource model_source = ModelSource::none;
   std::span<const std::uint8_t> model;  // common/model bytes when inline
   std::uint64_t model_reference = 0;    // model::fingerprint when reference
@@ -160,12 +163,12 @@ bool parse_result(std::span<const std::uint8_t> payload, ResultView& out, Comman
 
 // ---- status_report ----
 // Byte layout (kStatusBytes = 288):
-//   0 state u8, 1 phase u8, 2 flags u8 (bit0 has_plan, bit1 palm_valid, bit2 predicted_valid, bit3 ball_known),
-//   3 ball_state u8, 4 fault u16, 6 reserved u16 (0), 8 tick u64, 16 plan_step i32, 20 plan_steps i32,
-//   24 plan_fingerprint u64, 32 model_fingerprint u64, 40 overruns u64, 48 telemetry_drops u64,
-//   56 can_log_drops u64, 64 measured_palm f64[3], 88 predicted_palm f64[3], 112 ball f64[3],
-//   136 state_name char[16], 152 phase_name char[16], 168 fault_name char[24], 192 fault_reason char[96]
-//   (names NUL-terminated and NUL-padded, printable ASCII, so a host needs no table of the controller's enums).
+//   0 state u8, 1 phase u8, 2 flags u8 (bit0 has_plan, bit1 palm_valid, bit2 predicted_valid, bit3
+//   ball_known), 3 ball_state u8, 4 fault u16, 6 reserved u16 (0), 8 tick u64, 16 plan_step i32, 20
+//   plan_steps i32, 24 plan_fingerprint u64, 32 model_fingerprint u64, 40 overruns u64, 48 telemetry_drops
+//   u64, 56 can_log_drops u64, 64 measured_palm f64[3], 88 predicted_palm f64[3], 112 ball f64[3], 136
+//   state_name char[16], 152 phase_name char[16], 168 fault_name char[24], 192 fault_reason char[96] (names
+//   NUL-terminated and NUL-padded, printable ASCII, so a host needs no table of the controller's enums).
 // The numbers are lancio::rt::State / Phase / FaultCode (firmware/core mailbox.hpp).
 inline constexpr std::size_t kStatusBytes = 288;
 struct StatusInfo {

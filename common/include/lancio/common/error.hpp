@@ -25,19 +25,32 @@ enum class Errc : std::uint8_t {
 // A short, stable, human-readable name for an error code (for logs and messages).
 constexpr std::string_view to_string(Errc e) {
   switch (e) {
-    case Errc::ok: return "ok";
-    case Errc::would_block: return "would block";
-    case Errc::interface_missing: return "CAN interface does not exist";
-    case Errc::interface_down: return "CAN interface is down";
-    case Errc::bus_error: return "CAN bus error";
-    case Errc::bus_off: return "CAN bus-off";
-    case Errc::bad_length: return "frame length does not match the message";
-    case Errc::bad_address: return "no such board or axis";
-    case Errc::unknown_command: return "unknown polling command";
-    case Errc::unknown_message: return "unknown message id";
-    case Errc::out_of_range: return "value out of range";
-    case Errc::timeout: return "timed out";
-    case Errc::invalid_argument: return "invalid argument";
+    case Errc::ok:
+      return "ok";
+    case Errc::would_block:
+      return "would block";
+    case Errc::interface_missing:
+      return "CAN interface does not exist";
+    case Errc::interface_down:
+      return "CAN interface is down";
+    case Errc::bus_error:
+      return "CAN bus error";
+    case Errc::bus_off:
+      return "CAN bus-off";
+    case Errc::bad_length:
+      return "frame length does not match the message";
+    case Errc::bad_address:
+      return "no such board or axis";
+    case Errc::unknown_command:
+      return "unknown polling command";
+    case Errc::unknown_message:
+      return "unknown message id";
+    case Errc::out_of_range:
+      return "value out of range";
+    case Errc::timeout:
+      return "timed out";
+    case Errc::invalid_argument:
+      return "invalid argument";
   }
   return "unknown error";
 }
@@ -47,7 +60,7 @@ template <typename T>
 class [[nodiscard]] Result {
  public:
   Result(T value) : value_(std::move(value)), error_(Errc::ok) {}  // NOLINT: implicit by design
-  Result(Errc error) : value_{}, error_(error) {}                   // NOLINT: implicit by design
+  Result(Errc error) : value_{}, error_(error) {}                  // NOLINT: implicit by design
   bool ok() const { return error_ == Errc::ok; }
   explicit operator bool() const { return ok(); }
   Errc error() const { return error_; }

@@ -9,9 +9,9 @@ namespace lancio::can {
 inline constexpr std::uint32_t kErrorFrameFlag = 0x20000000u;
 
 struct Frame {
-  std::uint32_t id = 0;       // 11-bit standard id; on send only, kErrorFrameFlag | CAN_ERR_* bits = error frame
+  std::uint32_t id = 0;  // 11-bit standard id; on send only, kErrorFrameFlag | CAN_ERR_* bits = error frame
 
-  std::uint8_t len = 0;       // data length code, 0..8
+  std::uint8_t len = 0;  // data length code, 0..8
   std::array<std::uint8_t, 8> data{};
   bool operator==(const Frame&) const = default;
 };

@@ -48,7 +48,8 @@ inline Status check_for_kernel(const Model& model, Kind kind, ModelError* why) {
 }  // namespace detail
 
 // NARX: y(t+1) = W2 tanh(W1 r(t) + b1) + b2, r(t) = [y(t), ..., y(t-ny+1), u(t), ..., u(t-nu+1)] and, with
-// the command integral, s(t) = sum_{i<=t} u(i) dt (normalised), with tapped delay lines as fixed ring buffers.
+// the command integral, s(t) = sum_{i<=t} u(i) dt (normalised), with tapped delay lines as fixed ring
+// buffers.
 template <int MaxHidden = kMaxNarxHidden, int MaxOutputDelays = kMaxDelays, int MaxInputDelays = kMaxDelays>
 class NarxKernel {
  public:
@@ -138,7 +139,8 @@ class NarxKernel {
     if (integral_) {
       for (int j = 0; j < kInputs; ++j) {
         command_sum_[j] += u[j] * dt_s_;
-        regressor_[r++] = (command_sum_[j] - model_->integral_norm.offset[j]) / model_->integral_norm.scale[j];
+        regressor_[r++] =
+            (command_sum_[j] - model_->integral_norm.offset[j]) / model_->integral_norm.scale[j];
       }
     }
 
@@ -153,7 +155,8 @@ class NarxKernel {
       y_head_ = y_head_ + 1 == ny_ ? 0 : y_head_ + 1;
       for (int a = 0; a < kOutputs; ++a) y_line_[y_head_][a] = yn[a];
     }
-    for (int a = 0; a < kOutputs; ++a) y[a] = yn[a] * model_->output_norm.scale[a] + model_->output_norm.offset[a];
+    for (int a = 0; a < kOutputs; ++a)
+      y[a] = yn[a] * model_->output_norm.scale[a] + model_->output_norm.offset[a];
     return y;
   }
 
@@ -161,7 +164,7 @@ class NarxKernel {
   int hidden_ = 0, ny_ = 0, nu_ = 0;
   bool integral_ = false;
   double dt_s_ = 0.01;
-  Command command_sum_{};  // s(t), physical units (deg for velocity joints)
+  Command command_sum_{};                         // s(t), physical units (deg for velocity joints)
   std::array<Palm, MaxOutputDelays> y_line_{};    // normalised outputs; y_line_[y_head_] = y(t)
   std::array<Command, MaxInputDelays> u_line_{};  // normalised inputs; u_line_[u_head_] = u(t) after a step
   int y_head_ = 0, u_head_ = 0;

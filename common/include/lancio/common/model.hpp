@@ -14,9 +14,9 @@
 //   (flags & kFlagCommandIntegral) integral_offset[7], integral_scale[7]
 //   then the weights f64 [weight_count] in the layout below, then the CRC-32 (u32) of every byte before it.
 //   Version 2 only, optional: an attachment after that CRC: magic "LNCX" | length u32 | bytes | CRC-32 u32 of
-//   (length, bytes). The attachment is host metadata (UTF-8 JSON by convention: e.g. a throw calibration learned
-//   for this model); lancio-rt checks and skips it, and it is not part of the fingerprint, so calibrating a model
-//   keeps its identity.
+//   (length, bytes). The attachment is host metadata (UTF-8 JSON by convention: e.g. a throw calibration
+//   learned for this model); lancio-rt checks and skips it, and it is not part of the fingerprint, so
+//   calibrating a model keeps its identity.
 // A model is written as version 1 when it uses no version-2 feature (no flag, no attachment), so controllers
 // that only read version 1 keep reading it, and its fingerprint is unchanged.
 //
@@ -24,18 +24,18 @@
 // palm on the way out (y = y_n * scale + offset) and on the way back in (NARX feedback).
 //
 // Command integral (NARX, flag kFlagCommandIntegral): seven more regressors s(t) = sum_{i=0..t} u(i) * dt,
-// the commands integrated since the plan start (deg for velocity joints: the commanded joint displacement from
-// the setup posture). With them the network knows where the arm is, not only where the palm is: the palm alone
-// (3 values) does not tell the 7-joint posture, and so not how a command will move the palm once the arm has
-// left the neighbourhood of the setup posture (throws do). With it a NARX may have no output delay at all
-// (ny = 0): the palm is then a function of where the commands put the arm and of their recent history only, and
-// no prediction error is fed back and accumulated over a long plan.
+// the commands integrated since the plan start (deg for velocity joints: the commanded joint displacement
+// from the setup posture). With them the network knows where the arm is, not only where the palm is: the palm
+// alone (3 values) does not tell the 7-joint posture, and so not how a command will move the palm once the
+// arm has left the neighbourhood of the setup posture (throws do). With it a NARX may have no output delay at
+// all (ny = 0): the palm is then a function of where the commands put the arm and of their recent history
+// only, and no prediction error is fed back and accumulated over a long plan.
 //
 // Weight layout (f64, matrices row-major, i.e. PyTorch's tensor memory order):
 //   NARX: W1 (hidden x R), b1 (hidden), W2 (3 x hidden), b2 (3), with R = 3*ny + 7*nu (+ 7 with the command
 //         integral) regressors in the order
-//         [y(t) xyz, y(t-1) xyz, ..., y(t-ny+1) xyz, u(t) 7, u(t-1) 7, ..., u(t-nu+1) 7, s(t) 7] (normalised);
-//         y(t+1) = W2 tanh(W1 r + b1) + b2.
+//         [y(t) xyz, y(t-1) xyz, ..., y(t-ny+1) xyz, u(t) 7, u(t-1) 7, ..., u(t-nu+1) 7, s(t) 7]
+//         (normalised); y(t+1) = W2 tanh(W1 r + b1) + b2.
 //   LSTM: W_ih (4*hidden x 7), W_hh (4*hidden x hidden), b (4*hidden), W_out (3 x hidden), b_out (3).
 //         Gate blocks in PyTorch (and Keras) order: input i, forget f, cell candidate g, output o.
 //         From PyTorch nn.LSTM: W_ih = weight_ih_l0, W_hh = weight_hh_l0, b = bias_ih_l0 + bias_hh_l0;
@@ -52,12 +52,12 @@
 namespace lancio::model {
 
 inline constexpr int kInputs = robot::kArmJoints;  // commands: the 7 arm joints (deg/s or Nm)
-inline constexpr int kOutputs = 3;  // palm position xyz (m, world frame)
+inline constexpr int kOutputs = 3;                 // palm position xyz (m, world frame)
 inline constexpr int kMaxNarxHidden = 64;
 inline constexpr int kMaxLstmHidden = 128;
 inline constexpr int kMaxDelays = 8;  // NARX output and input delays
 inline constexpr int kMaxNarxRegressors = kOutputs * kMaxDelays + kInputs * kMaxDelays;
-inline constexpr std::uint16_t kVersion = 2;        // the newest version this code reads and writes
+inline constexpr std::uint16_t kVersion = 2;                // the newest version this code reads and writes
 inline constexpr std::uint8_t kFlagCommandIntegral = 0x01;  // NARX: the command-integral regressors
 inline constexpr std::size_t kMaxAttachmentBytes = 64 * 1024;
 inline constexpr std::array<char, 4> kAttachmentMagic = {'L', 'N', 'C', 'X'};
@@ -73,7 +73,8 @@ struct NarxLayout {
   int hidden = 0, regressors = 0;
   std::size_t w1 = 0, b1 = 0, w2 = 0, b2 = 0, count = 0;
 };
-constexpr NarxLayout narx_layout(int hidden, int output_delays, int input_delays, bool command_integral = false) {
+constexpr NarxLayout narx_layout(int hidden, int output_delays, int input_delays,
+                                 bool command_integral = false) {
   NarxLayout l;
   l.hidden = hidden;
   l.regressors = kOutputs * output_delays + kInputs * input_delays + (command_integral ? kInputs : 0);
@@ -104,12 +105,13 @@ constexpr LstmLayout lstm_layout(int hidden) {
   return l;
 }
 
-inline constexpr std::size_t kMaxWeights = lstm_layout(kMaxLstmHidden).count >
-                                                   narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count
-                                               ? lstm_layout(kMaxLstmHidden).count
-                                               : narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count;
+inline constexpr std::size_t kMaxWeights =
+    lstm_layout(kMaxLstmHidden).count > narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count
+        ? lstm_layout(kMaxLstmHidden).count
+        : narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count;
 // The largest network part, and the largest file (with the largest attachment).
-inline constexpr std::size_t kMaxNetworkBytes = kHeaderBytes + kNormBytes + kIntegralNormBytes + kMaxWeights * 8 + 4;
+inline constexpr std::size_t kMaxNetworkBytes =
+    kHeaderBytes + kNormBytes + kIntegralNormBytes + kMaxWeights * 8 + 4;
 inline constexpr std::size_t kMaxBytes = kMaxNetworkBytes + 12 + kMaxAttachmentBytes;
 
 // Per-channel affine normalisation: x_n = (x - offset) / scale.
@@ -131,7 +133,7 @@ struct Model {
   std::uint32_t dt_us = 10000;      // the step the model was trained at
   Normalisation<kInputs> input_norm;
   Normalisation<kOutputs> output_norm;
-  Normalisation<kInputs> integral_norm;  // with command_integral
+  Normalisation<kInputs> integral_norm;       // with command_integral
   std::array<double, kMaxWeights> weights{};  // the first weight_count() are used, layout above
 
   // Weights the dimensions call for (0 if the kind is unknown). Real-time safe: no allocation.
@@ -158,16 +160,17 @@ bool check(const Model& model, ModelError& error);
 std::size_t serialized_size(const Model& model, std::span<const std::uint8_t> attachment = {});
 
 // Writes the model (and the attachment, if not empty) into out (at least serialized_size bytes) with its
-// CRCs; returns the bytes written, or 0 if the model does not pass check(), the attachment is too large or out
-// is too small. Version 1 when neither the command integral nor an attachment is used, else version 2.
+// CRCs; returns the bytes written, or 0 if the model does not pass check(), the attachment is too large or
+// out is too small. Version 1 when neither the command integral nor an attachment is used, else version 2.
 // Real-time safe: no allocation.
-std::size_t serialize(const Model& model, std::span<std::uint8_t> out, std::span<const std::uint8_t> attachment = {});
+std::size_t serialize(const Model& model, std::span<std::uint8_t> out,
+                      std::span<const std::uint8_t> attachment = {});
 
 // Parses and checks the format (size, magic, version, kind, flags, dimensions, weight count, CRC, dt, finite
-// normalisation with positive scales, finite weights, the attachment's frame and CRC). On success writes `out`
-// (and, if `attachment` is not null, points it at the attachment's bytes inside `bytes`, empty if none); on
-// failure fills `error` and leaves `out` untouched. Real-time safe: a first pass checks every field in the
-// bytes, a second decodes.
+// normalisation with positive scales, finite weights, the attachment's frame and CRC). On success writes
+// `out` (and, if `attachment` is not null, points it at the attachment's bytes inside `bytes`, empty if
+// none); on failure fills `error` and leaves `out` untouched. Real-time safe: a first pass checks every field
+// in the bytes, a second decodes.
 bool parse(std::span<const std::uint8_t> bytes, Model& out, ModelError& error,
            std::span<const std::uint8_t>* attachment = nullptr);
 

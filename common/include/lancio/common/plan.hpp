@@ -100,8 +100,8 @@ struct PlanLimits {
   robot::PerArmJoint<double> max_velocity_deg_s{};  // |command| bound of velocity joints
   robot::PerArmJoint<double> max_torque_nm{};       // |command| bound of torque joints
   double safety_y_min = robot::kZone.y_min,
-         safety_y_max = robot::kZone.y_max;           // m: the Cartesian safety zone
-  std::uint32_t dt_us = 10000;                        // the controller's tick
+         safety_y_max = robot::kZone.y_max;  // m: the Cartesian safety zone
+  std::uint32_t dt_us = 10000;               // the controller's tick
 };
 
 // Checks a parsed plan against the controller's limits: dt, command bounds, and the predicted trajectory

@@ -103,8 +103,8 @@ inline constexpr double kHandOpenSpeedDegS = 100;
 // ---- the hand's release delay (the thesis, measured on the iCub) ------------------------------------------
 // From the hand-open command to the ball leaving the palm: 0.37 s mean, spread +-0.05 s, at most 0.425 s.
 // lancio-rt therefore sends the hand-open command 0.46 s before a plan's release step. As a distribution (the
-// throw planner weighs its landing over it): a normal of sd 0.025 s (the +-0.05 s as two sd; lancio-sim's icub
-// hand is calibrated on it) cut to [0.32, 0.425] s.
+// throw planner weighs its landing over it): a normal of sd 0.025 s (the +-0.05 s as two sd; lancio-sim's
+// icub hand is calibrated on it) cut to [0.32, 0.425] s.
 inline constexpr double kReleaseDelayMeanS = 0.37;
 inline constexpr double kReleaseDelaySpreadS = 0.05;
 inline constexpr double kReleaseDelaySdS = 0.025;

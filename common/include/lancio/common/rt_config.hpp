@@ -1,7 +1,7 @@
 #pragma once
-// lancio-rt's configuration: the controller's part of its TOML file, which common/config loads and validates for
-// lancio-rt and for the host (tests build it directly). Plain values, set once at configure time, never changed by
-// the loop. Defaults: the arm's description (lancio/common/robot.hpp).
+// lancio-rt's configuration: the controller's part of its TOML file, which common/config loads and validates
+// for lancio-rt and for the host (tests build it directly). Plain values, set once at configure time, never
+// changed by the loop. Defaults: the arm's description (lancio/common/robot.hpp).
 #include <array>
 #include <cstdint>
 
@@ -68,9 +68,11 @@ struct RtConfig {
   robot::PerArmJoint<double> max_velocity_deg_s = robot::kMaxVelocityDegS;
   robot::PerArmJoint<double> max_torque_nm = robot::kTorqueMaxNm;
   double acceleration_deg_s2 = robot::kAccelerationDegS2;  // VELOCITY_MOVE acceleration field
-  std::int16_t velocity_timeout_ms = robot::kVelocityTimeoutMs;  // SET_VEL_TIMEOUT: the boards' own second line
-  std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
-                             can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
+  std::int16_t velocity_timeout_ms =
+      robot::kVelocityTimeoutMs;  // SET_VEL_TIMEOUT: the boards' own second line
+  std::uint32_t bcast_mask =
+      can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
+      can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
 
   // Cartesian safety zone (m, world frame, Y up): by default Y in [0.47, 0.80], X and Z unbounded.
   double zone_y_min = robot::kZone.y_min, zone_y_max = robot::kZone.y_max;
@@ -78,12 +80,13 @@ struct RtConfig {
   double zone_z_min = robot::kZone.z_min, zone_z_max = robot::kZone.z_max;
 
   // Supervision.
-  int silence_ticks = 3;              // no POSITION frame from a board for this many ticks: board_silent
-  double model_deviation_m = 0.05;    // |measured - predicted palm| beyond this: model_deviation (<= 0: off)
-  bool require_tracker = true;        // a plan needs PALM frames: tracker_silent after tracker_silence_ticks
+  int silence_ticks = 3;            // no POSITION frame from a board for this many ticks: board_silent
+  double model_deviation_m = 0.05;  // |measured - predicted palm| beyond this: model_deviation (<= 0: off)
+  bool require_tracker = true;      // a plan needs PALM frames: tracker_silent after tracker_silence_ticks
   int tracker_silence_ticks = 10;
-  bool fault_on_error_warning = false;  // CAN error-warning state counts as a fault (error-passive always does)
-  int tx_fail_ticks = 3;              // consecutive ticks whose frames could not all be queued: can_error
+  bool fault_on_error_warning =
+      false;              // CAN error-warning state counts as a fault (error-passive always does)
+  int tx_fail_ticks = 3;  // consecutive ticks whose frames could not all be queued: can_error
   // Plausibility of readings (a bit flip must not read as a joint at 92190 deg). An arm joint reading is
   // implausible when it lies further from the joint's last plausible reading than reading_speed_factor x its
   // max_velocity_deg_s x the time between them, plus reading_slack_deg; a PALM reading likewise with
@@ -104,7 +107,7 @@ struct RtConfig {
   double configure_timeout_s = 1.0;   // every board streaming POSITION and STATUS in position mode by then
   int discovery_timeout_ms = 200;     // per board-info request
   int discovery_tries = 3;
-  bool check_board_types = true;      // boards 1-2 BLL, 3-8 4DC
+  bool check_board_types = true;  // boards 1-2 BLL, 3-8 4DC
   // Before discovery, listen this long for frames of another bus master (host commands, TICKs, board-info
   // requests): if any, lancio-rt refuses to start (0: do not listen).
   int foreign_master_listen_ms = 200;

@@ -30,11 +30,11 @@ namespace lancio::rt {
 
 // What the compensator did in one tick.
 struct CorrectionStep {
-  bool active = false;                       // the plan is being corrected (this tick was considered)
-  bool applied = false;                      // a correction went out (v was not zero and the Jacobian usable)
-  bool limited = false;  // max_correction_deg_s, a command limit or joint_margin_deg cut it
-  std::array<double, 3> reference{};         // the palm steered to (m), when active
-  std::array<double, 3> error_m{};           // reference - measured palm (m), when active
+  bool active = false;                // the plan is being corrected (this tick was considered)
+  bool applied = false;               // a correction went out (v was not zero and the Jacobian usable)
+  bool limited = false;               // max_correction_deg_s, a command limit or joint_margin_deg cut it
+  std::array<double, 3> reference{};  // the palm steered to (m), when active
+  std::array<double, 3> error_m{};    // reference - measured palm (m), when active
   robot::PerArmJoint<double> delta_deg_s{};  // added to the plan's commands (0 for torque joints)
 };
 

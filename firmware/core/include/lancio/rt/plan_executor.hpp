@@ -1,8 +1,9 @@
 #pragma once
 // PlanExecutor: the move to the setup posture (POSITION_MOVE, then wait until settled), the plan's per-step
-// commands (VELOCITY_MOVE for velocity joints, SET_DESIRED_TORQUE for torque joints), the hand-open POSITION_MOVE
-// at step release_step - round(lead / dt), the hold at the end, and the fault reaction. It only encodes frames into
-// a TxBuffer; the controller checks and sends them. Every per-tick function is real-time safe.
+// commands (VELOCITY_MOVE for velocity joints, SET_DESIRED_TORQUE for torque joints), the hand-open
+// POSITION_MOVE at step release_step - round(lead / dt), the hold at the end, and the fault reaction. It only
+// encodes frames into a TxBuffer; the controller checks and sends them. Every per-tick function is real-time
+// safe.
 #include <array>
 #include <cstdint>
 
@@ -16,14 +17,14 @@
 namespace lancio::rt {
 
 struct ExecStep {
-  Phase phase = Phase::none;   // the phase this tick ran in
-  int step = -1;               // the plan step whose commands go out this tick (execute), else -1
+  Phase phase = Phase::none;  // the phase this tick ran in
+  int step = -1;              // the plan step whose commands go out this tick (execute), else -1
   robot::PerArmJoint<double> commands{};
-  bool first = false;          // the first execute tick (control modes switch)
-  bool hand_open = false;      // the hand-open command goes out this tick
-  bool settled = false;        // the setup move settled this tick
-  bool done = false;           // the plan's last step went out last tick: hold now
-  bool timed_out = false;      // the setup move did not settle in config.setup_timeout_s
+  bool first = false;      // the first execute tick (control modes switch)
+  bool hand_open = false;  // the hand-open command goes out this tick
+  bool settled = false;    // the setup move settled this tick
+  bool done = false;       // the plan's last step went out last tick: hold now
+  bool timed_out = false;  // the setup move did not settle in config.setup_timeout_s
 };
 
 class PlanExecutor {
@@ -39,10 +40,12 @@ class PlanExecutor {
   void start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
   // Real-time safe. Advances the active motion by one tick and says what this tick is (no frames).
   ExecStep advance(const BoardManager& boards, std::uint64_t tick);
-  // Real-time safe. Encodes an execute step's frames: control modes on the first step, the commands, the hand-open.
+  // Real-time safe. Encodes an execute step's frames: control modes on the first step, the commands, the
+  // hand-open.
   void emit(const ExecStep& step, TxBuffer& tx);
-  // Real-time safe. Holds every arm joint where it is: zero velocity to velocity-mode joints, then position mode
-  // and POSITION_MOVE to the measured position. Ends any motion (phase final_hold when a plan was running).
+  // Real-time safe. Holds every arm joint where it is: zero velocity to velocity-mode joints, then position
+  // mode and POSITION_MOVE to the measured position. Ends any motion (phase final_hold when a plan was
+  // running).
   void hold(const BoardManager& boards, TxBuffer& tx);
   // Real-time safe. The fault reaction: zero velocity to velocity-mode joints (every tick it is called),
   // position mode + POSITION_MOVE to the measured position for torque-mode joints (once). Ends any motion. A
@@ -86,7 +89,7 @@ class PlanExecutor {
   bool hand_open_sent_ = false;  // a hand-open went out since the last close
   bool closing_hand_ = false;    // this setup move closes the hand
   std::int16_t acc_raw_ = 1;
-  robot::PerArmJoint<can::ControlMode> modes_{};  // what we last commanded per arm joint
+  robot::PerArmJoint<can::ControlMode> modes_{};   // what we last commanded per arm joint
   robot::PerArmJoint<std::uint64_t> mode_tick_{};  // when
   std::uint64_t tick_ = 0;                         // the tick of the last advance / start_setup
   // The setup move, for resending a POSITION_MOVE a board missed.

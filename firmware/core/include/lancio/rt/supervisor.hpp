@@ -1,9 +1,9 @@
 #pragma once
-// Supervisor (docs/design.md "Safety"): joint soft limits, command limits, the Cartesian safety zone (measured
-// and predicted), board silence, CAN error frames / bus-off / interface down, another bus master, board faults,
-// tracker silence, implausible readings that persist, model deviation. The first fault latches with a reason
-// code and text; the controller reacts in the same tick (zero velocity to velocity-mode joints, hold
-// position) and refuses plans until reset(). Every check is real-time safe.
+// Supervisor (docs/design.md "Safety"): joint soft limits, command limits, the Cartesian safety zone
+// (measured and predicted), board silence, CAN error frames / bus-off / interface down, another bus master,
+// board faults, tracker silence, implausible readings that persist, model deviation. The first fault latches
+// with a reason code and text; the controller reacts in the same tick (zero velocity to velocity-mode joints,
+// hold position) and refuses plans until reset(). Every check is real-time safe.
 #include <array>
 #include <cstdint>
 
@@ -33,7 +33,9 @@ class Supervisor {
 
   bool faulted() const { return fault_.code != FaultCode::none; }
   const Fault& fault() const { return fault_; }
-  std::uint64_t later_faults() const { return later_faults_; }  // violations seen after the first, while latched
+  std::uint64_t later_faults() const {
+    return later_faults_;
+  }  // violations seen after the first, while latched
 
   // Real-time safe. Latches `code` with a printf-style reason; the first fault wins (later ones are counted).
   // Returns true if this call latched.
@@ -52,9 +54,10 @@ class Supervisor {
 
   // The checks: each returns true when everything is fine, else latches and returns false. Real-time safe.
 
-  // Joint soft limits of the arm (measured), board STATUS faults (hwFault or fault bits, board-reported bus-off),
-  // and board silence (no POSITION frame for config.silence_ticks ticks). While `executing` (a plan's steps),
-  // the soft limits exactly; otherwise a joint being recovered (begin_recovery) is held to its bound.
+  // Joint soft limits of the arm (measured), board STATUS faults (hwFault or fault bits, board-reported
+  // bus-off), and board silence (no POSITION frame for config.silence_ticks ticks). While `executing` (a
+  // plan's steps), the soft limits exactly; otherwise a joint being recovered (begin_recovery) is held to its
+  // bound.
   bool check_boards(const BoardManager& boards, std::uint64_t tick, bool executing = true);
   // CAN error frames, receive errors (interface down / missing, bus-off), frames of another bus master
   // (foreign_master), and tx_failures consecutive ticks of frames the bus would not queue (tx_error: the last
@@ -63,8 +66,8 @@ class Supervisor {
   // Implausible readings that persist: config.implausible_readings in a row of one arm joint's position, of
   // the palm, or of a board's STATUS frames (BoardManager drops the single ones).
   bool check_readings(const BoardManager& boards, std::uint64_t tick);
-  // The measured palm inside the safety zone (when the tracker has reported); with `need_tracker`, PALM frames
-  // not older than config.tracker_silence_ticks.
+  // The measured palm inside the safety zone (when the tracker has reported); with `need_tracker`, PALM
+  // frames not older than config.tracker_silence_ticks.
   bool check_measured_palm(const BoardManager& boards, bool need_tracker, std::uint64_t tick);
   // This tick's commands inside the command limits (finite, |deg/s| or |Nm| per the joint's mode).
   bool check_commands(const robot::PerArmJoint<double>& commands,
@@ -72,7 +75,8 @@ class Supervisor {
   // A predicted palm (`what`: "plan" or "model") inside the safety zone (NaN counts as outside).
   bool check_predicted(const std::array<double, 3>& palm, const char* what, std::uint64_t tick);
   // |measured - predicted| <= config.model_deviation_m (off when that is <= 0).
-  bool check_deviation(const std::array<double, 3>& measured, const std::array<double, 3>& predicted, std::uint64_t tick);
+  bool check_deviation(const std::array<double, 3>& measured, const std::array<double, 3>& predicted,
+                       std::uint64_t tick);
 
   // Real-time safe. Whether p is inside the configured safety zone.
   bool in_zone(const std::array<double, 3>& p) const;

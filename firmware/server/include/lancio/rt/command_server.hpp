@@ -44,7 +44,7 @@ namespace lancio::rt {
 struct CommandServerConfig {
   std::string unix_path = "/run/lancio/lancio-rt.sock";  // "" = no UNIX socket
   std::string tcp_listen;  // "" = no TCP; [tcp:]PORT, :PORT, HOST:PORT or [V6]:PORT (port 0 = any free)
-  std::string key_path;    // key file (32 raw bytes or 64 hex chars, not accessible by others); needed for TCP
+  std::string key_path;  // key file (32 raw bytes or 64 hex chars, not accessible by others); needed for TCP
   plan::PlanLimits limits;  // the controller's limits every uploaded plan is validated against
   std::chrono::milliseconds loop_timeout{2000};  // how long a request may wait for the loop's answer
   // Last sequence treated as seen at start. A server forgets its sequences when it restarts; the host signs
@@ -110,7 +110,8 @@ class CommandServer {
   void finish_pending();
   void answer(Client& c, command::Type request, std::uint64_t sequence, command::ResultCode code,
               std::string_view reason);
-  void send_message(Client& c, command::Type type, std::uint64_t sequence, std::span<const std::uint8_t> payload);
+  void send_message(Client& c, command::Type type, std::uint64_t sequence,
+                    std::span<const std::uint8_t> payload);
   void send_status(Client& c, std::uint64_t sequence);
   void send_counters(Client& c, std::uint64_t sequence);
   void flush_telemetry();

@@ -1,9 +1,9 @@
 #pragma once
-// --log-can: every frame lancio-rt sends or receives, in `candump -l` format (common/candump_log.hpp). The loop
-// pushes CanLogEntry values into a CanLogRing (never blocks, drops counted); a CanLogWriter thread formats and
-// writes them. Files are never written on the loop thread.
-#include <atomic>
+// --log-can: every frame lancio-rt sends or receives, in `candump -l` format (common/candump_log.hpp). The
+// loop pushes CanLogEntry values into a CanLogRing (never blocks, drops counted); a CanLogWriter thread
+// formats and writes them. Files are never written on the loop thread.
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <cstdio>
 #include <string>

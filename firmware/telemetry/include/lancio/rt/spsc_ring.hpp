@@ -43,7 +43,9 @@ class SpscRing {
   bool pop(T& out) { return pop(std::span<T>(&out, 1)) == 1; }
 
   // Either side. Approximate when the other side is active.
-  std::size_t size() const { return head_.load(std::memory_order_acquire) - tail_.load(std::memory_order_acquire); }
+  std::size_t size() const {
+    return head_.load(std::memory_order_acquire) - tail_.load(std::memory_order_acquire);
+  }
   bool empty() const { return size() == 0; }
   std::uint64_t dropped() const { return dropped_.load(std::memory_order_relaxed); }
   std::uint64_t pushed() const { return pushed_.load(std::memory_order_relaxed); }

@@ -9,6 +9,7 @@
 // read_telemetry_file() and export_csv() read it back, and read version-1 files too (records of 240 bytes,
 // before `correction`: it and `reference` read as NaN); `lancio-rt-telemetry FILE.bin OUT.csv` converts.
 #include <array>
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -17,7 +18,6 @@
 #include <span>
 #include <string>
 #include <thread>
-#include <atomic>
 #include <type_traits>
 #include <vector>
 
@@ -27,15 +27,16 @@
 namespace lancio::rt {
 
 namespace telemetry_flags {
-inline constexpr std::uint32_t hand_open_sent = 1u << 0;   // the hand-open command went out this tick
-inline constexpr std::uint32_t hand_opened = 1u << 1;      // the hand-open command went out at or before this tick
-inline constexpr std::uint32_t palm_valid = 1u << 2;       // measured_palm holds a tracker value
+inline constexpr std::uint32_t hand_open_sent = 1u << 0;  // the hand-open command went out this tick
+inline constexpr std::uint32_t hand_opened = 1u
+                                             << 1;    // the hand-open command went out at or before this tick
+inline constexpr std::uint32_t palm_valid = 1u << 2;  // measured_palm holds a tracker value
 inline constexpr std::uint32_t predicted_valid = 1u << 3;  // predicted_palm holds an in-loop model prediction
 inline constexpr std::uint32_t plan_palm_valid = 1u << 4;  // plan_palm holds the plan's prediction
 inline constexpr std::uint32_t ball_known = 1u << 5;       // ball / ball_state hold a BALL frame (HIL)
 inline constexpr std::uint32_t overrun = 1u << 6;          // this tick started after its deadline
 inline constexpr std::uint32_t fault_latched = 1u << 7;    // the fault latched in this very tick
-inline constexpr std::uint32_t commands_sent = 1u << 8;    // plan commands (not a hold/fault reaction) went out
+inline constexpr std::uint32_t commands_sent = 1u << 8;  // plan commands (not a hold/fault reaction) went out
 inline constexpr std::uint32_t reading_dropped =
     1u << 9;  // an implausible reading was dropped since the last record
 inline constexpr std::uint32_t corrected = 1u << 10;  // the plan step went out corrected (Compensator)
@@ -57,10 +58,10 @@ struct TelemetryRecord {
   std::uint8_t reserved[3] = {0, 0, 0};
   robot::PerArmJoint<double> commands{};   // deg/s (velocity joints) or Nm (torque joints)
   robot::PerArmJoint<double> joint_deg{};  // measured arm joint positions
-  std::array<double, 3> measured_palm{};  // tracker
-  std::array<double, 3> predicted_palm{}; // in-loop model
-  std::array<double, 3> plan_palm{};      // the plan's predicted palm
-  std::array<double, 3> ball{};           // BALL frame (HIL)
+  std::array<double, 3> measured_palm{};   // tracker
+  std::array<double, 3> predicted_palm{};  // in-loop model
+  std::array<double, 3> plan_palm{};       // the plan's predicted palm
+  std::array<double, 3> ball{};            // BALL frame (HIL)
   // Version 2: the online correction added to the plan's velocity commands (deg/s; 0 for torque joints and
   // inside the deadband), and the palm it steered measured_palm to (m: the plan's predicted palm, for a reach
   // moved onto its target); NaN when the step was not corrected.
@@ -92,8 +93,8 @@ std::size_t export_csv(const std::string& binary_path, const std::string& csv_pa
 // The writer thread. Not real-time: runs beside the loop, allocates at start only (file buffers).
 class TelemetryWriter {
  public:
-  // A subscriber receives every record in batches, on the writer thread; it must not block for long. Returning
-  // false unsubscribes it.
+  // A subscriber receives every record in batches, on the writer thread; it must not block for long.
+  // Returning false unsubscribes it.
   using Subscriber = std::function<bool(std::span<const TelemetryRecord>)>;
 
   struct Options {

@@ -24,7 +24,7 @@ struct ArmParams {  // physical variations; defaults are the nominal arm
   robot::PerArmJoint<double> viscous_friction{0.1,  0.1,  0.08, 0.08,
                                               0.02, 0.02, 0.02};  // Nm s/rad per arm joint
   robot::PerArmJoint<double> coulomb_friction{0.05, 0.05, 0.03, 0.03, 0.01, 0.01, 0.01};  // Nm
-  double mass_scale = 1.0;                     // multiplies every link mass
+  double mass_scale = 1.0;  // multiplies every link mass
   // The posture reset() puts the arm in (deg): lancio-rt's setup posture (lancio-sim --config), by default
   // the arm description's. The world placement is calibrated on the description's, whatever this is.
   robot::PerArmJoint<double> start_deg = robot::kSetupDeg;
@@ -38,10 +38,10 @@ class ArmWorld {
  public:
   // Hand joints 7..15 (kinematic, position-controlled).
   static constexpr int kHandFirst = robot::kHandFirstJoint, kHandLast = kHandFirst + robot::kHandJoints - 1;
-  static constexpr int kJoints = kHandLast + 1;         // arm + hand
-  static constexpr double kStep = 0.001;                // s, one ODE step
-  static constexpr double kBallMass = 0.057;            // kg
-  static constexpr double kBallRadius = 0.033;          // m
+  static constexpr int kJoints = kHandLast + 1;  // arm + hand
+  static constexpr double kStep = 0.001;         // s, one ODE step
+  static constexpr double kBallMass = 0.057;     // kg
+  static constexpr double kBallRadius = 0.033;   // m
 
   explicit ArmWorld(const ArmParams& params = {});
   ~ArmWorld();

@@ -2,14 +2,15 @@
 // MC4 (4DC) / BLL firmware behaves (reference/icub-facts.md, docs/design.md "HIL simulator").
 //
 // Pure logic, no sockets, no clock: feed it received frames with handle(), advance it with step() every 1 ms
-// against a Plant, collect its periodic frames with emit_periodic() every control tick (10 ms). Time is passed
-// in (seconds of simulated time). Joint j lives on board 1 + j/2, axis j%2; boards 1-2 are BLL (type 4), 3-8 4DC
-// (type 3). Joints 0..6 are torque-driven arm joints; 7..15 are hand joints, position-controlled kinematically.
+// against a Plant, collect its periodic frames with emit_periodic() every control tick (10 ms). Time is
+// passed in (seconds of simulated time). Joint j lives on board 1 + j/2, axis j%2; boards 1-2 are BLL (type
+// 4), 3-8 4DC (type 3). Joints 0..6 are torque-driven arm joints; 7..15 are hand joints, position-controlled
+// kinematically.
 //
 // Start-up state ("idle holding the setup posture"): every axis starts in POSITION mode (GET_CONTROL_MODE
-// reports 0x01) with its setpoint at the measured position, so the arm holds the setup posture under gravity, as
-// a calibrated iCub does after start-up. A real idle joint gets zero torque and the arm falls; that is what
-// SET_CONTROL_MODE idle / forceIdle does here too.
+// reports 0x01) with its setpoint at the measured position, so the arm holds the setup posture under gravity,
+// as a calibrated iCub does after start-up. A real idle joint gets zero torque and the arm falls; that is
+// what SET_CONTROL_MODE idle / forceIdle does here too.
 //
 // Allocation: construction allocates nothing big; handle(), step() and emit_periodic() append to the caller's
 // std::vector (reserve it once and they do not allocate). Not thread-safe.
@@ -32,9 +33,9 @@ inline constexpr int kJointCount = 16;  // 0..6 arm (torque), 7..15 hand (kinema
 class Plant {
  public:
   virtual ~Plant() = default;
-  virtual double joint_position(int joint) const = 0;    // rad, joints 0..15
-  virtual double joint_velocity(int joint) const = 0;    // rad/s, joints 0..15
-  virtual void apply_torque(int joint, double nm) = 0;   // arm joints 0..6, held until changed
+  virtual double joint_position(int joint) const = 0;      // rad, joints 0..15
+  virtual double joint_velocity(int joint) const = 0;      // rad/s, joints 0..15
+  virtual void apply_torque(int joint, double nm) = 0;     // arm joints 0..6, held until changed
   virtual void set_hand_joint(int joint, double rad) = 0;  // hand joints 7..15 (kinematic)
 };
 
@@ -46,12 +47,14 @@ enum class Ignore : std::uint8_t {
   unknown_message,  // id of an unknown class or type
   out_of_range,     // a field value that is not allowed (e.g. SET_CONTROL_MODE 0xA0 or an unknown mode byte)
   not_for_boards,   // a well-formed frame that no board consumes (replies, periodic frames, HIL frames)
-  wrong_mode,       // a command that the axis's current control mode does not take (e.g. VELOCITY_MOVE in position mode)
-  rejected,         // refused by the firmware rules (mode change from hwFault other than forceIdle, torque on a hand joint)
-  muted,            // addressed to a board that fault injection made silent
-  error_frame,      // a CAN error frame
-  dropped,          // lost by fault injection (--drop)
-  bus_off,          // received while the simulated bus is off
+  wrong_mode,  // a command that the axis's current control mode does not take (e.g. VELOCITY_MOVE in position
+               // mode)
+  rejected,  // refused by the firmware rules (mode change from hwFault other than forceIdle, torque on a hand
+             // joint)
+  muted,     // addressed to a board that fault injection made silent
+  error_frame,  // a CAN error frame
+  dropped,      // lost by fault injection (--drop)
+  bus_off,      // received while the simulated bus is off
   count
 };
 inline constexpr int kIgnoreReasons = static_cast<int>(Ignore::count);
@@ -59,10 +62,10 @@ std::string_view to_string(Ignore reason);
 using IgnoreCounters = std::array<std::uint64_t, kIgnoreReasons>;
 
 struct AxisGains {
-  double kp = 0;       // Nm/rad
-  double kd = 0;       // Nm s/rad (on the velocity error: reference velocity - measured)
-  double ki = 0;       // Nm/(rad s)
-  double i_max = 0;    // Nm, bound of the integral contribution
+  double kp = 0;     // Nm/rad
+  double kd = 0;     // Nm s/rad (on the velocity error: reference velocity - measured)
+  double ki = 0;     // Nm/(rad s)
+  double i_max = 0;  // Nm, bound of the integral contribution
 };
 
 struct BoardsConfig {
@@ -72,16 +75,18 @@ struct BoardsConfig {
   std::array<double, kJointCount> max_velocity_rad_s{};  // SET_MAX_VELOCITY default
   robot::PerArmJoint<AxisGains> gains{};
   robot::PerArmJoint<double> torque_max_nm = robot::kTorqueMaxNm;  // PID saturation = TorqueMax
-  // The motor's speed ceiling (PWM saturation against back-EMF). With the PWM duty at its limit the motor gives
-  // at most stall * (1 - w / no_load) of torque in the direction of motion w (and at most stall * (1 + w / no_load)
-  // against it), joint side: a joint asked for more speed than that line allows under its load lags. TorqueMax
-  // (the current limit) still bounds both. See hil/sim/README.md "Motor speed ceiling" for the figures.
+  // The motor's speed ceiling (PWM saturation against back-EMF). With the PWM duty at its limit the motor
+  // gives at most stall * (1 - w / no_load) of torque in the direction of motion w (and at most stall * (1 +
+  // w / no_load) against it), joint side: a joint asked for more speed than that line allows under its load
+  // lags. TorqueMax (the current limit) still bounds both. See hil/sim/README.md "Motor speed ceiling" for
+  // the figures.
   robot::PerArmJoint<double> no_load_speed_rad_s{};  // 0: no ceiling (the PID output is torque as is)
   robot::PerArmJoint<double> stall_torque_nm{};      // at the PWM limit, joint side
-  double vel_timeout_s = 0.1;               // SET_VEL_TIMEOUT default (shipped configs: 100 ms)
-  std::uint32_t bcast_mask = can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
-                             can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
-  double status_period_s = 0.1;             // STATUS also sent on change
+  double vel_timeout_s = 0.1;                        // SET_VEL_TIMEOUT default (shipped configs: 100 ms)
+  std::uint32_t bcast_mask =
+      can::bcast_bit(can::PeriodicType::position) | can::bcast_bit(can::PeriodicType::status) |
+      can::bcast_bit(can::PeriodicType::velocity) | can::bcast_bit(can::PeriodicType::torque);
+  double status_period_s = 0.1;                                    // STATUS also sent on change
   std::uint8_t fw_major_bll = 1, fw_minor_bll = 6, build_bll = 0;  // bootloader board-info reply
   std::uint8_t fw_major_4dc = 1, fw_minor_4dc = 4, build_4dc = 0;
 
@@ -101,9 +106,10 @@ class Boards {
   // limits, policies and timeouts, all boards unmuted, counters zero. now = simulated time.
   void reset(const Plant& plant, double now);
 
-  // Handles one received frame: class 0 (polling) and class 7 (bootloader) frames addressed to boards 1..8 from
-  // the host. Polling replies (GET_CONTROL_MODE, GET_ENCODER_POSITION, board info, ping) are appended to out at
-  // once. Anything else is counted in ignored() and changes nothing. Returns true if the frame was used.
+  // Handles one received frame: class 0 (polling) and class 7 (bootloader) frames addressed to boards 1..8
+  // from the host. Polling replies (GET_CONTROL_MODE, GET_ENCODER_POSITION, board info, ping) are appended to
+  // out at once. Anything else is counted in ignored() and changes nothing. Returns true if the frame was
+  // used.
   bool handle(const can::Frame& frame, const Plant& plant, double now, std::vector<can::Frame>& out);
 
   // Advances every axis by dt (1 ms): trajectories, velocity ramps, watchdog, PID, torque; writes the plant.
@@ -128,8 +134,8 @@ class Boards {
   can::ControlMode mode(int joint) const { return axes_[joint].mode; }
   double setpoint(int joint) const { return axes_[joint].setpoint; }           // rad
   double velocity_reference(int joint) const { return axes_[joint].vel_ref; }  // rad/s
-  double torque_output(int joint) const { return axes_[joint].torque_out; }    // Nm, last applied (arm joints)
-  double position_target(int joint) const { return axes_[joint].target; }      // rad, last POSITION_MOVE target
+  double torque_output(int joint) const { return axes_[joint].torque_out; }  // Nm, last applied (arm joints)
+  double position_target(int joint) const { return axes_[joint].target; }    // rad, last POSITION_MOVE target
   double min_position(int joint) const { return axes_[joint].min_pos; }
   double max_position(int joint) const { return axes_[joint].max_pos; }
   bool trajectory_active(int joint) const { return axes_[joint].traj_active; }
@@ -144,21 +150,22 @@ class Boards {
   struct Axis {
     can::ControlMode mode = can::ControlMode::position;
     std::uint8_t fault = 0;
-    double setpoint = 0;     // rad
-    double vel_ref = 0;      // rad/s, ramped reference (velocity mode) or trajectory velocity (position mode)
-    double vel_set = 0;      // rad/s, VELOCITY_MOVE target
-    double acc = 0;          // rad/s^2, VELOCITY_MOVE acceleration limit
+    double setpoint = 0;  // rad
+    double vel_ref = 0;   // rad/s, ramped reference (velocity mode) or trajectory velocity (position mode)
+    double vel_set = 0;   // rad/s, VELOCITY_MOVE target
+    double acc = 0;       // rad/s^2, VELOCITY_MOVE acceleration limit
     double last_vel_cmd = 0;  // s, time of the last VELOCITY_MOVE
     double vel_timeout = 0.1;
     double min_pos = 0, max_pos = 0;  // rad, soft limits
-    double max_vel = 0;      // rad/s
+    double max_vel = 0;               // rad/s
     bool traj_active = false;
     double traj_x0 = 0, traj_x1 = 0, traj_t0 = 0, traj_T = 0;
-    double target = 0;       // rad, last POSITION_MOVE target
-    double torque_ref = 0;   // Nm, SET_DESIRED_TORQUE
-    double torque_out = 0;   // Nm, last applied
-    double integral = 0;     // rad s
-    double last_report_vel = 0;  // rad/s, velocity in the previous VELOCITY frame (for the acceleration field)
+    double target = 0;      // rad, last POSITION_MOVE target
+    double torque_ref = 0;  // Nm, SET_DESIRED_TORQUE
+    double torque_out = 0;  // Nm, last applied
+    double integral = 0;    // rad s
+    double last_report_vel =
+        0;  // rad/s, velocity in the previous VELOCITY frame (for the acceleration field)
   };
   struct Board {
     std::uint32_t mask = 0;

@@ -8,8 +8,8 @@
 // Not real-time safe (allocates, throws HilError): host-side test tooling only.
 #include <array>
 #include <chrono>
-#include <memory>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -42,28 +42,28 @@ struct BoardInfo {
 // The last known value of one joint. Values are sticky: a frame type that was not sent this tick keeps
 // the previous value (STATUS, for instance, only comes on change and every 100 ms).
 struct JointState {
-  double position_deg = 0;        // POSITION frames
-  double velocity_deg_s = 0;      // VELOCITY frames (raw * 1000 / 32 ticks/s)
-  double torque_nm = 0;           // TORQUE frames (joints 0..7; hand joints 8..15 stay 0)
+  double position_deg = 0;                         // POSITION frames
+  double velocity_deg_s = 0;                       // VELOCITY frames (raw * 1000 / 32 ticks/s)
+  double torque_nm = 0;                            // TORQUE frames (joints 0..7; hand joints 8..15 stay 0)
   can::ControlMode mode = can::ControlMode::idle;  // STATUS frames
   std::uint8_t fault = 0;
 };
 
 // What the host knows after one lockstep tick.
 struct TickState {
-  std::uint32_t tick = 0;         // the tick number this snapshot answers (the first tick() is 0)
-  double time_s = 0;              // simulated time after this tick: (tick + 1) * dt
+  std::uint32_t tick = 0;  // the tick number this snapshot answers (the first tick() is 0)
+  double time_s = 0;       // simulated time after this tick: (tick + 1) * dt
   std::array<JointState, can::kAllJoints> joints{};
-  Vec3 palm;                      // tracker PALM (0x3E1), m, world frame (Y up)
+  Vec3 palm;  // tracker PALM (0x3E1), m, world frame (Y up)
   std::uint16_t palm_seq = 0;
-  Vec3 truth;                     // TRUTH (0x6F4): palm without sensor noise, m
-  Vec3 ball;                      // BALL (0x6F3), m
+  Vec3 truth;  // TRUTH (0x6F4): palm without sensor noise, m
+  Vec3 ball;   // BALL (0x6F3), m
   can::BallState ball_state = can::BallState::held;
   // Frames received during this tick (every frame, including those the client ignores).
   int frames = 0;
   int position_frames = 0, velocity_frames = 0, torque_frames = 0, status_frames = 0;
   int palm_frames = 0, truth_frames = 0, ball_frames = 0;
-  int undecodable = 0;            // frames protocol decode rejected
+  int undecodable = 0;  // frames protocol decode rejected
   double position(int joint) const { return joints.at(joint).position_deg; }
 };
 

@@ -17,8 +17,8 @@ std::string default_sim_path();
 struct SimOptions {
   std::string path = default_sim_path();
   std::string can = default_can_interface();
-  std::string mode = "lockstep";   // lockstep | realtime
-  std::string profile = "ideal";   // ideal | icub
+  std::string mode = "lockstep";  // lockstep | realtime
+  std::string profile = "ideal";  // ideal | icub
   unsigned seed = 1;
   std::string log_file;            // --log FILE (candump -l), empty: none
   bool quiet = true;               // --quiet
@@ -39,9 +39,9 @@ class SimProcess {
   // SIGINT, wait up to grace, then SIGKILL. Returns the exit status (128 + signal when killed by a signal).
   // Idempotent: later calls return the same status.
   int stop(std::chrono::milliseconds grace = std::chrono::seconds(5));
-  bool running();                   // the child has not exited yet
+  bool running();  // the child has not exited yet
   pid_t pid() const { return pid_; }
-  std::string output() const;       // everything the child wrote to stdout/stderr so far
+  std::string output() const;  // everything the child wrote to stdout/stderr so far
   const std::vector<std::string>& argv() const { return argv_; }
   std::string command_line() const;
 

@@ -32,15 +32,16 @@ enum class Profile : std::uint8_t { ideal, icub };
 
 // The icub profile's noise (hil/sim/README.md has the calibration). ideal uses none of it.
 struct NoiseModel {
-  double tracker_sd_m = 0.0005;          // PALM frame, white, per axis
-  double torque_sd_nm_shoulder = 0.02;   // added to the motor torque every 1 ms, joints 0..3
-  double torque_sd_nm_wrist = 0.005;     // joints 4..6
-  double friction_rel_sd = 0.10;         // per run: viscous and Coulomb friction x (1 + N(0, sd))
-  double mass_rel_sd = 0.02;             // per run: mass_scale = 1 + N(0, sd)
+  double tracker_sd_m = 0.0005;         // PALM frame, white, per axis
+  double torque_sd_nm_shoulder = 0.02;  // added to the motor torque every 1 ms, joints 0..3
+  double torque_sd_nm_wrist = 0.005;    // joints 4..6
+  double friction_rel_sd = 0.10;        // per run: viscous and Coulomb friction x (1 + N(0, sd))
+  double mass_rel_sd = 0.02;            // per run: mass_scale = 1 + N(0, sd)
   // Per run: hidden joint offset between what the encoders read and the true joint angle (the boards hold the
-  // setup posture as their encoders see it; the true arm is off). Two parts per arm joint: encoder calibration
-  // error N(0, sd), and backlash: the arm settles on one side of each joint's dead band (+-half width, a fair
-  // coin per run). Calibrated in tests/sim/sim (IcubRepeatabilityCalibration); see hil/sim/README.md.
+  // setup posture as their encoders see it; the true arm is off). Two parts per arm joint: encoder
+  // calibration error N(0, sd), and backlash: the arm settles on one side of each joint's dead band (+-half
+  // width, a fair coin per run). Calibrated in tests/sim/sim (IcubRepeatabilityCalibration); see
+  // hil/sim/README.md.
   robot::PerArmJoint<double> initial_offset_sd_deg{0.28, 0.28, 0.28, 0.28, 0.28, 0.28, 0.28};
   robot::PerArmJoint<double> backlash_half_deg{0.85, 0.85, 0.85, 0.85, 0.85, 0.85, 0.85};
   // Hand-open -> ball-free delay: normal, clipped at the thesis's maximum; mean as the thesis measured
@@ -58,18 +59,18 @@ struct SimConfig {
   RunMode mode = RunMode::lockstep;
   Profile profile = Profile::ideal;
   std::uint64_t seed = 1;
-  double drop = 0;        // probability to lose a robot frame (either direction)
+  double drop = 0;  // probability to lose a robot frame (either direction)
   // Added latency of outgoing robot frames. Realtime: delay_ms of simulated time (1 ms steps). Lockstep:
   // delay_ticks TICKs (a frame sent during or after TICK k leaves at TICK k + delay_ticks, before that tick's
   // own state); frames sent before the first TICK (discovery replies) leave at once, since no time passes
   // before it. Each mode refuses the other's delay (std::invalid_argument at construction).
   double delay_ms = 0;
   int delay_ticks = 0;
-  double corrupt = 0;     // probability to flip one data bit of an outgoing robot frame
+  double corrupt = 0;  // probability to flip one data bit of an outgoing robot frame
   std::vector<MuteSpec> mutes;
-  std::optional<double> bus_off_at;  // s of simulated time
-  std::optional<double> duration;    // s of simulated time; finished() afterwards
-  NoiseModel noise;                  // used by the icub profile
+  std::optional<double> bus_off_at;     // s of simulated time
+  std::optional<double> duration;       // s of simulated time; finished() afterwards
+  NoiseModel noise;                     // used by the icub profile
   double hand_open_threshold_deg = 30;  // see kGripFingers
   // The operator hands the ball back: once it has landed, the hand closing again (every gripping finger at or
   // above the threshold) holds a new ball in the palm, and the next hand-open throws it.
@@ -85,29 +86,32 @@ struct SimConfig {
 struct SimStats {
   std::uint64_t ticks = 0;
   std::uint64_t frames_in = 0, frames_out = 0;
-  std::uint64_t ticks_ignored = 0;       // TICK frames in realtime mode
-  std::uint64_t states_skipped = 0;      // realtime: state boundaries passed in a catch-up, not sent
-  std::uint64_t bad_ticks = 0;           // TICK frames with a wrong length
+  std::uint64_t ticks_ignored = 0;   // TICK frames in realtime mode
+  std::uint64_t states_skipped = 0;  // realtime: state boundaries passed in a catch-up, not sent
+  std::uint64_t bad_ticks = 0;       // TICK frames with a wrong length
   std::uint64_t dropped_out = 0, corrupted_out = 0, delayed_out = 0;
-  std::uint64_t suppressed_out = 0;      // not sent: muted board / bus-off
-  std::uint64_t tx_overflow = 0;         // the bus would not take them
+  std::uint64_t suppressed_out = 0;  // not sent: muted board / bus-off
+  std::uint64_t tx_overflow = 0;     // the bus would not take them
   std::uint64_t bus_errors = 0;
   std::uint64_t error_frames_refused = 0;
-  std::uint64_t reloads = 0;             // balls handed back after a landing (SimConfig::reload_ball)  // the bus refused the bus-off error frame (SocketCanBus sends data frames only)
+  std::uint64_t reloads = 0;  // balls handed back after a landing (SimConfig::reload_ball)  // the bus
+                              // refused the bus-off error frame (SocketCanBus sends data frames only)
 };
 
 enum class Direction : std::uint8_t { received, sent };
 // Called for every frame received and every frame put on the bus. sim_time_s = simulated time.
-using FrameLogger = std::function<void(const can::Frame& frame, bool error_frame, Direction dir, double sim_time_s)>;
+using FrameLogger =
+    std::function<void(const can::Frame& frame, bool error_frame, Direction dir, double sim_time_s)>;
 // Human-readable events (ball released, ball landed, board muted, bus-off).
 using EventSink = std::function<void(std::string_view message)>;
 
-// The hand counts as opened when, while the ball is held, the last POSITION_MOVE target of each gripping finger
-// is below hand_open_threshold_deg: thumb (joint 9 or 10), index (11 or 12), middle (13 or 14); for each finger
-// either of its two joints suffices (icub-facts numbering: 9 thumb_proximal, 10 thumb_distal, 11 index_proximal,
-// 12 index_distal, 13 middle_proximal, 14 middle_distal).
+// The hand counts as opened when, while the ball is held, the last POSITION_MOVE target of each gripping
+// finger is below hand_open_threshold_deg: thumb (joint 9 or 10), index (11 or 12), middle (13 or 14); for
+// each finger either of its two joints suffices (icub-facts numbering: 9 thumb_proximal, 10 thumb_distal, 11
+// index_proximal, 12 index_distal, 13 middle_proximal, 14 middle_distal).
 inline constexpr std::array<std::array<int, 2>, 3> kGripFingers = {{{9, 10}, {11, 12}, {13, 14}}};
-// CAN error frame as lancio-sim sends it at bus-off: linux/can/error.h CAN_ERR_BUSOFF in the id, 8 data bytes.
+// CAN error frame as lancio-sim sends it at bus-off: linux/can/error.h CAN_ERR_BUSOFF in the id, 8 data
+// bytes.
 inline constexpr std::uint32_t kCanErrBusOff = 0x00000040u;
 
 class SimCore {
@@ -135,22 +139,24 @@ class SimCore {
   void set_logger(FrameLogger logger) { logger_ = std::move(logger); }
   void set_event_sink(EventSink sink) { events_ = std::move(sink); }
 
-  bool finished() const;                // --duration reached
-  double time() const;                  // s of simulated time since the start (0 before the first TICK)
+  bool finished() const;  // --duration reached
+  double time() const;    // s of simulated time since the start (0 before the first TICK)
   std::int64_t time_ms() const { return ms_; }
   const SimStats& stats() const { return stats_; }
   const IgnoreCounters& ignored() const { return boards_.ignored(); }
-  std::string summary() const;          // the one-line exit summary
+  std::string summary() const;  // the one-line exit summary
 
   ArmWorld& world() { return *world_; }
   const ArmWorld& world() const { return *world_; }
   Boards& boards() { return boards_; }
   const SimConfig& config() const { return config_; }
   bool bus_off() const { return bus_off_; }
-  std::optional<double> release_time() const { return release_time_; }     // s, when the ball was freed
-  std::optional<double> open_command_time() const { return open_time_; }   // s, when the hand-open command came
+  std::optional<double> release_time() const { return release_time_; }  // s, when the ball was freed
+  std::optional<double> open_command_time() const {
+    return open_time_;
+  }  // s, when the hand-open command came
   std::optional<Eigen::Vector3d> landing_point() const;
-  Eigen::Vector3d measured_palm() const { return last_palm_; }             // last PALM value sent (with noise)
+  Eigen::Vector3d measured_palm() const { return last_palm_; }  // last PALM value sent (with noise)
 
  private:
   class ArmPlant;
@@ -197,8 +203,8 @@ class SimCore {
   std::optional<std::int64_t> release_due_ms_;
   bool landing_reported_ = false;
 
-  std::vector<can::Frame> replies_;   // scratch for boards output
-  std::vector<can::Frame> tx_;        // frames waiting to be sent (with their error-frame flags)
+  std::vector<can::Frame> replies_;  // scratch for boards output
+  std::vector<can::Frame> tx_;       // frames waiting to be sent (with their error-frame flags)
   std::vector<bool> tx_err_;
   std::deque<Delayed> delayed_;
   std::array<can::Frame, 64> rx_{};

@@ -1,7 +1,8 @@
 #pragma once
-// lancio::host_client — the host side of the command protocol (common/command.hpp): connects to lancio-rt over
-// its UNIX socket or over TCP with a key, signs every message (HMAC-SHA256, libsodium), numbers requests with a
-// strictly increasing sequence, checks the answers (tag, echoed sequence) and reads the telemetry stream.
+// lancio::host_client — the host side of the command protocol (common/command.hpp): connects to lancio-rt
+// over its UNIX socket or over TCP with a key, signs every message (HMAC-SHA256, libsodium), numbers requests
+// with a strictly increasing sequence, checks the answers (tag, echoed sequence) and reads the telemetry
+// stream.
 //
 // Sequence numbers: max(wall-clock ns, last used + 1), the last used one persisted per key (under flock) in
 // $XDG_STATE_HOME/lancio/sequence-<key id> (default ~/.local/state/lancio), so several `lancio` invocations,
@@ -52,7 +53,7 @@ struct Endpoint {
   std::string unix_path = "/run/lancio/lancio-rt.sock";
   std::string tcp;  // "HOST:PORT" (TCP instead of the UNIX socket; needs a key)
   std::optional<command::Key> key;
-  std::string state_dir;  // for SequenceSource
+  std::string state_dir;                    // for SequenceSource
   std::chrono::milliseconds timeout{5000};  // per answer
 };
 
@@ -67,8 +68,8 @@ struct Answer {
 
 class Connection {
  public:
-  // Connects; throws ConnectError ("cannot connect to /run/lancio/lancio-rt.sock: No such file or directory").
-  // TCP without a key is refused here already (std::invalid_argument).
+  // Connects; throws ConnectError ("cannot connect to /run/lancio/lancio-rt.sock: No such file or
+  // directory"). TCP without a key is refused here already (std::invalid_argument).
   explicit Connection(const Endpoint& endpoint);
   ~Connection();
   Connection(const Connection&) = delete;

@@ -46,11 +46,11 @@ Vector init_parameters(int hidden, std::uint64_t seed);
 struct Tape {
   int hidden = 0;
   Eigen::Index steps = 0;
-  Matrix x;      // kInputs x T: the normalised inputs
-  Matrix gates;  // 4H x T: activated gates i, f, g, o
-  Matrix c;      // H x (T+1): c(0) = initial cell state, c(k+1) after step k
-  Matrix h;      // H x (T+1): same for the hidden state
-  Matrix tanh_c; // H x T: tanh(c(k+1))
+  Matrix x;       // kInputs x T: the normalised inputs
+  Matrix gates;   // 4H x T: activated gates i, f, g, o
+  Matrix c;       // H x (T+1): c(0) = initial cell state, c(k+1) after step k
+  Matrix h;       // H x (T+1): same for the hidden state
+  Matrix tanh_c;  // H x T: tanh(c(k+1))
 };
 
 // Forward over normalised inputs x (kInputs x T) from the state (h0, c0); writes the tape and the

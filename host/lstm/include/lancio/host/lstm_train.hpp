@@ -60,11 +60,11 @@ struct TrainOptions {
   int window = 32;                 // truncated-BPTT window, steps (thesis: 8, 16 or 32)
   int batch = 1;                   // trials per Adam step (thesis: 1)
   StateMode state = StateMode::carry;
-  int patience = 20;               // epochs without a better validation loss before stopping
+  int patience = 20;  // epochs without a better validation loss before stopping
   int max_epochs = 1000;
-  double clip = 0;                 // gradient-norm clipping (0: none, as in the thesis)
-  std::uint64_t seed = 1;          // initialisation and trial order
-  int threads = 1;                 // worker threads (results do not depend on it)
+  double clip = 0;         // gradient-norm clipping (0: none, as in the thesis)
+  std::uint64_t seed = 1;  // initialisation and trial order
+  int threads = 1;         // worker threads (results do not depend on it)
   std::uint32_t dt_us = 10000;
 };
 
@@ -75,10 +75,10 @@ struct EpochReport {
   double val_loss = 0;    // free run of the held-out trials, normalised MSE
   double best_val_loss = 0;
   int best_epoch = 0;
-  double seconds = 0;        // this epoch
-  double elapsed = 0;        // since the start
-  double eta_patience = 0;   // s until patience would stop the run if nothing improves
-  double eta_max = 0;        // s until max_epochs
+  double seconds = 0;       // this epoch
+  double elapsed = 0;       // since the start
+  double eta_patience = 0;  // s until patience would stop the run if nothing improves
+  double eta_max = 0;       // s until max_epochs
 };
 
 struct TrainResult {
@@ -97,8 +97,8 @@ struct TrainResult {
 
 // Trains on `train`, early-stops on `val` (both non-empty). `progress` (optional) is called after every
 // epoch from the calling thread. Throws std::invalid_argument on bad options or empty data.
-TrainResult train(const std::vector<Sequence>& train, const std::vector<Sequence>& val, const TrainOptions& options,
-                  const std::function<void(const EpochReport&)>& progress = {});
+TrainResult train(const std::vector<Sequence>& train, const std::vector<Sequence>& val,
+                  const TrainOptions& options, const std::function<void(const EpochReport&)>& progress = {});
 
 // Free-run metrics of parameters on sequences (each from zero state): the normalised MSE (the training's
 // validation loss), and in physical units the RMS and mean Euclidean palm error (m) over every step and the

@@ -33,7 +33,8 @@ class NarxNet {
   // the integral is taken with (the model's dt).
   NarxNet(int hidden, int ny, int nu, bool command_integral = false, double dt_s = 0.01);
 
-  // From / to the model format (common/model.hpp). from_model throws std::invalid_argument unless it is a NARX.
+  // From / to the model format (common/model.hpp). from_model throws std::invalid_argument unless it is a
+  // NARX.
   static NarxNet from_model(const model::Model& m);
   void to_model(model::Model& out) const;
   std::unique_ptr<model::Model> to_model_ptr() const;
@@ -55,7 +56,8 @@ class NarxNet {
   model::Normalisation<3> output_norm;
   model::Normalisation<7> integral_norm;  // with the command integral
 
-  // Seeded initialisation: W1 ~ U(-1,1)/sqrt(R) scaled per Nguyen-Widrow, b1 spread, W2 ~ U(-1,1)/sqrt(H), b2 0.
+  // Seeded initialisation: W1 ~ U(-1,1)/sqrt(R) scaled per Nguyen-Widrow, b1 spread, W2 ~ U(-1,1)/sqrt(H), b2
+  // 0.
   void initialise(std::uint64_t seed);
   // Normalisation from data: mean and standard deviation per channel (scale 1 if a channel is constant),
   // commands, palm and (with the command integral) the integral of every trial's commands.
@@ -74,7 +76,8 @@ class NarxNet {
   Vec3 denormalise_palm(const Eigen::Vector3d& yn) const;
 
   // The open-loop regressor that predicts trial.steps[k+1].palm (measured outputs; rest history before 0).
-  Eigen::VectorXd open_loop_regressor(const dataset::Trial& trial, std::size_t k, const Vec7& u_rest = {}) const;
+  Eigen::VectorXd open_loop_regressor(const dataset::Trial& trial, std::size_t k,
+                                      const Vec7& u_rest = {}) const;
 
  private:
   int hidden_ = 0, ny_ = 0, nu_ = 0;
@@ -135,6 +138,7 @@ double rollout_loss_and_gradient(const NarxNet& net, const Vec3& y0, std::span<c
 
 // Forward-mode sensitivity of a closed-loop rollout (what closed-loop LM uses): d palm_n[k] / d theta for
 // every step, stacked as a (3K x P) matrix of normalised outputs. Exposed for tests.
-Eigen::MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start, std::span<const Vec7> commands);
+Eigen::MatrixXd rollout_jacobian_params(const NarxNet& net, const RolloutState& start,
+                                        std::span<const Vec7> commands);
 
 }  // namespace lancio::narx

@@ -39,11 +39,11 @@ struct ImportError : std::runtime_error {
 };
 
 struct ImportOptions {
-  robot::PerArmJoint<plan::JointMode> modes{};           // default: all velocity
-  std::int32_t release_step = -1;                        // -1: no release
-  double lead_s = robot::kHandOpenLeadS;                 // hand-open lead before the release step
-  double dt_s = 0.01;                                    // plan step
-  std::optional<std::array<double, 3>> target;           // default: the last predicted palm (or SETUP)
+  robot::PerArmJoint<plan::JointMode> modes{};  // default: all velocity
+  std::int32_t release_step = -1;               // -1: no release
+  double lead_s = robot::kHandOpenLeadS;        // hand-open lead before the release step
+  double dt_s = 0.01;                           // plan step
+  std::optional<std::array<double, 3>> target;  // default: the last predicted palm (or SETUP)
   // Whether lancio-rt may correct the plan online (plan::Correction). automatic leaves an imported plan
   // uncorrected (no model predicted it); on needs px,py,pz (the correction follows the predicted palm).
   plan::Correction correction = plan::Correction::automatic;
@@ -57,9 +57,10 @@ plan::Correction parse_correction(const std::string& text);
 // "x,y,z". Throws ImportError.
 std::array<double, 3> parse_vector3(const std::string& text, const std::string& what);
 
-// Builds a plan from CSV text (`name` is used in messages). Checks it as lancio-rt's parser will (format only:
-// the controller's limits are checked at upload). Throws ImportError.
-std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::string& name, const ImportOptions& options);
+// Builds a plan from CSV text (`name` is used in messages). Checks it as lancio-rt's parser will (format
+// only: the controller's limits are checked at upload). Throws ImportError.
+std::unique_ptr<plan::Plan> import_csv(const std::string& text, const std::string& name,
+                                       const ImportOptions& options);
 
 // Reads a whole file. Throws std::runtime_error naming it.
 std::vector<std::uint8_t> read_file(const std::string& path);
@@ -70,13 +71,14 @@ std::vector<std::uint8_t> serialize_plan(const plan::Plan& plan);
 
 // `lancio inspect`: a plan (LNCP) or model (LNCM) file as JSON. full = also every step / weight. Throws
 // std::runtime_error naming the file and the field at fault.
-nlohmann::json inspect_bytes(const std::vector<std::uint8_t>& bytes, const std::string& name, bool full = false);
+nlohmann::json inspect_bytes(const std::vector<std::uint8_t>& bytes, const std::string& name,
+                             bool full = false);
 nlohmann::json plan_json(const plan::Plan& plan, bool full);
 nlohmann::json model_json(const model::Model& model, bool full);
 
 std::string hex64(std::uint64_t v);  // 16 lowercase hex digits
-// The fingerprint lancio-rt reports for an uploaded plan (its status' plan_fingerprint): FNV-1a 64 of the plan
-// file's bytes, never 0 (the same hash as model::fingerprint over bytes, and rt::plan_fingerprint).
+// The fingerprint lancio-rt reports for an uploaded plan (its status' plan_fingerprint): FNV-1a 64 of the
+// plan file's bytes, never 0 (the same hash as model::fingerprint over bytes, and rt::plan_fingerprint).
 std::uint64_t plan_fingerprint(std::span<const std::uint8_t> bytes);
 
 }  // namespace lancio::host

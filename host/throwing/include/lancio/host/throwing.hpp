@@ -1,8 +1,9 @@
 #pragma once
 // lancio::throwing — what every throwing tool shares (host only: allocates, throws):
 //   * the throw primitive: the plan family lancio throws with (and babbles throws with): from the setup
-//     posture a raised-cosine move to a run-up posture, a pause at rest, a raised-cosine velocity burst of every
-//     joint, and a tail at rest; the commands are linear in its 14 parameters (run-up displacement, burst peak);
+//     posture a raised-cosine move to a run-up posture, a pause at rest, a raised-cosine velocity burst of
+//     every joint, and a tail at rest; the commands are linear in its 14 parameters (run-up displacement,
+//     burst peak);
 //   * ballistics: the landing on a horizontal plane from a release point and velocity, with its Jacobian;
 //   * the palm's state at any instant of a predicted trajectory (the hand lets go between ticks);
 //   * the release-delay distribution of the hand (from the robot description) and its quadrature;
@@ -10,13 +11,13 @@
 //   * the throwing envelope: the measured region of the floor the arm reaches, as a polygon.
 //
 // Frames and time. World frame, Y up (gravity along -Y), metres. A plan's step k spans [k dt, (k+1) dt); the
-// predicted palm Y(k) is the palm at the end of step k, i.e. at time (k+1) dt; the palm at time 0 is the setup
-// palm. lancio-rt sends the hand-open command at the start of step h (time h dt); the ball is free delay seconds
-// later, with the palm's position and velocity at that instant.
+// predicted palm Y(k) is the palm at the end of step k, i.e. at time (k+1) dt; the palm at time 0 is the
+// setup palm. lancio-rt sends the hand-open command at the start of step h (time h dt); the ball is free
+// delay seconds later, with the palm's position and velocity at that instant.
 #include <Eigen/Core>
 #include <array>
-#include <memory>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -35,18 +36,19 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 
 inline constexpr double kGravity = 9.81;  // m/s^2, along -Y
 
-// ---- the throw primitive -----------------------------------------------------------------------------------
-// The burst is a sum of raised cosines ("shapes"), each burst_steps long, shape i starting i * burst_steps / 2
-// after the first: one shape is a plain accelerate-peak-brake; more let the velocity profile be shaped (e.g. held,
-// or slowed down gently), which is what keeps a landing steady while the hand lets go at an uncertain instant.
+// ---- the throw primitive
+// ----------------------------------------------------------------------------------- The burst is a sum of
+// raised cosines ("shapes"), each burst_steps long, shape i starting i * burst_steps / 2 after the first: one
+// shape is a plain accelerate-peak-brake; more let the velocity profile be shaped (e.g. held, or slowed down
+// gently), which is what keeps a landing steady while the hand lets go at an uncertain instant.
 struct Primitive {
-  Vec7 runup_deg{};                        // joint displacement from the setup posture to the run-up posture
-  std::vector<Vec7> burst{Vec7{}};         // per shape, the peak joint velocity (deg/s; its sign its direction)
-  int runup_steps = 100;                   // raised-cosine move to the run-up posture
-  int pause_steps = 15;                    // at rest in the run-up posture
-  int burst_steps = 30;                    // each shape's length
-  int tail_steps = 30;                     // at rest after the burst (the ball flies; the plan ends)
-  int hand_open_step = -1;                 // the step whose tick sends the hand-open command (-1: no release)
+  Vec7 runup_deg{};                 // joint displacement from the setup posture to the run-up posture
+  std::vector<Vec7> burst{Vec7{}};  // per shape, the peak joint velocity (deg/s; its sign its direction)
+  int runup_steps = 100;            // raised-cosine move to the run-up posture
+  int pause_steps = 15;             // at rest in the run-up posture
+  int burst_steps = 30;             // each shape's length
+  int tail_steps = 30;              // at rest after the burst (the ball flies; the plan ends)
+  int hand_open_step = -1;          // the step whose tick sends the hand-open command (-1: no release)
 
   int shapes() const { return static_cast<int>(burst.size()); }
   int shape_start(int i) const { return burst_start() + i * (burst_steps / 2); }
@@ -55,8 +57,8 @@ struct Primitive {
   int burst_start() const { return runup_steps + pause_steps; }
   // The plan's commands (steps() x 7, deg/s).
   RowMatrix commands() const;
-  // d commands / d parameters: commands(:, j) = runup_basis * runup_deg[j] + sum_i burst_basis(i) * burst[i][j],
-  // each steps() long (the same shape for every joint).
+  // d commands / d parameters: commands(:, j) = runup_basis * runup_deg[j] + sum_i burst_basis(i) *
+  // burst[i][j], each steps() long (the same shape for every joint).
   Eigen::VectorXd runup_basis() const;
   Eigen::VectorXd burst_basis(int shape) const;
   // Joint excursion from the setup posture at the end of each step (deg), for the limit checks.
@@ -65,18 +67,18 @@ struct Primitive {
 // Throws std::invalid_argument naming the field for step counts outside their ranges or a plan too long.
 void check(const Primitive& p, int max_steps = 1000);
 // A primitive as a plan with no model behind it (babbling, the envelope's sweep): its commands, the palm
-// "predicted" to stay at `palm` (lancio-rt checks every predicted palm against the zone; without a model there
-// is no better guess), and, when it opens the hand, the release step hand_open_step + the default lead.
+// "predicted" to stay at `palm` (lancio-rt checks every predicted palm against the zone; without a model
+// there is no better guess), and, when it opens the hand, the release step hand_open_step + the default lead.
 std::unique_ptr<plan::Plan> bare_plan(const Primitive& p, const Vec3& palm, std::uint32_t dt_us = 10000);
 // JSON object (every field by name) and back (throws std::invalid_argument naming the field; checks).
 std::string to_json(const Primitive& p);
 Primitive primitive_from_json(const std::string& text);
 
 // A random primitive of the family lancio babbles throws with (lancio babble --regime throws) and the planner
-// starts from when it has nothing better: a run-up posture within +-runup_deg of the setup posture (the wrists a
-// third of it), a burst of 1..max_shapes shapes of burst_steps_min..max steps whose first peaks at
-// speed_min..max of each joint's speed limit (random signs; the later ones up to half of it and never past the
-// limit where they overlap), the burst's excursion inside the soft limits minus the margins, and, with
+// starts from when it has nothing better: a run-up posture within +-runup_deg of the setup posture (the
+// wrists a third of it), a burst of 1..max_shapes shapes of burst_steps_min..max steps whose first peaks at
+// speed_min..max of each joint's speed limit (random signs; the later ones up to half of it and never past
+// the limit where they overlap), the burst's excursion inside the soft limits minus the margins, and, with
 // probability release_share, the hand-open at the burst's peak minus the mean release delay.
 struct PrimitiveFamily {
   Vec7 setup_deg{}, soft_min_deg{}, soft_max_deg{}, max_velocity_deg_s{};
@@ -92,9 +94,9 @@ Primitive random_primitive(const PrimitiveFamily& family, std::uint64_t seed);
 
 // ---- ballistics -------------------------------------------------------------------------------------------
 struct Landing {
-  Vec3 point{};              // where the ball centre crosses the plane (Y = plane_y)
+  Vec3 point{};  // where the ball centre crosses the plane (Y = plane_y)
   double flight_s = 0;
-  bool reaches = true;       // false: the parabola never reaches the plane (it starts below it, going down)
+  bool reaches = true;  // false: the parabola never reaches the plane (it starts below it, going down)
   Eigen::Matrix<double, 3, 6> jacobian = Eigen::Matrix<double, 3, 6>::Zero();  // d point / d (p, v)
 };
 // The later crossing of Y = plane_y by p + v T - g T^2 / 2 e_Y (the descending branch).
@@ -105,7 +107,7 @@ Landing land(const Vec3& p, const Vec3& v, double plane_y, double g = kGravity);
 // (index -1 is y0), so a cost can push its gradient back onto Y.
 struct PalmAt {
   Vec3 p{}, v{};
-  std::array<int, 3> index{};   // sample indices (-1: y0)
+  std::array<int, 3> index{};        // sample indices (-1: y0)
   std::array<double, 3> wp{}, wv{};  // p = sum wp[i] Y(index[i]), v = sum wv[i] Y(index[i])
 };
 PalmAt palm_at(const RowMatrix& Y, const Vec3& y0, double t, double dt);
@@ -121,12 +123,12 @@ struct ReleaseDelay {
 
 // ---- landing calibration ----------------------------------------------------------------------------------
 // A residual learned from practice throws (as TossingBot does): landing = ballistic landing from the model's
-// release state + W phi, phi = (p - p_ref, v, 1), fitted by ridge regression on the practice landings' misses in
-// X and Z. The model's errors differ across the floor (a throw across the body is not one straight ahead), so a
-// calibration keeps its practice throws and, with bandwidth_m > 0, is refitted around each target, weighting each
-// practice throw by exp(-d^2 / 2 bandwidth^2), d its landing's distance to the target: near a target it learns
-// that region's error, with few throws it falls back to the (ridge-damped) weighted mean offset. Stored as JSON
-// in the model file's attachment under "throw_calibration".
+// release state + W phi, phi = (p - p_ref, v, 1), fitted by ridge regression on the practice landings' misses
+// in X and Z. The model's errors differ across the floor (a throw across the body is not one straight ahead),
+// so a calibration keeps its practice throws and, with bandwidth_m > 0, is refitted around each target,
+// weighting each practice throw by exp(-d^2 / 2 bandwidth^2), d its landing's distance to the target: near a
+// target it learns that region's error, with few throws it falls back to the (ridge-damped) weighted mean
+// offset. Stored as JSON in the model file's attachment under "throw_calibration".
 struct PracticeThrow {
   Vec3 release_p{}, release_v{};  // the model's release state at the measured release instant
   Vec3 predicted_landing{};       // ballistic from it
@@ -134,13 +136,14 @@ struct PracticeThrow {
 };
 struct Calibration {
   Eigen::Matrix<double, 2, 7> w = Eigen::Matrix<double, 2, 7>::Zero();  // rows: X, Z
-  Vec3 p_ref{};                      // the (weighted) mean release point of the practice throws
-  int throws = 0;                    // practice throws it was fitted on
-  double rms_before_m = 0, rms_after_m = 0;  // their landing misses before / after (in the fit; local: leave-one-out)
-  std::string fitted_with;           // provenance (free text)
+  Vec3 p_ref{};    // the (weighted) mean release point of the practice throws
+  int throws = 0;  // practice throws it was fitted on
+  double rms_before_m = 0,
+         rms_after_m = 0;   // their landing misses before / after (in the fit; local: leave-one-out)
+  std::string fitted_with;  // provenance (free text)
   std::vector<PracticeThrow> samples;  // the practice throws (kept for the local refit)
-  double bandwidth_m = 0;            // > 0: refit around each target (local())
-  double lambda = 1e-3;              // the ridge weight of the fits
+  double bandwidth_m = 0;              // > 0: refit around each target (local())
+  double lambda = 1e-3;                // the ridge weight of the fits
   bool empty() const { return throws == 0; }
   bool is_local() const { return bandwidth_m > 0 && !samples.empty(); }
   // The correction (dX, dZ) at a release state, and its Jacobian w.r.t. (p, v).
@@ -153,24 +156,28 @@ struct Calibration {
 Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda = 1e-3,
                             const std::vector<double>& weights = {});
 // fit_calibration, keeping the throws for local(): rms_after_m is the leave-one-out miss of the local refit.
-Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda = 1e-3);
-// Which calibration to keep: the one that predicts practice throws it was not fitted on best. Each candidate's
-// leave-one-out miss (each practice throw corrected by the candidate fitted on the others): "none" (the model
-// alone), "offset" (the mean miss), "linear" (fit_calibration) and, with bandwidth_m > 0, "local"
-// (fit_local_calibration). A calibration that does not beat the model alone on held-out throws is not kept: a
-// model's error that is no function of the release state it can learn is better left uncorrected than
+Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
+                                  double lambda = 1e-3);
+// Which calibration to keep: the one that predicts practice throws it was not fitted on best. Each
+// candidate's leave-one-out miss (each practice throw corrected by the candidate fitted on the others):
+// "none" (the model alone), "offset" (the mean miss), "linear" (fit_calibration) and, with bandwidth_m > 0,
+// "local" (fit_local_calibration). A calibration that does not beat the model alone on held-out throws is not
+// kept: a model's error that is no function of the release state it can learn is better left uncorrected than
 // corrected by noise. Throws std::invalid_argument for fewer than 3 practice throws.
 struct CalibrationChoice {
-  std::string chosen;                                   // "none" | "offset" | "linear" | "local"
-  Calibration calibration;                              // empty() for "none"
-  double rms_model_m = 0;                               // the practice throws' miss by the model alone
-  std::vector<std::pair<std::string, double>> loo_rms_m;  // every candidate's leave-one-out miss, in the order above
+  std::string chosen;       // "none" | "offset" | "linear" | "local"
+  Calibration calibration;  // empty() for "none"
+  double rms_model_m = 0;   // the practice throws' miss by the model alone
+  std::vector<std::pair<std::string, double>>
+      loo_rms_m;  // every candidate's leave-one-out miss, in the order above
 };
-CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda = 1e-3);
+CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
+                                     double lambda = 1e-3);
 std::string to_json(const Calibration& c);
 Calibration calibration_from_json(const std::string& text);  // throws std::invalid_argument naming the field
 
-// ---- the envelope ------------------------------------------------------------------------------------------
+// ---- the envelope
+// ------------------------------------------------------------------------------------------
 struct Envelope {
   std::vector<Vec2> boundary;  // polygon (X, Z) counter-clockwise, not closed
   double plane_y = 0;          // the floor it was measured on
@@ -182,13 +189,13 @@ struct Envelope {
 // points give what there is.
 std::vector<Vec2> convex_hull(std::vector<Vec2> points);
 
-// The file `lancio throw envelope` writes (JSON): the boundary, and every throw it ran with where it landed, so
-// a planner can start from the throw that landed nearest its target.
+// The file `lancio throw envelope` writes (JSON): the boundary, and every throw it ran with where it landed,
+// so a planner can start from the throw that landed nearest its target.
 struct EnvelopeThrow {
   std::string id;
-  Primitive primitive;     // with its hand_open_step
-  Vec3 target{};           // what it was planned for
-  Vec3 landing{};          // measured
+  Primitive primitive;  // with its hand_open_step
+  Vec3 target{};        // what it was planned for
+  Vec3 landing{};       // measured
   bool landed = false;
 };
 struct EnvelopeFile {
