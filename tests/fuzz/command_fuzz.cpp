@@ -90,6 +90,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       LANCIO_FUZZ_CHECK(std::equal(again.begin(), again.end(), m.payload.begin()));
       break;
     }
+    case command::Type::subscribe: {  // an optional version byte (the telemetry layout asked for)
+      std::uint8_t version = 0;
+      LANCIO_FUZZ_CHECK(command::parse_subscribe(m.payload, version, error));
+      LANCIO_FUZZ_CHECK(m.payload.size() <= 1 && (version == 1 || version == 2));
+      break;
+    }
     default:
       LANCIO_FUZZ_CHECK(m.payload.empty());
   }
