@@ -67,11 +67,15 @@ if cal:
     kept = "no calibration kept (none beat the model alone)" if chosen == "none" else f"the {chosen} calibration kept"
     lines.append(f"calibration: {c['throws']} practice throws, rms miss {c['rms_before_m'] * 1e3:.0f} mm by the model "
                  f"alone, {c['rms_after_m'] * 1e3:.0f} mm held out (leave one out): {kept}")
-    lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, calibrated):")
+    how = "the model alone, no calibration kept" if chosen == "none" else f"with the {chosen} calibration"
+    lines.append(f"throw (landing error of the ball, from BALL frames; throw.lncm, {how}):")
 else:
     lines.append("throw (landing error of the ball, from BALL frames; nfir.lncm, NOT calibrated: the calibration failed)")
 for m in throw["models"]:
-    cells = [f"{t['target']} {mm(t['landing_error_m'])} mm" for t in m["targets"]]
+    # A throw lancio-rt stopped (e.g. on model_deviation) still lands somewhere: say so beside its error.
+    cells = [f"{t['target']} {mm(t['landing_error_m'])} mm"
+             + (f" (stopped: {t['fault']})" if t.get("fault") not in (None, "", "none") else "")
+             for t in m["targets"]]
     share = m.get("within_5cm_share")
     lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median {mm(m['median_landing_error_m'])} mm, "
                  f"within 5 cm {m.get('within_5cm', 0)}/{m.get('landings', 0)})")

@@ -392,6 +392,7 @@ std::string summary_json(const Results& r, std::string_view task) {
         m["targets"].push_back(
             {{"target", run.target.name},
              {"outcome", run.executed.outcome},
+             {"fault", run.executed.fault.empty() ? json(nullptr) : json(run.executed.fault)},
              {"landing", run.landing ? json::array({(*run.landing)[0], (*run.landing)[1], (*run.landing)[2]})
                                      : json(nullptr)},
              {"landing_error_m", nullable(run.landing_error_m)},
