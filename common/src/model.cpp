@@ -26,8 +26,8 @@ constexpr std::size_t kOffMagic = 0, kOffVersion = 4, kOffKind = 6, kOffFlags = 
                       kOffReserved16 = 18, kOffDt = 20, kOffWeightCount = 24;
 static_assert(kOffWeightCount + 4 == kHeaderBytes);
 constexpr std::size_t kOffNorm = kHeaderBytes;
-constexpr std::size_t kAttachmentFrameBytes = 12;                 // magic, length, CRC
-static_assert(kMaxWeights == lstm_layout(kMaxLstmHidden).count);  // 4*128*(7+128+1) + 3*128 + 3
+constexpr std::size_t kAttachmentFrameBytes = 12;                       // magic, length, CRC
+static_assert(kMaxWeights == lstm_layout(kMaxLstmHidden, true).count);  // 4*128*(14+128+1) + 3*128 + 3
 
 bool fail(ModelError& e, std::string_view field, std::string_view reason, int index = -1) {
   e = ModelError{field, reason, index};
@@ -37,7 +37,7 @@ bool fail(ModelError& e, std::string_view field, std::string_view reason, int in
 std::size_t count_for(std::uint8_t kind, int hidden, int output_delays, int input_delays, bool integral) {
   if (kind == static_cast<std::uint8_t>(Kind::narx))
     return narx_layout(hidden, output_delays, input_delays, integral).count;
-  if (kind == static_cast<std::uint8_t>(Kind::lstm)) return lstm_layout(hidden).count;
+  if (kind == static_cast<std::uint8_t>(Kind::lstm)) return lstm_layout(hidden, integral).count;
   return 0;
 }
 
@@ -57,7 +57,6 @@ bool check_dimensions(std::uint8_t kind, int hidden, int output_delays, int inpu
     if (hidden > kMaxLstmHidden) return fail(error, "hidden", "exceeds 128 for an LSTM");
     if (output_delays != 0) return fail(error, "output_delays", "must be 0 for an LSTM");
     if (input_delays != 0) return fail(error, "input_delays", "must be 0 for an LSTM");
-    if (integral) return fail(error, "flags", "the command integral is a NARX regressor, not an LSTM input");
     return true;
   }
   return fail(error, "kind", "must be narx (1) or lstm (2)");

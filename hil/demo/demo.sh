@@ -50,7 +50,7 @@ fi
 "$CLI" --json dataset info "$OUT/babble.lncd" >"$OUT/babble-info.json"
 done_stage babble
 
-stage "2/6 split 70:30 by trial and train NARX-32 (3 delays; LM open loop, then closed loop) and LSTM-41 (thesis defaults)"
+stage "2/6 split 70:30 by trial and train NARX-32 (3 delays; LM open loop, then closed loop) and LSTM-41 (thesis defaults, with the command integral)"
 [[ -f "$OUT/test.lncd" ]] || "$CLI" dataset split "$OUT/babble.lncd" --train "$OUT/train.lncd" --test "$OUT/test.lncd" \
   --ratio 0.7 --seed 1
 if [[ ! -f "$OUT/narx.lncm" ]]; then
@@ -61,7 +61,10 @@ if [[ ! -f "$OUT/narx.lncm" ]]; then
   mv "$OUT/narx.lncm.tmp" "$OUT/narx.lncm"
 fi
 if [[ ! -f "$OUT/lstm.lncm" ]]; then
-  "$CLI" train lstm --data "$OUT/train.lncd" --out "$OUT/lstm.lncm.tmp" --threads "$THREADS" --max-epochs 60 --quiet
+  # The command integral (the commands summed since the plan start) tells the network where the arm is: held-out
+  # free run at 1 s 1.3 mm against 8.6 mm without it (docs/performance.md "LSTM with the command integral").
+  "$CLI" train lstm --data "$OUT/train.lncd" --out "$OUT/lstm.lncm.tmp" --threads "$THREADS" --max-epochs 60 \
+    --command-integral --quiet
   mv "$OUT/lstm.lncm.tmp" "$OUT/lstm.lncm"
 fi
 done_stage train

@@ -79,7 +79,9 @@ void expect_refused(const std::vector<std::uint8_t>& bytes, std::string_view fie
 }
 
 TEST(ModelFormat, CapacityMatchesTheLargestLstm) {
-  EXPECT_EQ(kMaxWeights, 4u * 128 * (7 + 128 + 1) + 3 * 128 + 3);
+  // An LSTM-128 with the command integral: W_ih takes 14 inputs.
+  EXPECT_EQ(kMaxWeights, 4u * 128 * (14 + 128 + 1) + 3 * 128 + 3);
+  EXPECT_EQ(kMaxWeights, lstm_layout(kMaxLstmHidden, true).count);
   EXPECT_EQ(kMaxNetworkBytes, 188 + 2 * 7 * 8 + kMaxWeights * 8 + 4);  // with the integral normalisation
   EXPECT_EQ(kMaxBytes, kMaxNetworkBytes + 12 + 64 * 1024);             // and the largest attachment
   EXPECT_EQ(narx_layout(64, 8, 8).count, 64u * 80 + 64 + 3 * 64 + 3);
@@ -110,7 +112,7 @@ TEST(ModelFormat, NarxRoundTripKeepsEveryField) {
 TEST(ModelFormat, LstmRoundTripAtMaximumSize) {
   const auto m = sample_model(Kind::lstm, kMaxLstmHidden);
   const auto bytes = bytes_of(*m);
-  EXPECT_EQ(bytes.size(), 188 + kMaxWeights * 8 + 4);
+  EXPECT_EQ(bytes.size(), 188 + lstm_layout(kMaxLstmHidden).count * 8 + 4);
   auto back = std::make_unique<Model>();
   ModelError error;
   ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
@@ -118,7 +120,7 @@ TEST(ModelFormat, LstmRoundTripAtMaximumSize) {
   EXPECT_EQ(back->hidden, 128);
   EXPECT_EQ(back->output_delays, 0);
   EXPECT_EQ(back->input_delays, 0);
-  EXPECT_EQ(std::memcmp(back->weights.data(), m->weights.data(), kMaxWeights * sizeof(double)), 0);
+  EXPECT_EQ(std::memcmp(back->weights.data(), m->weights.data(), m->weight_count() * sizeof(double)), 0);
   EXPECT_EQ(bytes_of(*back), bytes);
 }
 
@@ -225,7 +227,7 @@ TEST(ModelFormat, RefusesEachBadHeaderFieldByNameAndLeavesTheOutputUntouched) {
   }
 }
 
-// Version 2: the command-integral flag (NARX only) and its normalisation, and the host attachment.
+// Version 2: the command-integral flag and its normalisation, and the host attachment.
 TEST(ModelFormat, CommandIntegralRoundTripsAsVersionTwo) {
   auto m = sample_model(Kind::narx, 16, 3, 2);
   const auto plain = bytes_of(*m);
@@ -259,11 +261,33 @@ TEST(ModelFormat, CommandIntegralRoundTripsAsVersionTwo) {
   bad[7] = 0x03;
   reseal(bad);
   expect_refused(bad, "flags", "unknown flag bit");
+  // The flag changes an LSTM's weight count (W_ih takes 14 columns): setting it on a plain LSTM's bytes is
+  // refused on the count.
   auto lstm = bytes_of(*sample_model(Kind::lstm, 8));
   put_u16(lstm, 4, 2);
   lstm[7] = kFlagCommandIntegral;
   reseal(lstm);
-  expect_refused(lstm, "flags", "an LSTM with the command integral");
+  expect_refused(lstm, "weight_count",
+                 "an LSTM flagged for the command integral with a plain LSTM's weights");
+}
+
+TEST(ModelFormat, AnLstmWithTheCommandIntegralRoundTripsAsVersionTwo) {
+  auto m = sample_model(Kind::lstm, 8);
+  m->command_integral = true;
+  for (int j = 0; j < kInputs; ++j) m->integral_norm.scale[j] = 2.0 + j;
+  EXPECT_EQ(m->weight_count(), lstm_layout(8).count + 4 * 8 * 7);
+  EXPECT_EQ(m->lstm().inputs, 14);
+  for (std::size_t i = 0; i < m->weight_count(); ++i) m->weights[i] = std::sin(0.07 * static_cast<double>(i));
+  const auto bytes = bytes_of(*m);
+  EXPECT_EQ(bytes[4], 2);
+  EXPECT_EQ(bytes[7], kFlagCommandIntegral);
+  auto back = std::make_unique<Model>();
+  ModelError error;
+  ASSERT_TRUE(parse(bytes, *back, error)) << error.field << ": " << error.reason;
+  EXPECT_TRUE(back->command_integral);
+  EXPECT_EQ(back->kind, Kind::lstm);
+  EXPECT_EQ(back->integral_norm.scale, m->integral_norm.scale);
+  EXPECT_EQ(bytes_of(*back), bytes);
 }
 
 TEST(ModelFormat, AttachmentRoundTripsAndIsNotPartOfTheFingerprint) {

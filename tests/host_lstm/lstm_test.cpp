@@ -104,9 +104,14 @@ TEST(LstmGradient, WeightsAndInitialStateMatchFiniteDifferences) {
   EXPECT_LE(relative_error(gx, fdx), 1e-5);
 }
 
-std::unique_ptr<model::Model> random_model(int hidden, std::uint64_t seed) {
+std::unique_ptr<model::Model> random_model(int hidden, std::uint64_t seed, bool command_integral = false) {
   Normalisation n;
   std::mt19937_64 rng(seed);
+  n.command_integral = command_integral;
+  for (int j = 0; command_integral && j < kInputs; ++j) {
+    n.integral.offset[static_cast<std::size_t>(j)] = 2 * (2 * test::u01(rng) - 1);
+    n.integral.scale[static_cast<std::size_t>(j)] = 1 + 4 * test::u01(rng);
+  }
   for (int j = 0; j < kInputs; ++j) {
     n.input.offset[static_cast<std::size_t>(j)] = 5 * (2 * test::u01(rng) - 1);
     n.input.scale[static_cast<std::size_t>(j)] = 2 + 10 * test::u01(rng);
@@ -116,13 +121,16 @@ std::unique_ptr<model::Model> random_model(int hidden, std::uint64_t seed) {
     n.output.offset[static_cast<std::size_t>(a)] = setup[a];
     n.output.scale[static_cast<std::size_t>(a)] = 0.02 + 0.05 * test::u01(rng);
   }
-  return to_model(init_parameters(hidden, seed) * 1.5, hidden, n);
+  return to_model(init_parameters(hidden, seed, command_integral) * 1.5, hidden, n);
 }
 
-TEST(LstmGradient, CommandsOfATrajectoryLossMatchFiniteDifferences) {
+class LstmCommands : public ::testing::TestWithParam<bool> {};
+
+TEST_P(LstmCommands, GradientOfATrajectoryLossMatchesFiniteDifferences) {
   // The planner's use: a free run from zero state in physical units, loss on the final palm and on the
-  // whole path; gradient w.r.t. every command u(0..K-1).
-  const auto m = random_model(9, 11);
+  // whole path; gradient w.r.t. every command u(0..K-1). With the command integral, u(k) also reaches every
+  // later step through s(t).
+  const auto m = random_model(9, 11, GetParam());
   Rollout ro(*m);
   const Eigen::Index K = 25;
   std::mt19937_64 rng(5);
@@ -170,9 +178,10 @@ TEST(LstmGradient, CommandsOfATrajectoryLossMatchFiniteDifferences) {
   EXPECT_GT(dU.row(K - 1).norm(), 0.0);
 }
 
-TEST(LstmKernelAgreement, HostForwardMatchesFirmwareKernel) {
+TEST_P(LstmCommands, HostForwardMatchesFirmwareKernel) {
   for (int hidden : {41, 128}) {
-    const auto m = random_model(hidden, 100 + static_cast<std::uint64_t>(hidden));
+    const auto m = random_model(hidden, 100 + static_cast<std::uint64_t>(hidden), GetParam());
+    ASSERT_EQ(m->command_integral, GetParam());
     // Through the file format, as the firmware would receive it.
     const auto path =
         std::filesystem::temp_directory_path() / ("lancio_lstm_kernel_" + std::to_string(hidden) + ".lncm");
@@ -199,7 +208,45 @@ TEST(LstmKernelAgreement, HostForwardMatchesFirmwareKernel) {
     }
     EXPECT_LE(worst, 1e-6) << "hidden " << hidden;
     EXPECT_LE(worst, 1e-12) << "hidden " << hidden << " (same equations: only rounding should differ)";
+    // After a reset the kernel starts again from zero state and a zero integral.
+    kernel.reset();
+    model::Command u0;
+    for (int j = 0; j < kInputs; ++j) u0[static_cast<std::size_t>(j)] = U(0, j);
+    const model::Palm again = kernel.step(u0);
+    for (int a = 0; a < kOutputs; ++a) EXPECT_EQ(again[static_cast<std::size_t>(a)], Y(0, a));
   }
+}
+
+INSTANTIATE_TEST_SUITE_P(WithAndWithoutTheCommandIntegral, LstmCommands, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& p) {
+                           return p.param ? "integral" : "commands";
+                         });
+
+TEST(LstmModel, TheCommandIntegralAddsSevenInputColumnsAndRoundTripsThroughTheFile) {
+  const auto m = random_model(17, 4, true);
+  EXPECT_TRUE(m->command_integral);
+  EXPECT_EQ(m->weight_count(), static_cast<std::size_t>(parameter_count(17, true)));
+  EXPECT_EQ(parameter_count(17, true) - parameter_count(17), 4 * 17 * kInputs);
+  const auto path = std::filesystem::temp_directory_path() / "lancio_lstm_integral.lncm";
+  save_model(path, *m);
+  const auto loaded = load_model(path);
+  std::filesystem::remove(path);
+  EXPECT_TRUE(loaded->command_integral);
+  EXPECT_EQ(loaded->integral_norm.scale, m->integral_norm.scale);
+  EXPECT_EQ(model::fingerprint(*loaded), model::fingerprint(*m));
+  const Normalisation n = normalisation_of(*loaded);
+  EXPECT_TRUE(n.command_integral);
+  // W_ih is 4H x 14: row 1 starts after the 14 columns of row 0.
+  const model::LstmWeights w = model::lstm_weights(static_cast<const model::Model&>(*loaded));
+  EXPECT_EQ(w.w_ih.cols(), 2 * kInputs);
+  EXPECT_EQ(w.w_ih(1, 0), parameters_of(*loaded)[2 * kInputs]);
+  // Parameters of the other layout are refused.
+  EXPECT_THROW(to_model(init_parameters(17, 1), 17, n), std::invalid_argument);
+  // The inputs: rows 7..13 are the normalised running sums of u dt.
+  Matrix u = Matrix::Constant(kInputs, 3, 10.0);
+  const Matrix x = normalised_inputs(u, n, 0.01);
+  ASSERT_EQ(x.rows(), 2 * kInputs);
+  EXPECT_NEAR(x(kInputs, 2), (0.3 - n.integral.offset[0]) / n.integral.scale[0], 1e-12);
 }
 
 TEST(LstmModel, ConversionRoundTripsAndRefusesBadSizes) {

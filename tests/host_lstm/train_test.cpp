@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "lancio/common/inference.hpp"
 #include "lancio/host/lstm_cli.hpp"
 #include "lancio/host/lstm_train.hpp"
 #include "synthetic.hpp"
@@ -49,6 +50,41 @@ TEST(LstmTrain, LearnsASyntheticArmFromZeroState) {
   // The model passes the format's checks.
   model::ModelError e;
   EXPECT_TRUE(model::check(*r.model(), e)) << e.field << " " << e.reason;
+}
+
+TEST(LstmTrain, TheCommandIntegralTellsASmallNetworkWhereTheArmIs) {
+  // The synthetic palm is a function of the joints, which integrate the (lagged) commands: with the integral
+  // as an input the same small network, trained the same way, runs freely with a smaller error, and its
+  // model file carries the flag and runs in the firmware kernel as trained.
+  const Data d = synthetic(60, 20, 150, 31);
+  TrainOptions o = small_options();
+  o.hidden = 8;
+  o.max_epochs = 40;
+  const TrainResult plain = train(d.train, d.val, o);
+  o.command_integral = true;
+  const TrainResult integral = train(d.train, d.val, o);
+  const FreeRunMetrics a = evaluate(*plain.model(), d.val), b = evaluate(*integral.model(), d.val);
+  std::printf("synthetic arm, LSTM-8, 40 epochs: free-run rmse %.2f mm, with the command integral %.2f mm\n",
+              a.rmse_m * 1e3, b.rmse_m * 1e3);
+  EXPECT_LT(b.rmse_m, 0.5 * a.rmse_m);
+  const auto m = integral.model();
+  EXPECT_TRUE(m->command_integral);
+  EXPECT_NEAR(b.loss, integral.best_val_loss, 1e-12 * std::max(1.0, integral.best_val_loss));
+  static model::LstmKernel<> kernel;
+  ASSERT_TRUE(static_cast<bool>(kernel.configure(*m)));
+  kernel.reset();
+  const Sequence& s = d.val.front();
+  double worst = 0;
+  Rollout ro(*m);
+  const RowMatrix Y = ro.forward(s.u.transpose());
+  for (Eigen::Index k = 0; k < s.u.cols(); ++k) {
+    model::Command u;
+    for (int j = 0; j < kInputs; ++j) u[static_cast<std::size_t>(j)] = s.u(j, k);
+    const model::Palm p = kernel.step(u);
+    for (int c = 0; c < kOutputs; ++c)
+      worst = std::max(worst, std::abs(p[static_cast<std::size_t>(c)] - Y(k, c)));
+  }
+  EXPECT_LT(worst, 1e-12);
 }
 
 TEST(LstmTrain, EarlyStoppingRestoresTheBestEpoch) {

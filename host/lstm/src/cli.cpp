@@ -46,6 +46,9 @@ CLI::App* add_train_lstm(host::Commands& commands, TrainLstmArgs& a) {
   s->add_option("--ratio", a.ratio, "training share of the trials, by trial (default 0.7)")
       ->check(CLI::Range(0.01, 0.99));
   s->add_option("--split-seed", a.split_seed, "seed of the train/validation split (default 0)");
+  s->add_flag("--command-integral", o.command_integral,
+              "also feed the network the commands integrated since the trial start (the commanded joint "
+              "displacement; see docs/design.md \"LSTM\")");
   s->add_flag("--quiet", a.quiet, "no per-epoch progress");
   return s;
 }
@@ -73,9 +76,10 @@ host::ExitCode run_train_lstm(const TrainLstmArgs& a, bool json, std::ostream& o
   const dataset::Split sp = dataset::split(trials, a.ratio, a.split_seed);
   const auto tr = sequences_of(sp.train), va = sequences_of(sp.test);
   fmt::print(err,
-             "train lstm: {} trials ({} train, {} validation), hidden {}, window {}, state {}, lr {:g}, "
+             "train lstm: {} trials ({} train, {} validation), hidden {}{}, window {}, state {}, lr {:g}, "
              "beta1 {:g}, beta2 {:g}, wd {:g}, seed {}, threads {}\n",
-             trials.size(), sp.train.size(), sp.test.size(), o.hidden, o.window, a.state, o.lr, o.beta1,
+             trials.size(), sp.train.size(), sp.test.size(), o.hidden,
+             o.command_integral ? " with the command integral" : "", o.window, a.state, o.lr, o.beta1,
              o.beta2, o.weight_decay, o.seed, o.threads);
   TrainResult r;
   try {
@@ -100,6 +104,7 @@ host::ExitCode run_train_lstm(const TrainLstmArgs& a, bool json, std::ostream& o
                         {"fingerprint", fmt::format("{:016x}", fp)},
                         {"kind", "lstm"},
                         {"hidden", r.hidden},
+                        {"command_integral", o.command_integral},
                         {"state", a.state},
                         {"window", o.window},
                         {"epochs", r.epochs},

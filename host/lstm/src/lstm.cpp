@@ -20,11 +20,22 @@ struct Views {
   ConstRowMap w_ih, w_hh, w_out;
   ConstVecMap b, b_out;
 };
-Views views(const Vector& theta, int hidden) {
-  const model::LstmLayout l = model::lstm_layout(hidden);
+// The layout of an LSTM whose W_ih has `inputs` columns (7, or 14 with the command integral); throws if theta
+// does not have its size.
+model::LstmLayout layout_of(const Vector& theta, int hidden, Eigen::Index inputs) {
+  if (inputs != kInputs && inputs != 2 * kInputs)
+    throw std::invalid_argument("lstm: the inputs must have 7 or 14 rows");
+  const model::LstmLayout l = model::lstm_layout(hidden, inputs == 2 * kInputs);
+  if (theta.size() != static_cast<Eigen::Index>(l.count))
+    throw std::invalid_argument("lstm: parameter vector has the wrong size for hidden " +
+                                std::to_string(hidden) + " and " + std::to_string(inputs) + " inputs");
+  return l;
+}
+Views views(const Vector& theta, int hidden, Eigen::Index inputs) {
+  const model::LstmLayout l = layout_of(theta, hidden, inputs);
   const double* w = theta.data();
   const Eigen::Index h = hidden;
-  return {ConstRowMap(w + l.w_ih, 4 * h, kInputs), ConstRowMap(w + l.w_hh, 4 * h, h),
+  return {ConstRowMap(w + l.w_ih, 4 * h, l.inputs), ConstRowMap(w + l.w_hh, 4 * h, h),
           ConstRowMap(w + l.w_out, kOutputs, h), ConstVecMap(w + l.b, 4 * h),
           ConstVecMap(w + l.b_out, kOutputs)};
 }
@@ -40,9 +51,9 @@ double uniform01(std::mt19937_64& rng) {
 
 }  // namespace
 
-Vector init_parameters(int hidden, std::uint64_t seed) {
+Vector init_parameters(int hidden, std::uint64_t seed, bool command_integral) {
   if (hidden <= 0) throw std::invalid_argument("lstm: hidden must be positive");
-  const model::LstmLayout l = model::lstm_layout(hidden);
+  const model::LstmLayout l = model::lstm_layout(hidden, command_integral);
   std::mt19937_64 rng(seed);
   const double k = 1.0 / std::sqrt(static_cast<double>(hidden));
   Vector theta(static_cast<Eigen::Index>(l.count));
@@ -57,7 +68,7 @@ Vector init_parameters(int hidden, std::uint64_t seed) {
 
 void forward(const Vector& theta, int hidden, const Eigen::Ref<const Matrix>& x, const Vector& h0,
              const Vector& c0, Tape& tape, Matrix& y) {
-  const Views w = views(theta, hidden);
+  const Views w = views(theta, hidden, x.rows());
   const Eigen::Index n = hidden, T = x.cols();
   tape.hidden = hidden;
   tape.steps = T;
@@ -103,12 +114,12 @@ void forward(const Vector& theta, int hidden, const Eigen::Ref<const Matrix>& x,
 void backward(const Vector& theta, const Tape& tape, const Eigen::Ref<const Matrix>& dy, const Vector& dh_T,
               const Vector& dc_T, Vector& dtheta, Matrix* dx, Vector* dh0, Vector* dc0) {
   const int hidden = tape.hidden;
-  const Views w = views(theta, hidden);
-  const model::LstmLayout l = model::lstm_layout(hidden);
+  const Views w = views(theta, hidden, tape.x.rows());
+  const model::LstmLayout l = layout_of(theta, hidden, tape.x.rows());
   const Eigen::Index n = hidden, T = tape.steps;
   if (dtheta.size() != theta.size()) dtheta = Vector::Zero(theta.size());
   double* d = dtheta.data();
-  RowMap d_w_ih(d + l.w_ih, 4 * n, kInputs), d_w_hh(d + l.w_hh, 4 * n, n), d_w_out(d + l.w_out, kOutputs, n);
+  RowMap d_w_ih(d + l.w_ih, 4 * n, l.inputs), d_w_hh(d + l.w_hh, 4 * n, n), d_w_out(d + l.w_out, kOutputs, n);
   VecMap d_b(d + l.b, 4 * n), d_b_out(d + l.b_out, kOutputs);
 
   d_w_out.noalias() += dy * tape.h.rightCols(T).transpose();
@@ -139,7 +150,7 @@ void backward(const Vector& theta, const Tape& tape, const Eigen::Ref<const Matr
   d_w_hh.noalias() += dZ * tape.h.leftCols(T).transpose();
   d_b += dZ.rowwise().sum();
   if (dx) {
-    dx->resize(kInputs, T);
+    dx->resize(l.inputs, T);
     dx->noalias() = w.w_ih.transpose() * dZ;
   }
   if (dh0) *dh0 = dh_next;
@@ -151,9 +162,10 @@ std::unique_ptr<model::Model> to_model(const Vector& theta, int hidden, const No
   if (hidden <= 0 || hidden > model::kMaxLstmHidden)
     throw std::invalid_argument("lstm: hidden " + std::to_string(hidden) + " outside 1.." +
                                 std::to_string(model::kMaxLstmHidden));
-  if (theta.size() != parameter_count(hidden))
+  if (theta.size() != parameter_count(hidden, norm.command_integral))
     throw std::invalid_argument("lstm: parameter vector has the wrong size for hidden " +
-                                std::to_string(hidden));
+                                std::to_string(hidden) +
+                                (norm.command_integral ? " with the command integral" : ""));
   auto m = std::make_unique<model::Model>();
   m->kind = model::Kind::lstm;
   m->hidden = static_cast<std::uint16_t>(hidden);
@@ -162,6 +174,8 @@ std::unique_ptr<model::Model> to_model(const Vector& theta, int hidden, const No
   m->dt_us = dt_us;
   m->input_norm = norm.input;
   m->output_norm = norm.output;
+  m->command_integral = norm.command_integral;
+  if (norm.command_integral) m->integral_norm = norm.integral;
   for (Eigen::Index i = 0; i < theta.size(); ++i) m->weights[static_cast<std::size_t>(i)] = theta[i];
   return m;
 }
@@ -173,7 +187,26 @@ Vector parameters_of(const model::Model& m) {
 }
 
 Normalisation normalisation_of(const model::Model& m) {
-  return {m.input_norm, m.output_norm};
+  Normalisation n{m.input_norm, m.output_norm, m.command_integral, {}};
+  if (m.command_integral) n.integral = m.integral_norm;
+  return n;
+}
+
+Matrix normalised_inputs(const Eigen::Ref<const Matrix>& u, const Normalisation& norm, double dt_s) {
+  if (u.rows() != kInputs) throw std::invalid_argument("lstm: commands must have 7 rows");
+  const Eigen::Index N = u.cols();
+  Matrix x(norm.command_integral ? 2 * kInputs : kInputs, N);
+  for (int j = 0; j < kInputs; ++j) {
+    const auto c = static_cast<std::size_t>(j);
+    x.row(j) = (u.row(j).array() - norm.input.offset[c]) / norm.input.scale[c];
+    if (!norm.command_integral) continue;
+    double sum = 0;  // accumulated as LstmKernel::step does, so the two agree to rounding
+    for (Eigen::Index k = 0; k < N; ++k) {
+      sum += u(j, k) * dt_s;
+      x(kInputs + j, k) = (sum - norm.integral.offset[c]) / norm.integral.scale[c];
+    }
+  }
+  return x;
 }
 
 void save_model(const std::filesystem::path& path, const model::Model& m) {
@@ -210,6 +243,7 @@ Rollout::Rollout(const model::Model& m) {
     throw std::invalid_argument("lstm: invalid model: " + std::string(e.field) + " " + std::string(e.reason));
   if (m.kind != model::Kind::lstm) throw std::invalid_argument("lstm: the model is not an LSTM");
   hidden_ = m.hidden;
+  dt_s_ = static_cast<double>(m.dt_us) * 1e-6;
   theta_ = parameters_of(m);
   norm_ = normalisation_of(m);
 }
@@ -217,9 +251,7 @@ Rollout::Rollout(const model::Model& m) {
 RowMatrix Rollout::forward(const Eigen::Ref<const RowMatrix>& U) {
   if (U.cols() != kInputs) throw std::invalid_argument("lstm: commands must have 7 columns");
   const Eigen::Index K = U.rows();
-  Matrix x(kInputs, K);
-  for (Eigen::Index k = 0; k < K; ++k)
-    for (int j = 0; j < kInputs; ++j) x(j, k) = (U(k, j) - norm_.input.offset[j]) / norm_.input.scale[j];
+  const Matrix x = normalised_inputs(U.transpose(), norm_, dt_s_);
   const Vector zero = Vector::Zero(hidden_);
   Matrix yn;
   lstm::forward(theta_, hidden_, x, zero, zero, tape_, yn);
@@ -243,6 +275,17 @@ RowMatrix Rollout::command_gradient(const Eigen::Ref<const RowMatrix>& dL_dY) co
   RowMatrix dU(K, kInputs);
   for (Eigen::Index k = 0; k < K; ++k)
     for (int j = 0; j < kInputs; ++j) dU(k, j) = dx(j, k) / norm_.input.scale[j];
+  if (norm_.command_integral) {
+    // s(t) = sum_{k<=t} u(k) dt: u(k) reaches every later s(t), so dL/du(k) gains dt / scale * sum_{t>=k}
+    // dL/ds_n(t), a suffix sum.
+    for (int j = 0; j < kInputs; ++j) {
+      double suffix = 0;
+      for (Eigen::Index k = K - 1; k >= 0; --k) {
+        suffix += dx(kInputs + j, k);
+        dU(k, j) += suffix * dt_s_ / norm_.integral.scale[j];
+      }
+    }
+  }
   return dU;
 }
 

@@ -25,13 +25,11 @@ double since(Clock::time_point t0) {
 struct Normed {
   std::vector<Matrix> x, t;
 };
-Normed normalise(const std::vector<Sequence>& seqs, const Normalisation& norm) {
+Normed normalise(const std::vector<Sequence>& seqs, const Normalisation& norm, double dt_s) {
   Normed n;
   for (const Sequence& s : seqs) {
     if (s.u.cols() == 0) continue;
-    Matrix x(kInputs, s.u.cols()), t(kOutputs, s.y.cols());
-    for (int j = 0; j < kInputs; ++j)
-      x.row(j) = (s.u.row(j).array() - norm.input.offset[j]) / norm.input.scale[j];
+    Matrix x = normalised_inputs(s.u, norm, dt_s), t(kOutputs, s.y.cols());
     for (int a = 0; a < kOutputs; ++a)
       t.row(a) = (s.y.row(a).array() - norm.output.offset[a]) / norm.output.scale[a];
     n.x.push_back(std::move(x));
@@ -108,8 +106,9 @@ std::vector<Sequence> sequences_of(const std::vector<dataset::Trial>& trials) {
   return out;
 }
 
-Normalisation fit_normalisation(const std::vector<Sequence>& train) {
+Normalisation fit_normalisation(const std::vector<Sequence>& train, bool command_integral, double dt_s) {
   Normalisation n;
+  n.command_integral = command_integral;
   Eigen::Matrix<double, kInputs, 1> su = Eigen::Matrix<double, kInputs, 1>::Zero(), squ = su;
   Eigen::Matrix<double, kOutputs, 1> sy = Eigen::Matrix<double, kOutputs, 1>::Zero(), sqy = sy;
   double count = 0;
@@ -135,11 +134,30 @@ Normalisation fit_normalisation(const std::vector<Sequence>& train) {
     n.output.offset[static_cast<std::size_t>(a)] = my[a];
     n.output.scale[static_cast<std::size_t>(a)] = sd > 1e-9 ? sd : 1.0;
   }
+  if (command_integral) {
+    // The integrals' statistics, from the same inputs the network will see (identity normalisation here).
+    Normalisation raw;
+    raw.command_integral = true;
+    Eigen::Matrix<double, kInputs, 1> ss = Eigen::Matrix<double, kInputs, 1>::Zero(), sqs = ss;
+    std::vector<Matrix> sums;
+    for (const Sequence& s : train) {
+      if (s.u.cols() == 0) continue;
+      sums.push_back(normalised_inputs(s.u, raw, dt_s).bottomRows(kInputs));
+      ss += sums.back().rowwise().sum();
+    }
+    const Eigen::Matrix<double, kInputs, 1> ms = ss / count;
+    for (const Matrix& m : sums) sqs += (m.colwise() - ms).array().square().matrix().rowwise().sum();
+    for (int j = 0; j < kInputs; ++j) {
+      const double sd = std::sqrt(sqs[j] / count);
+      n.integral.offset[static_cast<std::size_t>(j)] = ms[j];
+      n.integral.scale[static_cast<std::size_t>(j)] = sd > 1e-9 ? sd : 1.0;
+    }
+  }
   return n;
 }
 
 std::unique_ptr<model::Model> TrainResult::model() const {
-  return to_model(theta, hidden, norm);
+  return to_model(theta, hidden, norm, dt_us);
 }
 
 TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Sequence>& val_seqs,
@@ -158,12 +176,14 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
   const auto t0 = Clock::now();
   TrainResult r;
   r.hidden = o.hidden;
-  r.norm = fit_normalisation(train_seqs);
-  const Normed tr = normalise(train_seqs, r.norm);
-  const Normed va = normalise(val_seqs, r.norm);
+  r.dt_us = o.dt_us;
+  const double dt_s = static_cast<double>(o.dt_us) * 1e-6;
+  r.norm = fit_normalisation(train_seqs, o.command_integral, dt_s);
+  const Normed tr = normalise(train_seqs, r.norm, dt_s);
+  const Normed va = normalise(val_seqs, r.norm, dt_s);
   detail::Pool pool(o.threads);
 
-  Vector theta = init_parameters(o.hidden, o.seed);
+  Vector theta = init_parameters(o.hidden, o.seed, o.command_integral);
   const Eigen::Index P = theta.size();
   Vector m = Vector::Zero(P), v = Vector::Zero(P), grad(P);
   std::mt19937_64 rng(o.seed ^ 0x9e3779b97f4a7c15ULL);
@@ -294,7 +314,7 @@ TrainResult train(const std::vector<Sequence>& train_seqs, const std::vector<Seq
 }
 
 FreeRunMetrics evaluate(const Vector& theta, int hidden, const Normalisation& norm,
-                        const std::vector<Sequence>& seqs, int threads) {
+                        const std::vector<Sequence>& seqs, int threads, double dt_s) {
   detail::Pool pool(std::max(1, threads));
   const int n = static_cast<int>(seqs.size());
   struct Acc {
@@ -305,9 +325,7 @@ FreeRunMetrics evaluate(const Vector& theta, int hidden, const Normalisation& no
     const Sequence& s = seqs[static_cast<std::size_t>(i)];
     const Eigen::Index T = s.u.cols();
     if (T == 0) return;
-    Matrix x(kInputs, T);
-    for (int j = 0; j < kInputs; ++j)
-      x.row(j) = (s.u.row(j).array() - norm.input.offset[j]) / norm.input.scale[j];
+    const Matrix x = normalised_inputs(s.u, norm, dt_s);
     Tape tape;
     Matrix yn;
     const Vector zero = Vector::Zero(hidden);
@@ -350,7 +368,8 @@ FreeRunMetrics evaluate(const Vector& theta, int hidden, const Normalisation& no
 
 FreeRunMetrics evaluate(const model::Model& mdl, const std::vector<Sequence>& seqs, int threads) {
   if (mdl.kind != model::Kind::lstm) throw std::invalid_argument("lstm: the model is not an LSTM");
-  return evaluate(parameters_of(mdl), mdl.hidden, normalisation_of(mdl), seqs, threads);
+  return evaluate(parameters_of(mdl), mdl.hidden, normalisation_of(mdl), seqs, threads,
+                  static_cast<double>(mdl.dt_us) * 1e-6);
 }
 
 std::string format_progress(const EpochReport& r) {

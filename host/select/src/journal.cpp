@@ -146,6 +146,7 @@ nlohmann::json search_identity(const Options& o, std::uint64_t digest) {
   if (o.kind == Kind::lstm) {
     j["max_epochs"] = o.max_epochs;
     j["patience"] = o.patience;
+    if (o.command_integral) j["command_integral"] = true;  // absent in journals from before the option
   } else {
     j["narx_epochs"] = o.narx_epochs;
   }

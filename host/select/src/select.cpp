@@ -106,6 +106,7 @@ RunOutput run_lstm(const Config& c, std::uint64_t seed, const std::vector<lstm::
   t.window = c.window;
   t.patience = o.patience;
   t.max_epochs = o.max_epochs;
+  t.command_integral = o.command_integral;
   t.seed = seed;
   t.threads = 1;
   const lstm::TrainResult r = lstm::train(tr, va, t);
@@ -419,6 +420,7 @@ nlohmann::json to_json(const Result& r, const Options& o) {
                      {"runs", runs}});
   }
   nlohmann::json j = {{"kind", kind_name(o.kind)},
+                      {"command_integral", o.kind == Kind::lstm && o.command_integral},
                       {"trials", o.trials},
                       {"repeat", o.repeat},
                       {"seed", o.seed},
@@ -464,6 +466,9 @@ CLI::App* add_select(host::Commands& commands, SelectArgs& a) {
       ->check(CLI::Range(1, 1000000));
   s->add_option("--patience", o.patience, "LSTM: early-stopping patience (default 20)")
       ->check(CLI::Range(1, 1000000));
+  s->add_flag("--command-integral", o.command_integral,
+              "LSTM: every candidate also takes the commands integrated since the trial start as input (as "
+              "`lancio train lstm --command-integral`)");
   s->add_option("--narx-epochs", o.narx_epochs, "NARX: open-loop LM epochs (default: the trainer's)")
       ->check(CLI::Range(1, 1000000));
   s->add_option("--ratio", o.ratio, "training share of the trials, by trial (default 0.7)")
@@ -520,6 +525,13 @@ host::ExitCode run_select(const SelectArgs& a, bool json, std::ostream& out, std
   }
   o.ranks = ranks.get();
   o.progress = a.quiet || !rank0 ? nullptr : &err;
+  if (o.kind == Kind::narx && o.command_integral) {
+    if (rank0)
+      fmt::print(err,
+                 "lancio: select narx: --command-integral is an LSTM option (the NARX search keeps the "
+                 "thesis's regressors)\n");
+    return host::ExitCode::usage;
+  }
   if (o.kind == Kind::narx && !narx_available()) {
     if (rank0) fmt::print(err, "lancio: select narx: this build has no NARX trainer (host/narx)\n");
     return host::ExitCode::refused;

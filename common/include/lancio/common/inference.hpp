@@ -173,8 +173,9 @@ class NarxKernel {
 };
 
 // LSTM (PyTorch nn.LSTM semantics, gate order i, f, g, o) + linear head:
-//   z = W_ih u_n + W_hh h + b; i = σ(z_i), f = σ(z_f), g = tanh(z_g), o = σ(z_o);
-//   c = f ⊙ c + i ⊙ g; h = o ⊙ tanh(c); y_n = W_out h + b_out.
+//   z = W_ih x_n + W_hh h + b; i = σ(z_i), f = σ(z_f), g = tanh(z_g), o = σ(z_o);
+//   c = f ⊙ c + i ⊙ g; h = o ⊙ tanh(c); y_n = W_out h + b_out,
+// with x_n = u_n(t), or [u_n(t), s_n(t)] with the command integral s(t) = sum_{i<=t} u(i) dt.
 template <int MaxHidden = kMaxLstmHidden>
 class LstmKernel {
  public:
@@ -189,31 +190,43 @@ class LstmKernel {
     }
     model_ = &model;
     hidden_ = model.hidden;
+    integral_ = model.command_integral;
+    dt_s_ = static_cast<double>(model.dt_us) * 1e-6;
+    x_.setZero(integral_ ? 2 * kInputs : kInputs);
     gates_.setZero(4 * hidden_);
     h_.setZero(hidden_);
     c_.setZero(hidden_);
+    command_sum_.fill(0.0);
     return {};
   }
   // Whether a model is bound, and which. Real-time safe: no allocation.
   bool configured() const { return model_ != nullptr; }
   const Model* model() const { return model_; }
 
-  // Zeroes the hidden and cell states (h = c = 0, as in training). Real-time safe: no allocation.
+  // Zeroes the hidden and cell states (h = c = 0, as in training) and the command integral (the plan starts
+  // at the setup posture). Real-time safe: no allocation.
   void reset() {
     h_.setZero();
     c_.setZero();
+    command_sum_.fill(0.0);
   }
 
   // Applies u(t) (physical units), returns the predicted palm y(t+1) (m). An unconfigured kernel returns NaN.
   // Real-time safe: no allocation.
   Palm step(const Command& u) {
     if (!model_) return detail::nan_palm();
-    Eigen::Matrix<double, kInputs, 1> un;
     for (int j = 0; j < kInputs; ++j)
-      un[j] = (u[j] - model_->input_norm.offset[j]) / model_->input_norm.scale[j];
+      x_[j] = (u[j] - model_->input_norm.offset[j]) / model_->input_norm.scale[j];
+    if (integral_) {
+      for (int j = 0; j < kInputs; ++j) {
+        command_sum_[j] += u[j] * dt_s_;
+        x_[kInputs + j] =
+            (command_sum_[j] - model_->integral_norm.offset[j]) / model_->integral_norm.scale[j];
+      }
+    }
     const LstmWeights w = lstm_weights(*model_);
     const int n = hidden_;
-    gates_.noalias() = w.w_ih * un;
+    gates_.noalias() = w.w_ih * x_;
     gates_.noalias() += w.w_hh * h_;
     gates_ += w.b;
     // tanh vectorises well in Eigen; the sigmoids are faster as scalar std::exp (glibc) than Eigen's pexp.
@@ -237,6 +250,10 @@ class LstmKernel {
  private:
   const Model* model_ = nullptr;
   int hidden_ = 0;
+  bool integral_ = false;
+  double dt_s_ = 0.01;
+  Command command_sum_{};  // s(t), physical units (deg for velocity joints)
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 2 * kInputs, 1> x_;  // the normalised inputs of a step
   Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4 * MaxHidden, 1> gates_;
   Eigen::Matrix<double, Eigen::Dynamic, 1, 0, MaxHidden, 1> h_, c_;
 };
@@ -254,7 +271,8 @@ class Predictor {
   // The kind of the model bound last (narx before any). Real-time safe: no allocation.
   Kind kind() const { return kind_; }
 
-  // NARX: fills the delays with y0 and u0; LSTM: zeroes h and c. Real-time safe: no allocation.
+  // NARX: fills the delays with y0 and u0; LSTM: zeroes h and c. Both zero the command integral. Real-time
+  // safe: no allocation.
   void reset(const Palm& y0, const Command& u0) {
     if (kind_ == Kind::lstm)
       lstm_.reset();

@@ -23,20 +23,24 @@
 // Normalisation: x_n = (x - offset) / scale per channel (scale > 0), for commands on the way in and for the
 // palm on the way out (y = y_n * scale + offset) and on the way back in (NARX feedback).
 //
-// Command integral (NARX, flag kFlagCommandIntegral): seven more regressors s(t) = sum_{i=0..t} u(i) * dt,
-// the commands integrated since the plan start (deg for velocity joints: the commanded joint displacement
+// Command integral (flag kFlagCommandIntegral, NARX or LSTM): seven more inputs s(t) = sum_{i=0..t} u(i) *
+// dt, the commands integrated since the plan start (deg for velocity joints: the commanded joint displacement
 // from the setup posture). With them the network knows where the arm is, not only where the palm is: the palm
 // alone (3 values) does not tell the 7-joint posture, and so not how a command will move the palm once the
 // arm has left the neighbourhood of the setup posture (throws do). With it a NARX may have no output delay at
 // all (ny = 0): the palm is then a function of where the commands put the arm and of their recent history
-// only, and no prediction error is fed back and accumulated over a long plan.
+// only, and no prediction error is fed back and accumulated over a long plan. An LSTM with it takes the 14
+// inputs [u(t), s(t)] (normalised) at every step: it no longer has to integrate the velocity commands in its
+// cell state to know where the arm is (measured on `make demo`'s babbling: held-out free-run error at 1 s
+// 17.9 mm without it, see docs/performance.md "LSTM").
 //
 // Weight layout (f64, matrices row-major, i.e. PyTorch's tensor memory order):
 //   NARX: W1 (hidden x R), b1 (hidden), W2 (3 x hidden), b2 (3), with R = 3*ny + 7*nu (+ 7 with the command
 //         integral) regressors in the order
 //         [y(t) xyz, y(t-1) xyz, ..., y(t-ny+1) xyz, u(t) 7, u(t-1) 7, ..., u(t-nu+1) 7, s(t) 7]
 //         (normalised); y(t+1) = W2 tanh(W1 r + b1) + b2.
-//   LSTM: W_ih (4*hidden x 7), W_hh (4*hidden x hidden), b (4*hidden), W_out (3 x hidden), b_out (3).
+//   LSTM: W_ih (4*hidden x I), I = 7 (14 with the command integral: u(t) then s(t)), W_hh (4*hidden x
+//   hidden), b (4*hidden), W_out (3 x hidden), b_out (3).
 //         Gate blocks in PyTorch (and Keras) order: input i, forget f, cell candidate g, output o.
 //         From PyTorch nn.LSTM: W_ih = weight_ih_l0, W_hh = weight_hh_l0, b = bias_ih_l0 + bias_hh_l0;
 //         from Keras LSTM: W_ih = kernel^T, W_hh = recurrent_kernel^T, b = bias. Head: nn.Linear(hidden, 3).
@@ -58,7 +62,7 @@ inline constexpr int kMaxLstmHidden = 128;
 inline constexpr int kMaxDelays = 8;  // NARX output and input delays
 inline constexpr int kMaxNarxRegressors = kOutputs * kMaxDelays + kInputs * kMaxDelays;
 inline constexpr std::uint16_t kVersion = 2;                // the newest version this code reads and writes
-inline constexpr std::uint8_t kFlagCommandIntegral = 0x01;  // NARX: the command-integral regressors
+inline constexpr std::uint8_t kFlagCommandIntegral = 0x01;  // the command-integral inputs (NARX, LSTM)
 inline constexpr std::size_t kMaxAttachmentBytes = 64 * 1024;
 inline constexpr std::array<char, 4> kAttachmentMagic = {'L', 'N', 'C', 'X'};
 inline constexpr std::array<char, 4> kMagic = {'L', 'N', 'C', 'M'};
@@ -89,15 +93,16 @@ constexpr NarxLayout narx_layout(int hidden, int output_delays, int input_delays
 
 // Offsets (in doubles, into Model::weights) and sizes of an LSTM model's parameters.
 struct LstmLayout {
-  int hidden = 0;
+  int hidden = 0, inputs = 0;  // inputs: the columns of W_ih
   std::size_t w_ih = 0, w_hh = 0, b = 0, w_out = 0, b_out = 0, count = 0;
 };
-constexpr LstmLayout lstm_layout(int hidden) {
+constexpr LstmLayout lstm_layout(int hidden, bool command_integral = false) {
   LstmLayout l;
   l.hidden = hidden;
+  l.inputs = command_integral ? 2 * kInputs : kInputs;
   const auto h = static_cast<std::size_t>(hidden);
   l.w_ih = 0;
-  l.w_hh = l.w_ih + 4 * h * kInputs;
+  l.w_hh = l.w_ih + 4 * h * static_cast<std::size_t>(l.inputs);
   l.b = l.w_hh + 4 * h * h;
   l.w_out = l.b + 4 * h;
   l.b_out = l.w_out + kOutputs * h;
@@ -106,8 +111,8 @@ constexpr LstmLayout lstm_layout(int hidden) {
 }
 
 inline constexpr std::size_t kMaxWeights =
-    lstm_layout(kMaxLstmHidden).count > narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count
-        ? lstm_layout(kMaxLstmHidden).count
+    lstm_layout(kMaxLstmHidden, true).count > narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count
+        ? lstm_layout(kMaxLstmHidden, true).count
         : narx_layout(kMaxNarxHidden, kMaxDelays, kMaxDelays, true).count;
 // The largest network part, and the largest file (with the largest attachment).
 inline constexpr std::size_t kMaxNetworkBytes =
@@ -122,14 +127,14 @@ struct Normalisation {
   constexpr Normalisation() { scale.fill(1.0); }
 };
 
-// A model in memory. Fixed capacity (about 560 KB, the weights of an LSTM-128): keep one in static or
-// caller-owned storage, never on a real-time thread's stack.
+// A model in memory. Fixed capacity (about 590 KB, the weights of an LSTM-128 with the command integral):
+// keep one in static or caller-owned storage, never on a real-time thread's stack.
 struct Model {
   Kind kind = Kind::narx;
   std::uint16_t hidden = 0;
   std::uint16_t output_delays = 0;  // NARX ny (0 for LSTM)
   std::uint16_t input_delays = 0;   // NARX nu (0 for LSTM)
-  bool command_integral = false;    // NARX: the command-integral regressors (kFlagCommandIntegral)
+  bool command_integral = false;    // the command-integral inputs (kFlagCommandIntegral)
   std::uint32_t dt_us = 10000;      // the step the model was trained at
   Normalisation<kInputs> input_norm;
   Normalisation<kOutputs> output_norm;
@@ -141,7 +146,7 @@ struct Model {
   // The parameter layout for this model's dimensions (meaningful for its kind). Real-time safe: no
   // allocation.
   NarxLayout narx() const { return narx_layout(hidden, output_delays, input_delays, command_integral); }
-  LstmLayout lstm() const { return lstm_layout(hidden); }
+  LstmLayout lstm() const { return lstm_layout(hidden, command_integral); }
 };
 
 // Why a model was refused: the field at fault and a short human-readable reason.
@@ -221,7 +226,7 @@ inline NarxWeightsMut narx_weights(Model& m) {
 inline LstmWeights lstm_weights(const Model& m) {
   const LstmLayout l = m.lstm();
   const double* w = m.weights.data();
-  return {{w + l.w_ih, 4 * l.hidden, kInputs},
+  return {{w + l.w_ih, 4 * l.hidden, l.inputs},
           {w + l.w_hh, 4 * l.hidden, l.hidden},
           {w + l.w_out, kOutputs, l.hidden},
           {w + l.b, 4 * l.hidden},
@@ -230,7 +235,7 @@ inline LstmWeights lstm_weights(const Model& m) {
 inline LstmWeightsMut lstm_weights(Model& m) {
   const LstmLayout l = m.lstm();
   double* w = m.weights.data();
-  return {{w + l.w_ih, 4 * l.hidden, kInputs},
+  return {{w + l.w_ih, 4 * l.hidden, l.inputs},
           {w + l.w_hh, 4 * l.hidden, l.hidden},
           {w + l.w_out, kOutputs, l.hidden},
           {w + l.b, 4 * l.hidden},

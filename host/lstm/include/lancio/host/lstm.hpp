@@ -32,44 +32,52 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 inline constexpr int kInputs = model::kInputs;    // 7 commands
 inline constexpr int kOutputs = model::kOutputs;  // 3 palm coordinates
 
-// Parameter count of an LSTM with `hidden` units (= model::lstm_layout(hidden).count).
-inline Eigen::Index parameter_count(int hidden) {
-  return static_cast<Eigen::Index>(model::lstm_layout(hidden).count);
+// Parameter count of an LSTM with `hidden` units (= model::lstm_layout(hidden, command_integral).count).
+inline Eigen::Index parameter_count(int hidden, bool command_integral = false) {
+  return static_cast<Eigen::Index>(model::lstm_layout(hidden, command_integral).count);
 }
 
 // PyTorch's nn.LSTM / nn.Linear initialisation: every weight uniform in [-1/sqrt(H), 1/sqrt(H)]; b is the
 // sum of two such draws (bias_ih + bias_hh, as the model format stores it). Deterministic for a seed (own
 // generator arithmetic, not std::uniform_real_distribution, so identical on every standard library).
-Vector init_parameters(int hidden, std::uint64_t seed);
+Vector init_parameters(int hidden, std::uint64_t seed, bool command_integral = false);
 
 // Everything a forward pass leaves for the backward pass over one sequence of T steps.
 struct Tape {
   int hidden = 0;
   Eigen::Index steps = 0;
-  Matrix x;       // kInputs x T: the normalised inputs
+  Matrix x;       // I x T: the normalised inputs (I = 7, or 14 with the command integral)
   Matrix gates;   // 4H x T: activated gates i, f, g, o
   Matrix c;       // H x (T+1): c(0) = initial cell state, c(k+1) after step k
   Matrix h;       // H x (T+1): same for the hidden state
   Matrix tanh_c;  // H x T: tanh(c(k+1))
 };
 
-// Forward over normalised inputs x (kInputs x T) from the state (h0, c0); writes the tape and the
-// normalised outputs y (kOutputs x T, column k = prediction after x.col(k)). Host only.
+// Forward over normalised inputs x (I x T, I = 7 or 14: normalised_inputs) from the state (h0, c0); writes
+// the tape and the normalised outputs y (kOutputs x T, column k = prediction after x.col(k)). theta's layout
+// follows I. Host only.
 void forward(const Vector& theta, int hidden, const Eigen::Ref<const Matrix>& x, const Vector& h0,
              const Vector& c0, Tape& tape, Matrix& y);
 
 // Back-propagation through time over a tape: given dL/dy (kOutputs x T) and the gradient arriving at the
 // final state (dh_T, dc_T; zero for a truncated window or a loss that ends here), ACCUMULATES dL/dtheta into
-// dtheta (size parameter_count) and, if asked, writes dL/dx (kInputs x T) and dL/d(h0, c0).
+// dtheta (size parameter_count) and, if asked, writes dL/dx (I x T) and dL/d(h0, c0).
 void backward(const Vector& theta, const Tape& tape, const Eigen::Ref<const Matrix>& dy, const Vector& dh_T,
               const Vector& dc_T, Vector& dtheta, Matrix* dx = nullptr, Vector* dh0 = nullptr,
               Vector* dc0 = nullptr);
 
-// Input/output normalisation as the model file stores it.
+// Input/output normalisation as the model file stores it, and whether the network also takes the command
+// integral s(t) = sum_{i<=t} u(i) dt (model.hpp "Command integral") with its normalisation.
 struct Normalisation {
   model::Normalisation<kInputs> input;
   model::Normalisation<kOutputs> output;
+  bool command_integral = false;
+  model::Normalisation<kInputs> integral;
 };
+
+// The network's inputs of a command sequence u (7 x N, physical units, column k = u(k), from the plan or
+// trial start): I x N normalised, rows 0..6 the commands and, with the command integral, rows 7..13 s(k).
+Matrix normalised_inputs(const Eigen::Ref<const Matrix>& u, const Normalisation& norm, double dt_s);
 
 // theta (+ normalisation) -> a model file in memory (kind lstm), and back. to_model throws
 // std::invalid_argument if hidden exceeds model::kMaxLstmHidden or theta has the wrong size.
@@ -113,6 +121,7 @@ class Rollout {
 
  private:
   int hidden_ = 0;
+  double dt_s_ = 0.01;
   Vector theta_;
   Normalisation norm_;
   Tape tape_;

@@ -44,9 +44,11 @@ struct Sequence {
 Sequence sequence_of(const dataset::Trial& trial);
 std::vector<Sequence> sequences_of(const std::vector<dataset::Trial>& trials);
 
-// Mean and standard deviation per channel over every step of the given sequences (the training split).
-// A channel with std < 1e-9 (constant) gets scale 1.
-Normalisation fit_normalisation(const std::vector<Sequence>& train);
+// Mean and standard deviation per channel over every step of the given sequences (the training split), and
+// with command_integral those of the command integrals s(k) (sum over each sequence from its start, step
+// dt_s). A channel with std < 1e-9 (constant) gets scale 1.
+Normalisation fit_normalisation(const std::vector<Sequence>& train, bool command_integral = false,
+                                double dt_s = 0.01);
 
 enum class StateMode { carry, reset };
 
@@ -66,6 +68,9 @@ struct TrainOptions {
   std::uint64_t seed = 1;  // initialisation and trial order
   int threads = 1;         // worker threads (results do not depend on it)
   std::uint32_t dt_us = 10000;
+  // The network also takes the command integral s(t) = sum_{i<=t} u(i) dt as input (model.hpp "Command
+  // integral"): it then need not integrate the velocity commands in its state to know where the arm is.
+  bool command_integral = false;
 };
 
 struct EpochReport {
@@ -84,6 +89,7 @@ struct EpochReport {
 struct TrainResult {
   Vector theta;  // the best epoch's parameters (restored)
   int hidden = 0;
+  std::uint32_t dt_us = 10000;
   Normalisation norm;
   int best_epoch = 0;  // 1-based; 0 if no epoch ran
   int epochs = 0;      // epochs run
@@ -111,7 +117,7 @@ struct FreeRunMetrics {
   std::size_t steps = 0;
 };
 FreeRunMetrics evaluate(const Vector& theta, int hidden, const Normalisation& norm,
-                        const std::vector<Sequence>& seqs, int threads = 1);
+                        const std::vector<Sequence>& seqs, int threads = 1, double dt_s = 0.01);
 FreeRunMetrics evaluate(const model::Model& m, const std::vector<Sequence>& seqs, int threads = 1);
 
 // One-line progress text for an epoch report (what `lancio train lstm` prints).

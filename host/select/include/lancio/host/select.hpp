@@ -89,9 +89,10 @@ struct Options {
   int repeat = 3;
   int jobs = 1;
   std::uint64_t seed = 1;
-  int max_epochs = 1000;  // LSTM; NARX: open-loop LM epochs if > 0 and set explicitly (narx_epochs)
-  int patience = 20;      // LSTM
-  int narx_epochs = 0;    // 0: the NARX trainer's default
+  int max_epochs = 1000;          // LSTM; NARX: open-loop LM epochs if > 0 and set explicitly (narx_epochs)
+  int patience = 20;              // LSTM
+  bool command_integral = false;  // LSTM: every candidate also takes the command integral as input
+  int narx_epochs = 0;            // 0: the NARX trainer's default
   double ratio = 0.7;
   std::uint64_t split_seed = 0;
   std::ostream* progress = nullptr;      // a line per finished run
