@@ -8,3 +8,9 @@ set(LANCIO_DBC_FILE ${CMAKE_CURRENT_SOURCE_DIR}/lancio.dbc CACHE INTERNAL "lanci
 
 add_subdirectory(config)  # lancio::config: lancio-rt's TOML file, loaded and validated (needs toml++)
 add_subdirectory(socketcan)  # lancio::socketcan: the SocketCAN driver of lancio-rt, lancio-sim and the host's recorder
+# lancio::launch: lancio-sim and lancio-rt as child processes (lancio stack, the experiments, the HIL client). Built
+# with its users, the host and the HIL tools; a firmware-only build (the cross build) has none, and lancio-rt never
+# links it.
+if(LANCIO_BUILD_HOST OR LANCIO_BUILD_HIL)
+  add_subdirectory(launch)
+endif()

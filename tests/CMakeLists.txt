@@ -7,6 +7,9 @@ add_subdirectory(socketcan)
 add_subdirectory(firmware)   # rt_core, rt_telemetry, lancio-rt
 add_subdirectory(server)     # command message format + command server (fake loop)
 add_subdirectory(fuzz)       # libFuzzer targets (LANCIO_FUZZ, clang only), else seed-corpus replays
+if(LANCIO_BUILD_HIL OR LANCIO_BUILD_HOST)
+  add_subdirectory(launch)   # lancio::launch: child processes, programs, readiness waits (built with its users)
+endif()
 if(LANCIO_BUILD_HIL)
   add_subdirectory(sim)
   add_subdirectory(hil)

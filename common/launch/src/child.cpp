@@ -1,0 +1,192 @@
+// A child process: fork/exec with its output in a file, its own process group and a parent-death signal; stop
+// and reap.
+#include <fcntl.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <deque>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "lancio/launch/launch.hpp"
+
+namespace lancio::launch {
+
+namespace {
+
+// Writes a message from the child between fork and exec (async-signal-safe: write only).
+void child_say(int fd, const char* a, const char* b, const char* c) {
+  for (const char* s : {a, b, c, "\n"}) {
+    std::size_t n = 0;
+    while (s[n]) ++n;
+    ssize_t r = ::write(fd, s, n);
+    (void)r;
+  }
+}
+
+std::string errno_text(int e) {
+  return std::strerror(e);
+}
+
+}  // namespace
+
+Child::Child(ChildOptions options) : o_(std::move(options)) {
+  if (o_.argv.empty()) throw Error(o_.name + ": no command line");
+  // Everything the child needs is prepared before fork: after it, in a process with threads, only
+  // async-signal-safe calls are allowed until exec.
+  std::vector<char*> args;
+  for (auto& a : o_.argv) args.push_back(a.data());
+  args.push_back(nullptr);
+  const std::string message_prefix = o_.name + ": cannot execute ";
+  const int out = ::open(o_.output_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (out < 0) throw Error(o_.name + ": cannot open " + o_.output_path + ": " + errno_text(errno));
+  const int null_in = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+  int exec_pipe[2];  // the child writes its exec errno here; closed by a successful exec (O_CLOEXEC)
+  if (null_in < 0 || ::pipe2(exec_pipe, O_CLOEXEC) != 0) {
+    const int e = errno;
+    ::close(out);
+    if (null_in >= 0) ::close(null_in);
+    throw Error(o_.name + ": cannot prepare the process: " + errno_text(e));
+  }
+  const pid_t parent = ::getpid();
+  const int nice = o_.nice;
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    const int e = errno;
+    ::close(out), ::close(null_in), ::close(exec_pipe[0]), ::close(exec_pipe[1]);
+    throw Error(o_.name + ": fork failed: " + errno_text(e));
+  }
+  if (pid == 0) {
+    (void)::setpgid(0, 0);
+    (void)::prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (::getppid() != parent) ::_exit(127);  // the parent already died before the prctl
+    if (nice != 0) (void)::setpriority(PRIO_PROCESS, 0, nice);
+    sigset_t none;
+    sigemptyset(&none);
+    (void)::sigprocmask(SIG_SETMASK, &none, nullptr);
+    struct sigaction dfl {};
+    dfl.sa_handler = SIG_DFL;
+    for (int sig : {SIGINT, SIGTERM, SIGPIPE, SIGCHLD}) (void)::sigaction(sig, &dfl, nullptr);
+    ::dup2(null_in, 0);
+    ::dup2(out, 1);
+    ::dup2(out, 2);
+    ::execv(args[0], args.data());
+    const int e = errno;
+    ssize_t w = ::write(exec_pipe[1], &e, sizeof e);
+    (void)w;
+    child_say(2, message_prefix.c_str(), args[0], "");
+    ::_exit(127);
+  }
+  ::close(out);
+  ::close(null_in);
+  ::close(exec_pipe[1]);
+  int child_errno = 0;
+  ssize_t n;
+  do {
+    n = ::read(exec_pipe[0], &child_errno, sizeof child_errno);
+  } while (n < 0 && errno == EINTR);
+  ::close(exec_pipe[0]);
+  pid_ = pid;
+  if (n == static_cast<ssize_t>(sizeof child_errno)) {
+    int st = 0;
+    while (::waitpid(pid, &st, 0) < 0 && errno == EINTR) {
+    }
+    reaped_ = true;
+    status_ = st;
+    throw Error(message_prefix + o_.argv[0] + ": " + errno_text(child_errno));
+  }
+}
+
+Child::~Child() {
+  stop();
+}
+
+std::string Child::command_line() const {
+  std::string s;
+  for (const auto& a : o_.argv) s += (s.empty() ? "" : " ") + a;
+  return s;
+}
+
+bool Child::alive() {
+  if (reaped_) return false;
+  if (pid_ <= 0) return false;
+  int st = 0;
+  const pid_t r = ::waitpid(pid_, &st, WNOHANG);
+  if (r == pid_) {
+    reaped_ = true;
+    status_ = st;
+    return false;
+  }
+  return r == 0;
+}
+
+int Child::exit_status() const {
+  if (!reaped_) return -1;
+  if (WIFEXITED(status_)) return WEXITSTATUS(status_);
+  if (WIFSIGNALED(status_)) return 128 + WTERMSIG(status_);
+  return -1;
+}
+
+std::string Child::exit_text() const {
+  if (!reaped_) return "running";
+  std::string s;
+  if (WIFEXITED(status_))
+    s = "exited with status " + std::to_string(WEXITSTATUS(status_));
+  else if (WIFSIGNALED(status_))
+    s = "killed by signal " + std::to_string(WTERMSIG(status_)) + " (" + ::strsignal(WTERMSIG(status_)) + ")";
+  else
+    s = "ended";
+  return killed_ ? s + " (SIGKILL after it ignored the stop signal)" : s;
+}
+
+int Child::stop(std::chrono::milliseconds grace) {
+  if (!alive()) return exit_status();
+  ::kill(pid_, o_.stop_signal);
+  const auto deadline = std::chrono::steady_clock::now() + grace;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (!alive()) return exit_status();
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ::kill(pid_, SIGKILL);
+  killed_ = true;
+  int st = 0;
+  while (::waitpid(pid_, &st, 0) < 0 && errno == EINTR) {
+  }
+  reaped_ = true;
+  status_ = st;
+  return exit_status();
+}
+
+std::string Child::output(std::size_t from) const {
+  std::ifstream f(o_.output_path, std::ios::binary);
+  if (from > 0) f.seekg(static_cast<std::streamoff>(from));
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+std::size_t Child::output_size() const {
+  struct stat st {};
+  return ::stat(o_.output_path.c_str(), &st) == 0 ? static_cast<std::size_t>(st.st_size) : 0;
+}
+
+std::string Child::tail(int lines) const {
+  std::ifstream f(o_.output_path);
+  std::deque<std::string> last;
+  std::string line;
+  while (std::getline(f, line)) {
+    last.push_back(line);
+    if (static_cast<int>(last.size()) > lines) last.pop_front();
+  }
+  std::string s;
+  for (const auto& l : last) s += "  " + l + "\n";
+  return s;
+}
+
+}  // namespace lancio::launch
