@@ -1,16 +1,12 @@
 #include "lancio/hil/sim_process.hpp"
 
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
-#include <sstream>
-#include <thread>
+
+#include "lancio/launch/launch.hpp"
 
 namespace lancio::hil {
 
@@ -25,108 +21,69 @@ std::string default_sim_path() {
 }
 
 SimProcess::SimProcess(SimOptions o) {
-  argv_ = {
-      o.path, "--can", o.can, "--mode", o.mode, "--profile", o.profile, "--seed", std::to_string(o.seed)};
-  if (!o.log_file.empty()) {
-    argv_.push_back("--log");
-    argv_.push_back(o.log_file);
-  }
-  if (o.quiet) argv_.push_back("--quiet");
-  argv_.insert(argv_.end(), o.extra.begin(), o.extra.end());
+  launch::SimCommand c;
+  c.can = o.can;
+  c.mode = o.mode;
+  c.profile = o.profile;
+  c.seed = o.seed;
+  c.can_log = o.log_file;
+  c.quiet = o.quiet;
+  c.extra = std::move(o.extra);
 
   const char* tmp = std::getenv("TMPDIR");
   std::string templ = std::string(tmp != nullptr && *tmp != '\0' ? tmp : "/tmp") + "/lancio-sim-out-XXXXXX";
-  std::vector<char> name(templ.begin(), templ.end());
-  name.push_back('\0');
-  const int fd = mkstemp(name.data());
+  const int fd = ::mkstemp(templ.data());
   if (fd < 0)
     throw HilError("cannot create the lancio-sim output file " + templ + ": " + std::strerror(errno));
-  output_path_ = name.data();
-
-  std::vector<char*> args;
-  for (auto& a : argv_) args.push_back(a.data());
-  args.push_back(nullptr);
-
-  pid_ = fork();
-  if (pid_ < 0) {
-    ::close(fd);
-    throw HilError(std::string("fork failed: ") + std::strerror(errno));
-  }
-  if (pid_ == 0) {
-    ::dup2(fd, STDOUT_FILENO);
-    ::dup2(fd, STDERR_FILENO);
-    ::close(fd);
-    ::execvp(args[0], args.data());
-    const std::string msg = std::string("exec ") + args[0] + " failed: " + std::strerror(errno) + "\n";
-    (void)!::write(STDERR_FILENO, msg.data(), msg.size());
-    ::_exit(127);
-  }
   ::close(fd);
+  output_path_ = templ;
+  try {
+    const bool named = o.path.find('/') == std::string::npos;
+    c.program = launch::find_program({.name = named ? o.path : "lancio-sim",
+                                      .given = named ? "" : o.path,
+                                      .option = "SimOptions::path ($LANCIO_SIM)"});
+    child_ = std::make_unique<launch::Child>(
+        launch::ChildOptions{.name = "lancio-sim", .argv = launch::argv_of(c), .output_path = output_path_});
+  } catch (const launch::Error& e) {
+    ::unlink(output_path_.c_str());
+    throw HilError(e.what());
+  }
 }
 
 SimProcess::~SimProcess() {
-  try {
-    stop();
-  } catch (...) {
-  }
+  child_.reset();  // stops it
   if (!output_path_.empty() && std::getenv("LANCIO_KEEP_SIM_OUTPUT") == nullptr)
     ::unlink(output_path_.c_str());
 }
 
-std::string SimProcess::command_line() const {
-  std::string s;
-  for (const auto& a : argv_) s += (s.empty() ? "" : " ") + a;
-  return s;
-}
-
-bool SimProcess::reap(bool block) {
-  if (exited_ || pid_ <= 0) return true;
-  int st = 0;
-  const pid_t r = ::waitpid(pid_, &st, block ? 0 : WNOHANG);
-  if (r == pid_) {
-    exited_ = true;
-    status_ = WIFEXITED(st) ? WEXITSTATUS(st) : (WIFSIGNALED(st) ? 128 + WTERMSIG(st) : -1);
-    return true;
-  }
-  return false;
-}
-
-bool SimProcess::running() {
-  return !reap(false);
-}
-
 int SimProcess::stop(std::chrono::milliseconds grace) {
-  if (reap(false)) return status_;
-  ::kill(pid_, SIGINT);
-  const auto deadline = std::chrono::steady_clock::now() + grace;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (reap(false)) return status_;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  ::kill(pid_, SIGKILL);
-  reap(true);
-  return status_;
+  return child_->stop(grace);
 }
-
+bool SimProcess::running() {
+  return child_->alive();
+}
+pid_t SimProcess::pid() const {
+  return child_->pid();
+}
 std::string SimProcess::output() const {
-  std::ifstream in(output_path_);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return child_->output();
+}
+const std::vector<std::string>& SimProcess::argv() const {
+  return child_->argv();
+}
+std::string SimProcess::command_line() const {
+  return child_->command_line();
 }
 
 void SimProcess::wait_ready(Master& master, std::chrono::milliseconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  for (;;) {
-    if (!running()) {
-      throw HilError("lancio-sim exited (status " + std::to_string(status_) +
-                     ") before answering board info: `" + command_line() + "`\n" + output());
-    }
-    if (master.board_info(1, std::chrono::milliseconds(100))) break;
-    if (std::chrono::steady_clock::now() > deadline) {
-      throw HilError("lancio-sim did not answer board info of board 1 within " +
-                     std::to_string(timeout.count()) + " ms: `" + command_line() + "`\n" + output());
-    }
+  try {
+    // Each look waits up to 100 ms for the answer, so the poll between looks is short.
+    launch::wait_until(
+        "board 1 answers board info (`" + command_line() + "`)",
+        [&](std::string&) { return master.board_info(1, std::chrono::milliseconds(100)).has_value(); },
+        {child_.get()}, timeout, std::chrono::milliseconds(1));
+  } catch (const launch::Error& e) {
+    throw HilError(e.what());
   }
   master.drain();
 }

@@ -1,12 +1,19 @@
 #pragma once
-// Start and stop a lancio-sim child process for HIL tests and the demo. Not real-time safe; throws HilError.
+// A lancio-sim child process for HIL tests, benchmarks and the demo: its options, and a readiness wait
+// through the test's own bus master. The process itself is lancio::launch::Child (common/launch), as under
+// `lancio stack`. Not real-time safe; throws HilError.
 #include <sys/types.h>
 
 #include <chrono>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "lancio/hil/client.hpp"
+
+namespace lancio::launch {
+class Child;
+}
 
 namespace lancio::hil {
 
@@ -15,7 +22,7 @@ namespace lancio::hil {
 std::string default_sim_path();
 
 struct SimOptions {
-  std::string path = default_sim_path();
+  std::string path = default_sim_path();  // a path (with a '/'), or a name looked up on $PATH
   std::string can = default_can_interface();
   std::string mode = "lockstep";  // lockstep | realtime
   std::string profile = "ideal";  // ideal | icub
@@ -27,7 +34,8 @@ struct SimOptions {
 
 class SimProcess {
  public:
-  // Starts lancio-sim with the options' flags; stdout and stderr go to a temporary file (see output()).
+  // Starts lancio-sim with the options' flags; stdout and stderr go to a temporary file (see output()),
+  // removed when this is destroyed unless $LANCIO_KEEP_SIM_OUTPUT is set.
   explicit SimProcess(SimOptions options = {});
   ~SimProcess();  // stop()
   SimProcess(const SimProcess&) = delete;
@@ -36,23 +44,18 @@ class SimProcess {
   // Polls board 1's board info until it answers; throws HilError if the process exits or timeout passes.
   // Drains whatever else arrived afterwards so the master starts from a quiet bus.
   void wait_ready(Master& master, std::chrono::milliseconds timeout = std::chrono::seconds(20));
-  // SIGINT, wait up to grace, then SIGKILL. Returns the exit status (128 + signal when killed by a signal).
+  // SIGTERM, wait up to grace, then SIGKILL. Returns the exit status (128 + signal when killed by a signal).
   // Idempotent: later calls return the same status.
   int stop(std::chrono::milliseconds grace = std::chrono::seconds(5));
   bool running();  // the child has not exited yet
-  pid_t pid() const { return pid_; }
+  pid_t pid() const;
   std::string output() const;  // everything the child wrote to stdout/stderr so far
-  const std::vector<std::string>& argv() const { return argv_; }
+  const std::vector<std::string>& argv() const;
   std::string command_line() const;
 
  private:
-  bool reap(bool block);
-
-  std::vector<std::string> argv_;
   std::string output_path_;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int status_ = -1;
+  std::unique_ptr<launch::Child> child_;
 };
 
 }  // namespace lancio::hil
