@@ -11,7 +11,7 @@ add_library(lancio_host_cli STATIC src/cli.cpp)
 add_library(lancio::host_cli ALIAS lancio_host_cli)
 target_include_directories(lancio_host_cli PUBLIC include)
 target_link_libraries(lancio_host_cli PUBLIC lancio::host_commands lancio::host_client lancio::host_planio
-  PRIVATE lancio::learning_cli lancio::host_lstm lancio::host_select lancio::babble lancio::planner lancio::experiment CLI11::CLI11 fmt::fmt Threads::Threads)
+  PRIVATE lancio::launch lancio::learning_cli lancio::host_lstm lancio::host_select lancio::babble lancio::planner lancio::experiment CLI11::CLI11 fmt::fmt Threads::Threads)
 add_executable(lancio src/main.cpp)
 target_link_libraries(lancio PRIVATE lancio::host_cli)
 install(TARGETS lancio RUNTIME DESTINATION bin COMPONENT host)  # the .deb package lancio (packaging/)

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "lancio/host/cli.hpp"
 #include "lancio/host/client.hpp"
@@ -280,6 +281,53 @@ TEST_F(CliTest, APlanThatNamesAModelIsRefusedWithoutIt) {
   const auto plain = lancio(with_socket({"upload", plan_path}));
   EXPECT_EQ(plain.code, host::ExitCode::ok);
   EXPECT_EQ(plain.err, "");
+}
+
+// status --wait-ready: the readiness `lancio stack` waits for (host::probe_up), for scripts that start
+// lancio-rt themselves.
+TEST_F(CliTest, StatusWaitReadyWaitsUntilTheControllerAnswers) {
+  std::thread later([this] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    start();
+  });
+  const auto r = lancio(with_socket({"--json", "status", "--wait-ready", "20"}));
+  later.join();
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
+  EXPECT_EQ(r.json()["status"]["state"], "ready");
+}
+
+TEST_F(CliTest, StatusWaitReadyGivesUpWhenNothingAnswers) {
+  const auto r = lancio(with_socket({"status", "--wait-ready", "0.3"}));
+  EXPECT_EQ(r.code, host::ExitCode::cannot_connect);
+  EXPECT_NE(r.err.find("status: gave up waiting until lancio-rt at " + config.unix_path +
+                       " is up after 0.3 s (last: cannot connect to " + config.unix_path),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.out, "");
+}
+
+TEST_F(CliTest, StatusWaitReadyReportsAFaultAndTheStatus) {
+  start();
+  loop->latch_fault();
+  const auto r = lancio(with_socket({"--json", "status", "--wait-ready", "20"}));
+  EXPECT_EQ(r.code, host::ExitCode::refused);
+  EXPECT_NE(r.err.find("status: lancio-rt faulted while starting: joint_limit: joint 3 at 107.2 deg"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.json()["status"]["state"], "fault");
+}
+
+TEST_F(CliTest, StatusWaitReadyTakesARunningPlanAsUp) {
+  start(1000000);
+  ASSERT_EQ(lancio(with_socket({"upload", plan_path})).code, host::ExitCode::ok);
+  ASSERT_EQ(lancio(with_socket({"start"})).code, host::ExitCode::ok);
+  const auto r = lancio(with_socket({"--json", "status", "--wait-ready", "20"}));
+  ASSERT_EQ(r.code, host::ExitCode::ok) << r.err;
+  EXPECT_EQ(r.json()["status"]["state"], "running");
+}
+
+TEST_F(CliTest, StatusWaitReadyNeedsAPositiveTime) {
+  EXPECT_EQ(lancio(with_socket({"status", "--wait-ready", "0"})).code, host::ExitCode::usage);
 }
 
 TEST_F(CliTest, StatusShowsTheCounters) {

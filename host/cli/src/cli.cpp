@@ -24,6 +24,7 @@
 
 #include "lancio/host/client.hpp"
 #include "lancio/host/planio.hpp"
+#include "lancio/launch/launch.hpp"
 
 namespace lancio::host {
 
@@ -152,9 +153,27 @@ ExitCode report(const Globals& g, std::ostream& out, std::ostream& err, const An
 }
 
 // `lancio status`: the state and the counters. A controller that does not know the counters request yet (it
-// closes the connection) is asked for the state alone, and the counters are reported as unknown.
-ExitCode cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
+// closes the connection) is asked for the state alone, and the counters are reported as unknown. With
+// wait_ready_s > 0 it first waits, as `lancio stack` does, until lancio-rt answers and is up
+// (host::probe_up): cannot_connect when it is not within that time; a fault on the way is reported and the
+// status printed, refused.
+ExitCode cmd_status(const Globals& g, double wait_ready_s, std::ostream& out, std::ostream& err) {
   const Endpoint endpoint = endpoint_of(g);
+  bool faulted = false;
+  if (wait_ready_s > 0) {
+    try {
+      launch::wait_until(
+          "lancio-rt at " + (endpoint.tcp.empty() ? endpoint.unix_path : "tcp " + endpoint.tcp) + " is up",
+          [&](std::string& note) { return probe_up(endpoint, note); }, {},
+          std::chrono::milliseconds(static_cast<long>(wait_ready_s * 1000)), std::chrono::milliseconds(100));
+    } catch (const StartupFault& e) {
+      fmt::print(err, "status: {}\n", e.what());
+      faulted = true;
+    } catch (const launch::Error& e) {
+      fmt::print(err, "status: {}\n", e.what());
+      return ExitCode::cannot_connect;
+    }
+  }
   std::optional<command::Counters> counters;
   std::optional<Answer> answer;
   try {
@@ -174,11 +193,11 @@ ExitCode cmd_status(const Globals& g, std::ostream& out, std::ostream& err) {
     json j = answer_json(*answer);
     j["counters"] = counters_json(counters);
     out << j.dump(2) << "\n";
-    return answer->accepted() ? ExitCode::ok : ExitCode::refused;
+    return answer->accepted() && !faulted ? ExitCode::ok : ExitCode::refused;
   }
   const ExitCode rc = report(g, out, err, *answer);
   if (answer->accepted() && counters) print_counters_text(out, *counters);
-  return rc;
+  return faulted ? ExitCode::refused : rc;
 }
 
 struct ModelArgs {
@@ -452,6 +471,7 @@ struct ControllerArgs {
   ModelArgs model;
   std::string plan_path, telemetry_path;
   double run_timeout = 0, poll_s = 0.05;
+  double wait_ready_s = 0;  // status --wait-ready
 };
 
 void add_controller_commands(Commands& commands, const Globals& g, ControllerArgs& a) {
@@ -484,8 +504,15 @@ void add_controller_commands(Commands& commands, const Globals& g, ControllerArg
   };
   commands.add(app, "start", "run the uploaded plan", simple(command::Type::start));
   commands.add(app, "abort", "stop the running plan (hold position)", simple(command::Type::abort));
-  commands.add(app, "status", "print lancio-rt's state",
-               [&g](const Context& c) { return cmd_status(g, c.out, c.err); });
+  auto* status = commands.add(app, "status", "print lancio-rt's state", [&g, &a](const Context& c) {
+    return cmd_status(g, a.wait_ready_s, c.out, c.err);
+  });
+  status
+      ->add_option(
+          "--wait-ready", a.wait_ready_s,
+          "first wait up to SECONDS until lancio-rt answers and is up (ready, holding, or running a plan), "
+          "as lancio stack waits for it: exit 3 if it is not, 1 if it faulted on the way")
+      ->check(CLI::PositiveNumber);
   commands.add(app, "reset", "clear a latched fault", simple(command::Type::reset));
 
   auto* run = commands.add(

@@ -367,4 +367,22 @@ std::optional<command::TelemetrySample> Connection::next_telemetry(std::chrono::
   }
 }
 
+bool probe_up(const Endpoint& endpoint, std::string& note, command::StatusInfo* status) {
+  command::StatusInfo s;
+  try {
+    Connection c(endpoint);
+    s = c.request(command::Type::status).status;
+  } catch (const ConnectError& e) {
+    note = e.what();
+    return false;
+  }
+  if (status) *status = s;
+  const std::string_view state = command::text_of(s.state_name);
+  note = "state " + std::string(state);
+  if (state == "fault")
+    throw StartupFault("lancio-rt faulted while starting: " + std::string(command::text_of(s.fault_name)) +
+                       ": " + std::string(command::text_of(s.fault_reason)));
+  return state == "ready" || state == "holding" || state == "running";
+}
+
 }  // namespace lancio::host

@@ -1,6 +1,6 @@
 #pragma once
-// The experiment's private pieces: child processes, the stack (lancio-sim + lancio-rt, or a running
-// lancio-rt), the CAN recorder thread and the plan runner. See experiment.hpp for the contract.
+// The experiment's private pieces: the stack (lancio-sim + lancio-rt started through lancio::launch, or a
+// running lancio-rt), the CAN recorder thread and the plan runner. See experiment.hpp for the contract.
 #include <sys/types.h>
 
 #include <atomic>
@@ -23,6 +23,9 @@ struct sigaction;
 
 namespace lancio::socketcan {
 class SocketCanBus;
+}
+namespace lancio::launch {
+class Child;
 }
 
 namespace lancio::experiment::detail {
@@ -59,42 +62,6 @@ class SigintScope {
 // Step ticks with the unseen ones (0) filled in from a seen one (step k runs in tick first + k); empty if
 // none seen.
 std::vector<std::uint64_t> complete_ticks(const std::vector<std::uint64_t>& step_ticks);
-
-// ---- child processes ----
-class Child {
- public:
-  // Starts argv[0] with stdout and stderr appended to output_path, in its own process group, niced by `nice`,
-  // with SIGTERM as its parent-death signal. Throws StackError if it cannot be started (the exec error
-  // included).
-  Child(std::string name, const std::vector<std::string>& argv, const std::string& output_path,
-        int nice = 10);
-  ~Child();
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  const std::string& name() const { return name_; }
-  pid_t pid() const { return pid_; }
-  const std::string& output_path() const { return output_; }
-  // false once it exited (reaped here); exit_text() says how.
-  bool alive();
-  std::string exit_text() const;
-  // SIGTERM, then SIGKILL after `grace`; reaps it. Returns exit_text(). Idempotent.
-  std::string terminate(std::chrono::milliseconds grace = std::chrono::milliseconds(2000));
-  // The last `lines` lines of its output file.
-  std::string tail(int lines = 15) const;
-
- private:
-  std::string name_, output_;
-  pid_t pid_ = -1;
-  bool reaped_ = false;
-  int status_ = 0;
-};
-
-// Finds a program: `given` (must be an executable file: UsageError otherwise), else relative to the running
-// executable (/proc/self/exe: `build_relative`, then a sibling in the same directory), else on $PATH. Throws
-// StackError listing where it looked, with the option to give it.
-std::string find_program(const std::string& name, const std::string& given, const std::string& build_relative,
-                         const std::string& option);
 
 // ---- the CAN recorder ----
 // Listens on the interface (never sends) with kernel filters for TICK, TRUTH, BALL, PALM and lancio-rt's
@@ -137,13 +104,16 @@ class CanRecorder {
 struct StackOptions {
   host::Endpoint endpoint;  // the user's (--socket / --tcp)
   std::string can, profile, sim_path, rt_path, config, logs_dir;
+  // Appended to lancio-sim's and lancio-rt's command lines as they are (`lancio stack --sim-arg / --rt-arg`).
+  std::vector<std::string> sim_args, rt_args;
   std::ostream* progress = nullptr;
   Interrupt interrupted;
   // A lancio-rt that answers at endpoint is used; false: always start our own.
   bool use_running = true;
   // lancio-sim --log and lancio-rt --log-can into logs_dir (the experiments measure from them).
   bool log_can = true;
-  std::string who = "experiment";  // the prefix of its progress lines
+  std::string who =
+      "experiment";  // the prefix of its progress lines and of the header lines in sim.out, rt.out
 };
 
 // The stack options every job takes from its command line the same way (--socket/--tcp, --can, --profile,
@@ -179,11 +149,20 @@ class Stack {
   void open(std::uint64_t seed);
   // Own stack: stops both and starts them again (the ball back in the hand). External: nothing.
   void restart(std::uint64_t seed);
-  void stop();
+  // How our children ended when stop() stopped them (-1: not ours, or not started).
+  struct Stopped {
+    int rt_status = -1, sim_status = -1;
+    std::string rt_text, sim_text;  // "exited with status 0", ...
+  };
+  // lancio-rt, then lancio-sim. Idempotent (a second call returns what the first stopped: nothing).
+  Stopped stop();
   bool own() const { return own_; }
   bool is_open() const { return open_; }
   const host::Endpoint& endpoint() const { return own_ ? own_endpoint_ : o_.endpoint; }
   const std::string& can() const { return o_.can; }
+  // Our children's process ids (0 when not running ours).
+  pid_t sim_pid() const;
+  pid_t rt_pid() const;
   std::string describe() const;
   // Own stack: throws StackError naming a child that exited, with the end of its output.
   void check_alive();
@@ -197,7 +176,7 @@ class Stack {
   int starts_ = 0;
   std::string sim_bin_, rt_bin_, socket_dir_;
   host::Endpoint own_endpoint_;
-  std::unique_ptr<Child> sim_, rt_;
+  std::unique_ptr<launch::Child> sim_, rt_;
 };
 
 // ---- running one plan ----

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "internal.hpp"
+#include "lancio/launch/launch.hpp"
 
 namespace lancio::experiment::detail {
 
@@ -23,17 +24,11 @@ double since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-std::string file_text(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
 // Appends a header line to a child's output file, so that the files of several starts read apart.
-std::size_t mark(const std::string& path, const std::vector<std::string>& argv, int start) {
+std::size_t mark(const std::string& path, const std::string& who, const std::vector<std::string>& argv,
+                 int start) {
   std::ofstream f(path, std::ios::app);
-  std::string line = fmt::format("=== lancio experiment: start {}:", start);
+  std::string line = fmt::format("=== lancio {}: start {}:", who, start);
   for (const auto& a : argv) line += " " + a;
   f << line << "\n";
   f.flush();
@@ -83,8 +78,20 @@ void Stack::prepare() {
     }
   }
   own_ = true;
-  sim_bin_ = find_program("lancio-sim", o_.sim_path, "../../hil/sim/lancio-sim", "--sim");
-  rt_bin_ = find_program("lancio-rt", o_.rt_path, "../../firmware/app/lancio-rt", "--rt");
+  try {
+    sim_bin_ = launch::find_program({.name = "lancio-sim",
+                                     .given = o_.sim_path,
+                                     .option = "--sim",
+                                     .beside_self = {"../../hil/sim/lancio-sim"}});
+    rt_bin_ = launch::find_program({.name = "lancio-rt",
+                                    .given = o_.rt_path,
+                                    .option = "--rt",
+                                    .beside_self = {"../../firmware/app/lancio-rt"}});
+  } catch (const launch::BadProgram& e) {
+    throw UsageError(e.what());
+  } catch (const launch::Error& e) {
+    throw StackError(e.what());
+  }
   probe_can();
   prepared_ = true;
 }
@@ -109,6 +116,13 @@ void Stack::restart(std::uint64_t seed) {
   stop();
   start_own(seed);
   open_ = true;
+}
+
+pid_t Stack::sim_pid() const {
+  return sim_ ? sim_->pid() : 0;
+}
+pid_t Stack::rt_pid() const {
+  return rt_ ? rt_->pid() : 0;
 }
 
 void Stack::start_own(std::uint64_t seed) {
@@ -142,66 +156,58 @@ void Stack::start_own(std::uint64_t seed) {
 
   const std::string sim_out = (fs::path(o_.logs_dir) / "sim.out").string();
   const std::string rt_out = (fs::path(o_.logs_dir) / "rt.out").string();
-  // No --quiet: lancio-sim prints "lockstep on IF" (the sign it is on the bus) only without it, and its
-  // events (hand-open command, release, landing point) are worth having in sim.out.
-  std::vector<std::string> sim_argv = {sim_bin_,   "--can",    o_.can,
-                                       "--mode",   "lockstep", "--profile",
-                                       o_.profile, "--seed",   std::to_string(seed)};
-  if (o_.log_can)
-    sim_argv.insert(sim_argv.end(),
-                    {"--log", (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string()});
-  // The arm starts at lancio-rt's setup posture.
-  if (!o_.config.empty()) sim_argv.insert(sim_argv.end(), {"--config", o_.config});
-  std::vector<std::string> rt_argv = {rt_bin_};
-  if (!o_.config.empty()) rt_argv.insert(rt_argv.end(), {"--config", o_.config});
-  rt_argv.insert(rt_argv.end(), {"--can", o_.can, "--mode", "lockstep", "--no-realtime", "--socket", sock});
-  if (o_.log_can)
-    rt_argv.insert(rt_argv.end(),
-                   {"--log-can", (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string()});
-
-  const auto t0 = Clock::now();
-  const std::size_t sim_from = mark(sim_out, sim_argv, starts_);
-  sim_ = std::make_unique<Child>("lancio-sim", sim_argv, sim_out);
-  // lancio-sim's first line comes once its interface is open: lancio-rt's discovery then finds the boards.
-  const std::string on_bus = "lockstep on " + o_.can;
-  for (;;) {
-    const std::string text = file_text(sim_out);
-    if (text.size() > sim_from && text.find(on_bus, sim_from) != std::string::npos) break;
-    if (!sim_->alive())
-      throw StackError(fmt::format("lancio-sim {} before it was on the bus; {}:\n{}", sim_->exit_text(),
-                                   sim_out, sim_->tail()));
-    if (since(t0) > 30)
-      throw StackError(fmt::format("lancio-sim: no '{}' in {} within 30 s", on_bus, sim_out));
-    if (o_.interrupted && o_.interrupted()) throw Interrupted();
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // Not quiet: lancio-sim prints its on-the-bus line (the readiness below) only then, and its events
+  // (hand-open command, release, landing point) are worth having in sim.out. --config: the arm starts at
+  // lancio-rt's setup posture.
+  launch::SimCommand sim{.program = sim_bin_,
+                         .can = o_.can,
+                         .profile = o_.profile,
+                         .seed = seed,
+                         .config = o_.config,
+                         .extra = o_.sim_args};
+  launch::RtCommand rt{
+      .program = rt_bin_, .can = o_.can, .config = o_.config, .socket = sock, .extra = o_.rt_args};
+  if (o_.log_can) {
+    sim.can_log = (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string();
+    rt.can_log = (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string();
   }
-  mark(rt_out, rt_argv, starts_);
-  rt_ = std::make_unique<Child>("lancio-rt", rt_argv, rt_out);
-  // Ready once its command server answers and it holds the setup posture (discovery, configuration, the
-  // move).
-  std::string last;
-  for (;;) {
-    check_alive();
-    if (o_.interrupted && o_.interrupted()) throw Interrupted();
-    if (since(t0) > 90)
-      throw StackError(fmt::format("lancio-rt not ready within 90 s (last: {}); {}:\n{}",
-                                   last.empty() ? "no answer" : last, rt_out, rt_->tail()));
-    if (fs::exists(sock)) {
-      try {
-        host::Connection c(own_endpoint_);
-        const auto s = c.request(command::Type::status).status;
-        const std::string_view state = command::text_of(s.state_name);
-        last = "state " + std::string(state);
-        if (state == "ready" || state == "holding") break;
-        if (state == "fault")
-          throw StackError(fmt::format("lancio-rt faulted while starting: {}: {}; {}:\n{}",
-                                       command::text_of(s.fault_name), command::text_of(s.fault_reason),
-                                       rt_out, rt_->tail()));
-      } catch (const host::ConnectError& e) {
-        last = e.what();
-      }
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  const auto sim_argv = launch::argv_of(sim);
+  const auto rt_argv = launch::argv_of(rt);
+
+  // Niced: lockstep runs flat out, and the CPU is better left to lancio's recorder and requests (one CPU
+  // under user-mode Linux).
+  constexpr int kNice = 10;
+  const auto t0 = Clock::now();
+  try {
+    const std::size_t sim_from = mark(sim_out, o_.who, sim_argv, starts_);
+    sim_ = std::make_unique<launch::Child>(
+        launch::ChildOptions{.name = "lancio-sim", .argv = sim_argv, .output_path = sim_out, .nice = kNice});
+    // On the bus: lancio-rt's discovery then finds the boards.
+    launch::wait_for_output(*sim_, launch::on_bus_line(sim), sim_from, std::chrono::seconds(30),
+                            o_.interrupted);
+    mark(rt_out, o_.who, rt_argv, starts_);
+    rt_ = std::make_unique<launch::Child>(
+        launch::ChildOptions{.name = "lancio-rt", .argv = rt_argv, .output_path = rt_out, .nice = kNice});
+    // Up once its command server answers and it holds the setup posture (discovery, configuration, the move),
+    // or runs the plan --rt-arg gave it.
+    launch::wait_until(
+        "lancio-rt is ready",
+        [&](std::string& note) {
+          if (!fs::exists(sock)) {
+            note = "no " + sock + " yet";
+            return false;
+          }
+          try {
+            return host::probe_up(own_endpoint_, note);
+          } catch (const host::StartupFault& e) {
+            throw StackError(fmt::format("{}; {}:\n{}", e.what(), rt_out, rt_->tail()));
+          }
+        },
+        {sim_.get(), rt_.get()}, std::chrono::seconds(90), std::chrono::milliseconds(100), o_.interrupted);
+  } catch (const launch::Interrupted&) {
+    throw Interrupted();
+  } catch (const launch::Error& e) {
+    throw StackError(e.what());
   }
   say(fmt::format("lancio-sim (pid {}, seed {}) and lancio-rt (pid {}) ready on {} in {:.1f} s", sim_->pid(),
                   seed, rt_->pid(), o_.can, since(t0)));
@@ -209,17 +215,18 @@ void Stack::start_own(std::uint64_t seed) {
 
 void Stack::check_alive() {
   if (!own_) return;
-  for (Child* c : {sim_.get(), rt_.get()}) {
+  for (launch::Child* c : {sim_.get(), rt_.get()}) {
     if (c && !c->alive())
       throw StackError(fmt::format("{} {}; {}:\n{}", c->name(), c->exit_text(), c->output_path(), c->tail()));
   }
 }
 
-void Stack::stop() {
+Stack::Stopped Stack::stop() {
   // lancio-rt first: on SIGTERM it zeroes the velocities and holds, with one more TICK the simulator must
   // answer.
-  if (rt_) rt_->terminate();
-  if (sim_) sim_->terminate();
+  Stopped how;
+  if (rt_) how.rt_status = rt_->stop(), how.rt_text = rt_->exit_text();
+  if (sim_) how.sim_status = sim_->stop(), how.sim_text = sim_->exit_text();
   rt_.reset();
   sim_.reset();
   open_ = false;
@@ -228,6 +235,7 @@ void Stack::stop() {
     fs::remove_all(socket_dir_, ec);
     socket_dir_.clear();
   }
+  return how;
 }
 
 }  // namespace lancio::experiment::detail

@@ -1,5 +1,5 @@
-// `lancio stack -- CMD...`: lancio-sim and lancio-rt in lockstep (the experiments' Stack), CMD run against
-// them.
+// `lancio stack -- CMD...`: lancio-sim and lancio-rt in lockstep (the experiments' Stack, over
+// lancio::launch), CMD run against them.
 #include <signal.h>
 #include <stdlib.h>
 #include <sys/wait.h>
@@ -9,6 +9,7 @@
 #include <fmt/ostream.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -22,13 +23,28 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Runs argv with this process's stdin, stdout, stderr and environment plus LANCIO_SOCKET=socket; waits for
-// it. Returns its exit status (128 + the signal that killed it; 127 when it cannot be executed, as a shell
-// says).
-int run_command(const std::vector<std::string>& argv, const std::string& socket, std::ostream& err) {
+// Runs argv with this process's stdin, stdout, stderr and environment plus `env` (NAME=VALUE, replacing those
+// names); waits for it. Returns its exit status (128 + the signal that killed it; 127 when it cannot be
+// executed, as a shell says).
+int run_command(const std::vector<std::string>& argv, const std::vector<std::string>& env,
+                std::ostream& err) {
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
+  // The environment is made before fork: between fork and exec only async-signal-safe calls.
+  std::vector<std::string> environment;
+  for (char** e = environ; *e != nullptr; ++e) {
+    const std::string_view entry = *e;
+    const auto replaced = [&](const std::string& v) {
+      const auto eq = v.find('=');
+      return entry.size() > eq && entry.substr(0, eq + 1) == std::string_view(v).substr(0, eq + 1);
+    };
+    if (std::none_of(env.begin(), env.end(), replaced)) environment.emplace_back(entry);
+  }
+  environment.insert(environment.end(), env.begin(), env.end());
+  std::vector<char*> envp;
+  for (auto& e : environment) envp.push_back(e.data());
+  envp.push_back(nullptr);
   // The command gets the terminal's Ctrl-C and stops its own way (babble aborts the plan); lancio stack waits
   // for it and stops the stack after it, so a Ctrl-C does not take lancio-rt away under the command.
   struct sigaction ignore {
@@ -36,14 +52,15 @@ int run_command(const std::vector<std::string>& argv, const std::string& socket,
   ignore.sa_handler = SIG_IGN;
   sigemptyset(&ignore.sa_mask);
   ::sigaction(SIGINT, &ignore, &old);
+  const std::string cannot = fmt::format("lancio stack: cannot execute {}: ", argv[0]);
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::sigaction(SIGINT, &old, nullptr);
-    ::setenv("LANCIO_SOCKET", socket.c_str(), 1);
-    ::execvp(args[0], args.data());
-    const int e = errno;
-    const std::string msg = fmt::format("lancio stack: cannot execute {}: {}\n", argv[0], std::strerror(e));
-    ssize_t w = ::write(STDERR_FILENO, msg.data(), msg.size());
+    ::execvpe(args[0], args.data(), envp.data());
+    const char* why = std::strerror(errno);
+    ssize_t w = ::write(STDERR_FILENO, cannot.data(), cannot.size());
+    w = ::write(STDERR_FILENO, why, std::strlen(why));
+    w = ::write(STDERR_FILENO, "\n", 1);
     (void)w;
     ::_exit(127);
   }
@@ -67,8 +84,10 @@ int run_command(const std::vector<std::string>& argv, const std::string& socket,
 CLI::App* add_stack(host::Commands& commands, StackArgs& a) {
   auto* s = commands.add(
       commands.root(), "stack",
-      "start lancio-sim and lancio-rt in lockstep on the CAN interface, wait until lancio-rt holds the setup "
-      "posture, run CMD with LANCIO_SOCKET set to lancio-rt's socket, stop both; exits with CMD's status",
+      "start lancio-sim and lancio-rt in lockstep on the CAN interface, wait until lancio-rt is up "
+      "(holding the setup posture, or running the plan an --rt-arg=--plan gave it), run CMD with "
+      "LANCIO_SOCKET set to lancio-rt's socket and LANCIO_SIM_PID, LANCIO_RT_PID to their process ids, stop "
+      "both (lancio-rt first); exits with CMD's status",
       [&a](const host::Context& c) { return run_stack(a, c.err); });
   s->add_option("--profile", a.profile, "lancio-sim's profile: ideal | icub (default ideal)")
       ->check(CLI::IsMember({"ideal", "icub"}));
@@ -87,6 +106,21 @@ CLI::App* add_stack(host::Commands& commands, StackArgs& a) {
       "where sim.out, rt.out and lancio-rt's socket go (default: a temporary directory, removed when CMD "
       "succeeds)");
   s->add_flag("--log-can", a.log_can, "also write both candump logs (sim-can.log, rt-can.log) into --logs");
+  s->add_option(
+       "--sim-arg", a.sim_args,
+       "one more argument for lancio-sim's command line, passed as it is (repeat it; write a flag as "
+       "--sim-arg=--drop --sim-arg=0.01)")
+      ->expected(1)
+      ->allow_extra_args(false)  // one argument each: a `--` after it still starts CMD
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  s->add_option("--rt-arg", a.rt_args,
+                "one more argument for lancio-rt's command line, passed as it is (repeat it; e.g. "
+                "--rt-arg=--listen --rt-arg=tcp:127.0.0.1:7000)")
+      ->expected(1)
+      ->allow_extra_args(false)  // one argument each: a `--` after it still starts CMD
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  s->add_flag("--check-stop", a.check_stop,
+              "exit 1 when CMD succeeded but lancio-rt or lancio-sim did not exit 0 when stopped");
   s->add_flag("--quiet", a.quiet, "no progress lines");
   s->add_option("CMD", a.command, "the command to run, after --")->required();
   return s;
@@ -108,13 +142,20 @@ host::ExitCode run_stack(const StackArgs& a, std::ostream& err) {
   detail::StackOptions so = detail::stack_options_of(a, host::Endpoint{}, logs, err);
   so.use_running = false;
   so.log_can = a.log_can;
+  so.sim_args = a.sim_args;
+  so.rt_args = a.rt_args;
   so.who = "stack";
   int status = 0;
+  detail::Stack::Stopped stopped;
   try {
     detail::Stack stack(so);
     stack.open(a.seed);
-    status = run_command(a.command, stack.endpoint().unix_path, err);
-    stack.stop();
+    status = run_command(
+        a.command,
+        {"LANCIO_SOCKET=" + stack.endpoint().unix_path, "LANCIO_SIM_PID=" + std::to_string(stack.sim_pid()),
+         "LANCIO_RT_PID=" + std::to_string(stack.rt_pid())},
+        err);
+    stopped = stack.stop();
   } catch (const detail::UsageError& e) {
     fmt::print(err, "lancio stack: {}\n", e.what());
     return host::ExitCode::usage;
@@ -122,6 +163,14 @@ host::ExitCode run_stack(const StackArgs& a, std::ostream& err) {
     // No stack (a binary missing, no CAN interface, lancio-rt not ready): the logs stay for a look.
     fmt::print(err, "lancio stack: {}; logs in {}\n", e.what(), logs);
     return host::ExitCode::cannot_connect;
+  }
+  if (!a.quiet)
+    fmt::print(err, "stack: stopped: lancio-rt {}, lancio-sim {}\n", stopped.rt_text, stopped.sim_text);
+  const bool clean_stop = stopped.rt_status == 0 && stopped.sim_status == 0;
+  if (status == 0 && a.check_stop && !clean_stop) {
+    fmt::print(err, "lancio stack: --check-stop: lancio-rt {}, lancio-sim {} when stopped; logs in {}\n",
+               stopped.rt_text, stopped.sim_text, logs);
+    return host::ExitCode::refused;
   }
   if (status == 0 && temporary) {
     std::error_code ec;

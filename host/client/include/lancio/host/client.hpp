@@ -114,4 +114,17 @@ class Connection {
   std::vector<command::TelemetrySample> telemetry_;
 };
 
+// lancio-rt faulted while it was starting (discovery, configuration, the setup move).
+struct StartupFault : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// One look at a lancio-rt that is starting, the readiness every launcher waits for (`lancio stack`, an
+// experiment's own stack, `lancio status --wait-ready`): true once it answers and is up, i.e. ready, holding
+// the setup posture, or already running a plan it was started with; false while it does not answer yet or is
+// still booting, discovering or configuring (`note` says which). The status it saw goes to `status` when
+// given. Throws StartupFault when it reports a fault ("lancio-rt faulted while starting: NAME: REASON"),
+// ProtocolError when its answer cannot be trusted.
+bool probe_up(const Endpoint& endpoint, std::string& note, command::StatusInfo* status = nullptr);
+
 }  // namespace lancio::host

@@ -435,23 +435,27 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& args);
 host::ExitCode run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
                              std::ostream& err);
 
-// ---- `lancio stack -- CMD...`
-// ---------------------------------------------------------------------------------- The one launcher of the
-// HIL stack for scripts (hil/demo/with-stack, the HIL tests): lancio-sim and lancio-rt in lockstep on the CAN
-// interface, started and made ready as the experiments start theirs (lancio-rt answering and holding the
-// setup posture), then CMD with LANCIO_SOCKET=lancio-rt's socket (so `lancio` run by CMD talks to it), then
-// both stopped (lancio-rt first). Run it where the CAN interface exists (hil/with-vcan).
+// ---- `lancio stack -- CMD...` ----
+// The one launcher of the HIL stack for scripts (hil/demo/with-stack, the HIL tests): lancio-sim and
+// lancio-rt in lockstep on the CAN interface, started (lancio::launch) and made ready as the experiments
+// start theirs (lancio-rt answering and up: ready, holding the setup posture, or running a plan --rt-arg gave
+// it), then CMD with LANCIO_SOCKET = lancio-rt's socket (so `lancio` run by CMD talks to it) and
+// LANCIO_SIM_PID / LANCIO_RT_PID, then both stopped (lancio-rt first). Run it where the CAN interface exists
+// (hil/with-vcan).
 struct StackArgs {
   std::string profile = "ideal", config, sim_path, rt_path, can, logs_dir;
   std::uint64_t seed = 1;
   bool log_can = false, quiet = false;
-  std::vector<std::string> command;  // CMD and its arguments
+  // --check-stop: CMD's success also needs both children to exit 0 when stopped.
+  bool check_stop = false;
+  std::vector<std::string> sim_args, rt_args;  // appended to lancio-sim's / lancio-rt's command line
+  std::vector<std::string> command;            // CMD and its arguments
 };
 // Adds the verb `stack` (options bound to args) to commands.
 CLI::App* add_stack(host::Commands& commands, StackArgs& args);
 // Returns CMD's exit status as it is (as env(1) does: the one place a host verb returns a code that is not
 // one of ExitCode's), or cannot_connect when the stack does not start (the logs stay), usage for a bad --sim
-// / --rt.
+// / --rt; with check_stop, refused (1) when CMD succeeded but a child did not exit 0 when stopped.
 host::ExitCode run_stack(const StackArgs& args, std::ostream& err);
 
 }  // namespace lancio::experiment
