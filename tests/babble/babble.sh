@@ -6,9 +6,7 @@
 source "$(dirname "$0")/../rt_hil/common.sh"
 BABBLE_DIR=$(cd "$(dirname "$0")" && pwd)
 
-start_sim --profile ideal
-start_rt --socket "$SOCK"
-wait_ready
+start_stack --profile ideal
 rc=0
 t0=$EPOCHREALTIME
 lancio --json babble --out "$DIR/b.lncd" --trials 6 --steps 100 >"$DIR/babble.json" 2>"$DIR/babble.err" || rc=$?
@@ -18,6 +16,5 @@ cat "$DIR/babble.err"
 cat "$DIR/babble.json"
 "$CLI" --json dataset info "$DIR/b.lncd" >"$DIR/info.json" || fail "lancio dataset info failed"
 "$CLI" dataset export-csv "$DIR/b.lncd" --out "$DIR/b.csv" >/dev/null || fail "lancio dataset export-csv failed"
-stop_rt
-stop_sim
+stop_stack
 "$PY" -B "$BABBLE_DIR/check.py" basic "$DIR"

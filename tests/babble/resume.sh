@@ -10,9 +10,7 @@ BABBLE_DIR=$(cd "$(dirname "$0")" && pwd)
 TRIALS=8
 ARGS=(babble --out "$DIR/b.lncd" --trials $TRIALS --steps 100)
 
-start_sim --profile ideal
-start_rt --socket "$SOCK"
-wait_ready
+start_stack --profile ideal
 
 # 1. kill -9 mid-run.
 # The CLI itself in the background (not the `lancio` function: $! would be a subshell's pid).
@@ -43,6 +41,5 @@ cat "$DIR/run3.err" "$DIR/run3.json"
 [[ $rc -eq 0 ]] || fail "babble --resume exited $rc"
 "$CLI" --json dataset info "$DIR/b.lncd" >"$DIR/info.json" || fail "dataset info failed"
 "$CLI" dataset export-csv "$DIR/b.lncd" --out "$DIR/b.csv" >/dev/null || fail "dataset export-csv failed"
-stop_rt
-stop_sim
+stop_stack
 "$PY" -B "$BABBLE_DIR/check.py" resume "$DIR" $TRIALS

@@ -17,9 +17,7 @@ RANDOM=$SEED
 log "kill points seeded with LANCIO_FAULT_SEED=$SEED"
 ARGS=(babble --trials $TRIALS --steps 100 --quiet)
 
-start_sim --profile ideal
-start_rt --socket "$SOCK"
-wait_ready
+start_stack --profile ideal
 
 t0=${EPOCHREALTIME/[.,]/}
 lancio "${ARGS[@]}" --out "$DIR/ref.lncd" >"$DIR/ref.out" 2>"$DIR/ref.err" || { cat "$DIR/ref.err"; fail "reference session failed"; }
@@ -50,6 +48,5 @@ for s in ref k; do
   "$CLI" --json dataset info "$DIR/$s.lncd" >"$DIR/$s.info.json" || fail "dataset info $s.lncd failed"
   "$CLI" dataset export-csv "$DIR/$s.lncd" --out "$DIR/$s.csv" >/dev/null || fail "export-csv $s.lncd failed"
 done
-stop_rt
-stop_sim
+stop_stack
 "$PY" -B "$FAULTS_DIR/dataset_tool.py" same "$DIR/ref" "$DIR/k" 0.5 0.005

@@ -14,9 +14,7 @@ TOOL=("$PY" -B "$FAULTS_DIR/dataset_tool.py")
 ARGS=(babble --trials 6 --steps 60 --quiet)
 F=$DIR/d.lncd
 
-start_sim --profile ideal
-start_rt --socket "$SOCK"
-wait_ready
+start_stack --profile ideal
 lancio "${ARGS[@]}" --out "$F" >/dev/null 2>"$DIR/babble.err" || { cat "$DIR/babble.err"; fail "babble failed"; }
 # (No process substitution: a user-mode Linux guest has no /dev/fd.)
 "${TOOL[@]}" records "$F" >"$DIR/records.txt"
@@ -79,5 +77,4 @@ rc=0
 "$CLI" dataset split "$DIR/dead.lncd" --train "$DIR/tr0.lncd" --test "$DIR/te0.lncd" >/dev/null 2>"$DIR/split0.err" || rc=$?
 [[ $rc -eq 1 ]] || fail "split on 0 usable trials exited $rc"
 log "0 usable trials: eval and split exit 1"
-stop_rt
-stop_sim
+stop_stack

@@ -13,9 +13,8 @@ KEY=$DIR/rt.key
   printf '%s' 6c616e63696f2d72742d68696c2d746573742d6b65792d303132333435363738 >"$KEY"
 )
 PORT=$((20000 + RANDOM % 20000))
-start_sim
-start_rt --socket "$SOCK" --listen "tcp:127.0.0.1:$PORT" --key "$KEY" --telemetry-csv "$DIR/rt.csv"
-wait_ready
+start_stack --rt-arg=--listen --rt-arg="tcp:127.0.0.1:$PORT" --rt-arg=--key --rt-arg="$KEY" \
+  --rt-arg=--telemetry-csv --rt-arg="$DIR/rt.csv"
 # The flood first (lockstep runs a 10 s plan in a few seconds of wall time), then the plan, under the flood.
 "${TOOL[@]}" flood --unix "$SOCK" --tcp "127.0.0.1:$PORT" --count 40 >"$DIR/flood.out" 2>&1 &
 FLOOD_PID=$!
@@ -48,8 +47,7 @@ wait "$FLOOD_PID" 2>/dev/null
 log "$(tail -n 1 "$DIR/flood.out")"
 measured "command server: $(counters | grep -o 'clients_dropped.*')"
 recover
-stop_rt
-stop_sim
+stop_stack
 
 # The telemetry: the last plan step sent, the tick the loop stopped the plan, against the abort's answer.
 last_step=-1 stop_tick=""

@@ -21,7 +21,7 @@ log "lancio-rt killed (-9) at plan step $(json_get "$DIR/status.json" plan_step)
 "${TOOL[@]}" ticks "$CAN" 1000000 20 3 >"$DIR/ticks.jsonl" || fail "fault_tool.py ticks failed"
 "$PY" -B "$FAULTS/check.py" kill_rt "$DIR/ticks.jsonl" 20.0 11 || fail "the joint did not stop in time"
 
-mv "$DIR/rt.out" "$DIR/rt.killed.out"  # wait_ready must read the new one's
+mv "$DIR/rt.out" "$DIR/rt.killed.out"  # the killed one's output apart from the new one's
 start_rt --socket "$SOCK"
 wait_ready
 run_plan short

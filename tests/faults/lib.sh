@@ -1,5 +1,6 @@
-# Sourced by the fault cases (tests/faults/*.sh) after tests/rt_hil/common.sh, whose helpers they use (start_sim,
-# start_rt, wait_ready, lancio, json_get, write_plan_csv, snooze, log, fail). What the cases add: the injection
+# Sourced by the fault cases (tests/faults/*.sh) after tests/rt_hil/common.sh, whose helpers they use (start_stack
+# and stop_stack, or start_sim, start_rt and wait_ready for a case that kills and restarts a process; lancio,
+# json_get, write_plan_csv, snooze, log, fail). What the cases add: the injection
 # tool, waiting for states, restarting the simulator, and the recovery every case ends with (the fault cleared,
 # `lancio reset`, a new plan runs to the end). Figures go to stdout as "measured: ..." lines (docs/reliability.md).
 FAULTS=$(cd "$(dirname "$0")" && pwd)

@@ -15,9 +15,7 @@ CASE=${KIND}_$P
 write_plan_csv "$DIR/second.csv" 100 -5 5 5 10 5 5 5
 "$CLI" plan import "$DIR/second.csv" --out "$DIR/second.plan" >/dev/null
 
-start_sim "--$KIND" "$P"
-start_rt --socket "$SOCK" --log-can "$DIR/can.log"
-wait_ready
+start_stack --sim-arg="--$KIND" --sim-arg="$P" --rt-arg=--log-can --rt-arg="$DIR/can.log"
 # Three plans to the end; with --drop 0.05 up to 12 tries (each fault, board_silent only, is reset).
 done_plans=0 faults=0 k=0
 tries=3
@@ -43,8 +41,7 @@ done
 ((done_plans == 3)) || fail "only $done_plans plans ran to the end in $k tries"
 measured "plans run to the end: $done_plans of $k, faults: $faults (board_silent, each reset)"
 measured "lancio-rt counters: $(counters)"
-stop_rt
-stop_sim
+stop_stack
 summary=$(grep 'lancio-sim: mode=' "$DIR/sim.out" | tail -n 1)
 measured "lancio-sim: ${summary#*frames_in=}"
 [[ $KIND == corrupt ]] && expect_no_wrong_mode

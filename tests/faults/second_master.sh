@@ -8,9 +8,7 @@
 source "$(dirname "$0")/../rt_hil/common.sh"
 source "$(dirname "$0")/lib.sh"
 
-start_sim
-start_rt --socket "$SOCK" --plan "$DIR/long.plan"
-wait_ready
+start_stack --rt-arg=--plan --rt-arg="$DIR/long.plan"
 rc=0
 # (Bounded: were it to start, it would exit once ready, with 0.)
 timeout 60 "${NICE[@]}" "$RT" --can "$CAN" --mode lockstep --no-realtime --socket "$DIR/second.sock" --exit-when-ready \
@@ -32,6 +30,5 @@ reason=$(json_get "$DIR/status.json" fault_reason)
 [[ "$reason" == *"command 7 to board 3 (0x003)"* ]] || fail "the reason does not name the frame: $reason"
 measured "foreign_master: $reason"
 recover
-stop_rt
-stop_sim
+stop_stack
 expect_no_wrong_mode

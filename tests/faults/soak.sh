@@ -23,9 +23,7 @@ rss_kb() {
 }
 write_plan_csv "$DIR/soak.csv" 100 -5 5 5 10 5 5 5
 "$CLI" plan import "$DIR/soak.csv" --out "$DIR/soak.plan" >/dev/null
-start_sim --drop "$DROP"
-start_rt --socket "$SOCK"
-wait_ready
+start_stack --sim-arg=--drop --sim-arg="$DROP"
 snooze 1
 rss0=$(rss_kb)
 log "soak: ${DURATION} s of 1 s plans with --drop $DROP; lancio-rt VmRSS $rss0 kB"
@@ -61,7 +59,6 @@ measured "soak ${DURATION} s, --drop $DROP: $plans plans, $ran ran to the end, $
 measured "telemetry: $records records received by lancio run, $lost lost on the stream, $drops dropped by lancio-rt's ring"
 measured "lancio-rt VmRSS: $rss0 kB at the start, $rss1 kB at the end"
 measured "counters: $(counters)"
-stop_rt
-stop_sim
+stop_stack
 ((lost == 0 && drops == 0)) || fail "telemetry lost"
 exit 0

@@ -17,9 +17,10 @@ endif()
 
 add_executable(rt_make_test_plan make_test_plan.cpp)
 target_link_libraries(rt_make_test_plan PRIVATE lancio::common)
-# End to end against lancio-sim (ctest -L hil).
+# End to end against lancio-sim (ctest -L hil), with the HIL cases' process helpers (tests/rt_hil/common.sh). It
+# takes the rt_hil cases' arguments (lancio-sim, lancio-rt, lancio, python) but runs neither lancio nor python.
 if(TARGET lancio-rt AND TARGET lancio-sim AND COMMAND lancio_add_hil_test)
   lancio_add_hil_test(NAME rt_sim_e2e TIMEOUT 120
-    COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/rt_sim_e2e.sh $<TARGET_FILE:lancio-sim> $<TARGET_FILE:lancio-rt>
-            $<TARGET_FILE:rt_make_test_plan> $<TARGET_FILE:lancio-rt-telemetry>)
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/rt_sim_e2e.sh $<TARGET_FILE:lancio-sim> $<TARGET_FILE:lancio-rt>
+            - - $<TARGET_FILE:rt_make_test_plan> $<TARGET_FILE:lancio-rt-telemetry>)
 endif()

@@ -1,7 +1,15 @@
-# Sourced by the rt_hil cases (tests/rt_hil/*.sh). Args of every case: SIM RT CLI PYTHON.
+# Sourced by the rt_hil cases (tests/rt_hil/*.sh), the babble and fault cases. Args of every case: SIM RT CLI PYTHON.
 # Runs inside ONE hil/with-vcan call (the processes that share the bus must): lancio-sim and lancio-rt in
 # lockstep on $LANCIO_CAN, lancio-rt's command server on a UNIX socket in a temp dir, the `lancio` CLI against it.
-# In a user-mode Linux guest every process start costs ~0.3-0.5 s: the waits here use shell builtins only.
+# Two ways to start them:
+#   start_stack [lancio stack flags]   through `lancio stack`, the one launcher (lancio::launch): what a case uses
+#                                      when it only talks to the stack, signals its processes at most, and stops it
+#                                      at the end (stop_stack);
+#   start_sim / start_rt [flags]       as children of this shell, for a case that must own them: it waits for
+#                                      lancio-rt's own exit status (--plan --exit-after-plan, --max-ticks), or kills
+#                                      and restarts one of them mid-case. wait_ready then waits as the launcher does
+#                                      (`lancio status --wait-ready`).
+# In a user-mode Linux guest every process start costs ~0.3-0.5 s: the other waits here use shell builtins only.
 # LANCIO_RT_HIL_KEEP=1 keeps the temp dir (it is also kept, and named, when a case fails).
 set -euo pipefail
 
@@ -11,7 +19,7 @@ CAN=${LANCIO_CAN:-vcan0}
 CASE=$(basename "$0" .sh)
 DIR=$(mktemp -d "${TMPDIR:-/tmp}/rt_hil_${CASE}.XXXXXX")
 SOCK=$DIR/rt.sock
-SIM_PID="" RT_PID=""
+SIM_PID="" RT_PID="" STACK_PID=""
 
 T_START=$EPOCHREALTIME
 # snooze SECONDS: sleep without starting a process (a read that times out on a FIFO nobody writes to).
@@ -31,10 +39,15 @@ fail() {
 
 on_exit() {
   local rc=$?
-  [[ -n "$RT_PID" ]] && kill "$RT_PID" 2>/dev/null && wait "$RT_PID" 2>/dev/null
-  [[ -n "$SIM_PID" ]] && kill "$SIM_PID" 2>/dev/null && wait "$SIM_PID" 2>/dev/null
+  if [[ -n "$STACK_PID" ]]; then  # lancio stack stops its children (lancio-rt first)
+    tell_stack_to_stop
+    wait "$STACK_PID" 2>/dev/null || true
+  else
+    [[ -n "$RT_PID" ]] && kill "$RT_PID" 2>/dev/null && wait "$RT_PID" 2>/dev/null
+    [[ -n "$SIM_PID" ]] && kill "$SIM_PID" 2>/dev/null && wait "$SIM_PID" 2>/dev/null
+  fi
   if [[ $rc -ne 0 ]]; then
-    for f in "$DIR"/rt.out "$DIR"/sim.out; do
+    for f in "$DIR"/stack.err "$DIR"/rt.out "$DIR"/sim.out; do
       [[ -f "$f" ]] && { echo "--- $f (last lines)"; tail -n 15 "$f"; } >&2
     done
     echo "$CASE: exit $rc; files kept in $DIR" >&2
@@ -52,8 +65,48 @@ trap on_exit EXIT
 # Lockstep results do not depend on speed.
 NICE=(nice -n 10)
 
+# start_stack [lancio stack flags...]: lancio-sim and lancio-rt through `lancio stack`, the one launcher: it starts
+# both in lockstep on $CAN (niced; output in $DIR/sim.out and $DIR/rt.out, lancio-rt's socket $DIR/rt.sock) and
+# waits until lancio-rt is up. It runs in the background, its command a placeholder that reports the stack and
+# waits for stop_stack, so that the rest of the case runs in this shell (two FIFOs: the placeholder's stdin and
+# stdout). Returns once lancio-rt is up, with SOCK, SIM_PID and RT_PID set (the stack's children: a case may signal
+# them, the stack stops them). Pass-through flags: --sim-arg=FLAG / --rt-arg=FLAG, one argument each.
+start_stack() {
+  mkfifo "$DIR/.stack_in" "$DIR/.stack_out"
+  "$CLI" stack --sim "$SIM" --rt "$RT" --can "$CAN" --logs "$DIR" --check-stop "$@" -- \
+    bash -c 'echo "$LANCIO_SIM_PID $LANCIO_RT_PID $LANCIO_SOCKET"; read -r _' \
+    <"$DIR/.stack_in" >"$DIR/.stack_out" 2>"$DIR/stack.err" &
+  STACK_PID=$!
+  exec {STACK_IN}>"$DIR/.stack_in" {STACK_OUT}<"$DIR/.stack_out"
+  read -r -t 180 -u "$STACK_OUT" SIM_PID RT_PID SOCK || {
+    SIM_PID="" RT_PID=""
+    fail "lancio stack did not start the stack: $(<"$DIR/stack.err")"
+  }
+  log "lancio stack: lancio-sim (pid $SIM_PID) and lancio-rt (pid $RT_PID) up on $CAN"
+}
+
+# tell_stack_to_stop: the line the placeholder waits for (SIGPIPE ignored meanwhile: a stack that already ended has
+# no reader on the FIFO, and that must not end this shell).
+tell_stack_to_stop() {
+  trap '' PIPE
+  { echo stop >&"$STACK_IN"; } 2>/dev/null || true
+  trap - PIPE
+}
+
+# stop_stack: lancio stack stops lancio-rt, then lancio-sim; fails unless it exits 0, which with --check-stop means
+# that both exited 0 when stopped (lancio-rt's safe stop).
+stop_stack() {
+  local rc=0
+  tell_stack_to_stop
+  wait "$STACK_PID" || rc=$?
+  exec {STACK_IN}>&- {STACK_OUT}<&-
+  STACK_PID="" SIM_PID="" RT_PID=""
+  [[ $rc -eq 0 ]] || fail "lancio stack exited $rc: $(<"$DIR/stack.err")"
+}
+
 # start_sim [lancio-sim flags...]: lockstep simulator on $CAN, output in $DIR/sim.out; returns once it is on the
-# bus (its first line is printed after the interface is open), so lancio-rt's discovery finds the boards.
+# bus, i.e. once it printed the line the launcher waits for too ("lockstep on IF", lancio::launch::on_bus_line:
+# after it lancio-rt's discovery finds the boards).
 start_sim() {
   "${NICE[@]}" "$SIM" --can "$CAN" --mode lockstep "$@" >"$DIR/sim.out" 2>&1 &
   SIM_PID=$!
@@ -81,10 +134,11 @@ wait_for_text() {
   fail "no '$text' in $file within $3 s"
 }
 
-# lancio-rt is up with its command server and holding the setup posture.
+# wait_ready: the lancio-rt of start_rt --socket "$SOCK" is up (ready, holding, or running its --plan), as the
+# launcher sees it: `lancio status --wait-ready`, the same readiness `lancio stack` waits for.
 wait_ready() {
-  wait_for_text "$DIR/rt.out" "command server on" 30
-  wait_for_text "$DIR/rt.out" "configuring -> ready" 30
+  "$CLI" --socket "$SOCK" --json status --wait-ready 60 >"$DIR/ready.json" 2>"$DIR/ready.err" ||
+    fail "lancio-rt not up: $(<"$DIR/ready.err")"
   log "lancio-rt ready"
 }
 

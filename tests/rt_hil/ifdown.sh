@@ -12,9 +12,8 @@ write_plan_csv "$DIR/short.csv" 50 0 0 0 -5 0 0 0
 "$CLI" plan import "$DIR/long.csv" --out "$DIR/long.plan" >/dev/null
 "$CLI" plan import "$DIR/short.csv" --out "$DIR/short.plan" >/dev/null
 
-start_sim
-start_rt --socket "$SOCK" --plan "$DIR/long.plan" --log-can "$DIR/can.log" --telemetry-csv "$DIR/rt.csv"
-wait_ready
+start_stack --rt-arg=--plan --rt-arg="$DIR/long.plan" --rt-arg=--log-can --rt-arg="$DIR/can.log" \
+  --rt-arg=--telemetry-csv --rt-arg="$DIR/rt.csv"
 # status_is TEXT: `lancio status --json` contains TEXT.
 status_is() {
   lancio --json status >"$DIR/status.json" || fail "lancio status failed"
@@ -53,6 +52,5 @@ lancio --json run "$DIR/short.plan" >"$DIR/run.json" || rc=$?
 [[ $rc -eq 0 && "$(json_get "$DIR/run.json" outcome)" == done ]] || fail "the new plan did not complete: $(<"$DIR/run.json")"
 log "the new plan ran to completion: outcome done, $(json_get "$DIR/run.json" ticks) ticks"
 
-stop_rt
-stop_sim
+stop_stack
 "$PY" -B "$HERE/check.py" ifdown "$DIR"

@@ -55,9 +55,7 @@ FP_A=$(fingerprint_of a) FP_B=$(fingerprint_of b)
 if [[ $MODE == plan ]]; then
   # Plan B with one byte of its first step inverted (offset 300: inside the commands, so only the CRC can tell).
   "$MSG" make flip "$DIR/b.plan" 300 "$DIR/crc.plan" - now "$DIR/crc.plan" "$DIR/crc.msg" >"$DIR/make.out"
-  start_sim
-  start_rt --socket "$SOCK"
-  wait_ready
+  start_stack
   lancio --json upload "$DIR/a.plan" >"$DIR/up_a.json" || fail "plan A refused: $(<"$DIR/up_a.json")"
   expect_loaded "the upload of plan A" "$FP_A"
 
@@ -84,9 +82,7 @@ else
   )
   PORT=$((20000 + RANDOM % 20000))
   TCP=127.0.0.1:$PORT
-  start_sim
-  start_rt --socket "$SOCK" --listen "tcp:$TCP" --key "$KEY"
-  wait_ready
+  start_stack --rt-arg=--listen --rt-arg="tcp:$TCP" --rt-arg=--key --rt-arg="$KEY"
   # Recorded now (after lancio-rt started: it refuses sequences older than its own start), i.e. with sequences
   # below every later CLI request: plan B signed with the wrong key, plan B signed with the right key (to be
   # replayed), plan B signed with the right key (to be sent late).
@@ -125,6 +121,5 @@ else
 fi
 
 kill -0 "$RT_PID" 2>/dev/null || fail "lancio-rt died"
-stop_rt
-stop_sim
+stop_stack
 log "all rejections refused with their reasons; the previous plan stayed loaded"

@@ -9,12 +9,9 @@ source "$(dirname "$0")/common.sh"
 write_plan_csv "$DIR/throw.csv" 100 0 0 0 10 0 0 0
 "$CLI" plan import "$DIR/throw.csv" --out "$DIR/throw.plan" --release-step 80 --json >"$DIR/plan.json"
 
-start_sim --log "$DIR/sim.log"
-start_rt --socket "$SOCK" --log-can "$DIR/can.log"
-wait_ready
+start_stack --sim-arg=--log --sim-arg="$DIR/sim.log" --rt-arg=--log-can --rt-arg="$DIR/can.log"
 rc=0
 lancio --json run "$DIR/throw.plan" --telemetry "$DIR/tel.csv" >"$DIR/run.json" || rc=$?
 [[ $rc -eq 0 ]] || { cat "$DIR/run.json"; fail "lancio run exited $rc"; }
-stop_rt
-stop_sim
+stop_stack
 "$PY" -B "$HERE/check.py" throw "$DIR"
