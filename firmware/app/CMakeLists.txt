@@ -16,11 +16,10 @@ target_link_libraries(lancio_rt_app PUBLIC lancio::rt_core lancio::rt_telemetry)
 
 add_executable(lancio-rt src/main.cpp)
 target_include_directories(lancio-rt SYSTEM PRIVATE ${LANCIO_CLI11_INCLUDE})
-target_link_libraries(lancio-rt PRIVATE lancio::config lancio::rt_app lancio::rt_core lancio::rt_telemetry lancio::socketcan Threads::Threads)
-if(TARGET lancio_rt_server)
-  target_link_libraries(lancio-rt PRIVATE lancio::rt_server)
-  target_compile_definitions(lancio-rt PRIVATE LANCIO_RT_HAVE_SERVER=1)
-endif()
+# The command server is always built (without libsodium it is UNIX-socket only: firmware/server says so at
+# configure time), so lancio-rt always has it.
+target_link_libraries(lancio-rt PRIVATE lancio::config lancio::rt_app lancio::rt_core lancio::rt_server lancio::rt_telemetry
+  lancio::socketcan Threads::Threads)
 
 # ---- Installation: `cmake --install BUILD [--prefix STAGE]` (README.md "Running on a robot") ----------------------
 #   bin/lancio-rt, bin/lancio-rt-telemetry
@@ -42,11 +41,7 @@ set(LANCIO_RT_CAN can0 CACHE STRING "CAN interface of the installed service and 
 set(LANCIO_RT_CONFIG_FILE /etc/lancio/lancio-rt.toml CACHE FILEPATH "Config file the installed service reads")
 target_compile_definitions(lancio-rt PRIVATE LANCIO_VERSION="${LANCIO_VERSION}")
 
-set(_lancio_rt_tools lancio-rt)
-if(TARGET lancio-rt-telemetry)
-  list(APPEND _lancio_rt_tools lancio-rt-telemetry)
-endif()
-install(TARGETS ${_lancio_rt_tools} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT rt)
+install(TARGETS lancio-rt lancio-rt-telemetry RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT rt)
 install(FILES lancio.sysusers.conf DESTINATION lib/sysusers.d RENAME lancio.conf COMPONENT rt)
 
 set(LANCIO_RT_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})

@@ -22,6 +22,7 @@
 #include "lancio/common/rt_config.hpp"
 #include "lancio/config/rt_config_file.hpp"
 #include "lancio/rt/can_log.hpp"
+#include "lancio/rt/command_server.hpp"
 #include "lancio/rt/controller.hpp"
 #include "lancio/rt/loop.hpp"
 #include "lancio/rt/loop_log.hpp"
@@ -29,9 +30,6 @@
 #include "lancio/rt/periodic_timer.hpp"
 #include "lancio/rt/telemetry.hpp"
 #include "lancio/socketcan/socketcan_bus.hpp"
-#ifdef LANCIO_RT_HAVE_SERVER
-#include "lancio/rt/command_server.hpp"
-#endif
 
 namespace {
 
@@ -253,12 +251,10 @@ class App {
     logger_run_.store(false);
     logger_.join();
     g_log.write_pending(stderr);
-#ifdef LANCIO_RT_HAVE_SERVER
     if (server_) {
       telemetry_.clear_subscriber();
       server_->stop();
     }
-#endif
     telemetry_.stop();
     can_writer_.stop();
     print_stop_line();
@@ -294,7 +290,6 @@ class App {
 
   void start_server() {
     const bool wanted = !o_.cfg.server.socket.empty() || !o_.cfg.server.listen.empty();
-#ifdef LANCIO_RT_HAVE_SERVER
     if (!wanted) return;
     rt::CommandServerConfig sc;
     sc.unix_path = o_.cfg.server.socket;
@@ -319,13 +314,6 @@ class App {
     std::fprintf(stderr, "lancio-rt: command server on %s%s%s\n", o_.cfg.server.socket.c_str(),
                  o_.cfg.server.socket.empty() || o_.cfg.server.listen.empty() ? "" : " and ",
                  o_.cfg.server.listen.c_str());
-#else
-    if (wanted)
-      std::fprintf(
-          stderr,
-          "lancio-rt: warning: built without the command server (firmware/server): --socket/--listen "
-          "ignored\n");
-#endif
   }
 
   void print_stop_line() {
@@ -355,9 +343,7 @@ class App {
   rt::CanLogWriter can_writer_;
   rt::CanLogRing* can_log_ = nullptr;  // &g_can_log with --log-can
   std::unique_ptr<rt::Controller> controller_;
-#ifdef LANCIO_RT_HAVE_SERVER
   std::unique_ptr<rt::CommandServer> server_;
-#endif
   std::atomic<bool> logger_run_{true};
   std::thread logger_;
   std::unique_ptr<rt::Pacer> pacer_;
