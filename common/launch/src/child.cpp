@@ -2,7 +2,6 @@
 // and reap.
 #include <fcntl.h>
 #include <sys/prctl.h>
-#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -66,7 +65,9 @@ Child::Child(ChildOptions options) : o_(std::move(options)) {
     (void)::setpgid(0, 0);
     (void)::prctl(PR_SET_PDEATHSIG, SIGTERM);
     if (::getppid() != parent) ::_exit(127);  // the parent already died before the prctl
-    if (nice != 0) (void)::setpriority(PRIO_PROCESS, 0, nice);
+    // Relative to the parent's niceness (setpriority would set it absolutely: a parent run under `nice -n 15`
+    // would have its children raised to 10, as root).
+    if (nice != 0) (void)::nice(nice);
     sigset_t none;
     sigemptyset(&none);
     (void)::sigprocmask(SIG_SETMASK, &none, nullptr);

@@ -35,7 +35,7 @@ struct ChildOptions {
   std::string name{};               // "lancio-sim": in messages
   std::vector<std::string> argv{};  // argv[0] is a path, run as it is (no $PATH search: find_program() first)
   std::string output_path{};        // stdout and stderr are appended to this file (created if missing)
-  int nice = 0;                     // niceness added to the child's
+  int nice = 0;                     // added to the parent's niceness (nice(2))
   int stop_signal = SIGTERM;        // what stop() sends first
 };
 
