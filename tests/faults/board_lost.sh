@@ -18,7 +18,7 @@ CASE=$KIND
 
 start_sim "${SIM_FAULT[@]}"
 start_rt --socket "$SOCK" --plan "$DIR/long.plan" --telemetry-csv "$DIR/rt.csv" --log-can "$DIR/can.log"
-wait_ready
+wait_ready --fault-ok
 expect_fault "$FAULT" 60
 [[ "$(json_get "$DIR/status.json" fault_reason)" == *"$REASON"* ]] || fail "the reason does not say '$REASON'"
 restart_sim

@@ -134,11 +134,19 @@ wait_for_text() {
   fail "no '$text' in $file within $3 s"
 }
 
-# wait_ready: the lancio-rt of start_rt --socket "$SOCK" is up (ready, holding, or running its --plan), as the
-# launcher sees it: `lancio status --wait-ready`, the same readiness `lancio stack` waits for.
+# wait_ready [--fault-ok]: the lancio-rt of start_rt --socket "$SOCK" is up (ready, holding, or running its
+# --plan), as the launcher sees it: `lancio status --wait-ready`, the same readiness `lancio stack` waits for.
+# With --fault-ok a lancio-rt that is up but already faulted also counts (exit 1 of status --wait-ready): a case
+# that injects a fault early in a --plan run may find the plan over before the first poll; the case then checks
+# the fault itself.
 wait_ready() {
-  "$CLI" --socket "$SOCK" --json status --wait-ready 60 >"$DIR/ready.json" 2>"$DIR/ready.err" ||
-    fail "lancio-rt not up: $(<"$DIR/ready.err")"
+  local rc=0
+  "$CLI" --socket "$SOCK" --json status --wait-ready 60 >"$DIR/ready.json" 2>"$DIR/ready.err" || rc=$?
+  if [[ $rc -eq 1 && "${1:-}" == --fault-ok ]]; then
+    log "lancio-rt up, already faulted: $(<"$DIR/ready.err")"
+    return 0
+  fi
+  [[ $rc -eq 0 ]] || fail "lancio-rt not up: $(<"$DIR/ready.err")"
   log "lancio-rt ready"
 }
 
