@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 #include <string>
@@ -93,6 +94,45 @@ TEST(NoAlloc, HooksCount) {
   }
   EXPECT_EQ(t_allocs, 1u);
   t_allocs = 0;
+}
+
+TEST(NoAlloc, LstmWithTheCommandIntegralStepsResetsAndJacobiansWithoutAllocating) {
+  // What lancio-rt's tick does with an LSTM model (the predictor's step, its input Jacobian for the online
+  // correction, the reset at a plan start), for the largest LSTM the firmware takes, with the command
+  // integral.
+  auto m = std::make_unique<model::Model>();
+  m->kind = model::Kind::lstm;
+  m->hidden = model::kMaxLstmHidden;
+  m->command_integral = true;
+  for (std::size_t i = 0; i < m->weight_count(); ++i)
+    m->weights[i] = 0.01 * std::sin(0.37 * static_cast<double>(i));
+  for (int j = 0; j < model::kInputs; ++j) m->integral_norm.scale[static_cast<std::size_t>(j)] = 10.0;
+  m->output_norm.offset = robot::kSetupPalm;
+  model::ModelError e;
+  ASSERT_TRUE(model::check(*m, e)) << e.field << " " << e.reason;
+  static model::Predictor predictor;
+  ASSERT_TRUE(static_cast<bool>(predictor.configure(*m)));
+  std::array<model::Command, 20> upcoming{};
+  model::PalmJacobian jac{};
+  double sum = 0;
+  t_allocs = 0;
+  {
+    Armed armed;
+    for (int k = 0; k < 10000; ++k) {
+      if (k % 2000 == 0) predictor.reset(robot::kSetupPalm, {});
+      model::Command u{};
+      for (int j = 0; j < model::kInputs; ++j) u[static_cast<std::size_t>(j)] = 20.0 * std::sin(0.01 * k + j);
+      sum += predictor.step(u)[0];
+      if (k % 10 == 0) {
+        upcoming.fill(u);
+        sum +=
+            predictor.jacobian(upcoming, {true, true, true, true, true, true, true}, 1.0, 0.01, jac) ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_EQ(t_allocs, 0u);
+  EXPECT_TRUE(std::isfinite(sum));
+  EXPECT_NE(jac[0][0], 0.0);
 }
 
 TEST(NoAlloc, TenThousandTicksWithPlanReleaseFaultTelemetry) {
