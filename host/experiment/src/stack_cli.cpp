@@ -106,19 +106,19 @@ CLI::App* add_stack(host::Commands& commands, StackArgs& a) {
       "where sim.out, rt.out and lancio-rt's socket go (default: a temporary directory, removed when CMD "
       "succeeds)");
   s->add_flag("--log-can", a.log_can, "also write both candump logs (sim-can.log, rt-can.log) into --logs");
-  s->add_option(
-       "--sim-arg", a.sim_args,
-       "one more argument for lancio-sim's command line, passed as it is (repeat it; write a flag as "
-       "--sim-arg=--drop --sim-arg=0.01)")
-      ->expected(1)
-      ->allow_extra_args(false)  // one argument each: a `--` after it still starts CMD
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
-  s->add_option("--rt-arg", a.rt_args,
-                "one more argument for lancio-rt's command line, passed as it is (repeat it; e.g. "
-                "--rt-arg=--listen --rt-arg=tcp:127.0.0.1:7000)")
-      ->expected(1)
-      ->allow_extra_args(false)  // one argument each: a `--` after it still starts CMD
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  // A repeatable pass-through: one argument each, so a `--` after it still starts CMD.
+  const auto pass_through = [s](const char* name, std::vector<std::string>& args, const std::string& help) {
+    s->add_option(name, args, help)
+        ->expected(1)
+        ->allow_extra_args(false)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  };
+  pass_through("--sim-arg", a.sim_args,
+               "one more argument for lancio-sim's command line, passed as it is (repeat it; write a flag as "
+               "--sim-arg=--drop --sim-arg=0.01)");
+  pass_through("--rt-arg", a.rt_args,
+               "one more argument for lancio-rt's command line, passed as it is (repeat it; e.g. "
+               "--rt-arg=--listen --rt-arg=tcp:127.0.0.1:7000)");
   s->add_flag("--check-stop", a.check_stop,
               "exit 1 when CMD succeeded but lancio-rt or lancio-sim did not exit 0 when stopped");
   s->add_flag("--quiet", a.quiet, "no progress lines");
