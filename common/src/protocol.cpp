@@ -271,6 +271,11 @@ struct Encoder {
     put_u32(f, 0, m.tick);
     return f;
   }
+  Frame operator()(const SimResetFrame& m) const {
+    Frame f = fixed(kSimResetId, 4);
+    put_u32(f, 0, m.variant);
+    return f;
+  }
   Frame operator()(const BallFrame& m) const {
     Frame f = fixed(kBallId, 7);
     put_xyz(f, m.x, m.y, m.z);
@@ -465,6 +470,9 @@ Result<Message> decode_hil(const Frame& f) {
     case kTickDoneId:
       if (f.len != 4) return Errc::bad_length;
       return Message{TickDoneFrame{get_u32(f, 0)}};
+    case kSimResetId:
+      if (f.len != 4) return Errc::bad_length;
+      return Message{SimResetFrame{get_u32(f, 0)}};
     case kBallId:
       if (f.len != 7) return Errc::bad_length;
       if (!valid_ball_state(f.data[6])) return Errc::out_of_range;

@@ -130,6 +130,8 @@ def messages():
                  "Palm centre, world frame (Y up), 0.1 mm units, once per control tick."))
     m.append(Msg(0x601, "HIL_TICK", 8, "HOST", "SIM",
                  [Sig("tick", 0, 32, False), Sig("dt_us", 32, 32, False, 1.0, "us")], "HIL lockstep tick."))
+    m.append(Msg(0x602, "HIL_SIM_RESET", 4, "HOST", "SIM", [Sig("variant", 0, 32, False)],
+                 "HIL: the simulator puts the arm back to its start state (noise reseeded with variant)."))
     m.append(Msg(0x6F2, "HIL_TICK_DONE", 4, "SIM", "HOST", [Sig("tick", 0, 32, False)], "HIL tick done."))
     m.append(Msg(0x6F3, "HIL_BALL", 7, "SIM", "HOST",
                  xyz() + [Sig("state", 48, 8, False, values=[(0, "held"), (1, "flying"), (2, "landed")])],

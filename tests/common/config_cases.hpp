@@ -84,6 +84,8 @@ inline const std::vector<RefusedConfig>& refused_configs() {
       {"silence_ticks_0", "[safety]\nsilence_ticks = 0\n", "safety.silence_ticks"},
       {"setup_speed_0", "[setup]\nspeed_deg_s = 0\n", "setup.speed_deg_s"},
       {"lockstep_timeout_0", "[bus]\nlockstep_timeout_ms = 0\n", "bus.lockstep_timeout_ms"},
+      {"sim_reset_in_realtime", "[bus]\nmode = \"realtime\"\nsim_reset = true\n", "bus.sim_reset"},
+      {"sim_reset_not_bool", "[bus]\nmode = \"lockstep\"\nsim_reset = 1\n", "bus.sim_reset"},
       {"discovery_tries_0", "[discovery]\ntries = 0\n", "discovery.tries"},
       {"socket_path_too_long",
        "[server]\nsocket = "

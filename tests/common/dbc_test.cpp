@@ -329,6 +329,7 @@ Expected expected_signals(const Message& msg) {
                    e["dt_us"] = m.dt_us;
                  },
                  [&](const TickDoneFrame& m) { e["tick"] = m.tick; },
+                 [&](const SimResetFrame& m) { e["variant"] = m.variant; },
                  [&](const BallFrame& m) {
                    e["x"] = palm_metres(m.x);
                    e["y"] = palm_metres(m.y);

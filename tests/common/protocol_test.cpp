@@ -259,6 +259,11 @@ TEST(Golden, Tick) {
   expect_golden(TickFrame{1000, 10000}, make_frame(0x601, {0xE8, 0x03, 0x00, 0x00, 0x10, 0x27, 0x00, 0x00}));
 }
 
+TEST(Golden, SimReset) {
+  // SIM_RESET variant 0x12345678: id 0x602, 78 56 34 12, DLC 4.
+  expect_golden(SimResetFrame{0x12345678}, make_frame(0x602, {0x78, 0x56, 0x34, 0x12}));
+}
+
 TEST(Golden, TickDoneAndBall) {
   // TICK_DONE 1000: id 0x6F2, E8 03 00 00, DLC 4.
   expect_golden(TickDoneFrame{1000}, make_frame(0x6F2, {0xE8, 0x03, 0x00, 0x00}));
@@ -345,7 +350,7 @@ TEST(RoundTrip, ExpectedLengths) {
       {TickDoneFrame{}, 4},      {BallFrame{}, 7},
       {TruthFrame{}, 6},         {BoardInfoRequest{}, 1},
       {PingRequest{}, 1},        {BoardInfoReply{}, 5},
-      {PingReply{}, 1},
+      {PingReply{}, 1},          {SimResetFrame{}, 4},
   };
   static_assert(std::size(cases) == test::kAlternatives);
   for (const auto& [m, len] : cases) EXPECT_EQ(encode(m).len, len) << "alternative " << m.index();
@@ -438,7 +443,7 @@ TEST(DecodeErrors, UnknownCommand) {
 
 TEST(DecodeErrors, UnknownMessage) {
   const std::uint32_t ids[] = {0x112, 0x114, 0x11F, 0x200, 0x3E2, 0x3D1,
-                               0x400, 0x500, 0x600, 0x602, 0x6F1, 0x6F5};
+                               0x400, 0x500, 0x600, 0x603, 0x6F1, 0x6F5};
   for (std::uint32_t id : ids) {
     EXPECT_EQ(decode_error(make_frame(id, {0, 0, 0, 0, 0, 0, 0, 0})), Errc::unknown_message)
         << std::hex << id;

@@ -114,6 +114,8 @@ class Gen {
                               integer<std::uint8_t>()};
       case 26:
         return PingReply{board()};
+      case 27:
+        return SimResetFrame{integer<std::uint32_t>()};
       default:
         return GetControlMode{};
     }
@@ -124,6 +126,6 @@ class Gen {
 };
 
 inline constexpr std::size_t kAlternatives = std::variant_size_v<Message>;
-static_assert(kAlternatives == 27, "a new Message alternative needs a case in Gen::message");
+static_assert(kAlternatives == 28, "a new Message alternative needs a case in Gen::message");
 
 }  // namespace lancio::can::test

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "rig.hpp"
 
@@ -239,6 +240,53 @@ TEST(Executor, APlanAfterOneWithoutReleaseLeavesTheHandAlone) {
   const auto hand_moves = rig.robot->position_moves_hand_;
   EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
   EXPECT_EQ(rig.robot->position_moves_hand_, hand_moves);
+}
+
+// bus.sim_reset (HIL): every start sends SIM_RESET first (variant: the plan's fingerprint folded to 32 bits),
+// then a setup move made from the setup posture: the same frames whatever the arm did before. The readings'
+// jump back to the start posture is no implausible reading, and the plan runs.
+TEST(Executor, SimResetStartsEveryPlanWithTheSameFrames) {
+  auto start_frames = [](bool aborted_far_away) {
+    rt::RtConfig cfg;
+    cfg.sim_reset = true;
+    Rig rig(cfg);
+    rig.to_ready();
+    start_plan(rig, make_plan(200, 150, 30));
+    for (int i = 0; i < (aborted_far_away ? 150 : 20); ++i) rig.tick();
+    EXPECT_TRUE(rig.request(rt::RequestType::abort).accepted);
+    rig.ticks(5);
+    EXPECT_GT(std::fabs(rig.robot->q_[0] - rig.robot->start_q_[0]), 0.5) << "the arm left the setup posture";
+    rig.robot->clear_sent();
+    EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+    const auto sent = rig.robot->sent();
+    std::vector<can::Frame> frames(sent.begin(), sent.end());
+    rig.run_until_execute();
+    EXPECT_EQ(rig.robot->sim_resets_, 2u);
+    EXPECT_EQ(rig.robot->last_sim_reset_variant_, 42u);  // the rig's fingerprint 42, folded
+    for (int i = 0; i < 300 && rig.c->state() == rt::State::running; ++i) rig.tick();
+    EXPECT_EQ(rig.c->state(), rt::State::holding) << rig.c->supervisor().fault().reason;
+    return frames;
+  };
+  const auto a = start_frames(false), b = start_frames(true);
+  ASSERT_FALSE(a.empty());
+  EXPECT_EQ(a.front().id, can::kSimResetId);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_TRUE(a[i] == b[i]) << "frame " << i;
+  for (const auto& f : a) {
+    const auto m = can::decode(f);
+    ASSERT_TRUE(m.ok());
+    EXPECT_FALSE(std::holds_alternative<can::VelocityMove>(m.value())) << "every joint is in position mode";
+  }
+}
+
+TEST(Executor, WithoutSimResetNoSimResetGoesOut) {
+  Rig rig;
+  rig.to_ready();
+  start_plan(rig, make_plan(30));
+  for (int i = 0; i < 100 && rig.c->state() == rt::State::running; ++i) rig.tick();
+  EXPECT_TRUE(rig.request(rt::RequestType::start).accepted);
+  EXPECT_EQ(rig.robot->sim_resets_, 0u);
+  EXPECT_EQ(rig.robot->count_sent<can::SimResetFrame>(), 0);
 }
 
 TEST(Executor, AbortHolds) {

@@ -37,6 +37,7 @@ class FakeRobot final : public can::Bus {
     modes_.fill(can::ControlMode::position);
     target_ = q_;
     palm_ = robot::kSetupPalm;
+    start_q_ = q_;
   }
 
   // ---- Bus ----
@@ -175,6 +176,9 @@ class FakeRobot final : public can::Bus {
   // VELOCITY_MOVE outside velocity mode, SET_DESIRED_TORQUE outside torque mode, POSITION_MOVE outside
   // position mode.
   std::uint32_t wrong_mode_ = 0;
+  // SIM_RESET: counted; the arm jumps back to where it started (position mode, at rest), as lancio-sim does.
+  std::uint32_t sim_resets_ = 0, last_sim_reset_variant_ = 0;
+  std::array<double, 16> start_q_{};
 
  private:
   void handle(const can::Frame& f) {
@@ -182,7 +186,13 @@ class FakeRobot final : public can::Bus {
     if (!m.ok()) return;
     const can::Message& msg = m.value();
     auto joint = [](const can::Axis& a) { return can::joint_of(a.board, a.axis); };
-    if (const auto* r = std::get_if<can::BoardInfoRequest>(&msg)) {
+    if (const auto* reset = std::get_if<can::SimResetFrame>(&msg)) {
+      ++sim_resets_;
+      last_sim_reset_variant_ = reset->variant;
+      q_ = target_ = start_q_;
+      vel_ = {};
+      modes_.fill(can::ControlMode::position);
+    } else if (const auto* r = std::get_if<can::BoardInfoRequest>(&msg)) {
       if (!answers_discovery_[r->board - 1] || muted_[r->board - 1]) return;
       push(can::encode(can::BoardInfoReply{r->board, types_[r->board - 1], 1, 2, 3}));
     } else if (const auto* sm = std::get_if<can::SetControlMode>(&msg)) {

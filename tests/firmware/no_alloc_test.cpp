@@ -4,7 +4,8 @@
 // the abort path, implausible readings (dropped), a foreign master's frame, a lost mode switch sent again,
 // and every other run corrected online (the model's Jacobian and the damped least squares each tick) on an
 // arm whose palm is off the plan's; then lancio-rt's loop itself (rt::Loop: the controller's tick and the log
-// lines of its state changes and faults, and the development flags' plan run).
+// lines of its state changes and faults, and the development flags' plan run); and the HIL starts with
+// bus.sim_reset (SIM_RESET before every plan).
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -376,4 +377,49 @@ TEST(NoAlloc, AppLoopDevPlanRun) {
   bool started = false;
   while (log.pop(line)) started = started || std::string(line.text).rfind("plan started: 200 steps", 0) == 0;
   EXPECT_TRUE(started);
+}
+
+// The HIL start with bus.sim_reset (SIM_RESET, readings relearnt, the setup move from the setup posture):
+// runs aborted far from the setup posture and runs to the end, every start through the reset.
+TEST(NoAlloc, SimResetStarts) {
+  rt::RtConfig cfg;
+  cfg.sim_reset = true;
+  test::Rig rig(cfg);
+  rig.to_ready();
+  auto p = std::make_unique<plan::Plan>(test::make_plan(300, 250, 30));
+  std::size_t runs = 0;
+  rt::TelemetryRecord r;
+  t_allocs = 0;
+  {
+    Armed armed;
+    for (int round = 0; round < 20; ++round) {
+      rt::LoadedPlan* slot = rig.store->acquire_staged();
+      ASSERT_NE(slot, nullptr);
+      slot->plan = *p;
+      slot->has_model = false;
+      slot->plan_fingerprint = 1000 + static_cast<std::uint64_t>(round);
+      rt::prepare_upload(*slot, rig.config.plan_limits());
+      ASSERT_TRUE(rig.mailbox->post({rt::RequestType::upload, 1}));
+      (void)rig.c->tick(rig.now);
+      rig.robot->step(0.01);
+      rt::Response resp;
+      ASSERT_TRUE(rig.mailbox->take_response(resp));
+      ASSERT_TRUE(resp.accepted) << resp.reason;
+      ASSERT_TRUE(rig.c->handle({rt::RequestType::start, 2}).accepted);
+      ++runs;
+      for (int i = 0; i < 500 && rig.c->state() == rt::State::running; ++i) {
+        if (round % 2 == 1 && i == 150) (void)rig.c->handle({rt::RequestType::abort, 3});
+        (void)rig.c->tick(rig.now);
+        rig.robot->step(0.01);
+        rig.now += 10000000;
+        while (rig.telemetry->pop(r)) {
+        }
+      }
+      ASSERT_NE(rig.c->state(), rt::State::fault) << rig.c->supervisor().fault().reason;
+    }
+  }
+  EXPECT_EQ(t_allocs, 0u);
+  EXPECT_EQ(runs, 20u);
+  EXPECT_EQ(rig.robot->sim_resets_, 20u);
+  EXPECT_GE(rig.c->ticks(), 4000u);
 }

@@ -139,12 +139,13 @@ void read_tables(const toml::table& root, RtConfigFile& c) {
   rt::RtConfig& r = c.controller;
   if (const auto* t = table("bus")) {
     const Table b(*t, "bus");
-    b.only({"can", "mode", "period_ms", "log_can", "lockstep_timeout_ms"});
+    b.only({"can", "mode", "period_ms", "log_can", "lockstep_timeout_ms", "sim_reset"});
     b.read("can", c.bus.can);
     b.read("mode", c.bus.mode);
     b.read("period_ms", c.bus.period_ms);
     b.read("log_can", c.bus.log_can);
     b.read_int("lockstep_timeout_ms", c.bus.lockstep_timeout_ms);
+    b.read("sim_reset", c.bus.sim_reset);
   }
   if (const auto* t = table("server")) {
     const Table s(*t, "server");
@@ -298,6 +299,10 @@ void check_bus(const Bus& b, const rt::RtConfig& r) {
   if (b.lockstep_timeout_ms < 1 || b.lockstep_timeout_ms > 600000)
     refuse("bus.lockstep_timeout_ms",
            std::to_string(b.lockstep_timeout_ms) + ": must be within 1..600000 ms");
+  if (b.sim_reset && b.mode != "lockstep")
+    refuse("bus.sim_reset",
+           "needs bus.mode = \"lockstep\": it asks lancio-sim to put the arm back, which no robot can do");
+  if (r.sim_reset != b.sim_reset) refuse("bus.sim_reset", "the controller's setting does not match it");
 }
 
 // "tcp:HOST:PORT", "HOST:PORT", "[V6]:PORT", "PORT" (the command server's forms); the port 1..65535.
@@ -504,6 +509,7 @@ void RtConfigFile::sync_tick() {
   // (where the tick is left as it was).
   if (bus.period_ms >= 1 && bus.period_ms <= 100)
     controller.dt_us = static_cast<std::uint32_t>(std::lround(bus.period_ms * 1000));
+  controller.sim_reset = bus.sim_reset;
 }
 
 double max_velocity_ceiling_deg_s() {

@@ -86,6 +86,8 @@ constexpr Override kOverrides[] = {
      [](config::RtConfigFile& t, const config::RtConfigFile& f) {
        t.bus.lockstep_timeout_ms = f.bus.lockstep_timeout_ms;
      }},
+    {"--sim-reset", "bus.sim_reset",
+     [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.bus.sim_reset = f.bus.sim_reset; }},
     {"--socket", "server.socket",
      [](config::RtConfigFile& t, const config::RtConfigFile& f) { t.server.socket = f.server.socket; }},
     {"--listen", "server.listen",
@@ -394,6 +396,10 @@ int main(int argc, char** argv) {
   app.add_option("--lockstep-timeout-ms", flags.bus.lockstep_timeout_ms,
                  "lockstep: wait this long for TICK_DONE")
       ->capture_default_str();
+  app.add_flag(
+      "--sim-reset", flags.bus.sim_reset,
+      "lockstep only: lancio-sim puts the arm back at its start state before every plan (SIM_RESET), "
+      "so a plan's run depends on the plan alone (reproducible HIL babbling)");
   app.add_option("--priority", flags.realtime.priority, "SCHED_FIFO priority of the loop")
       ->capture_default_str();
   app.add_option("--cpu", flags.realtime.cpu, "pin the loop to this CPU (-1: no affinity)")

@@ -32,7 +32,7 @@ void append(std::span<char> out, const char* fmt, Args... args) {
 
 bool is_master_frame(const can::Frame& f) {
   if (f.id > 0x7FF) return false;
-  if (f.id == can::kTickId) return true;
+  if (f.id == can::kTickId || f.id == can::kSimResetId) return true;
   const can::MsgClass c = can::id_class(f.id);
   const bool request_class = c == can::MsgClass::polling_motor || c == can::MsgClass::polling_analog ||
                              c == can::MsgClass::bootloader;
@@ -43,9 +43,9 @@ void describe_master_frame(const can::Frame& f, std::span<char> out) {
   if (out.empty()) return;
   out[0] = '\0';
   const unsigned id = f.id, board = can::id_low(f.id);
-  switch (f.id == can::kTickId ? can::MsgClass::hil : can::id_class(f.id)) {
+  switch (f.id == can::kTickId || f.id == can::kSimResetId ? can::MsgClass::hil : can::id_class(f.id)) {
     case can::MsgClass::hil:
-      std::snprintf(out.data(), out.size(), "TICK (0x%03x)", id);
+      std::snprintf(out.data(), out.size(), "%s (0x%03x)", f.id == can::kTickId ? "TICK" : "SIM_RESET", id);
       return;
     case can::MsgClass::polling_motor:
       if (f.len > 0)

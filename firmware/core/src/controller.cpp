@@ -382,7 +382,16 @@ Response Controller::handle(const Request& request) {
         respond_refused(r, "start refused: controller is %s", std::string_view(to_string(state_)).data());
       else {
         tx_.clear();
-        executor_.start_setup(&plans_.active().plan, boards_, tx_, tick_);
+        if (config_.sim_reset) {
+          // HIL: the simulator first puts the arm back at its start state (the readings jump there), its
+          // noise reseeded from the plan, so the run depends on the plan alone.
+          const std::uint64_t fp = plans_.active().plan_fingerprint;
+          tx_.push(can::SimResetFrame{static_cast<std::uint32_t>(fp ^ (fp >> 32))});
+          boards_.relearn_readings();
+        }
+        executor_.start_setup(
+            &plans_.active().plan, boards_, tx_, tick_,
+            config_.sim_reset ? PlanExecutor::SetupFrom::reset_start : PlanExecutor::SetupFrom::measured);
         (void)transmit();
         state_ = State::running;
         compensating_ =

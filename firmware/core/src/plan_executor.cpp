@@ -63,16 +63,18 @@ int PlanExecutor::hand_open_step_for(const plan::Plan& p) const {
 }
 
 void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx,
-                               std::uint64_t tick) {
+                               std::uint64_t tick, SetupFrom from) {
   plan_ = plan;
   phase_ = Phase::setup_move;
   setup_start_tick_ = tick;
   settle_count_ = 0;
   next_step_ = 0;
   open_step_ = plan ? hand_open_step_for(*plan) : -1;
+  const bool reset = from == SetupFrom::reset_start;
+  auto from_deg = [&](int j) { return reset ? config_.setup_deg[j] : boards.joint(j).position_deg; };
   double longest = 0;
   for (int j = 0; j < robot::kArmJoints; ++j)
-    longest = std::fmax(longest, std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg));
+    longest = std::fmax(longest, std::fabs(config_.setup_deg[j] - from_deg(j)));
   const double duration = longest / config_.setup_speed_deg_s;  // s
   tick_ = tick;
   const double duration_ticks = duration * 1e6 / config_.dt_us;
@@ -80,17 +82,18 @@ void PlanExecutor::start_setup(const plan::Plan* plan, const BoardManager& board
       static_cast<std::uint64_t>(std::fmax(config_.resend_after_ticks, 0.3 * duration_ticks));
   next_setup_check_ = tick + setup_check_ticks_;
   for (int j = 0; j < robot::kArmJoints; ++j) {
-    const double dist = std::fabs(config_.setup_deg[j] - boards.joint(j).position_deg);
+    const double dist = std::fabs(config_.setup_deg[j] - from_deg(j));
     const double speed = duration > 0 ? std::fmax(dist / duration, 0.5) : config_.setup_speed_deg_s;
-    if (in_velocity_mode(j, boards)) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
+    if (!reset && in_velocity_mode(j, boards)) tx.push(can::VelocityMove{axis(j), 0, acc_raw_});
     tx.push(can::SetControlMode{axis(j), can::ControlMode::position});
     modes_[j] = can::ControlMode::position;
     mode_tick_[j] = tick;
-    setup_from_deg_[j] = boards.joint(j).position_deg;
+    setup_from_deg_[j] = from_deg(j);
     setup_speed_[j] = speed;
     tx.push(can::PositionMove{axis(j), can::degrees_to_ticks(config_.setup_deg[j]),
                               can::position_move_speed_raw(speed)});
   }
+  if (reset) hand_open_sent_ = false;  // the simulator closed the hand on a new ball
   closing_hand_ = hand_open_sent_;
   if (closing_hand_) {
     for (int h = 0; h < robot::kHandJoints; ++h)

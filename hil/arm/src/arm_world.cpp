@@ -229,10 +229,13 @@ struct ArmWorld::Impl {
     ball_pos = palm();
   }
 
+  robot::PerArmJoint<double> last_set_q{};  // the posture set_arm last put the arm in (clamped)
+
   void set_arm(const robot::PerArmJoint<double>& q_in) {
     robot::PerArmJoint<double> q{};
     for (int k = 0; k < robot::kArmJoints; ++k)
       q[k] = std::clamp(q_in[k], kArmLowerDeg[k] * kDeg, kArmUpperDeg[k] * kDeg);
+    last_set_q = q;
     detail::Frames f;
     detail::dh_frames(q, f);
     for (std::size_t k = 0; k < robot::kArmJoints; ++k)
@@ -287,6 +290,22 @@ void ArmWorld::reset() {
 
 void ArmWorld::set_arm_state(const robot::PerArmJoint<double>& q) {
   impl_->set_arm(q);
+}
+
+ArmWorld::RestartPoint ArmWorld::restart_point() const {
+  const Impl& s = *impl_;
+  return {s.last_set_q, s.torque, s.hand, s.hand_prev, s.hand_vel, s.steps};
+}
+
+void ArmWorld::restart(const RestartPoint& point) {
+  Impl& s = *impl_;
+  s.torque = point.torque;
+  s.hand = point.hand;
+  s.hand_prev = point.hand_prev;
+  s.hand_vel = point.hand_vel;
+  s.steps = point.steps;
+  s.release_time = 0.0;
+  s.set_arm(point.q);  // the bodies exactly as then (the same poses from the same angles), the ball held
 }
 
 double ArmWorld::position(int joint) const {

@@ -187,6 +187,25 @@ void Boards::reset(const Plant& plant, double now) {
   position_moves_ = 0;
 }
 
+void Boards::restore_motion(const Boards& start) {
+  for (int j = 0; j < kJointCount; ++j) {
+    Axis& a = axes_[j];
+    const Axis configured = a;
+    a = start.axes_[j];
+    a.vel_timeout = configured.vel_timeout;
+    a.min_pos = configured.min_pos;
+    a.max_pos = configured.max_pos;
+    a.max_vel = configured.max_vel;
+  }
+  for (std::size_t i = 0; i < boards_.size(); ++i) {
+    Board& b = boards_[i];
+    const Board configured = b;
+    b = start.boards_[i];
+    b.mask = configured.mask;
+    b.muted = configured.muted;
+  }
+}
+
 void Boards::set_muted(std::uint8_t board, bool m) {
   if (board >= can::kFirstBoard && board <= can::kLastBoard) boards_[board - 1].muted = m;
 }

@@ -27,6 +27,18 @@ std::uint64_t stream_seed(std::uint64_t seed, std::uint64_t stream) {
   seq.generate(out, out + 2);
   return static_cast<std::uint64_t>(out[0]) << 32 | out[1];
 }
+// The streams after a SIM_RESET: from --seed and the reset's variant (lancio-rt: the plan's fingerprint).
+std::uint64_t stream_seed(std::uint64_t seed, std::uint64_t stream, std::uint32_t variant) {
+  std::seed_seq seq{static_cast<std::uint32_t>(seed),
+                    static_cast<std::uint32_t>(seed >> 32),
+                    static_cast<std::uint32_t>(stream),
+                    0x6c616e63u,
+                    variant,
+                    1u};
+  std::uint32_t out[2];
+  seq.generate(out, out + 2);
+  return static_cast<std::uint64_t>(out[0]) << 32 | out[1];
+}
 
 ArmParams draw_params(const SimConfig& c) {
   ArmParams p;
@@ -83,6 +95,10 @@ class SimCore::ArmPlant : public Plant {
   }
   void set_hand_joint(int joint, double rad) override { world_.set_hand_position(joint, rad); }
   const std::array<double, robot::kArmJoints>& offsets() const { return offset_; }
+  void reseed(std::uint64_t seed) {
+    rng_.seed(seed);
+    n01_.reset();
+  }
 
  private:
   ArmWorld& world_;
@@ -127,6 +143,9 @@ SimCore::SimCore(const SimConfig& config, can::Bus& bus)
   robot::PerArmJoint<double> q{};
   for (int j = 0; j < robot::kArmJoints; ++j) q[j] = boards_.setpoint(j) + plant_->offsets()[j];
   world_->set_arm_state(q);
+  // Time 0, kept for SIM_RESET.
+  start_world_ = world_->restart_point();
+  start_boards_ = std::make_unique<Boards>(boards_);
   mute_applied_.assign(config_.mutes.size(), false);
   replies_.reserve(256);
   tx_.reserve(256);
@@ -172,7 +191,7 @@ void SimCore::apply_timed_events() {
     // for a bus-off controller; then silence on every robot frame (class-6 HIL frames keep flowing).
     boards_.set_can_status(kCanStatusBusOff | kCanStatusPassive | kCanStatusWarning);
     replies_.clear();
-    boards_.emit_status(time(), replies_);
+    boards_.emit_status(world_time(), replies_);
     for (const can::Frame& f : replies_) put(f);
     replies_.clear();
     can::Frame err;
@@ -200,6 +219,10 @@ void SimCore::handle(const can::Frame& frame, bool error_frame) {
     on_tick(frame);
     return;
   }
+  if (frame.id == can::kSimResetId) {
+    on_sim_reset(frame);
+    return;
+  }
   if (frame.id <= 0x7FF && is_hil_frame(frame)) {
     boards_.count_ignored(Ignore::not_for_boards);
     return;
@@ -213,7 +236,7 @@ void SimCore::handle(const can::Frame& frame, bool error_frame) {
     return;
   }
   replies_.clear();
-  if (boards_.handle(frame, *plant_, time(), replies_)) check_hand_open();
+  if (boards_.handle(frame, *plant_, world_time(), replies_)) check_hand_open();
   for (const can::Frame& r : replies_) emit(r);
   replies_.clear();
 }
@@ -240,7 +263,7 @@ void SimCore::check_hand_open() {
       }
     }
   }
-  release_due_ms_ = ms_ + std::max<std::int64_t>(1, std::llround(delay * 1000));
+  release_due_ms_ = world_ms_ + std::max<std::int64_t>(1, std::llround(delay * 1000));
   char buf[96];
   std::snprintf(buf, sizeof buf, "hand open command at t=%.3f s; ball free in %.3f s", time(), delay);
   event(buf);
@@ -289,13 +312,45 @@ void SimCore::on_tick(const can::Frame& frame) {
   flush();
 }
 
+void SimCore::on_sim_reset(const can::Frame& frame) {
+  const auto decoded = can::decode(frame);
+  if (!decoded || !std::holds_alternative<can::SimResetFrame>(decoded.value())) {
+    boards_.count_ignored(decoded ? Ignore::not_for_boards : Ignore::bad_length);
+    return;
+  }
+  if (config_.mode == RunMode::realtime) {  // time does not stop in realtime: no start state to go back to
+    ++stats_.resets_ignored;
+    return;
+  }
+  reset_to_start(std::get<can::SimResetFrame>(decoded.value()).variant);
+}
+
+void SimCore::reset_to_start(std::uint32_t variant) {
+  world_->restart(start_world_);
+  boards_.restore_motion(*start_boards_);
+  world_ms_ = 0;
+  open_time_.reset();
+  release_time_.reset();
+  release_due_ms_.reset();
+  landing_reported_ = false;
+  plant_->reseed(stream_seed(config_.seed, 2, variant));
+  release_rng_.seed(stream_seed(config_.seed, 4, variant));
+  tracker_rng_.seed(stream_seed(config_.seed, 5, variant));
+  last_palm_ = world_->palm();
+  ++stats_.resets;
+  char buf[80];
+  std::snprintf(buf, sizeof buf, "arm back at its start state (SIM_RESET) at t=%.3f s", time());
+  event(buf);
+}
+
 void SimCore::advance_ms(int n) {
   for (int i = 0; i < n; ++i) {
     apply_timed_events();
-    boards_.step(*plant_, time(), ArmWorld::kStep);
+    boards_.step(*plant_, world_time(), ArmWorld::kStep);
     world_->step();
     ++ms_;
-    if (release_due_ms_ && ms_ >= *release_due_ms_) {
+    ++world_ms_;
+    if (release_due_ms_ && world_ms_ >= *release_due_ms_) {
       release_due_ms_.reset();
       if (world_->ball_state() == BallState::held) {
         world_->release_ball();
@@ -328,7 +383,7 @@ void SimCore::release_delayed(std::int64_t now) {
 
 void SimCore::send_state() {
   replies_.clear();
-  boards_.emit_periodic(*plant_, time(), replies_);
+  boards_.emit_periodic(*plant_, world_time(), replies_);
   for (const can::Frame& f : replies_) emit(f);
   replies_.clear();
 
@@ -527,6 +582,8 @@ std::string SimCore::summary() const {
   if (stats_.error_frames_refused)
     s += " error_frames_refused=" + std::to_string(stats_.error_frames_refused);
   if (stats_.reloads) s += " reloads=" + std::to_string(stats_.reloads);
+  if (stats_.resets) s += " resets=" + std::to_string(stats_.resets);
+  if (stats_.resets_ignored) s += " resets_ignored=" + std::to_string(stats_.resets_ignored);
   if (stats_.tx_overflow || stats_.bus_errors) {
     std::snprintf(buf, sizeof buf, " tx_overflow=%llu bus_errors=%llu",
                   static_cast<unsigned long long>(stats_.tx_overflow),

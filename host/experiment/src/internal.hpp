@@ -143,6 +143,8 @@ struct StackOptions {
   bool use_running = true;
   // lancio-sim --log and lancio-rt --log-can into logs_dir (the experiments measure from them).
   bool log_can = true;
+  // lancio-rt --sim-reset: lancio-sim puts the arm back at its start state before every plan.
+  bool sim_reset = false;
   std::string who = "experiment";  // the prefix of its progress lines
 };
 

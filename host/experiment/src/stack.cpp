@@ -155,6 +155,7 @@ void Stack::start_own(std::uint64_t seed) {
   std::vector<std::string> rt_argv = {rt_bin_};
   if (!o_.config.empty()) rt_argv.insert(rt_argv.end(), {"--config", o_.config});
   rt_argv.insert(rt_argv.end(), {"--can", o_.can, "--mode", "lockstep", "--no-realtime", "--socket", sock});
+  if (o_.sim_reset) rt_argv.push_back("--sim-reset");
   if (o_.log_can)
     rt_argv.insert(rt_argv.end(),
                    {"--log-can", (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string()});

@@ -87,6 +87,9 @@ CLI::App* add_stack(host::Commands& commands, StackArgs& a) {
       "where sim.out, rt.out and lancio-rt's socket go (default: a temporary directory, removed when CMD "
       "succeeds)");
   s->add_flag("--log-can", a.log_can, "also write both candump logs (sim-can.log, rt-can.log) into --logs");
+  s->add_flag("--sim-reset", a.sim_reset,
+              "lancio-rt --sim-reset: lancio-sim puts the arm back at its start state before every plan, so "
+              "each plan's run depends on the plan alone (what `lancio babble --stacks` uses)");
   s->add_flag("--quiet", a.quiet, "no progress lines");
   s->add_option("CMD", a.command, "the command to run, after --")->required();
   return s;
@@ -108,6 +111,7 @@ host::ExitCode run_stack(const StackArgs& a, std::ostream& err) {
   detail::StackOptions so = detail::stack_options_of(a, host::Endpoint{}, logs, err);
   so.use_running = false;
   so.log_can = a.log_can;
+  so.sim_reset = a.sim_reset;
   so.who = "stack";
   int status = 0;
   try {

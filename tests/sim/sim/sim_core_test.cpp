@@ -466,6 +466,105 @@ TEST(SimCore, IcubRepeatabilityCalibration) {
   EXPECT_NEAR(sd, 2.4, 1.0);
 }
 
+// SIM_RESET: after any history the same frames give bit-identical results to those after time 0 (the
+// palm's sequence number and the TICK_DONE counter apart), what the master configured survives, and the
+// icub noise is reseeded from the reset's variant.
+namespace sim_reset {
+
+// The frames a tick sends, with the PALM sequence number and the TICK_DONE's tick (they keep counting)
+// zeroed.
+std::vector<can::Frame> comparable(std::vector<can::Frame> frames) {
+  for (auto& f : frames) {
+    if (f.id == 0x3E1) f.data[6] = f.data[7] = 0;
+    if (f.id == can::kTickDoneId) f.data = {};
+  }
+  return frames;
+}
+
+// 150 ticks: the calibration's velocity moves, a hand-open at tick 20 (the ball flies and lands), then the
+// shoulders in torque mode.
+std::vector<can::Frame> run_sequence(Harness& h) {
+  std::vector<can::Frame> trace;
+  for (int t = 0; t < 150; ++t) {
+    push_sequence_step(h, t);
+    if (t == 20) push_open_hand(h);
+    if (t == 120)
+      for (int j = 0; j < 2; ++j) h.bus.push(can::SetControlMode{axis_of(j), can::ControlMode::torque});
+    if (t >= 120)
+      for (int j = 0; j < 2; ++j) h.bus.push(can::SetDesiredTorque{axis_of(j), can::torque_raw(j, 1.5)});
+    for (const auto& f : comparable(h.run_tick())) trace.push_back(f);
+  }
+  return trace;
+}
+
+// Another history: different moves, the hand opened, a joint limit reached.
+void wander(Harness& h) {
+  for (int j = 0; j < 7; ++j) h.bus.push(can::SetControlMode{axis_of(j), can::ControlMode::velocity});
+  for (int t = 0; t < 230; ++t) {
+    for (int j = 0; j < 7; ++j)
+      h.bus.push(can::VelocityMove{axis_of(j),
+                                   can::velocity_move_raw((j % 2 ? 40 : -30) * can::kTicksPerDegree),
+                                   can::acceleration_move_raw(300 * can::kTicksPerDegree)});
+    if (t == 5) push_open_hand(h);
+    (void)h.run_tick();
+  }
+}
+
+void configure(Harness& h) {
+  h.bus.push(can::SetMinPosition{axis_of(3), can::degrees_to_ticks(20)});
+  h.bus.push(can::SetVelTimeout{axis_of(2), 50});
+}
+
+}  // namespace sim_reset
+
+TEST(SimCore, SimResetRepeatsTimeZeroBitForBit) {
+  Harness fresh(config(sim::Profile::ideal, 1));
+  sim_reset::configure(fresh);
+  const auto reference = sim_reset::run_sequence(fresh);
+
+  Harness h(config(sim::Profile::ideal, 1));
+  sim_reset::configure(h);
+  sim_reset::wander(h);
+  ASSERT_NE(h.core.world().ball_state(), sim::BallState::held);
+  h.bus.push(can::SimResetFrame{1234});
+  const double before = h.core.time();
+  const auto again = sim_reset::run_sequence(h);
+  EXPECT_EQ(h.core.stats().resets, 1u);
+  EXPECT_DOUBLE_EQ(h.core.time(), before + 1.5);  // the simulator's own clock goes on
+  EXPECT_DOUBLE_EQ(h.core.world_time(), 1.5);
+  EXPECT_EQ(h.core.boards().min_position(3), can::ticks_to_degrees(can::degrees_to_ticks(20)) * kDeg)
+      << "the master's configuration survives";
+  ASSERT_EQ(again.size(), reference.size());
+  for (std::size_t i = 0; i < reference.size(); ++i)
+    ASSERT_TRUE(again[i] == reference[i]) << "frame " << i << " (id 0x" << std::hex << reference[i].id << ")";
+  EXPECT_NE(h.core.summary().find("resets=1"), std::string::npos);
+}
+
+TEST(SimCore, SimResetReseedsTheIcubNoiseFromItsVariant) {
+  auto after_reset = [](std::uint32_t variant, bool history) {
+    Harness h(config(sim::Profile::icub, 5));
+    if (history) sim_reset::wander(h);
+    h.bus.push(can::SimResetFrame{variant});
+    return sim_reset::run_sequence(h);
+  };
+  const auto a = after_reset(7, false);
+  EXPECT_TRUE(a == after_reset(7, true)) << "the same variant: the same noise, whatever came before";
+  EXPECT_FALSE(a == after_reset(8, false)) << "another variant: other noise";
+}
+
+TEST(SimCore, SimResetIsIgnoredInRealtime) {
+  SimConfig c = config(sim::Profile::ideal, 1);
+  c.mode = sim::RunMode::realtime;
+  FakeBus bus;
+  SimCore core(c, bus);
+  core.realtime_advance(100);
+  bus.push(can::SimResetFrame{1});
+  core.realtime_advance(110);
+  EXPECT_EQ(core.stats().resets, 0u);
+  EXPECT_EQ(core.stats().resets_ignored, 1u);
+  EXPECT_DOUBLE_EQ(core.world_time(), 0.11);
+}
+
 // lancio-sim --config: the arm starts (and settles) at lancio-rt's configured setup posture.
 TEST(SimCore, StartsAtTheConfiguredSetupPosture) {
   SimConfig c = config(sim::Profile::ideal, 1);

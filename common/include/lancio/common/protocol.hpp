@@ -109,6 +109,7 @@ inline constexpr std::uint8_t kPalmType = 1;
 // ---- class 6: HIL
 // --------------------------------------------------------------------------------------------
 inline constexpr std::uint32_t kTickId = 0x601;      // host -> sim
+inline constexpr std::uint32_t kSimResetId = 0x602;  // host -> sim: put the simulated arm back to its start
 inline constexpr std::uint32_t kTickDoneId = 0x6F2;  // sim -> host
 inline constexpr std::uint32_t kBallId = 0x6F3;
 inline constexpr std::uint32_t kTruthId = 0x6F4;
@@ -278,6 +279,14 @@ struct TickDoneFrame {
   std::uint32_t tick = 0;
   bool operator==(const TickDoneFrame&) const = default;
 };
+// HIL only (lancio-rt with bus.sim_reset, lockstep): the simulator puts the arm, the boards' motion and the
+// hand and ball back as they were at its time 0, and reseeds its noise from its seed and `variant` (lancio-rt
+// sends the fingerprint of the plan about to start, folded to 32 bits), so what follows depends on the
+// commands only.
+struct SimResetFrame {
+  std::uint32_t variant = 0;
+  bool operator==(const SimResetFrame&) const = default;
+};
 enum class BallState : std::uint8_t { held = 0, flying = 1, landed = 2 };
 struct BallFrame {
   std::int16_t x = 0, y = 0, z = 0;
@@ -314,7 +323,7 @@ using Message =
                  SetDesiredTorque, StopTrajectory, SetMinPosition, SetMaxPosition, SetMaxVelocity,
                  SetBcastPolicy, SetVelTimeout, ControlModeReply, EncoderPositionReply, PositionFrame,
                  StatusFrame, VelocityFrame, TorqueFrame, PalmFrame, TickFrame, TickDoneFrame, BallFrame,
-                 TruthFrame, BoardInfoRequest, PingRequest, BoardInfoReply, PingReply>;
+                 TruthFrame, BoardInfoRequest, PingRequest, BoardInfoReply, PingReply, SimResetFrame>;
 
 // Encodes any message into its frame. Host commands are sent from kHostAddress; replies and periodic
 // frames from the board address they carry. Never fails and does not validate: board and axis are masked to

@@ -116,6 +116,12 @@ struct RtConfig {
   // long.
   int resend_after_ticks = 30;
 
+  // HIL only (lockstep with lancio-sim; RtConfigFile bus.sim_reset): every plan start first sends SIM_RESET
+  // (variant = the plan's fingerprint, folded to 32 bits), so the simulator puts the arm back at its start
+  // state, and the setup move is made from the setup posture: a plan's run then depends on the plan alone,
+  // not on what ran before.
+  bool sim_reset = false;
+
   CompensationConfig compensation;
 
   int steps_for(double seconds) const { return static_cast<int>(seconds * 1e6 / dt_us + 0.5); }

@@ -26,6 +26,9 @@ struct Bus {
   double period_ms = 10;          // control tick: a whole number of milliseconds (the boards run 1 ms loops)
   std::string log_can;            // candump -l log of every frame ("" = off)
   int lockstep_timeout_ms = 1000;
+  // Lockstep only (refused in realtime): before every plan, lancio-sim puts the arm back at its start state
+  // (RtConfig::sim_reset). For reproducible HIL runs (`lancio babble --stacks`); never on a robot.
+  bool sim_reset = false;
 };
 
 struct Server {
@@ -50,7 +53,7 @@ struct Realtime {
   bool lock_memory = true;
 };
 
-// The whole file. controller.dt_us follows bus.period_ms (sync_tick).
+// The whole file. controller.dt_us follows bus.period_ms and controller.sim_reset bus.sim_reset (sync_tick).
 struct RtConfigFile {
   Bus bus;
   Server server;
@@ -58,8 +61,8 @@ struct RtConfigFile {
   Realtime realtime;
   rt::RtConfig controller;  // [arm] [hand] [safety] [setup] [discovery]
 
-  // controller.dt_us from bus.period_ms (after the period changed, e.g. by a flag). validate() checks both
-  // agree.
+  // controller.dt_us from bus.period_ms and controller.sim_reset from bus.sim_reset (after they changed, e.g.
+  // by a flag). validate() checks both agree.
   void sync_tick();
 };
 

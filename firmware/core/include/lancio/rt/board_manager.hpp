@@ -83,7 +83,7 @@ struct PlausibilityCounts {
 };
 
 // Real-time safe. Whether a frame is one only a bus master sends: a class-0 / class-2 polling request or a
-// class-7 bootloader request from the host address, or a HIL TICK.
+// class-7 bootloader request from the host address, or a HIL TICK or SIM_RESET.
 bool is_master_frame(const can::Frame& frame);
 // Real-time safe. "TICK (0x601)", "command 9 to board 3 (0x003)", ... into out (NUL-terminated, truncated).
 void describe_master_frame(const can::Frame& frame, std::span<char> out);

@@ -32,12 +32,17 @@ class PlanExecutor {
   // Configure time.
   void configure(const RtConfig& config);
 
+  // Where the setup move starts: the measured posture, or (SIM_RESET just went out: the simulator put the arm
+  // back at its start state) the setup posture with the hand closed, whatever the last readings said.
+  enum class SetupFrom : std::uint8_t { measured, reset_start };
   // Real-time safe. Switches the arm joints to position mode and starts POSITION_MOVEs to the setup posture
   // (synchronised: every joint arrives together, the one that moves most at config.setup_speed_deg_s). If the
   // hand was opened since it last closed, it closes again (config.hand_closed_deg: the operator puts the ball
   // back during the move) and the move settles only once it is closed. With a plan, execution starts once
-  // settled; without one (start-up, reset) the executor then idles.
-  void start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick);
+  // settled; without one (start-up, reset) the executor then idles. From reset_start the frames depend on the
+  // configuration only (no zero-velocity frames, no hand close: every joint is in position mode there).
+  void start_setup(const plan::Plan* plan, const BoardManager& boards, TxBuffer& tx, std::uint64_t tick,
+                   SetupFrom from = SetupFrom::measured);
   // Real-time safe. Advances the active motion by one tick and says what this tick is (no frames).
   ExecStep advance(const BoardManager& boards, std::uint64_t tick);
   // Real-time safe. Encodes an execute step's frames: control modes on the first step, the commands, the

@@ -78,6 +78,18 @@ class ArmWorld {
   // unchanged.
   void set_arm_state(const robot::PerArmJoint<double>& q);
 
+  // A moment to come back to exactly (the simulator's time 0, for its SIM_RESET): the last set_arm_state
+  // posture, the torques, the hand and the time. restart() puts all of it back and the arm at that posture at
+  // rest with the ball held, as set_arm_state did then: the steps that follow are bit-identical to those
+  // that followed it.
+  struct RestartPoint {
+    robot::PerArmJoint<double> q{}, torque{};
+    robot::PerHandJoint<double> hand{}, hand_prev{}, hand_vel{};
+    long steps = 0;
+  };
+  RestartPoint restart_point() const;
+  void restart(const RestartPoint& point);
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

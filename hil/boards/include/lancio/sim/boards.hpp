@@ -106,6 +106,12 @@ class Boards {
   // limits, policies and timeouts, all boards unmuted, counters zero. now = simulated time.
   void reset(const Plant& plant, double now);
 
+  // Puts every axis's and board's motion state (mode, fault, setpoint, references, trajectory, integral, the
+  // STATUS and report schedule) back to `start`'s, a copy of these boards taken earlier; keeps what the bus
+  // master configured (soft limits, max velocity, velocity timeout, broadcast policy), the mutes, the CAN
+  // status and the counters. The simulator's SIM_RESET.
+  void restore_motion(const Boards& start);
+
   // Handles one received frame: class 0 (polling) and class 7 (bootloader) frames addressed to boards 1..8
   // from the host. Polling replies (GET_CONTROL_MODE, GET_ENCODER_POSITION, board info, ping) are appended to
   // out at once. Anything else is counted in ignored() and changes nothing. Returns true if the frame was

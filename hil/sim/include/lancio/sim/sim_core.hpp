@@ -94,8 +94,9 @@ struct SimStats {
   std::uint64_t tx_overflow = 0;     // the bus would not take them
   std::uint64_t bus_errors = 0;
   std::uint64_t error_frames_refused = 0;
-  std::uint64_t reloads = 0;  // balls handed back after a landing (SimConfig::reload_ball)  // the bus
-                              // refused the bus-off error frame (SocketCanBus sends data frames only)
+  std::uint64_t reloads = 0;         // balls handed back after a landing (SimConfig::reload_ball)
+  std::uint64_t resets = 0;          // SIM_RESETs done (lockstep)
+  std::uint64_t resets_ignored = 0;  // SIM_RESETs received in realtime mode
 };
 
 enum class Direction : std::uint8_t { received, sent };
@@ -135,12 +136,18 @@ class SimCore {
   std::int64_t next_wakeup_ms() const;
   // Handles one received frame as if it came from the bus (and flushes what it produced).
   void receive(const can::Frame& frame, bool error_frame = false);
+  // SIM_RESET (lockstep; a received SIM_RESET frame does this): the arm, the boards' motion state (not what
+  // the master configured), the hand and the ball as they were at time 0, the noise streams reseeded from
+  // the seed and variant, and the clock of the world and the boards back to 0; from here on the same frames
+  // give the same results as after time 0. time(), the logs, the counters and the fault injection go on.
+  void reset_to_start(std::uint32_t variant);
 
   void set_logger(FrameLogger logger) { logger_ = std::move(logger); }
   void set_event_sink(EventSink sink) { events_ = std::move(sink); }
 
   bool finished() const;  // --duration reached
   double time() const;    // s of simulated time since the start (0 before the first TICK)
+  double world_time() const { return static_cast<double>(world_ms_) * 1e-3; }  // s since time 0 or SIM_RESET
   std::int64_t time_ms() const { return ms_; }
   const SimStats& stats() const { return stats_; }
   const IgnoreCounters& ignored() const { return boards_.ignored(); }
@@ -167,6 +174,7 @@ class SimCore {
 
   void handle(const can::Frame& frame, bool error_frame);
   void on_tick(const can::Frame& frame);
+  void on_sim_reset(const can::Frame& frame);
   void advance_ms(int n);
   void release_delayed(
       std::int64_t now);  // sends the delayed frames due at or before now (ms or TICK number)
@@ -192,6 +200,9 @@ class SimCore {
 
   std::mt19937_64 fault_rng_, release_rng_, tracker_rng_;
   std::int64_t ms_ = 0;
+  std::int64_t world_ms_ = 0;  // ms since time 0 or the last SIM_RESET: the world's and the boards' clock
+  ArmWorld::RestartPoint start_world_;  // time 0
+  std::unique_ptr<Boards> start_boards_;
   std::int64_t ticks_seen_ = 0;  // lockstep: TICKs handled, the current one included
   std::uint16_t palm_seq_ = 0;
   Eigen::Vector3d last_palm_ = Eigen::Vector3d::Zero();

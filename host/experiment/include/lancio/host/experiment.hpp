@@ -445,6 +445,7 @@ struct StackArgs {
   std::string profile = "ideal", config, sim_path, rt_path, can, logs_dir;
   std::uint64_t seed = 1;
   bool log_can = false, quiet = false;
+  bool sim_reset = false;            // lancio-rt --sim-reset
   std::vector<std::string> command;  // CMD and its arguments
 };
 // Adds the verb `stack` (options bound to args) to commands.
