@@ -462,6 +462,59 @@ void DatasetWriter::append(const Trial& trial) {
   indices_.push_back(trial.meta.index);
 }
 
+DatasetFollower::DatasetFollower(std::filesystem::path path) : path_(std::move(path)) {}
+
+std::vector<Trial> DatasetFollower::poll() {
+  std::vector<Trial> out;
+  const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    if (errno == ENOENT) return out;  // not created yet
+    throw DatasetError(fmt::format("cannot open dataset {}: {}", path_.string(), std::strerror(errno)));
+  }
+  std::vector<std::uint8_t> b;
+  std::uint8_t chunk[1 << 16];
+  for (off_t at = static_cast<off_t>(offset_);;) {
+    const ssize_t n = ::pread(fd, chunk, sizeof chunk, at);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int e = errno;
+      ::close(fd);
+      throw DatasetError(fmt::format("reading dataset {}: {}", path_.string(), std::strerror(e)));
+    }
+    if (n == 0) break;
+    b.insert(b.end(), chunk, chunk + n);
+    at += n;
+  }
+  ::close(fd);
+  std::size_t p = 0;
+  if (!header_read_) {
+    if (b.size() < 16) return out;
+    std::uint32_t dl = 0;
+    std::memcpy(&dl, b.data() + 12, 4);
+    if (std::memcmp(b.data(), kFileMagic.data(), 4) != 0 || dl > kMaxDescriptionBytes)
+      throw DatasetError(fmt::format("{}: not a lancio dataset (bad magic or header)", path_.string()));
+    const std::size_t header = 16 + std::size_t{dl} + 4;
+    if (b.size() < header) return out;
+    const Parsed h =
+        parse(std::vector<std::uint8_t>(b.begin(), b.begin() + static_cast<std::ptrdiff_t>(header)),
+              path_.string());
+    info_ = h.info;
+    version_ = h.report.version;
+    header_read_ = true;
+    p = header;
+  }
+  const RecordScanner scan(b, version_);
+  while (p < b.size()) {
+    Trial t;
+    const RecordScanner::Result r = scan.at(p, t);
+    if (r.kind != RecordScanner::Kind::good) break;
+    out.push_back(std::move(t));
+    p = r.end;
+  }
+  offset_ += p;
+  return out;
+}
+
 void write_dataset(const std::filesystem::path& path, const DatasetInfo& info,
                    const std::vector<Trial>& trials) {
   DatasetWriter w = DatasetWriter::create(path, info, true);

@@ -173,6 +173,29 @@ class DatasetWriter {
   std::uint16_t version_ = kVersion;
 };
 
+// Follows a dataset file another process is appending to (`lancio babble --stacks` reads its stacks' part
+// files as they grow): each poll() returns the records completed since the last one, in file order. It
+// stops at the first stretch that is not a readable record yet (a record still being written, or one whose
+// pages have not all reached the file) and starts there next time; it never skips: once the writer is gone,
+// read the file whole (DatasetReader) for what a damaged record hides. Reads only what is new.
+class DatasetFollower {
+ public:
+  explicit DatasetFollower(std::filesystem::path path);
+  // The records completed since the last call (none while the file or its header is incomplete). Throws
+  // DatasetError when the file cannot be read or its (complete) header is bad.
+  std::vector<Trial> poll();
+  bool has_header() const { return header_read_; }
+  const DatasetInfo& info() const { return info_; }  // once has_header()
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+  std::uint64_t offset_ = 0;  // where the next record starts
+  bool header_read_ = false;
+  DatasetInfo info_;
+  std::uint16_t version_ = kVersion;
+};
+
 // Writes a whole dataset (header + every trial) to path (overwriting).
 void write_dataset(const std::filesystem::path& path, const DatasetInfo& info,
                    const std::vector<Trial>& trials);
