@@ -8,7 +8,9 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <optional>
@@ -18,13 +20,16 @@
 #include <thread>
 
 #include <fmt/core.h>
+#include <fmt/format.h>
 #include <fmt/ostream.h>
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "lancio/common/quote.hpp"
 #include "lancio/host/babble.hpp"
+#include "lancio/host/babble_stacks.hpp"
 
+#include "internal.hpp"
 #include "lancio/config/rt_config_file.hpp"
 #include "lancio/host/planio.hpp"
 
@@ -55,7 +60,8 @@ class Session {
         cfg_(o.generator),
         limits_(limits_of(o.generator, o.zone_margin_m, o.lookahead_s)),
         interrupted_(interrupted),
-        c_(endpoint) {
+        c_(endpoint),
+        progress_(o.progress, o.progress_tty) {
     limits_.zone_y_min = o.zone_y_min;
     limits_.zone_y_max = o.zone_y_max;
     if (o.generator.throws()) throws_path_ = o.out + ".throws.jsonl";
@@ -73,8 +79,12 @@ class Session {
     std::vector<std::uint32_t> todo;
     for (std::uint32_t i = 0; i < cfg_.trials; ++i)
       if (!present.count(i)) todo.push_back(i);
-    total_ = cfg_.trials;
-    done_ = cfg_.trials - todo.size();
+    std::size_t total = cfg_.trials;
+    if (!o_.only.empty()) {  // a share of a --stacks session: its trials only
+      const std::set<std::uint32_t> only(o_.only.begin(), o_.only.end());
+      std::erase_if(todo, [&](std::uint32_t i) { return !only.count(i); });
+      total = only.size();
+    }
     kept_ = kept0;
     discarded_ = discarded0;
     t0_ = Clock::now();
@@ -95,10 +105,10 @@ class Session {
       r.plan_s = static_cast<double>(simulated_ticks_) * cfg_.dt_us * 1e-6;
       r.simulated_s = static_cast<double>(last_tick_ - first_tick_) * cfg_.dt_us * 1e-6;
       r.discard_reasons.assign(reasons.begin(), reasons.end());
-      end_progress();
+      progress_.end();
       return r;
     };
-    progress(nullptr);
+    progress_.start(total, total - todo.size(), kept0, discarded0);
     try {
       for (const std::uint32_t i : todo) {
         int attempts = 0;
@@ -132,14 +142,13 @@ class Session {
           if (t.meta.kept) kept_s_ += static_cast<double>(t.steps.size()) * dt;
           writer.append(t);
           record_throw(out, i);
-          ++done_;
           if (t.meta.kept) {
             ++kept_, ++run_kept_;
           } else {
             ++discarded_, ++run_discarded_;
             ++reasons[t.meta.reason];
           }
-          progress(&t);
+          progress_.trial(t);
           break;
         }
       }
@@ -193,16 +202,18 @@ class Session {
     j["index"] = index;
     j["release_step"] = out.release_step;
     j["flying_tick"] = out.flying_tick ? nlohmann::json(*out.flying_tick) : nlohmann::json(nullptr);
+    // Ticks after the trial's step 0: what a run reproduces (lancio-rt's tick counter differs between runs).
+    j["flying_step"] = out.flying_tick && out.assembler && out.assembler->first_tick() != 0
+                           ? nlohmann::json(*out.flying_tick - out.assembler->first_tick())
+                           : nlohmann::json(nullptr);
     j["palm_at_release"] = out.flying_tick ? nlohmann::json(out.palm_at_release) : nlohmann::json(nullptr);
     j["landing"] = out.landed ? nlohmann::json(out.landing) : nlohmann::json(nullptr);
-    const std::string text = j.dump() + "\n";
     // Appended and synced like the dataset's records: nothing recorded is lost to a crash.
-    const int fd = ::open(throws_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-    if (fd < 0) throw Stop(fmt::format("cannot write {}: {}", throws_path_, std::strerror(errno)));
-    const ssize_t w = ::write(fd, text.data(), text.size());
-    const bool ok = w == static_cast<ssize_t>(text.size()) && ::fsync(fd) == 0;
-    ::close(fd);
-    if (!ok) throw Stop(fmt::format("cannot write {}: {}", throws_path_, std::strerror(errno)));
+    try {
+      detail::append_synced(throws_path_, j.dump() + "\n");
+    } catch (const std::runtime_error& e) {
+      throw Stop(e.what());
+    }
   }
 
   // lancio-rt ready or holding, no fault latched; a fault is reset. Throws Stop when it cannot be.
@@ -327,12 +338,15 @@ class Session {
       }
       last_record = Clock::now();
       last_tick_ = t->tick;
-      if (t->ball_state == static_cast<std::uint8_t>(can::BallState::flying) && !out.flying_tick) {
+      const auto v = a.feed(*t);
+      dropped_ = t->dropped;
+      // This trial's ball: from its step 0 on (a ball of the trial before may still be in the air during the
+      // setup move, and records from before the start still arrive).
+      if (t->ball_state == static_cast<std::uint8_t>(can::BallState::flying) && !out.flying_tick &&
+          a.first_tick() != 0 && t->tick >= a.first_tick()) {
         out.flying_tick = t->tick;
         out.palm_at_release = t->measured_palm;
       }
-      const auto v = a.feed(*t);
-      dropped_ = t->dropped;
       switch (v) {
         case TrialAssembler::Verdict::pending:
           continue;
@@ -372,68 +386,7 @@ class Session {
     }
   }
 
-  // ---- progress ----
-  void line(const std::string& text) {
-    if (!o_.progress) return;
-    if (o_.progress_tty && bar_shown_) *o_.progress << "\r\033[K";
-    *o_.progress << "babble: " << text << '\n';
-    bar_shown_ = false;
-    if (o_.progress_tty) draw_bar();
-    o_.progress->flush();
-  }
-  std::string rate_text() const {
-    const double wall = seconds_since(t0_);
-    const std::size_t run = run_kept_ + run_discarded_;
-    const double per_min = wall > 0 ? 60.0 * static_cast<double>(run) / wall : 0.0;
-    std::string eta = "--:--";
-    if (run > 0 && done_ < total_) {
-      const double left = (static_cast<double>(total_ - done_)) * wall / static_cast<double>(run);
-      const long s = std::lround(left);
-      eta = s >= 3600 ? fmt::format("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
-                      : fmt::format("{:02}:{:02}", s / 60, s % 60);
-    } else if (done_ >= total_) {
-      eta = "00:00";
-    }
-    return fmt::format("{:.1f} trials/min, ETA {}", per_min, eta);
-  }
-  void draw_bar() {
-    constexpr int kWidth = 30;
-    const int filled = total_ ? static_cast<int>(kWidth * done_ / total_) : kWidth;
-    *o_.progress << fmt::format("\r\033[K[{}{}] {}/{}  kept {}  discarded {}  {}",
-                                std::string(static_cast<std::size_t>(filled), '#'),
-                                std::string(static_cast<std::size_t>(kWidth - filled), '.'), done_, total_,
-                                kept_, discarded_, rate_text());
-    bar_shown_ = true;
-  }
-  void progress(const dataset::Trial* t) {
-    if (!o_.progress) return;
-    if (o_.progress_tty) {
-      if (t && !t->meta.kept) {
-        line(fmt::format("trial {} discarded after {} steps: {}", t->meta.index, t->steps.size(),
-                         t->meta.reason));
-        return;
-      }
-      draw_bar();
-    } else if (t) {
-      *o_.progress << fmt::format(
-          "babble: trial {}/{} (index {}, {} sinusoids) {}: kept {}, discarded {}, {}\n", done_, total_,
-          t->meta.index, static_cast<int>(t->meta.sinusoids),
-          t->meta.kept ? "kept"
-                       : fmt::format("discarded after {} steps: {}", t->steps.size(), t->meta.reason),
-          kept_, discarded_, rate_text());
-    } else {
-      *o_.progress << fmt::format("babble: {} of {} trials to run ({} in the file)\n", total_ - done_, total_,
-                                  done_);
-    }
-    o_.progress->flush();
-  }
-  void end_progress() {
-    if (o_.progress && o_.progress_tty && bar_shown_) {
-      *o_.progress << '\n';
-      o_.progress->flush();
-      bar_shown_ = false;
-    }
-  }
+  void line(const std::string& text) { progress_.line(text); }
 
   const SessionOptions& o_;
   const GeneratorConfig& cfg_;
@@ -443,12 +396,11 @@ class Session {
   std::uint64_t dropped_ = 0;
   std::uint64_t simulated_ticks_ = 0;             // ticks of plan steps recorded this run
   std::uint64_t first_tick_ = 0, last_tick_ = 0;  // lancio-rt's ticks at the start and the last record
-  std::size_t total_ = 0, done_ = 0, kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0,
-              retried_ = 0;
+  std::size_t kept_ = 0, discarded_ = 0, run_kept_ = 0, run_discarded_ = 0, retried_ = 0;
   std::size_t truncated_ = 0;
   double recorded_s_ = 0, kept_s_ = 0;
   Clock::time_point t0_;
-  bool bar_shown_ = false;
+  detail::Progress progress_;
   bool first_ready_ = true;  // the session's first make_ready: a running plan there is someone else's
   std::string
       throws_path_;  // the throws regime's released balls, one JSON line per trial (DATASET.throws.jsonl)
@@ -456,37 +408,47 @@ class Session {
 
 }  // namespace
 
-SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoint,
-                          const std::function<bool()>& interrupted) {
+namespace detail {
+SessionDataset open_session_dataset(const SessionOptions& o) {
   check(o.generator);
   if (!(o.zone_margin_m >= 0)) throw std::invalid_argument("--zone-margin-m: must be >= 0");
   if (!(o.lookahead_s >= 0)) throw std::invalid_argument("--lookahead: must be >= 0");
-  std::unique_ptr<dataset::DatasetWriter> writer;
-  std::size_t kept = 0, discarded = 0;
-  std::map<std::string, std::size_t> reasons;
+  SessionDataset d;
   if (o.resume) {
     // The writer cuts a torn last record (only that: unreadable records stay, every readable one is kept, and
     // the trials that were in unreadable records are run again); then count what the file holds.
     dataset::ReadReport rep;
-    writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::resume(o.out, &rep));
+    d.writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::resume(o.out, &rep));
     if (o.progress) *o.progress << rep.warning;
     const dataset::DatasetReader reader(o.out);
     for (const auto& t : reader.all_trials()) {
       if (t.meta.kept) {
-        ++kept;
+        ++d.kept;
       } else {
-        ++discarded;
-        ++reasons[t.meta.reason];
+        ++d.discarded;
+        ++d.reasons[t.meta.reason];
       }
     }
   } else {
     dataset::DatasetInfo info;
     info.dt_us = o.generator.dt_us;
     info.description = describe(o.generator);
-    writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::create(o.out, info, false));
+    d.writer = std::make_unique<dataset::DatasetWriter>(dataset::DatasetWriter::create(o.out, info, false));
   }
+  return d;
+}
+}  // namespace detail
+
+SessionResult run_session(const SessionOptions& o, const host::Endpoint& endpoint,
+                          const std::function<bool()>& interrupted) {
+  detail::SessionDataset d = detail::open_session_dataset(o);
+  if (o.resume && o.only.empty() && o.progress && std::filesystem::exists(stacks_dir(o.out)))
+    *o.progress << fmt::format(
+        "babble: note: {} holds trials of an interrupted --stacks run; `--resume --stacks K` uses them, this "
+        "run does not\n",
+        stacks_dir(o.out));
   Session s(o, endpoint, interrupted);
-  return s.run(*writer, kept, discarded, std::move(reasons));
+  return s.run(*d.writer, d.kept, d.discarded, std::move(d.reasons));
 }
 
 // ---- CLI
@@ -616,10 +578,106 @@ CLI::App* add_babble(host::Commands& commands, BabbleArgs& a) {
       ->check(CLI::Range(0, 100));
   b->add_flag("--resume", s.resume, "continue the dataset's session (its parameters) up to --trials");
   b->add_flag("--quiet", a.quiet, "no progress on stderr");
+  auto* many = "Several stacks (HIL: lancio-sim + lancio-rt pairs of its own)";
+  b->add_option(
+       "--stacks", a.stacks,
+       "run the session on K stacks of its own at once, each lancio-sim + lancio-rt in lockstep on a "
+       "bus of its own with --sim-reset; the trials go into --out in trial order, the same records "
+       "as on one stack (K >= 1)")
+      ->check(CLI::Range(1, 64))
+      ->group(many);
+  b->add_option("--stack-wrapper", a.stack_wrapper,
+                "run each stack through this program, e.g. hil/with-vcan (a bus of its own per stack: a "
+                "user-mode Linux guest where the kernel has no CAN); without it the stacks run here, on the "
+                "interfaces of --stack-can")
+      ->group(many);
+  b->add_option("--stack-can", a.stack_cans,
+                "the stacks' CAN interfaces, one per stack (default $LANCIO_CAN then $LANCIO_CAN_EXTRA, as "
+                "hil/with-vcan makes them; with --stack-wrapper vcan0, vcan1, ... when they are fewer)")
+      ->delimiter(',')
+      ->group(many);
+  b->add_option("--profile", a.profile, "the stacks' lancio-sim profile: ideal | icub (default ideal)")
+      ->check(CLI::IsMember({"ideal", "icub"}))
+      ->group(many);
+  b->add_option("--sim-seed", a.sim_seed,
+                "the stacks' lancio-sim seed (default 1: the same arm on every stack)")
+      ->group(many);
+  b->add_option("--sim", a.sim_path, "lancio-sim binary (default: as `lancio stack` finds it)")->group(many);
+  b->add_option("--rt", a.rt_path, "lancio-rt binary (default: as `lancio stack` finds it)")->group(many);
+  b->add_option("--logs", a.logs_dir,
+                "where each stack's lancio-sim and lancio-rt output goes (default inside DATASET.stacks, "
+                "removed once every trial is merged)")
+      ->group(many);
+  b->add_option("--only-trials", a.only_trials_text,
+                "run only these trial indices of the session, e.g. 0,2,5-9 (what --stacks gives each stack)")
+      ->group(many);
   return b;
 }
 
 namespace {
+// The command of stack k of `--stacks`: `[WRAPPER] lancio stack --sim-reset --can IF ... -- lancio --json
+// babble --out PART --resume --only-trials LIST ...` (babble_stacks.hpp), this very lancio binary on both
+// sides. The session options are passed as the numbers this run uses, so every stack runs the same session.
+std::function<StackCommand(int, const std::string&, const std::string&)> stack_command(
+    const BabbleArgs& a, const SessionOptions& o) {
+  std::error_code ec;
+  std::string self = std::filesystem::read_symlink("/proc/self/exe", ec).string();
+  if (ec || self.empty())
+    throw std::invalid_argument("--stacks: cannot find this lancio binary (/proc/self/exe)");
+  std::vector<std::string> cans = a.stack_cans;
+  if (cans.empty()) {
+    const char* can = std::getenv("LANCIO_CAN");
+    cans.push_back(can && *can ? can : "vcan0");
+    if (const char* extra = std::getenv("LANCIO_CAN_EXTRA")) {
+      std::istringstream in(extra);
+      for (std::string n; in >> n;) cans.push_back(n);
+    }
+  }
+  if (!a.stack_wrapper.empty())
+    for (int n = 0; static_cast<int>(cans.size()) < a.stacks; ++n)
+      if (std::find(cans.begin(), cans.end(), fmt::format("vcan{}", n)) == cans.end())
+        cans.push_back(fmt::format("vcan{}", n));
+  if (static_cast<int>(cans.size()) < a.stacks)
+    throw std::invalid_argument(
+        fmt::format("--stacks {}: {} CAN interface(s) ({}) for {} stacks: run it under hil/with-vcan with "
+                    "LANCIO_CAN_EXTRA=\"vcan1 ...\", give --stack-can, or --stack-wrapper hil/with-vcan (a "
+                    "bus per stack)",
+                    a.stacks, cans.size(), fmt::join(cans, ","), a.stacks));
+  std::string config;
+  if (!a.config_path.empty()) config = std::filesystem::absolute(a.config_path).string();
+  const std::string wrapper = a.stack_wrapper, logs = a.logs_dir, profile = a.profile, sim = a.sim_path,
+                    rt = a.rt_path;
+  const std::uint64_t sim_seed = a.sim_seed;
+  const SessionOptions so = o;
+  return [=](int k, const std::string& part, const std::string& list) {
+    StackCommand c;
+    const std::string can = cans[static_cast<std::size_t>(k)];
+    const std::string stem = std::filesystem::path(part).stem().string();  // part-G-K
+    const std::string stack_logs = logs.empty()
+                                       ? std::filesystem::path(part).replace_extension("").string() + "-logs"
+                                       : (std::filesystem::path(logs) / stem).string();
+    if (!wrapper.empty()) c.argv.push_back(wrapper);
+    c.argv.insert(c.argv.end(), {self, "stack", "--profile", profile, "--seed", std::to_string(sim_seed),
+                                 "--can", can, "--sim-reset", "--logs", stack_logs, "--quiet"});
+    if (!sim.empty()) c.argv.insert(c.argv.end(), {"--sim", std::filesystem::absolute(sim).string()});
+    if (!rt.empty()) c.argv.insert(c.argv.end(), {"--rt", std::filesystem::absolute(rt).string()});
+    if (!config.empty()) c.argv.insert(c.argv.end(), {"--config", config});
+    c.argv.insert(c.argv.end(), {"--", self, "--json", "babble", "--out", part, "--resume", "--only-trials",
+                                 list, "--zone-margin-m", fmt::format("{}", so.zone_margin_m), "--lookahead",
+                                 fmt::format("{}", so.lookahead_s), "--keep-before-s",
+                                 fmt::format("{}", so.keep_before_s), "--keep-min-s",
+                                 fmt::format("{}", so.keep_min_s), "--retries", std::to_string(so.retries)});
+    if (!config.empty()) c.argv.insert(c.argv.end(), {"--config", config});
+    c.set_env.emplace_back("LANCIO_CAN", can);
+    c.unset_env.push_back("LANCIO_CAN_EXTRA");
+    c.unset_env.push_back("LANCIO_SOCKET");
+    // The coordinator watches its stacks: no with-vcan timeout unless one was asked for.
+    if (std::getenv("LANCIO_VCAN_TIMEOUT") == nullptr) c.set_env.emplace_back("LANCIO_VCAN_TIMEOUT", "0");
+    c.describe = fmt::format("stack {} on {}{}", k, can, wrapper.empty() ? "" : " (" + wrapper + ")");
+    return c;
+  };
+}
+
 // The trials' commands stay within lancio-rt's command limits, or it would refuse every plan: the amplitudes'
 // sum (velocity joints) or the offset plus it (torque joints) bound |command|.
 void check_command_limits(const GeneratorConfig& g, const rt::RtConfig& c) {
@@ -730,6 +788,12 @@ host::ExitCode run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool js
     }
     check(o.generator);
     check_command_limits(o.generator, controller);
+    if (!a.only_trials_text.empty()) {
+      if (a.stacks > 0) throw std::invalid_argument("--only-trials: --stacks deals the trials itself");
+      o.only = parse_trial_list(a.only_trials_text, o.generator.trials);
+    }
+    if (a.stacks == 0 && (!a.stack_wrapper.empty() || !a.stack_cans.empty() || !a.logs_dir.empty()))
+      throw std::invalid_argument("--stack-wrapper, --stack-can and --logs go with --stacks K");
   } catch (const std::invalid_argument& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
     return host::ExitCode::usage;
@@ -757,10 +821,21 @@ host::ExitCode run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool js
 
   SessionResult r;
   try {
-    r = run_session(o, endpoint, [] { return g_sigint.load(); });
+    if (a.stacks > 0) {
+      StacksOptions so;
+      so.session = o;
+      so.stacks = a.stacks;
+      so.command = stack_command(a, o);
+      r = run_stacks(so, [] { return g_sigint.load(); });
+    } else {
+      r = run_session(o, endpoint, [] { return g_sigint.load(); });
+    }
   } catch (const dataset::DatasetError& e) {
     fmt::print(err, "lancio: babble: {}\n", e.what());
     return host::ExitCode::refused;
+  } catch (const std::invalid_argument& e) {
+    fmt::print(err, "lancio: babble: {}\n", e.what());
+    return host::ExitCode::usage;
   }
   const double speed = r.wall_s > 0 ? r.simulated_s / r.wall_s : 0.0;  // controller (simulated) s per wall s
   if (json) {
@@ -771,6 +846,7 @@ host::ExitCode run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool js
                                                                 : "stopped";
     j["message"] = r.message;
     j["trials_requested"] = o.generator.trials;
+    j["stacks"] = r.stacks;
     j["trials_in_file"] = r.trials_in_file;
     j["kept"] = r.kept;
     j["discarded"] = r.discarded;
@@ -801,8 +877,13 @@ host::ExitCode run_babble(BabbleArgs& a, const host::Endpoint& endpoint, bool js
                r.run_kept, r.run_truncated, r.run_discarded, r.retried, r.run_kept_s, r.run_recorded_s,
                r.run_recorded_s > 0 ? 100.0 * r.run_kept_s / r.run_recorded_s : 0.0, r.wall_s, r.simulated_s,
                r.plan_s, speed);
+    if (r.stacks > 0)
+      fmt::print(out, "  on {} stack{} (controller time summed over them)\n", r.stacks,
+                 r.stacks == 1 ? "" : "s");
   }
-  if (r.exit_code == host::ExitCode::interrupted)
+  if (r.exit_code == host::ExitCode::interrupted && r.stacks > 0)
+    fmt::print(err, "lancio: babble: interrupted: the stacks were stopped; {}\n", r.message);
+  else if (r.exit_code == host::ExitCode::interrupted)
     fmt::print(err, "lancio: babble: interrupted: the plan was aborted, {} trials kept in {}\n",
                r.trials_in_file, o.out);
   if (r.exit_code == host::ExitCode::refused) fmt::print(err, "lancio: babble: stopped: {}\n", r.message);

@@ -232,6 +232,8 @@ struct SessionOptions {
   double keep_before_s = 0.2, keep_min_s = 0.5;
   int retries = 2;              // runs of the same trial after a fault that is not the trial's doing
   double stall_timeout_s = 30;  // no telemetry record for this long (wall): the controller is not answering
+  // Run only these trial indices (a stack's share of a `--stacks` session, `--only-trials`); empty: all.
+  std::vector<std::uint32_t> only;
   std::ostream* progress = nullptr;  // progress bar / lines (stderr); nullptr = none
   bool progress_tty = false;         // redraw one line (\r) instead of printing a line per trial
 };
@@ -247,6 +249,7 @@ struct SessionResult {
   double wall_s = 0, simulated_s = 0, plan_s = 0;
   std::vector<std::pair<std::string, std::size_t>> discard_reasons;  // the whole file
   std::string message;                                               // why it stopped (exit 1)
+  int stacks = 0;  // stacks of its own it ran on (`--stacks`); 0: the lancio-rt at the endpoint
 };
 
 // Runs the session against lancio-rt at endpoint. Throws host::ConnectError / ProtocolError (connection),
@@ -267,6 +270,14 @@ struct BabbleArgs {
   bool quiet = false;
   // Options whose values must match the dataset's on --resume when given explicitly.
   std::vector<std::pair<CLI::Option*, std::string>> generator_options;
+  std::string only_trials_text;  // --only-trials "0,2,5-9"
+  // --stacks K (babble_stacks.hpp): the session on K stacks of its own, each started as `[WRAPPER] lancio
+  // stack --sim-reset --can IF ... -- lancio babble ...`.
+  int stacks = 0;
+  std::string stack_wrapper;            // e.g. hil/with-vcan ("" = run here, on K interfaces)
+  std::vector<std::string> stack_cans;  // the stacks' interfaces (default $LANCIO_CAN $LANCIO_CAN_EXTRA)
+  std::string profile = "ideal", sim_path, rt_path, logs_dir;
+  std::uint64_t sim_seed = 1;
 };
 // Adds `babble` (with every option, bound to args, which must outlive the parse and the run) to commands and
 // returns it; when it is the verb given, it runs run_babble(args) against the CLI's endpoint.
