@@ -6,12 +6,15 @@
 # second run reuses the dataset and the models (DEMO_FRESH=1 starts over).
 #
 # The bus parts (babbling, experiments) run inside hil/with-vcan; training runs on the host, with every core
-# (a user-mode Linux guest has one CPU).
+# (a user-mode Linux guest has one CPU). Babbling runs on DEMO_STACKS stacks at once (`lancio babble --stacks`,
+# a hil/with-vcan guest each; every trial from lancio-sim's start state, the same dataset for any number);
+# DEMO_STACKS=0 babbles on one stack through hil/demo/with-stack as before (trials start where the last
+# one's setup move settled).
 #
 # Configuration (environment): DEMO_TRIALS (default 350 babbling trials: the thesis's 500 would not fit the
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
 # (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (200 throw babbling trials), DEMO_THROW_HIDDEN (16),
-# DEMO_THROW_EPOCHS (20).
+# DEMO_THROW_EPOCHS (20), DEMO_STACKS (2 babbling stacks; 0: one, without the simulator reset).
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
@@ -27,6 +30,7 @@ THREADS=${DEMO_THREADS:-2}
 THROW_TRIALS=${DEMO_THROW_TRIALS:-200}
 THROW_HIDDEN=${DEMO_THROW_HIDDEN:-16}
 THROW_EPOCHS=${DEMO_THROW_EPOCHS:-20}
+STACKS=${DEMO_STACKS:-2}
 WITH_VCAN=$ROOT/hil/with-vcan
 export LANCIO_VCAN_TIMEOUT=${LANCIO_VCAN_TIMEOUT:-3600}  # with-vcan kills its command after 600 s by default
 [[ "${DEMO_FRESH:-0}" == 1 ]] && rm -rf "$OUT"
@@ -35,15 +39,26 @@ T0=$SECONDS
 declare -A STAGE_S
 stage() { printf '\n== %s ==\n' "$*"; STAGE_T=$SECONDS; }
 done_stage() { STAGE_S[$1]=$((SECONDS - STAGE_T)); }
+# babble NAME ARGS...: `lancio babble ARGS` on $STACKS stacks of its own (a hil/with-vcan guest each), or on one
+# through with-stack; lancio-sim's and lancio-rt's output in $OUT/logs/NAME.
+babble() {
+  local name=$1
+  shift
+  if [[ "$STACKS" -gt 0 ]]; then
+    "$CLI" babble --stacks "$STACKS" --stack-wrapper "$WITH_VCAN" --profile "$PROFILE" --logs "$OUT/logs/$name" \
+      --sim "$BUILD/hil/sim/lancio-sim" --rt "$BUILD/firmware/app/lancio-rt" "$@"
+  else
+    LANCIO_PROFILE=$PROFILE LANCIO_STACK_LOGS=$OUT/logs/$name "$WITH_VCAN" "$HERE/with-stack" "$BUILD" -- babble "$@"
+  fi
+}
 
-stage "1/6 babbling: $TRIALS trials of 5 s, amplitude $AMPLITUDE deg/s, ${FREQ/,/-} Hz, lancio-rt on lancio-sim ($PROFILE)"
+stage "1/6 babbling: $TRIALS trials of 5 s, amplitude $AMPLITUDE deg/s, ${FREQ/,/-} Hz, lancio-rt on lancio-sim ($PROFILE), $STACKS stacks"
 if [[ -f "$OUT/babble.done" ]]; then
   echo "reusing $OUT/babble.lncd"
 else
   resume=()
   [[ -f "$OUT/babble.lncd" ]] && resume=(--resume)
-  LANCIO_PROFILE=$PROFILE LANCIO_STACK_LOGS=$OUT/logs/babble "$WITH_VCAN" "$HERE/with-stack" "$BUILD" -- \
-    babble --out "$OUT/babble.lncd" --trials "$TRIALS" --max-amplitude-deg-s "$AMPLITUDE" \
+  babble babble --out "$OUT/babble.lncd" --trials "$TRIALS" --max-amplitude-deg-s "$AMPLITUDE" \
     --freq-min "${FREQ%,*}" --freq-max "${FREQ#*,}" --seed 1 "${resume[@]}"
   touch "$OUT/babble.done"
 fi
@@ -90,8 +105,7 @@ stage "5/6 throw: throw babbling ($THROW_TRIALS trials), an NFIR model of the th
 if [[ ! -f "$OUT/throws.done" ]]; then
   resume=()
   [[ -f "$OUT/throws.lncd" ]] && resume=(--resume)
-  LANCIO_PROFILE=$PROFILE LANCIO_STACK_LOGS=$OUT/logs/throws "$WITH_VCAN" "$HERE/with-stack" "$BUILD" -- \
-    babble --regime throws --out "$OUT/throws.lncd" --trials "$THROW_TRIALS" --seed 3 "${resume[@]}"
+  babble throws --regime throws --out "$OUT/throws.lncd" --trials "$THROW_TRIALS" --seed 3 "${resume[@]}"
   touch "$OUT/throws.done"
 fi
 "$CLI" --json dataset info "$OUT/throws.lncd" >"$OUT/throws-info.json"
