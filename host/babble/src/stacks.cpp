@@ -186,10 +186,16 @@ std::string status_text(int status) {
   return "ended";
 }
 
+// The last lines of a stack's log; of a progress bar redrawn in place (a guest's console is a terminal) only
+// what it showed last.
 std::string tail_of(const std::string& path, std::size_t lines) {
   std::ifstream f(path);
   std::vector<std::string> all;
-  for (std::string l; std::getline(f, l);) all.push_back(l);
+  for (std::string l; std::getline(f, l);) {
+    if (const auto cr = l.find_last_of('\r'); cr != std::string::npos) l.erase(0, cr + 1);
+    if (l.rfind("\033[K", 0) == 0) l.erase(0, 3);
+    if (!l.empty()) all.push_back(l);
+  }
   std::string out;
   for (std::size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i)
     out += "  | " + all[i] + "\n";
@@ -389,12 +395,11 @@ SessionResult run_stacks(const StacksOptions& o, const std::function<bool()>& in
   SessionResult r;
   r.stacks = static_cast<int>(shards.size());
   std::map<std::string, std::size_t> reasons = d.reasons;
-  progress.start(
-      cfg.trials, cfg.trials - todo.size(), d.kept, d.discarded,
-      fmt::format(" on {} stack{}{}", shards.size(), shards.size() == 1 ? "" : "s",
-                  from_parts.empty() ? std::string()
-                                     : fmt::format(", {} more from the part files of an interrupted run",
-                                                   from_parts.size())));
+  std::string where;
+  if (!shards.empty()) where = fmt::format(" on {} stack{}", shards.size(), shards.size() == 1 ? "" : "s");
+  if (!from_parts.empty())
+    where += fmt::format(", {} of them waiting in the part files of an interrupted run", from_parts.size());
+  progress.start(cfg.trials, cfg.trials - todo.size(), d.kept, d.discarded, where);
 
   std::vector<Worker> workers(shards.size());
   auto finish = [&](host::ExitCode code, std::string message) {
