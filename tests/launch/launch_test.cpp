@@ -246,11 +246,12 @@ TEST(LaunchCommands, RtCommandLine) {
   c.config = "/c/rt.toml";
   c.socket = "/s/rt.sock";
   c.can_log = "/l/rt.log";
+  c.sim_reset = true;
   c.extra = {"--plan", "p.lncp"};
   EXPECT_EQ(lancio::launch::argv_of(c),
             (std::vector<std::string>{"/b/lancio-rt", "--config", "/c/rt.toml", "--can", "vcan0", "--mode",
                                       "lockstep", "--socket", "/s/rt.sock", "--log-can", "/l/rt.log",
-                                      "--plan", "p.lncp"}));
+                                      "--sim-reset", "--plan", "p.lncp"}));
 }
 
 // ---- waiting ----

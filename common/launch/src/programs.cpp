@@ -85,6 +85,7 @@ std::vector<std::string> argv_of(const RtCommand& c) {
   if (c.no_realtime) a.push_back("--no-realtime");
   if (!c.socket.empty()) a.insert(a.end(), {"--socket", c.socket});
   if (!c.can_log.empty()) a.insert(a.end(), {"--log-can", c.can_log});
+  if (c.sim_reset) a.push_back("--sim-reset");
   a.insert(a.end(), c.extra.begin(), c.extra.end());
   return a;
 }

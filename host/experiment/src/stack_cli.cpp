@@ -121,6 +121,9 @@ CLI::App* add_stack(host::Commands& commands, StackArgs& a) {
                "--rt-arg=--listen --rt-arg=tcp:127.0.0.1:7000)");
   s->add_flag("--check-stop", a.check_stop,
               "exit 1 when CMD succeeded but lancio-rt or lancio-sim did not exit 0 when stopped");
+  s->add_flag("--sim-reset", a.sim_reset,
+              "lancio-rt --sim-reset: lancio-sim puts the arm back at its start state before every plan, so "
+              "each plan's run depends on the plan alone (what `lancio babble --stacks` uses)");
   s->add_flag("--quiet", a.quiet, "no progress lines");
   s->add_option("CMD", a.command, "the command to run, after --")->required();
   return s;
@@ -144,6 +147,7 @@ host::ExitCode run_stack(const StackArgs& a, std::ostream& err) {
   so.log_can = a.log_can;
   so.sim_args = a.sim_args;
   so.rt_args = a.rt_args;
+  so.sim_reset = a.sim_reset;
   so.who = "stack";
   int status = 0;
   detail::Stack::Stopped stopped;

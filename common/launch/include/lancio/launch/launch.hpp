@@ -113,6 +113,8 @@ struct RtCommand {
   std::string config{};              // --config
   std::string socket{};              // --socket (the command server)
   std::string can_log{};             // --log-can FILE
+  // --sim-reset (lockstep only): before every plan lancio-sim puts the arm back at its start state.
+  bool sim_reset = false;
   std::vector<std::string> extra{};  // further flags, passed as they are
 };
 std::vector<std::string> argv_of(const RtCommand& c);
