@@ -5,5 +5,5 @@ add_library(lancio_babble STATIC src/generator.cpp src/throws.cpp src/internal.c
 add_library(lancio::babble ALIAS lancio_babble)
 target_include_directories(lancio_babble PUBLIC include)
 target_link_libraries(lancio_babble PUBLIC lancio::common lancio::host_commands lancio::host_client lancio::dataset lancio::throwing
-  PRIVATE lancio::config lancio::host_planio CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
+  PRIVATE lancio::config lancio::host_planio lancio::launch CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_features(lancio_babble PUBLIC cxx_std_20)

@@ -134,6 +134,71 @@ TEST_F(Launch, ChildRunsInItsOwnProcessGroupNicedAndWithDefaultSignals) {
   EXPECT_EQ(c.exit_status(), 128 + SIGINT);
 }
 
+TEST_F(Launch, ChildStdoutCanGoToAFileOfItsOwn) {
+  std::ofstream(path("summary.json")) << "an earlier run's summary\n";
+  ChildOptions o = sh("tool", "echo '{}'; echo progress >&2");
+  o.stdout_path = path("summary.json");
+  Child c(o);
+  ASSERT_TRUE(ends_within(c, 5s));
+  EXPECT_EQ(c.output(), "progress\n") << "stderr alone in the output file";
+  std::ifstream f(path("summary.json"));
+  const std::string summary((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(summary, "{}\n") << "stdout replaces what the file held";
+}
+
+TEST_F(Launch, ChildEnvironmentIsTheParentsWithTheChangesAsked) {
+  ::setenv("LANCIO_LAUNCH_TEST_KEEP", "kept", 1);
+  ::setenv("LANCIO_LAUNCH_TEST_DROP", "dropped", 1);
+  ::setenv("LANCIO_LAUNCH_TEST_SET", "old", 1);
+  ChildOptions o = sh("env",
+                      "echo \"${LANCIO_LAUNCH_TEST_KEEP}/${LANCIO_LAUNCH_TEST_DROP-unset}/"
+                      "${LANCIO_LAUNCH_TEST_SET}/${LANCIO_LAUNCH_TEST_NEW}\"");
+  o.set_env = {{"LANCIO_LAUNCH_TEST_SET", "new"}, {"LANCIO_LAUNCH_TEST_NEW", "added"}};
+  o.unset_env = {"LANCIO_LAUNCH_TEST_DROP"};
+  Child c(o);
+  ASSERT_TRUE(ends_within(c, 5s));
+  EXPECT_EQ(c.output(), "kept/unset/new/added\n");
+  EXPECT_STREQ(std::getenv("LANCIO_LAUNCH_TEST_DROP"), "dropped") << "the parent's environment is untouched";
+  for (const char* n : {"LANCIO_LAUNCH_TEST_KEEP", "LANCIO_LAUNCH_TEST_DROP", "LANCIO_LAUNCH_TEST_SET"})
+    ::unsetenv(n);
+}
+
+// A wrapper (as hil/with-vcan) that started a process of its own: stopping the wrapper stops that one too.
+TEST_F(Launch, AWholeGroupChildIsStoppedWithWhatItStarted) {
+  ChildOptions o = sh("wrapper", "sleep 30 & echo $!; wait");
+  o.whole_group = true;
+  o.stop_signal = SIGINT;
+  Child c(o);
+  lancio::launch::wait_for_output(c, "\n", 0, 5s);
+  const pid_t grandchild = std::stoi(c.output());
+  EXPECT_EQ(::kill(grandchild, 0), 0) << "the wrapper's process runs";
+  c.signal_stop();
+  c.stop(5s);
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while (::kill(grandchild, 0) == 0 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  EXPECT_NE(::kill(grandchild, 0), 0) << "the wrapper's process outlived it";
+}
+
+TEST_F(Launch, CommandPathFindsABareNameOnPathAndTakesAPathAsItIs) {
+  EXPECT_EQ(lancio::launch::command_path("/bin/sh"), "/bin/sh");
+  const std::string old_path = std::getenv("PATH");
+  fs::create_directories(dir_ / "bin");
+  write_file(path("bin/tool"), "#!/bin/sh\n", fs::perms::owner_all);
+  ::setenv("PATH", (dir_ / "bin").c_str(), 1);
+  const std::string found = lancio::launch::command_path("tool");
+  std::string missing;
+  try {
+    lancio::launch::command_path("no-such-tool");
+  } catch (const lancio::launch::Error& e) {
+    missing = e.what();
+  }
+  ::setenv("PATH", old_path.c_str(), 1);
+  EXPECT_EQ(found, path("bin/tool"));
+  EXPECT_EQ(missing, "no-such-tool: not found on $PATH");
+  EXPECT_THROW(lancio::launch::command_path(path("bin/none")), lancio::launch::Error);
+}
+
 // The parent-death signal: a process that started a child and died without stopping it (SIGKILL runs no
 // destructor) takes the child with it.
 TEST_F(Launch, ChildDiesWithItsParent) {

@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <deque>
@@ -33,6 +34,23 @@ std::string errno_text(int e) {
   return std::strerror(e);
 }
 
+// The parent's environment with `set` set and `unset` removed, as "NAME=value" strings (made before fork: the
+// child may not allocate).
+std::vector<std::string> environment_of(const std::vector<std::pair<std::string, std::string>>& set,
+                                        const std::vector<std::string>& unset) {
+  const auto name_of = [](const std::string& entry) { return entry.substr(0, entry.find('=')); };
+  std::vector<std::string> env;
+  for (char** e = environ; e && *e; ++e) {
+    const std::string entry = *e;
+    const std::string name = name_of(entry);
+    const bool dropped = std::find(unset.begin(), unset.end(), name) != unset.end() ||
+                         std::any_of(set.begin(), set.end(), [&](const auto& kv) { return kv.first == name; });
+    if (!dropped) env.push_back(entry);
+  }
+  for (const auto& [name, value] : set) env.push_back(name + "=" + value);
+  return env;
+}
+
 }  // namespace
 
 Child::Child(ChildOptions options) : o_(std::move(options)) {
@@ -42,14 +60,31 @@ Child::Child(ChildOptions options) : o_(std::move(options)) {
   std::vector<char*> args;
   for (auto& a : o_.argv) args.push_back(a.data());
   args.push_back(nullptr);
+  std::vector<std::string> env_strings = environment_of(o_.set_env, o_.unset_env);
+  std::vector<char*> envp;
+  for (auto& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
   const std::string message_prefix = o_.name + ": cannot execute ";
   const int out = ::open(o_.output_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (out < 0) throw Error(o_.name + ": cannot open " + o_.output_path + ": " + errno_text(errno));
+  int std_out = out;
+  if (!o_.stdout_path.empty()) {
+    std_out = ::open(o_.stdout_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (std_out < 0) {
+      const int e = errno;
+      ::close(out);
+      throw Error(o_.name + ": cannot open " + o_.stdout_path + ": " + errno_text(e));
+    }
+  }
+  const auto close_outputs = [&] {
+    ::close(out);
+    if (std_out != out) ::close(std_out);
+  };
   const int null_in = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
   int exec_pipe[2];  // the child writes its exec errno here; closed by a successful exec (O_CLOEXEC)
   if (null_in < 0 || ::pipe2(exec_pipe, O_CLOEXEC) != 0) {
     const int e = errno;
-    ::close(out);
+    close_outputs();
     if (null_in >= 0) ::close(null_in);
     throw Error(o_.name + ": cannot prepare the process: " + errno_text(e));
   }
@@ -58,7 +93,8 @@ Child::Child(ChildOptions options) : o_(std::move(options)) {
   const pid_t pid = ::fork();
   if (pid < 0) {
     const int e = errno;
-    ::close(out), ::close(null_in), ::close(exec_pipe[0]), ::close(exec_pipe[1]);
+    close_outputs();
+    ::close(null_in), ::close(exec_pipe[0]), ::close(exec_pipe[1]);
     throw Error(o_.name + ": fork failed: " + errno_text(e));
   }
   if (pid == 0) {
@@ -75,18 +111,20 @@ Child::Child(ChildOptions options) : o_(std::move(options)) {
     dfl.sa_handler = SIG_DFL;
     for (int sig : {SIGINT, SIGTERM, SIGPIPE, SIGCHLD}) (void)::sigaction(sig, &dfl, nullptr);
     ::dup2(null_in, 0);
-    ::dup2(out, 1);
+    ::dup2(std_out, 1);
     ::dup2(out, 2);
-    ::execv(args[0], args.data());
+    ::execve(args[0], args.data(), envp.data());
     const int e = errno;
     ssize_t w = ::write(exec_pipe[1], &e, sizeof e);
     (void)w;
     child_say(2, message_prefix.c_str(), args[0], "");
     ::_exit(127);
   }
-  ::close(out);
+  close_outputs();
   ::close(null_in);
   ::close(exec_pipe[1]);
+  // As the child does: no race with a signal sent to the group at once.
+  (void)::setpgid(pid, pid);
   int child_errno = 0;
   ssize_t n;
   do {
@@ -114,17 +152,27 @@ std::string Child::command_line() const {
   return s;
 }
 
+void Child::reaped(int status) {
+  reaped_ = true;
+  status_ = status;
+  // Whatever it left behind in its group (a wrapper's helpers) goes with it.
+  if (o_.whole_group) (void)::kill(-pid_, SIGKILL);
+}
+
 bool Child::alive() {
   if (reaped_) return false;
   if (pid_ <= 0) return false;
   int st = 0;
   const pid_t r = ::waitpid(pid_, &st, WNOHANG);
   if (r == pid_) {
-    reaped_ = true;
-    status_ = st;
+    reaped(st);
     return false;
   }
   return r == 0;
+}
+
+void Child::signal_stop() {
+  if (alive()) (void)::kill(o_.whole_group ? -pid_ : pid_, o_.stop_signal);
 }
 
 int Child::exit_status() const {
@@ -148,19 +196,18 @@ std::string Child::exit_text() const {
 
 int Child::stop(std::chrono::milliseconds grace) {
   if (!alive()) return exit_status();
-  ::kill(pid_, o_.stop_signal);
+  signal_stop();
   const auto deadline = std::chrono::steady_clock::now() + grace;
   while (std::chrono::steady_clock::now() < deadline) {
     if (!alive()) return exit_status();
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ::kill(pid_, SIGKILL);
+  ::kill(o_.whole_group ? -pid_ : pid_, SIGKILL);
   killed_ = true;
   int st = 0;
   while (::waitpid(pid_, &st, 0) < 0 && errno == EINTR) {
   }
-  reaped_ = true;
-  status_ = st;
+  reaped(st);
   return exit_status();
 }
 

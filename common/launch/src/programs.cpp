@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 #include <thread>
 
 #include "lancio/launch/launch.hpp"
@@ -27,7 +28,32 @@ std::string seconds_text(std::chrono::milliseconds t) {
   return b;
 }
 
+// name in a directory of $PATH (an empty entry is the current directory), absolute.
+std::optional<std::string> on_path(const std::string& name) {
+  const char* path = std::getenv("PATH");
+  if (!path) return std::nullopt;
+  const std::string dirs = path;
+  std::size_t start = 0;
+  while (start <= dirs.size()) {
+    const std::size_t colon = dirs.find(':', start);
+    const std::string dir = dirs.substr(start, colon == std::string::npos ? std::string::npos : colon - start);
+    start = colon == std::string::npos ? dirs.size() + 1 : colon + 1;
+    const fs::path p = fs::path(dir.empty() ? "." : dir) / name;
+    if (executable_file(p)) return fs::absolute(p).string();
+  }
+  return std::nullopt;
+}
+
 }  // namespace
+
+std::string command_path(const std::string& command) {
+  if (command.find('/') != std::string::npos) {
+    if (!executable_file(command)) throw Error(command + ": not an executable file");
+    return command;
+  }
+  if (const auto p = on_path(command)) return *p;
+  throw Error(command + ": not found on $PATH");
+}
 
 std::string find_program(const ProgramSearch& s) {
   if (!s.given.empty()) {
@@ -47,18 +73,7 @@ std::string find_program(const ProgramSearch& s) {
       tried.push_back(n);
     }
   }
-  if (const char* path = std::getenv("PATH")) {
-    const std::string dirs = path;
-    std::size_t start = 0;
-    while (start <= dirs.size()) {
-      const std::size_t colon = dirs.find(':', start);
-      const std::string dir =
-          dirs.substr(start, colon == std::string::npos ? std::string::npos : colon - start);
-      start = colon == std::string::npos ? dirs.size() + 1 : colon + 1;
-      const fs::path p = fs::path(dir.empty() ? "." : dir) / s.name;
-      if (executable_file(p)) return fs::absolute(p).string();
-    }
-  }
+  if (const auto p = on_path(s.name)) return *p;
   std::string where;
   for (const auto& p : tried) where += p.string() + ", ";
   throw Error("cannot find " + s.name + ": not at " + where + "nor on $PATH; give " + s.option + " PATH");

@@ -1,10 +1,5 @@
 // `lancio babble --stacks K`: the coordinator (babble_stacks.hpp).
-#include <fcntl.h>
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
+#include <csignal>
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
@@ -24,6 +19,7 @@
 #include "internal.hpp"
 #include "lancio/common/quote.hpp"
 #include "lancio/host/babble_stacks.hpp"
+#include "lancio/launch/launch.hpp"
 
 namespace lancio::babble {
 
@@ -180,12 +176,6 @@ std::optional<std::uint32_t> line_index(const std::string& line) {
   return std::nullopt;
 }
 
-std::string status_text(int status) {
-  if (WIFEXITED(status)) return fmt::format("exited with status {}", WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) return fmt::format("was killed by signal {}", WTERMSIG(status));
-  return "ended";
-}
-
 // The last lines of a stack's log; of a progress bar redrawn in place (a guest's console is a terminal) only
 // what it showed last.
 std::string tail_of(const std::string& path, std::size_t lines) {
@@ -208,87 +198,40 @@ struct Worker {
   StackCommand command;
   std::vector<std::uint32_t> share;
   std::string part, lines_path, log, out;
-  pid_t pid = -1;  // also its process group
-  bool running = false;
-  int status = 0;
+  std::unique_ptr<launch::Child> child;  // null until started
+  // Whether it ended, as last seen: set only where its files are read after (its last record and line).
+  bool ended = false;
+  bool reap() { return ended = ended || !child || !child->alive(); }
   std::unique_ptr<dataset::DatasetFollower> follower;
   std::unique_ptr<LineFollower> lines;
 };
 
 // Starts a worker in its own process group (a Ctrl-C reaches the coordinator only, which stops the workers
-// its own way), dying with the coordinator, stdout and stderr to its files.
+// its own way), dying with the coordinator: its stdout (the --json summary) to w.out, stderr to w.log.
 void spawn(Worker& w) {
-  std::vector<char*> args;
-  for (auto& a : w.command.argv) args.push_back(a.data());
-  args.push_back(nullptr);
-  const int out = ::open(w.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  const int err = ::open(w.log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (out < 0 || err < 0) {
-    const int e = errno;
-    if (out >= 0) ::close(out);
-    if (err >= 0) ::close(err);
-    throw std::runtime_error(fmt::format("cannot write {}: {}", out < 0 ? w.out : w.log, std::strerror(e)));
-  }
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    ::setpgid(0, 0);
-    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-    if (::getppid() != parent) ::_exit(126);  // the coordinator is already gone
-    ::signal(SIGINT, SIG_DFL);
-    const int null = ::open("/dev/null", O_RDONLY);
-    if (null >= 0) ::dup2(null, STDIN_FILENO);
-    ::dup2(out, STDOUT_FILENO);
-    ::dup2(err, STDERR_FILENO);
-    for (const auto& [k, v] : w.command.set_env) ::setenv(k.c_str(), v.c_str(), 1);
-    for (const auto& k : w.command.unset_env) ::unsetenv(k.c_str());
-    ::execvp(args[0], args.data());
-    const std::string msg =
-        fmt::format("lancio babble: cannot execute {}: {}\n", args[0], std::strerror(errno));
-    ssize_t wr = ::write(STDERR_FILENO, msg.data(), msg.size());
-    (void)wr;
-    ::_exit(127);
-  }
-  const int e = errno;
-  ::close(out);
-  ::close(err);
-  if (pid < 0) throw std::runtime_error(fmt::format("fork failed: {}", std::strerror(e)));
-  ::setpgid(pid, pid);  // as the child does: no race with a signal sent to the group at once
-  w.pid = pid;
-  w.running = true;
+  std::vector<std::string> argv = w.command.argv;
+  argv[0] = launch::command_path(argv[0]);
+  w.child = std::make_unique<launch::Child>(launch::ChildOptions{.name = w.command.describe,
+                                                                 .argv = std::move(argv),
+                                                                 .output_path = w.log,
+                                                                 .stdout_path = w.out,
+                                                                 .set_env = w.command.set_env,
+                                                                 .unset_env = w.command.unset_env,
+                                                                 .stop_signal = SIGINT,
+                                                                 .whole_group = true});
 }
 
-bool reap(Worker& w, bool block) {
-  if (!w.running) return true;
-  int status = 0;
-  for (;;) {
-    const pid_t r = ::waitpid(w.pid, &status, block ? 0 : WNOHANG);
-    if (r < 0 && errno == EINTR) continue;
-    if (r == 0) return false;
-    w.running = false;
-    w.status = r < 0 ? -1 : status;
-    // Whatever it left behind in its group (a wrapper's helpers) goes with it.
-    ::kill(-w.pid, SIGKILL);
-    return true;
-  }
-}
-
-// Stops the workers still running: SIGINT (a babble aborts its plan; hil/with-vcan stops its guest), SIGKILL
-// to whatever is left after 10 s.
+// Stops the workers still running: SIGINT to each group at once (a babble aborts its plan; hil/with-vcan
+// stops its guest), SIGKILL to whatever is left after 10 s.
 void stop_all(std::vector<Worker>& workers) {
   for (Worker& w : workers)
-    if (w.running) ::kill(-w.pid, SIGINT);
-  const auto t0 = Clock::now();
-  for (;;) {
-    bool any = false;
-    for (Worker& w : workers) any = !reap(w, false) || any;
-    if (!any) return;
-    if (Clock::now() - t0 > std::chrono::seconds(10)) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (w.child) w.child->signal_stop();
+  const auto deadline = Clock::now() + std::chrono::seconds(10);
+  for (Worker& w : workers) {
+    if (!w.child) continue;
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+    w.child->stop(std::max(left, std::chrono::milliseconds(0)));
   }
-  for (Worker& w : workers)
-    if (w.running) ::kill(-w.pid, SIGKILL);
-  for (Worker& w : workers) reap(w, true);
 }
 
 // What a worker's `--json` summary says about its run (zeros when it printed none).
@@ -457,8 +400,8 @@ SessionResult run_stacks(const StacksOptions& o, const std::function<bool()>& in
     }
     for (Worker& w : workers) {
       spawn(w);
-      progress.line(
-          fmt::format("{}: {} trials (pid {}, log {})", w.command.describe, w.share.size(), w.pid, w.log));
+      progress.line(fmt::format("{}: {} trials (pid {}, log {})", w.command.describe, w.share.size(),
+                                w.child->pid(), w.log));
     }
   } catch (const std::exception& e) {
     stop_all(workers);
@@ -476,10 +419,10 @@ SessionResult run_stacks(const StacksOptions& o, const std::function<bool()>& in
   try {
     for (;;) {
       for (Worker& w : workers) {
-        const bool ended = reap(w, false);
-        collect(w);  // after reaping: an ended stack's last trial is read too
-        if (!ended || !failure.empty() || w.status == 0) continue;
-        failure = fmt::format("{} {}; its log {}:\n{}", w.command.describe, status_text(w.status), w.log,
+        const bool ended = w.reap();
+        collect(w);  // after reaping: an ended stack's last trial and line are read too
+        if (!ended || !failure.empty() || w.child->exit_status() == 0) continue;
+        failure = fmt::format("{} {}; its log {}:\n{}", w.command.describe, w.child->exit_text(), w.log,
                               tail_of(w.log, 12));
       }
       account(merge.merge());
@@ -488,7 +431,7 @@ SessionResult run_stacks(const StacksOptions& o, const std::function<bool()>& in
         was_interrupted = true;
         break;
       }
-      if (std::none_of(workers.begin(), workers.end(), [](const Worker& w) { return w.running; })) break;
+      if (std::all_of(workers.begin(), workers.end(), [](const Worker& w) { return w.ended; })) break;
       std::this_thread::sleep_for(std::chrono::duration<double>(o.poll_s));
     }
   } catch (...) {  // the dataset or a part file cannot be written or read

@@ -1,7 +1,7 @@
 #pragma once
 // Starting lancio-sim and lancio-rt as child processes, finding their binaries and waiting until they are
-// ready: the one launcher under `lancio stack`, the experiments' own stack (host/experiment) and the HIL
-// client's lancio-sim (hil/client). Host and test tooling only: it forks, allocates and throws; lancio-rt
+// ready: the one launcher under `lancio stack`, the experiments' own stack (host/experiment), the HIL
+// client's lancio-sim (hil/client) and the stacks of `lancio babble --stacks` (host/babble). Host and test tooling only: it forks, allocates and throws; lancio-rt
 // never links it.
 #include <sys/types.h>
 
@@ -12,6 +12,7 @@
 #include <initializer_list>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lancio::launch {
@@ -33,10 +34,17 @@ struct Interrupted : Error {
 // ---- child processes ----
 struct ChildOptions {
   std::string name{};               // "lancio-sim": in messages
-  std::vector<std::string> argv{};  // argv[0] is a path, run as it is (no $PATH search: find_program() first)
-  std::string output_path{};        // stdout and stderr are appended to this file (created if missing)
+  std::vector<std::string> argv{};  // argv[0] is a path, run as it is (no $PATH search: find_program() or
+                                    // command_path() first)
+  std::string output_path{};        // stderr, and stdout unless stdout_path, are appended to this file
+  std::string stdout_path{};        // when given: stdout goes here instead (truncated), e.g. a --json summary
+  std::vector<std::pair<std::string, std::string>> set_env{};  // set in its environment
+  std::vector<std::string> unset_env{};                        // removed from its environment
   int nice = 0;                     // added to the parent's niceness (nice(2))
   int stop_signal = SIGTERM;        // what stop() sends first
+  // The stop signals go to its whole process group, and once it ended whatever it left in the group is
+  // killed: for a wrapper that starts processes of its own (hil/with-vcan's guest).
+  bool whole_group = false;
 };
 
 class Child {
@@ -63,12 +71,16 @@ class Child {
   std::string exit_text() const;  // "exited with status 0", "killed by signal 9 (Killed)", "running"
   // The stop signal, then SIGKILL after `grace`; reaps it. Returns exit_status(). Idempotent.
   int stop(std::chrono::milliseconds grace = std::chrono::seconds(2));
+  // Only sends the stop signal (to several children at once, each then stop()ped); nothing once it ended.
+  void signal_stop();
   // Its output file from byte `from` on; the last `lines` lines of it, indented, for error messages.
   std::string output(std::size_t from = 0) const;
   std::string tail(int lines = 15) const;
   std::size_t output_size() const;
 
  private:
+  void reaped(int status);
+
   ChildOptions o_;
   pid_t pid_ = -1;
   bool reaped_ = false, killed_ = false;
@@ -87,6 +99,9 @@ struct ProgramSearch {
 // The absolute path of the program. Throws BadProgram (a given path that is not executable) or Error listing
 // where it looked and the option to give it.
 std::string find_program(const ProgramSearch& search);
+// A command as a shell finds it: a name with a '/' as it is (must be an executable file), a bare name on
+// $PATH. Throws Error naming it.
+std::string command_path(const std::string& command);
 
 // ---- the two programs' command lines ----
 struct SimCommand {
