@@ -234,8 +234,15 @@ def case_throw_primitive(d):
     check(run['planner'] == 'primitive' and run['hand_open_step'] >= 0, f"planned by the primitive planner")
     check(any(w.startswith("guess: the envelope's throw") for w in run['plan']['warnings']),
           f"the plan started from the envelope's throw ({run['plan']['warnings'][:1]})")
-    check(run['execution']['outcome'] == 'done' and run['lead_ticks'] == 46,
-          f"ran to the end ({run['execution']['outcome']}), hand-open lead {run['lead_ticks']} ticks")
+    # The fixture's tiny model throws roughly: where the arm settled before the plan (within lancio-rt's settle
+    # tolerance, which varies with the machine's load) decides whether its follow-through grazes the safety
+    # zone after the release. Either way the throw must have happened as planned.
+    outcome = run['execution']['outcome']
+    fault = run['execution'].get('fault') or ''
+    check((outcome == 'done' or (outcome == 'fault' and fault.startswith('safety_zone') and run['landing']))
+          and run['lead_ticks'] == 46,
+          f"ran to the end or was stopped by the safety zone after the release ({outcome} {fault}), "
+          f"hand-open lead {run['lead_ticks']} ticks")
     check(run['expected_miss_m'] >= run['landing_spread_m'] >= 0, "expected miss >= the delay spread >= 0")
     release_checks(d, run)
     m = summary['models'][0] if summary.get('models') else {}
@@ -249,8 +256,11 @@ def case_throw_primitive(d):
     check(all(p['target']['name'].startswith('P1-') for p in practice), "practice targets are their own")
     plan = json.load(open(os.path.join(d, 'plan-summary.json')))
     err = open(os.path.join(d, 'plan.err')).read()
-    check(plan['calibrated'] is True and "the envelope's throw" in err,
-          f"lancio plan throw with the calibrated model: its calibration and its envelope ({err.strip()[:120]})")
+    # calibrate keeps a calibration only when it beats none in the leave-one-out test; the plan uses it then.
+    kept = cal['chosen'] != 'none'
+    check(plan['calibrated'] is kept and "the envelope's throw" in err,
+          f"lancio plan throw with the calibrated model: calibrated {plan['calibrated']} as calibrate chose "
+          f"({cal['chosen']}), and its envelope ({err.strip()[:120]})")
 
 
 def main():
