@@ -73,12 +73,14 @@ else:
     lines.append("throw (landing error of the ball, from BALL frames; nfir.lncm, NOT calibrated: the calibration failed)")
 for m in throw["models"]:
     # A throw lancio-rt stopped (e.g. on model_deviation) still lands somewhere: say so beside its error.
-    cells = [f"{t['target']} {mm(t['landing_error_m'])} mm"
+    cells = [(f"{t['target']} {mm(t['landing_error_m'])} mm" if t.get("landing_error_m") is not None
+              else f"{t['target']} no landing")
              + (f" (stopped: {t['fault']})" if t.get("fault") not in (None, "", "none") else "")
              for t in m["targets"]]
-    share = m.get("within_5cm_share")
-    lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median {mm(m['median_landing_error_m'])} mm, "
-                 f"within 5 cm {m.get('within_5cm', 0)}/{m.get('landings', 0)})")
+    # Every target counts: a throw that was stopped before it landed is a miss, not left out.
+    lines.append(f"  {m['kind'].upper():5} " + ", ".join(cells) + f"  (median of the {m.get('landings', 0)} landings "
+                 f"{mm(m['median_landing_error_m'])} mm; within 5 cm: {m.get('within_5cm', 0)} of "
+                 f"{len(m['targets'])} targets)")
 lines.append(f"report: {os.path.join(out, 'report.md')}")
 summary = "\n".join(lines)
 
