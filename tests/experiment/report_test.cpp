@@ -86,7 +86,18 @@ Results fabricated() {
   far.id = "narx-T4-100";
   far.target = {"T4", {0.1141, 0.0, 0.8639}};
   far.landing_error_m = 0.08;
-  r.throws = {th, far};
+  ThrowRun stopped = th;  // a third, stopped before the release: no landing, a miss of the throws' share
+  stopped.id = "narx-T5-100";
+  stopped.target = {"T5", {0.1141, 0.0, 0.9639}};
+  stopped.landing.reset();
+  stopped.landing_error_m.reset();
+  stopped.release_delay_s.reset();
+  stopped.release_velocity_error_m_s.reset();
+  stopped.model_error_m.reset();
+  stopped.timing_error_m.reset();
+  stopped.executed.outcome = "fault";
+  stopped.executed.fault = "model_deviation";
+  r.throws = {th, far, stopped};
   r.throw_settings = {{"lead_s", "0.46"}};
   return r;
 }
@@ -147,8 +158,10 @@ TEST(Report, ThrowTable) {
                   "0.371 | 0.10, 2.00, 1.50 | 0.10, 1.90, 1.50 | 12.0 | 9.0 | done |"))
       << md;
   EXPECT_TRUE(has(
-      md, "Landing error over 2 landings: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 (50 %)"))
+      md, "Landing error over 2 landings of 3 throws: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 "
+          "(50 % of the landings, 33 % of the throws)"))
       << md;
+  EXPECT_TRUE(has(md, "lancio-rt fault model_deviation")) << md;
 }
 
 TEST(Report, SummaryJson) {
@@ -171,7 +184,11 @@ TEST(Report, SummaryJson) {
   EXPECT_EQ(t["models"][0]["targets"][0]["lead_ticks"], 46);
   EXPECT_EQ(t["models"][0]["landings"], 2);
   EXPECT_EQ(t["models"][0]["within_5cm"], 1);
-  EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_share"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_share"].get<double>(), 0.5) << "of the landings";
+  EXPECT_EQ(t["models"][0]["throws"], 3);
+  EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_of_throws_share"].get<double>(), 1.0 / 3.0)
+      << "a throw stopped before it landed counts as a miss";
+  EXPECT_TRUE(t["models"][0]["targets"][2]["landing_error_m"].is_null());
   EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);
   const std::string text = summary_text(r, "reach");

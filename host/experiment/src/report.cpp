@@ -306,8 +306,10 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     std::vector<double> errors, vel_errors;
     std::string notes;
+    int thrown = 0;
     for (const auto& run : r.throws) {
       if (run.model != label) continue;
+      ++thrown;
       if (run.landing_error_m) errors.push_back(*run.landing_error_m);
       if (run.release_velocity_error_m_s) vel_errors.push_back(*run.release_velocity_error_m_s);
       std::string plots;
@@ -332,10 +334,11 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
                              run.executed.fault_reason);
     }
     md += fmt::format(
-        "\nLanding error over {} landings: median {} mm, p90 {} mm, max {} mm; within 5 cm: {} ({} %). "
+        "\nLanding error over {} landings of {} throws: median {} mm, p90 {} mm, max {} mm; within 5 cm: {} "
+        "({} % of the landings, {} % of the throws). "
         "Release velocity error (model at the release instant vs measured): median {} m/s.\n\n",
-        errors.size(), mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)), hits(errors),
-        percent(hits(errors), static_cast<int>(errors.size())),
+        errors.size(), thrown, mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)), hits(errors),
+        percent(hits(errors), static_cast<int>(errors.size())), percent(hits(errors), thrown),
         median(vel_errors) ? fmt::format("{:.3f}", *median(vel_errors)) : "–");
     if (!notes.empty()) md += notes + "\n";
   }
@@ -412,6 +415,11 @@ std::string summary_json(const Results& r, std::string_view task) {
       m["within_5cm"] = hits(errors);
       m["within_5cm_share"] =
           errors.empty() ? json(nullptr) : json(hits(errors) / static_cast<double>(errors.size()));
+      // A throw stopped before it landed (a fault) is a miss here, not left out.
+      m["throws"] = m["targets"].size();
+      m["within_5cm_of_throws_share"] =
+          m["targets"].empty() ? json(nullptr)
+                               : json(hits(errors) / static_cast<double>(m["targets"].size()));
       j["models"].push_back(m);
     }
   }
@@ -443,11 +451,17 @@ std::string summary_text(const Results& r, std::string_view task) {
                        mm(run.model_error_m), mm(run.timing_error_m), outcome_text(run.executed));
     for (const auto& label : labels_with_runs(r, r.throws)) {
       std::vector<double> e;
-      for (const auto& run : r.throws)
-        if (run.model == label && run.landing_error_m) e.push_back(*run.landing_error_m);
-      s += fmt::format("{}: {} landings, median {} mm, p90 {} mm, max {} mm, within 5 cm {} ({} %)\n", label,
-                       e.size(), mm(median(e)), mm(quantile(e, 0.9)), mm(maximum(e)), hits(e),
-                       percent(hits(e), static_cast<int>(e.size())));
+      int thrown = 0;
+      for (const auto& run : r.throws) {
+        if (run.model != label) continue;
+        ++thrown;
+        if (run.landing_error_m) e.push_back(*run.landing_error_m);
+      }
+      s += fmt::format(
+          "{}: {} landings of {} throws, median {} mm, p90 {} mm, max {} mm, within 5 cm {} ({} % of the "
+          "throws)\n",
+          label, e.size(), thrown, mm(median(e)), mm(quantile(e, 0.9)), mm(maximum(e)), hits(e),
+          percent(hits(e), thrown));
     }
   }
   return s;
