@@ -14,7 +14,8 @@
 # Configuration (environment): DEMO_TRIALS (default 350 babbling trials: the thesis's 500 would not fit the
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
 # (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (200 throw babbling trials), DEMO_THROW_HIDDEN (16),
-# DEMO_THROW_EPOCHS (20), DEMO_STACKS (2 babbling stacks; 0: one, without the simulator reset).
+# DEMO_THROW_EPOCHS (20), DEMO_THROW_SAMPLES (20000: the NFIR's training samples at most), DEMO_STACKS (2
+# babbling stacks; 0: one, without the simulator reset).
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
@@ -30,6 +31,7 @@ THREADS=${DEMO_THREADS:-2}
 THROW_TRIALS=${DEMO_THROW_TRIALS:-200}
 THROW_HIDDEN=${DEMO_THROW_HIDDEN:-16}
 THROW_EPOCHS=${DEMO_THROW_EPOCHS:-20}
+THROW_SAMPLES=${DEMO_THROW_SAMPLES:-20000}
 STACKS=${DEMO_STACKS:-2}
 WITH_VCAN=$ROOT/hil/with-vcan
 export LANCIO_VCAN_TIMEOUT=${LANCIO_VCAN_TIMEOUT:-3600}  # with-vcan kills its command after 600 s by default
@@ -116,7 +118,7 @@ fi
   --test "$OUT/throws-test.lncd" --ratio 0.85 --seed 1
 if [[ ! -f "$OUT/nfir.lncm" ]]; then
   "$CLI" train narx --data "$OUT/throws-train.lncd" --out "$OUT/nfir.lncm.tmp" --hidden "$THROW_HIDDEN" --ny 0 --nu 5 \
-    --command-integral --epochs "$THROW_EPOCHS" --cl-epochs 0 --max-samples 20000 --threads "$THREADS" --seed 2
+    --command-integral --epochs "$THROW_EPOCHS" --cl-epochs 0 --max-samples "$THROW_SAMPLES" --threads "$THREADS" --seed 2
   mv "$OUT/nfir.lncm.tmp" "$OUT/nfir.lncm"
 fi
 "$CLI" --json eval --model "$OUT/nfir.lncm" --data "$OUT/throws-test.lncd" >"$OUT/eval-nfir.json"
