@@ -158,8 +158,9 @@ TEST(Report, ThrowTable) {
                   "0.371 | 0.10, 2.00, 1.50 | 0.10, 1.90, 1.50 | 12.0 | 9.0 | done |"))
       << md;
   EXPECT_TRUE(has(
-      md, "Landing error over 2 landings of 3 throws: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 "
-          "(50 % of the landings, 33 % of the throws)"))
+      md,
+      "Landing error over 2 landings of 3 throws: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 "
+      "(50 % of the landings, 33 % of the throws)"))
       << md;
   EXPECT_TRUE(has(md, "lancio-rt fault model_deviation")) << md;
 }

@@ -43,8 +43,9 @@ std::vector<std::string> environment_of(const std::vector<std::pair<std::string,
   for (char** e = environ; e && *e; ++e) {
     const std::string entry = *e;
     const std::string name = name_of(entry);
-    const bool dropped = std::find(unset.begin(), unset.end(), name) != unset.end() ||
-                         std::any_of(set.begin(), set.end(), [&](const auto& kv) { return kv.first == name; });
+    const bool dropped =
+        std::find(unset.begin(), unset.end(), name) != unset.end() ||
+        std::any_of(set.begin(), set.end(), [&](const auto& kv) { return kv.first == name; });
     if (!dropped) env.push_back(entry);
   }
   for (const auto& [name, value] : set) env.push_back(name + "=" + value);

@@ -36,7 +36,8 @@ std::optional<std::string> on_path(const std::string& name) {
   std::size_t start = 0;
   while (start <= dirs.size()) {
     const std::size_t colon = dirs.find(':', start);
-    const std::string dir = dirs.substr(start, colon == std::string::npos ? std::string::npos : colon - start);
+    const std::string dir =
+        dirs.substr(start, colon == std::string::npos ? std::string::npos : colon - start);
     start = colon == std::string::npos ? dirs.size() + 1 : colon + 1;
     const fs::path p = fs::path(dir.empty() ? "." : dir) / name;
     if (executable_file(p)) return fs::absolute(p).string();

@@ -1,9 +1,9 @@
 // `lancio babble --stacks K`: the coordinator (babble_stacks.hpp).
-#include <csignal>
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <chrono>
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>

@@ -337,8 +337,8 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         "\nLanding error over {} landings of {} throws: median {} mm, p90 {} mm, max {} mm; within 5 cm: {} "
         "({} % of the landings, {} % of the throws). "
         "Release velocity error (model at the release instant vs measured): median {} m/s.\n\n",
-        errors.size(), thrown, mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)), hits(errors),
-        percent(hits(errors), static_cast<int>(errors.size())), percent(hits(errors), thrown),
+        errors.size(), thrown, mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)),
+        hits(errors), percent(hits(errors), static_cast<int>(errors.size())), percent(hits(errors), thrown),
         median(vel_errors) ? fmt::format("{:.3f}", *median(vel_errors)) : "–");
     if (!notes.empty()) md += notes + "\n";
   }
@@ -417,9 +417,9 @@ std::string summary_json(const Results& r, std::string_view task) {
           errors.empty() ? json(nullptr) : json(hits(errors) / static_cast<double>(errors.size()));
       // A throw stopped before it landed (a fault) is a miss here, not left out.
       m["throws"] = m["targets"].size();
-      m["within_5cm_of_throws_share"] =
-          m["targets"].empty() ? json(nullptr)
-                               : json(hits(errors) / static_cast<double>(m["targets"].size()));
+      m["within_5cm_of_throws_share"] = m["targets"].empty()
+                                            ? json(nullptr)
+                                            : json(hits(errors) / static_cast<double>(m["targets"].size()));
       j["models"].push_back(m);
     }
   }

@@ -166,11 +166,11 @@ void Stack::start_own(std::uint64_t seed) {
                          .config = o_.config,
                          .extra = o_.sim_args};
   launch::RtCommand rt{.program = rt_bin_,
-                      .can = o_.can,
-                      .config = o_.config,
-                      .socket = sock,
-                      .sim_reset = o_.sim_reset,
-                      .extra = o_.rt_args};
+                       .can = o_.can,
+                       .config = o_.config,
+                       .socket = sock,
+                       .sim_reset = o_.sim_reset,
+                       .extra = o_.rt_args};
   if (o_.log_can) {
     sim.can_log = (fs::path(o_.logs_dir) / ("sim-can" + suffix + ".log")).string();
     rt.can_log = (fs::path(o_.logs_dir) / ("rt-can" + suffix + ".log")).string();

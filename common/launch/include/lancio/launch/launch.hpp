@@ -1,8 +1,8 @@
 #pragma once
 // Starting lancio-sim and lancio-rt as child processes, finding their binaries and waiting until they are
 // ready: the one launcher under `lancio stack`, the experiments' own stack (host/experiment), the HIL
-// client's lancio-sim (hil/client) and the stacks of `lancio babble --stacks` (host/babble). Host and test tooling only: it forks, allocates and throws; lancio-rt
-// never links it.
+// client's lancio-sim (hil/client) and the stacks of `lancio babble --stacks` (host/babble). Host and test
+// tooling only: it forks, allocates and throws; lancio-rt never links it.
 #include <sys/types.h>
 
 #include <chrono>
@@ -40,8 +40,8 @@ struct ChildOptions {
   std::string stdout_path{};        // when given: stdout goes here instead (truncated), e.g. a --json summary
   std::vector<std::pair<std::string, std::string>> set_env{};  // set in its environment
   std::vector<std::string> unset_env{};                        // removed from its environment
-  int nice = 0;                     // added to the parent's niceness (nice(2))
-  int stop_signal = SIGTERM;        // what stop() sends first
+  int nice = 0;                                                // added to the parent's niceness (nice(2))
+  int stop_signal = SIGTERM;                                   // what stop() sends first
   // The stop signals go to its whole process group, and once it ended whatever it left in the group is
   // killed: for a wrapper that starts processes of its own (hil/with-vcan's guest).
   bool whole_group = false;
@@ -121,13 +121,13 @@ std::vector<std::string> argv_of(const SimCommand& c);
 std::string on_bus_line(const SimCommand& c);
 
 struct RtCommand {
-  std::string program{};             // the lancio-rt binary
-  std::string can = "vcan0";         // --can
-  std::string mode = "lockstep";     // --mode lockstep | realtime
-  bool no_realtime = true;           // --no-realtime: no SCHED_FIFO / mlockall (HIL, not a robot)
-  std::string config{};              // --config
-  std::string socket{};              // --socket (the command server)
-  std::string can_log{};             // --log-can FILE
+  std::string program{};          // the lancio-rt binary
+  std::string can = "vcan0";      // --can
+  std::string mode = "lockstep";  // --mode lockstep | realtime
+  bool no_realtime = true;        // --no-realtime: no SCHED_FIFO / mlockall (HIL, not a robot)
+  std::string config{};           // --config
+  std::string socket{};           // --socket (the command server)
+  std::string can_log{};          // --log-can FILE
   // --sim-reset (lockstep only): before every plan lancio-sim puts the arm back at its start state.
   bool sim_reset = false;
   std::vector<std::string> extra{};  // further flags, passed as they are

@@ -448,7 +448,7 @@ struct StackArgs {
   bool log_can = false, quiet = false;
   // --check-stop: CMD's success also needs both children to exit 0 when stopped.
   bool check_stop = false;
-  bool sim_reset = false;  // lancio-rt --sim-reset
+  bool sim_reset = false;                      // lancio-rt --sim-reset
   std::vector<std::string> sim_args, rt_args;  // appended to lancio-sim's / lancio-rt's command line
   std::vector<std::string> command;            // CMD and its arguments
 };
