@@ -24,14 +24,17 @@ def kill_rt(path, speed, max_ticks):
     if not rows or any(x is None for x in v):
         print(f"FAIL  no VELOCITY frame of the joint in every tick ({len(rows)} ticks)")
         return 1
-    slow = [k for k, x in enumerate(v, start=1) if abs(x) < 0.1 * speed]
+    # The first tick from which the joint stays slow (a reversal of the plan passes through zero on its way).
+    slow = [k for k in range(1, len(v) + 1) if all(abs(x) < 0.1 * speed for x in v[k - 1:])]
     print("      measured: velocity (deg/s) in the ticks after kill -9: " + ", ".join(f"{x:.1f}" for x in v))
     first = slow[0] if slow else None
-    print(f"      measured: below {0.1 * speed:.1f} deg/s from tick {first} after the kill "
+    print(f"      measured: below {0.1 * speed:.1f} deg/s for good from tick {first} after the kill "
           f"({first * 10 if first else None} ms of simulated time); moving at {max(abs(x) for x in v[:3]):.1f} deg/s "
           f"before the watchdog")
     ok = first is not None and first <= max_ticks and all(abs(x) < 0.1 * speed for x in v[first - 1:])
-    ok = ok and abs(v[0]) > 0.5 * speed  # still moving right after the kill: the boards, not luck, stopped it
+    # Still moving right after the kill: the boards, not luck, stopped it (over 3 ticks: the plan goes back and forth,
+    # and a kill during a reversal sees the velocity pass through zero first).
+    ok = ok and max(abs(x) for x in v[:3]) > 0.5 * speed
     print(("ok    " if ok else "FAIL  ") + f"stopped within {max_ticks} ticks and stayed stopped")
     return 0 if ok else 1
 
