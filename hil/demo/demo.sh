@@ -67,12 +67,14 @@ fi
 "$CLI" --json dataset info "$OUT/babble.lncd" >"$OUT/babble-info.json"
 done_stage babble
 
-stage "2/6 split 70:30 by trial and train NARX-32 (3 delays; LM open loop, then closed loop) and LSTM-41 (thesis defaults, with the command integral)"
+stage "2/6 split 70:30 by trial and train NARX-32 (3 delays, with the command integral; LM open loop, then closed loop) and LSTM-41 (thesis defaults, with the command integral)"
 [[ -f "$OUT/test.lncd" ]] || "$CLI" dataset split "$OUT/babble.lncd" --train "$OUT/train.lncd" --test "$OUT/test.lncd" \
   --ratio 0.7 --seed 1
 if [[ ! -f "$OUT/narx.lncm" ]]; then
-  "$CLI" train narx --data "$OUT/train.lncd" --out "$OUT/narx-ol.lncm" --hidden 32 --ny 3 --nu 3 --epochs 30 \
-    --cl-epochs 0 --max-samples 30000 --threads "$THREADS" --seed 2
+  # The command integral as for the LSTM below: held-out free run at 1 s 0.9 mm against 2.0 mm without it, open
+  # loop reach 9 / 9 / 9 of 10 against 6 / 8 / 8 (docs/performance.md "NARX with the command integral").
+  "$CLI" train narx --data "$OUT/train.lncd" --out "$OUT/narx-ol.lncm" --hidden 32 --ny 3 --nu 3 --command-integral \
+    --epochs 30 --cl-epochs 0 --max-samples 30000 --threads "$THREADS" --seed 2
   "$CLI" train narx --data "$OUT/train.lncd" --init "$OUT/narx-ol.lncm" --out "$OUT/narx.lncm.tmp" --epochs 0 \
     --cl-epochs 10 --cl-horizon 50 --cl-stride 50 --threads "$THREADS" --seed 2
   mv "$OUT/narx.lncm.tmp" "$OUT/narx.lncm"
