@@ -428,32 +428,17 @@ TEST(NoAlloc, SimResetStarts) {
   rig.to_ready();
   auto p = std::make_unique<plan::Plan>(test::make_plan(300, 250, 30));
   std::size_t runs = 0;
-  rt::TelemetryRecord r;
   t_allocs = 0;
   {
     Armed armed;
     for (int round = 0; round < 20; ++round) {
-      rt::LoadedPlan* slot = rig.store->acquire_staged();
-      ASSERT_NE(slot, nullptr);
-      slot->plan = *p;
-      slot->has_model = false;
-      slot->plan_fingerprint = 1000 + static_cast<std::uint64_t>(round);
-      rt::prepare_upload(*slot, rig.config.plan_limits());
-      ASSERT_TRUE(rig.mailbox->post({rt::RequestType::upload, 1}));
-      (void)rig.c->tick(rig.now);
-      rig.robot->step(0.01);
-      rt::Response resp;
-      ASSERT_TRUE(rig.mailbox->take_response(resp));
+      const rt::Response resp = rig.upload(*p);
       ASSERT_TRUE(resp.accepted) << resp.reason;
       ASSERT_TRUE(rig.c->handle({rt::RequestType::start, 2}).accepted);
       ++runs;
       for (int i = 0; i < 500 && rig.c->state() == rt::State::running; ++i) {
         if (round % 2 == 1 && i == 150) (void)rig.c->handle({rt::RequestType::abort, 3});
-        (void)rig.c->tick(rig.now);
-        rig.robot->step(0.01);
-        rig.now += 10000000;
-        while (rig.telemetry->pop(r)) {
-        }
+        rig.tick();
       }
       ASSERT_NE(rig.c->state(), rt::State::fault) << rig.c->supervisor().fault().reason;
     }

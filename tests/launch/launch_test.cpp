@@ -66,6 +66,13 @@ TEST_F(Launch, ChildOutputGoesToItsFileAndItsExitStatusIsKept) {
   EXPECT_EQ(c.stop(), 3) << "stopping an ended child only returns its status";
 }
 
+TEST_F(Launch, TailShowsWhatALineRedrawnInPlaceShowedLast) {
+  Child c(sh("bar", "printf 'start\\r\\n\\n\\r\\033[Ktrial 1\\r\\033[Ktrial 2\\nfailed\\n'"));
+  ASSERT_TRUE(ends_within(c, 5s));
+  EXPECT_EQ(c.tail(), "  start\n  trial 2\n  failed\n");
+  EXPECT_EQ(c.tail(1), "  failed\n");
+}
+
 TEST_F(Launch, ChildAppendsToAnExistingOutputFile) {
   std::ofstream(path("tool.out")) << "=== earlier start\n";
   Child c(sh("tool", "echo again"));

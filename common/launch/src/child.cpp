@@ -173,7 +173,7 @@ bool Child::alive() {
 }
 
 void Child::signal_stop() {
-  if (alive()) (void)::kill(o_.whole_group ? -pid_ : pid_, o_.stop_signal);
+  if (alive()) (void)::kill(signal_target(), o_.stop_signal);
 }
 
 int Child::exit_status() const {
@@ -203,7 +203,7 @@ int Child::stop(std::chrono::milliseconds grace) {
     if (!alive()) return exit_status();
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  ::kill(o_.whole_group ? -pid_ : pid_, SIGKILL);
+  ::kill(signal_target(), SIGKILL);
   killed_ = true;
   int st = 0;
   while (::waitpid(pid_, &st, 0) < 0 && errno == EINTR) {
@@ -230,6 +230,12 @@ std::string Child::tail(int lines) const {
   std::deque<std::string> last;
   std::string line;
   while (std::getline(f, line)) {
+    // A progress bar redrawn in place (a terminal's "\r\033[K", e.g. a user-mode Linux guest's console): only
+    // what it showed last. Lines left empty say nothing in an error message.
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (const auto cr = line.find_last_of('\r'); cr != std::string::npos) line.erase(0, cr + 1);
+    if (line.rfind("\033[K", 0) == 0) line.erase(0, 3);
+    if (line.empty()) continue;
     last.push_back(line);
     if (static_cast<int>(last.size()) > lines) last.pop_front();
   }

@@ -176,22 +176,6 @@ std::optional<std::uint32_t> line_index(const std::string& line) {
   return std::nullopt;
 }
 
-// The last lines of a stack's log; of a progress bar redrawn in place (a guest's console is a terminal) only
-// what it showed last.
-std::string tail_of(const std::string& path, std::size_t lines) {
-  std::ifstream f(path);
-  std::vector<std::string> all;
-  for (std::string l; std::getline(f, l);) {
-    if (const auto cr = l.find_last_of('\r'); cr != std::string::npos) l.erase(0, cr + 1);
-    if (l.rfind("\033[K", 0) == 0) l.erase(0, 3);
-    if (!l.empty()) all.push_back(l);
-  }
-  std::string out;
-  for (std::size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i)
-    out += "  | " + all[i] + "\n";
-  return out;
-}
-
 // One stack's share being run.
 struct Worker {
   int k = 0;
@@ -423,7 +407,7 @@ SessionResult run_stacks(const StacksOptions& o, const std::function<bool()>& in
         collect(w);  // after reaping: an ended stack's last trial and line are read too
         if (!ended || !failure.empty() || w.child->exit_status() == 0) continue;
         failure = fmt::format("{} {}; its log {}:\n{}", w.command.describe, w.child->exit_text(), w.log,
-                              tail_of(w.log, 12));
+                              w.child->tail(12));
       }
       account(merge.merge());
       if (!failure.empty()) break;

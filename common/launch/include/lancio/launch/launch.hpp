@@ -73,13 +73,15 @@ class Child {
   int stop(std::chrono::milliseconds grace = std::chrono::seconds(2));
   // Only sends the stop signal (to several children at once, each then stop()ped); nothing once it ended.
   void signal_stop();
-  // Its output file from byte `from` on; the last `lines` lines of it, indented, for error messages.
+  // Its output file from byte `from` on; the last `lines` non-empty lines of it, indented, for error messages
+  // (of a line redrawn in place with \r, what it showed last).
   std::string output(std::size_t from = 0) const;
   std::string tail(int lines = 15) const;
   std::size_t output_size() const;
 
  private:
   void reaped(int status);
+  pid_t signal_target() const { return o_.whole_group ? -pid_ : pid_; }  // its group, or itself
 
   ChildOptions o_;
   pid_t pid_ = -1;
