@@ -115,6 +115,90 @@ TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
   }
 }
 
+TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferencesWithALandingCalibration) {
+  KinematicModel m;
+  PrimitiveThrowOptions o = options({0.2, 0.0, 0.6}, 0.025);
+  throwing::Calibration c;
+  c.basis = throwing::CalibrationBasis::landing;
+  c.throws = 3;
+  c.w << 0.05, -0.02, 0, 0, 0, 0, 0.01, 0.03, 0.08, 0, 0, 0, 0, -0.02;
+  c.p_ref = {0.2, 0.0, 0.55};
+  o.calibration = &c;
+  const int h = o.initial.burst_start() + o.initial.burst_steps / 2 - 37;
+  auto obj = primitive_throw_objective(m, o, h);
+  std::vector<double> x(14);
+  for (int j = 0; j < 7; ++j)
+    x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j],
+    x[static_cast<std::size_t>(7 + j)] = o.initial.burst[0][j];
+  std::vector<double> g;
+  obj->evaluate(x, &g);
+  for (int i = 0; i < 14; ++i) {
+    auto a = x, b = x;
+    const double step = i < 7 ? 1e-4 : 1e-3;
+    a[static_cast<std::size_t>(i)] += step;
+    b[static_cast<std::size_t>(i)] -= step;
+    const double fd = (obj->evaluate(a, nullptr) - obj->evaluate(b, nullptr)) / (2 * step);
+    EXPECT_NEAR(g[static_cast<std::size_t>(i)], fd, 1e-4 * std::max(1.0, std::abs(fd))) << "variable " << i;
+  }
+}
+
+TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbouringPlans) {
+  KinematicModel m;
+  const Vec3 centre{0.22, 0.0, 0.55};
+  const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
+  ASSERT_LT(base.nominal_miss_m, 0.01);
+  throwing::ThrowFamily f;
+  f.base = base.primitive;
+  f.centre = centre;
+  f.joints = {true, true, true, true, false, false, false};
+  f.calibration = throwing::Calibration{};
+  f.calibration->throws = 3;
+  f.calibration->basis = throwing::CalibrationBasis::landing;
+  f.calibration->p_ref = centre;
+  const std::vector<throwing::ThrowFamily> families{f};
+  Limits limits;
+  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
+  limits.release_delay = {0.37, 0.0, 0.32, 0.425};
+  std::vector<PrimitiveThrowResult> plans;
+  for (double dz : {0.02, 0.04}) {
+    ThrowGuessOptions g;
+    std::string source;
+    PrimitiveThrowOptions o = primitive_throw_options(m, {centre[0], 0.0, centre[2] + dz}, limits, nullptr,
+                                                      nullptr, g, &source, &families);
+    EXPECT_NE(source.find("throw family 1 of 1"), std::string::npos) << source;
+    EXPECT_EQ(o.calibration, &*families[0].calibration);  // the family's own
+    EXPECT_FALSE(o.plan_runup);
+    EXPECT_TRUE(o.fixed_hand_open);
+    EXPECT_GE(o.limits.zone_margin_m, f.zone_margin_m);
+    o.max_evaluations = 150;
+    plans.push_back(plan_throw_primitive(m, o));
+    const PrimitiveThrowResult& r = plans.back();
+    EXPECT_LT(r.nominal_miss_m, 0.01) << dz;
+    EXPECT_EQ(r.primitive.hand_open_step, base.primitive.hand_open_step);
+    for (int j = 0; j < 7; ++j) {
+      EXPECT_DOUBLE_EQ(r.primitive.runup_deg[j], base.primitive.runup_deg[j]) << j;
+      if (j < 4) continue;  // the others are not the family's: the base's burst
+      for (int s2 = 0; s2 < base.primitive.shapes(); ++s2)
+        EXPECT_DOUBLE_EQ(r.primitive.burst[s2][j], base.primitive.burst[s2][j]) << j;
+    }
+    g.calibrate = false;
+    EXPECT_EQ(primitive_throw_options(m, r.target, limits, nullptr, nullptr, g, nullptr, &families).calibration,
+              nullptr);
+  }
+  // 2 cm further, then 2 cm further again: the second step changes the plan about as much as the first.
+  auto change = [](const throwing::Primitive& a, const throwing::Primitive& b) {
+    double d = 0;
+    for (int s2 = 0; s2 < a.shapes(); ++s2)
+      for (int j = 0; j < 7; ++j) d += std::pow(a.burst[s2][j] - b.burst[s2][j], 2);
+    return std::sqrt(d);
+  };
+  const double first = change(plans[0].primitive, base.primitive);
+  const double second = change(plans[1].primitive, plans[0].primitive);
+  EXPECT_GT(first, 0.1);
+  EXPECT_LT(second, 2.0 * first);
+  EXPECT_GT(second, 0.5 * first);
+}
+
 TEST(PrimitiveThrow, LandsOnTargetsThroughAKinematicModel) {
   KinematicModel m;
   for (const Vec3 target : {Vec3{0.22, 0.0, 0.55}, Vec3{0.15, 0.0, 0.65}, Vec3{0.30, 0.0, 0.50}}) {

@@ -1,8 +1,11 @@
 // lancio::throwing: the primitive's commands, ballistics and its Jacobian, the palm between ticks, the
-// release-delay quadrature, the landing calibration's fit, the envelope geometry.
+// release-delay quadrature, the landing calibration's fit (both bases), the throw family's file, the envelope
+// geometry.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <random>
 
 #include "lancio/host/throwing.hpp"
@@ -142,7 +145,7 @@ TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
     t.landing[0] += 0.02;
     throws.push_back(t);
   }
-  const Calibration c = fit_calibration(throws, 1e-6);
+  const Calibration c = fit_calibration(throws, 1e-6, {}, CalibrationBasis::release_state);
   EXPECT_EQ(c.throws, 20);
   EXPECT_GT(c.rms_before_m, 0.04);
   EXPECT_LT(c.rms_after_m, 0.005);
@@ -158,6 +161,13 @@ TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
   const Calibration back = calibration_from_json(to_json(c));
   EXPECT_EQ(back.throws, c.throws);
   EXPECT_TRUE(back.w.isApprox(c.w));
+  EXPECT_EQ(back.basis, CalibrationBasis::release_state);
+  // A file written before the landing basis has no "basis": it is a release-state calibration.
+  auto old = nlohmann::json::parse(to_json(c));
+  old.erase("basis");
+  EXPECT_EQ(calibration_from_json(old.dump()).basis, CalibrationBasis::release_state);
+  old["basis"] = "aim";
+  EXPECT_THROW(calibration_from_json(old.dump()), std::invalid_argument);
   EXPECT_THROW(calibration_from_json(R"({"w":[[1]],"p_ref":[0,0,0],"throws":1})"), std::invalid_argument);
   EXPECT_THROW(fit_calibration({}), std::invalid_argument);
 }
@@ -179,8 +189,9 @@ TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
         t.landing[0] += 0.03;
       throws.push_back(t);
     }
-  const Calibration global = fit_calibration(throws, 1.0);  // strong ridge: the slope cannot separate them
-  const Calibration c = fit_local_calibration(throws, 0.15, 1.0);
+  // Strong ridge: the slope cannot separate them.
+  const Calibration global = fit_calibration(throws, 1.0, {}, CalibrationBasis::release_state);
+  const Calibration c = fit_local_calibration(throws, 0.15, 1.0, CalibrationBasis::release_state);
   ASSERT_TRUE(c.is_local());
   for (int region = 0; region < 2; ++region) {
     const PracticeThrow& t = throws[static_cast<std::size_t>(region * 8 + 3)];
@@ -225,7 +236,7 @@ TEST(Calibration, TheChoiceKeepsWhatPredictsHeldOutThrowsAndNothingWhenNoiseIsAl
     }
     return throws;
   };
-  const CalibrationChoice learn = choose_calibration(make(true), 0.15);
+  const CalibrationChoice learn = choose_calibration(make(true), 0.15, 1e-3, CalibrationBasis::release_state);
   EXPECT_EQ(learn.chosen, "linear");
   EXPECT_FALSE(learn.calibration.empty());
   ASSERT_EQ(learn.loo_rms_m.size(), 4u);
@@ -236,6 +247,105 @@ TEST(Calibration, TheChoiceKeepsWhatPredictsHeldOutThrowsAndNothingWhenNoiseIsAl
   EXPECT_DOUBLE_EQ(noisy.calibration.rms_after_m, noisy.rms_model_m);
   for (const auto& [name, rms] : noisy.loo_rms_m) EXPECT_GE(rms, noisy.rms_model_m) << name;
   EXPECT_THROW(choose_calibration(std::vector<PracticeThrow>(2), 0.15), std::invalid_argument);
+}
+
+TEST(Calibration, TheLandingBasisIsAFunctionOfTheLandingAlone) {
+  // The truth: the model's landings fall short by 10 % of their distance beyond Z = 0.4 m, and 2 cm to the
+  // side. Practice throws reach the same landings by different release states (as a throw family's do).
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto truth = [](const Vec3& l) { return Vec3{l[0] + 0.02, 0.0, l[2] + 0.1 * (l[2] - 0.4)}; };
+  std::vector<PracticeThrow> throws;
+  for (int i = 0; i < 16; ++i) {
+    PracticeThrow t;
+    t.release_p = {0.3 + 0.05 * u(rng), 0.6 + 0.03 * u(rng), 0.15 + 0.03 * u(rng)};
+    t.release_v = {0.3 * u(rng), 1.0 + 0.3 * u(rng), 0.8 + 0.4 * u(rng)};
+    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+    t.landing = truth(t.predicted_landing);
+    throws.push_back(t);
+  }
+  const Calibration c = fit_calibration(throws, 1e-6);
+  EXPECT_EQ(c.basis, CalibrationBasis::landing);
+  EXPECT_NEAR(c.p_ref[1], 0.0, 1e-12);  // a landing: on the practice throws' plane
+  EXPECT_LT(c.rms_after_m, 1e-3);
+  // Two release states with the same landing get the same correction, the truth's.
+  const Vec3 p1{0.3, 0.6, 0.15}, v1{0.1, 1.2, 1.0};
+  const Landing l1 = land(p1, v1, 0.0);
+  const Vec3 p2{0.28, 0.65, 0.12};
+  // v2 from p2 to the same landing in another flight time.
+  const double T = l1.flight_s * 0.9;
+  const Vec3 v2{(l1.point[0] - p2[0]) / T, (0.0 - p2[1] + 0.5 * kGravity * T * T) / T, (l1.point[2] - p2[2]) / T};
+  ASSERT_NEAR(land(p2, v2, 0.0).point[2], l1.point[2], 1e-9);
+  const Vec2 a = c.correction(p1, v1), b = c.correction(p2, v2);
+  EXPECT_NEAR(a[0], b[0], 1e-9);
+  EXPECT_NEAR(a[1], b[1], 1e-9);
+  const Vec3 want = truth(l1.point);
+  EXPECT_NEAR(l1.point[0] + a[0], want[0], 1e-3);
+  EXPECT_NEAR(l1.point[2] + a[1], want[2], 1e-3);
+  // Its Jacobian w.r.t. the release state, against central differences.
+  Eigen::Matrix<double, 2, 6> J;
+  c.correction(p1, v1, &J);
+  for (int k = 0; k < 6; ++k) {
+    Vec3 pa = p1, pb = p1, va = v1, vb = v1;
+    (k < 3 ? pa[k] : va[k - 3]) += 1e-6;
+    (k < 3 ? pb[k] : vb[k - 3]) -= 1e-6;
+    const Vec2 ca = c.correction(pa, va), cb = c.correction(pb, vb);
+    EXPECT_NEAR(J(0, k), (ca[0] - cb[0]) / 2e-6, 1e-5) << k;
+    EXPECT_NEAR(J(1, k), (ca[1] - cb[1]) / 2e-6, 1e-5) << k;
+  }
+  const Calibration back = calibration_from_json(to_json(c));
+  EXPECT_EQ(back.basis, CalibrationBasis::landing);
+  EXPECT_NEAR(back.correction(p1, v1)[1], a[1], 1e-12);
+  // choose_calibration fits on the landing basis by default, and learns this.
+  const CalibrationChoice choice = choose_calibration(throws, 0.15);
+  EXPECT_NE(choice.chosen, "none");
+  EXPECT_EQ(choice.calibration.basis, CalibrationBasis::landing);
+  EXPECT_LT(choice.calibration.rms_after_m, 0.2 * choice.rms_model_m);
+}
+
+TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
+  ThrowFamily f;
+  f.base.runup_deg = {10, 20, 0, -10, 0, 0, 0};
+  f.base.burst = {Vec7{-150, 100, 0, 80, 0, 0, 0}, Vec7{}};
+  f.base.hand_open_step = 80;
+  f.centre = {0.1, 0.0, 0.55};
+  f.runup = true;
+  f.made_with = "test";
+  PracticeThrow t;
+  t.predicted_landing = {0.1, 0.0, 0.5};
+  t.landing = {0.12, 0.0, 0.52};
+  f.calibration = fit_calibration({t, t, t}, 1e-3);
+  const ThrowFamily back = family_from_json(to_json(f));
+  EXPECT_EQ(back.base.hand_open_step, 80);
+  EXPECT_EQ(back.base.burst.size(), 2u);
+  EXPECT_EQ(back.joints, f.joints);
+  EXPECT_TRUE(back.runup);
+  EXPECT_DOUBLE_EQ(back.regularisation, f.regularisation);
+  EXPECT_DOUBLE_EQ(back.zone_margin_m, f.zone_margin_m);
+  ASSERT_TRUE(back.calibration);
+  EXPECT_EQ(back.calibration->throws, 3);
+  auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
+    auto j = nlohmann::json::parse(to_json(f));
+    edit(j);
+    try {
+      (void)family_from_json(j.dump());
+      ADD_FAILURE() << "accepted: " << says;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  };
+  refused([](auto& j) { j["base"]["hand_open_step"] = -1; }, "no hand_open_step");
+  refused([](auto& j) { j["joints"] = {false, false, false, false, false, false, false}; }, "no joint");
+  refused([](auto& j) { j["regularisation"] = -1; }, "regularisation");
+  refused([](auto& j) { j["zone_margin_m"] = -0.1; }, "zone_margin_m");
+  refused([](auto& j) { j.erase("centre"); }, "centre");
+  refused([](auto& j) { j["base"]["burst_steps"] = 0; }, "throw family");
+  ThrowFamily g = f;
+  g.centre = {-0.4, 0.0, 0.5};
+  const std::vector<ThrowFamily> both{f, g};
+  EXPECT_EQ(nearest_family(both, {-0.3, 0.0, 0.6}), &both[1]);
+  EXPECT_EQ(nearest_family(both, {0.0, 0.0, 0.6}), &both[0]);
+  EXPECT_EQ(nearest_family({}, {0.0, 0.0, 0.6}), nullptr);
 }
 
 TEST(Envelope, HullContainsAndSignedDistance) {

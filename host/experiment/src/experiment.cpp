@@ -60,6 +60,7 @@ struct LoadedModel {
   std::unique_ptr<planner::ForwardModel> forward;
   std::optional<throwing::Calibration> calibration;  // from the model's attachment
   std::optional<throwing::EnvelopeFile> envelope;    // from the model's attachment
+  std::vector<throwing::ThrowFamily> families;       // from the model's attachment
 };
 
 // One run to do: which model, target, horizon; then its plan.
@@ -75,6 +76,7 @@ struct Spec {
   std::optional<planner::ReachResult> reach;
   std::optional<planner::ThrowResult> thr;            // --planner knots
   std::optional<planner::PrimitiveThrowResult> prim;  // --planner primitive
+  std::optional<throwing::Calibration> calibration;   // the one prim was planned with
 };
 
 std::string refused_of(const std::vector<std::string>& warnings) {
@@ -198,6 +200,7 @@ class Experiment {
         lm.model = std::move(mf.model);
         lm.calibration = std::move(mf.calibration);
         lm.envelope = std::move(mf.envelope);
+        lm.families = std::move(mf.families);
       } catch (const planner::PlanRefused& e) {
         throw InputError(std::string("--model ") + e.what());
       }
@@ -389,12 +392,16 @@ class Experiment {
         predicted = s.reach->predicted_error_m;
       } else if (primitive_) {
         const throwing::EnvelopeFile* env = envelope_ ? &*envelope_ : lm.envelope ? &*lm.envelope : nullptr;
-        const throwing::Calibration* cal = a_.no_calibration || !lm.calibration ? nullptr : &*lm.calibration;
+        const throwing::Calibration* cal = !lm.calibration ? nullptr : &*lm.calibration;
         planner::ThrowGuessOptions g;
         g.seed = a_.seed;
+        g.calibrate = !a_.no_calibration;
         std::string source;
         planner::PrimitiveThrowOptions o =
-            planner::primitive_throw_options(*lm.forward, s.target.xyz, limits_, env, cal, g, &source);
+            planner::primitive_throw_options(*lm.forward, s.target.xyz, limits_, env, cal, g, &source,
+                                             lm.families.empty() ? nullptr : &lm.families);
+        // The calibration the plan used (the model's, or its family's), for the landing at the release.
+        s.calibration = o.calibration != nullptr ? std::optional(*o.calibration) : std::nullopt;
         o.hand_open_lead_s = a_.lead_s;
         if (a_.max_evaluations > 0) o.max_evaluations = a_.max_evaluations;
         o.force = true;  // as the knot planner: run what it gives, record the refusal
@@ -692,8 +699,8 @@ class Experiment {
           r.model_release_velocity = at.v;
           Vec3 l = throwing::land(at.p, at.v, plane).point;
           r.model_landing = l;
-          if (s.prim && s.prim->calibrated && lm.calibration) {
-            const throwing::Vec2 c = lm.calibration->local(s.target.xyz).correction(at.p, at.v);
+          if (s.prim && s.prim->calibrated && s.calibration) {
+            const throwing::Vec2 c = s.calibration->local(s.target.xyz).correction(at.p, at.v);
             l[0] += c[0], l[2] += c[1];
           }
           r.planned_landing_at_release = l;

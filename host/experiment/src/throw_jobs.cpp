@@ -459,15 +459,19 @@ class CalibrateJob {
       for (const auto& t : read_targets_csv(a_.avoid_file)) avoid_.push_back(t);
     fs::create_directories(a_.out);
     std::string attachment = planner::attachment_with_envelope(mf.attachment, envelope_);
-    std::vector<throwing::PracticeThrow> practice;
-    std::optional<throwing::Calibration> cal;  // the one the next round throws with (none: the model alone)
-    std::optional<throwing::CalibrationChoice> choice;
+    // With families, each family learns its own calibration from the practice throws nearest its centre
+    // (group g = its index); without, one calibration from them all (group 0).
+    std::vector<throwing::ThrowFamily> families;
+    if (a_.family == "on") families = make_families(*mf.model);
+    const std::size_t groups = std::max<std::size_t>(1, families.size());
+    std::vector<std::vector<throwing::PracticeThrow>> practice(groups);
+    std::vector<std::optional<throwing::CalibrationChoice>> choices(groups);
+    std::optional<throwing::Calibration> cal;  // without families: the one the next round throws with
     json rounds = json::array();
     for (int r = 0; r < a_.rounds; ++r) {
-      // The model this round throws with: the calibration so far (none in the first round).
+      // The model this round throws with: the calibrations so far (none in the first round).
       const std::string round_model = (fs::path(a_.out) / fmt::format("round-{}.lncm", r + 1)).string();
-      const std::string att = cal ? planner::attachment_with_calibration(attachment, *cal) : attachment;
-      planner::write_model_file(round_model, *mf.model, att);
+      planner::write_model_file(round_model, *mf.model, attachment_of(attachment, families, cal));
       const auto targets = practice_targets(r);
       ExperimentArgs ea;
       ea.task = "throw";
@@ -482,10 +486,8 @@ class CalibrateJob {
       ea.can = a_.can;
       ea.resume = a_.resume;
       ea.quiet = a_.quiet;
-      say(fmt::format("round {}/{}: {} practice throws{}", r + 1, a_.rounds, targets.size(),
-                      cal ? fmt::format(" with the {} calibration of {} throws", choice->chosen, cal->throws)
-                      : choice ? ", no calibration (none beat the model alone)"
-                               : ", no calibration yet"));
+      say(fmt::format("round {}/{}: {} practice throws, {}", r + 1, a_.rounds, targets.size(),
+                      calibrations_text(families, cal, r > 0)));
       std::ostringstream summary;
       const ExitCode rc = run_experiment(ea, endpoint_, false, summary, err_);
       if (rc != ExitCode::ok) {
@@ -507,61 +509,127 @@ class CalibrateJob {
         p.release_v = *t.model_release_velocity;
         p.predicted_landing = *t.model_landing;
         p.landing = *t.landing;
-        practice.push_back(p);
+        const std::size_t g =
+            families.empty()
+                ? 0
+                : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) - families.data());
+        practice[g].push_back(p);
       }
-      if (practice.size() < 3)
+      std::size_t total = 0;
+      for (const auto& g : practice) total += g.size();
+      if (total < 3)
         throw InputError(
             fmt::format("{} practice throws landed with a measured release: at least 3 are needed to fit "
                         "and check a calibration",
-                        practice.size()));
-      choice = throwing::choose_calibration(practice, a_.bandwidth_m, a_.lambda);
-      choice->calibration.fitted_with = fmt::format(
-          "lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}; leave-one-out "
-          "choice: {}",
-          practice.size(), r + 1, a_.profile, a_.seed, choice_text(*choice));
-      cal.reset();
-      if (choice->chosen != "none") cal = choice->calibration;
+                        total));
       std::sort(errors.begin(), errors.end());
       const double median = errors.empty() ? NAN : errors[errors.size() / 2];
-      say(fmt::format(
-          "round {}/{}: landing error median {:.0f} mm; {} practice throws: rms miss {:.0f} mm by the model "
-          "alone; held out (leave one out): {}; keeping {}",
-          r + 1, a_.rounds, median * 1e3, practice.size(), choice->rms_model_m * 1e3, choice_text(*choice),
-          choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
-      json loo = json::object();
-      for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
-      rounds.push_back({{"round", r + 1},
-                        {"throws", targets.size()},
-                        {"landed", errors.size()},
-                        {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
-                        {"calibration_throws", static_cast<int>(practice.size())},
-                        {"rms_model_m", choice->rms_model_m},
-                        {"rms_corrected_m", choice->calibration.rms_after_m},
-                        {"chosen", choice->chosen},
-                        {"leave_one_out_rms_m", loo},
-                        {"results", (fs::path(ea.out) / "results.json").string()}});
+      json fits = json::array();
+      for (std::size_t g = 0; g < groups; ++g) {
+        const std::string who =
+            families.empty() ? std::string() : fmt::format("family {}/{}: ", g + 1, families.size());
+        std::optional<throwing::Calibration> kept;
+        if (practice[g].size() < 3) {
+          choices[g].reset();
+          say(fmt::format("round {}/{}: {}{} practice throws, too few to fit a calibration (3)", r + 1,
+                          a_.rounds, who, practice[g].size()));
+          fits.push_back({{"family", families.empty() ? json(nullptr) : json(g + 1)},
+                          {"calibration_throws", static_cast<int>(practice[g].size())},
+                          {"chosen", "none"}});
+        } else {
+          auto& choice = choices[g];
+          choice = throwing::choose_calibration(practice[g], a_.bandwidth_m, a_.lambda);
+          choice->calibration.fitted_with = fmt::format(
+              "lancio throw calibrate: {} practice throws{} in {} rounds, profile {}, seed {}; leave-one-out "
+              "choice: {}",
+              practice[g].size(),
+              families.empty() ? "" : fmt::format(" of family {}/{}", g + 1, families.size()), r + 1,
+              a_.profile, a_.seed, choice_text(*choice));
+          if (choice->chosen != "none") kept = choice->calibration;
+          say(fmt::format("round {}/{}: {}{} practice throws: rms miss {:.0f} mm by the model alone; held out "
+                          "(leave one out): {}; keeping {}",
+                          r + 1, a_.rounds, who, practice[g].size(), choice->rms_model_m * 1e3,
+                          choice_text(*choice),
+                          choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
+          json loo = json::object();
+          for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
+          fits.push_back({{"family", families.empty() ? json(nullptr) : json(g + 1)},
+                          {"calibration_throws", static_cast<int>(practice[g].size())},
+                          {"rms_model_m", choice->rms_model_m},
+                          {"rms_corrected_m", choice->calibration.rms_after_m},
+                          {"chosen", choice->chosen},
+                          {"leave_one_out_rms_m", loo}});
+        }
+        if (families.empty())
+          cal = kept;
+        else
+          families[g].calibration = kept;
+      }
+      say(fmt::format("round {}/{}: landing error median {:.0f} mm", r + 1, a_.rounds, median * 1e3));
+      json round = {{"round", r + 1},
+                    {"throws", targets.size()},
+                    {"landed", errors.size()},
+                    {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
+                    {"calibration_throws", static_cast<int>(total)},
+                    {"fits", fits},
+                    {"results", (fs::path(ea.out) / "results.json").string()}};
+      // The fields of a single calibration, as before families (scripts read them).
+      if (families.empty()) {
+        for (const char* k : {"rms_model_m", "rms_corrected_m", "chosen", "leave_one_out_rms_m"})
+          if (fits[0].contains(k)) round[k] = fits[0][k];
+      }
+      rounds.push_back(round);
     }
-    planner::write_model_file(a_.out_model, *mf.model,
-                              cal ? planner::attachment_with_calibration(attachment, *cal) : attachment);
+    planner::write_model_file(a_.out_model, *mf.model, attachment_of(attachment, families, cal));
+    const int landed_envelope = static_cast<int>(std::count_if(
+        envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
     if (json_) {
-      json c = json::parse(throwing::to_json(choice->calibration));
-      c["throws"] = static_cast<int>(practice.size());  // fitted on (or, for "none", checked on)
-      out_ << json{{"model", a_.out_model},
-                   {"rounds", rounds},
-                   {"chosen", choice->chosen},
-                   {"calibration", c}}
-                  .dump(2)
-           << "\n";
-    } else {
+      json j = {{"model", a_.out_model}, {"rounds", rounds}};
+      if (families.empty()) {
+        const auto& choice = choices[0];
+        json c = choice ? json::parse(throwing::to_json(choice->calibration)) : json(nullptr);
+        if (choice) c["throws"] = static_cast<int>(practice[0].size());  // fitted on (or, for "none", checked on)
+        j["chosen"] = choice ? json(choice->chosen) : json("none");
+        j["calibration"] = c;
+      } else {
+        j["families"] = json::array();
+        for (std::size_t g = 0; g < families.size(); ++g) {
+          const auto& choice = choices[g];
+          j["families"].push_back(
+              {{"family", g + 1},
+               {"centre", families[g].centre},
+               {"made_with", families[g].made_with},
+               {"practice_throws", static_cast<int>(practice[g].size())},
+               {"rms_model_m", choice ? json(choice->rms_model_m) : json(nullptr)},
+               {"chosen", choice ? json(choice->chosen) : json("none")},
+               {"rms_held_out_m", choice ? json(choice->calibration.rms_after_m) : json(nullptr)}});
+        }
+      }
+      out_ << j.dump(2) << "\n";
+    } else if (families.empty()) {
+      const auto& choice = choices[0];
       out_ << fmt::format(
           "throw calibrate: wrote {} ({} of {} practice throws: rms miss {:.0f} mm by the model alone, "
           "{:.0f} mm held out; the envelope of {} landings)\n",
           a_.out_model,
-          choice->chosen == "none" ? std::string("no calibration: none beat the model alone on")
-                                   : "the " + choice->chosen + " calibration",
-          practice.size(), choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3,
-          std::count_if(envelope_.throws.begin(), envelope_.throws.end(),
-                        [](const auto& t) { return t.landed; }));
+          !choice || choice->chosen == "none" ? std::string("no calibration: none beat the model alone on")
+                                              : "the " + choice->chosen + " calibration",
+          practice[0].size(), choice ? choice->rms_model_m * 1e3 : NAN,
+          choice ? choice->calibration.rms_after_m * 1e3 : NAN, landed_envelope);
+    } else {
+      out_ << fmt::format("throw calibrate: wrote {} ({} throw families; the envelope of {} landings)\n",
+                          a_.out_model, families.size(), landed_envelope);
+      for (std::size_t g = 0; g < families.size(); ++g) {
+        const auto& choice = choices[g];
+        out_ << fmt::format(
+            "  family {} at X {:.3f}, Z {:.3f}: {} practice throws, {}\n", g + 1, families[g].centre[0],
+            families[g].centre[2], practice[g].size(),
+            !choice ? std::string("no calibration (too few)")
+            : choice->chosen == "none"
+                ? fmt::format("no calibration (none beat the model alone's {:.0f} mm)", choice->rms_model_m * 1e3)
+                : fmt::format("the {} calibration: rms miss {:.0f} mm by the model alone, {:.0f} mm held out",
+                              choice->chosen, choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3));
+      }
     }
     return ExitCode::ok;
   }
@@ -574,9 +642,190 @@ class CalibrateJob {
     return s;
   }
 
+  static std::string attachment_of(const std::string& attachment,
+                                   const std::vector<throwing::ThrowFamily>& families,
+                                   const std::optional<throwing::Calibration>& cal) {
+    if (!families.empty()) return planner::attachment_with_families(attachment, families);
+    return cal ? planner::attachment_with_calibration(attachment, *cal) : attachment;
+  }
+  static std::string calibrations_text(const std::vector<throwing::ThrowFamily>& families,
+                                       const std::optional<throwing::Calibration>& cal, bool fitted) {
+    if (families.empty())
+      return cal      ? fmt::format("with the calibration of {} throws", cal->throws)
+             : fitted ? "no calibration (none beat the model alone)"
+                      : "no calibration yet";
+    const auto n = std::count_if(families.begin(), families.end(),
+                                 [](const throwing::ThrowFamily& f) { return f.calibration.has_value(); });
+    return fmt::format("{} throw families, {} of them calibrated", families.size(), n);
+  }
+
+  // The throw families the practice throws are planned from (throwing::ThrowFamily): --families K centres
+  // spread over the practice region by k-means of 400 points drawn as the practice targets are (each centre
+  // a mean of points of the region, which is convex: inside it), each family's base planned freely (from the
+  // envelope's nearest throw) for its centre. Kept in OUT/families.json, so --resume plans from the same
+  // bases.
+  std::vector<throwing::ThrowFamily> make_families(const model::Model& m) const {
+    const std::string path = (fs::path(a_.out) / "families.json").string();
+    if (fs::exists(path)) {
+      if (!a_.resume)
+        throw UsageError(path + " exists: --resume continues the calibration, or give another --out");
+      std::ifstream in(path);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      std::vector<throwing::ThrowFamily> out;
+      try {
+        for (const auto& f : json::parse(ss.str())) out.push_back(throwing::family_from_json(f.dump()));
+      } catch (const std::exception& e) {
+        throw InputError(fmt::format("{}: {}", path, e.what()));
+      }
+      if (out.empty()) throw InputError(path + ": no family");
+      return out;
+    }
+    const std::vector<ReachTarget> spread = region_points(400, 0x63656e74ull, false);
+    // Auto: one family per 0.08 m^2 of the region (at most 8; measured: a family's plans reach about 0.2 m
+    // from its centre before the model's misses grow). The region's area: its bounding box's, times the
+    // share of the box's random points region_points kept.
+    const double area = region_area();
+    const int count = std::min<int>(
+        static_cast<int>(spread.size()),
+        a_.families > 0 ? a_.families : std::clamp(static_cast<int>(std::lround(area / 0.08)), 1, 8));
+    const std::vector<Vec3> centres = kmeans(spread, count);
+    auto fm = planner::ForwardModel::create(m, limits_.setup_palm);
+    std::vector<throwing::ThrowFamily> out;
+    json all = json::array();
+    for (std::size_t i = 0; i < centres.size(); ++i) {
+      const Vec3& c = centres[i];
+      throwing::ThrowFamily f;
+      f.regularisation = a_.family_regularisation;
+      f.runup = a_.family_runup == "on";
+      f.joints = planner::parse_joint_list(a_.family_joints, "--family-joints");
+      planner::ThrowGuessOptions g;
+      g.seed = a_.seed;
+      std::string source;
+      planner::PrimitiveThrowOptions o =
+          planner::primitive_throw_options(*fm, c, limits_, &envelope_, nullptr, g, &source);
+      // The base is planned from each of the kGuesses envelope throws that landed nearest the centre; the
+      // one the model expects to miss least is kept (a base is planned once and every throw of its family
+      // starts from it: worth the few seconds). It moves the family's joints only (from the guess's), the
+      // others at rest; the hand-open step is searched here and kept by the family.
+      constexpr std::size_t kGuesses = 4;
+      std::vector<const throwing::EnvelopeThrow*> guesses;
+      for (const auto& t : envelope_.throws)
+        if (t.landed) guesses.push_back(&t);
+      auto dist = [&](const throwing::EnvelopeThrow* t) {
+        return std::hypot(t->landing[0] - c[0], t->landing[2] - c[2]);
+      };
+      std::sort(guesses.begin(), guesses.end(), [&](auto* a, auto* b) { return dist(a) < dist(b); });
+      if (guesses.size() > kGuesses) guesses.resize(kGuesses);
+      const std::size_t shapes = static_cast<std::size_t>(o.initial.shapes());
+      std::optional<planner::PrimitiveThrowResult> r;
+      std::string from = source;
+      for (std::size_t k = 0; k < std::max<std::size_t>(1, guesses.size()); ++k) {
+        if (!guesses.empty()) {
+          o.initial = guesses[k]->primitive;
+          while (static_cast<std::size_t>(o.initial.shapes()) < shapes) o.initial.burst.push_back({});
+        }
+        for (std::size_t j = 0; j < 7; ++j)
+          if (!f.joints[j]) {
+            o.initial.runup_deg[j] = 0;
+            for (auto& b : o.initial.burst) b[j] = 0;
+          }
+        o.joints = f.joints;
+        o.limits.zone_margin_m = std::max(limits_.zone_margin_m, f.zone_margin_m);
+        o.force = true;
+        planner::PrimitiveThrowResult one = planner::plan_throw_primitive(*fm, o);
+        if (!r || one.expected_miss_m < r->expected_miss_m) {
+          r = std::move(one);
+          if (!guesses.empty())
+            from = fmt::format("the envelope's throw {} (landed {:.0f} mm from it; the best of {} nearest)",
+                               guesses[k]->id, dist(guesses[k]) * 1e3, guesses.size());
+        }
+      }
+      source = from;
+      f.base = r->primitive;
+      f.centre = c;
+      f.made_with = fmt::format(
+          "lancio throw calibrate: family {} of {}, planned for ({:.3f}, {:.3f}, {:.3f}) from {}; the model "
+          "predicts a miss of {:.0f} mm",
+          i + 1, centres.size(), c[0], c[1], c[2], source, r->expected_miss_m * 1e3);
+      say(f.made_with);
+      all.push_back(json::parse(throwing::to_json(f)));
+      out.push_back(std::move(f));
+    }
+    const std::string tmp = path + ".tmp";
+    {
+      std::ofstream o(tmp);
+      o << all.dump(2) << "\n";
+      if (!o) throw std::runtime_error("cannot write " + tmp);
+    }
+    fs::rename(tmp, path);
+    return out;
+  }
+
+  // k centres of the points (X, Z) by Lloyd's k-means, started from the farthest-point spread (the first
+  // the point farthest from the mean): deterministic.
+  static std::vector<Vec3> kmeans(const std::vector<ReachTarget>& pts, int k) {
+    auto d2 = [](const Vec3& a, const Vec3& b) {
+      return (a[0] - b[0]) * (a[0] - b[0]) + (a[2] - b[2]) * (a[2] - b[2]);
+    };
+    Vec3 mean{0, pts.front().xyz[1], 0};
+    for (const auto& p : pts) mean[0] += p.xyz[0] / static_cast<double>(pts.size()),
+                                   mean[2] += p.xyz[2] / static_cast<double>(pts.size());
+    std::vector<Vec3> c;
+    if (k == 1) return {mean};
+    std::vector<double> nearest(pts.size(), std::numeric_limits<double>::infinity());
+    Vec3 from = mean;
+    for (int i = 0; i < k; ++i) {
+      std::size_t far = 0;
+      double best = -1;
+      for (std::size_t j = 0; j < pts.size(); ++j) {
+        nearest[j] = std::min(nearest[j], d2(pts[j].xyz, from));
+        if (nearest[j] > best) best = nearest[j], far = j;
+      }
+      if (i == 0) std::fill(nearest.begin(), nearest.end(), std::numeric_limits<double>::infinity());
+      from = pts[far].xyz;
+      c.push_back(from);
+    }
+    for (int iter = 0; iter < 50; ++iter) {
+      std::vector<Vec3> sum(c.size(), Vec3{0, mean[1], 0});
+      std::vector<int> count(c.size(), 0);
+      for (const auto& p : pts) {
+        std::size_t best = 0;
+        for (std::size_t i = 1; i < c.size(); ++i)
+          if (d2(p.xyz, c[i]) < d2(p.xyz, c[best])) best = i;
+        sum[best][0] += p.xyz[0], sum[best][2] += p.xyz[2], ++count[best];
+      }
+      for (std::size_t i = 0; i < c.size(); ++i)
+        if (count[i] > 0) c[i] = {sum[i][0] / count[i], mean[1], sum[i][2] / count[i]};
+    }
+    return c;
+  }
+
   // Round r's targets: uniform inside the envelope at least margin inside its edge (and in --ahead), at least
   // --min-distance from every target to avoid and from each other.
   std::vector<ReachTarget> practice_targets(int round) const {
+    std::vector<ReachTarget> out = region_points(
+        a_.practice, static_cast<std::uint64_t>(round) + 0x70726163ull, true, fmt::format("P{}-", round + 1));
+    if (out.empty())
+      throw UsageError(
+          "no practice target fits inside the envelope (with --margin, --ahead, --side and --min-distance)");
+    return out;
+  }
+  // The practice region's area (m^2): the share of 4000 uniform points of its bounding box that fall inside
+  // the envelope (at least --margin inside its edge), times the box's area.
+  double region_area() const {
+    const auto [xl, xh, zl, zh] = region_box();
+    std::uint64_t state = mix(0x61726561ull);
+    int in = 0;
+    constexpr int kPoints = 4000;
+    for (int i = 0; i < kPoints; ++i) {
+      const double x = xl + (xh - xl) * uniform(state), z = zl + (zh - zl) * uniform(state);
+      if (envelope_.envelope.signed_distance({x, z}) >= a_.margin_m) ++in;
+    }
+    return (xh > xl && zh > zl) ? (xh - xl) * (zh - zl) * in / kPoints : 0.0;
+  }
+  // The bounding box (X min, X max, Z min, Z max) of the envelope cut to --ahead and --side.
+  std::array<double, 4> region_box() const {
     double xl = 1e9, xh = -1e9, zl = 1e9, zh = -1e9;
     for (const auto& p : envelope_.envelope.boundary)
       xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
@@ -586,22 +835,31 @@ class CalibrateJob {
     if (side_)
       xl = std::max(xl, limits_.setup_palm[0] + side_->first),
       xh = std::min(xh, limits_.setup_palm[0] + side_->second);
-    std::uint64_t state = mix(a_.seed * 7919u + static_cast<std::uint64_t>(round) + 0x70726163ull);
+    return {xl, xh, zl, zh};
+  }
+  // Up to n points uniform inside the envelope at least --margin inside its edge and in --ahead / --side;
+  // spaced: at least --min-distance from every target to avoid and from each other.
+  std::vector<ReachTarget> region_points(int n, std::uint64_t salt, bool spaced,
+                                         const std::string& prefix = "C") const {
+    const auto [xl, xh, zl, zh] = region_box();
+    std::uint64_t state = mix(a_.seed * 7919u + salt);
     std::vector<ReachTarget> out;
-    for (int tries = 0; static_cast<int>(out.size()) < a_.practice && tries < 200000; ++tries) {
+    for (int tries = 0; static_cast<int>(out.size()) < n && tries < 200000; ++tries) {
       const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y,
                    zl + (zh - zl) * uniform(state)};
       if (!(zh > zl) || !(xh > xl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m)
         continue;
       auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < a_.min_distance_m; };
-      if (std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
+      if (spaced &&
+          std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
         continue;
-      if (std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); })) continue;
-      out.push_back({fmt::format("P{}-{:02}", round + 1, out.size() + 1), p});
+      if (spaced && std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
+        continue;
+      out.push_back({fmt::format("{}{:02}", prefix, out.size() + 1), p});
     }
     if (out.empty())
       throw UsageError(
-          "no practice target fits inside the envelope (with --margin, --ahead, --side and --min-distance)");
+          "no point of the practice region lies inside the envelope (with --margin, --ahead and --side)");
     return out;
   }
 
@@ -711,6 +969,29 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
                    "distance to it with this scale, m (default 0.15; 0: no local candidate). The "
                    "calibration kept is the candidate (none, offset, linear, local) with the smallest "
                    "leave-one-out miss on the practice throws")
+      ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd
+      ->add_option("--family", a.family,
+                   "on: plan a base throw for the practice region's centre and every throw from it, its burst "
+                   "only (throw family, stored in the model: neighbouring targets get neighbouring plans, "
+                   "whose misses a calibration can learn); off: plan each throw freely (default on)")
+      ->check(CLI::IsMember({"on", "off"}));
+  a.calibrate_cmd
+      ->add_option("--families", a.families,
+                   "--family on: how many throw families share the practice region, each with its own base "
+                   "and calibration (default 0: one per 0.08 m^2 of the region, at most 8)")
+      ->check(CLI::Range(0, 20));
+  a.calibrate_cmd
+      ->add_option("--family-runup", a.family_runup,
+                   "on: a family's throws plan the run-up posture of its joints too, near the base's; off: "
+                   "the base's (default on)")
+      ->check(CLI::IsMember({"on", "off"}));
+  a.calibrate_cmd->add_option(
+      "--family-joints", a.family_joints,
+      "the joints a family's throws plan; the others keep the base's motion (default 0,1,2,3,4,5,6)");
+  a.calibrate_cmd
+      ->add_option("--family-regularisation", a.family_regularisation,
+                   "how near the base a family's throws stay (m^2 per (50 deg/s)^2 of burst change; default 1e-4)")
       ->check(CLI::NonNegativeNumber);
   a.calibrate_cmd->add_option(
       "--side", a.side,

@@ -13,6 +13,20 @@
 #include "lancio/host/planner.hpp"
 
 namespace lancio::planner {
+robot::PerArmJoint<bool> parse_joint_list(const std::string& text, const std::string& option) {
+  robot::PerArmJoint<bool> on{};
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const long j = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || j < 0 || j > 6)
+      throw std::invalid_argument(fmt::format("{}: {} is not a joint 0..6", option, quote_user_text(item)));
+    on[static_cast<std::size_t>(j)] = true;
+  }
+  return on;
+}
+
 namespace {
 
 using json = nlohmann::json;
@@ -33,17 +47,11 @@ std::unique_ptr<model::Model> load(const std::string& path) {
 }
 
 robot::PerArmJoint<bool> parse_joints(const std::string& text) {
-  robot::PerArmJoint<bool> on{};
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    char* end = nullptr;
-    const long j = std::strtol(item.c_str(), &end, 10);
-    if (item.empty() || *end != '\0' || j < 0 || j > 6)
-      throw Usage(fmt::format("--joints: {} is not a joint 0..6", quote_user_text(item)));
-    on[static_cast<std::size_t>(j)] = true;
+  try {
+    return parse_joint_list(text, "--joints");
+  } catch (const std::invalid_argument& e) {
+    throw Usage(e.what());
   }
-  return on;
 }
 
 Vec3 parse3(const std::string& text, const std::string& what) {
@@ -249,9 +257,12 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
     ThrowGuessOptions g;
     g.seed = a.guess_seed;
     std::string source;
-    const throwing::Calibration* cal = a.no_calibration || !mf.calibration ? nullptr : &*mf.calibration;
+    const throwing::Calibration* cal = !mf.calibration ? nullptr : &*mf.calibration;
+    g.calibrate = !a.no_calibration;
+    // The model's throw families (lancio throw calibrate) unless a guess is given: that one is planned freely.
+    const auto* families = a.primitive_path.empty() && !mf.families.empty() ? &mf.families : nullptr;
     PrimitiveThrowOptions o =
-        primitive_throw_options(*fm, target, limits, env ? &*env : nullptr, cal, g, &source);
+        primitive_throw_options(*fm, target, limits, env ? &*env : nullptr, cal, g, &source, families);
     if (!a.primitive_path.empty()) {
       try {
         const auto bytes = host::read_file(a.primitive_path);

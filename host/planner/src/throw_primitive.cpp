@@ -355,8 +355,8 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   // 1. Screen the hand-open steps around the guess at the guess (one rollout each), 2. optimise the best few,
   // 3. polish the best at its neighbours.
   std::vector<std::pair<double, int>> screened;
-  for (int h = std::max(h_first, h0 - o.hand_open_search); h <= std::min(h_last, h0 + o.hand_open_search);
-       ++h)
+  const int search = o.fixed_hand_open ? 0 : o.hand_open_search;
+  for (int h = std::max(h_first, h0 - search); h <= std::min(h_last, h0 + search); ++h)
     screened.emplace_back(obj.evaluate(x0, h, nullptr), h);
   if (screened.empty()) throw PlanRefused("primitive: no hand-open step inside the plan");
   std::sort(screened.begin(), screened.end());
@@ -368,7 +368,7 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
     if (a.cost < best.cost) best = std::move(a);
   }
   for (int h : {best.hand_open_step - 1, best.hand_open_step + 1}) {
-    if (h < h_first || h > h_last) continue;
+    if (o.fixed_hand_open || h < h_first || h > h_last) continue;
     Attempt a = optimise_at(obj, best.x, h, o.max_evaluations / 2, o.max_seconds);
     if (a.cost < best.cost) best = std::move(a);
   }

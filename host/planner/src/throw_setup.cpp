@@ -34,6 +34,9 @@ ModelFile read_model_file(const std::string& path) {
       const auto j = nlohmann::json::parse(f.attachment);
       if (j.contains("throw_calibration"))
         f.calibration = throwing::calibration_from_json(j.at("throw_calibration").dump());
+      if (j.contains("throw_families"))
+        for (const auto& fam : j.at("throw_families"))
+          f.families.push_back(throwing::family_from_json(fam.dump()));
       if (j.contains("throw_envelope"))
         f.envelope =
             throwing::envelope_from_json(j.at("throw_envelope").dump(), path + " (its throw_envelope)");
@@ -49,6 +52,14 @@ ModelFile read_model_file(const std::string& path) {
 std::string attachment_with_calibration(const std::string& attachment, const throwing::Calibration& c) {
   nlohmann::json j = attachment.empty() ? nlohmann::json::object() : nlohmann::json::parse(attachment);
   j["throw_calibration"] = nlohmann::json::parse(throwing::to_json(c));
+  return j.dump();
+}
+
+std::string attachment_with_families(const std::string& attachment,
+                                     const std::vector<throwing::ThrowFamily>& f) {
+  nlohmann::json j = attachment.empty() ? nlohmann::json::object() : nlohmann::json::parse(attachment);
+  j["throw_families"] = nlohmann::json::array();
+  for (const auto& one : f) j["throw_families"].push_back(nlohmann::json::parse(throwing::to_json(one)));
   return j.dump();
 }
 
@@ -94,18 +105,38 @@ void write_model_file(const std::string& path, const model::Model& m, const std:
 PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& target, const Limits& limits,
                                               const throwing::EnvelopeFile* envelope,
                                               const throwing::Calibration* calibration,
-                                              const ThrowGuessOptions& g, std::string* source) {
+                                              const ThrowGuessOptions& g, std::string* source,
+                                              const std::vector<throwing::ThrowFamily>* families) {
   PrimitiveThrowOptions o;
   o.target = target;
   o.limits = limits;
   o.delay = limits.release_delay;
   o.max_burst_deg_s = limits.max_command;
-  o.calibration = calibration != nullptr && !calibration->empty() ? calibration : nullptr;
+  o.calibration = g.calibrate && calibration != nullptr && !calibration->empty() ? calibration : nullptr;
+  const throwing::ThrowFamily* family =
+      families != nullptr ? throwing::nearest_family(*families, target) : nullptr;
   o.envelope = envelope != nullptr ? &envelope->envelope : nullptr;
   std::string from;
   const throwing::EnvelopeThrow* near =
       envelope != nullptr ? envelope->nearest({target[0], target[2]}) : nullptr;
-  if (near != nullptr) {
+  if (family != nullptr) {
+    o.initial = family->base;
+    o.plan_runup = family->runup;
+    o.fixed_hand_open = true;
+    o.joints = family->joints;
+    o.regularisation = family->regularisation;
+    o.limits.zone_margin_m = std::max(o.limits.zone_margin_m, family->zone_margin_m);
+    o.calibration = g.calibrate && family->calibration && !family->calibration->empty()
+                        ? &*family->calibration
+                        : nullptr;
+    from = fmt::format(
+        "the model's throw family {} of {} (its base planned for ({:.3f}, {:.3f}, {:.3f}), {:.0f} mm from the "
+        "target; {})",
+        family - families->data() + 1, families->size(), family->centre[0], family->centre[1],
+        family->centre[2], 1e3 * std::hypot(family->centre[0] - target[0], family->centre[2] - target[2]),
+        family->calibration ? "its calibration of " + std::to_string(family->calibration->throws) + " throws"
+                            : "no calibration");
+  } else if (near != nullptr) {
     o.initial = near->primitive;
     from = fmt::format("the envelope's throw {} (landed {:.0f} mm from the target)", near->id,
                        1e3 * std::hypot(near->landing[0] - target[0], near->landing[2] - target[2]));

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -249,16 +250,35 @@ std::vector<std::pair<double, double>> ReleaseDelay::nodes(int n) const {
 }
 
 // ---- calibration ----
+namespace {
+// The features of a practice throw (its model release state, or the landing it implies) about ref.
+Eigen::Matrix<double, 7, 1> features(CalibrationBasis basis, const PracticeThrow& t, const Vec3& ref) {
+  Eigen::Matrix<double, 7, 1> phi;
+  if (basis == CalibrationBasis::landing)
+    phi << t.predicted_landing[0] - ref[0], t.predicted_landing[2] - ref[2], 0, 0, 0, 0, 1.0;
+  else
+    phi << t.release_p[0] - ref[0], t.release_p[1] - ref[1], t.release_p[2] - ref[2], t.release_v[0],
+        t.release_v[1], t.release_v[2], 1.0;
+  return phi;
+}
+}  // namespace
+
 Vec2 Calibration::correction(const Vec3& p, const Vec3& v, Eigen::Matrix<double, 2, 6>* jacobian) const {
   Eigen::Matrix<double, 7, 1> phi;
-  phi << p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2], v[0], v[1], v[2], 1.0;
+  if (basis == CalibrationBasis::landing) {
+    const Landing l = land(p, v, p_ref[1]);  // p_ref is a landing, on the practice throws' plane
+    phi << l.point[0] - p_ref[0], l.point[2] - p_ref[2], 0, 0, 0, 0, 1.0;
+    if (jacobian) *jacobian = w.col(0) * l.jacobian.row(0) + w.col(1) * l.jacobian.row(2);
+  } else {
+    phi << p[0] - p_ref[0], p[1] - p_ref[1], p[2] - p_ref[2], v[0], v[1], v[2], 1.0;
+    if (jacobian) *jacobian = w.leftCols<6>();
+  }
   const Eigen::Vector2d c = w * phi;
-  if (jacobian) *jacobian = w.leftCols<6>();
   return {c[0], c[1]};
 }
 
 Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lambda,
-                            const std::vector<double>& weights) {
+                            const std::vector<double>& weights, CalibrationBasis basis) {
   if (throws.empty()) throw std::invalid_argument("fit_calibration: no practice throws");
   if (!weights.empty() && weights.size() != throws.size())
     throw std::invalid_argument("fit_calibration: one weight per throw");
@@ -270,15 +290,17 @@ Calibration fit_calibration(const std::vector<PracticeThrow>& throws, double lam
   if (!(total > 0)) throw std::invalid_argument("fit_calibration: every weight is 0");
   Calibration c;
   c.lambda = lambda;
-  for (Eigen::Index i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a)
-      c.p_ref[a] += wt[i] * throws[static_cast<std::size_t>(i)].release_p[a] / total;
+  c.basis = basis;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto& t = throws[static_cast<std::size_t>(i)];
+    const Vec3& at = basis == CalibrationBasis::landing ? t.predicted_landing : t.release_p;
+    for (int a = 0; a < 3; ++a) c.p_ref[a] += wt[i] * at[a] / total;
+  }
   Eigen::MatrixXd phi(n, 7);
   Eigen::MatrixXd r(n, 2);
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto& t = throws[static_cast<std::size_t>(i)];
-    phi.row(i) << t.release_p[0] - c.p_ref[0], t.release_p[1] - c.p_ref[1], t.release_p[2] - c.p_ref[2],
-        t.release_v[0], t.release_v[1], t.release_v[2], 1.0;
+    phi.row(i) = features(basis, t, c.p_ref).transpose();
     r(i, 0) = t.landing[0] - t.predicted_landing[0];
     r(i, 1) = t.landing[2] - t.predicted_landing[2];
   }
@@ -322,7 +344,7 @@ std::vector<double> local_weights(const std::vector<PracticeThrow>& throws, cons
 
 Calibration Calibration::local(const Vec3& target) const {
   if (!is_local()) return *this;
-  Calibration c = fit_calibration(samples, lambda, local_weights(samples, target, bandwidth_m));
+  Calibration c = fit_calibration(samples, lambda, local_weights(samples, target, bandwidth_m), basis);
   c.fitted_with = fitted_with;
   c.rms_before_m = rms_before_m;
   c.rms_after_m = rms_after_m;
@@ -350,8 +372,8 @@ double leave_one_out_rms(const std::vector<PracticeThrow>& throws, Fit fit) {
 }  // namespace
 
 Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
-                                  double lambda) {
-  Calibration c = fit_calibration(throws, lambda);
+                                  double lambda, CalibrationBasis basis) {
+  Calibration c = fit_calibration(throws, lambda, {}, basis);
   c.samples = throws;
   c.bandwidth_m = bandwidth_m;
   // Leave one out: each practice throw corrected by the local fit of the others around its own landing.
@@ -361,20 +383,20 @@ Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, doub
     c.rms_before_m = std::sqrt(before / static_cast<double>(throws.size()));
     c.rms_after_m =
         leave_one_out_rms(throws, [&](const std::vector<PracticeThrow>& others, const PracticeThrow& t) {
-          return fit_calibration(others, lambda, local_weights(others, t.landing, bandwidth_m));
+          return fit_calibration(others, lambda, local_weights(others, t.landing, bandwidth_m), basis);
         });
   }
   return c;
 }
 
 CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
-                                     double lambda) {
+                                     double lambda, CalibrationBasis basis) {
   if (throws.size() < 3) throw std::invalid_argument("choose_calibration: fewer than 3 practice throws");
   const double n = static_cast<double>(throws.size());
   // Leave one out of a global fit with ridge weight `lam` (a huge one leaves the bias only: the mean miss).
   auto loo_global = [&](double lam) {
     return leave_one_out_rms(throws, [&](const std::vector<PracticeThrow>& others, const PracticeThrow&) {
-      return fit_calibration(others, lam);
+      return fit_calibration(others, lam, {}, basis);
     });
   };
   constexpr double kOffsetOnly = 1e12;
@@ -387,14 +409,14 @@ CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, d
   out.loo_rms_m.emplace_back("linear", loo_global(lambda));
   std::optional<Calibration> local;
   if (bandwidth_m > 0) {
-    local = fit_local_calibration(throws, bandwidth_m, lambda);
+    local = fit_local_calibration(throws, bandwidth_m, lambda, basis);
     out.loo_rms_m.emplace_back("local", local->rms_after_m);
   }
   const auto best = std::min_element(out.loo_rms_m.begin(), out.loo_rms_m.end(),
                                      [](const auto& a, const auto& b) { return a.second < b.second; });
   out.chosen = best->first;
-  if (out.chosen == "offset") out.calibration = fit_calibration(throws, kOffsetOnly);
-  if (out.chosen == "linear") out.calibration = fit_calibration(throws, lambda);
+  if (out.chosen == "offset") out.calibration = fit_calibration(throws, kOffsetOnly, {}, basis);
+  if (out.chosen == "linear") out.calibration = fit_calibration(throws, lambda, {}, basis);
   if (out.chosen == "local") out.calibration = *local;
   // What the stored calibration reports: the model alone and the held-out miss of the choice.
   out.calibration.rms_before_m = out.rms_model_m;
@@ -414,7 +436,10 @@ std::string to_json(const Calibration& c) {
   j["rms_before_m"] = c.rms_before_m;
   j["rms_after_m"] = c.rms_after_m;
   j["fitted_with"] = c.fitted_with;
-  j["features"] = "landing (X, Z) += w * (p - p_ref, v, 1)";
+  const bool landing = c.basis == CalibrationBasis::landing;
+  j["basis"] = landing ? "landing" : "release_state";
+  j["features"] = landing ? "landing (X, Z) += w * (L_X - p_ref_X, L_Z - p_ref_Z, 0, 0, 0, 0, 1), L the model's landing"
+                          : "landing (X, Z) += w * (p - p_ref, v, 1)";
   j["bandwidth_m"] = c.bandwidth_m;
   j["lambda"] = c.lambda;
   j["samples"] = nlohmann::json::array();
@@ -442,6 +467,10 @@ Calibration calibration_from_json(const std::string& text) {
       }
     }
     c.p_ref = j.at("p_ref").get<Vec3>();
+    const std::string basis = j.value("basis", std::string("release_state"));  // older files: release_state
+    if (basis != "landing" && basis != "release_state")
+      throw std::invalid_argument("throw calibration basis: \"" + basis + "\" is not landing or release_state");
+    c.basis = basis == "landing" ? CalibrationBasis::landing : CalibrationBasis::release_state;
     c.throws = j.at("throws").get<int>();
     c.rms_before_m = j.value("rms_before_m", 0.0);
     c.rms_after_m = j.value("rms_after_m", 0.0);
@@ -464,6 +493,60 @@ Calibration calibration_from_json(const std::string& text) {
   }
   if (c.throws < 1) throw std::invalid_argument("throw calibration throws: must be >= 1");
   return c;
+}
+
+// ---- throw family ----
+std::string to_json(const ThrowFamily& f) {
+  nlohmann::json j = {{"base", nlohmann::json::parse(to_json(f.base))},
+                      {"joints", f.joints},
+                      {"regularisation", f.regularisation},
+                      {"runup", f.runup},
+                      {"zone_margin_m", f.zone_margin_m},
+                      {"centre", f.centre},
+                      {"made_with", f.made_with}};
+  j["calibration"] = f.calibration ? nlohmann::json::parse(to_json(*f.calibration)) : nlohmann::json(nullptr);
+  return j.dump();
+}
+
+const ThrowFamily* nearest_family(const std::vector<ThrowFamily>& families, const Vec3& target) {
+  const ThrowFamily* best = nullptr;
+  double d = std::numeric_limits<double>::infinity();
+  for (const ThrowFamily& f : families) {
+    const double e = std::hypot(f.centre[0] - target[0], f.centre[2] - target[2]);
+    if (e < d) d = e, best = &f;
+  }
+  return best;
+}
+
+ThrowFamily family_from_json(const std::string& text) {
+  ThrowFamily f;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    f.base = primitive_from_json(j.at("base").dump());
+    f.joints = j.at("joints").get<std::array<bool, 7>>();
+    f.regularisation = j.at("regularisation").get<double>();
+    f.runup = j.value("runup", false);
+    f.zone_margin_m = j.value("zone_margin_m", 0.03);
+    f.centre = j.at("centre").get<Vec3>();
+    f.made_with = j.value("made_with", std::string());
+    if (j.contains("calibration") && !j.at("calibration").is_null())
+      f.calibration = calibration_from_json(j.at("calibration").dump());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("throw family: ") + e.what());
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("throw family: ") + e.what());
+  }
+  if (f.base.hand_open_step < 0)
+    throw std::invalid_argument("throw family base: no hand_open_step (a family's throws release)");
+  if (std::none_of(f.joints.begin(), f.joints.end(), [](bool b) { return b; }))
+    throw std::invalid_argument("throw family joints: no joint is planned");
+  if (!(f.zone_margin_m >= 0) || !std::isfinite(f.zone_margin_m))
+    throw std::invalid_argument("throw family zone_margin_m: must be a finite number >= 0");
+  if (!(f.regularisation >= 0) || !std::isfinite(f.regularisation))
+    throw std::invalid_argument("throw family regularisation: must be a finite number >= 0");
+  for (double v : f.centre)
+    if (!std::isfinite(v)) throw std::invalid_argument("throw family centre: not finite");
+  return f;
 }
 
 // ---- envelope ----

@@ -410,7 +410,9 @@ host::ExitCode run_experiment(ExperimentArgs& args, const host::Endpoint& endpoi
 // calibrate: practice throws at random targets inside the envelope (never within --min-distance of the
 //   targets to avoid: the default throw targets and --avoid), planned by the primitive planner with the
 //   calibration so far, run and measured as `lancio experiment throw` does (OUT/round-N/), the landing
-//   calibration fitted on every practice throw so far at its measured release instant; --rounds times. Writes
+//   calibration fitted on every practice throw so far at its measured release instant; --rounds times. With
+//   --family on (the default) it first plans the family's base throw for the practice region's centre
+//   (OUT/family.json) and plans every practice throw from it. Writes
 //   --out-model: the model with the calibration and the envelope in its attachment, so `lancio experiment
 //   throw
 //   --model` and `lancio plan throw --model` use both with no other flag.
@@ -423,9 +425,13 @@ struct ThrowJobArgs {
   std::string model, envelope, out_model, avoid_file;  // calibrate
   int practice = 12, rounds = 2;
   double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3, bandwidth_m = 0.15;
-  std::string ahead,
-      side;  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm  //
-             // "MIN,MAX": practice targets only this far ahead (Z) of the setup palm, m ("" = anywhere)
+  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm, m ("" = anywhere)
+  std::string ahead, side;
+  // The throw family (throwing::ThrowFamily): "on" (the default) plans a base throw for the practice
+  // region's centre and every practice (and later) throw from it; "off" plans each throw freely.
+  std::string family = "on", family_joints = "0,1,2,3,4,5,6", family_runup = "on";
+  double family_regularisation = 1e-4;
+  int families = 0;  // 0: one per 0.08 m^2 of the practice region (at most 8)
   CLI::App* envelope_cmd = nullptr;
   CLI::App* calibrate_cmd = nullptr;
 };

@@ -268,6 +268,7 @@ struct PrimitiveThrowOptions {
   // cannot learn).
   double regularisation = 1e-5;
   bool plan_runup = true;  // false: keep the guess's run-up posture, plan the burst only
+  bool fixed_hand_open = false;  // true: the guess's hand-open step, not searched (a throw family's)
   std::array<bool, 7> joints{true, true, true, true, true, true, true};
   const throwing::Calibration* calibration = nullptr;
   const throwing::Envelope* envelope = nullptr;  // a target outside it is refused (unless force)
@@ -304,6 +305,7 @@ struct ModelFile {
   std::string attachment;                            // its attachment (JSON text), "" if none
   std::optional<throwing::Calibration> calibration;  // the attachment's "throw_calibration"
   std::optional<throwing::EnvelopeFile> envelope;    // the attachment's "throw_envelope"
+  std::vector<throwing::ThrowFamily> families;       // the attachment's "throw_families"
 };
 // Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration or envelope in the
 // attachment).
@@ -313,6 +315,9 @@ std::string attachment_with_calibration(const std::string& attachment, const thr
 // The attachment with "throw_envelope" set to e (the rest kept), as JSON text. The envelope's throws are
 // trimmed to the landed ones, then to the nearest to its boundary's centroid, until the attachment fits.
 std::string attachment_with_envelope(const std::string& attachment, const throwing::EnvelopeFile& e);
+// The attachment with "throw_families" set to f (the rest kept), as JSON text.
+std::string attachment_with_families(const std::string& attachment,
+                                     const std::vector<throwing::ThrowFamily>& f);
 // Writes model + attachment to path atomically (path.tmp, fsync, rename). Throws std::runtime_error.
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment);
 
@@ -322,17 +327,21 @@ void write_model_file(const std::string& path, const model::Model& m, const std:
 // is the guess, and a target outside it is refused) and a calibration (optional). With no envelope the guess
 // is the best of `candidates` random primitives of the babbling family (throwing::random_primitive) by their
 // predicted landing through the model. The guess gets at least min_shapes burst shapes (zero ones added: a
-// second shape lets the planner shape the burst for the release delay). source: where the guess came from
-// (text).
+// second shape lets the planner shape the burst for the release delay). With throw families
+// (throwing::ThrowFamily) the guess is the base of the family nearest the target, whatever the envelope: the
+// hand-open step and the joints not in the family are kept, the family's joints planned near the base, and
+// the calibration is the family's (not `calibration`). source: where the guess came from (text).
 struct ThrowGuessOptions {
   int candidates = 64;
   int min_shapes = 2;
   std::uint64_t seed = 1;
+  bool calibrate = true;  // false: no calibration, neither the given one nor a family's
 };
 PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& target, const Limits& limits,
                                               const throwing::EnvelopeFile* envelope,
                                               const throwing::Calibration* calibration,
-                                              const ThrowGuessOptions& guess, std::string* source = nullptr);
+                                              const ThrowGuessOptions& guess, std::string* source = nullptr,
+                                              const std::vector<throwing::ThrowFamily>* families = nullptr);
 // The objective plan_throw_primitive minimises at a fixed hand-open step (variables: run-up then burst of the
 // planned joints; the cost in m^2, not scaled), for tests that compare its gradient with finite differences.
 std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model,
@@ -345,6 +354,9 @@ std::string to_json(const PrimitiveThrowResult& r);
 // `lancio plan reach --model M --target X,Y,Z [--horizon S | --steps K] --out PLAN [...]` and
 // `lancio plan throw ...`: write PLAN (LNCP) and PLAN.json (to_json), print the summary (JSON with --json).
 // Exit 0; 1 refused / bad file (message on err, nothing written); 2 bad option.
+// A comma-separated list of arm joints ("0,1,2,3") as a mask; throws std::invalid_argument naming option and
+// the item that is not a joint 0..6.
+robot::PerArmJoint<bool> parse_joint_list(const std::string& text, const std::string& option);
 struct CliArgs {
   std::string model_path, out_path, config_path;
   std::string target, algorithm = "lbfgs", joints = "0,1,2,3,4,5,6", ball_offset;
