@@ -13,9 +13,10 @@
 #
 # Configuration (environment): DEMO_TRIALS (default 350 babbling trials: the thesis's 500 would not fit the
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
-# (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (200 throw babbling trials), DEMO_THROW_HIDDEN (16),
-# DEMO_THROW_EPOCHS (20), DEMO_THROW_SAMPLES (20000: the NFIR's training samples at most), DEMO_STACKS (2
-# babbling stacks; 0: one, without the simulator reset).
+# (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (300 throw babbling trials), DEMO_THROW_HIDDEN (32),
+# DEMO_THROW_EPOCHS (40), DEMO_THROW_SAMPLES (20000: the NFIR's training samples per epoch at most),
+# DEMO_PRACTICE (40 practice throws per calibration round, 3 rounds), DEMO_STACKS (2 babbling stacks; 0: one,
+# without the simulator reset).
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
@@ -28,9 +29,10 @@ AMPLITUDE=${DEMO_AMPLITUDE:-60}
 FREQ=${DEMO_FREQ:-0.1,1.5}
 PROFILE=${DEMO_PROFILE:-ideal}
 THREADS=${DEMO_THREADS:-2}
-THROW_TRIALS=${DEMO_THROW_TRIALS:-200}
-THROW_HIDDEN=${DEMO_THROW_HIDDEN:-16}
-THROW_EPOCHS=${DEMO_THROW_EPOCHS:-20}
+THROW_TRIALS=${DEMO_THROW_TRIALS:-300}
+THROW_HIDDEN=${DEMO_THROW_HIDDEN:-32}
+THROW_EPOCHS=${DEMO_THROW_EPOCHS:-40}
+PRACTICE=${DEMO_PRACTICE:-40}
 THROW_SAMPLES=${DEMO_THROW_SAMPLES:-20000}
 STACKS=${DEMO_STACKS:-2}
 WITH_VCAN=$ROOT/hil/with-vcan
@@ -107,8 +109,9 @@ done_stage reach
 stage "5/6 throw: throw babbling ($THROW_TRIALS trials), an NFIR model of the throw regime, the envelope, practice throws, then five floor targets 0.2-0.5 m ahead"
 # The throw regime: fast bursts from run-up postures (lancio babble --regime throws), a NARX without output
 # feedback on the command integral (NFIR-I: what the palm does at speed follows the commanded joint displacement),
-# the envelope swept through it, a landing calibration from practice throws at their own targets, stored in
-# throw.lncm with the envelope. Each step is skipped when its output exists.
+# the envelope swept through it, throw families over the practice region (each a base throw the throws near it
+# are planned from) with a landing calibration each, learned from practice throws at their own targets, stored
+# in throw.lncm with the envelope. Each step is skipped when its output exists.
 if [[ ! -f "$OUT/throws.done" ]]; then
   resume=()
   [[ -f "$OUT/throws.lncd" ]] && resume=(--resume)
@@ -133,7 +136,7 @@ if [[ ! -f "$OUT/throw.lncm" ]]; then
   # A model whose envelope leaves no room for practice ahead of the palm cannot be calibrated: the demo then throws
   # with it uncalibrated (and says so) rather than stopping.
   if "$WITH_VCAN" "$CLI" --json throw calibrate --model "$OUT/nfir.lncm" --envelope "$OUT/envelope/envelope.json" \
-    --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice 12 --rounds 2 --ahead 0.15,0.55 \
+    --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice "$PRACTICE" --rounds 3 --ahead 0.15,0.55 \
     --profile "$PROFILE" --seed 5 $([[ -d "$OUT/calibrate" ]] && echo --resume) >"$OUT/calibrate-summary.json"; then
     mv "$OUT/throw.lncm.tmp" "$OUT/throw.lncm"
   else

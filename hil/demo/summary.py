@@ -61,7 +61,19 @@ lines.append(f"throw babbling: {tinfo['kept']} trials kept, {tinfo['discarded']}
 if env.get("ahead_m"):
     lines.append(f"envelope: {env['landed']} of {env['throws']} sweep throws landed, {env['ahead_m'][0]:.2f} .. "
                  f"{env['ahead_m'][1]:.2f} m ahead of the setup palm")
-if cal:
+if cal and cal.get("families"):
+    fams = cal["families"]
+    total = sum(f["practice_throws"] for f in fams)
+    lines.append(f"calibration: {len(fams)} throw families, {total} practice throws in {len(cal['rounds'])} rounds; per family, "
+                 "rms miss by the model alone -> held out (leave one out):")
+    for f in fams:
+        held = "no calibration" if f["chosen"] == "none" or f["rms_held_out_m"] is None else \
+            f"{f['chosen']} {f['rms_held_out_m'] * 1e3:.0f} mm"
+        alone = "-" if f["rms_model_m"] is None else f"{f['rms_model_m'] * 1e3:.0f} mm"
+        lines.append(f"  family {f['family']} at X {f['centre'][0]:.2f}, Z {f['centre'][2]:.2f} m: {f['practice_throws']} throws, "
+                     f"{alone} -> {held}")
+    lines.append("throw (landing error of the ball, from BALL frames; throw.lncm, each target with its family's calibration):")
+elif cal:
     c = cal["calibration"]
     chosen = cal.get("chosen", "linear")
     kept = "no calibration kept (none beat the model alone)" if chosen == "none" else f"the {chosen} calibration kept"

@@ -249,18 +249,28 @@ def case_throw_primitive(d):
     check(m.get('landings') == (1 if run['landing'] else 0) and 'p90_landing_error_m' in m and 'within_5cm_share' in m,
           f"--json summary: landings, p90, share within 5 cm ({m})")
     cal = json.load(open(os.path.join(d, 'calibrate-summary.json')))
-    check(cal['calibration']['throws'] >= 1 and cal['rounds'][0]['throws'] == 3,
-          f"throw calibrate: fitted on {cal['calibration']['throws']} practice throws")
+    fams = cal.get('families') or []
+    check(len(fams) == 1 and fams[0]['practice_throws'] >= 1 and cal['rounds'][0]['throws'] == 3,
+          f"throw calibrate --families 1: one family, fitted on its practice throws ({fams})")
+    family = json.load(open(os.path.join(d, 'cal', 'families.json')))
+    check(len(family) == 1 and family[0]['base']['hand_open_step'] >= 0,
+          "families.json holds the family's base throw with its hand-open step")
     practice = json.load(open(os.path.join(d, 'cal', 'round-1', 'results.json')))['throw']['runs']
-    tx = runs[0]['target']['xyz']
     check(all(p['target']['name'].startswith('P1-') for p in practice), "practice targets are their own")
+    check(all(p['family'] == 1 for p in practice), "every practice throw was planned from the family")
+    check(all(p['hand_open_step'] == family[0]['base']['hand_open_step'] for p in practice),
+          "a family's throws keep its base's hand-open step")
     plan = json.load(open(os.path.join(d, 'plan-summary.json')))
     err = open(os.path.join(d, 'plan.err')).read()
     # calibrate keeps a calibration only when it beats none in the leave-one-out test; the plan uses it then.
-    kept = cal['chosen'] != 'none'
-    check(plan['calibrated'] is kept and "the envelope's throw" in err,
+    kept = fams[0]['chosen'] != 'none' if fams else None
+    check(plan['calibrated'] is kept and plan['family'] == 1 and "throw family 1 of 1" in err,
           f"lancio plan throw with the calibrated model: calibrated {plan['calibrated']} as calibrate chose "
-          f"({cal['chosen']}), and its envelope ({err.strip()[:120]})")
+          f"({fams[0]['chosen'] if fams else '?'}), from the model's family ({err.strip()[:160]})")
+    free = json.load(open(os.path.join(d, 'calibrate-free-summary.json')))
+    check('families' not in free and free['chosen'] in ('none', 'offset', 'linear', 'local')
+          and (free['chosen'] == 'none' or free['calibration']['basis'] == 'landing'),
+          f"throw calibrate --family off: one calibration on the landing basis ({free.get('chosen')})")
 
 
 def main():

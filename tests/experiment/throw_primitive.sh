@@ -1,7 +1,8 @@
 #!/bin/bash
 # HIL: the throwing pipeline with the fixture's tiny NARX on lancio-sim (ideal): `lancio throw envelope` (a sweep of
 # random primitives, no model), `lancio experiment throw` with the default primitive planner starting from the
-# envelope, `lancio throw calibrate` (one short round) and `lancio plan throw` with the calibrated model (which
+# envelope, `lancio throw calibrate` (one short round, with one throw family and without) and `lancio plan throw`
+# with the calibrated model (which
 # holds the envelope and the calibration). check.py throw_primitive asserts what each wrote. Runs inside
 # hil/with-vcan. Args: CLI PYTHON MODEL.
 set -euo pipefail
@@ -27,7 +28,11 @@ run --json experiment throw --model "$MODEL" --envelope "$DIR/env/envelope.json"
   --config "$CONFIG" --out "$DIR/out" --quiet >"$DIR/summary.json"
 run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal" \
   --out-model "$DIR/calibrated.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \
-  --quiet >"$DIR/calibrate-summary.json"
+  --families 1 --quiet >"$DIR/calibrate-summary.json"
+# Without families: one calibration for every throw, planned freely (the form before throw families).
+run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal-free" \
+  --out-model "$DIR/calibrated-free.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \
+  --family off --quiet >"$DIR/calibrate-free-summary.json"
 run --json plan throw --model "$DIR/calibrated.lncm" --target "$(tail -n 1 "$DIR/targets.csv" | cut -d, -f2-)" \
   --config "$CONFIG" --force --out "$DIR/plan.lncp" >"$DIR/plan-summary.json" 2>"$DIR/plan.err"
 "$PY" -B "$HERE/check.py" throw_primitive "$DIR"

@@ -178,18 +178,24 @@ TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbour
     for (int j = 0; j < 7; ++j) {
       EXPECT_DOUBLE_EQ(r.primitive.runup_deg[j], base.primitive.runup_deg[j]) << j;
       if (j < 4) continue;  // the others are not the family's: the base's burst
-      for (int s2 = 0; s2 < base.primitive.shapes(); ++s2)
+      for (int s2 = 0; s2 < std::min(base.primitive.shapes(), r.primitive.shapes()); ++s2)
         EXPECT_DOUBLE_EQ(r.primitive.burst[s2][j], base.primitive.burst[s2][j]) << j;
     }
     g.calibrate = false;
-    EXPECT_EQ(primitive_throw_options(m, r.target, limits, nullptr, nullptr, g, nullptr, &families).calibration,
-              nullptr);
+    EXPECT_EQ(
+        primitive_throw_options(m, r.target, limits, nullptr, nullptr, g, nullptr, &families).calibration,
+        nullptr);
   }
   // 2 cm further, then 2 cm further again: the second step changes the plan about as much as the first.
+  // The guess gets a second (zero) shape when it has one (ThrowGuessOptions::min_shapes): a shape one
+  // primitive lacks counts as zero.
   auto change = [](const throwing::Primitive& a, const throwing::Primitive& b) {
     double d = 0;
-    for (int s2 = 0; s2 < a.shapes(); ++s2)
-      for (int j = 0; j < 7; ++j) d += std::pow(a.burst[s2][j] - b.burst[s2][j], 2);
+    for (int s2 = 0; s2 < std::max(a.shapes(), b.shapes()); ++s2)
+      for (int j = 0; j < 7; ++j) {
+        const double x = s2 < a.shapes() ? a.burst[s2][j] : 0.0, y = s2 < b.shapes() ? b.burst[s2][j] : 0.0;
+        d += (x - y) * (x - y);
+      }
     return std::sqrt(d);
   };
   const double first = change(plans[0].primitive, base.primitive);

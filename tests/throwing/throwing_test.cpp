@@ -274,7 +274,8 @@ TEST(Calibration, TheLandingBasisIsAFunctionOfTheLandingAlone) {
   const Vec3 p2{0.28, 0.65, 0.12};
   // v2 from p2 to the same landing in another flight time.
   const double T = l1.flight_s * 0.9;
-  const Vec3 v2{(l1.point[0] - p2[0]) / T, (0.0 - p2[1] + 0.5 * kGravity * T * T) / T, (l1.point[2] - p2[2]) / T};
+  const Vec3 v2{(l1.point[0] - p2[0]) / T, (0.0 - p2[1] + 0.5 * kGravity * T * T) / T,
+                (l1.point[2] - p2[2]) / T};
   ASSERT_NEAR(land(p2, v2, 0.0).point[2], l1.point[2], 1e-9);
   const Vec2 a = c.correction(p1, v1), b = c.correction(p2, v2);
   EXPECT_NEAR(a[0], b[0], 1e-9);

@@ -397,15 +397,16 @@ class Experiment {
         g.seed = a_.seed;
         g.calibrate = !a_.no_calibration;
         std::string source;
-        planner::PrimitiveThrowOptions o =
-            planner::primitive_throw_options(*lm.forward, s.target.xyz, limits_, env, cal, g, &source,
-                                             lm.families.empty() ? nullptr : &lm.families);
+        planner::PrimitiveThrowOptions o;
+        const auto adjust = [&](planner::PrimitiveThrowOptions& to) {
+          to.hand_open_lead_s = a_.lead_s;
+          if (a_.max_evaluations > 0) to.max_evaluations = a_.max_evaluations;
+          to.force = true;  // as the knot planner: run what it gives, record the refusal
+        };
+        s.prim = planner::plan_throw_from_families(*lm.forward, s.target.xyz, limits_, env, cal, g,
+                                                   lm.families, adjust, &source, &o);
         // The calibration the plan used (the model's, or its family's), for the landing at the release.
         s.calibration = o.calibration != nullptr ? std::optional(*o.calibration) : std::nullopt;
-        o.hand_open_lead_s = a_.lead_s;
-        if (a_.max_evaluations > 0) o.max_evaluations = a_.max_evaluations;
-        o.force = true;  // as the knot planner: run what it gives, record the refusal
-        s.prim = planner::plan_throw_primitive(*lm.forward, o);
         s.steps = static_cast<int>(s.prim->commands.rows());
         p = planner::to_plan(*s.prim, lm.info.fingerprint);
         if (a_.throw_compensation == "on") p->correction = plan::Correction::on;
@@ -643,6 +644,7 @@ class Experiment {
         r.expected_miss_m = t.expected_miss_m;
         r.landing_spread_m = t.landing_spread_m;
         r.calibrated = t.calibrated;
+        if (t.family >= 0) r.family = t.family + 1;
         r.envelope_distance_m = t.envelope_distance_m;
         r.flight_time_s = t.flight_time_s;
         r.lead_s = t.hand_open_lead_s;

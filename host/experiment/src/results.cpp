@@ -127,6 +127,7 @@ json throw_json(const ThrowRun& r) {
           {"expected_miss_m", r.expected_miss_m},
           {"landing_spread_m", r.landing_spread_m},
           {"calibrated", r.calibrated},
+          {"family", r.family ? json(*r.family) : json(nullptr)},
           {"envelope_distance_m", opt(r.envelope_distance_m)},
           {"release_time_s", opt(r.release_time_s)},
           {"release_delay_s", opt(r.release_delay_s)},
@@ -441,6 +442,7 @@ Results results_from_json(std::string_view text, const std::string& file) {
       run.expected_miss_m = rd.num(x, w, "expected_miss_m");
       run.landing_spread_m = rd.num(x, w, "landing_spread_m");
       run.calibrated = rd.boolean(x, w, "calibrated");
+      if (x.contains("family")) run.family = rd.opt_integer<int>(x, w, "family");  // absent: written before
       run.envelope_distance_m = rd.opt_num(x, w, "envelope_distance_m");
       run.release_time_s = rd.opt_num(x, w, "release_time_s");
       run.release_delay_s = rd.opt_num(x, w, "release_delay_s");

@@ -509,10 +509,13 @@ class CalibrateJob {
         p.release_v = *t.model_release_velocity;
         p.predicted_landing = *t.model_landing;
         p.landing = *t.landing;
+        // The family the throw was planned from (results.json; the nearest for results without it).
         const std::size_t g =
-            families.empty()
-                ? 0
-                : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) - families.data());
+            families.empty() ? 0
+            : t.family && *t.family >= 1 && static_cast<std::size_t>(*t.family) <= families.size()
+                ? static_cast<std::size_t>(*t.family - 1)
+                : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) -
+                                           families.data());
         practice[g].push_back(p);
       }
       std::size_t total = 0;
@@ -546,11 +549,11 @@ class CalibrateJob {
               families.empty() ? "" : fmt::format(" of family {}/{}", g + 1, families.size()), r + 1,
               a_.profile, a_.seed, choice_text(*choice));
           if (choice->chosen != "none") kept = choice->calibration;
-          say(fmt::format("round {}/{}: {}{} practice throws: rms miss {:.0f} mm by the model alone; held out "
-                          "(leave one out): {}; keeping {}",
-                          r + 1, a_.rounds, who, practice[g].size(), choice->rms_model_m * 1e3,
-                          choice_text(*choice),
-                          choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
+          say(fmt::format(
+              "round {}/{}: {}{} practice throws: rms miss {:.0f} mm by the model alone; held out "
+              "(leave one out): {}; keeping {}",
+              r + 1, a_.rounds, who, practice[g].size(), choice->rms_model_m * 1e3, choice_text(*choice),
+              choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
           json loo = json::object();
           for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
           fits.push_back({{"family", families.empty() ? json(nullptr) : json(g + 1)},
@@ -588,7 +591,8 @@ class CalibrateJob {
       if (families.empty()) {
         const auto& choice = choices[0];
         json c = choice ? json::parse(throwing::to_json(choice->calibration)) : json(nullptr);
-        if (choice) c["throws"] = static_cast<int>(practice[0].size());  // fitted on (or, for "none", checked on)
+        if (choice)
+          c["throws"] = static_cast<int>(practice[0].size());  // fitted on (or, for "none", checked on)
         j["chosen"] = choice ? json(choice->chosen) : json("none");
         j["calibration"] = c;
       } else {
@@ -626,9 +630,11 @@ class CalibrateJob {
             families[g].centre[2], practice[g].size(),
             !choice ? std::string("no calibration (too few)")
             : choice->chosen == "none"
-                ? fmt::format("no calibration (none beat the model alone's {:.0f} mm)", choice->rms_model_m * 1e3)
+                ? fmt::format("no calibration (none beat the model alone's {:.0f} mm)",
+                              choice->rms_model_m * 1e3)
                 : fmt::format("the {} calibration: rms miss {:.0f} mm by the model alone, {:.0f} mm held out",
-                              choice->chosen, choice->rms_model_m * 1e3, choice->calibration.rms_after_m * 1e3));
+                              choice->chosen, choice->rms_model_m * 1e3,
+                              choice->calibration.rms_after_m * 1e3));
       }
     }
     return ExitCode::ok;
@@ -769,8 +775,9 @@ class CalibrateJob {
       return (a[0] - b[0]) * (a[0] - b[0]) + (a[2] - b[2]) * (a[2] - b[2]);
     };
     Vec3 mean{0, pts.front().xyz[1], 0};
-    for (const auto& p : pts) mean[0] += p.xyz[0] / static_cast<double>(pts.size()),
-                                   mean[2] += p.xyz[2] / static_cast<double>(pts.size());
+    for (const auto& p : pts)
+      mean[0] += p.xyz[0] / static_cast<double>(pts.size()),
+          mean[2] += p.xyz[2] / static_cast<double>(pts.size());
     std::vector<Vec3> c;
     if (k == 1) return {mean};
     std::vector<double> nearest(pts.size(), std::numeric_limits<double>::infinity());
@@ -971,10 +978,11 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
                    "leave-one-out miss on the practice throws")
       ->check(CLI::NonNegativeNumber);
   a.calibrate_cmd
-      ->add_option("--family", a.family,
-                   "on: plan a base throw for the practice region's centre and every throw from it, its burst "
-                   "only (throw family, stored in the model: neighbouring targets get neighbouring plans, "
-                   "whose misses a calibration can learn); off: plan each throw freely (default on)")
+      ->add_option(
+          "--family", a.family,
+          "on: plan a base throw for the practice region's centre and every throw from it, its burst "
+          "only (throw family, stored in the model: neighbouring targets get neighbouring plans, "
+          "whose misses a calibration can learn); off: plan each throw freely (default on)")
       ->check(CLI::IsMember({"on", "off"}));
   a.calibrate_cmd
       ->add_option("--families", a.families,
@@ -990,8 +998,9 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
       "--family-joints", a.family_joints,
       "the joints a family's throws plan; the others keep the base's motion (default 0,1,2,3,4,5,6)");
   a.calibrate_cmd
-      ->add_option("--family-regularisation", a.family_regularisation,
-                   "how near the base a family's throws stay (m^2 per (50 deg/s)^2 of burst change; default 1e-4)")
+      ->add_option(
+          "--family-regularisation", a.family_regularisation,
+          "how near the base a family's throws stay (m^2 per (50 deg/s)^2 of burst change; default 1e-4)")
       ->check(CLI::NonNegativeNumber);
   a.calibrate_cmd->add_option(
       "--side", a.side,

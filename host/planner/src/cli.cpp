@@ -259,7 +259,8 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
     std::string source;
     const throwing::Calibration* cal = !mf.calibration ? nullptr : &*mf.calibration;
     g.calibrate = !a.no_calibration;
-    // The model's throw families (lancio throw calibrate) unless a guess is given: that one is planned freely.
+    // The model's throw families (lancio throw calibrate) unless a guess is given: that one is planned
+    // freely.
     const auto* families = a.primitive_path.empty() && !mf.families.empty() ? &mf.families : nullptr;
     PrimitiveThrowOptions o =
         primitive_throw_options(*fm, target, limits, env ? &*env : nullptr, cal, g, &source, families);
@@ -272,15 +273,22 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
         throw PlanRefused(fmt::format("{}: {}", a.primitive_path, e.what()));
       }
     }
-    if (a.tolerance_m > 0) o.tolerance_m = a.tolerance_m;
-    if (a.max_evaluations > 0) o.max_evaluations = a.max_evaluations;
-    if (a.max_seconds > 0) o.max_seconds = a.max_seconds;
-    o.hand_open_lead_s = a.lead_s;
-    o.force = a.force;
+    auto adjust = [&a](PrimitiveThrowOptions& to) {
+      if (a.tolerance_m > 0) to.tolerance_m = a.tolerance_m;
+      if (a.max_evaluations > 0) to.max_evaluations = a.max_evaluations;
+      if (a.max_seconds > 0) to.max_seconds = a.max_seconds;
+      to.hand_open_lead_s = a.lead_s;
+      to.force = a.force;
+    };
+    adjust(o);
+    // With the model's families: the nearest's plan, or the second nearest's where that misses less.
+    const PrimitiveThrowResult r = families != nullptr
+                                       ? plan_throw_from_families(*fm, target, limits, env ? &*env : nullptr,
+                                                                  cal, g, *families, adjust, &source, &o)
+                                       : plan_throw_primitive(*fm, o);
     if (!a.quiet)
-      err << fmt::format("plan throw: starting from {}{}\n", source,
-                         cal ? "; with the model's calibration" : "");
-    const PrimitiveThrowResult r = plan_throw_primitive(*fm, o);
+      err << fmt::format("plan throw: started from {}{}\n", source,
+                         o.calibration != nullptr ? "; with the model's calibration" : "");
     const std::string summary = to_json(r);
     write_outputs(a.out_path, *to_plan(r, fm->fingerprint()), summary);
     print_warnings(r.solve, err);

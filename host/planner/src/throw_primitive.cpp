@@ -438,6 +438,7 @@ std::string to_json(const PrimitiveThrowResult& r) {
       {"predicted_miss_m", r.expected_miss_m},
       {"landing_spread_m", r.landing_spread_m},
       {"calibrated", r.calibrated},
+      {"family", r.family >= 0 ? nlohmann::json(r.family + 1) : nlohmann::json(nullptr)},
       {"envelope_distance_m",
        r.envelope_distance_m ? nlohmann::json(*r.envelope_distance_m) : nlohmann::json(nullptr)},
       {"primitive", nlohmann::json::parse(throwing::to_json(r.primitive))},

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -114,7 +115,10 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
   o.max_burst_deg_s = limits.max_command;
   o.calibration = g.calibrate && calibration != nullptr && !calibration->empty() ? calibration : nullptr;
   const throwing::ThrowFamily* family =
-      families != nullptr ? throwing::nearest_family(*families, target) : nullptr;
+      families == nullptr ? nullptr
+      : g.family >= 0 && static_cast<std::size_t>(g.family) < families->size()
+          ? &(*families)[static_cast<std::size_t>(g.family)]
+          : throwing::nearest_family(*families, target);
   o.envelope = envelope != nullptr ? &envelope->envelope : nullptr;
   std::string from;
   const throwing::EnvelopeThrow* near =
@@ -126,11 +130,11 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
     o.joints = family->joints;
     o.regularisation = family->regularisation;
     o.limits.zone_margin_m = std::max(o.limits.zone_margin_m, family->zone_margin_m);
-    o.calibration = g.calibrate && family->calibration && !family->calibration->empty()
-                        ? &*family->calibration
-                        : nullptr;
+    o.calibration =
+        g.calibrate && family->calibration && !family->calibration->empty() ? &*family->calibration : nullptr;
     from = fmt::format(
-        "the model's throw family {} of {} (its base planned for ({:.3f}, {:.3f}, {:.3f}), {:.0f} mm from the "
+        "the model's throw family {} of {} (its base planned for ({:.3f}, {:.3f}, {:.3f}), {:.0f} mm from "
+        "the "
         "target; {})",
         family - families->data() + 1, families->size(), family->centre[0], family->centre[1],
         family->centre[2], 1e3 * std::hypot(family->centre[0] - target[0], family->centre[2] - target[2]),
@@ -168,6 +172,25 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
   while (o.initial.shapes() < g.min_shapes) o.initial.burst.push_back(throwing::Vec7{});
   if (source) *source = from;
   return o;
+}
+
+PrimitiveThrowResult plan_throw_from_families(ForwardModel& model, const Vec3& target, const Limits& limits,
+                                              const throwing::EnvelopeFile* envelope,
+                                              const throwing::Calibration* calibration,
+                                              const ThrowGuessOptions& guess,
+                                              const std::vector<throwing::ThrowFamily>& families,
+                                              const std::function<void(PrimitiveThrowOptions&)>& adjust,
+                                              std::string* source, PrimitiveThrowOptions* options_out) {
+  const throwing::ThrowFamily* nearest = throwing::nearest_family(families, target);
+  ThrowGuessOptions g = guess;
+  g.family = nearest != nullptr ? static_cast<int>(nearest - families.data()) : -1;
+  PrimitiveThrowOptions o = primitive_throw_options(model, target, limits, envelope, calibration, g, source,
+                                                    families.empty() ? nullptr : &families);
+  if (adjust) adjust(o);
+  PrimitiveThrowResult r = plan_throw_primitive(model, o);
+  r.family = g.family;
+  if (options_out) *options_out = o;
+  return r;
 }
 
 }  // namespace lancio::planner

@@ -371,8 +371,8 @@ double leave_one_out_rms(const std::vector<PracticeThrow>& throws, Fit fit) {
 }
 }  // namespace
 
-Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
-                                  double lambda, CalibrationBasis basis) {
+Calibration fit_local_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m, double lambda,
+                                  CalibrationBasis basis) {
   Calibration c = fit_calibration(throws, lambda, {}, basis);
   c.samples = throws;
   c.bandwidth_m = bandwidth_m;
@@ -438,8 +438,9 @@ std::string to_json(const Calibration& c) {
   j["fitted_with"] = c.fitted_with;
   const bool landing = c.basis == CalibrationBasis::landing;
   j["basis"] = landing ? "landing" : "release_state";
-  j["features"] = landing ? "landing (X, Z) += w * (L_X - p_ref_X, L_Z - p_ref_Z, 0, 0, 0, 0, 1), L the model's landing"
-                          : "landing (X, Z) += w * (p - p_ref, v, 1)";
+  j["features"] =
+      landing ? "landing (X, Z) += w * (L_X - p_ref_X, L_Z - p_ref_Z, 0, 0, 0, 0, 1), L the model's landing"
+              : "landing (X, Z) += w * (p - p_ref, v, 1)";
   j["bandwidth_m"] = c.bandwidth_m;
   j["lambda"] = c.lambda;
   j["samples"] = nlohmann::json::array();
@@ -469,7 +470,8 @@ Calibration calibration_from_json(const std::string& text) {
     c.p_ref = j.at("p_ref").get<Vec3>();
     const std::string basis = j.value("basis", std::string("release_state"));  // older files: release_state
     if (basis != "landing" && basis != "release_state")
-      throw std::invalid_argument("throw calibration basis: \"" + basis + "\" is not landing or release_state");
+      throw std::invalid_argument("throw calibration basis: \"" + basis +
+                                  "\" is not landing or release_state");
     c.basis = basis == "landing" ? CalibrationBasis::landing : CalibrationBasis::release_state;
     c.throws = j.at("throws").get<int>();
     c.rms_before_m = j.value("rms_before_m", 0.0);

@@ -199,6 +199,7 @@ struct ThrowRun {
   double expected_miss_m = 0;   // over the release-delay distribution (the planner's cost)
   double landing_spread_m = 0;  // the landing's sd over that distribution, as the planner predicts it
   bool calibrated = false;      // planned with the model's landing calibration
+  std::optional<int> family;    // the model's throw family it was planned from (1-based), if it has families
   std::optional<double>
       envelope_distance_m;  // the target's signed distance to the envelope's edge (> 0 inside)
   // The release as measured (BALL and TRUTH frames): the instant the ball's parabola leaves the palm's path,
@@ -425,7 +426,8 @@ struct ThrowJobArgs {
   std::string model, envelope, out_model, avoid_file;  // calibrate
   int practice = 12, rounds = 2;
   double min_distance_m = 0.05, margin_m = 0.03, lambda = 1e-3, bandwidth_m = 0.15;
-  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm, m ("" = anywhere)
+  // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm, m ("" =
+  // anywhere)
   std::string ahead, side;
   // The throw family (throwing::ThrowFamily): "on" (the default) plans a base throw for the practice
   // region's centre and every practice (and later) throw from it; "off" plans each throw freely.

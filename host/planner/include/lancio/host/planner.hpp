@@ -267,7 +267,7 @@ struct PrimitiveThrowOptions {
   // following the model's errors, and neighbouring targets get unrelated plans (whose errors a calibration
   // cannot learn).
   double regularisation = 1e-5;
-  bool plan_runup = true;  // false: keep the guess's run-up posture, plan the burst only
+  bool plan_runup = true;        // false: keep the guess's run-up posture, plan the burst only
   bool fixed_hand_open = false;  // true: the guess's hand-open step, not searched (a throw family's)
   std::array<bool, 7> joints{true, true, true, true, true, true, true};
   const throwing::Calibration* calibration = nullptr;
@@ -291,6 +291,7 @@ struct PrimitiveThrowResult {
   double nominal_miss_m = 0;    // at the mean delay
   double landing_spread_m = 0;  // sd of the landing over the delay distribution (release timing)
   bool calibrated = false;
+  int family = -1;  // the throw family it was planned from (0-based; -1: none)
   std::optional<double>
       envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
   Solve solve;
@@ -336,12 +337,26 @@ struct ThrowGuessOptions {
   int min_shapes = 2;
   std::uint64_t seed = 1;
   bool calibrate = true;  // false: no calibration, neither the given one nor a family's
+  int family = -1;        // with families: this one (0-based) instead of the nearest
 };
 PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& target, const Limits& limits,
                                               const throwing::EnvelopeFile* envelope,
                                               const throwing::Calibration* calibration,
                                               const ThrowGuessOptions& guess, std::string* source = nullptr,
                                               const std::vector<throwing::ThrowFamily>* families = nullptr);
+// The throw for a target with the model's throw families (none: as primitive_throw_options and
+// plan_throw_primitive alone): planned from the nearest family's base, result.family saying which. adjust
+// changes the options before the plan (lead, evaluations, force); options_out gets them. Throws PlanRefused
+// as plan_throw_primitive. (Trying the second nearest family where the nearest's plan misses was measured:
+// its calibration was learned elsewhere, and 15 of 20 unseen targets landed within 5 cm instead of 16.)
+PrimitiveThrowResult plan_throw_from_families(ForwardModel& model, const Vec3& target, const Limits& limits,
+                                              const throwing::EnvelopeFile* envelope,
+                                              const throwing::Calibration* calibration,
+                                              const ThrowGuessOptions& guess,
+                                              const std::vector<throwing::ThrowFamily>& families,
+                                              const std::function<void(PrimitiveThrowOptions&)>& adjust,
+                                              std::string* source = nullptr,
+                                              PrimitiveThrowOptions* options_out = nullptr);
 // The objective plan_throw_primitive minimises at a fixed hand-open step (variables: run-up then burst of the
 // planned joints; the cost in m^2, not scaled), for tests that compare its gradient with finite differences.
 std::unique_ptr<Objective> primitive_throw_objective(ForwardModel& model,

@@ -123,25 +123,25 @@ struct ReleaseDelay {
 
 // ---- landing calibration ----------------------------------------------------------------------------------
 // A residual learned from practice throws (as TossingBot does): landing = ballistic landing from the model's
-// release state + W phi (phi: see CalibrationBasis), fitted by ridge regression on the practice landings' misses
-// in X and Z. The model's errors differ across the floor (a throw across the body is not one straight ahead),
-// so a calibration keeps its practice throws and, with bandwidth_m > 0, is refitted around each target,
-// weighting each practice throw by exp(-d^2 / 2 bandwidth^2), d its landing's distance to the target: near a
-// target it learns that region's error, with few throws it falls back to the (ridge-damped) weighted mean
-// offset. Stored as JSON in the model file's attachment under "throw_calibration".
+// release state + W phi (phi: see CalibrationBasis), fitted by ridge regression on the practice landings'
+// misses in X and Z. The model's errors differ across the floor (a throw across the body is not one straight
+// ahead), so a calibration keeps its practice throws and, with bandwidth_m > 0, is refitted around each
+// target, weighting each practice throw by exp(-d^2 / 2 bandwidth^2), d its landing's distance to the target:
+// near a target it learns that region's error, with few throws it falls back to the (ridge-damped) weighted
+// mean offset. Stored as JSON in the model file's attachment under "throw_calibration".
 struct PracticeThrow {
   Vec3 release_p{}, release_v{};  // the model's release state at the measured release instant
   Vec3 predicted_landing{};       // ballistic from it
   Vec3 landing{};                 // measured
 };
 // What the residual is a function of. release_state: phi = (p - p_ref, v, 1), the release point and velocity.
-// landing: phi = (L_X - ref_X, L_Z - ref_Z, 0, 0, 0, 0, 1), L the model's ballistic landing from (p, v) and ref
-// the practice throws' mean L (in p_ref). A planner minimising the corrected miss can move a throw's release
-// state along the four directions that leave the landing where it is: with the release_state basis it finds
-// states far from every practice throw where the linear correction says "on target" (measured: misses of
-// 0.4-0.9 m); with the landing basis the correction depends on the landing alone, which the planner pins to
-// the target, so there is nothing to exploit. Calibrations are fitted on the landing basis; release_state is
-// read from older model files.
+// landing: phi = (L_X - ref_X, L_Z - ref_Z, 0, 0, 0, 0, 1), L the model's ballistic landing from (p, v) and
+// ref the practice throws' mean L (in p_ref). A planner minimising the corrected miss can move a throw's
+// release state along the four directions that leave the landing where it is: with the release_state basis it
+// finds states far from every practice throw where the linear correction says "on target" (measured: misses
+// of 0.4-0.9 m); with the landing basis the correction depends on the landing alone, which the planner pins
+// to the target, so there is nothing to exploit. Calibrations are fitted on the landing basis; release_state
+// is read from older model files.
 enum class CalibrationBasis { release_state, landing };
 struct Calibration {
   Eigen::Matrix<double, 2, 7> w = Eigen::Matrix<double, 2, 7>::Zero();  // rows: X, Z
@@ -183,7 +183,8 @@ struct CalibrationChoice {
       loo_rms_m;  // every candidate's leave-one-out miss, in the order above
 };
 CalibrationChoice choose_calibration(const std::vector<PracticeThrow>& throws, double bandwidth_m,
-                                     double lambda = 1e-3, CalibrationBasis basis = CalibrationBasis::landing);
+                                     double lambda = 1e-3,
+                                     CalibrationBasis basis = CalibrationBasis::landing);
 std::string to_json(const Calibration& c);
 Calibration calibration_from_json(const std::string& text);  // throws std::invalid_argument naming the field
 
@@ -191,15 +192,15 @@ Calibration calibration_from_json(const std::string& text);  // throws std::inva
 // The plans a calibration is learned on and used with. Left free, the planner moves every joint's run-up and
 // burst and picks the hand-open step and the starting throw per target: neighbouring targets get unrelated
 // plans, each exploiting a different error of the model, and the landing misses vary from target to target
-// as noise that no calibration can learn (measured: targets 4 cm apart missed by -6 and +36 mm). A family fixes
-// what a throw is built on: every throw starts from `base` (planned for `centre`, the middle of the practice
-// region), keeps its step counts and hand-open step (and its run-up posture unless `runup`), and moves only
-// the burst peaks (and run-up) of `joints`, held near the base by `regularisation` (planner.hpp PrimitiveThrowOptions): neighbouring targets
-// get neighbouring plans, the model's miss varies smoothly over the floor, and a calibration fitted on
-// practice throws carries over to targets it never saw. Stored in the model file's attachment under
-// "throw_family".
+// as noise that no calibration can learn (measured: targets 4 cm apart missed by -6 and +36 mm). A family
+// fixes what a throw is built on: every throw starts from `base` (planned for `centre`, the middle of the
+// practice region), keeps its step counts and hand-open step (and its run-up posture unless `runup`), and
+// moves only the burst peaks (and run-up) of `joints`, held near the base by `regularisation` (planner.hpp
+// PrimitiveThrowOptions): neighbouring targets get neighbouring plans, the model's miss varies smoothly over
+// the floor, and a calibration fitted on practice throws carries over to targets it never saw. Stored in the
+// model file's attachment under "throw_family".
 struct ThrowFamily {
-  Primitive base;  // with its hand_open_step (>= 0)
+  Primitive base;                                                           // with its hand_open_step (>= 0)
   std::array<bool, 7> joints{true, true, true, true, false, false, false};  // whose burst is planned
   double regularisation = 1e-4;
   bool runup = false;  // also plan the run-up of `joints` (held near the base's as the burst is)
@@ -207,7 +208,7 @@ struct ThrowFamily {
   // throwing speed the real palm strays from the model's by centimetres, and a palm measured outside the zone
   // stops the throw.
   double zone_margin_m = 0.03;
-  Vec3 centre{};  // the target the base was planned for
+  Vec3 centre{};          // the target the base was planned for
   std::string made_with;  // provenance (free text)
   // The landing calibration learned on this family's practice throws (none: the model alone did best).
   std::optional<Calibration> calibration;
