@@ -1,6 +1,7 @@
 // Host LSTM: finite-difference gradients (weights, initial state, commands), agreement with the firmware's
 // LstmKernel, model conversion and files, the dataset alignment.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -182,9 +183,11 @@ TEST_P(LstmCommands, HostForwardMatchesFirmwareKernel) {
   for (int hidden : {41, 128}) {
     const auto m = random_model(hidden, 100 + static_cast<std::uint64_t>(hidden), GetParam());
     ASSERT_EQ(m->command_integral, GetParam());
-    // Through the file format, as the firmware would receive it.
-    const auto path =
-        std::filesystem::temp_directory_path() / ("lancio_lstm_kernel_" + std::to_string(hidden) + ".lncm");
+    // Through the file format, as the firmware would receive it. ctest runs both parameters at once: each its
+    // own file (one shared name raced: one run's rename found the other's file gone).
+    const auto path = std::filesystem::temp_directory_path() /
+                      ("lancio_lstm_kernel_" + std::to_string(hidden) +
+                       (GetParam() ? "_integral" : "_commands") + "_" + std::to_string(::getpid()) + ".lncm");
     save_model(path, *m);
     const auto loaded = load_model(path);
     std::filesystem::remove(path);

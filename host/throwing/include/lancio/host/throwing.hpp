@@ -192,7 +192,7 @@ Calibration calibration_from_json(const std::string& text);  // throws std::inva
 // The plans a calibration is learned on and used with. Left free, the planner moves every joint's run-up and
 // burst and picks the hand-open step and the starting throw per target: neighbouring targets get unrelated
 // plans, each exploiting a different error of the model, and the landing misses vary from target to target
-// as noise that no calibration can learn (measured: targets 4 cm apart missed by -6 and +36 mm). A family
+// as noise that no calibration can learn (measured: targets 4 cm apart missed by +4 and +36 mm). A family
 // fixes what a throw is built on: every throw starts from `base` (planned for `centre`, the middle of the
 // practice region), keeps its step counts and hand-open step (and its run-up posture unless `runup`), and
 // moves only the burst peaks (and run-up) of `joints`, held near the base by `regularisation` (planner.hpp
