@@ -980,9 +980,10 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
   a.calibrate_cmd
       ->add_option(
           "--family", a.family,
-          "on: plan a base throw for the practice region's centre and every throw from it, its burst "
-          "only (throw family, stored in the model: neighbouring targets get neighbouring plans, "
-          "whose misses a calibration can learn); off: plan each throw freely (default on)")
+          "on: spread throw families over the practice region, plan a base throw for each, and plan every "
+          "throw near its nearest family's base (stored in the model: neighbouring targets get "
+          "neighbouring plans, whose misses a calibration can learn; one calibration per family); off: "
+          "plan each throw freely, one calibration (default on)")
       ->check(CLI::IsMember({"on", "off"}));
   a.calibrate_cmd
       ->add_option("--families", a.families,

@@ -412,8 +412,9 @@ host::ExitCode run_experiment(ExperimentArgs& args, const host::Endpoint& endpoi
 //   targets to avoid: the default throw targets and --avoid), planned by the primitive planner with the
 //   calibration so far, run and measured as `lancio experiment throw` does (OUT/round-N/), the landing
 //   calibration fitted on every practice throw so far at its measured release instant; --rounds times. With
-//   --family on (the default) it first plans the family's base throw for the practice region's centre
-//   (OUT/family.json) and plans every practice throw from it. Writes
+//   --family on (the default) it first spreads throw families over the practice region, a base throw each
+//   (OUT/families.json), plans every practice throw from its nearest family's base and fits one calibration
+//   per family. Writes
 //   --out-model: the model with the calibration and the envelope in its attachment, so `lancio experiment
 //   throw
 //   --model` and `lancio plan throw --model` use both with no other flag.
@@ -429,8 +430,8 @@ struct ThrowJobArgs {
   // "MIN,MAX": practice targets only this far ahead (Z) / to the side (X) of the setup palm, m ("" =
   // anywhere)
   std::string ahead, side;
-  // The throw family (throwing::ThrowFamily): "on" (the default) plans a base throw for the practice
-  // region's centre and every practice (and later) throw from it; "off" plans each throw freely.
+  // The throw families (throwing::ThrowFamily): "on" (the default) spreads families over the practice
+  // region, each a base throw its nearest targets are planned from; "off" plans each throw freely.
   std::string family = "on", family_joints = "0,1,2,3,4,5,6", family_runup = "on";
   double family_regularisation = 1e-4;
   int families = 0;  // 0: one per 0.08 m^2 of the practice region (at most 8)

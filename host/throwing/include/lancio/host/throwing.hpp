@@ -193,12 +193,12 @@ Calibration calibration_from_json(const std::string& text);  // throws std::inva
 // burst and picks the hand-open step and the starting throw per target: neighbouring targets get unrelated
 // plans, each exploiting a different error of the model, and the landing misses vary from target to target
 // as noise that no calibration can learn (measured: targets 4 cm apart missed by +4 and +36 mm). A family
-// fixes what a throw is built on: every throw starts from `base` (planned for `centre`, the middle of the
-// practice region), keeps its step counts and hand-open step (and its run-up posture unless `runup`), and
-// moves only the burst peaks (and run-up) of `joints`, held near the base by `regularisation` (planner.hpp
-// PrimitiveThrowOptions): neighbouring targets get neighbouring plans, the model's miss varies smoothly over
-// the floor, and a calibration fitted on practice throws carries over to targets it never saw. Stored in the
-// model file's attachment under "throw_family".
+// fixes what a throw is built on: every throw starts from `base` (planned for `centre`, the middle of its
+// part of the practice region), keeps its step counts and hand-open step (and its run-up posture unless
+// `runup`), and moves only the burst peaks (and run-up) of `joints`, held near the base by `regularisation`
+// (planner.hpp PrimitiveThrowOptions): neighbouring targets get neighbouring plans, the model's miss varies
+// smoothly over the floor, and a calibration fitted on practice throws carries over to targets it never saw.
+// Stored in the model file's attachment under "throw_family".
 struct ThrowFamily {
   Primitive base;                                                           // with its hand_open_step (>= 0)
   std::array<bool, 7> joints{true, true, true, true, false, false, false};  // whose burst is planned
