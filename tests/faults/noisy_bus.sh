@@ -15,6 +15,24 @@ CASE=${KIND}_$P
 write_plan_csv "$DIR/second.csv" 100 -5 5 5 10 5 5 5
 "$CLI" plan import "$DIR/second.csv" --out "$DIR/second.plan" >/dev/null
 
+# After a reset lancio-rt moves to its setup posture and holds. With 5 % of the frames lost a board can go silent
+# again on the way there (board_silent, about once in 10 s): that fault too is reset, within the same 30 s.
+reset_until_holding() {
+  local deadline=$((SECONDS + 30))
+  lancio --json reset >"$DIR/reset.json" || fail "lancio reset refused: $(<"$DIR/reset.json")"
+  until status_has '"state": "holding"'; do
+    ((SECONDS < deadline)) || fail "not holding within 30 s: $(<"$DIR/status.json")"
+    if status_has '"state": "fault"'; then
+      [[ $(json_get "$DIR/status.json" fault) == board_silent ]] ||
+        fail "a fault other than board_silent after the reset: $(<"$DIR/status.json")"
+      faults=$((faults + 1))
+      log "board_silent again before holding: $(json_get "$DIR/status.json" fault_reason); reset"
+      lancio --json reset >"$DIR/reset.json" || fail "lancio reset refused: $(<"$DIR/reset.json")"
+    fi
+    snooze 0.1
+  done
+}
+
 start_stack --sim-arg="--$KIND" --sim-arg="$P" --rt-arg=--log-can --rt-arg="$DIR/can.log"
 # Three plans to the end; with --drop 0.05 up to 12 tries (each fault, board_silent only, is reset).
 done_plans=0 faults=0 k=0
@@ -35,8 +53,7 @@ while ((done_plans < 3 && k < tries)); do
   [[ $tries -gt 3 && $fault == board_silent ]] || fail "plan $k: outcome $outcome, fault $fault: $(<"$DIR/run$k.json")"
   faults=$((faults + 1))
   log "plan $k ($outcome): fault board_silent (a board's POSITION frames lost 3 ticks in a row): $(json_get "$DIR/run$k.json" fault_reason)"
-  lancio --json reset >"$DIR/reset.json" || fail "lancio reset refused: $(<"$DIR/reset.json")"
-  wait_state holding 30
+  reset_until_holding
 done
 ((done_plans == 3)) || fail "only $done_plans plans ran to the end in $k tries"
 measured "plans run to the end: $done_plans of $k, faults: $faults (board_silent, each reset)"
