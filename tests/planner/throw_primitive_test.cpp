@@ -88,13 +88,11 @@ PrimitiveThrowOptions options(const Vec3& target, double sd) {
   return o;
 }
 
-TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
+// The objective's analytic gradient (BPTT through the model, the calibration's Jacobian) against central
+// differences, at the guess, with the calibration c.
+void expect_gradient_matches_finite_differences(const throwing::Calibration& c) {
   KinematicModel m;
   PrimitiveThrowOptions o = options({0.2, 0.0, 0.6}, 0.025);
-  throwing::Calibration c;
-  c.throws = 3;
-  c.w << 0.01, 0.02, -0.03, 0.04, 0.01, 0.05, 0.002, -0.02, 0.01, 0.03, -0.01, 0.02, 0.06, -0.001;
-  c.p_ref = {0.3, 0.6, 0.1};
   o.calibration = &c;
   const int h = o.initial.burst_start() + o.initial.burst_steps / 2 - 37;
   auto obj = primitive_throw_objective(m, o, h);
@@ -115,31 +113,21 @@ TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
   }
 }
 
+TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferences) {
+  throwing::Calibration c;  // the release-state basis (older model files)
+  c.throws = 3;
+  c.w << 0.01, 0.02, -0.03, 0.04, 0.01, 0.05, 0.002, -0.02, 0.01, 0.03, -0.01, 0.02, 0.06, -0.001;
+  c.p_ref = {0.3, 0.6, 0.1};
+  expect_gradient_matches_finite_differences(c);
+}
+
 TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferencesWithALandingCalibration) {
-  KinematicModel m;
-  PrimitiveThrowOptions o = options({0.2, 0.0, 0.6}, 0.025);
   throwing::Calibration c;
   c.basis = throwing::CalibrationBasis::landing;
   c.throws = 3;
   c.w << 0.05, -0.02, 0, 0, 0, 0, 0.01, 0.03, 0.08, 0, 0, 0, 0, -0.02;
   c.p_ref = {0.2, 0.0, 0.55};
-  o.calibration = &c;
-  const int h = o.initial.burst_start() + o.initial.burst_steps / 2 - 37;
-  auto obj = primitive_throw_objective(m, o, h);
-  std::vector<double> x(14);
-  for (int j = 0; j < 7; ++j)
-    x[static_cast<std::size_t>(j)] = o.initial.runup_deg[j],
-    x[static_cast<std::size_t>(7 + j)] = o.initial.burst[0][j];
-  std::vector<double> g;
-  obj->evaluate(x, &g);
-  for (int i = 0; i < 14; ++i) {
-    auto a = x, b = x;
-    const double step = i < 7 ? 1e-4 : 1e-3;
-    a[static_cast<std::size_t>(i)] += step;
-    b[static_cast<std::size_t>(i)] -= step;
-    const double fd = (obj->evaluate(a, nullptr) - obj->evaluate(b, nullptr)) / (2 * step);
-    EXPECT_NEAR(g[static_cast<std::size_t>(i)], fd, 1e-4 * std::max(1.0, std::abs(fd))) << "variable " << i;
-  }
+  expect_gradient_matches_finite_differences(c);
 }
 
 TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbouringPlans) {

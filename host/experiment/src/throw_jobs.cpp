@@ -758,13 +758,7 @@ class CalibrateJob {
       all.push_back(json::parse(throwing::to_json(f)));
       out.push_back(std::move(f));
     }
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream o(tmp);
-      o << all.dump(2) << "\n";
-      if (!o) throw std::runtime_error("cannot write " + tmp);
-    }
-    fs::rename(tmp, path);
+    write_file_atomic(path, all.dump(2) + "\n");
     return out;
   }
 

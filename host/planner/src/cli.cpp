@@ -281,7 +281,7 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
       to.force = a.force;
     };
     adjust(o);
-    // With the model's families: the nearest's plan, or the second nearest's where that misses less.
+    // With the model's families: planned from the nearest family's base, with its calibration.
     const PrimitiveThrowResult r = families != nullptr
                                        ? plan_throw_from_families(*fm, target, limits, env ? &*env : nullptr,
                                                                   cal, g, *families, adjust, &source, &o)

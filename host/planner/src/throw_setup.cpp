@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -115,10 +114,7 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
   o.max_burst_deg_s = limits.max_command;
   o.calibration = g.calibrate && calibration != nullptr && !calibration->empty() ? calibration : nullptr;
   const throwing::ThrowFamily* family =
-      families == nullptr ? nullptr
-      : g.family >= 0 && static_cast<std::size_t>(g.family) < families->size()
-          ? &(*families)[static_cast<std::size_t>(g.family)]
-          : throwing::nearest_family(*families, target);
+      families != nullptr ? throwing::nearest_family(*families, target) : nullptr;
   o.envelope = envelope != nullptr ? &envelope->envelope : nullptr;
   std::string from;
   const throwing::EnvelopeThrow* near =
@@ -181,14 +177,13 @@ PrimitiveThrowResult plan_throw_from_families(ForwardModel& model, const Vec3& t
                                               const std::vector<throwing::ThrowFamily>& families,
                                               const std::function<void(PrimitiveThrowOptions&)>& adjust,
                                               std::string* source, PrimitiveThrowOptions* options_out) {
+  // primitive_throw_options plans from this one (the nearest) too.
   const throwing::ThrowFamily* nearest = throwing::nearest_family(families, target);
-  ThrowGuessOptions g = guess;
-  g.family = nearest != nullptr ? static_cast<int>(nearest - families.data()) : -1;
-  PrimitiveThrowOptions o = primitive_throw_options(model, target, limits, envelope, calibration, g, source,
-                                                    families.empty() ? nullptr : &families);
+  PrimitiveThrowOptions o = primitive_throw_options(model, target, limits, envelope, calibration, guess,
+                                                    source, families.empty() ? nullptr : &families);
   if (adjust) adjust(o);
   PrimitiveThrowResult r = plan_throw_primitive(model, o);
-  r.family = g.family;
+  r.family = nearest != nullptr ? static_cast<int>(nearest - families.data()) : -1;
   if (options_out) *options_out = o;
   return r;
 }

@@ -337,7 +337,6 @@ struct ThrowGuessOptions {
   int min_shapes = 2;
   std::uint64_t seed = 1;
   bool calibrate = true;  // false: no calibration, neither the given one nor a family's
-  int family = -1;        // with families: this one (0-based) instead of the nearest
 };
 PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& target, const Limits& limits,
                                               const throwing::EnvelopeFile* envelope,
