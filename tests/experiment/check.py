@@ -214,6 +214,16 @@ def case_throw(d):
           "report.md: the throw table's T3 row with lead 46")
 
 
+def inside(boundary, p):
+    """p (X, Y, Z) inside the counter-clockwise polygon of (X, Z) points, or on its edge."""
+    n = len(boundary)
+    for i in range(n):
+        (x1, z1), (x2, z2) = boundary[i], boundary[(i + 1) % n]
+        if (x2 - x1) * (p[2] - z1) - (z2 - z1) * (p[0] - x1) < -1e-9:
+            return False
+    return True
+
+
 def case_throw_primitive(d):
     env = json.load(open(os.path.join(d, 'env', 'envelope.json')))
     es = json.load(open(os.path.join(d, 'envelope-summary.json')))
@@ -271,6 +281,23 @@ def case_throw_primitive(d):
     check('families' not in free and free['chosen'] in ('none', 'offset', 'linear', 'local')
           and (free['chosen'] == 'none' or free['calibration']['basis'] == 'landing'),
           f"throw calibrate --family off: one calibration on the landing basis ({free.get('chosen')})")
+    # throw targets: 3 held-out targets inside the envelope, 1 cm or more from every practice target and each other.
+    ts = json.load(open(os.path.join(d, 'targets-summary.json')))
+    rows = open(os.path.join(d, 'unseen.csv')).read().splitlines()
+    unseen = [t['xyz'] for t in ts['targets']]
+    check(rows[0] == 'name,x,y,z' and len(rows) == 4 and [r.split(',')[0] for r in rows[1:]] == ['U01', 'U02', 'U03']
+          and ts['avoided_practice_targets'] == len(practice),
+          f"throw targets: 3 targets U01..U03 in the CSV, {len(practice)} practice targets avoided ({ts})")
+    check(all(abs(float(r.split(',')[1]) - u[0]) < 1e-4 and abs(float(r.split(',')[3]) - u[2]) < 1e-4
+              for r, u in zip(rows[1:], unseen)), "throw targets: the CSV holds the targets --json lists")
+    near = min(math.hypot(u[0] - p['target']['xyz'][0], u[2] - p['target']['xyz'][2]) for u in unseen for p in practice)
+    apart = min(math.hypot(a[0] - b[0], a[2] - b[2]) for i, a in enumerate(unseen) for b in unseen[i + 1:])
+    check(near >= 0.01 and apart >= 0.01, f"throw targets: {near:.3f} m from the practice targets, {apart:.3f} m apart")
+    check(all(inside(env['boundary'], u) for u in unseen), "throw targets: inside the envelope")
+    crowded = open(os.path.join(d, 'crowded.err')).read()
+    check(open(os.path.join(d, 'crowded.rc')).read().strip() == '1' and 'of 1000 targets fit' in crowded
+          and not os.path.exists(os.path.join(d, 'crowded.csv')),
+          f"throw targets: a draw that cannot fit is refused, nothing written ({crowded.strip()[:120]})")
 
 
 def main():

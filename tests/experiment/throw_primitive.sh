@@ -1,9 +1,9 @@
 #!/bin/bash
 # HIL: the throwing pipeline with the fixture's tiny NARX on lancio-sim (ideal): `lancio throw envelope` (a sweep of
 # random primitives, no model), `lancio experiment throw` with the default primitive planner starting from the
-# envelope, `lancio throw calibrate` (one short round, with one throw family and without) and `lancio plan throw`
-# with the calibrated model (which
-# holds the envelope and the calibration). check.py throw_primitive asserts what each wrote. Runs inside
+# envelope, `lancio throw calibrate` (one short round, with one throw family and without), `lancio plan throw`
+# with the calibrated model (which holds the envelope and the calibration) and `lancio throw targets` (held-out
+# targets away from the practice ones). check.py throw_primitive asserts what each wrote. Runs inside
 # hil/with-vcan. Args: CLI PYTHON MODEL.
 set -euo pipefail
 CLI=$1 PY=$2 MODEL=$3
@@ -35,4 +35,12 @@ run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" 
   --family off --quiet >"$DIR/calibrate-free-summary.json"
 run --json plan throw --model "$DIR/calibrated.lncm" --target "$(tail -n 1 "$DIR/targets.csv" | cut -d, -f2-)" \
   --config "$CONFIG" --force --out "$DIR/plan.lncp" >"$DIR/plan-summary.json" 2>"$DIR/plan.err"
+# Held-out targets away from the calibration's practice targets, and a draw that cannot fit (refused, nothing
+# written).
+run --json throw targets --model "$DIR/calibrated.lncm" --practice "$DIR/cal" --count 3 --min-distance 0.01 \
+  --margin 0 --config "$CONFIG" --seed 2 --out "$DIR/unseen.csv" >"$DIR/targets-summary.json"
+rc=0
+run throw targets --model "$DIR/calibrated.lncm" --practice "$DIR/cal" --count 1000 --min-distance 0.5 \
+  --config "$CONFIG" --out "$DIR/crowded.csv" 2>"$DIR/crowded.err" || rc=$?
+echo "$rc" >"$DIR/crowded.rc"
 "$PY" -B "$HERE/check.py" throw_primitive "$DIR"

@@ -206,10 +206,11 @@ TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
   const Calibration back = calibration_from_json(to_json(c));
   EXPECT_EQ(back.samples.size(), throws.size());
   EXPECT_DOUBLE_EQ(back.bandwidth_m, 0.15);
+  // The file keeps the samples to 10 um: the refit moves by about as much.
   const Vec2 a = back.local(throws[2].landing).correction(throws[2].release_p, throws[2].release_v);
   const Vec2 b = c.local(throws[2].landing).correction(throws[2].release_p, throws[2].release_v);
-  EXPECT_NEAR(a[0], b[0], 1e-12);
-  EXPECT_NEAR(a[1], b[1], 1e-12);
+  EXPECT_NEAR(a[0], b[0], 1e-4);
+  EXPECT_NEAR(a[1], b[1], 1e-4);
 }
 
 TEST(Calibration, TheChoiceKeepsWhatPredictsHeldOutThrowsAndNothingWhenNoiseIsAllThereIs) {
@@ -302,6 +303,55 @@ TEST(Calibration, TheLandingBasisIsAFunctionOfTheLandingAlone) {
   EXPECT_NE(choice.chosen, "none");
   EXPECT_EQ(choice.calibration.basis, CalibrationBasis::landing);
   EXPECT_LT(choice.calibration.rms_after_m, 0.2 * choice.rms_model_m);
+}
+
+TEST(Calibration, PracticeThrowsAreStoredCompactlyAndOlderFilesAreRead) {
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<PracticeThrow> throws;
+  for (int i = 0; i < 20; ++i) {
+    PracticeThrow t;
+    t.release_p = {0.3 + 0.05 * u(rng), 0.6 + 0.03 * u(rng), 0.15 + 0.03 * u(rng)};
+    t.release_v = {0.3 * u(rng), 1.0 + 0.3 * u(rng), 0.8 + 0.4 * u(rng)};
+    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+    t.landing = t.predicted_landing;
+    t.landing[0] += 0.02 + 0.01 * u(rng);
+    throws.push_back(t);
+  }
+  const Calibration c = fit_local_calibration(throws, 0.15);
+  const Calibration back = calibration_from_json(to_json(c));
+  ASSERT_EQ(back.samples.size(), throws.size());
+  for (std::size_t i = 0; i < throws.size(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(back.samples[i].release_v[static_cast<std::size_t>(a)],
+                  throws[i].release_v[static_cast<std::size_t>(a)], 1e-5);
+      EXPECT_NEAR(back.samples[i].landing[static_cast<std::size_t>(a)],
+                  throws[i].landing[static_cast<std::size_t>(a)], 1e-5);
+    }
+  // Written to 10 um, 240 practice throws (6 rounds of 40) take well under the model file's 64 KiB
+  // attachment, which also holds the envelope and the families' bases (with every digit, 200 did not fit).
+  std::vector<PracticeThrow> many;
+  for (int i = 0; i < 12; ++i) many.insert(many.end(), throws.begin(), throws.end());
+  EXPECT_LT(to_json(fit_local_calibration(many, 0.15)).size(), 32u * 1024);
+  // A file written before the rows (one object per practice throw) is read as it was.
+  auto old = nlohmann::json::parse(to_json(c));
+  for (auto& t : old["samples"])
+    t = nlohmann::json{{"release_p", {t[0], t[1], t[2]}},
+                       {"release_v", {t[3], t[4], t[5]}},
+                       {"predicted_landing", {t[6], t[7], t[8]}},
+                       {"landing", {t[9], t[10], t[11]}}};
+  const Calibration older = calibration_from_json(old.dump());
+  ASSERT_EQ(older.samples.size(), throws.size());
+  EXPECT_DOUBLE_EQ(older.samples[3].landing[2], back.samples[3].landing[2]);
+  old["samples"][0]["landing"] = "far";
+  EXPECT_THROW(calibration_from_json(old.dump()), std::invalid_argument);
+  // A row of the wrong length, or with a word in it, is refused.
+  auto bad = nlohmann::json::parse(to_json(c));
+  bad["samples"][0].erase(11);
+  EXPECT_THROW(calibration_from_json(bad.dump()), std::invalid_argument);
+  bad = nlohmann::json::parse(to_json(c));
+  bad["samples"][0][4] = "fast";
+  EXPECT_THROW(calibration_from_json(bad.dump()), std::invalid_argument);
 }
 
 TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {

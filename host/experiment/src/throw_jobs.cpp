@@ -71,6 +71,41 @@ planner::Limits limits_of(const ThrowJobArgs& a) {
 
 // ---- the envelope
 // --------------------------------------------------------------------------------------------
+// The practice region: the bounding box (X min, X max, Z min, Z max) of the envelope cut to `ahead` and
+// `side` (each MIN,MAX from the setup palm, m; none: all of it).
+std::array<double, 4> region_box(const throwing::EnvelopeFile& e, const Vec3& setup_palm,
+                                 const std::optional<std::pair<double, double>>& ahead,
+                                 const std::optional<std::pair<double, double>>& side) {
+  double xl = 1e9, xh = -1e9, zl = 1e9, zh = -1e9;
+  for (const auto& p : e.envelope.boundary)
+    xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
+  if (ahead)
+    zl = std::max(zl, setup_palm[2] + ahead->first), zh = std::min(zh, setup_palm[2] + ahead->second);
+  if (side) xl = std::max(xl, setup_palm[0] + side->first), xh = std::min(xh, setup_palm[0] + side->second);
+  return {xl, xh, zl, zh};
+}
+// Up to n points uniform in box inside the envelope at least margin inside its edge; spaced: at least
+// min_distance from every target of avoid and from each other. Deterministic in seed.
+std::vector<ReachTarget> draw_region_points(const throwing::EnvelopeFile& e, const std::array<double, 4>& box,
+                                            double margin, double min_distance,
+                                            const std::vector<ReachTarget>& avoid, int n, std::uint64_t seed,
+                                            bool spaced, const std::string& prefix) {
+  const auto [xl, xh, zl, zh] = box;
+  std::uint64_t state = mix(seed);
+  std::vector<ReachTarget> out;
+  for (int tries = 0; static_cast<int>(out.size()) < n && tries < 200000; ++tries) {
+    const Vec3 p{xl + (xh - xl) * uniform(state), e.envelope.plane_y, zl + (zh - zl) * uniform(state)};
+    if (!(zh > zl) || !(xh > xl) || e.envelope.signed_distance({p[0], p[2]}) < margin) continue;
+    auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < min_distance; };
+    if (spaced && std::any_of(avoid.begin(), avoid.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
+      continue;
+    if (spaced && std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
+      continue;
+    out.push_back({fmt::format("{}{:02}", prefix, out.size() + 1), p});
+  }
+  return out;
+}
+
 class EnvelopeJob {
  public:
   EnvelopeJob(ThrowJobArgs& a, const host::Endpoint& endpoint, bool as_json, std::ostream& out,
@@ -825,39 +860,15 @@ class CalibrateJob {
     }
     return (xh > xl && zh > zl) ? (xh - xl) * (zh - zl) * in / kPoints : 0.0;
   }
-  // The bounding box (X min, X max, Z min, Z max) of the envelope cut to --ahead and --side.
   std::array<double, 4> region_box() const {
-    double xl = 1e9, xh = -1e9, zl = 1e9, zh = -1e9;
-    for (const auto& p : envelope_.envelope.boundary)
-      xl = std::min(xl, p[0]), xh = std::max(xh, p[0]), zl = std::min(zl, p[1]), zh = std::max(zh, p[1]);
-    if (ahead_)
-      zl = std::max(zl, limits_.setup_palm[2] + ahead_->first),
-      zh = std::min(zh, limits_.setup_palm[2] + ahead_->second);
-    if (side_)
-      xl = std::max(xl, limits_.setup_palm[0] + side_->first),
-      xh = std::min(xh, limits_.setup_palm[0] + side_->second);
-    return {xl, xh, zl, zh};
+    return experiment::region_box(envelope_, limits_.setup_palm, ahead_, side_);
   }
   // Up to n points uniform inside the envelope at least --margin inside its edge and in --ahead / --side;
   // spaced: at least --min-distance from every target to avoid and from each other.
   std::vector<ReachTarget> region_points(int n, std::uint64_t salt, bool spaced,
                                          const std::string& prefix = "C") const {
-    const auto [xl, xh, zl, zh] = region_box();
-    std::uint64_t state = mix(a_.seed * 7919u + salt);
-    std::vector<ReachTarget> out;
-    for (int tries = 0; static_cast<int>(out.size()) < n && tries < 200000; ++tries) {
-      const Vec3 p{xl + (xh - xl) * uniform(state), envelope_.envelope.plane_y,
-                   zl + (zh - zl) * uniform(state)};
-      if (!(zh > zl) || !(xh > xl) || envelope_.envelope.signed_distance({p[0], p[2]}) < a_.margin_m)
-        continue;
-      auto near = [&](const Vec3& q) { return std::hypot(p[0] - q[0], p[2] - q[2]) < a_.min_distance_m; };
-      if (spaced &&
-          std::any_of(avoid_.begin(), avoid_.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
-        continue;
-      if (spaced && std::any_of(out.begin(), out.end(), [&](const ReachTarget& t) { return near(t.xyz); }))
-        continue;
-      out.push_back({fmt::format("{}{:02}", prefix, out.size() + 1), p});
-    }
+    std::vector<ReachTarget> out = draw_region_points(envelope_, region_box(), a_.margin_m, a_.min_distance_m,
+                                                      avoid_, n, a_.seed * 7919u + salt, spaced, prefix);
     if (out.empty())
       throw UsageError(
           "no point of the practice region lies inside the envelope (with --margin, --ahead and --side)");
@@ -877,6 +888,92 @@ class CalibrateJob {
   throwing::EnvelopeFile envelope_;
   std::optional<std::pair<double, double>> ahead_, side_;
   std::vector<ReachTarget> avoid_;
+};
+
+// `lancio throw targets`: held-out targets for judging a calibration, drawn as the practice targets are
+// (uniform inside the envelope, --margin inside its edge, in --ahead / --side) but never within
+// --min-distance of a practice target of the --practice directories, of the default throw targets, of
+// --avoid's, or of each other. Writes them as a --targets CSV (name,x,y,z). Needs no stack.
+class TargetsJob {
+ public:
+  TargetsJob(ThrowJobArgs& a, bool as_json, std::ostream& out) : a_(a), json_(as_json), out_(out) {}
+
+  ExitCode run() {
+    const planner::Limits limits =
+        a_.config.empty() ? planner::Limits{} : planner::limits_from_config(a_.config);
+    throwing::EnvelopeFile envelope;
+    if (!a_.envelope.empty()) {
+      try {
+        envelope = throwing::read_envelope(a_.envelope);
+      } catch (const std::invalid_argument& e) {
+        throw InputError(std::string("--envelope ") + e.what());
+      }
+    } else {
+      if (a_.model.empty()) throw UsageError("give --envelope envelope.json or --model M (holding one)");
+      planner::ModelFile mf;
+      try {
+        mf = planner::read_model_file(a_.model);
+      } catch (const std::exception& e) {
+        throw InputError(std::string("--model ") + e.what());
+      }
+      if (!mf.envelope)
+        throw UsageError("--model " + a_.model + " holds no envelope: give --envelope envelope.json");
+      envelope = *mf.envelope;
+    }
+    std::optional<std::pair<double, double>> ahead, side;
+    if (!a_.ahead.empty()) ahead = parse_range(a_.ahead, "--ahead");
+    if (!a_.side.empty()) side = parse_range(a_.side, "--side");
+    std::vector<ReachTarget> avoid = default_throw_targets(limits.setup_palm);
+    if (!a_.avoid_file.empty())
+      for (const auto& t : read_targets_csv(a_.avoid_file)) avoid.push_back(t);
+    std::size_t practice = 0;
+    for (const auto& dir : a_.practice_dirs) {
+      std::size_t found = 0;
+      for (int r = 1; fs::exists(fs::path(dir) / fmt::format("round-{}", r) / "results.json"); ++r) {
+        const std::string path = (fs::path(dir) / fmt::format("round-{}", r) / "results.json").string();
+        std::ifstream in(path);
+        std::stringstream ss;
+        ss << in.rdbuf();
+        for (const auto& t : results_from_json(ss.str(), path).throws) avoid.push_back(t.target), ++found;
+      }
+      if (found == 0)
+        throw InputError("--practice " + dir +
+                         ": no round-N/results.json with practice targets (the --out of "
+                         "`lancio throw calibrate`)");
+      practice += found;
+    }
+    const std::vector<ReachTarget> targets =
+        draw_region_points(envelope, region_box(envelope, limits.setup_palm, ahead, side), a_.margin_m,
+                           a_.min_distance_m, avoid, a_.count, a_.seed * 7919u + 0x74657374ull, true, "U");
+    if (static_cast<int>(targets.size()) < a_.count)
+      throw InputError(fmt::format(
+          "only {} of {} targets fit inside the envelope {} m inside its edge{}{} and {} m from the {} "
+          "targets "
+          "to avoid ({} practice targets) and from each other: fewer --count, a smaller --min-distance or "
+          "--margin, or a wider --ahead / --side",
+          targets.size(), a_.count, a_.margin_m, ahead ? " and --ahead" : "", side ? " and --side" : "",
+          a_.min_distance_m, avoid.size(), practice));
+    std::string csv = "name,x,y,z\n";
+    for (const auto& t : targets)
+      csv += fmt::format("{},{:.4f},{:.4f},{:.4f}\n", t.name, t.xyz[0], t.xyz[1], t.xyz[2]);
+    write_file_atomic(a_.out, csv);
+    if (json_) {
+      json j = {{"out", a_.out}, {"seed", a_.seed}, {"avoided_practice_targets", practice}};
+      j["targets"] = json::array();
+      for (const auto& t : targets) j["targets"].push_back({{"name", t.name}, {"xyz", t.xyz}});
+      out_ << j.dump(2) << "\n";
+    } else {
+      fmt::print(out_,
+                 "{} targets -> {} (at least {} m from {} practice targets and the {} others to avoid)\n",
+                 targets.size(), a_.out, a_.min_distance_m, practice, avoid.size() - practice);
+    }
+    return ExitCode::ok;
+  }
+
+ private:
+  ThrowJobArgs& a_;
+  bool json_;
+  std::ostream& out_;
 };
 
 void add_stack_options(CLI::App* c, ThrowJobArgs& a) {
@@ -1000,12 +1097,41 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
   a.calibrate_cmd->add_option(
       "--side", a.side,
       "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");
+
+  a.targets_cmd = commands.add(
+      *t, "targets",
+      "held-out targets for judging a calibration: drawn inside the envelope as practice targets are, never "
+      "near one (a --targets CSV; no stack)",
+      run);
+  a.targets_cmd->add_option("--out", a.out, "the CSV to write (name,x,y,z)")->required();
+  a.targets_cmd->add_option("--envelope", a.envelope, "envelope.json (default: the one --model holds)");
+  a.targets_cmd->add_option("--model", a.model, "a model holding an envelope (a calibrated one does)");
+  a.targets_cmd->add_option("--practice", a.practice_dirs,
+                            "a `throw calibrate --out` directory whose practice targets to keep away from "
+                            "(repeatable)");
+  a.targets_cmd->add_option("--count", a.count, "how many targets (default 20)")->check(CLI::Range(1, 1000));
+  a.targets_cmd->add_option("--seed", a.seed, "seed of the draw (default 1)");
+  a.targets_cmd->add_option("--config", a.config, "lancio-rt's TOML configuration (the setup palm)");
+  a.targets_cmd->add_option(
+      "--ahead", a.ahead,
+      "MIN,MAX: only this far ahead (Z) of the setup palm, m (default: all the envelope)");
+  a.targets_cmd->add_option(
+      "--side", a.side, "MIN,MAX: only this far to the side (X) of the setup palm, m (default: all of it)");
+  a.targets_cmd->add_option("--margin", a.margin_m, "this far inside the envelope's edge, m (default 0.03)")
+      ->check(CLI::NonNegativeNumber);
+  a.targets_cmd
+      ->add_option("--min-distance", a.min_distance_m,
+                   "at least this far from every practice target, the default throw targets, --avoid's and "
+                   "each other, m (default 0.05)")
+      ->check(CLI::NonNegativeNumber);
+  a.targets_cmd->add_option("--avoid", a.avoid_file, "CSV name,x,y,z of more targets to keep away from");
   return t;
 }
 
 ExitCode run_throw_job(ThrowJobArgs& a, const host::Endpoint& endpoint, bool json, std::ostream& out,
                        std::ostream& err) {
   try {
+    if (a.targets_cmd && a.targets_cmd->parsed()) return TargetsJob(a, json, out).run();
     if (a.envelope_cmd && a.envelope_cmd->parsed()) return EnvelopeJob(a, endpoint, json, out, err).run();
     return CalibrateJob(a, endpoint, json, out, err).run();
   } catch (const std::exception& e) {

@@ -251,6 +251,7 @@ std::vector<std::pair<double, double>> ReleaseDelay::nodes(int n) const {
 
 // ---- calibration ----
 namespace {
+constexpr const char* kSampleColumns = "release_p XYZ, release_v XYZ, predicted_landing XYZ, landing XYZ";
 // The features of a practice throw (its model release state, or the landing it implies) about ref.
 Eigen::Matrix<double, 7, 1> features(CalibrationBasis basis, const PracticeThrow& t, const Vec3& ref) {
   Eigen::Matrix<double, 7, 1> phi;
@@ -443,12 +444,18 @@ std::string to_json(const Calibration& c) {
               : "landing (X, Z) += w * (p - p_ref, v, 1)";
   j["bandwidth_m"] = c.bandwidth_m;
   j["lambda"] = c.lambda;
+  // The samples rounded to 10 um (um/s), far below what a landing is measured to: written with every
+  // digit, 200 practice throws alone filled the model file's 64 KiB attachment.
+  auto r5 = [](double x) { return std::round(x * 1e5) / 1e5; };
+  // One row per sample, in kSampleColumns' order (older files: one object per sample, read too).
+  j["sample_columns"] = kSampleColumns;
   j["samples"] = nlohmann::json::array();
-  for (const auto& t : c.samples)
-    j["samples"].push_back({{"release_p", t.release_p},
-                            {"release_v", t.release_v},
-                            {"predicted_landing", t.predicted_landing},
-                            {"landing", t.landing}});
+  for (const auto& t : c.samples) {
+    nlohmann::json row = nlohmann::json::array();
+    for (const Vec3* v : {&t.release_p, &t.release_v, &t.predicted_landing, &t.landing})
+      for (double x : *v) row.push_back(r5(x));
+    j["samples"].push_back(std::move(row));
+  }
   return j.dump();
 }
 
@@ -483,8 +490,18 @@ Calibration calibration_from_json(const std::string& text) {
       throw std::invalid_argument("throw calibration: bandwidth_m and lambda must be >= 0");
     if (j.contains("samples"))
       for (const auto& t : j.at("samples")) {
-        PracticeThrow p{t.at("release_p").get<Vec3>(), t.at("release_v").get<Vec3>(),
-                        t.at("predicted_landing").get<Vec3>(), t.at("landing").get<Vec3>()};
+        PracticeThrow p;
+        if (t.is_array()) {  // a row in kSampleColumns' order
+          if (t.size() != 12)
+            throw std::invalid_argument("throw calibration samples: expected rows of 12 numbers (" +
+                                        std::string(kSampleColumns) + ")");
+          std::size_t k = 0;
+          for (Vec3* v : {&p.release_p, &p.release_v, &p.predicted_landing, &p.landing})
+            for (double& x : *v) x = t.at(k++).get<double>();
+        } else {  // older files: an object per sample
+          p = PracticeThrow{t.at("release_p").get<Vec3>(), t.at("release_v").get<Vec3>(),
+                            t.at("predicted_landing").get<Vec3>(), t.at("landing").get<Vec3>()};
+        }
         for (const Vec3* v : {&p.release_p, &p.release_v, &p.predicted_landing, &p.landing})
           for (double x : *v)
             if (!std::isfinite(x)) throw std::invalid_argument("throw calibration samples: not finite");

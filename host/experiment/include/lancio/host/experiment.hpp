@@ -435,10 +435,15 @@ struct ThrowJobArgs {
   std::string family = "on", family_joints = "0,1,2,3,4,5,6", family_runup = "on";
   double family_regularisation = 1e-4;
   int families = 0;  // 0: one per 0.08 m^2 of the practice region (at most 8)
+  // targets: how many, and the `throw calibrate --out` directories whose practice targets they avoid
+  int count = 20;
+  std::vector<std::string> practice_dirs;
   CLI::App* envelope_cmd = nullptr;
   CLI::App* calibrate_cmd = nullptr;
+  CLI::App* targets_cmd = nullptr;
 };
-// Adds the verbs `throw envelope` and `throw calibrate` (options bound to args) to commands; returns `throw`.
+// Adds the verbs `throw envelope`, `throw calibrate` and `throw targets` (options bound to args) to commands;
+// returns `throw`.
 CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& args);
 // Exit codes as run_experiment's.
 host::ExitCode run_throw_job(ThrowJobArgs& args, const host::Endpoint& endpoint, bool json, std::ostream& out,
