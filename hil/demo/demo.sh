@@ -15,7 +15,7 @@
 # 15-minute budget on 2 cores), DEMO_AMPLITUDE (60 deg/s), DEMO_FREQ (0.1,1.5 Hz), DEMO_PROFILE (ideal), DEMO_OUT
 # (out/demo), DEMO_THREADS (2), DEMO_THROW_TRIALS (300 throw babbling trials), DEMO_THROW_HIDDEN (32),
 # DEMO_THROW_EPOCHS (40), DEMO_THROW_SAMPLES (20000: the NFIR's training samples per epoch at most),
-# DEMO_PRACTICE (40 practice throws per calibration round, 3 rounds, 8 throw families), DEMO_STACKS (2 babbling stacks; 0: one,
+# DEMO_PRACTICE (40 practice throws per calibration round, 4 rounds, 8 throw families), DEMO_STACKS (2 babbling stacks; 0: one,
 # without the simulator reset).
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
@@ -136,7 +136,7 @@ if [[ ! -f "$OUT/throw.lncm" ]]; then
   # A model whose envelope leaves no room for practice ahead of the palm cannot be calibrated: the demo then throws
   # with it uncalibrated (and says so) rather than stopping.
   if "$WITH_VCAN" "$CLI" --json throw calibrate --model "$OUT/nfir.lncm" --envelope "$OUT/envelope/envelope.json" \
-    --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice "$PRACTICE" --rounds 3 --families 8 --ahead 0.15,0.55 \
+    --out "$OUT/calibrate" --out-model "$OUT/throw.lncm.tmp" --practice "$PRACTICE" --rounds 4 --families 8 --ahead 0.15,0.55 \
     --profile "$PROFILE" --seed 5 $([[ -d "$OUT/calibrate" ]] && echo --resume) >"$OUT/calibrate-summary.json"; then
     mv "$OUT/throw.lncm.tmp" "$OUT/throw.lncm"
   else
