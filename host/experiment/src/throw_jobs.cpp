@@ -942,7 +942,7 @@ class TargetsJob {
                          "`lancio throw calibrate`)");
       practice += found;
     }
-    const std::vector<ReachTarget> targets =
+    std::vector<ReachTarget> targets =
         draw_region_points(envelope, region_box(envelope, limits.setup_palm, ahead, side), a_.margin_m,
                            a_.min_distance_m, avoid, a_.count, a_.seed * 7919u + 0x74657374ull, true, "U");
     if (static_cast<int>(targets.size()) < a_.count)
@@ -953,6 +953,9 @@ class TargetsJob {
           "--margin, or a wider --ahead / --side",
           targets.size(), a_.count, a_.margin_m, ahead ? " and --ahead" : "", side ? " and --side" : "",
           a_.min_distance_m, avoid.size(), practice));
+    // The CSV's precision (0.1 mm) in --json too, so both say the same targets.
+    for (auto& t : targets)
+      for (double& x : t.xyz) x = std::round(x * 1e4) / 1e4;
     std::string csv = "name,x,y,z\n";
     for (const auto& t : targets)
       csv += fmt::format("{},{:.4f},{:.4f},{:.4f}\n", t.name, t.xyz[0], t.xyz[1], t.xyz[2]);
