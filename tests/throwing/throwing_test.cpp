@@ -13,6 +13,24 @@
 namespace lancio::throwing {
 namespace {
 
+// A practice throw from a random release state of the model (predicted_landing: its ballistic landing), the
+// ball landing where the model says. narrow: the release-state tests' spread; else the landing-basis tests'
+// wider one. Draws six uniforms from rng, in the order p, v.
+PracticeThrow random_practice_throw(std::mt19937_64& rng, bool narrow) {
+  std::uniform_real_distribution<double> u(-1, 1);
+  PracticeThrow t;
+  if (narrow) {
+    t.release_p = {0.3 + 0.02 * u(rng), 0.6 + 0.02 * u(rng), 0.15 + 0.02 * u(rng)};
+    t.release_v = {0.2 * u(rng), 1.2 + 0.2 * u(rng), 1.0 + 0.3 * u(rng)};
+  } else {
+    t.release_p = {0.3 + 0.05 * u(rng), 0.6 + 0.03 * u(rng), 0.15 + 0.03 * u(rng)};
+    t.release_v = {0.3 * u(rng), 1.0 + 0.3 * u(rng), 0.8 + 0.4 * u(rng)};
+  }
+  t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+  t.landing = t.predicted_landing;
+  return t;
+}
+
 Primitive sample_primitive() {
   Primitive p;
   p.runup_deg = {30, 38.7, 12.5, -23.7, -2.5, 17, 9.4};
@@ -131,13 +149,9 @@ TEST(ReleaseDelay, NodesAreAWeightedTruncatedNormal) {
 
 TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
   std::mt19937_64 rng(3);
-  std::uniform_real_distribution<double> u(-1, 1);
   std::vector<PracticeThrow> throws;
   for (int i = 0; i < 20; ++i) {
-    PracticeThrow t;
-    t.release_p = {0.3 + 0.02 * u(rng), 0.6 + 0.02 * u(rng), 0.15 + 0.02 * u(rng)};
-    t.release_v = {0.2 * u(rng), 1.2 + 0.2 * u(rng), 1.0 + 0.3 * u(rng)};
-    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+    PracticeThrow t = random_practice_throw(rng, true);
     // The truth: the ball flies 8 % faster forward than predicted, plus a 2 cm lateral offset.
     Vec3 v = t.release_v;
     v[2] *= 1.08;
@@ -215,16 +229,11 @@ TEST(Calibration, ALocalFitLearnsEachRegionsOwnError) {
 
 TEST(Calibration, TheChoiceKeepsWhatPredictsHeldOutThrowsAndNothingWhenNoiseIsAllThereIs) {
   std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> u(-1, 1);
   std::normal_distribution<double> noise(0, 0.05);
   auto make = [&](bool learnable) {
     std::vector<PracticeThrow> throws;
     for (int i = 0; i < 24; ++i) {
-      PracticeThrow t;
-      t.release_p = {0.3 + 0.02 * u(rng), 0.6 + 0.02 * u(rng), 0.15 + 0.02 * u(rng)};
-      t.release_v = {0.2 * u(rng), 1.2 + 0.2 * u(rng), 1.0 + 0.3 * u(rng)};
-      t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
-      t.landing = t.predicted_landing;
+      PracticeThrow t = random_practice_throw(rng, true);
       if (learnable) {  // 8 % faster forward than the model says: a function of the release state
         Vec3 v = t.release_v;
         v[2] *= 1.08;
@@ -254,14 +263,10 @@ TEST(Calibration, TheLandingBasisIsAFunctionOfTheLandingAlone) {
   // The truth: the model's landings fall short by 10 % of their distance beyond Z = 0.4 m, and 2 cm to the
   // side. Practice throws reach the same landings by different release states (as a throw family's do).
   std::mt19937_64 rng(5);
-  std::uniform_real_distribution<double> u(-1, 1);
   auto truth = [](const Vec3& l) { return Vec3{l[0] + 0.02, 0.0, l[2] + 0.1 * (l[2] - 0.4)}; };
   std::vector<PracticeThrow> throws;
   for (int i = 0; i < 16; ++i) {
-    PracticeThrow t;
-    t.release_p = {0.3 + 0.05 * u(rng), 0.6 + 0.03 * u(rng), 0.15 + 0.03 * u(rng)};
-    t.release_v = {0.3 * u(rng), 1.0 + 0.3 * u(rng), 0.8 + 0.4 * u(rng)};
-    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
+    PracticeThrow t = random_practice_throw(rng, false);
     t.landing = truth(t.predicted_landing);
     throws.push_back(t);
   }
@@ -310,11 +315,7 @@ TEST(Calibration, PracticeThrowsAreStoredCompactlyAndOlderFilesAreRead) {
   std::uniform_real_distribution<double> u(-1, 1);
   std::vector<PracticeThrow> throws;
   for (int i = 0; i < 20; ++i) {
-    PracticeThrow t;
-    t.release_p = {0.3 + 0.05 * u(rng), 0.6 + 0.03 * u(rng), 0.15 + 0.03 * u(rng)};
-    t.release_v = {0.3 * u(rng), 1.0 + 0.3 * u(rng), 0.8 + 0.4 * u(rng)};
-    t.predicted_landing = land(t.release_p, t.release_v, 0.0).point;
-    t.landing = t.predicted_landing;
+    PracticeThrow t = random_practice_throw(rng, false);
     t.landing[0] += 0.02 + 0.01 * u(rng);
     throws.push_back(t);
   }

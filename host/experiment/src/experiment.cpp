@@ -266,12 +266,7 @@ class Experiment {
   void load_results() {
     if (fs::exists(a_.out) && !fs::is_directory(a_.out))
       throw UsageError("--out " + a_.out + ": not a directory");
-    if (fs::exists(results_path())) {
-      std::ifstream f(results_path(), std::ios::binary);
-      std::stringstream ss;
-      ss << f.rdbuf();
-      results_ = results_from_json(ss.str(), results_path());
-    }
+    if (fs::exists(results_path())) results_ = read_results(results_path());
     const std::size_t have = is_reach_ ? results_.reach.size() : results_.throws.size();
     if (have > 0 && !a_.resume)
       throw UsageError(

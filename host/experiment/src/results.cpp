@@ -8,7 +8,9 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "lancio/host/experiment.hpp"
 
@@ -348,6 +350,14 @@ std::string to_json(const Results& r) {
   std::string text;
   pretty(j, 0, text);
   return text + "\n";
+}
+
+Results read_results(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError(path + ": cannot open");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return results_from_json(ss.str(), path);
 }
 
 Results results_from_json(std::string_view text, const std::string& file) {

@@ -71,6 +71,27 @@ planner::Limits limits_of(const ThrowJobArgs& a) {
 
 // ---- the envelope
 // --------------------------------------------------------------------------------------------
+// The envelope a throw job works in: --envelope's file, else the one the model holds (mf, when read).
+throwing::EnvelopeFile envelope_of(const ThrowJobArgs& a, const planner::ModelFile* mf) {
+  if (!a.envelope.empty()) {
+    try {
+      return throwing::read_envelope(a.envelope);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(std::string("--envelope ") + e.what());
+    }
+  }
+  if (mf && mf->envelope) return *mf->envelope;
+  throw UsageError(
+      "--envelope: the model holds no envelope; measure one with `lancio throw envelope` and give its "
+      "envelope.json");
+}
+// The targets practice (and held-out) targets keep away from: the default throw targets and --avoid's.
+std::vector<ReachTarget> targets_to_avoid(const ThrowJobArgs& a, const Vec3& setup_palm) {
+  std::vector<ReachTarget> avoid = default_throw_targets(setup_palm);
+  if (!a.avoid_file.empty())
+    for (const auto& t : read_targets_csv(a.avoid_file)) avoid.push_back(t);
+  return avoid;
+}
 // The practice region: the bounding box (X min, X max, Z min, Z max) of the envelope cut to `ahead` and
 // `side` (each MIN,MAX from the setup palm, m; none: all of it).
 std::array<double, 4> region_box(const throwing::EnvelopeFile& e, const Vec3& setup_palm,
@@ -474,24 +495,10 @@ class CalibrateJob {
     } catch (const planner::PlanRefused& e) {
       throw InputError(std::string("--model ") + e.what());
     }
-    if (!a_.envelope.empty()) {
-      try {
-        envelope_ = throwing::read_envelope(a_.envelope);
-      } catch (const std::invalid_argument& e) {
-        throw InputError(std::string("--envelope ") + e.what());
-      }
-    } else if (mf.envelope) {
-      envelope_ = *mf.envelope;
-    } else {
-      throw UsageError(
-          "--envelope: the model holds no envelope; measure one with `lancio throw envelope` and give its "
-          "envelope.json");
-    }
+    envelope_ = envelope_of(a_, &mf);
     if (!a_.ahead.empty()) ahead_ = parse_range(a_.ahead, "--ahead");
     if (!a_.side.empty()) side_ = parse_range(a_.side, "--side");
-    avoid_ = default_throw_targets(limits_.setup_palm);
-    if (!a_.avoid_file.empty())
-      for (const auto& t : read_targets_csv(a_.avoid_file)) avoid_.push_back(t);
+    avoid_ = targets_to_avoid(a_, limits_.setup_palm);
     fs::create_directories(a_.out);
     std::string attachment = planner::attachment_with_envelope(mf.attachment, envelope_);
     // With families, each family learns its own calibration from the practice throws nearest its centre
@@ -531,10 +538,7 @@ class CalibrateJob {
             r + 1, host::exit_status(rc), ea.out);
         return rc;
       }
-      std::ifstream in((fs::path(ea.out) / "results.json").string());
-      std::stringstream ss;
-      ss << in.rdbuf();
-      const Results res = results_from_json(ss.str(), (fs::path(ea.out) / "results.json").string());
+      const Results res = read_results((fs::path(ea.out) / "results.json").string());
       std::vector<double> errors;
       for (const auto& t : res.throws) {
         if (t.landing_error_m) errors.push_back(*t.landing_error_m);
@@ -899,42 +903,27 @@ class TargetsJob {
   TargetsJob(ThrowJobArgs& a, bool as_json, std::ostream& out) : a_(a), json_(as_json), out_(out) {}
 
   ExitCode run() {
-    const planner::Limits limits =
-        a_.config.empty() ? planner::Limits{} : planner::limits_from_config(a_.config);
-    throwing::EnvelopeFile envelope;
-    if (!a_.envelope.empty()) {
-      try {
-        envelope = throwing::read_envelope(a_.envelope);
-      } catch (const std::invalid_argument& e) {
-        throw InputError(std::string("--envelope ") + e.what());
-      }
-    } else {
+    const planner::Limits limits = limits_of(a_);
+    std::optional<planner::ModelFile> mf;
+    if (a_.envelope.empty()) {
       if (a_.model.empty()) throw UsageError("give --envelope envelope.json or --model M (holding one)");
-      planner::ModelFile mf;
       try {
         mf = planner::read_model_file(a_.model);
-      } catch (const std::exception& e) {
+      } catch (const planner::PlanRefused& e) {
         throw InputError(std::string("--model ") + e.what());
       }
-      if (!mf.envelope)
-        throw UsageError("--model " + a_.model + " holds no envelope: give --envelope envelope.json");
-      envelope = *mf.envelope;
     }
+    const throwing::EnvelopeFile envelope = envelope_of(a_, mf ? &*mf : nullptr);
     std::optional<std::pair<double, double>> ahead, side;
     if (!a_.ahead.empty()) ahead = parse_range(a_.ahead, "--ahead");
     if (!a_.side.empty()) side = parse_range(a_.side, "--side");
-    std::vector<ReachTarget> avoid = default_throw_targets(limits.setup_palm);
-    if (!a_.avoid_file.empty())
-      for (const auto& t : read_targets_csv(a_.avoid_file)) avoid.push_back(t);
+    std::vector<ReachTarget> avoid = targets_to_avoid(a_, limits.setup_palm);
     std::size_t practice = 0;
     for (const auto& dir : a_.practice_dirs) {
       std::size_t found = 0;
       for (int r = 1; fs::exists(fs::path(dir) / fmt::format("round-{}", r) / "results.json"); ++r) {
         const std::string path = (fs::path(dir) / fmt::format("round-{}", r) / "results.json").string();
-        std::ifstream in(path);
-        std::stringstream ss;
-        ss << in.rdbuf();
-        for (const auto& t : results_from_json(ss.str(), path).throws) avoid.push_back(t.target), ++found;
+        for (const auto& t : read_results(path).throws) avoid.push_back(t.target), ++found;
       }
       if (found == 0)
         throw InputError("--practice " + dir +

@@ -231,6 +231,8 @@ struct Results {
 std::string to_json(const Results& results);  // the text of results.json
 // Parses results.json text. Throws InputError naming the file and the field at fault.
 Results results_from_json(std::string_view text, const std::string& file);
+// Reads and parses a results.json file (InputError naming it when it cannot be opened).
+Results read_results(const std::string& path);
 // Writes path via path.tmp + fsync + rename + fsync of the directory: a crash leaves the old or the new file.
 void write_file_atomic(const std::string& path, std::string_view text);
 
