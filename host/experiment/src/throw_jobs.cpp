@@ -69,6 +69,12 @@ planner::Limits limits_of(const ThrowJobArgs& a) {
   return a.config.empty() ? planner::Limits{} : planner::limits_from_config(a.config);
 }
 
+// The experiment directory of calibration round `round` (1-based) inside a `throw calibrate --out` directory:
+// where calibrate writes each round and where `throw targets --practice` finds the practice targets.
+fs::path calibrate_round_dir(const std::string& out, int round) {
+  return fs::path(out) / fmt::format("round-{}", round);
+}
+
 // ---- the envelope
 // --------------------------------------------------------------------------------------------
 // The envelope a throw job works in: --envelope's file, else the one the model holds (mf, when read).
@@ -518,7 +524,7 @@ class CalibrateJob {
       ExperimentArgs ea;
       ea.task = "throw";
       ea.models = {round_model};
-      ea.out = (fs::path(a_.out) / fmt::format("round-{}", r + 1)).string();
+      ea.out = calibrate_round_dir(a_.out, r + 1).string();
       ea.target_list = targets;
       ea.profile = a_.profile;
       ea.seed = a_.seed + static_cast<std::uint64_t>(r);
@@ -921,10 +927,9 @@ class TargetsJob {
     std::size_t practice = 0;
     for (const auto& dir : a_.practice_dirs) {
       std::size_t found = 0;
-      for (int r = 1; fs::exists(fs::path(dir) / fmt::format("round-{}", r) / "results.json"); ++r) {
-        const std::string path = (fs::path(dir) / fmt::format("round-{}", r) / "results.json").string();
-        for (const auto& t : read_results(path).throws) avoid.push_back(t.target), ++found;
-      }
+      for (int r = 1; fs::exists(calibrate_round_dir(dir, r) / "results.json"); ++r)
+        for (const auto& t : read_results((calibrate_round_dir(dir, r) / "results.json").string()).throws)
+          avoid.push_back(t.target), ++found;
       if (found == 0)
         throw InputError("--practice " + dir +
                          ": no round-N/results.json with practice targets (the --out of "
