@@ -193,6 +193,37 @@ TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbour
   EXPECT_GT(second, 0.5 * first);
 }
 
+// A family with a hand-open search: its throws screen the base's step +- that many, and the plan's step
+// stays within about that (the polish looks one step further at most).
+TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
+  KinematicModel m;
+  const Vec3 centre{0.22, 0.0, 0.55};
+  const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
+  throwing::ThrowFamily f;
+  f.base = base.primitive;
+  f.centre = centre;
+  f.joints = {true, true, true, true, false, false, false};
+  f.hand_open_search = 2;
+  const std::vector<throwing::ThrowFamily> families{f};
+  Limits limits;
+  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
+  limits.release_delay = {0.37, 0.025, 0.32, 0.425};
+  ThrowGuessOptions g;
+  PrimitiveThrowOptions o =
+      primitive_throw_options(m, {centre[0], 0.0, centre[2] + 0.06}, limits, nullptr, nullptr, g, nullptr,
+                              &families);
+  EXPECT_FALSE(o.fixed_hand_open);
+  EXPECT_EQ(o.hand_open_search, 2);
+  EXPECT_EQ(o.initial.hand_open_step, base.primitive.hand_open_step);
+  o.max_evaluations = 150;
+  o.force = true;  // the step's range is the point here, not the miss
+  const PrimitiveThrowResult r = plan_throw_primitive(m, o);
+  EXPECT_LE(std::abs(r.primitive.hand_open_step - base.primitive.hand_open_step), 3);
+  f.hand_open_search = 0;  // none: the base's step, not searched
+  const std::vector<throwing::ThrowFamily> fixed{f};
+  EXPECT_TRUE(primitive_throw_options(m, centre, limits, nullptr, nullptr, g, nullptr, &fixed).fixed_hand_open);
+}
+
 TEST(PrimitiveThrow, LandsOnTargetsThroughAKinematicModel) {
   KinematicModel m;
   for (const Vec3 target : {Vec3{0.22, 0.0, 0.55}, Vec3{0.15, 0.0, 0.65}, Vec3{0.30, 0.0, 0.50}}) {

@@ -392,6 +392,16 @@ TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
   refused([](auto& j) { j["zone_margin_m"] = -0.1; }, "zone_margin_m");
   refused([](auto& j) { j.erase("centre"); }, "centre");
   refused([](auto& j) { j["base"]["burst_steps"] = 0; }, "throw family");
+  refused([](auto& j) { j["hand_open_search"] = -1; }, "hand_open_search");
+  refused([](auto& j) { j["hand_open_search"] = 11; }, "hand_open_search");
+  {  // the hand-open search round-trips; a family written before it had none searches nothing
+    ThrowFamily s = f;
+    s.hand_open_search = 3;
+    EXPECT_EQ(family_from_json(to_json(s)).hand_open_search, 3);
+    auto j = nlohmann::json::parse(to_json(s));
+    j.erase("hand_open_search");
+    EXPECT_EQ(family_from_json(j.dump()).hand_open_search, 0);
+  }
   ThrowFamily g = f;
   g.centre = {-0.4, 0.0, 0.5};
   const std::vector<ThrowFamily> both{f, g};

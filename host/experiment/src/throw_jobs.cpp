@@ -749,6 +749,7 @@ class CalibrateJob {
       throwing::ThrowFamily f;
       f.regularisation = a_.family_regularisation;
       f.runup = a_.family_runup == "on";
+      f.hand_open_search = a_.family_hand_open_search;
       f.joints = planner::parse_joint_list(a_.family_joints, "--family-joints");
       planner::ThrowGuessOptions g;
       g.seed = a_.seed;
@@ -1091,6 +1092,12 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
           "--family-regularisation", a.family_regularisation,
           "how near the base a family's throws stay (m^2 per (50 deg/s)^2 of burst change; default 1e-4)")
       ->check(CLI::NonNegativeNumber);
+  a.calibrate_cmd
+      ->add_option("--family-hand-open-search", a.family_hand_open_search,
+                   "--family on: a family's throws may open the hand this many 10 ms steps before or after "
+                   "its base's, where the planner expects the smaller miss over the release delay (default "
+                   "2; 0: the base's step)")
+      ->check(CLI::Range(0, 10));
   a.calibrate_cmd->add_option(
       "--side", a.side,
       "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");

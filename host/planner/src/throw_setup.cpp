@@ -122,7 +122,9 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
   if (family != nullptr) {
     o.initial = family->base;
     o.plan_runup = family->runup;
-    o.fixed_hand_open = true;
+    // The base's hand-open step, or a few either side (the family's hand_open_search).
+    o.fixed_hand_open = family->hand_open_search == 0;
+    o.hand_open_search = family->hand_open_search;
     o.joints = family->joints;
     o.regularisation = family->regularisation;
     o.limits.zone_margin_m = std::max(o.limits.zone_margin_m, family->zone_margin_m);

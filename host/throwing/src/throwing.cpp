@@ -522,6 +522,7 @@ std::string to_json(const ThrowFamily& f) {
                       {"runup", f.runup},
                       {"zone_margin_m", f.zone_margin_m},
                       {"centre", f.centre},
+                      {"hand_open_search", f.hand_open_search},
                       {"made_with", f.made_with}};
   j["calibration"] = f.calibration ? nlohmann::json::parse(to_json(*f.calibration)) : nlohmann::json(nullptr);
   return j.dump();
@@ -547,6 +548,7 @@ ThrowFamily family_from_json(const std::string& text) {
     f.runup = j.value("runup", false);
     f.zone_margin_m = j.value("zone_margin_m", 0.03);
     f.centre = j.at("centre").get<Vec3>();
+    f.hand_open_search = j.value("hand_open_search", 0);  // files before it: the base's step only
     f.made_with = j.value("made_with", std::string());
     if (j.contains("calibration") && !j.at("calibration").is_null())
       f.calibration = calibration_from_json(j.at("calibration").dump());
@@ -565,6 +567,8 @@ ThrowFamily family_from_json(const std::string& text) {
     throw std::invalid_argument("throw family regularisation: must be a finite number >= 0");
   for (double v : f.centre)
     if (!std::isfinite(v)) throw std::invalid_argument("throw family centre: not finite");
+  if (f.hand_open_search < 0 || f.hand_open_search > 10)
+    throw std::invalid_argument("throw family hand_open_search: must be 0..10 steps");
   return f;
 }
 

@@ -209,6 +209,10 @@ struct ThrowFamily {
   // stops the throw.
   double zone_margin_m = 0.03;
   Vec3 centre{};          // the target the base was planned for
+  // The family's throws open the hand at the base's step or up to this many steps (10 ms) either side, the
+  // one the planner expects to miss least (0: the base's step). Measured on icub: where the release delay
+  // varies, two steps let a throw far from the centre put the release window where its landing moves least.
+  int hand_open_search = 0;
   std::string made_with;  // provenance (free text)
   // The landing calibration learned on this family's practice throws (none: the model alone did best).
   std::optional<Calibration> calibration;
