@@ -209,9 +209,8 @@ TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
   limits.max_command = {200, 200, 200, 200, 100, 100, 100};
   limits.release_delay = {0.37, 0.025, 0.32, 0.425};
   ThrowGuessOptions g;
-  PrimitiveThrowOptions o =
-      primitive_throw_options(m, {centre[0], 0.0, centre[2] + 0.06}, limits, nullptr, nullptr, g, nullptr,
-                              &families);
+  PrimitiveThrowOptions o = primitive_throw_options(m, {centre[0], 0.0, centre[2] + 0.06}, limits, nullptr,
+                                                    nullptr, g, nullptr, &families);
   EXPECT_FALSE(o.fixed_hand_open);
   EXPECT_EQ(o.hand_open_search, 2);
   EXPECT_EQ(o.initial.hand_open_step, base.primitive.hand_open_step);
@@ -221,7 +220,8 @@ TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
   EXPECT_LE(std::abs(r.primitive.hand_open_step - base.primitive.hand_open_step), 3);
   f.hand_open_search = 0;  // none: the base's step, not searched
   const std::vector<throwing::ThrowFamily> fixed{f};
-  EXPECT_TRUE(primitive_throw_options(m, centre, limits, nullptr, nullptr, g, nullptr, &fixed).fixed_hand_open);
+  EXPECT_TRUE(
+      primitive_throw_options(m, centre, limits, nullptr, nullptr, g, nullptr, &fixed).fixed_hand_open);
 }
 
 TEST(PrimitiveThrow, LandsOnTargetsThroughAKinematicModel) {

@@ -436,7 +436,7 @@ struct ThrowJobArgs {
   // region, each a base throw its nearest targets are planned from; "off" plans each throw freely.
   std::string family = "on", family_joints = "0,1,2,3,4,5,6", family_runup = "on";
   double family_regularisation = 1e-4;
-  int families = 0;  // 0: one per 0.08 m^2 of the practice region (at most 8)
+  int families = 0;                 // 0: one per 0.08 m^2 of the practice region (at most 8)
   int family_hand_open_search = 2;  // throwing::ThrowFamily::hand_open_search of every family
   // targets: how many, and the `throw calibrate --out` directories whose practice targets they avoid
   int count = 20;

@@ -208,7 +208,7 @@ struct ThrowFamily {
   // throwing speed the real palm strays from the model's by centimetres, and a palm measured outside the zone
   // stops the throw.
   double zone_margin_m = 0.03;
-  Vec3 centre{};          // the target the base was planned for
+  Vec3 centre{};  // the target the base was planned for
   // The family's throws open the hand at the base's step or up to this many steps (10 ms) either side, the
   // one the planner expects to miss least (0: the base's step). Measured on icub: where the release delay
   // varies, two steps let a throw far from the centre put the release window where its landing moves least.
