@@ -8,6 +8,12 @@ set -euo pipefail
 MPIRUN=$1 LANCIO=$2 SYNTH=$3
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1  # ctest may run as root (CI containers)
 export OMPI_MCA_btl=self,vader OMPI_MCA_rmaps_base_oversubscribe=1
+# Under the asan preset: OpenMPI's plugins leak at MPI_Finalize and are unloaded before LeakSanitizer runs, so
+# their leaks cannot be told apart or suppressed by name (stacks end in "<unknown module>"). The ranks run with
+# leak detection off (address errors are still caught); the one-process run below checks the same `lancio
+# select` code for leaks. No effect in other builds.
+# (env execs mpirun: a backgrounded run's $! is mpirun's pid.)
+MPIRUN_=(env "ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" "$MPIRUN")
 T=$(mktemp -d "${TMPDIR:-/tmp}/lancio-select-mpi.XXXXXX")
 trap 'rm -rf "$T"' EXIT
 fail() {
@@ -39,7 +45,7 @@ same_as_one() {  # NAME: NAME.txt / NAME.json / NAME.lncm against the one-proces
 grep -q '^   1 ' "$T/one.txt" || fail "one process: no leaderboard"
 
 # 1. Two ranks.
-"$MPIRUN" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/two.runs" --leaderboard "$T/two.json" \
+"${MPIRUN_[@]}" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/two.runs" --leaderboard "$T/two.json" \
   --out "$T/two.lncm" >"$T/two.txt" 2>"$T/two.err" || fail "two ranks: exit $?"
 same_as_one two
 grep -q '(rank 0)' "$T/two.err" || fail "two ranks: rank 0 trained no run"
@@ -48,7 +54,7 @@ grep -q '(rank 1)' "$T/two.err" || fail "two ranks: rank 1 trained no run"
 echo "two ranks: same leaderboard and model as one process"
 
 # 2. Rank 1 killed once the journal holds a run.
-"$MPIRUN" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/kill.runs" --leaderboard "$T/kill.json" \
+"${MPIRUN_[@]}" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/kill.runs" --leaderboard "$T/kill.json" \
   --out "$T/kill.lncm" >"$T/kill.txt" 2>"$T/kill.err" &
 MPI_PID=$!
 rank1=""
@@ -74,7 +80,7 @@ grep -q -- "--resume" "$T/kill.err" || fail "kill: no word of --resume"
 echo "kill: mpirun exit $rc, $kept runs kept: $(grep 'select stopped' "$T/kill.err" | head -n 1)"
 
 # Resume on two ranks: only the missing runs are trained; the result is the one-process search's.
-"$MPIRUN" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/kill.runs" --resume --leaderboard "$T/kill.json" \
+"${MPIRUN_[@]}" --oversubscribe -np 2 "$LANCIO" "${ARGS[@]}" --journal "$T/kill.runs" --resume --leaderboard "$T/kill.json" \
   --out "$T/kill.lncm" >"$T/kill.txt" 2>"$T/kill.err" || fail "resume: exit $?"
 grep -q "resumed $kept of $RUNS runs" "$T/kill.err" || fail "resume: did not resume the $kept runs"
 trained=$(grep -c '^\[[0-9]*/[0-9]*\] config' "$T/kill.err" || true)
