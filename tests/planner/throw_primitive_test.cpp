@@ -194,7 +194,7 @@ TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbour
 }
 
 // A family with a hand-open search: its throws screen the base's step +- that many, and the plan's step
-// stays within about that (the polish looks one step further at most).
+// stays within that (the polish does not step outside the screened window).
 TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
   KinematicModel m;
   const Vec3 centre{0.22, 0.0, 0.55};
@@ -218,6 +218,7 @@ TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
   o.force = true;  // the step's range is the point here, not the miss
   const PrimitiveThrowResult r = plan_throw_primitive(m, o);
   EXPECT_LE(std::abs(r.primitive.hand_open_step - base.primitive.hand_open_step), 3);
+  EXPECT_LE(std::abs(r.primitive.hand_open_step - base.primitive.hand_open_step), 2);
   f.hand_open_search = 0;  // none: the base's step, not searched
   const std::vector<throwing::ThrowFamily> fixed{f};
   EXPECT_TRUE(

@@ -1097,7 +1097,7 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
                    "--family on: a family's throws may open the hand this many 10 ms steps before or after "
                    "its base's, where the planner expects the smaller miss over the release delay (default "
                    "2; 0: the base's step)")
-      ->check(CLI::Range(0, 10));
+      ->check(CLI::Range(0, throwing::kMaxHandOpenSearch));
   a.calibrate_cmd->add_option(
       "--side", a.side,
       "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");

@@ -356,8 +356,8 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   // 3. polish the best at its neighbours.
   std::vector<std::pair<double, int>> screened;
   const int search = o.fixed_hand_open ? 0 : o.hand_open_search;
-  for (int h = std::max(h_first, h0 - search); h <= std::min(h_last, h0 + search); ++h)
-    screened.emplace_back(obj.evaluate(x0, h, nullptr), h);
+  const int h_lo = std::max(h_first, h0 - search), h_hi = std::min(h_last, h0 + search);
+  for (int h = h_lo; h <= h_hi; ++h) screened.emplace_back(obj.evaluate(x0, h, nullptr), h);
   if (screened.empty()) throw PlanRefused("primitive: no hand-open step inside the plan");
   std::sort(screened.begin(), screened.end());
   Attempt best;
@@ -367,8 +367,9 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
         optimise_at(obj, x0, screened[static_cast<std::size_t>(i)].second, o.max_evaluations, o.max_seconds);
     if (a.cost < best.cost) best = std::move(a);
   }
+  // The polish stays inside the screened window: a family's throws move the release at most its search.
   for (int h : {best.hand_open_step - 1, best.hand_open_step + 1}) {
-    if (o.fixed_hand_open || h < h_first || h > h_last) continue;
+    if (h < h_lo || h > h_hi) continue;
     Attempt a = optimise_at(obj, best.x, h, o.max_evaluations / 2, o.max_seconds);
     if (a.cost < best.cost) best = std::move(a);
   }

@@ -567,8 +567,9 @@ ThrowFamily family_from_json(const std::string& text) {
     throw std::invalid_argument("throw family regularisation: must be a finite number >= 0");
   for (double v : f.centre)
     if (!std::isfinite(v)) throw std::invalid_argument("throw family centre: not finite");
-  if (f.hand_open_search < 0 || f.hand_open_search > 10)
-    throw std::invalid_argument("throw family hand_open_search: must be 0..10 steps");
+  if (f.hand_open_search < 0 || f.hand_open_search > kMaxHandOpenSearch)
+    throw std::invalid_argument(
+        fmt::format("throw family hand_open_search: must be 0..{} steps", kMaxHandOpenSearch));
   return f;
 }
 

@@ -251,7 +251,8 @@ std::unique_ptr<Objective> throw_objective(ForwardModel& model, const ThrowOptio
 // the knot planner. The hand-open step h is searched around the initial guess's (or, when it has none, so
 // that the mean release falls at the burst's peak): screened at the guess, the best three optimised by L-BFGS
 // with the analytic gradient (BPTT through the model, the primitive's linear bases), the best polished at its
-// neighbours. The plan's release_step is h + round(lead / dt), so lancio-rt sends the hand-open in tick h.
+// neighbours inside the screened window (so h stays within hand_open_search of the guess's). The plan's
+// release_step is h + round(lead / dt), so lancio-rt sends the hand-open in tick h.
 struct PrimitiveThrowOptions {
   Vec3 target{};
   throwing::Primitive initial;   // the guess (e.g. the nearest envelope primitive)

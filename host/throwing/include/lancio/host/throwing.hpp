@@ -199,6 +199,7 @@ Calibration calibration_from_json(const std::string& text);  // throws std::inva
 // (planner.hpp PrimitiveThrowOptions): neighbouring targets get neighbouring plans, the model's miss varies
 // smoothly over the floor, and a calibration fitted on practice throws carries over to targets it never saw.
 // Stored in the model file's attachment under "throw_family".
+constexpr int kMaxHandOpenSearch = 10;  // ThrowFamily::hand_open_search, steps
 struct ThrowFamily {
   Primitive base;                                                           // with its hand_open_step (>= 0)
   std::array<bool, 7> joints{true, true, true, true, false, false, false};  // whose burst is planned
@@ -212,8 +213,8 @@ struct ThrowFamily {
   // The family's throws open the hand at the base's step or up to this many steps (10 ms) either side, the
   // one the planner expects to miss least (0: the base's step). Measured on icub: where the release delay
   // varies, two steps let a throw far from the centre put the release window where its landing moves least.
-  int hand_open_search = 0;
-  std::string made_with;  // provenance (free text)
+  int hand_open_search = 0;  // 0 .. kMaxHandOpenSearch
+  std::string made_with;     // provenance (free text)
   // The landing calibration learned on this family's practice throws (none: the model alone did best).
   std::optional<Calibration> calibration;
 };
