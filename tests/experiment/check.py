@@ -268,8 +268,13 @@ def case_throw_primitive(d):
     practice = json.load(open(os.path.join(d, 'cal', 'round-1', 'results.json')))['throw']['runs']
     check(all(p['target']['name'].startswith('P1-') for p in practice), "practice targets are their own")
     check(all(p['family'] == 1 for p in practice), "every practice throw was planned from the family")
-    check(all(p['hand_open_step'] == family[0]['base']['hand_open_step'] for p in practice),
-          "a family's throws keep its base's hand-open step")
+    # A family's throws open the hand within hand_open_search steps of its base's step (the default is 2;
+    # which step the planner picks depends on the fixture's model, so only the bound is checked).
+    search = family[0]['hand_open_search'] if family else -1
+    steps = [p['hand_open_step'] - family[0]['base']['hand_open_step'] for p in practice] if family else []
+    check(search == 2 and all(abs(s) <= search for s in steps),
+          f"a family's throws open the hand within its hand_open_search ({search}) steps of its base's "
+          f"(offsets {steps})")
     plan = json.load(open(os.path.join(d, 'plan-summary.json')))
     err = open(os.path.join(d, 'plan.err')).read()
     # calibrate keeps a calibration only when it beats none in the leave-one-out test; the plan uses it then.
