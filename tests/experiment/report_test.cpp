@@ -86,6 +86,7 @@ Results fabricated() {
   far.id = "narx-T4-100";
   far.target = {"T4", {0.1141, 0.0, 0.8639}};
   far.landing_error_m = 0.08;
+  far.planned.refused = "target (0.114, 0.000, 0.864): the best throw found is expected to miss by 80 mm";
   ThrowRun stopped = th;  // a third, stopped before the release: no landing, a miss of the throws' share
   stopped.id = "narx-T5-100";
   stopped.target = {"T5", {0.1141, 0.0, 0.9639}};
@@ -160,8 +161,10 @@ TEST(Report, ThrowTable) {
   EXPECT_TRUE(has(
       md,
       "Landing error over 2 landings of 3 throws: median 50.0 mm, p90 80.0 mm, max 80.0 mm; within 5 cm: 1 "
-      "(50 % of the landings, 33 % of the throws)"))
+      "(50 % of the landings, 33 % of the throws; 1 of the 2 throws the planner expected within its "
+      "tolerance, 50 %)"))
       << md;
+  EXPECT_TRUE(has(md, "- T4: the planner would have refused it: target (0.114")) << md;
   EXPECT_TRUE(has(md, "lancio-rt fault model_deviation")) << md;
 }
 
@@ -189,9 +192,16 @@ TEST(Report, SummaryJson) {
   EXPECT_EQ(t["models"][0]["throws"], 3);
   EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_of_throws_share"].get<double>(), 1.0 / 3.0)
       << "a throw stopped before it landed counts as a miss";
+  EXPECT_EQ(t["models"][0]["accepted_throws"], 2) << "the far throw's plan was refused without force";
+  EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_of_accepted_share"].get<double>(), 0.5)
+      << "the stopped throw is one of the accepted throws and a miss";
   EXPECT_TRUE(t["models"][0]["targets"][2]["landing_error_m"].is_null());
   EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);
+  EXPECT_TRUE(has(summary_text(r, "throw"),
+                  "within 5 cm 1 (33 % of the throws); of the 2 the planner expected within its tolerance, 1 "
+                  "(50 %)"))
+      << summary_text(r, "throw");
   const std::string text = summary_text(r, "reach");
   EXPECT_TRUE(has(text, "narx")) << text;
   EXPECT_TRUE(has(text, "2 (50 %)")) << text;

@@ -143,6 +143,22 @@ std::string percent(int num, int den) {
   return den ? fmt::format("{}", static_cast<int>(std::lround(100.0 * num / den))) : "–";
 }
 
+// The throws of a model the planner would have planned without --force (its expected miss within its
+// tolerance; `lancio plan throw` refuses the others), and how many of them landed within 5 cm: the share a
+// user who throws only where the planner agrees can expect.
+struct Accepted {
+  int throws = 0, hits = 0;
+};
+Accepted accepted_of(const Results& r, const std::string& label) {
+  Accepted a;
+  for (const auto& run : r.throws) {
+    if (run.model != label || !run.planned.refused.empty()) continue;
+    ++a.throws;
+    if (run.landing_error_m && *run.landing_error_m <= kThrowHitM) ++a.hits;
+  }
+  return a;
+}
+
 void render_reach(const Results& r, const std::string& plots_dir, std::string& md) {
   md += "## Reach\n\n";
   md += fmt::format("Controller: {}.  \nSettings: {}.\n\n", r.reach_stack.empty() ? "–" : r.reach_stack,
@@ -333,12 +349,15 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         notes += fmt::format("- {}: lancio-rt fault {}: {}\n", run.target.name, run.executed.fault,
                              run.executed.fault_reason);
     }
+    const Accepted accepted = accepted_of(r, label);
     md += fmt::format(
         "\nLanding error over {} landings of {} throws: median {} mm, p90 {} mm, max {} mm; within 5 cm: {} "
-        "({} % of the landings, {} % of the throws). "
+        "({} % of the landings, {} % of the throws; {} of the {} throws the planner expected within its "
+        "tolerance, {} %). "
         "Release velocity error (model at the release instant vs measured): median {} m/s.\n\n",
         errors.size(), thrown, mm(median(errors)), mm(quantile(errors, 0.9)), mm(maximum(errors)),
         hits(errors), percent(hits(errors), static_cast<int>(errors.size())), percent(hits(errors), thrown),
+        accepted.hits, accepted.throws, percent(accepted.hits, accepted.throws),
         median(vel_errors) ? fmt::format("{:.3f}", *median(vel_errors)) : "–");
     if (!notes.empty()) md += notes + "\n";
   }
@@ -420,6 +439,10 @@ std::string summary_json(const Results& r, std::string_view task) {
       m["within_5cm_of_throws_share"] = m["targets"].empty()
                                             ? json(nullptr)
                                             : json(hits(errors) / static_cast<double>(m["targets"].size()));
+      const Accepted a = accepted_of(r, label);
+      m["accepted_throws"] = a.throws;
+      m["within_5cm_of_accepted_share"] =
+          a.throws == 0 ? json(nullptr) : json(a.hits / static_cast<double>(a.throws));
       j["models"].push_back(m);
     }
   }
@@ -457,11 +480,12 @@ std::string summary_text(const Results& r, std::string_view task) {
         ++thrown;
         if (run.landing_error_m) e.push_back(*run.landing_error_m);
       }
+      const Accepted a = accepted_of(r, label);
       s += fmt::format(
           "{}: {} landings of {} throws, median {} mm, p90 {} mm, max {} mm, within 5 cm {} ({} % of the "
-          "throws)\n",
+          "throws); of the {} the planner expected within its tolerance, {} ({} %)\n",
           label, e.size(), thrown, mm(median(e)), mm(quantile(e, 0.9)), mm(maximum(e)), hits(e),
-          percent(hits(e), thrown));
+          percent(hits(e), thrown), a.throws, a.hits, percent(a.hits, a.throws));
     }
   }
   return s;
