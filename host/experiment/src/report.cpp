@@ -143,9 +143,10 @@ std::string percent(int num, int den) {
   return den ? fmt::format("{}", static_cast<int>(std::lround(100.0 * num / den))) : "–";
 }
 
-// The throws of a model the planner would have planned without --force (its expected miss within its
-// tolerance; `lancio plan throw` refuses the others), and how many of them landed within 5 cm: the share a
-// user who throws only where the planner agrees can expect.
+// The throws of a model the planner would have planned without --force (no refusal recorded: in practice its
+// expected miss within tolerance, as an experiment's targets lie inside the envelope; `lancio plan throw`
+// refuses the others), and how many of them landed within 5 cm: the share a user who throws only where the
+// planner agrees can expect.
 struct Accepted {
   int throws = 0, hits = 0;
 };
