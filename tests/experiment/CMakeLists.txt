@@ -1,7 +1,7 @@
 # lancio experiment. Unit tests (label unit): targets CSV, the thesis's tables, report
 # rendering, the SVG writer, the CAN-log analysis on synthetic logs.
 add_executable(experiment_test targets_test.cpp report_test.cpp svg_test.cpp canlog_test.cpp)
-target_link_libraries(experiment_test PRIVATE lancio::experiment lancio::common GTest::gtest_main)
+target_link_libraries(experiment_test PRIVATE lancio::experiment lancio::throwing lancio::common GTest::gtest_main)
 gtest_discover_tests(experiment_test TEST_PREFIX "experiment." PROPERTIES LABELS "unit;host")
 
 # HIL (labels hil, experiment_hil): `lancio experiment reach` (SETUP and 02 x 50 steps) and `lancio experiment throw`

@@ -9,6 +9,7 @@
 #include "lancio/common/candump_log.hpp"
 #include "lancio/common/protocol.hpp"
 #include "lancio/host/experiment.hpp"
+#include "lancio/host/throwing.hpp"
 
 namespace lancio::experiment {
 namespace {
@@ -176,6 +177,41 @@ TEST(CanLog, NoHandOpenInThePlan) {
   EXPECT_FALSE(m.flying_tick);
   EXPECT_FALSE(m.landing);
   EXPECT_EQ(m.actual.size(), 50u);  // the 40 steps and the 10-tick wait
+}
+
+TEST(ArmTiming, APalmInFreeFlightLandsTheSameWheneverTheHandLetsGo) {
+  // The palm flies the ball's own parabola through the release window: every instant lands the same point
+  // (to the quadratic interpolation's error), which is the throw a timing-robust plan aims for.
+  const throwing::ReleaseDelay d;  // 0.37 +- 0.025 s in [0.32, 0.425]
+  const Vec3 p0{0.1, 0.6, 0.2}, up{0.0, 3.0, 1.0}, v0{0.0, 1.2, 1.1};
+  std::vector<std::optional<Vec3>> flying, moving;
+  for (int k = 0; k < 120; ++k) {
+    const double t = (k + 1) * kTickS;
+    flying.push_back(Vec3{p0[0], p0[1] + up[1] * t - throwing::kGravity * t * t / 2, p0[2] + up[2] * t});
+    moving.push_back(Vec3{p0[0], p0[1] + v0[1] * t, p0[2] + v0[2] * t});  // no deceleration at all
+  }
+  const throwing::Landing l = throwing::land(p0, up, 0.0);  // as if released at time 0
+  const Vec3 on{l.point[0], 0.0, l.point[2]};
+  const auto a = arm_timing(flying, p0, 0.0, d, on);  // hand open at time 0: released 0.32-0.425 s later
+  ASSERT_TRUE(a);
+  EXPECT_LT(a->landing_spread_m, 1e-3);
+  EXPECT_DOUBLE_EQ(a->within_share, 1.0);
+  const auto off = arm_timing(flying, p0, 0.0, d, {on[0], 0.0, on[2] + 0.08});
+  ASSERT_TRUE(off);
+  EXPECT_DOUBLE_EQ(off->within_share, 0.0);
+  // A palm that keeps its speed moves the landing with the release instant: the spread is that of the
+  // instant (25 ms sd, cut to [0.32, 0.425] s) times how fast the landing moves, more than 1 m/s here.
+  const throwing::Landing mid = throwing::land(*moving[36], v0, 0.0);  // released at the mean delay
+  const auto m = arm_timing(moving, p0, 0.0, d, {mid.point[0], 0.0, mid.point[2]});
+  ASSERT_TRUE(m);
+  EXPECT_GT(m->landing_spread_m, 0.02);
+  EXPECT_GT(m->within_share, 0.2);
+  EXPECT_LT(m->within_share, 1.0);
+  // Not measured around every instant of the window: no figure.
+  auto gap = flying;
+  gap[40].reset();
+  EXPECT_FALSE(arm_timing(gap, p0, 0.0, d, on));
+  EXPECT_FALSE(arm_timing(flying, p0, 0.9, d, on)) << "the window ends after the measured palm";
 }
 
 TEST(CanLog, MalformedLineNamesFileAndLine) {

@@ -82,10 +82,16 @@ Results fabricated() {
   th.model_error_m = 0.012;
   th.timing_error_m = 0.009;
   th.ball_path = {Vec3{0.1, 0.6, 0.3}, Vec3{0.1141, 0.0, 0.7439}};
+  th.landing_spread_m = 0.02;
+  th.arm_landing_spread_m = 0.03;
+  th.arm_within_5cm_share = 0.9;
   ThrowRun far = th;  // a second throw, 80 mm off: one of two within 5 cm
   far.id = "narx-T4-100";
   far.target = {"T4", {0.1141, 0.0, 0.8639}};
   far.landing_error_m = 0.08;
+  far.landing_spread_m = 0.04;
+  far.arm_landing_spread_m = 0.07;
+  far.arm_within_5cm_share = 0.2;
   far.planned.refused = "target (0.114, 0.000, 0.864): the best throw found is expected to miss by 80 mm";
   ThrowRun stopped = th;  // a third, stopped before the release: no landing, a miss of the throws' share
   stopped.id = "narx-T5-100";
@@ -96,6 +102,8 @@ Results fabricated() {
   stopped.release_velocity_error_m_s.reset();
   stopped.model_error_m.reset();
   stopped.timing_error_m.reset();
+  stopped.arm_landing_spread_m.reset();  // its palm was not measured through the release window
+  stopped.arm_within_5cm_share.reset();
   stopped.executed.outcome = "fault";
   stopped.executed.fault = "model_deviation";
   r.throws = {th, far, stopped};
@@ -164,6 +172,7 @@ TEST(Report, ThrowTable) {
       "(50 % of the landings, 33 % of the throws; 1 of the 2 throws the planner expected within its "
       "tolerance, 50 %)"))
       << md;
+  EXPECT_TRUE(has(md, "the arm's measured motions would have put 1.1 of 2 throws within 5 cm")) << md;
   EXPECT_TRUE(has(md, "- T4: the planner would have refused it: target (0.114")) << md;
   EXPECT_TRUE(has(md, "lancio-rt fault model_deviation")) << md;
 }
@@ -196,6 +205,14 @@ TEST(Report, SummaryJson) {
   EXPECT_DOUBLE_EQ(t["models"][0]["within_5cm_of_accepted_share"].get<double>(), 0.5)
       << "the stopped throw is one of the accepted throws and a miss";
   EXPECT_TRUE(t["models"][0]["targets"][2]["landing_error_m"].is_null());
+  EXPECT_EQ(t["models"][0]["arm_measured_throws"], 2) << "the stopped throw has no measured release window";
+  EXPECT_DOUBLE_EQ(t["models"][0]["arm_within_5cm_expected"].get<double>(), 1.1);
+  EXPECT_DOUBLE_EQ(t["models"][0]["median_arm_landing_spread_m"].get<double>(), 0.05);
+  EXPECT_DOUBLE_EQ(t["models"][0]["median_planned_landing_spread_m"].get<double>(), 0.03);
+  EXPECT_DOUBLE_EQ(t["models"][0]["targets"][1]["arm_within_5cm_share"].get<double>(), 0.2);
+  EXPECT_TRUE(has(summary_text(r, "throw"), "would have put 1.1 of 2 throws within 5 cm (landing spread over "
+                                            "the delay: median 50.0 mm measured, 30.0 mm planned)"))
+      << summary_text(r, "throw");
   EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);
   EXPECT_TRUE(has(summary_text(r, "throw"),

@@ -233,4 +233,33 @@ ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_
   return m;
 }
 
+std::optional<ArmTiming> arm_timing(const std::vector<std::optional<Vec3>>& actual, const Vec3& y0,
+                                    double hand_open_s, const throwing::ReleaseDelay& delay, const Vec3& target,
+                                    double tolerance_m, int nodes) {
+  const auto q = delay.nodes(nodes);
+  // The samples palm_at reads for the earliest and the latest instant must all have been measured.
+  const int last = static_cast<int>(std::ceil((hand_open_s + delay.max_s) / kTickS)) + 1;
+  const int first = std::max(0, static_cast<int>(std::floor((hand_open_s + delay.min_s) / kTickS)) - 3);
+  if (!(hand_open_s >= 0) || last >= static_cast<int>(actual.size())) return std::nullopt;
+  throwing::RowMatrix Y(last + 1, 3);
+  for (int k = 0; k <= last; ++k) {
+    const auto& p = actual[static_cast<std::size_t>(k)];
+    if (!p) {
+      if (k >= first) return std::nullopt;
+      Y.row(k).setZero();  // before the window: never read
+      continue;
+    }
+    for (int a = 0; a < 3; ++a) Y(k, a) = (*p)[static_cast<std::size_t>(a)];
+  }
+  double mx = 0, mz = 0, m2 = 0, within = 0;
+  for (const auto& [d, w] : q) {
+    const throwing::PalmAt at = throwing::palm_at(Y, y0, hand_open_s + d, kTickS);
+    const throwing::Landing l = throwing::land(at.p, at.v, target[1]);
+    mx += w * l.point[0], mz += w * l.point[2];
+    m2 += w * (l.point[0] * l.point[0] + l.point[2] * l.point[2]);
+    if (std::hypot(l.point[0] - target[0], l.point[2] - target[2]) <= tolerance_m) within += w;
+  }
+  return ArmTiming{std::sqrt(std::max(0.0, m2 - mx * mx - mz * mz)), within};
+}
+
 }  // namespace lancio::experiment

@@ -705,6 +705,13 @@ class Experiment {
           if (m.landing) r.model_error_m = std::hypot((*m.landing)[0] - l[0], (*m.landing)[2] - l[2]);
           r.timing_error_m = std::hypot(l[0] - r.predicted_landing[0], l[2] - r.predicted_landing[2]);
         }
+        if (m.release_time_s && m.release_delay_s) {
+          if (const auto a = arm_timing(m.actual, limits_.setup_palm, *m.release_time_s - *m.release_delay_s,
+                                        limits_.release_delay, s.target.xyz)) {
+            r.arm_landing_spread_m = a->landing_spread_m;
+            r.arm_within_5cm_share = a->within_share;
+          }
+        }
       }
       plot(plots, r.id, title, r.trajectory);
       throw_views(plots, r, title);

@@ -160,6 +160,33 @@ Accepted accepted_of(const Results& r, const std::string& label) {
   return a;
 }
 
+// What the arm's measured motions allowed (ThrowRun::arm_within_5cm_share): over the throws whose palm was
+// measured through the whole release window, the expected number within 5 cm had each been released at every
+// instant of the delay distribution, and the median landing spread over it, measured and as planned.
+struct ArmView {
+  int throws = 0;
+  double expected_hits = 0;
+  std::vector<double> spreads, planned_spreads;
+};
+ArmView arm_of(const Results& r, const std::string& label) {
+  ArmView a;
+  for (const auto& run : r.throws) {
+    if (run.model != label || !run.arm_within_5cm_share || !run.arm_landing_spread_m) continue;
+    ++a.throws;
+    a.expected_hits += *run.arm_within_5cm_share;
+    a.spreads.push_back(*run.arm_landing_spread_m);
+    if (run.planner == "primitive") a.planned_spreads.push_back(run.landing_spread_m);
+  }
+  return a;
+}
+std::string arm_text(const ArmView& a) {
+  if (a.throws == 0) return "";
+  return fmt::format(
+      "Released at every instant of the hand's delay distribution, the arm's measured motions would have put "
+      "{:.1f} of {} throws within 5 cm (landing spread over the delay: median {} mm measured, {} mm planned)",
+      a.expected_hits, a.throws, mm(median(a.spreads)), mm(median(a.planned_spreads)));
+}
+
 void render_reach(const Results& r, const std::string& plots_dir, std::string& md) {
   md += "## Reach\n\n";
   md += fmt::format("Controller: {}.  \nSettings: {}.\n\n", r.reach_stack.empty() ? "–" : r.reach_stack,
@@ -360,6 +387,8 @@ void render_throw(const Results& r, const std::string& plots_dir, std::string& m
         hits(errors), percent(hits(errors), static_cast<int>(errors.size())), percent(hits(errors), thrown),
         accepted.hits, accepted.throws, percent(accepted.hits, accepted.throws),
         median(vel_errors) ? fmt::format("{:.3f}", *median(vel_errors)) : "–");
+    if (const std::string t = arm_text(arm_of(r, label)); !t.empty())
+      md += t + ": what the release timing allowed, against what landed.\n\n";
     if (!notes.empty()) md += notes + "\n";
   }
 }
@@ -425,6 +454,9 @@ std::string summary_json(const Results& r, std::string_view task) {
              {"model_error_m", nullable(run.model_error_m)},
              {"timing_error_m", nullable(run.timing_error_m)},
              {"release_velocity_error_m_s", nullable(run.release_velocity_error_m_s)},
+             {"landing_spread_m", run.landing_spread_m},
+             {"arm_landing_spread_m", nullable(run.arm_landing_spread_m)},
+             {"arm_within_5cm_share", nullable(run.arm_within_5cm_share)},
              {"lead_ticks", run.lead_ticks ? json(*run.lead_ticks) : json(nullptr)},
              {"delay_ticks", run.delay_ticks ? json(*run.delay_ticks) : json(nullptr)}});
       }
@@ -444,6 +476,11 @@ std::string summary_json(const Results& r, std::string_view task) {
       m["accepted_throws"] = a.throws;
       m["within_5cm_of_accepted_share"] =
           a.throws == 0 ? json(nullptr) : json(a.hits / static_cast<double>(a.throws));
+      const ArmView arm = arm_of(r, label);
+      m["arm_measured_throws"] = arm.throws;
+      m["arm_within_5cm_expected"] = arm.throws == 0 ? json(nullptr) : json(arm.expected_hits);
+      m["median_arm_landing_spread_m"] = nullable(median(arm.spreads));
+      m["median_planned_landing_spread_m"] = nullable(median(arm.planned_spreads));
       j["models"].push_back(m);
     }
   }
@@ -487,6 +524,7 @@ std::string summary_text(const Results& r, std::string_view task) {
           "throws); of the {} the planner expected within its tolerance, {} ({} %)\n",
           label, e.size(), thrown, mm(median(e)), mm(quantile(e, 0.9)), mm(maximum(e)), hits(e),
           percent(hits(e), thrown), a.throws, a.hits, percent(a.hits, a.throws));
+      if (const std::string t = arm_text(arm_of(r, label)); !t.empty()) s += "  " + t + "\n";
     }
   }
   return s;

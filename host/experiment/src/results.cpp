@@ -142,6 +142,8 @@ json throw_json(const ThrowRun& r) {
           {"ballistic_landing", opt_vec(r.ballistic_landing)},
           {"model_error_m", opt(r.model_error_m)},
           {"timing_error_m", opt(r.timing_error_m)},
+          {"arm_landing_spread_m", opt(r.arm_landing_spread_m)},
+          {"arm_within_5cm_share", opt(r.arm_within_5cm_share)},
           {"release_velocity_error_m_s", opt(r.release_velocity_error_m_s)},
           {"ball_path", [&] {
              json a = json::array();
@@ -465,6 +467,9 @@ Results results_from_json(std::string_view text, const std::string& file) {
       run.ballistic_landing = rd.opt_vec3(x, w, "ballistic_landing");
       run.model_error_m = rd.opt_num(x, w, "model_error_m");
       run.timing_error_m = rd.opt_num(x, w, "timing_error_m");
+      if (x.contains("arm_landing_spread_m"))  // absent: written before it
+        run.arm_landing_spread_m = rd.opt_num(x, w, "arm_landing_spread_m");
+      if (x.contains("arm_within_5cm_share")) run.arm_within_5cm_share = rd.opt_num(x, w, "arm_within_5cm_share");
       run.release_velocity_error_m_s = rd.opt_num(x, w, "release_velocity_error_m_s");
       const json& bp = rd.field(x, w, "ball_path");
       if (!bp.is_array()) rd.fail(w + ".ball_path", "not an array");

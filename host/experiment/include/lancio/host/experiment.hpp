@@ -56,6 +56,9 @@
 namespace CLI {
 class App;
 }  // namespace CLI
+namespace lancio::throwing {
+struct ReleaseDelay;
+}  // namespace lancio::throwing
 
 namespace lancio::experiment {
 
@@ -216,6 +219,11 @@ struct ThrowRun {
   // it), distances on the target's plane (X, Z).
   std::optional<double> model_error_m, timing_error_m;
   std::optional<double> release_velocity_error_m_s;  // |model_release_velocity - palm_release_velocity|
+  // The arm's own sensitivity to the release instant (arm_timing below): the landing's sd over the release-
+  // delay distribution, ballistic from the measured palm, and the share of that distribution that lands
+  // within 5 cm. Beside landing_spread_m (the planner's prediction); the throw's luck is what separates the
+  // share from whether it landed within 5 cm.
+  std::optional<double> arm_landing_spread_m, arm_within_5cm_share;
   std::vector<Vec3> ball_path;                       // BALL positions from the release to the landing
 };
 
@@ -357,6 +365,18 @@ struct ThrowMeasurement {
 };
 ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
                                int release_step, int wait_ticks);
+
+// Where the ball would have landed had the hand let go at each instant of the release-delay distribution after
+// the hand-open (plan time hand_open_s): ballistic from the measured palm (actual, per step as a plan's
+// predicted palm: actual[k] at (k + 1) 10 ms; y0 the palm at time 0) to the plane Y = target's. The landing's
+// sd over the distribution, and the share of it within tolerance_m of the target (X, Z). nullopt when the
+// palm was not measured around every instant of it.
+struct ArmTiming {
+  double landing_spread_m = 0, within_share = 0;
+};
+std::optional<ArmTiming> arm_timing(const std::vector<std::optional<Vec3>>& actual, const Vec3& y0,
+                                    double hand_open_s, const throwing::ReleaseDelay& delay, const Vec3& target,
+                                    double tolerance_m = 0.05, int nodes = 41);
 
 // ---- the `lancio experiment` subcommand
 // -----------------------------------------------------------------------
