@@ -210,8 +210,9 @@ TEST(Report, SummaryJson) {
   EXPECT_DOUBLE_EQ(t["models"][0]["median_arm_landing_spread_m"].get<double>(), 0.05);
   EXPECT_DOUBLE_EQ(t["models"][0]["median_planned_landing_spread_m"].get<double>(), 0.03);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][1]["arm_within_5cm_share"].get<double>(), 0.2);
-  EXPECT_TRUE(has(summary_text(r, "throw"), "would have put 1.1 of 2 throws within 5 cm (landing spread over "
-                                            "the delay: median 50.0 mm measured, 30.0 mm planned)"))
+  EXPECT_TRUE(has(summary_text(r, "throw"),
+                  "would have put 1.1 of 2 throws within 5 cm (landing spread over "
+                  "the delay: median 50.0 mm measured, 30.0 mm planned)"))
       << summary_text(r, "throw");
   EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);

@@ -234,8 +234,8 @@ ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_
 }
 
 std::optional<ArmTiming> arm_timing(const std::vector<std::optional<Vec3>>& actual, const Vec3& y0,
-                                    double hand_open_s, const throwing::ReleaseDelay& delay, const Vec3& target,
-                                    double tolerance_m, int nodes) {
+                                    double hand_open_s, const throwing::ReleaseDelay& delay,
+                                    const Vec3& target, double tolerance_m, int nodes) {
   const auto q = delay.nodes(nodes);
   // The samples palm_at reads for the earliest and the latest instant must all have been measured.
   const int last = static_cast<int>(std::ceil((hand_open_s + delay.max_s) / kTickS)) + 1;

@@ -469,7 +469,8 @@ Results results_from_json(std::string_view text, const std::string& file) {
       run.timing_error_m = rd.opt_num(x, w, "timing_error_m");
       if (x.contains("arm_landing_spread_m"))  // absent: written before it
         run.arm_landing_spread_m = rd.opt_num(x, w, "arm_landing_spread_m");
-      if (x.contains("arm_within_5cm_share")) run.arm_within_5cm_share = rd.opt_num(x, w, "arm_within_5cm_share");
+      if (x.contains("arm_within_5cm_share"))
+        run.arm_within_5cm_share = rd.opt_num(x, w, "arm_within_5cm_share");
       run.release_velocity_error_m_s = rd.opt_num(x, w, "release_velocity_error_m_s");
       const json& bp = rd.field(x, w, "ball_path");
       if (!bp.is_array()) rd.fail(w + ".ball_path", "not an array");

@@ -224,7 +224,7 @@ struct ThrowRun {
   // within 5 cm. Beside landing_spread_m (the planner's prediction); the throw's luck is what separates the
   // share from whether it landed within 5 cm.
   std::optional<double> arm_landing_spread_m, arm_within_5cm_share;
-  std::vector<Vec3> ball_path;                       // BALL positions from the release to the landing
+  std::vector<Vec3> ball_path;  // BALL positions from the release to the landing
 };
 
 struct Results {
@@ -366,8 +366,8 @@ struct ThrowMeasurement {
 ThrowMeasurement measure_throw(const RunLog& log, const std::vector<std::uint64_t>& step_ticks,
                                int release_step, int wait_ticks);
 
-// Where the ball would have landed had the hand let go at each instant of the release-delay distribution after
-// the hand-open (plan time hand_open_s): ballistic from the measured palm (actual, per step as a plan's
+// Where the ball would have landed had the hand let go at each instant of the release-delay distribution
+// after the hand-open (plan time hand_open_s): ballistic from the measured palm (actual, per step as a plan's
 // predicted palm: actual[k] at (k + 1) 10 ms; y0 the palm at time 0) to the plane Y = target's. The landing's
 // sd over the distribution, and the share of it within tolerance_m of the target (X, Z). nullopt when the
 // palm was not measured around every instant of it.
@@ -375,8 +375,8 @@ struct ArmTiming {
   double landing_spread_m = 0, within_share = 0;
 };
 std::optional<ArmTiming> arm_timing(const std::vector<std::optional<Vec3>>& actual, const Vec3& y0,
-                                    double hand_open_s, const throwing::ReleaseDelay& delay, const Vec3& target,
-                                    double tolerance_m = 0.05, int nodes = 41);
+                                    double hand_open_s, const throwing::ReleaseDelay& delay,
+                                    const Vec3& target, double tolerance_m = 0.05, int nodes = 41);
 
 // ---- the `lancio experiment` subcommand
 // -----------------------------------------------------------------------
