@@ -167,6 +167,9 @@ def release_checks(d, run):
     check(pl is not None and abs(run['model_error_m'] - math.hypot(target[0] - pl[0], target[2] - pl[2])) < 1e-9,
           "model error = |landing - the model's landing at the measured release instant|")
     check(len(run['ball_path']) >= 2 and close(run['ball_path'][-1], run['landing']), "the ball's path ends at the landing")
+    share, spread = run.get('arm_within_5cm_share'), run.get('arm_landing_spread_m')
+    check(share is not None and 0 <= share <= 1 and spread is not None and spread >= 0,
+          f"what the release timing allowed, from the measured palm: share {share} within 5 cm, spread {spread} m")
     svg = os.path.join(d, 'out', 'plots', run['id'] + '-throw.svg')
     check(os.path.exists(svg) and open(svg).read().count('<polyline') >= 3, f"{svg}: side and top views")
 
