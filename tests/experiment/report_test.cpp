@@ -210,16 +210,17 @@ TEST(Report, SummaryJson) {
   EXPECT_DOUBLE_EQ(t["models"][0]["median_arm_landing_spread_m"].get<double>(), 0.05);
   EXPECT_DOUBLE_EQ(t["models"][0]["median_planned_landing_spread_m"].get<double>(), 0.03);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][1]["arm_within_5cm_share"].get<double>(), 0.2);
-  EXPECT_TRUE(has(summary_text(r, "throw"),
+  const std::string throw_text = summary_text(r, "throw");
+  EXPECT_TRUE(has(throw_text,
                   "would have put 1.1 of 2 throws within 5 cm (landing spread over "
                   "the delay: median 50.0 mm measured, 30.0 mm planned)"))
-      << summary_text(r, "throw");
+      << throw_text;
   EXPECT_DOUBLE_EQ(t["models"][0]["p90_landing_error_m"].get<double>(), 0.08);
   EXPECT_DOUBLE_EQ(t["models"][0]["targets"][0]["model_error_m"].get<double>(), 0.012);
-  EXPECT_TRUE(has(summary_text(r, "throw"),
+  EXPECT_TRUE(has(throw_text,
                   "within 5 cm 1 (33 % of the throws); of the 2 the planner expected within its tolerance, 1 "
                   "(50 %)"))
-      << summary_text(r, "throw");
+      << throw_text;
   const std::string text = summary_text(r, "reach");
   EXPECT_TRUE(has(text, "narx")) << text;
   EXPECT_TRUE(has(text, "2 (50 %)")) << text;

@@ -35,7 +35,6 @@ std::optional<double> quantile(std::vector<double> v, double p) {
   const auto k = static_cast<std::size_t>(std::ceil(p * static_cast<double>(v.size())));
   return v[std::min(v.size() - 1, k == 0 ? 0 : k - 1)];
 }
-inline constexpr double kThrowHitM = 0.05;  // a throw "lands on the target" within 5 cm
 int hits(const std::vector<double>& errors) {
   return static_cast<int>(
       std::count_if(errors.begin(), errors.end(), [](double e) { return e <= kThrowHitM; }));

@@ -65,6 +65,7 @@ namespace lancio::experiment {
 using Vec3 = std::array<double, 3>;
 inline constexpr double kToleranceM = 0.009;  // thesis: a reach succeeds when the final palm error is <= 9 mm
 inline constexpr double kTickS = 0.01;        // lancio-rt's tick = plan step
+inline constexpr double kThrowHitM = 0.05;    // a throw "lands on the target" within 5 cm
 inline constexpr int kReachSettleTicks = 30;  // the "settled" error is read this long (0.3 s) after the plan
 inline constexpr int kThrowWaitTicks =
     300;  // a throw waits this long (3 s) after the plan for the ball to land
@@ -376,7 +377,7 @@ struct ArmTiming {
 };
 std::optional<ArmTiming> arm_timing(const std::vector<std::optional<Vec3>>& actual, const Vec3& y0,
                                     double hand_open_s, const throwing::ReleaseDelay& delay,
-                                    const Vec3& target, double tolerance_m = 0.05, int nodes = 41);
+                                    const Vec3& target, double tolerance_m = kThrowHitM, int nodes = 41);
 
 // ---- the `lancio experiment` subcommand
 // -----------------------------------------------------------------------
