@@ -7,6 +7,6 @@ add_library(lancio_experiment STATIC
 add_library(lancio::experiment ALIAS lancio_experiment)
 target_include_directories(lancio_experiment PUBLIC include)
 target_link_libraries(lancio_experiment PUBLIC lancio::common lancio::host_commands lancio::host_client
-  PRIVATE lancio::launch lancio::planner lancio::throwing lancio::host_planio lancio::socketcan CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json
+  PRIVATE lancio::launch lancio::planner lancio::throwing lancio::dataset lancio::host_planio lancio::socketcan CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json
   Threads::Threads)
 target_compile_features(lancio_experiment PUBLIC cxx_std_20)

@@ -278,6 +278,21 @@ def case_throw_primitive(d):
     check(search == 2 and all(abs(s) <= search for s in steps),
           f"a family's throws open the hand within its hand_open_search ({search}) steps of its base's "
           f"(offsets {steps})")
+    # OUT/practice.lncd: one trial per practice throw that ran to the end, as long as its plan.
+    info = json.load(open(os.path.join(d, 'practice-info.json')))
+    done = [p for p in practice if p['execution']['outcome'] == 'done']
+    check(cal.get('practice_data_trials') == len(done) == len(info['trials'])
+          and [t['steps'] for t in info['trials']] == [p['steps'] for p in done],
+          f"practice.lncd: the {len(done)} practice throws that ran to the end, each its plan's steps "
+          f"({cal.get('practice_data_trials')}, {[t['steps'] for t in info['trials']]})")
+    check(all('path_residual_throws' in f for f in fams), "calibrate --json: each family's path residual throws")
+    again = json.load(open(os.path.join(d, 'cal-again', 'families.json')))
+    check([f['base'] for f in again] == [f['base'] for f in family],
+          "throw calibrate --families-from: the earlier calibration's bases")
+    bad = open(os.path.join(d, 'cal-bad.err')).read()
+    check(open(os.path.join(d, 'cal-bad.rc')).read().strip() == '1' and 'targets.csv' in bad
+          and not os.path.exists(os.path.join(d, 'cal-bad')),
+          f"throw calibrate --families-from a file that is not families: refused, nothing written ({bad.strip()[:160]})")
     plan = json.load(open(os.path.join(d, 'plan-summary.json')))
     err = open(os.path.join(d, 'plan.err')).read()
     # calibrate keeps a calibration only when it beats none in the leave-one-out test; the plan uses it then.

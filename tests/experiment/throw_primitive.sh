@@ -29,6 +29,17 @@ run --json experiment throw --model "$MODEL" --envelope "$DIR/env/envelope.json"
 run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal" \
   --out-model "$DIR/calibrated.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \
   --families 1 --quiet >"$DIR/calibrate-summary.json"
+# The practice throws as a dataset, and a second calibration from the first's families (how a model refined on
+# them is calibrated); a --families-from that is not a families file is refused before anything is written.
+run --json dataset info "$DIR/cal/practice.lncd" >"$DIR/practice-info.json"
+run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal-again" \
+  --out-model "$DIR/calibrated-again.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \
+  --families-from "$DIR/cal/families.json" --quiet >"$DIR/calibrate-again-summary.json"
+rc=0
+run throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal-bad" \
+  --out-model "$DIR/calibrated-bad.lncm" --practice 3 --rounds 1 --config "$CONFIG" \
+  --families-from "$DIR/targets.csv" --quiet 2>"$DIR/cal-bad.err" || rc=$?
+echo "$rc" >"$DIR/cal-bad.rc"
 # Without families: one calibration for every throw, planned freely (the form before throw families).
 run --json throw calibrate --model "$MODEL" --envelope "$DIR/env/envelope.json" --out "$DIR/cal-free" \
   --out-model "$DIR/calibrated-free.lncm" --practice 3 --rounds 1 --min-distance 0 --margin 0 --config "$CONFIG" \

@@ -289,6 +289,61 @@ TEST_P(NarxBoth, ClosedLoopNormalEquationsEqualTheSensitivityProducts) {
   EXPECT_GT(sse, 0.0);
 }
 
+// With difference residuals the closed loop's problem is [I; wv D1; wa D2] applied to each window's residual
+// and sensitivity matrix, D1 and D2 the first and second differences along the window (per output).
+TEST_P(NarxBoth, ClosedLoopNormalEquationsWithDerivativesAreThoseOfTheDifferencedResiduals) {
+  const bool integral = GetParam();
+  const nx::NarxNet net = random_net(5, 2, 2, 61, integral);
+  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 62, integral), 4, 90, 4);
+  const nx::Derivatives d{3.0, 7.0};
+  const int np = net.parameter_count();
+  MatrixXd jtj = MatrixXd::Zero(np, np);
+  VectorXd jte = VectorXd::Zero(np);
+  double sse = 0;
+  for (const auto& t : trials) {
+    std::vector<nx::Vec7> u;
+    for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) u.push_back(t.steps[k].command);
+    const auto start = nx::rest_state(net, t.steps[0].palm);
+    const MatrixXd S = nx::rollout_jacobian_params(net, start, u);
+    const nx::Rollout ro = nx::rollout(net, start, u);
+    const auto n = static_cast<Eigen::Index>(u.size());
+    VectorXd e(3 * n);
+    for (Eigen::Index k = 0; k < n; ++k)
+      e.segment<3>(3 * k) = net.normalise_palm(ro.palm[static_cast<std::size_t>(k)]) -
+                            net.normalise_palm(t.steps[static_cast<std::size_t>(k) + 1].palm);
+    // The stacked operator: identity, then first differences (steps 1..n-1), then second (2..n-1).
+    MatrixXd A = MatrixXd::Zero(3 * n + 3 * (n - 1) + 3 * (n - 2), 3 * n);
+    A.topRows(3 * n).setIdentity();
+    for (Eigen::Index k = 1; k < n; ++k)
+      for (int o = 0; o < 3; ++o) {
+        A(3 * n + 3 * (k - 1) + o, 3 * k + o) = d.velocity;
+        A(3 * n + 3 * (k - 1) + o, 3 * (k - 1) + o) = -d.velocity;
+      }
+    for (Eigen::Index k = 2; k < n; ++k)
+      for (int o = 0; o < 3; ++o) {
+        const Eigen::Index row = 3 * n + 3 * (n - 1) + 3 * (k - 2) + o;
+        A(row, 3 * k + o) = d.acceleration;
+        A(row, 3 * (k - 1) + o) = -2 * d.acceleration;
+        A(row, 3 * (k - 2) + o) = d.acceleration;
+      }
+    const MatrixXd AS = A * S;
+    const VectorXd Ae = A * e;
+    jtj += AS.transpose() * AS;
+    jte += AS.transpose() * Ae;
+    sse += Ae.squaredNorm();
+  }
+  for (int threads : {1, 3}) {
+    const nx::NormalEquations ne = nx::closed_loop_normal_equations(net, trials, 200, 200, threads, d);
+    // J^T J from single-precision blocks: the weighted difference rows are larger, and so is the rounding.
+    EXPECT_LE((ne.jtj - jtj).cwiseAbs().maxCoeff(), 1e-5 * jtj.cwiseAbs().maxCoeff())
+        << threads << " threads";
+    EXPECT_LE((ne.jte - jte).cwiseAbs().maxCoeff(), 1e-10 * jte.cwiseAbs().maxCoeff());
+    EXPECT_NEAR(ne.sse, sse, 1e-10 * sse);
+  }
+  // And the differences do add to the problem: without them the SSE is the position residuals' alone.
+  EXPECT_LT(nx::closed_loop_normal_equations(net, trials, 200, 200, 1).sse, sse);
+}
+
 TEST(Narx, LevenbergMarquardtLearnsATeacherToNearZeroError) {
   const nx::NarxNet teacher = lancio::testing::make_teacher(4, 2, 2, 21);
   const auto trials = lancio::testing::teacher_trials(teacher, 12, 300, 5);

@@ -225,6 +225,54 @@ TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
       primitive_throw_options(m, centre, limits, nullptr, nullptr, g, nullptr, &fixed).fixed_hand_open);
 }
 
+// A family's path residual is the arm's path less the model's: the planner aims and spreads with the path
+// it predicts plus the residual, and the plan's predicted palm is that path.
+TEST(PrimitiveThrow, AFamilysPathResidualIsAddedToThePathItPlansWith) {
+  KinematicModel m;
+  const Vec3 centre{0.22, 0.0, 0.55};
+  const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
+  throwing::ThrowFamily f;
+  f.base = base.primitive;
+  f.centre = centre;
+  f.joints = {true, true, true, true, false, false, false};
+  Limits limits;
+  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
+  limits.release_delay = {0.37, 0.0, 0.32, 0.425};
+  const throwing::ReleaseDelay& delay = limits.release_delay;
+  const auto [first, last] = throwing::release_steps(f.base, 0, delay, kDt);
+  // The arm throws 5 cm further forward (Z) than the model says, over the whole release window.
+  throwing::PathResidual r;
+  r.first_step = first;
+  r.throws = 9;
+  r.offset.assign(static_cast<std::size_t>(last - first + 1), Vec3{0.0, 0.0, 0.05});
+  f.path_residual = r;
+  const std::vector<throwing::ThrowFamily> families{f};
+  ThrowGuessOptions g;
+  std::string source;
+  PrimitiveThrowOptions o =
+      primitive_throw_options(m, centre, limits, nullptr, nullptr, g, &source, &families);
+  EXPECT_EQ(o.path_residual, &*families[0].path_residual);
+  EXPECT_NE(source.find("path residual of 9 throws"), std::string::npos) << source;
+  o.max_evaluations = 150;
+  const PrimitiveThrowResult with = plan_throw_primitive(m, o);
+  EXPECT_EQ(with.path_residual_throws, 9);
+  // The predicted palm is the model's plus the residual where it is learned, the model's elsewhere.
+  const RowMatrix model_path = m.predict(with.commands);
+  EXPECT_NEAR(with.predicted(first, 2) - model_path(first, 2), 0.05, 1e-9);
+  EXPECT_NEAR(with.predicted(first - 1, 2) - model_path(first - 1, 2), 0.0, 1e-12);
+  // It lands on the target through the corrected path, so the model alone (the base's plan) lands 5 cm
+  // short of it: the plan changed to throw shorter.
+  EXPECT_LT(with.nominal_miss_m, 0.01);
+  const double t = with.primitive.hand_open_step * kDt + delay.mean_s;
+  const throwing::PalmAt s = throwing::palm_at(model_path, limits.setup_palm, t, kDt);
+  const throwing::Landing alone = throwing::land(s.p, s.v, centre[1]);
+  EXPECT_NEAR(alone.point[2], centre[2] - 0.05, 0.015);
+  // Without the calibration (lancio plan throw --no-calibration) the residual is not used either.
+  g.calibrate = false;
+  EXPECT_EQ(primitive_throw_options(m, centre, limits, nullptr, nullptr, g, nullptr, &families).path_residual,
+            nullptr);
+}
+
 TEST(PrimitiveThrow, LandsOnTargetsThroughAKinematicModel) {
   KinematicModel m;
   for (const Vec3 target : {Vec3{0.22, 0.0, 0.55}, Vec3{0.15, 0.0, 0.65}, Vec3{0.30, 0.0, 0.50}}) {

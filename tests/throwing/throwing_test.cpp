@@ -410,6 +410,97 @@ TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
   EXPECT_EQ(nearest_family({}, {0.0, 0.0, 0.6}), nullptr);
 }
 
+TEST(PathResidual, IsTheMeanOverTheReleaseWindowOfTheThrowsThatCoverIt) {
+  Primitive base;
+  base.runup_steps = 100;
+  base.pause_steps = 15;
+  base.burst_steps = 30;
+  base.tail_steps = 30;
+  base.hand_open_step = 90;
+  const ReleaseDelay delay{0.37, 0.025, 0.32, 0.425};
+  const auto [first, last] = release_steps(base, 2, delay, 0.01);
+  // Hand-open 88..92, the ball free 32..42.5 steps later, palm_at's neighbours either side.
+  EXPECT_EQ(first, 88 + 32 - 3);
+  EXPECT_EQ(last, 92 + 43 + 2);
+  // Wider than the plan: clamped to its steps.
+  Primitive late = base;
+  late.hand_open_step = base.steps() - 40;
+  EXPECT_EQ(release_steps(late, 2, delay, 0.01).second, base.steps() - 1);
+
+  const auto K = static_cast<std::size_t>(base.steps());
+  const auto path = [&](double dx, double dy, bool hole) {
+    std::vector<std::optional<Vec3>> measured(K);
+    std::vector<Vec3> model(K);
+    for (std::size_t k = 0; k < K; ++k) {
+      model[k] = {0.01 * static_cast<double>(k), 0.5, 0.2};
+      measured[k] = Vec3{model[k][0] + dx * static_cast<double>(k), 0.5 + dy, 0.2};
+    }
+    if (hole) measured[static_cast<std::size_t>(first + 4)].reset();  // the tracker lost a sample
+    return std::pair{measured, model};
+  };
+  // Two throws measured; one with a hole in the window is left out (and so are its offsets).
+  const auto r = mean_path_residual({path(1e-4, 0.01, false), path(3e-4, 0.03, false), path(1, 1, true)},
+                                    {first, last}, 2);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->throws, 2);
+  EXPECT_EQ(r->first_step, first);
+  ASSERT_EQ(r->offset.size(), static_cast<std::size_t>(last - first + 1));
+  for (std::size_t i = 0; i < r->offset.size(); ++i) {
+    EXPECT_NEAR(r->offset[i][0], 2e-4 * static_cast<double>(first + static_cast<int>(i)), 1e-12);
+    EXPECT_NEAR(r->offset[i][1], 0.02, 1e-12);
+    EXPECT_NEAR(r->offset[i][2], 0.0, 1e-12);
+  }
+  // Too few throws cover the window: nothing learned.
+  EXPECT_FALSE(mean_path_residual({path(1e-4, 0.01, false), path(1, 1, true)}, {first, last}, 2));
+  // add_to adds the offsets to their steps only.
+  RowMatrix Y = RowMatrix::Zero(static_cast<Eigen::Index>(K), 3);
+  r->add_to(Y);
+  EXPECT_DOUBLE_EQ(Y(first - 1, 1), 0.0);
+  EXPECT_NEAR(Y(first, 1), 0.02, 1e-12);
+  EXPECT_NEAR(Y(last, 1), 0.02, 1e-12);
+  EXPECT_DOUBLE_EQ(Y(last + 1, 1), 0.0);
+}
+
+TEST(PathResidual, TravelsWithItsFamilyAndAFileWithABadOneIsRefused) {
+  ThrowFamily f;
+  f.base.hand_open_step = 80;
+  f.centre = {0.1, 0.0, 0.55};
+  EXPECT_FALSE(family_from_json(to_json(f)).path_residual);  // none learned
+  PathResidual r;
+  r.first_step = 110;
+  r.throws = 12;
+  r.offset = {{0.001234567, -0.02, 0.0}, {0.002, -0.021, 0.0005}};
+  f.path_residual = r;
+  const ThrowFamily back = family_from_json(to_json(f));
+  ASSERT_TRUE(back.path_residual);
+  EXPECT_EQ(back.path_residual->first_step, 110);
+  EXPECT_EQ(back.path_residual->throws, 12);
+  ASSERT_EQ(back.path_residual->offset.size(), 2u);
+  EXPECT_NEAR(back.path_residual->offset[0][0], 0.001234567, 1e-5);  // to 10 um
+  EXPECT_DOUBLE_EQ(back.path_residual->offset[1][1], -0.021);
+  {  // a family written before it has none
+    auto j = nlohmann::json::parse(to_json(f));
+    j.erase("path_residual");
+    EXPECT_FALSE(family_from_json(j.dump()).path_residual);
+  }
+  auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
+    auto j = nlohmann::json::parse(to_json(f));
+    edit(j);
+    try {
+      (void)family_from_json(j.dump());
+      ADD_FAILURE() << "accepted: " << says;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  };
+  refused([](auto& j) { j["path_residual"]["first_step"] = -1; }, "first_step");
+  refused([](auto& j) { j["path_residual"]["first_step"] = 100000; }, "first_step");
+  refused([](auto& j) { j["path_residual"]["offset_m"] = nlohmann::json::array(); }, "offset_m");
+  refused([](auto& j) { j["path_residual"]["offset_m"][0][1] = 2.0; }, "offset_m");
+  refused([](auto& j) { j["path_residual"]["throws"] = 0; }, "throws");
+  refused([](auto& j) { j["path_residual"].erase("offset_m"); }, "throw family");
+}
+
 TEST(Envelope, HullContainsAndSignedDistance) {
   const std::vector<Vec2> pts{{0, 0}, {1, 0}, {1, 1}, {0, 1}, {0.5, 0.5}, {0.2, 0.9}};
   const auto hull = convex_hull(pts);

@@ -80,6 +80,15 @@ void add_learning(Commands& commands, LearningArgs& a) {
       ->check(CLI::Range(2, 100000));
   narx_cmd->add_option("--cl-stride", o.cl_stride, "closed-loop windows start every N steps")
       ->check(CLI::Range(1, 100000));
+  narx_cmd
+      ->add_option("--cl-velocity-weight", o.derivatives.velocity,
+                   "closed loop: also fit each step's change of the palm, weighted so (default 0)")
+      ->check(CLI::Range(0.0, 1000.0));
+  narx_cmd
+      ->add_option("--cl-acceleration-weight", o.derivatives.acceleration,
+                   "closed loop: also fit the palm's second difference (its acceleration), weighted so: what "
+                   "a throw's landing moves with over the release delay (default 0)")
+      ->check(CLI::Range(0.0, 1000.0));
   narx_cmd->add_option("--val-ratio", o.val_ratio, "validation trials for early stopping")
       ->check(CLI::Range(0.0, 0.9));
   narx_cmd->add_option("--patience", o.patience, "validation failures before stopping")

@@ -639,6 +639,7 @@ class Experiment {
         r.expected_miss_m = t.expected_miss_m;
         r.landing_spread_m = t.landing_spread_m;
         r.calibrated = t.calibrated;
+        r.path_residual_throws = t.path_residual_throws;
         if (t.family >= 0) r.family = t.family + 1;
         r.envelope_distance_m = t.envelope_distance_m;
         r.flight_time_s = t.flight_time_s;

@@ -129,6 +129,7 @@ json throw_json(const ThrowRun& r) {
           {"expected_miss_m", r.expected_miss_m},
           {"landing_spread_m", r.landing_spread_m},
           {"calibrated", r.calibrated},
+          {"path_residual_throws", r.path_residual_throws},
           {"family", r.family ? json(*r.family) : json(nullptr)},
           {"envelope_distance_m", opt(r.envelope_distance_m)},
           {"release_time_s", opt(r.release_time_s)},
@@ -455,6 +456,8 @@ Results results_from_json(std::string_view text, const std::string& file) {
       run.landing_spread_m = rd.num(x, w, "landing_spread_m");
       run.calibrated = rd.boolean(x, w, "calibrated");
       if (x.contains("family")) run.family = rd.opt_integer<int>(x, w, "family");  // absent: written before
+      if (x.contains("path_residual_throws"))  // absent: written before it (none)
+        run.path_residual_throws = rd.integer<int>(x, w, "path_residual_throws");
       run.envelope_distance_m = rd.opt_num(x, w, "envelope_distance_m");
       run.release_time_s = rd.opt_num(x, w, "release_time_s");
       run.release_delay_s = rd.opt_num(x, w, "release_delay_s");

@@ -17,6 +17,7 @@
 #include "internal.hpp"
 #include "lancio/common/model.hpp"
 #include "lancio/common/plan.hpp"
+#include "lancio/host/dataset.hpp"
 #include "lancio/host/planio.hpp"
 #include "lancio/host/planner.hpp"
 #include "lancio/host/throwing.hpp"
@@ -494,6 +495,11 @@ class CalibrateJob {
       throw UsageError(fmt::format("--practice: {} is outside 1..1000", a_.practice));
     if (a_.rounds < 1 || a_.rounds > 20)
       throw UsageError(fmt::format("--rounds: {} is outside 1..20", a_.rounds));
+    if (!a_.families_from.empty()) {  // checked before anything is written
+      if (a_.family != "on")
+        throw UsageError("--families-from: needs --family on (the families are what it reads)");
+      (void)read_families(a_.families_from);
+    }
     limits_ = limits_of(a_);
     planner::ModelFile mf;
     try {
@@ -515,8 +521,14 @@ class CalibrateJob {
     std::vector<std::vector<throwing::PracticeThrow>> practice(groups);
     std::vector<std::optional<throwing::CalibrationChoice>> choices(groups);
     std::optional<throwing::Calibration> cal;  // without families: the one the next round throws with
+    // Each practice throw's measured palm and the model's own (the plan's predicted palm less the path
+    // residual it was planned with), per group: the path residual is learned from them, and the practice
+    // throws' release states are taken from the model's path with it.
+    std::vector<std::vector<PracticePath>> paths(groups);
     json rounds = json::array();
     for (int r = 0; r < a_.rounds; ++r) {
+      std::vector<std::optional<throwing::PathResidual>> planned_with(groups);
+      for (std::size_t g = 0; g < families.size(); ++g) planned_with[g] = families[g].path_residual;
       // The model this round throws with: the calibrations so far (none in the first round).
       const std::string round_model = (fs::path(a_.out) / fmt::format("round-{}.lncm", r + 1)).string();
       planner::write_model_file(round_model, *mf.model, attachment_of(attachment, families, cal));
@@ -548,12 +560,9 @@ class CalibrateJob {
       std::vector<double> errors;
       for (const auto& t : res.throws) {
         if (t.landing_error_m) errors.push_back(*t.landing_error_m);
-        if (!t.landing || !t.model_release_point || !t.model_release_velocity || !t.model_landing) continue;
-        throwing::PracticeThrow p;
-        p.release_p = *t.model_release_point;
-        p.release_v = *t.model_release_velocity;
-        p.predicted_landing = *t.model_landing;
-        p.landing = *t.landing;
+        if (!t.landing || !t.model_release_point || !t.model_release_velocity || !t.model_landing ||
+            !t.release_time_s)
+          continue;
         // The family the throw was planned from (results.json; the nearest for results without it).
         const std::size_t g =
             families.empty() ? 0
@@ -561,7 +570,36 @@ class CalibrateJob {
                 ? static_cast<std::size_t>(*t.family - 1)
                 : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) -
                                            families.data());
-        practice[g].push_back(p);
+        PracticePath pp;
+        pp.measured = t.trajectory.actual;
+        pp.model = t.trajectory.predicted;
+        if (planned_with[g] && t.path_residual_throws > 0) {
+          for (std::size_t i = 0; i < planned_with[g]->offset.size(); ++i) {
+            const auto k = static_cast<std::size_t>(planned_with[g]->first_step) + i;
+            if (k >= pp.model.size()) break;
+            for (std::size_t a = 0; a < 3; ++a) pp.model[k][a] -= planned_with[g]->offset[i][a];
+          }
+        }
+        pp.release_time_s = *t.release_time_s;
+        pp.plane_y = t.target.xyz[1];
+        pp.landing = *t.landing;
+        paths[g].push_back(std::move(pp));
+      }
+      add_practice_trials(res, r);
+      // Each family's path residual from its practice throws so far, then every practice throw's model
+      // release state with it (the calibration is fitted, and used, with the residual added).
+      for (std::size_t g = 0; g < groups; ++g) {
+        std::optional<throwing::PathResidual> residual;
+        if (!families.empty() && a_.path_residual == "on") {
+          std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>> pairs;
+          for (const auto& pp : paths[g]) pairs.emplace_back(pp.measured, pp.model);
+          residual = throwing::mean_path_residual(
+              pairs, throwing::release_steps(families[g].base, families[g].hand_open_search,
+                                             limits_.release_delay, kTickS));
+          families[g].path_residual = residual;
+        }
+        practice[g].clear();
+        for (const auto& pp : paths[g]) practice[g].push_back(practice_throw(pp, residual));
       }
       std::size_t total = 0;
       for (const auto& g : practice) total += g.size();
@@ -595,14 +633,19 @@ class CalibrateJob {
               a_.profile, a_.seed, choice_text(*choice));
           if (choice->chosen != "none") kept = choice->calibration;
           say(fmt::format(
-              "round {}/{}: {}{} practice throws: rms miss {:.0f} mm by the model alone; held out "
+              "round {}/{}: {}{} practice throws: rms miss {:.0f} mm by the model alone{}; held out "
               "(leave one out): {}; keeping {}",
-              r + 1, a_.rounds, who, practice[g].size(), choice->rms_model_m * 1e3, choice_text(*choice),
+              r + 1, a_.rounds, who, practice[g].size(), choice->rms_model_m * 1e3,
+              path_residual_throws(families, g) > 0
+                  ? fmt::format(" with the path residual of {} throws", path_residual_throws(families, g))
+                  : std::string(),
+              choice_text(*choice),
               choice->chosen == "none" ? "no calibration" : "the " + choice->chosen + " calibration"));
           json loo = json::object();
           for (const auto& [name, rms] : choice->loo_rms_m) loo[name] = rms;
           fits.push_back({{"family", families.empty() ? json(nullptr) : json(g + 1)},
                           {"calibration_throws", static_cast<int>(practice[g].size())},
+                          {"path_residual_throws", path_residual_throws(families, g)},
                           {"rms_model_m", choice->rms_model_m},
                           {"rms_corrected_m", choice->calibration.rms_after_m},
                           {"chosen", choice->chosen},
@@ -632,7 +675,10 @@ class CalibrateJob {
     const int landed_envelope = static_cast<int>(std::count_if(
         envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
     if (json_) {
-      json j = {{"model", a_.out_model}, {"rounds", rounds}};
+      json j = {{"model", a_.out_model},
+                {"rounds", rounds},
+                {"practice_data", (fs::path(a_.out) / "practice.lncd").string()},
+                {"practice_data_trials", practice_trials_.size()}};
       if (families.empty()) {
         const auto& choice = choices[0];
         json c = choice ? json::parse(throwing::to_json(choice->calibration)) : json(nullptr);
@@ -649,6 +695,7 @@ class CalibrateJob {
                {"centre", families[g].centre},
                {"made_with", families[g].made_with},
                {"practice_throws", static_cast<int>(practice[g].size())},
+               {"path_residual_throws", path_residual_throws(families, g)},
                {"rms_model_m", choice ? json(choice->rms_model_m) : json(nullptr)},
                {"chosen", choice ? json(choice->chosen) : json("none")},
                {"rms_held_out_m", choice ? json(choice->calibration.rms_after_m) : json(nullptr)}});
@@ -666,13 +713,19 @@ class CalibrateJob {
           practice[0].size(), choice ? choice->rms_model_m * 1e3 : NAN,
           choice ? choice->calibration.rms_after_m * 1e3 : NAN, landed_envelope);
     } else {
-      out_ << fmt::format("throw calibrate: wrote {} ({} throw families; the envelope of {} landings)\n",
-                          a_.out_model, families.size(), landed_envelope);
+      out_ << fmt::format(
+          "throw calibrate: wrote {} ({} throw families; the envelope of {} landings) and {} ({} practice "
+          "throws as a dataset)\n",
+          a_.out_model, families.size(), landed_envelope, (fs::path(a_.out) / "practice.lncd").string(),
+          practice_trials_.size());
       for (std::size_t g = 0; g < families.size(); ++g) {
         const auto& choice = choices[g];
         out_ << fmt::format(
-            "  family {} at X {:.3f}, Z {:.3f}: {} practice throws, {}\n", g + 1, families[g].centre[0],
+            "  family {} at X {:.3f}, Z {:.3f}: {} practice throws, {}{}\n", g + 1, families[g].centre[0],
             families[g].centre[2], practice[g].size(),
+            path_residual_throws(families, g) > 0
+                ? fmt::format("the path residual of {} throws, ", path_residual_throws(families, g))
+                : std::string(),
             !choice ? std::string("no calibration (too few)")
             : choice->chosen == "none"
                 ? fmt::format("no calibration (none beat the model alone's {:.0f} mm)",
@@ -693,6 +746,86 @@ class CalibrateJob {
     return s;
   }
 
+  // Every practice throw that ran to the end, as a trial of OUT/practice.lncd: its commands and the measured
+  // palm at the start of each step (the setup palm, then TRUTH at the end of the step before). A forward
+  // model can be refined on them (lancio train narx --init, with the babbling), where the throws it plans go:
+  // the babbling has few samples at throwing speed. The joints are the commanded posture (the setup posture
+  // plus the command integral): results.json keeps no encoder readings. Written after every round.
+  void add_practice_trials(const Results& res, int round) {
+    for (const auto& t : res.throws) {
+      if (t.executed.outcome != "done" || t.planned.plan_file.empty()) continue;
+      auto p = std::make_unique<plan::Plan>();
+      plan::PlanError e;
+      std::vector<std::uint8_t> bytes;
+      try {
+        bytes = host::read_file(t.planned.plan_file);
+      } catch (const std::exception&) {
+        continue;  // a plan file moved away: that throw is not in the dataset
+      }
+      if (!plan::parse(bytes, *p, e)) continue;
+      const std::size_t K = p->steps;
+      if (t.trajectory.actual.size() < K ||
+          std::any_of(t.trajectory.actual.begin(),
+                      t.trajectory.actual.begin() + static_cast<std::ptrdiff_t>(K),
+                      [](const auto& a) { return !a.has_value(); }))
+        continue;
+      dataset::Trial trial;
+      trial.meta.index = static_cast<std::uint32_t>(practice_trials_.size());
+      trial.meta.seed = static_cast<std::uint64_t>(round + 1);
+      trial.steps.resize(K);
+      auto q = limits_.setup_deg;
+      for (std::size_t k = 0; k < K; ++k) {
+        auto& s = trial.steps[k];
+        for (std::size_t j = 0; j < 7; ++j) s.command[j] = p->commands[k][j];
+        s.joints = q;
+        s.palm = k == 0 ? limits_.setup_palm : *t.trajectory.actual[k - 1];
+        for (std::size_t j = 0; j < 7; ++j) q[j] += p->commands[k][j] * kTickS;
+      }
+      practice_trials_.push_back(std::move(trial));
+    }
+    dataset::DatasetInfo info;
+    info.dt_us = static_cast<std::uint32_t>(std::lround(kTickS * 1e6));
+    info.description = json{{"source", "lancio throw calibrate"},
+                            {"regime", "practice throws"},
+                            {"profile", a_.profile},
+                            {"seed", a_.seed},
+                            {"rounds", round + 1},
+                            {"palm", "TRUTH at the end of the step before (the setup palm at step 0)"},
+                            {"joints", "commanded: the setup posture plus the command integral"}}
+                           .dump();
+    const fs::path path = fs::path(a_.out) / "practice.lncd";
+    const fs::path tmp = fs::path(a_.out) / "practice.lncd.tmp";
+    dataset::write_dataset(tmp, info, practice_trials_);
+    fs::rename(tmp, path);
+  }
+  std::vector<dataset::Trial> practice_trials_;
+
+  static int path_residual_throws(const std::vector<throwing::ThrowFamily>& families, std::size_t g) {
+    return g < families.size() && families[g].path_residual ? families[g].path_residual->throws : 0;
+  }
+  struct PracticePath {
+    std::vector<std::optional<Vec3>> measured;
+    std::vector<Vec3> model;  // the model's palm alone
+    double release_time_s = 0, plane_y = 0;
+    Vec3 landing{};
+  };
+  // A practice throw for the calibration: the model's palm (with the residual) at the measured release.
+  throwing::PracticeThrow practice_throw(const PracticePath& pp,
+                                         const std::optional<throwing::PathResidual>& residual) const {
+    throwing::RowMatrix Y(static_cast<Eigen::Index>(pp.model.size()), 3);
+    for (std::size_t k = 0; k < pp.model.size(); ++k)
+      for (std::size_t a = 0; a < 3; ++a)
+        Y(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(a)) = pp.model[k][a];
+    if (residual) residual->add_to(Y);
+    const throwing::PalmAt at = throwing::palm_at(Y, limits_.setup_palm, pp.release_time_s, kTickS);
+    throwing::PracticeThrow p;
+    p.release_p = at.p;
+    p.release_v = at.v;
+    p.predicted_landing = throwing::land(at.p, at.v, pp.plane_y).point;
+    p.landing = pp.landing;
+    return p;
+  }
+
   static std::string attachment_of(const std::string& attachment,
                                    const std::vector<throwing::ThrowFamily>& families,
                                    const std::optional<throwing::Calibration>& cal) {
@@ -710,28 +843,40 @@ class CalibrateJob {
     return fmt::format("{} throw families, {} of them calibrated", families.size(), n);
   }
 
+  static std::vector<throwing::ThrowFamily> read_families(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw InputError(fmt::format("{}: cannot be read", path));
+    std::stringstream ss;
+    ss << in.rdbuf();
+    std::vector<throwing::ThrowFamily> out;
+    try {
+      for (const auto& f : json::parse(ss.str())) out.push_back(throwing::family_from_json(f.dump()));
+    } catch (const std::exception& e) {
+      throw InputError(fmt::format("{}: {}", path, e.what()));
+    }
+    if (out.empty()) throw InputError(path + ": no family");
+    return out;
+  }
+
   // The throw families the practice throws are planned from (throwing::ThrowFamily): --families K centres
   // spread over the practice region by k-means of 400 points drawn as the practice targets are (each centre
   // a mean of points of the region, which is convex: inside it), each family's base planned freely (from the
   // envelope's nearest throw) for its centre. Kept in OUT/families.json, so --resume plans from the same
-  // bases.
+  // bases; --families-from copies an earlier calibration's there.
   std::vector<throwing::ThrowFamily> make_families(const model::Model& m) const {
     const std::string path = (fs::path(a_.out) / "families.json").string();
     if (fs::exists(path)) {
       if (!a_.resume)
         throw UsageError(path + " exists: --resume continues the calibration, or give another --out");
-      std::ifstream in(path);
-      std::stringstream ss;
-      ss << in.rdbuf();
-      std::vector<throwing::ThrowFamily> out;
-      try {
-        for (const auto& f : json::parse(ss.str())) out.push_back(throwing::family_from_json(f.dump()));
-      } catch (const std::exception& e) {
-        throw InputError(fmt::format("{}: {}", path, e.what()));
-      }
-      if (out.empty()) throw InputError(path + ": no family");
-      return out;
+      return read_families(path);
     }
+    if (!a_.families_from.empty()) {
+      // Read (and so checked) before it is copied: a file that is not families changes nothing.
+      std::vector<throwing::ThrowFamily> from = read_families(a_.families_from);
+      fs::copy_file(a_.families_from, path);
+      return from;
+    }
+
     const std::vector<ReachTarget> spread = region_points(400, 0x63656e74ull, false);
     // Auto: one family per 0.08 m^2 of the region (at most 8; measured: a family's plans reach about 0.2 m
     // from its centre before the model's misses grow). The region's area: its bounding box's, times the
@@ -1098,6 +1243,17 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
                    "its base's, where the planner expects the smaller miss over the release delay (default "
                    "2; 0: the base's step)")
       ->check(CLI::Range(0, throwing::kMaxHandOpenSearch));
+  a.calibrate_cmd->add_option("--families-from", a.families_from,
+                              "--family on: throw from the bases of an earlier calibration (its "
+                              "OUT/families.json) instead of planning "
+                              "new ones, e.g. with a model refined on its OUT/practice.lncd");
+  a.calibrate_cmd
+      ->add_option(
+          "--path-residual", a.path_residual,
+          "--family on: each family learns the mean of the measured minus the model's palm path over "
+          "its release window from its practice throws, and plans and calibrates with it added "
+          "(default on)")
+      ->check(CLI::IsMember({"on", "off"}));
   a.calibrate_cmd->add_option(
       "--side", a.side,
       "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");

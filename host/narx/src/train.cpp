@@ -328,20 +328,23 @@ std::vector<Window> windows(const NarxNet& net, const std::vector<dataset::Trial
 class ClosedNormalAccumulator {
  public:
   static constexpr Eigen::Index kBlockRows = 768;
-  ClosedNormalAccumulator(const NarxNet& net, Normal& out)
+  ClosedNormalAccumulator(const NarxNet& net, Normal& out, const Derivatives& d)
       : net_(net),
         w_(view(net)),
         l_(net.layout()),
         out_(out),
+        d_(d),
         rows_(kBlockRows, net.parameter_count()),
         err_(kBlockRows) {
     out_.zero(net.parameter_count());
     sens_.assign(static_cast<std::size_t>(net.ny()), RowMat::Zero(3, net.parameter_count()));
+    for (RowMat* m : {&cur_, &prev1_, &prev2_}) m->setZero(3, net.parameter_count());
   }
 
   void window(const Window& w) {
     const int ny = net_.ny(), H = net_.hidden(), R = net_.regressors();
     for (auto& s : sens_) s.setZero();
+    Eigen::Vector3d e1 = Eigen::Vector3d::Zero(), e2 = Eigen::Vector3d::Zero();
     DelayLines lines(net_, w.start);
     VectorXd r(R);
     for (std::size_t k = 0; k < w.commands.size(); ++k) {
@@ -352,7 +355,7 @@ class ClosedNormalAccumulator {
       const Eigen::Vector3d e = y - w.targets[k];
       const Eigen::Matrix<double, 3, Eigen::Dynamic> g =
           w_.w2 * (1.0 - a.array().square()).matrix().asDiagonal();
-      auto jd = rows_.middleRows(fill_, 3);
+      RowMat& jd = cur_;
       // Direct term: g_o (x) r (W1), g_o (b1), a (W2 row o), 1 (b2[o]).
       jd.setZero();
       for (int o = 0; o < 3; ++o) {
@@ -370,12 +373,27 @@ class ClosedNormalAccumulator {
         std::rotate(sens_.rbegin(), sens_.rbegin() + 1, sens_.rend());  // the oldest becomes the newest slot
         sens_[0] = jd;
       }
-      err_.segment<3>(fill_) = e;
-      out_.sse += e.squaredNorm();
-      fill_ += 3;
-      if (fill_ + 3 > kBlockRows) flush();
+      push(jd, e);
+      // The step's first and second differences against the measured palm's (Derivatives).
+      if (k >= 1 && d_.velocity > 0) push(d_.velocity * (jd - prev1_), d_.velocity * (e - e1));
+      if (k >= 2 && d_.acceleration > 0)
+        push(d_.acceleration * (jd - 2 * prev1_ + prev2_), d_.acceleration * (e - 2 * e1 + e2));
+      std::swap(prev2_, prev1_);
+      prev1_ = jd;
+      e2 = e1;
+      e1 = e;
       lines.push_output(y);
     }
+  }
+
+  // Three residuals and their Jacobian rows into the block.
+  template <typename J>
+  void push(const J& rows, const Eigen::Vector3d& e) {
+    rows_.middleRows(fill_, 3) = rows;
+    err_.segment<3>(fill_) = e;
+    out_.sse += e.squaredNorm();
+    fill_ += 3;
+    if (fill_ + 3 > kBlockRows) flush();
   }
 
   // Adds the rows gathered so far (call once more after the last window).
@@ -395,6 +413,8 @@ class ClosedNormalAccumulator {
   View w_;
   model::NarxLayout l_;
   Normal& out_;
+  Derivatives d_;
+  RowMat cur_, prev1_, prev2_;  // this step's Jacobian rows and the two before
   RowMat rows_;
   VectorXd err_;
   Eigen::Index fill_ = 0;
@@ -404,25 +424,32 @@ class ClosedNormalAccumulator {
 };
 
 // The squared error of one window's closed-loop run.
-double window_sse(const NarxNet& net, const Window& w) {
+double window_sse(const NarxNet& net, const Window& w, const Derivatives& d) {
   DelayLines lines(net, w.start);
   VectorXd r(net.regressors());
   double sse = 0;
+  Eigen::Vector3d e1 = Eigen::Vector3d::Zero(), e2 = Eigen::Vector3d::Zero();
   for (std::size_t k = 0; k < w.commands.size(); ++k) {
     lines.push_command(w.commands[k]);
     lines.regressor(r);
     const Eigen::Vector3d y = net.forward(r);
-    sse += (y - w.targets[k]).squaredNorm();
+    const Eigen::Vector3d e = y - w.targets[k];
+    sse += e.squaredNorm();
+    if (k >= 1 && d.velocity > 0) sse += d.velocity * d.velocity * (e - e1).squaredNorm();
+    if (k >= 2 && d.acceleration > 0)
+      sse += d.acceleration * d.acceleration * (e - 2 * e1 + e2).squaredNorm();
+    e2 = e1;
+    e1 = e;
     lines.push_output(y);
   }
   return sse;
 }
 
-double closed_sse(const NarxNet& net, const std::vector<Window>& ws, int threads) {
+double closed_sse(const NarxNet& net, const std::vector<Window>& ws, int threads, const Derivatives& d) {
   std::array<double, kTrainParts> part{};
   for_parts(ws.size(), threads, [&](std::size_t t, std::size_t b, std::size_t e) {
     double s = 0;
-    for (std::size_t i = b; i < e; ++i) s += window_sse(net, ws[i]);
+    for (std::size_t i = b; i < e; ++i) s += window_sse(net, ws[i], d);
     part[t] = s;
   });
   double s = 0;
@@ -430,10 +457,11 @@ double closed_sse(const NarxNet& net, const std::vector<Window>& ws, int threads
   return s;
 }
 
-void closed_normal(const NarxNet& net, const std::vector<Window>& ws, int threads, Normal& out) {
+void closed_normal(const NarxNet& net, const std::vector<Window>& ws, int threads, Normal& out,
+                   const Derivatives& d) {
   std::vector<Normal> parts(kTrainParts);
   for_parts(ws.size(), threads, [&](std::size_t t, std::size_t b, std::size_t e) {
-    ClosedNormalAccumulator acc(net, parts[t]);
+    ClosedNormalAccumulator acc(net, parts[t], d);
     for (std::size_t i = b; i < e; ++i) acc.window(ws[i]);
     acc.flush();
   });
@@ -545,9 +573,9 @@ NormalEquations open_loop_normal_equations(const NarxNet& net, const std::vector
 }
 
 NormalEquations closed_loop_normal_equations(const NarxNet& net, const std::vector<dataset::Trial>& trials,
-                                             int horizon, int stride, int threads) {
+                                             int horizon, int stride, int threads, const Derivatives& d) {
   Normal nm;
-  closed_normal(net, windows(net, trials, horizon, stride), thread_count(threads), nm);
+  closed_normal(net, windows(net, trials, horizon, stride), thread_count(threads), nm, d);
   return {nm.jtj.selfadjointView<Eigen::Lower>(), std::move(nm.jte), nm.sse};
 }
 
@@ -606,11 +634,11 @@ NarxNet train_narx(const std::vector<dataset::Trial>& all, const TrainOptions& o
                                  ws.size(), o.cl_horizon, wv.size());
     const LmResult r = levenberg_marquardt(
         net, o, o.cl_epochs, nvals, "closed loop",
-        [&](const NarxNet& n, Normal& nm) { closed_normal(n, ws, threads, nm); },
-        [&](const NarxNet& n) { return closed_sse(n, ws, threads); },
+        [&](const NarxNet& n, Normal& nm) { closed_normal(n, ws, threads, nm, o.derivatives); },
+        [&](const NarxNet& n) { return closed_sse(n, ws, threads, o.derivatives); },
         [&](const NarxNet& n) {
           return nvv == 0 ? std::numeric_limits<double>::quiet_NaN()
-                          : closed_sse(n, wv, threads) / static_cast<double>(nvv);
+                          : closed_sse(n, wv, threads, o.derivatives) / static_cast<double>(nvv);
         });
     rep.closed_epochs = r.epochs;
     rep.closed_train_mse = r.train_mse;

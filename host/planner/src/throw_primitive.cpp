@@ -144,9 +144,17 @@ class PrimitiveObjective {
     const Primitive p = primitive_of(x, hand_open_step);
     const RowMatrix U = p.commands();
     double task = 0, zone = 0;
+    // The residual is constant in the parameters: the gradient w.r.t. the corrected path is the model's.
+    RowMatrix corrected;
     const TrajectoryLoss loss = [&](const RowMatrix& Y, RowMatrix& dY) {
-      task = cost_.evaluate(Y, hand_open_step, grad ? &dY : nullptr, detail);
-      zone = zone_penalty(Y, o_.limits, dY);
+      const RowMatrix* seen = &Y;
+      if (o_.path_residual != nullptr) {
+        corrected = Y;
+        o_.path_residual->add_to(corrected);
+        seen = &corrected;
+      }
+      task = cost_.evaluate(*seen, hand_open_step, grad ? &dY : nullptr, detail);
+      zone = zone_penalty(*seen, o_.limits, dY);
       return task + zone;
     };
     RowMatrix dU_model, dU_joint, Y;
@@ -185,7 +193,10 @@ class PrimitiveObjective {
       if (grad) (*grad)[i] += 2 * o_.regularisation * d / scale;
     }
     last_reg_ = reg;
-    if (Y_out) *Y_out = Y;
+    if (Y_out) {
+      *Y_out = Y;
+      if (o_.path_residual != nullptr) o_.path_residual->add_to(*Y_out);
+    }
     ++evaluations_;
     return model_part + joint + reg;
   }
@@ -396,6 +407,7 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
   r.nominal_miss_m =
       std::hypot(detail.nominal_landing[0] - o.target[0], detail.nominal_landing[2] - o.target[2]);
   r.calibrated = o.calibration != nullptr && !o.calibration->empty();
+  r.path_residual_throws = o.path_residual != nullptr ? o.path_residual->throws : 0;
   if (obj.last_zone() > 1e-9)
     r.solve.warnings.push_back(
         fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
@@ -439,6 +451,7 @@ std::string to_json(const PrimitiveThrowResult& r) {
       {"predicted_miss_m", r.expected_miss_m},
       {"landing_spread_m", r.landing_spread_m},
       {"calibrated", r.calibrated},
+      {"path_residual_throws", r.path_residual_throws},
       {"family", r.family >= 0 ? nlohmann::json(r.family + 1) : nlohmann::json(nullptr)},
       {"envelope_distance_m",
        r.envelope_distance_m ? nlohmann::json(*r.envelope_distance_m) : nlohmann::json(nullptr)},

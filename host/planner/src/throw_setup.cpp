@@ -130,14 +130,17 @@ PrimitiveThrowOptions primitive_throw_options(ForwardModel& model, const Vec3& t
     o.limits.zone_margin_m = std::max(o.limits.zone_margin_m, family->zone_margin_m);
     o.calibration =
         g.calibrate && family->calibration && !family->calibration->empty() ? &*family->calibration : nullptr;
+    o.path_residual = g.calibrate && family->path_residual ? &*family->path_residual : nullptr;
     from = fmt::format(
         "the model's throw family {} of {} (its base planned for ({:.3f}, {:.3f}, {:.3f}), {:.0f} mm from "
         "the "
-        "target; {})",
+        "target; {}{})",
         family - families->data() + 1, families->size(), family->centre[0], family->centre[1],
         family->centre[2], 1e3 * std::hypot(family->centre[0] - target[0], family->centre[2] - target[2]),
         family->calibration ? "its calibration of " + std::to_string(family->calibration->throws) + " throws"
-                            : "no calibration");
+                            : "no calibration",
+        family->path_residual ? fmt::format(", its path residual of {} throws", family->path_residual->throws)
+                              : std::string());
   } else if (near != nullptr) {
     o.initial = near->primitive;
     from = fmt::format("the envelope's throw {} (landed {:.0f} mm from the target)", near->id,

@@ -515,6 +515,51 @@ Calibration calibration_from_json(const std::string& text) {
 }
 
 // ---- throw family ----
+void PathResidual::add_to(RowMatrix& Y) const {
+  for (std::size_t i = 0; i < offset.size(); ++i) {
+    const Eigen::Index k = first_step + static_cast<Eigen::Index>(i);
+    if (k < 0 || k >= Y.rows()) continue;
+    for (int a = 0; a < 3; ++a) Y(k, a) += offset[i][static_cast<std::size_t>(a)];
+  }
+}
+
+std::pair<int, int> release_steps(const Primitive& base, int hand_open_search, const ReleaseDelay& delay,
+                                  double dt) {
+  const int h = std::max(0, base.hand_open_step);
+  // palm_at(t) uses the samples of steps floor(t / dt) - 2 .. floor(t / dt) (and the next one's at the edge).
+  const int first = std::max(0, h - hand_open_search + static_cast<int>(std::floor(delay.min_s / dt)) - 3);
+  const int last =
+      std::min(base.steps() - 1, h + hand_open_search + static_cast<int>(std::ceil(delay.max_s / dt)) + 2);
+  return {first, std::max(first, std::min(last, first + kMaxPathResidualSteps - 1))};
+}
+
+std::optional<PathResidual> mean_path_residual(
+    const std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>>& paths,
+    std::pair<int, int> steps, int min_throws) {
+  const auto [first, last] = steps;
+  PathResidual r;
+  r.first_step = first;
+  r.offset.assign(static_cast<std::size_t>(last - first + 1), Vec3{});
+  for (const auto& [measured, model] : paths) {
+    const auto covers = [&](int k) {
+      const auto i = static_cast<std::size_t>(k);
+      return i < measured.size() && i < model.size() && measured[i].has_value();
+    };
+    bool whole = true;
+    for (int k = first; k <= last && whole; ++k) whole = covers(k);
+    if (!whole) continue;
+    for (int k = first; k <= last; ++k)
+      for (std::size_t a = 0; a < 3; ++a)
+        r.offset[static_cast<std::size_t>(k - first)][a] +=
+            (*measured[static_cast<std::size_t>(k)])[a] - model[static_cast<std::size_t>(k)][a];
+    ++r.throws;
+  }
+  if (r.throws < std::max(1, min_throws)) return std::nullopt;
+  for (Vec3& o : r.offset)
+    for (double& v : o) v /= r.throws;
+  return r;
+}
+
 std::string to_json(const ThrowFamily& f) {
   nlohmann::json j = {{"base", nlohmann::json::parse(to_json(f.base))},
                       {"joints", f.joints},
@@ -525,6 +570,17 @@ std::string to_json(const ThrowFamily& f) {
                       {"hand_open_search", f.hand_open_search},
                       {"made_with", f.made_with}};
   j["calibration"] = f.calibration ? nlohmann::json::parse(to_json(*f.calibration)) : nlohmann::json(nullptr);
+  if (f.path_residual) {
+    // To 10 um, as the calibration's samples: the arm repeats a plan to about a millimetre.
+    nlohmann::json rows = nlohmann::json::array();
+    for (const Vec3& o : f.path_residual->offset)
+      rows.push_back(
+          {std::round(o[0] * 1e5) / 1e5, std::round(o[1] * 1e5) / 1e5, std::round(o[2] * 1e5) / 1e5});
+    j["path_residual"] = {
+        {"first_step", f.path_residual->first_step}, {"throws", f.path_residual->throws}, {"offset_m", rows}};
+  } else {
+    j["path_residual"] = nullptr;
+  }
   return j.dump();
 }
 
@@ -552,6 +608,26 @@ ThrowFamily family_from_json(const std::string& text) {
     f.made_with = j.value("made_with", std::string());
     if (j.contains("calibration") && !j.at("calibration").is_null())
       f.calibration = calibration_from_json(j.at("calibration").dump());
+    if (j.contains("path_residual") && !j.at("path_residual").is_null()) {  // files before it: none
+      const auto& r = j.at("path_residual");
+      PathResidual pr;
+      pr.first_step = r.at("first_step").get<int>();
+      pr.throws = r.at("throws").get<int>();
+      pr.offset = r.at("offset_m").get<std::vector<Vec3>>();
+      if (pr.first_step < 0 || pr.first_step >= f.base.steps())
+        throw std::invalid_argument(
+            fmt::format("path_residual first_step: {} is outside the base's 0..{} steps", pr.first_step,
+                        f.base.steps() - 1));
+      if (pr.offset.empty() || pr.offset.size() > static_cast<std::size_t>(kMaxPathResidualSteps))
+        throw std::invalid_argument(fmt::format("path_residual offset_m: {} rows, must be 1..{}",
+                                                pr.offset.size(), kMaxPathResidualSteps));
+      if (pr.throws < 1) throw std::invalid_argument("path_residual throws: must be at least 1");
+      for (const Vec3& o : pr.offset)
+        for (double v : o)
+          if (!std::isfinite(v) || std::abs(v) > 1.0)
+            throw std::invalid_argument("path_residual offset_m: an offset is not finite or beyond 1 m");
+      f.path_residual = std::move(pr);
+    }
   } catch (const nlohmann::json::exception& e) {
     throw std::invalid_argument(std::string("throw family: ") + e.what());
   } catch (const std::invalid_argument& e) {

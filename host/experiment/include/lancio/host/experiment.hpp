@@ -200,10 +200,11 @@ struct ThrowRun {
   // The primitive planner (planner "primitive"; "knots" is the thesis's formulation, without these).
   std::string planner = "knots";
   int hand_open_step = -1;
-  double expected_miss_m = 0;   // over the release-delay distribution (the planner's cost)
-  double landing_spread_m = 0;  // the landing's sd over that distribution, as the planner predicts it
-  bool calibrated = false;      // planned with the model's landing calibration
-  std::optional<int> family;    // the model's throw family it was planned from (1-based), if it has families
+  double expected_miss_m = 0;    // over the release-delay distribution (the planner's cost)
+  double landing_spread_m = 0;   // the landing's sd over that distribution, as the planner predicts it
+  bool calibrated = false;       // planned with the model's landing calibration
+  int path_residual_throws = 0;  // planned with its family's path residual, learned on this many throws
+  std::optional<int> family;     // the model's throw family it was planned from (1-based), if it has families
   std::optional<double>
       envelope_distance_m;  // the target's signed distance to the envelope's edge (> 0 inside)
   // The release as measured (BALL and TRUTH frames): the instant the ball's parabola leaves the palm's path,
@@ -459,6 +460,11 @@ struct ThrowJobArgs {
   double family_regularisation = 1e-4;
   int families = 0;                 // 0: one per 0.08 m^2 of the practice region (at most 8)
   int family_hand_open_search = 2;  // throwing::ThrowFamily::hand_open_search of every family
+  // "on": each family learns its path residual (throwing::PathResidual) with its calibration; "off": not
+  std::string path_residual = "on";
+  // A families.json of an earlier calibration (its OUT): this one throws from those bases instead of planning
+  // its own, e.g. with a model refined on that calibration's practice throws
+  std::string families_from;
   // targets: how many, and the `throw calibrate --out` directories whose practice targets they avoid
   int count = 20;
   std::vector<std::string> practice_dirs;

@@ -28,6 +28,15 @@ namespace lancio::narx {
 
 inline constexpr int kTrainParts = 8;  // fixed work partition of every reduction (thread-count independence)
 
+// Weights of the closed loop's difference residuals: besides each step's error e_k (normalised), velocity *
+// (e_k - e_{k-1}) and acceleration * (e_k - 2 e_{k-1} + e_{k-2}) within a window. A position loss hardly sees
+// the palm's acceleration (10 m/s^2 wrong over one 10 ms step is 1 mm), yet a throw's landing moves with the
+// release instant by the palm's velocity plus its acceleration through the ballistics; these make the fit
+// answer for both. 0: the position loss alone.
+struct Derivatives {
+  double velocity = 0, acceleration = 0;
+};
+
 struct TrainOptions {
   int hidden = 20, ny = 2, nu = 2;
   bool command_integral = false;  // the 7 command-integral regressors (model.hpp)
@@ -35,6 +44,7 @@ struct TrainOptions {
   int cl_epochs = 30;             // closed-loop LM epochs (max), 0 to skip
   int cl_horizon = 100;           // closed-loop window, steps
   int cl_stride = 100;            // closed-loop windows start every cl_stride steps inside a trial
+  Derivatives derivatives;        // the closed loop's difference residuals (none by default)
   double val_ratio = 0.15;        // validation trials (by trial, seeded) for early stopping; 0: none
   int patience = 6;               // validation failures before stopping (MATLAB max_fail)
   double mu = 1e-3, mu_dec = 0.1, mu_inc = 10, mu_max = 1e10;
@@ -71,9 +81,11 @@ struct NormalEquations {
 NormalEquations open_loop_normal_equations(const NarxNet& net, const std::vector<dataset::Trial>& trials,
                                            int threads = 1);
 // The same for the closed-loop problem: the windows of `horizon` steps every `stride` steps of each trial
-// (TrainOptions::cl_horizon, cl_stride), J the forward sensitivities of each window's run.
+// (TrainOptions::cl_horizon, cl_stride), J the forward sensitivities of each window's run, with the
+// difference residuals of d.
 NormalEquations closed_loop_normal_equations(const NarxNet& net, const std::vector<dataset::Trial>& trials,
-                                             int horizon, int stride, int threads = 1);
+                                             int horizon, int stride, int threads = 1,
+                                             const Derivatives& d = {});
 
 // Mean squared one-step (open-loop) error, normalised units, over every sample of the trials.
 double open_loop_mse(const NarxNet& net, const std::vector<dataset::Trial>& trials);

@@ -272,6 +272,9 @@ struct PrimitiveThrowOptions {
   bool fixed_hand_open = false;  // true: the guess's hand-open step, not searched (a throw family's)
   std::array<bool, 7> joints{true, true, true, true, true, true, true};
   const throwing::Calibration* calibration = nullptr;
+  // Added to the model's predicted palm before the release state is taken (a throw family's, learned with its
+  // calibration; throwing.hpp PathResidual): the plan's predicted palm includes it.
+  const throwing::PathResidual* path_residual = nullptr;
   const throwing::Envelope* envelope = nullptr;  // a target outside it is refused (unless force)
   Limits limits;
   int max_evaluations = 200;  // per optimisation
@@ -292,7 +295,8 @@ struct PrimitiveThrowResult {
   double nominal_miss_m = 0;    // at the mean delay
   double landing_spread_m = 0;  // sd of the landing over the delay distribution (release timing)
   bool calibrated = false;
-  int family = -1;  // the throw family it was planned from (0-based; -1: none)
+  int path_residual_throws = 0;  // the path residual it was planned with: practice throws it is learned on
+  int family = -1;               // the throw family it was planned from (0-based; -1: none)
   std::optional<double>
       envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
   Solve solve;

@@ -200,6 +200,34 @@ Calibration calibration_from_json(const std::string& text);  // throws std::inva
 // smoothly over the floor, and a calibration fitted on practice throws carries over to targets it never saw.
 // Stored in the model file's attachment under "throw_family".
 constexpr int kMaxHandOpenSearch = 10;  // ThrowFamily::hand_open_search, steps
+
+// What the arm's measured palm path does that the model's does not, learned on a family's practice throws:
+// the mean of (measured palm - the model's predicted palm) per plan step, over the steps the family's release
+// can fall in. The model gets the palm's position at throwing speed nearly right but its acceleration wrong
+// (how the landing moves with the release instant: measured on icub, 2.0 m/s rms off, as much as the arm's
+// own 2.0 m/s). The arm repeats a plan to a few millimetres, and a family's plans stay near its base, so the
+// family's mean residual holds for its throws: with it the error was 1.0-1.2 m/s, and the landing spread it
+// predicts follows the arm's (correlation 0.88-0.90 against 0.52-0.87 for the model alone). The planner adds
+// it to the model's path before it computes the release state, so it aims with, and spreads as, the arm's
+// path.
+constexpr int kMaxPathResidualSteps = 64;
+struct PathResidual {
+  int first_step = 0;        // offset[i] is at plan step first_step + i
+  std::vector<Vec3> offset;  // m; at most kMaxPathResidualSteps
+  int throws = 0;            // practice throws it is the mean of
+  bool empty() const { return offset.empty(); }
+  // Y (a plan's predicted palm, row k at step k) with the offsets added where they overlap.
+  void add_to(RowMatrix& Y) const;
+};
+// The plan steps whose palm samples the release of a family's throws can use: the hand-open step base +-
+// hand_open_search, plus the delay's [min_s, max_s], plus palm_at's neighbours; clamped to the base's steps.
+std::pair<int, int> release_steps(const Primitive& base, int hand_open_search, const ReleaseDelay& delay,
+                                  double dt);
+// The mean residual of paths (each measured, model pair the plan's steps long; a throw whose measured palm
+// misses a step of the window is left out). nullopt when fewer than min_throws have the whole window.
+std::optional<PathResidual> mean_path_residual(
+    const std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>>& paths,
+    std::pair<int, int> steps, int min_throws = 3);
 struct ThrowFamily {
   Primitive base;                                                           // with its hand_open_step (>= 0)
   std::array<bool, 7> joints{true, true, true, true, false, false, false};  // whose burst is planned
@@ -217,6 +245,9 @@ struct ThrowFamily {
   std::string made_with;     // provenance (free text)
   // The landing calibration learned on this family's practice throws (none: the model alone did best).
   std::optional<Calibration> calibration;
+  // The arm's palm path against the model's on this family's practice throws (none: not learned). The
+  // calibration above was fitted with it added: they are used together.
+  std::optional<PathResidual> path_residual;
 };
 // A floor wider than one family's reach gets several, each for the targets nearest its centre (on the floor:
 // X and Z). Stored in the model file's attachment under "throw_families" (a JSON array).
