@@ -461,7 +461,7 @@ struct ThrowJobArgs {
   int families = 0;                 // 0: one per 0.08 m^2 of the practice region (at most 8)
   int family_hand_open_search = 2;  // throwing::ThrowFamily::hand_open_search of every family
   // "on": each family learns its path residual (throwing::PathResidual) with its calibration; "off": not
-  std::string path_residual = "on";
+  std::string path_residual = "off";
   // A families.json of an earlier calibration (its OUT): this one throws from those bases instead of planning
   // its own, e.g. with a model refined on that calibration's practice throws
   std::string families_from;

@@ -32,7 +32,8 @@ inline constexpr int kTrainParts = 8;  // fixed work partition of every reductio
 // (e_k - e_{k-1}) and acceleration * (e_k - 2 e_{k-1} + e_{k-2}) within a window. A position loss hardly sees
 // the palm's acceleration (10 m/s^2 wrong over one 10 ms step is 1 mm), yet a throw's landing moves with the
 // release instant by the palm's velocity plus its acceleration through the ballistics; these make the fit
-// answer for both. 0: the position loss alone.
+// answer for both. 0: the position loss alone. The closed loop's reported and early-stopping MSE include them
+// (per position value).
 struct Derivatives {
   double velocity = 0, acceleration = 0;
 };
