@@ -1252,8 +1252,7 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
           "--path-residual", a.path_residual,
           "--family on: each family learns the mean of the measured minus the model's palm path over "
           "its release window from its practice throws, and plans and calibrates with it added "
-          "(default off: with the arm's spread in view the planner trades aim for it, which cost hits "
-          "where the hand's delay does not vary)")
+          "(default off: it cost hits on the ideal profile)")
       ->check(CLI::IsMember({"on", "off"}));
   a.calibrate_cmd->add_option(
       "--side", a.side,

@@ -209,8 +209,8 @@ constexpr int kMaxHandOpenSearch = 10;  // ThrowFamily::hand_open_search, steps
 // family's mean residual holds for its throws: with it the error was 1.0-1.2 m/s, and the landing spread it
 // predicts follows the arm's (correlation 0.88-0.90 against 0.52-0.87 for the model alone). The planner adds
 // it to the model's path before it computes the release state, so it aims with, and spreads as, the arm's
-// path. throw calibrate learns it only with --path-residual on: where the hand's delay does not vary (ideal)
-// the planner then trades aim for a spread that never comes (measured: 56/80 hits against 78/80).
+// path. throw calibrate learns it only with --path-residual on: on ideal it cost hits (56/80 against 68/80;
+// its plans expected to miss more at the same predicted spread, for a reason not found).
 constexpr int kMaxPathResidualSteps = 64;
 struct PathResidual {
   int first_step = 0;        // offset[i] is at plan step first_step + i
