@@ -252,54 +252,19 @@ TEST_P(NarxBoth, OpenLoopNormalEquationsEqualTheJacobianProducts) {
   EXPECT_GT(sse, 0.0);
 }
 
-// The closed-loop normal equations (rows gathered across windows into blocks) equal the products of each
-// window's sensitivity matrix (rollout_jacobian_params); trials shorter than the horizon are one window each,
-// from the rest state. J^T J is summed from single-precision block products: equal to float rounding; J^T e
-// and the SSE are double.
-TEST_P(NarxBoth, ClosedLoopNormalEquationsEqualTheSensitivityProducts) {
-  const bool integral = GetParam();
-  const nx::NarxNet net = random_net(5, 2, 2, 51, integral);
-  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 52, integral), 5, 120, 4);
-  const int np = net.parameter_count();
-  MatrixXd jtj = MatrixXd::Zero(np, np);
-  VectorXd jte = VectorXd::Zero(np);
+// The closed-loop problem built by hand from each window's sensitivity matrix (rollout_jacobian_params) and
+// residual: J^T J, J^T e and the SSE of [I; wv D1; wa D2] applied to both, D1 and D2 the first and second
+// differences along the window (per output); with d = {} the position residuals alone.
+namespace {
+struct ClosedLoopReference {
+  MatrixXd jtj;
+  VectorXd jte;
   double sse = 0;
-  for (const auto& t : trials) {
-    std::vector<nx::Vec7> u;
-    for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) u.push_back(t.steps[k].command);
-    const auto start = nx::rest_state(net, t.steps[0].palm);
-    const MatrixXd S = nx::rollout_jacobian_params(net, start, u);
-    const nx::Rollout ro = nx::rollout(net, start, u);
-    VectorXd e(3 * static_cast<Eigen::Index>(u.size()));
-    for (std::size_t k = 0; k < u.size(); ++k)
-      e.segment<3>(3 * static_cast<Eigen::Index>(k)) =
-          net.normalise_palm(ro.palm[k]) - net.normalise_palm(t.steps[k + 1].palm);
-    jtj += S.transpose() * S;
-    jte += S.transpose() * e;
-    sse += e.squaredNorm();
-  }
-  for (int threads : {1, 3}) {
-    const nx::NormalEquations ne = nx::closed_loop_normal_equations(net, trials, 200, 200, threads);
-    ASSERT_EQ(ne.jtj.rows(), np);
-    EXPECT_LE((ne.jtj - jtj).cwiseAbs().maxCoeff(), 1e-6 * jtj.cwiseAbs().maxCoeff())
-        << threads << " threads";
-    EXPECT_LE((ne.jte - jte).cwiseAbs().maxCoeff(), 1e-10 * jte.cwiseAbs().maxCoeff());
-    EXPECT_NEAR(ne.sse, sse, 1e-10 * sse);
-  }
-  EXPECT_GT(sse, 0.0);
-}
-
-// With difference residuals the closed loop's problem is [I; wv D1; wa D2] applied to each window's residual
-// and sensitivity matrix, D1 and D2 the first and second differences along the window (per output).
-TEST_P(NarxBoth, ClosedLoopNormalEquationsWithDerivativesAreThoseOfTheDifferencedResiduals) {
-  const bool integral = GetParam();
-  const nx::NarxNet net = random_net(5, 2, 2, 61, integral);
-  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 62, integral), 4, 90, 4);
-  const nx::Derivatives d{3.0, 7.0};
+};
+ClosedLoopReference closed_loop_reference(const nx::NarxNet& net, const std::vector<ds::Trial>& trials,
+                                          const nx::Derivatives& d = {}) {
   const int np = net.parameter_count();
-  MatrixXd jtj = MatrixXd::Zero(np, np);
-  VectorXd jte = VectorXd::Zero(np);
-  double sse = 0;
+  ClosedLoopReference ref{MatrixXd::Zero(np, np), VectorXd::Zero(np), 0};
   for (const auto& t : trials) {
     std::vector<nx::Vec7> u;
     for (std::size_t k = 0; k + 1 < t.steps.size(); ++k) u.push_back(t.steps[k].command);
@@ -312,26 +277,58 @@ TEST_P(NarxBoth, ClosedLoopNormalEquationsWithDerivativesAreThoseOfTheDifference
       e.segment<3>(3 * k) = net.normalise_palm(ro.palm[static_cast<std::size_t>(k)]) -
                             net.normalise_palm(t.steps[static_cast<std::size_t>(k) + 1].palm);
     // The stacked operator: identity, then first differences (steps 1..n-1), then second (2..n-1).
-    MatrixXd A = MatrixXd::Zero(3 * n + 3 * (n - 1) + 3 * (n - 2), 3 * n);
+    const Eigen::Index dv = d.velocity > 0 ? n - 1 : 0, da = d.acceleration > 0 ? n - 2 : 0;
+    MatrixXd A = MatrixXd::Zero(3 * (n + dv + da), 3 * n);
     A.topRows(3 * n).setIdentity();
-    for (Eigen::Index k = 1; k < n; ++k)
+    for (Eigen::Index k = 1; k <= dv; ++k)
       for (int o = 0; o < 3; ++o) {
         A(3 * n + 3 * (k - 1) + o, 3 * k + o) = d.velocity;
         A(3 * n + 3 * (k - 1) + o, 3 * (k - 1) + o) = -d.velocity;
       }
-    for (Eigen::Index k = 2; k < n; ++k)
+    for (Eigen::Index k = 2; k < 2 + da; ++k)
       for (int o = 0; o < 3; ++o) {
-        const Eigen::Index row = 3 * n + 3 * (n - 1) + 3 * (k - 2) + o;
+        const Eigen::Index row = 3 * (n + dv) + 3 * (k - 2) + o;
         A(row, 3 * k + o) = d.acceleration;
         A(row, 3 * (k - 1) + o) = -2 * d.acceleration;
         A(row, 3 * (k - 2) + o) = d.acceleration;
       }
     const MatrixXd AS = A * S;
     const VectorXd Ae = A * e;
-    jtj += AS.transpose() * AS;
-    jte += AS.transpose() * Ae;
-    sse += Ae.squaredNorm();
+    ref.jtj += AS.transpose() * AS;
+    ref.jte += AS.transpose() * Ae;
+    ref.sse += Ae.squaredNorm();
   }
+  return ref;
+}
+}  // namespace
+
+// The closed-loop normal equations (rows gathered across windows into blocks) equal the products of each
+// window's sensitivity matrix (rollout_jacobian_params); trials shorter than the horizon are one window each,
+// from the rest state. J^T J is summed from single-precision block products: equal to float rounding; J^T e
+// and the SSE are double.
+TEST_P(NarxBoth, ClosedLoopNormalEquationsEqualTheSensitivityProducts) {
+  const bool integral = GetParam();
+  const nx::NarxNet net = random_net(5, 2, 2, 51, integral);
+  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 52, integral), 5, 120, 4);
+  const auto [jtj, jte, sse] = closed_loop_reference(net, trials);
+  for (int threads : {1, 3}) {
+    const nx::NormalEquations ne = nx::closed_loop_normal_equations(net, trials, 200, 200, threads);
+    ASSERT_EQ(ne.jtj.rows(), net.parameter_count());
+    EXPECT_LE((ne.jtj - jtj).cwiseAbs().maxCoeff(), 1e-6 * jtj.cwiseAbs().maxCoeff())
+        << threads << " threads";
+    EXPECT_LE((ne.jte - jte).cwiseAbs().maxCoeff(), 1e-10 * jte.cwiseAbs().maxCoeff());
+    EXPECT_NEAR(ne.sse, sse, 1e-10 * sse);
+  }
+  EXPECT_GT(sse, 0.0);
+}
+
+// With difference residuals the closed loop's problem is the differenced one of closed_loop_reference.
+TEST_P(NarxBoth, ClosedLoopNormalEquationsWithDerivativesAreThoseOfTheDifferencedResiduals) {
+  const bool integral = GetParam();
+  const nx::NarxNet net = random_net(5, 2, 2, 61, integral);
+  const auto trials = lancio::testing::teacher_trials(random_net(5, 2, 2, 62, integral), 4, 90, 4);
+  const nx::Derivatives d{3.0, 7.0};
+  const auto [jtj, jte, sse] = closed_loop_reference(net, trials, d);
   for (int threads : {1, 3}) {
     const nx::NormalEquations ne = nx::closed_loop_normal_equations(net, trials, 200, 200, threads, d);
     // J^T J from single-precision blocks: the weighted difference rows are larger, and so is the rounding.

@@ -130,23 +130,34 @@ TEST(PrimitiveThrow, ObjectiveGradientMatchesFiniteDifferencesWithALandingCalibr
   expect_gradient_matches_finite_differences(c);
 }
 
+// A family of the first four joints on the base plan for centre, and the limits its throws are planned with
+// (the hand's release-delay sd sd).
+throwing::ThrowFamily family_of(const PrimitiveThrowResult& base, const Vec3& centre) {
+  throwing::ThrowFamily f;
+  f.base = base.primitive;
+  f.centre = centre;
+  f.joints = {true, true, true, true, false, false, false};
+  return f;
+}
+Limits family_limits(double sd) {
+  Limits limits;
+  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
+  limits.release_delay = {0.37, sd, 0.32, 0.425};
+  return limits;
+}
+
 TEST(PrimitiveThrow, AFamilysThrowsKeepItsBaseAndNeighbouringTargetsGetNeighbouringPlans) {
   KinematicModel m;
   const Vec3 centre{0.22, 0.0, 0.55};
   const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
   ASSERT_LT(base.nominal_miss_m, 0.01);
-  throwing::ThrowFamily f;
-  f.base = base.primitive;
-  f.centre = centre;
-  f.joints = {true, true, true, true, false, false, false};
+  throwing::ThrowFamily f = family_of(base, centre);
   f.calibration = throwing::Calibration{};
   f.calibration->throws = 3;
   f.calibration->basis = throwing::CalibrationBasis::landing;
   f.calibration->p_ref = centre;
   const std::vector<throwing::ThrowFamily> families{f};
-  Limits limits;
-  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
-  limits.release_delay = {0.37, 0.0, 0.32, 0.425};
+  const Limits limits = family_limits(0.0);
   std::vector<PrimitiveThrowResult> plans;
   for (double dz : {0.02, 0.04}) {
     ThrowGuessOptions g;
@@ -199,15 +210,10 @@ TEST(PrimitiveThrow, AFamilysHandOpenSearchMovesTheReleaseOnlyThatFar) {
   KinematicModel m;
   const Vec3 centre{0.22, 0.0, 0.55};
   const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
-  throwing::ThrowFamily f;
-  f.base = base.primitive;
-  f.centre = centre;
-  f.joints = {true, true, true, true, false, false, false};
+  throwing::ThrowFamily f = family_of(base, centre);
   f.hand_open_search = 2;
   const std::vector<throwing::ThrowFamily> families{f};
-  Limits limits;
-  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
-  limits.release_delay = {0.37, 0.025, 0.32, 0.425};
+  const Limits limits = family_limits(0.025);
   ThrowGuessOptions g;
   PrimitiveThrowOptions o = primitive_throw_options(m, {centre[0], 0.0, centre[2] + 0.06}, limits, nullptr,
                                                     nullptr, g, nullptr, &families);
@@ -231,13 +237,8 @@ TEST(PrimitiveThrow, AFamilysPathResidualIsAddedToThePathItPlansWith) {
   KinematicModel m;
   const Vec3 centre{0.22, 0.0, 0.55};
   const PrimitiveThrowResult base = plan_throw_primitive(m, options(centre, 0.0));
-  throwing::ThrowFamily f;
-  f.base = base.primitive;
-  f.centre = centre;
-  f.joints = {true, true, true, true, false, false, false};
-  Limits limits;
-  limits.max_command = {200, 200, 200, 200, 100, 100, 100};
-  limits.release_delay = {0.37, 0.0, 0.32, 0.425};
+  throwing::ThrowFamily f = family_of(base, centre);
+  const Limits limits = family_limits(0.0);
   const throwing::ReleaseDelay& delay = limits.release_delay;
   const auto [first, last] = throwing::release_steps(f.base, 0, delay, kDt);
   // The arm throws 5 cm further forward (Z) than the model says, over the whole release window.

@@ -355,6 +355,19 @@ TEST(Calibration, PracticeThrowsAreStoredCompactlyAndOlderFilesAreRead) {
   EXPECT_THROW(calibration_from_json(bad.dump()), std::invalid_argument);
 }
 
+// family_from_json refuses f's JSON after edit, naming what `says`.
+void expect_family_refused(const ThrowFamily& f, const std::function<void(nlohmann::json&)>& edit,
+                           const std::string& says) {
+  auto j = nlohmann::json::parse(to_json(f));
+  edit(j);
+  try {
+    (void)family_from_json(j.dump());
+    ADD_FAILURE() << "accepted: " << says;
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+  }
+}
+
 TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
   ThrowFamily f;
   f.base.runup_deg = {10, 20, 0, -10, 0, 0, 0};
@@ -376,15 +389,8 @@ TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
   EXPECT_DOUBLE_EQ(back.zone_margin_m, f.zone_margin_m);
   ASSERT_TRUE(back.calibration);
   EXPECT_EQ(back.calibration->throws, 3);
-  auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
-    auto j = nlohmann::json::parse(to_json(f));
-    edit(j);
-    try {
-      (void)family_from_json(j.dump());
-      ADD_FAILURE() << "accepted: " << says;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
-    }
+  const auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
+    expect_family_refused(f, edit, says);
   };
   refused([](auto& j) { j["base"]["hand_open_step"] = -1; }, "no hand_open_step");
   refused([](auto& j) { j["joints"] = {false, false, false, false, false, false, false}; }, "no joint");
@@ -411,11 +417,7 @@ TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
 }
 
 TEST(PathResidual, IsTheMeanOverTheReleaseWindowOfTheThrowsThatCoverIt) {
-  Primitive base;
-  base.runup_steps = 100;
-  base.pause_steps = 15;
-  base.burst_steps = 30;
-  base.tail_steps = 30;
+  Primitive base;  // the default step counts: 100 run-up, 15 pause, 30 burst, 30 tail
   base.hand_open_step = 90;
   const ReleaseDelay delay{0.37, 0.025, 0.32, 0.425};
   const auto [first, last] = release_steps(base, 2, delay, 0.01);
@@ -436,11 +438,15 @@ TEST(PathResidual, IsTheMeanOverTheReleaseWindowOfTheThrowsThatCoverIt) {
       measured[k] = Vec3{model[k][0] + dx * static_cast<double>(k), 0.5 + dy, 0.2};
     }
     if (hole) measured[static_cast<std::size_t>(first + 4)].reset();  // the tracker lost a sample
-    return std::pair{measured, model};
+    return MeasuredPath{measured, model};
+  };
+  const auto mean = [&](const std::vector<MeasuredPath>& paths) {
+    std::vector<const MeasuredPath*> each;
+    for (const MeasuredPath& p : paths) each.push_back(&p);
+    return mean_path_residual(each, {first, last}, 2);
   };
   // Two throws measured; one with a hole in the window is left out (and so are its offsets).
-  const auto r = mean_path_residual({path(1e-4, 0.01, false), path(3e-4, 0.03, false), path(1, 1, true)},
-                                    {first, last}, 2);
+  const auto r = mean({path(1e-4, 0.01, false), path(3e-4, 0.03, false), path(1, 1, true)});
   ASSERT_TRUE(r);
   EXPECT_EQ(r->throws, 2);
   EXPECT_EQ(r->first_step, first);
@@ -451,7 +457,7 @@ TEST(PathResidual, IsTheMeanOverTheReleaseWindowOfTheThrowsThatCoverIt) {
     EXPECT_NEAR(r->offset[i][2], 0.0, 1e-12);
   }
   // Too few throws cover the window: nothing learned.
-  EXPECT_FALSE(mean_path_residual({path(1e-4, 0.01, false), path(1, 1, true)}, {first, last}, 2));
+  EXPECT_FALSE(mean({path(1e-4, 0.01, false), path(1, 1, true)}));
   // add_to adds the offsets to their steps only.
   RowMatrix Y = RowMatrix::Zero(static_cast<Eigen::Index>(K), 3);
   r->add_to(Y);
@@ -483,15 +489,8 @@ TEST(PathResidual, TravelsWithItsFamilyAndAFileWithABadOneIsRefused) {
     j.erase("path_residual");
     EXPECT_FALSE(family_from_json(j.dump()).path_residual);
   }
-  auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
-    auto j = nlohmann::json::parse(to_json(f));
-    edit(j);
-    try {
-      (void)family_from_json(j.dump());
-      ADD_FAILURE() << "accepted: " << says;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
-    }
+  const auto refused = [&](const std::function<void(nlohmann::json&)>& edit, const std::string& says) {
+    expect_family_refused(f, edit, says);
   };
   refused([](auto& j) { j["path_residual"]["first_step"] = -1; }, "first_step");
   refused([](auto& j) { j["path_residual"]["first_step"] = 100000; }, "first_step");

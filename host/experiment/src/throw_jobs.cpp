@@ -571,13 +571,13 @@ class CalibrateJob {
                 : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) -
                                            families.data());
         PracticePath pp;
-        pp.measured = t.trajectory.actual;
-        pp.model = t.trajectory.predicted;
+        pp.path.measured = t.trajectory.actual;
+        pp.path.model = t.trajectory.predicted;
         if (planned_with[g] && t.path_residual_throws > 0) {
           for (std::size_t i = 0; i < planned_with[g]->offset.size(); ++i) {
             const auto k = static_cast<std::size_t>(planned_with[g]->first_step) + i;
-            if (k >= pp.model.size()) break;
-            for (std::size_t a = 0; a < 3; ++a) pp.model[k][a] -= planned_with[g]->offset[i][a];
+            if (k >= pp.path.model.size()) break;
+            for (std::size_t a = 0; a < 3; ++a) pp.path.model[k][a] -= planned_with[g]->offset[i][a];
           }
         }
         pp.release_time_s = *t.release_time_s;
@@ -591,11 +591,11 @@ class CalibrateJob {
       for (std::size_t g = 0; g < groups; ++g) {
         std::optional<throwing::PathResidual> residual;
         if (!families.empty() && a_.path_residual == "on") {
-          std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>> pairs;
-          for (const auto& pp : paths[g]) pairs.emplace_back(pp.measured, pp.model);
+          std::vector<const throwing::MeasuredPath*> measured;
+          for (const auto& pp : paths[g]) measured.push_back(&pp.path);
           residual = throwing::mean_path_residual(
-              pairs, throwing::release_steps(families[g].base, families[g].hand_open_search,
-                                             limits_.release_delay, kTickS));
+              measured, throwing::release_steps(families[g].base, families[g].hand_open_search,
+                                                limits_.release_delay, kTickS));
           families[g].path_residual = residual;
         }
         practice[g].clear();
@@ -804,18 +804,18 @@ class CalibrateJob {
     return g < families.size() && families[g].path_residual ? families[g].path_residual->throws : 0;
   }
   struct PracticePath {
-    std::vector<std::optional<Vec3>> measured;
-    std::vector<Vec3> model;  // the model's palm alone
+    throwing::MeasuredPath path;  // the model's palm alone (less the residual the throw was planned with)
     double release_time_s = 0, plane_y = 0;
     Vec3 landing{};
   };
   // A practice throw for the calibration: the model's palm (with the residual) at the measured release.
   throwing::PracticeThrow practice_throw(const PracticePath& pp,
                                          const std::optional<throwing::PathResidual>& residual) const {
-    throwing::RowMatrix Y(static_cast<Eigen::Index>(pp.model.size()), 3);
-    for (std::size_t k = 0; k < pp.model.size(); ++k)
+    const std::vector<Vec3>& model = pp.path.model;
+    throwing::RowMatrix Y(static_cast<Eigen::Index>(model.size()), 3);
+    for (std::size_t k = 0; k < model.size(); ++k)
       for (std::size_t a = 0; a < 3; ++a)
-        Y(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(a)) = pp.model[k][a];
+        Y(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(a)) = model[k][a];
     if (residual) residual->add_to(Y);
     const throwing::PalmAt at = throwing::palm_at(Y, limits_.setup_palm, pp.release_time_s, kTickS);
     throwing::PracticeThrow p;

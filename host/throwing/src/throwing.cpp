@@ -533,14 +533,14 @@ std::pair<int, int> release_steps(const Primitive& base, int hand_open_search, c
   return {first, std::max(first, std::min(last, first + kMaxPathResidualSteps - 1))};
 }
 
-std::optional<PathResidual> mean_path_residual(
-    const std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>>& paths,
-    std::pair<int, int> steps, int min_throws) {
+std::optional<PathResidual> mean_path_residual(const std::vector<const MeasuredPath*>& paths,
+                                               std::pair<int, int> steps, int min_throws) {
   const auto [first, last] = steps;
   PathResidual r;
   r.first_step = first;
   r.offset.assign(static_cast<std::size_t>(last - first + 1), Vec3{});
-  for (const auto& [measured, model] : paths) {
+  for (const MeasuredPath* path : paths) {
+    const auto& [measured, model] = *path;
     const auto covers = [&](int k) {
       const auto i = static_cast<std::size_t>(k);
       return i < measured.size() && i < model.size() && measured[i].has_value();

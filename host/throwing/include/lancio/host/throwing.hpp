@@ -224,11 +224,15 @@ struct PathResidual {
 // hand_open_search, plus the delay's [min_s, max_s], plus palm_at's neighbours; clamped to the base's steps.
 std::pair<int, int> release_steps(const Primitive& base, int hand_open_search, const ReleaseDelay& delay,
                                   double dt);
-// The mean residual of paths (each measured, model pair the plan's steps long; a throw whose measured palm
-// misses a step of the window is left out). nullopt when fewer than min_throws have the whole window.
-std::optional<PathResidual> mean_path_residual(
-    const std::vector<std::pair<std::vector<std::optional<Vec3>>, std::vector<Vec3>>>& paths,
-    std::pair<int, int> steps, int min_throws = 3);
+// One throw's palm per plan step, as the arm moved (nullopt: not measured) and as the model predicted it.
+struct MeasuredPath {
+  std::vector<std::optional<Vec3>> measured;
+  std::vector<Vec3> model;
+};
+// The mean of measured - model over the steps [first, last] of paths (a throw whose measured palm misses a
+// step of the window is left out). nullopt when fewer than min_throws have the whole window.
+std::optional<PathResidual> mean_path_residual(const std::vector<const MeasuredPath*>& paths,
+                                               std::pair<int, int> steps, int min_throws = 3);
 struct ThrowFamily {
   Primitive base;                                                           // with its hand_open_step (>= 0)
   std::array<bool, 7> joints{true, true, true, true, false, false, false};  // whose burst is planned
