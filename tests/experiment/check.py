@@ -245,6 +245,9 @@ def case_throw_primitive(d):
         return
     run = runs[0]
     check(run['planner'] == 'primitive' and run['hand_open_step'] >= 0, f"planned by the primitive planner")
+    rd = results['models'][0].get('release_delay', '')
+    check(rd.startswith("the configuration's: mean 0.370 s, sd 25.0 ms"),
+          f"results.json models[0].release_delay: the distribution planned with, the configuration's ({rd})")
     check(any(w.startswith("guess: the envelope's throw") for w in run['plan']['warnings']),
           f"the plan started from the envelope's throw ({run['plan']['warnings'][:1]})")
     # The fixture's tiny model throws roughly: where the arm settled before the plan (within lancio-rt's settle
@@ -263,18 +266,21 @@ def case_throw_primitive(d):
           f"--json summary: landings, p90, share within 5 cm ({m})")
     cal = json.load(open(os.path.join(d, 'calibrate-summary.json')))
     fams = cal.get('families') or []
-    check(len(fams) == 1 and fams[0]['practice_throws'] >= 1 and cal['rounds'][0]['throws'] == 3,
+    check(len(fams) == 1 and fams[0]['practice_throws'] >= 1 and [r['throws'] for r in cal['rounds']] == [10, 10],
           f"throw calibrate --families 1: one family, fitted on its practice throws ({fams})")
     family = json.load(open(os.path.join(d, 'cal', 'families.json')))
     check(len(family) == 1 and family[0]['base']['hand_open_step'] >= 0,
           "families.json holds the family's base throw with its hand-open step")
-    practice = json.load(open(os.path.join(d, 'cal', 'round-1', 'results.json')))['throw']['runs']
-    check(all(p['target']['name'].startswith('P1-') for p in practice), "practice targets are their own")
+    rounds = [json.load(open(os.path.join(d, 'cal', f'round-{r}', 'results.json')))['throw']['runs'] for r in (1, 2)]
+    practice = rounds[0] + rounds[1]
+    check(all(p['target']['name'].startswith(f'P{r + 1}-') for r in (0, 1) for p in rounds[r]),
+          "practice targets are their own")
     check(all(p['family'] == 1 for p in practice), "every practice throw was planned from the family")
     # A family's throws open the hand within hand_open_search steps of its base's step (the default is 2;
-    # which step the planner picks depends on the fixture's model, so only the bound is checked).
+    # which step the planner picks depends on the fixture's model, so only the bound is checked). The base
+    # in families.json is the one round 2 threw from (planned again after round 1, below).
     search = family[0]['hand_open_search'] if family else -1
-    steps = [p['hand_open_step'] - family[0]['base']['hand_open_step'] for p in practice] if family else []
+    steps = [p['hand_open_step'] - family[0]['base']['hand_open_step'] for p in rounds[1]] if family else []
     check(search == 2 and all(abs(s) <= search for s in steps),
           f"a family's throws open the hand within its hand_open_search ({search}) steps of its base's "
           f"(offsets {steps})")
@@ -287,8 +293,9 @@ def case_throw_primitive(d):
           f"({cal.get('practice_data_trials')}, {[t['steps'] for t in info['trials']]})")
     check(all('path_residual_throws' in f for f in fams), "calibrate --json: each family's path residual throws")
     again = json.load(open(os.path.join(d, 'cal-again', 'families.json')))
-    check([f['base'] for f in again] == [f['base'] for f in family],
-          "throw calibrate --families-from: the earlier calibration's bases")
+    check([f['base'] for f in again] == [f['base'] for f in family]
+          and [f['planned_after_round'] for f in again] == [0] * len(family),
+          "throw calibrate --families-from: the earlier calibration's bases (its rounds are not the new one's)")
     bad = open(os.path.join(d, 'cal-bad.err')).read()
     check(open(os.path.join(d, 'cal-bad.rc')).read().strip() == '1' and 'targets.csv' in bad
           and not os.path.exists(os.path.join(d, 'cal-bad')),
@@ -304,6 +311,43 @@ def case_throw_primitive(d):
     check('families' not in free and free['chosen'] in ('none', 'offset', 'linear', 'local')
           and (free['chosen'] == 'none' or free['calibration']['basis'] == 'landing'),
           f"throw calibrate --family off: one calibration on the landing basis ({free.get('chosen')})")
+    # The release delay. The ideal hand lets go at a fixed 0.37 s: round 1's 10 practice throws measure it,
+    # it differs from the configuration's (lancio-rt's default [hand]: 0.37 s, sd 25 ms), so the family's base
+    # is planned again over it for round 2, and the calibrated model carries the delay of all 20 to plan throw.
+    delays = [[p['release_delay_s'] for p in runs if p['release_delay_s'] is not None] for runs in rounds]
+    first, last = cal['rounds'][0].get('release_delay') or {}, cal.get('release_delay') or {}
+    check([len(x) for x in delays] == [10, 10],
+          f"throw calibrate on the ideal hand: every practice throw's release measured ({[len(x) for x in delays]})")
+    if [len(x) for x in delays] == [10, 10]:
+        every = delays[0] + delays[1]
+        check(first.get('throws') == 10 and abs(first['mean_s'] - sum(delays[0]) / 10) < 1e-9
+              and first['min_s'] == min(delays[0]) and first['max_s'] == max(delays[0])
+              and abs(first['mean_s'] - 0.37) <= 0.002 and first['sd_s'] <= 0.002
+              and cal['rounds'][0].get('release_delay_measured') == first,
+              f"throw calibrate: round 1 measured the release delay on its 10 throws, and plans with it ({first})")
+        check(last.get('throws') == 20 and abs(last['mean_s'] - sum(every) / 20) < 1e-9
+              and cal.get('release_delay_measured') == last,
+              f"throw calibrate: the model's release delay is measured on all 20 practice throws ({last})")
+    base_delay = family[0].get('base_release_delay') if family else None
+    check([r.get('families_replanned') for r in cal['rounds']] == [1, 0]
+          and base_delay == {k: first.get(k) for k in ('mean_s', 'sd_s', 'min_s', 'max_s')}
+          and 'planned again after round 1' in family[0]['made_with'] and family[0].get('planned_after_round') == 1
+          and fams[0]['practice_throws'] == cal['rounds'][1]['calibration_throws'] <= len(rounds[1]),
+          f"throw calibrate: the family's base planned again over round 1's measured delay for round 2, its "
+          f"calibration fitted on round 2's throws alone ({[r.get('families_replanned') for r in cal['rounds']]}, "
+          f"{base_delay}, {fams[0]['practice_throws'] if fams else None} throws)")
+    check(plan['release_delay'] == {k: last.get(k) for k in ('mean_s', 'sd_s', 'min_s', 'max_s')}
+          and "the release delay measured on 20 practice throws" in err,
+          f"plan throw with the calibrated model: its measured delay ({plan.get('release_delay')})")
+    # 3 practice throws are too few to measure it: the configuration's is kept, and plan throw uses that.
+    check(free.get('release_delay', 'absent') is None and free.get('release_delay_measured', 'absent') is None
+          and free['rounds'][0].get('families_replanned') == 0,
+          f"throw calibrate with 3 practice throws: no measured release delay ({free.get('release_delay', 'absent')})")
+    plan_free = json.load(open(os.path.join(d, 'plan-free-summary.json')))
+    err_free = open(os.path.join(d, 'plan-free.err')).read()
+    check(plan_free['release_delay'] == {'mean_s': 0.37, 'sd_s': 0.025, 'min_s': 0.32, 'max_s': 0.425}
+          and "the release delay the configuration's" in err_free,
+          f"plan throw without a measured delay: the configuration's ({plan_free.get('release_delay')})")
     # throw targets: 3 held-out targets inside the envelope, 1 cm or more from every practice target and each other.
     ts = json.load(open(os.path.join(d, 'targets-summary.json')))
     rows = open(os.path.join(d, 'unseen.csv')).read().splitlines()

@@ -44,7 +44,9 @@ Results fabricated() {
   const auto t = thesis_targets();
   const ReachTarget custom{"MINE", {0.12, 0.60, 0.28}};
   Results r;
-  r.models = {{"narx", "models/narx.lncm", "narx", 0x1234}, {"lstm", "models/lstm.lncm", "lstm", 0x5678}};
+  r.models = {
+      {"narx", "models/narx.lncm", "narx", 0x1234, "measured on 40 practice throws: mean 0.370 s, sd 0.2 ms"},
+      {"lstm", "models/lstm.lncm", "lstm", 0x5678, ""}};
   r.reach_settings = {{"profile", "ideal"}, {"seed", "1"}};
   r.reach_stack = "lancio-sim and lancio-rt";
   r.reach = {reach_run("narx", t[0], 50, 0.004),        reach_run("narx", t[1], 50, 0.012),
@@ -238,6 +240,10 @@ TEST(Results, JsonRoundTrip) {
   EXPECT_FALSE(back.reach[0].trajectory.actual[1]);
   EXPECT_EQ(back.throws[0].lead_ticks, 46);
   EXPECT_EQ(back.models[1].fingerprint, 0x5678u);
+  // The release delay a model planned with: kept; a model without one (and results before it) has none.
+  EXPECT_EQ(back.models[0].release_delay, r.models[0].release_delay);
+  EXPECT_EQ(back.models[1].release_delay, "");
+  EXPECT_FALSE(nlohmann::json::parse(text)["models"][1].contains("release_delay"));
   EXPECT_EQ(back.reach_settings.at("profile"), "ideal");
 }
 

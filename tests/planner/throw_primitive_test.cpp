@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
 
 #include "lancio/host/planner.hpp"
 #include "lancio/sim/arm_world.hpp"
@@ -306,6 +309,55 @@ TEST(PrimitiveThrow, TheRobustPlanMissesLessOverTheReleaseDelay) {
       nominal_expected * 1e3, robust.expected_miss_m * 1e3, robust.landing_spread_m * 1e3);
   EXPECT_LT(robust.expected_miss_m, nominal_expected);
   EXPECT_LT(robust.expected_miss_m, 0.05);
+}
+
+TEST(PrimitiveThrow, AMeasuredReleaseDelayTravelsWithTheModelAndReplacesTheConfigurations) {
+  // A hand measured to let go at the same instant every time, stored in a model file's attachment.
+  throwing::MeasuredReleaseDelay measured;
+  measured.delay = {0.371, 0.0, 0.371, 0.371};
+  measured.throws = 12;
+  const auto net = narx_model();
+  const std::string path = ::testing::TempDir() + "measured_delay.lncm";
+  write_model_file(path, *net, attachment_with_release_delay("{\"note\": 1}", measured));
+  const ModelFile mf = read_model_file(path);
+  ASSERT_TRUE(mf.release_delay.has_value());
+  EXPECT_EQ(mf.release_delay->delay.mean_s, 0.371);
+  EXPECT_EQ(mf.release_delay->throws, 12);
+  EXPECT_NE(mf.attachment.find("note"), std::string::npos);  // the rest of the attachment kept
+  std::string from;
+  const Limits configured;  // the configuration's: sd 25 ms
+  const Limits with = with_release_delay(configured, mf.release_delay, &from);
+  EXPECT_EQ(with.release_delay.sd_s, 0.0);
+  EXPECT_EQ(with.release_delay.mean_s, 0.371);
+  EXPECT_EQ(from, "measured on 12 practice throws: mean 0.371 s, sd 0.0 ms, in [0.371, 0.371] s");
+  EXPECT_EQ(with_release_delay(configured, std::nullopt, &from).release_delay.sd_s, 0.025);
+  EXPECT_EQ(from.rfind("the configuration's: mean 0.370 s, sd 25.0 ms", 0), 0u) << from;
+  // Removed again (calibrate --release-delay config), the rest kept.
+  const std::string without = attachment_with_release_delay(mf.attachment, std::nullopt);
+  EXPECT_EQ(without.find("throw_release_delay"), std::string::npos);
+  EXPECT_NE(without.find("note"), std::string::npos);
+  // A stored one that is no delay distribution: the file is refused, naming it.
+  auto bad = nlohmann::json::parse(mf.attachment);
+  bad["throw_release_delay"]["sd_s"] = -1;
+  write_model_file(path, *net, bad.dump());
+  try {
+    (void)read_model_file(path);
+    ADD_FAILURE() << "a negative sd was accepted";
+  } catch (const PlanRefused& e) {
+    EXPECT_NE(std::string(e.what()).find("throw release delay sd_s"), std::string::npos) << e.what();
+  }
+
+  // The planner weighs the landing over the delay it is given: with the fixed one the expected miss is the
+  // nominal one (no spread), and the plan's summary says which distribution it was.
+  KinematicModel m;
+  PrimitiveThrowOptions o = options({0.2, 0.0, 0.6}, 0.0);
+  o.delay = with.release_delay;
+  const PrimitiveThrowResult r = plan_throw_primitive(m, o);
+  EXPECT_EQ(r.landing_spread_m, 0.0);
+  EXPECT_NEAR(r.expected_miss_m, r.nominal_miss_m, 1e-12);
+  const auto j = nlohmann::json::parse(to_json(r));
+  EXPECT_EQ(j.at("release_delay").at("mean_s").get<double>(), 0.371);
+  EXPECT_EQ(j.at("release_delay").at("sd_s").get<double>(), 0.0);
 }
 
 TEST(PrimitiveThrow, RefusesATargetOutsideTheEnvelopeNamingTheDistance) {

@@ -1,8 +1,9 @@
 // lancio::throwing: the primitive's commands, ballistics and its Jacobian, the palm between ticks, the
-// release-delay quadrature, the landing calibration's fit (both bases), the throw family's file, the envelope
-// geometry.
+// release-delay quadrature and the measured delay, the landing calibration's fit (both bases), the throw
+// family's file, the envelope geometry.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -145,6 +146,80 @@ TEST(ReleaseDelay, NodesAreAWeightedTruncatedNormal) {
   const ReleaseDelay fixed{0.37, 0, 0.32, 0.425};
   ASSERT_EQ(fixed.nodes(9).size(), 1u);
   EXPECT_EQ(fixed.nodes(9)[0].first, 0.37);
+}
+
+TEST(ReleaseDelay, MeasuredIsTheSamplesDistributionAndRoundTrips) {
+  // 400 draws of a known normal: the measured mean and sd are the draws' (to sampling error), the range
+  // their extremes; fewer than the minimum gives none.
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.37, 0.02);
+  std::vector<double> delays;
+  for (int i = 0; i < 400; ++i) delays.push_back(n(rng));
+  const auto m = measure_release_delay(delays);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_EQ(m->throws, 400);
+  EXPECT_NEAR(m->delay.mean_s, 0.37, 3 * 0.02 / 20);
+  EXPECT_NEAR(m->delay.sd_s, 0.02, 0.002);
+  EXPECT_EQ(m->delay.min_s, *std::min_element(delays.begin(), delays.end()));
+  EXPECT_EQ(m->delay.max_s, *std::max_element(delays.begin(), delays.end()));
+  EXPECT_FALSE(measure_release_delay({0.37, 0.37, 0.37}).has_value());  // 3 < kMinReleaseDelayThrows
+  EXPECT_FALSE(measure_release_delay({}).has_value());
+  // A hand that lets go at the same instant every time: sd 0, one quadrature node.
+  const auto fixed = measure_release_delay(std::vector<double>(12, 0.37));
+  ASSERT_TRUE(fixed.has_value());
+  EXPECT_EQ(fixed->delay.sd_s, 0.0);
+  EXPECT_EQ(fixed->delay.nodes(9).size(), 1u);
+  EXPECT_THROW(measure_release_delay({0.37, -0.1}), std::invalid_argument);
+  EXPECT_THROW(measure_release_delay({0.37, NAN}), std::invalid_argument);
+  EXPECT_THROW(measure_release_delay({0.37, 3.0}), std::invalid_argument);
+
+  MeasuredReleaseDelay d = *m;
+  d.fitted_with = "test";
+  const MeasuredReleaseDelay back = release_delay_from_json(to_json(d));
+  EXPECT_EQ(back.delay.mean_s, d.delay.mean_s);
+  EXPECT_EQ(back.delay.sd_s, d.delay.sd_s);
+  EXPECT_EQ(back.delay.min_s, d.delay.min_s);
+  EXPECT_EQ(back.delay.max_s, d.delay.max_s);
+  EXPECT_EQ(back.throws, 400);
+  EXPECT_EQ(back.fitted_with, "test");
+  // Each way a stored one cannot be a delay distribution is refused, naming the field.
+  auto refused = [&](const char* key, nlohmann::json value, const char* names) {
+    auto j = nlohmann::json::parse(to_json(d));
+    j[key] = value;
+    try {
+      (void)release_delay_from_json(j.dump());
+      ADD_FAILURE() << key << " = " << value << " was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
+    }
+  };
+  refused("mean_s", 0.9, "mean_s");  // outside [min, max]
+  refused("sd_s", -0.01, "sd_s");
+  refused("min_s", 0.0, "min_s");
+  refused("max_s", 2.5, "max_s");
+  refused("throws", 0, "throws");
+  refused("mean_s", "soon", "throw release delay");
+  EXPECT_EQ(describe(ReleaseDelay{0.37, 0.025, 0.32, 0.425}),
+            "mean 0.370 s, sd 25.0 ms, in [0.320, 0.425] s");
+}
+
+TEST(ReleaseDelay, AMeasuredOneDiffersFromThePlannedOneBeyondItsSamplingError) {
+  const ReleaseDelay configured{0.37, 0.025, 0.32, 0.425};
+  auto measured = [](double mean, double sd, int n) {
+    MeasuredReleaseDelay m;
+    m.delay = {mean, sd, mean - 2 * sd, mean + 2 * sd};
+    m.throws = n;
+    return m;
+  };
+  // What 160 throws of lancio-sim's icub hand measured (mean 0.375 s, sd 21.7 ms): the configuration's, to
+  // sampling error and the release instant's definition.
+  EXPECT_FALSE(differs(measured(0.375, 0.0217, 160), configured));
+  EXPECT_FALSE(differs(measured(0.376, 0.0197, 40), configured));
+  // The ideal hand (a fixed delay) against the configuration's 25 ms spread, and a hand 20 ms slower.
+  EXPECT_TRUE(differs(measured(0.3696, 0.0002, 40), configured));
+  EXPECT_TRUE(differs(measured(0.39, 0.025, 160), configured));
+  // A fixed delay planned over itself.
+  EXPECT_FALSE(differs(measured(0.3696, 0.0002, 40), ReleaseDelay{0.3697, 0.0002, 0.369, 0.370}));
 }
 
 TEST(Calibration, RecoversALinearResidualAndRoundTrips) {
@@ -407,6 +482,27 @@ TEST(ThrowFamily, RoundTripsRefusesWhatCannotBeOneAndPicksTheNearest) {
     auto j = nlohmann::json::parse(to_json(s));
     j.erase("hand_open_search");
     EXPECT_EQ(family_from_json(j.dump()).hand_open_search, 0);
+  }
+  {  // the delay its base was planned over round-trips; older files have none; one that is none is refused
+    ThrowFamily s = f;
+    s.base_release_delay = ReleaseDelay{0.37, 0.0, 0.37, 0.37};
+    const ThrowFamily b = family_from_json(to_json(s));
+    ASSERT_TRUE(b.base_release_delay);
+    EXPECT_EQ(b.base_release_delay->sd_s, 0.0);
+    EXPECT_FALSE(family_from_json(to_json(f)).base_release_delay);
+    auto j = nlohmann::json::parse(to_json(s));
+    j.erase("base_release_delay");
+    EXPECT_FALSE(family_from_json(j.dump()).base_release_delay);
+    expect_family_refused(
+        s, [](auto& e) { e["base_release_delay"]["min_s"] = 0.5; }, "base_release_delay");
+    expect_family_refused(
+        s, [](auto& e) { e["base_release_delay"].erase("sd_s"); }, "throw family");
+    s.planned_after_round = 2;  // and the round after which it was planned again (older files: never)
+    EXPECT_EQ(family_from_json(to_json(s)).planned_after_round, 2);
+    j.erase("planned_after_round");
+    EXPECT_EQ(family_from_json(j.dump()).planned_after_round, 0);
+    expect_family_refused(
+        s, [](auto& e) { e["planned_after_round"] = -1; }, "planned_after_round");
   }
   ThrowFamily g = f;
   g.centre = {-0.4, 0.0, 0.5};

@@ -61,6 +61,7 @@ struct LoadedModel {
   std::optional<throwing::Calibration> calibration;  // from the model's attachment
   std::optional<throwing::EnvelopeFile> envelope;    // from the model's attachment
   std::vector<throwing::ThrowFamily> families;       // from the model's attachment
+  planner::Limits limits;  // the experiment's, with the release delay the model's calibration measured
 };
 
 // One run to do: which model, target, horizon; then its plan.
@@ -201,6 +202,8 @@ class Experiment {
         lm.calibration = std::move(mf.calibration);
         lm.envelope = std::move(mf.envelope);
         lm.families = std::move(mf.families);
+        if (!is_reach_)
+          lm.limits = planner::with_release_delay(limits_, mf.release_delay, &lm.info.release_delay);
       } catch (const planner::PlanRefused& e) {
         throw InputError(std::string("--model ") + e.what());
       }
@@ -298,6 +301,7 @@ class Experiment {
       if (known != results_.models.end()) {
         lm.info.label = known->label;
         known->file = lm.info.file;
+        if (!lm.info.release_delay.empty()) known->release_delay = lm.info.release_delay;
         continue;
       }
       for (int n = 1;; ++n) {
@@ -398,7 +402,7 @@ class Experiment {
           if (a_.max_evaluations > 0) to.max_evaluations = a_.max_evaluations;
           to.force = true;  // as the knot planner: run what it gives, record the refusal
         };
-        s.prim = planner::plan_throw_from_families(*lm.forward, s.target.xyz, limits_, env, cal, g,
+        s.prim = planner::plan_throw_from_families(*lm.forward, s.target.xyz, lm.limits, env, cal, g,
                                                    lm.families, adjust, &source, &o);
         // The calibration the plan used (the model's, or its family's), for the landing at the release.
         s.calibration = o.calibration != nullptr ? std::optional(*o.calibration) : std::nullopt;
@@ -708,7 +712,7 @@ class Experiment {
         }
         if (m.release_time_s && m.release_delay_s) {
           if (const auto a = arm_timing(m.actual, limits_.setup_palm, *m.release_time_s - *m.release_delay_s,
-                                        limits_.release_delay, s.target.xyz)) {
+                                        models_[s.model].limits.release_delay, s.target.xyz)) {
             r.arm_landing_spread_m = a->landing_spread_m;
             r.arm_within_5cm_share = a->within_share;
           }

@@ -342,9 +342,12 @@ std::string to_json(const Results& r) {
   j["format"] = kFormat;
   j["version"] = kVersion;
   j["models"] = json::array();
-  for (const auto& m : r.models)
-    j["models"].push_back(
-        {{"label", m.label}, {"file", m.file}, {"kind", m.kind}, {"fingerprint", hex64(m.fingerprint)}});
+  for (const auto& m : r.models) {
+    json one = {
+        {"label", m.label}, {"file", m.file}, {"kind", m.kind}, {"fingerprint", hex64(m.fingerprint)}};
+    if (!m.release_delay.empty()) one["release_delay"] = m.release_delay;
+    j["models"].push_back(one);
+  }
   json reach = json::array(), throws = json::array();
   for (const auto& run : r.reach) reach.push_back(reach_json(run));
   for (const auto& run : r.throws) throws.push_back(throw_json(run));
@@ -382,7 +385,8 @@ Results results_from_json(std::string_view text, const std::string& file) {
   for (std::size_t i = 0; i < models.size(); ++i) {
     const std::string w = fmt::format("models[{}]", i);
     r.models.push_back({rd.str(models[i], w, "label"), rd.str(models[i], w, "file"),
-                        rd.str(models[i], w, "kind"), rd.fingerprint(models[i], w, "fingerprint")});
+                        rd.str(models[i], w, "kind"), rd.fingerprint(models[i], w, "fingerprint"),
+                        models[i].contains("release_delay") ? rd.str(models[i], w, "release_delay") : ""});
   }
   const json& reach = rd.field(j, "results", "reach");
   r.reach_settings = rd.settings(reach, "reach");

@@ -507,6 +507,12 @@ class CalibrateJob {
     } catch (const planner::PlanRefused& e) {
       throw InputError(std::string("--model ") + e.what());
     }
+    // The release delay the planner weighs throws over: the model's measured one (an earlier calibration's)
+    // or the configuration's until this calibration has measured its own (--release-delay measured), the
+    // configuration's throughout (config).
+    const planner::Limits configured = limits_;
+    if (a_.release_delay == "measured") delay_ = mf.release_delay;
+    limits_ = planner::with_release_delay(configured, delay_);
     envelope_ = envelope_of(a_, &mf);
     if (!a_.ahead.empty()) ahead_ = parse_range(a_.ahead, "--ahead");
     if (!a_.side.empty()) side_ = parse_range(a_.side, "--side");
@@ -531,7 +537,7 @@ class CalibrateJob {
       for (std::size_t g = 0; g < families.size(); ++g) planned_with[g] = families[g].path_residual;
       // The model this round throws with: the calibrations so far (none in the first round).
       const std::string round_model = (fs::path(a_.out) / fmt::format("round-{}.lncm", r + 1)).string();
-      planner::write_model_file(round_model, *mf.model, attachment_of(attachment, families, cal));
+      planner::write_model_file(round_model, *mf.model, attachment_of(attachment, families, cal, delay_));
       const auto targets = practice_targets(r);
       ExperimentArgs ea;
       ea.task = "throw";
@@ -570,6 +576,8 @@ class CalibrateJob {
                 ? static_cast<std::size_t>(*t.family - 1)
                 : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) -
                                            families.data());
+        // Thrown from a base the family no longer has (planned again after this round or a later one).
+        if (!families.empty() && r + 1 <= families[g].planned_after_round) continue;
         PracticePath pp;
         pp.path.measured = t.trajectory.actual;
         pp.path.model = t.trajectory.predicted;
@@ -586,6 +594,7 @@ class CalibrateJob {
         paths[g].push_back(std::move(pp));
       }
       add_practice_trials(res, r);
+      if (a_.release_delay == "measured") measure_delay(res, r, configured);
       // Each family's path residual from its practice throws so far, then every practice throw's model
       // release state with it (the calibration is fitted, and used, with the residual added).
       for (std::size_t g = 0; g < groups; ++g) {
@@ -656,12 +665,21 @@ class CalibrateJob {
         else
           families[g].calibration = kept;
       }
+      // Bases planned over a delay the hand does not have are planned again for the next round; what their
+      // family learned belongs to the old base and is dropped from its fits (practice.lncd keeps the throws).
+      const std::vector<std::size_t> replanned = r + 1 < a_.rounds
+                                                     ? replan_families(*mf.model, families, r, configured)
+                                                     : std::vector<std::size_t>{};
+      for (std::size_t g : replanned) paths[g].clear(), practice[g].clear();
       say(fmt::format("round {}/{}: landing error median {:.0f} mm", r + 1, a_.rounds, median * 1e3));
       json round = {{"round", r + 1},
                     {"throws", targets.size()},
                     {"landed", errors.size()},
                     {"median_landing_error_m", errors.empty() ? json(nullptr) : json(median)},
                     {"calibration_throws", static_cast<int>(total)},
+                    {"release_delay", delay_json(delay_)},
+                    {"release_delay_measured", delay_json(measured_)},
+                    {"families_replanned", replanned.size()},
                     {"fits", fits},
                     {"results", (fs::path(ea.out) / "results.json").string()}};
       // The fields of a single calibration, as before families (scripts read them).
@@ -671,12 +689,14 @@ class CalibrateJob {
       }
       rounds.push_back(round);
     }
-    planner::write_model_file(a_.out_model, *mf.model, attachment_of(attachment, families, cal));
+    planner::write_model_file(a_.out_model, *mf.model, attachment_of(attachment, families, cal, delay_));
     const int landed_envelope = static_cast<int>(std::count_if(
         envelope_.throws.begin(), envelope_.throws.end(), [](const auto& t) { return t.landed; }));
     if (json_) {
       json j = {{"model", a_.out_model},
                 {"rounds", rounds},
+                {"release_delay", delay_json(delay_)},
+                {"release_delay_measured", delay_json(measured_)},
                 {"practice_data", (fs::path(a_.out) / "practice.lncd").string()},
                 {"practice_data_trials", practice_trials_.size()}};
       if (families.empty()) {
@@ -734,6 +754,11 @@ class CalibrateJob {
                               choice->chosen, choice->rms_model_m * 1e3,
                               choice->calibration.rms_after_m * 1e3));
       }
+    }
+    if (!json_) {
+      std::string text;
+      (void)planner::with_release_delay(limits_, delay_, &text);
+      out_ << fmt::format("  the release delay {}\n", text);
     }
     return ExitCode::ok;
   }
@@ -799,6 +824,9 @@ class CalibrateJob {
     fs::rename(tmp, path);
   }
   std::vector<dataset::Trial> practice_trials_;
+  std::vector<double> delays_;  // every practice throw's measured release delay, s
+  std::optional<throwing::MeasuredReleaseDelay> measured_;  // the practice throws so far (10 or more)
+  std::optional<throwing::MeasuredReleaseDelay> delay_;  // what the planner weighs throws over (none: config)
 
   static int path_residual_throws(const std::vector<throwing::ThrowFamily>& families, std::size_t g) {
     return g < families.size() && families[g].path_residual ? families[g].path_residual->throws : 0;
@@ -828,9 +856,56 @@ class CalibrateJob {
 
   static std::string attachment_of(const std::string& attachment,
                                    const std::vector<throwing::ThrowFamily>& families,
-                                   const std::optional<throwing::Calibration>& cal) {
-    if (!families.empty()) return planner::attachment_with_families(attachment, families);
-    return cal ? planner::attachment_with_calibration(attachment, *cal) : attachment;
+                                   const std::optional<throwing::Calibration>& cal,
+                                   const std::optional<throwing::MeasuredReleaseDelay>& delay) {
+    const std::string with = planner::attachment_with_release_delay(attachment, delay);
+    if (!families.empty()) return planner::attachment_with_families(with, families);
+    return cal ? planner::attachment_with_calibration(with, *cal) : with;
+  }
+  // The release delays of every practice throw so far (results.json's release_delay_s, measured from the
+  // ball's flight), and from kMinReleaseDelayThrows of them on, the distribution the next rounds and the
+  // calibrated model plan with. A delay outside (0, 2] s is not one (a release misread) and is left out.
+  void measure_delay(const Results& res, int round, const planner::Limits& configured) {
+    int dropped = 0;
+    for (const auto& t : res.throws) {
+      if (!t.release_delay_s) continue;
+      const double d = *t.release_delay_s;
+      if (std::isfinite(d) && d > 0 && d <= 2.0)
+        delays_.push_back(d);
+      else
+        ++dropped;
+    }
+    if (dropped > 0)
+      say(
+          fmt::format("round {}/{}: {} practice throws' release delays are not delays (outside (0, 2] s): "
+                      "left out of the measured distribution",
+                      round + 1, a_.rounds, dropped));
+    auto m = throwing::measure_release_delay(delays_);
+    if (!m) {
+      say(fmt::format("round {}/{}: {} release delays measured, fewer than {}: the next round plans with {}",
+                      round + 1, a_.rounds, delays_.size(), throwing::kMinReleaseDelayThrows,
+                      delay_ ? "the model's measured delay" : "the configuration's"));
+      return;
+    }
+    m->fitted_with =
+        fmt::format("lancio throw calibrate: {} practice throws in {} rounds, profile {}, seed {}", m->throws,
+                    round + 1, a_.profile, a_.seed);
+    measured_ = m;
+    // A measurement within its sampling error of the configuration's confirms it: the configuration's is
+    // kept (a sample's estimate is noisier than the hand's documented figures). One that differs replaces it.
+    const bool differs = throwing::differs(*m, configured.release_delay);
+    delay_ = differs ? m : std::nullopt;
+    std::string text;
+    limits_ = planner::with_release_delay(configured, delay_, &text);
+    say(fmt::format("round {}/{}: the release delay measured on {} practice throws: {}; {}", round + 1,
+                    a_.rounds, m->throws, throwing::describe(m->delay),
+                    differs ? "it differs from the configuration's (" +
+                                  throwing::describe(configured.release_delay) +
+                                  "), so the next rounds and the model plan with it"
+                            : "it agrees with the configuration's, which is kept"));
+  }
+  static json delay_json(const std::optional<throwing::MeasuredReleaseDelay>& d) {
+    return d ? json::parse(throwing::to_json(*d)) : json(nullptr);
   }
   static std::string calibrations_text(const std::vector<throwing::ThrowFamily>& families,
                                        const std::optional<throwing::Calibration>& cal, bool fitted) {
@@ -873,7 +948,9 @@ class CalibrateJob {
     if (!a_.families_from.empty()) {
       // Read (and so checked) before it is copied: a file that is not families changes nothing.
       std::vector<throwing::ThrowFamily> from = read_families(a_.families_from);
-      fs::copy_file(a_.families_from, path);
+      // Their bases as they are; which rounds of the earlier calibration threw an older base is its own.
+      for (auto& f : from) f.planned_after_round = 0;
+      write_families(from);
       return from;
     }
 
@@ -888,69 +965,111 @@ class CalibrateJob {
     const std::vector<Vec3> centres = kmeans(spread, count);
     auto fm = planner::ForwardModel::create(m, limits_.setup_palm);
     std::vector<throwing::ThrowFamily> out;
-    json all = json::array();
-    for (std::size_t i = 0; i < centres.size(); ++i) {
-      const Vec3& c = centres[i];
-      throwing::ThrowFamily f;
-      f.regularisation = a_.family_regularisation;
-      f.runup = a_.family_runup == "on";
-      f.hand_open_search = a_.family_hand_open_search;
-      f.joints = planner::parse_joint_list(a_.family_joints, "--family-joints");
-      planner::ThrowGuessOptions g;
-      g.seed = a_.seed;
-      std::string source;
-      planner::PrimitiveThrowOptions o =
-          planner::primitive_throw_options(*fm, c, limits_, &envelope_, nullptr, g, &source);
-      // The base is planned from each of the kGuesses envelope throws that landed nearest the centre; the
-      // one the model expects to miss least is kept (a base is planned once and every throw of its family
-      // starts from it: worth the few seconds). It moves the family's joints only (from the guess's), the
-      // others at rest; the hand-open step is searched here and kept by the family.
-      constexpr std::size_t kGuesses = 4;
-      std::vector<const throwing::EnvelopeThrow*> guesses;
-      for (const auto& t : envelope_.throws)
-        if (t.landed) guesses.push_back(&t);
-      auto dist = [&](const throwing::EnvelopeThrow* t) {
-        return std::hypot(t->landing[0] - c[0], t->landing[2] - c[2]);
-      };
-      std::sort(guesses.begin(), guesses.end(), [&](auto* a, auto* b) { return dist(a) < dist(b); });
-      if (guesses.size() > kGuesses) guesses.resize(kGuesses);
-      const std::size_t shapes = static_cast<std::size_t>(o.initial.shapes());
-      std::optional<planner::PrimitiveThrowResult> r;
-      std::string from = source;
-      for (std::size_t k = 0; k < std::max<std::size_t>(1, guesses.size()); ++k) {
-        if (!guesses.empty()) {
-          o.initial = guesses[k]->primitive;
-          while (static_cast<std::size_t>(o.initial.shapes()) < shapes) o.initial.burst.push_back({});
-        }
-        for (std::size_t j = 0; j < 7; ++j)
-          if (!f.joints[j]) {
-            o.initial.runup_deg[j] = 0;
-            for (auto& b : o.initial.burst) b[j] = 0;
-          }
-        o.joints = f.joints;
-        o.limits.zone_margin_m = std::max(limits_.zone_margin_m, f.zone_margin_m);
-        o.force = true;
-        planner::PrimitiveThrowResult one = planner::plan_throw_primitive(*fm, o);
-        if (!r || one.expected_miss_m < r->expected_miss_m) {
-          r = std::move(one);
-          if (!guesses.empty())
-            from = fmt::format("the envelope's throw {} (landed {:.0f} mm from it; the best of {} nearest)",
-                               guesses[k]->id, dist(guesses[k]) * 1e3, guesses.size());
-        }
-      }
-      source = from;
-      f.base = r->primitive;
-      f.centre = c;
-      f.made_with = fmt::format(
-          "lancio throw calibrate: family {} of {}, planned for ({:.3f}, {:.3f}, {:.3f}) from {}; the model "
-          "predicts a miss of {:.0f} mm",
-          i + 1, centres.size(), c[0], c[1], c[2], source, r->expected_miss_m * 1e3);
-      say(f.made_with);
-      all.push_back(json::parse(throwing::to_json(f)));
-      out.push_back(std::move(f));
-    }
-    write_file_atomic(path, all.dump(2) + "\n");
+    for (std::size_t i = 0; i < centres.size(); ++i)
+      out.push_back(plan_family(*fm, centres[i], i, centres.size()));
+    write_families(out);
     return out;
+  }
+
+  // Family i of n: its base planned for centre c over the release delay the calibration plans with now.
+  throwing::ThrowFamily plan_family(planner::ForwardModel& fm, const Vec3& c, std::size_t i,
+                                    std::size_t n) const {
+    throwing::ThrowFamily f;
+    f.regularisation = a_.family_regularisation;
+    f.runup = a_.family_runup == "on";
+    f.hand_open_search = a_.family_hand_open_search;
+    f.joints = planner::parse_joint_list(a_.family_joints, "--family-joints");
+    f.base_release_delay = limits_.release_delay;
+    planner::ThrowGuessOptions g;
+    g.seed = a_.seed;
+    std::string source;
+    planner::PrimitiveThrowOptions o =
+        planner::primitive_throw_options(fm, c, limits_, &envelope_, nullptr, g, &source);
+    // The base is planned from each of the kGuesses envelope throws that landed nearest the centre; the
+    // one the model expects to miss least is kept (a base is planned once and every throw of its family
+    // starts from it: worth the few seconds). It moves the family's joints only (from the guess's), the
+    // others at rest; the hand-open step is searched here and kept by the family.
+    constexpr std::size_t kGuesses = 4;
+    std::vector<const throwing::EnvelopeThrow*> guesses;
+    for (const auto& t : envelope_.throws)
+      if (t.landed) guesses.push_back(&t);
+    auto dist = [&](const throwing::EnvelopeThrow* t) {
+      return std::hypot(t->landing[0] - c[0], t->landing[2] - c[2]);
+    };
+    std::sort(guesses.begin(), guesses.end(), [&](auto* a, auto* b) { return dist(a) < dist(b); });
+    if (guesses.size() > kGuesses) guesses.resize(kGuesses);
+    const std::size_t shapes = static_cast<std::size_t>(o.initial.shapes());
+    std::optional<planner::PrimitiveThrowResult> r;
+    std::string from = source;
+    for (std::size_t k = 0; k < std::max<std::size_t>(1, guesses.size()); ++k) {
+      if (!guesses.empty()) {
+        o.initial = guesses[k]->primitive;
+        while (static_cast<std::size_t>(o.initial.shapes()) < shapes) o.initial.burst.push_back({});
+      }
+      for (std::size_t j = 0; j < 7; ++j)
+        if (!f.joints[j]) {
+          o.initial.runup_deg[j] = 0;
+          for (auto& b : o.initial.burst) b[j] = 0;
+        }
+      o.joints = f.joints;
+      o.limits.zone_margin_m = std::max(limits_.zone_margin_m, f.zone_margin_m);
+      o.force = true;
+      planner::PrimitiveThrowResult one = planner::plan_throw_primitive(fm, o);
+      if (!r || one.expected_miss_m < r->expected_miss_m) {
+        r = std::move(one);
+        if (!guesses.empty())
+          from = fmt::format("the envelope's throw {} (landed {:.0f} mm from it; the best of {} nearest)",
+                             guesses[k]->id, dist(guesses[k]) * 1e3, guesses.size());
+      }
+    }
+    f.base = r->primitive;
+    f.centre = c;
+    f.made_with = fmt::format(
+        "lancio throw calibrate: family {} of {}, planned for ({:.3f}, {:.3f}, {:.3f}) from {} over the "
+        "release "
+        "delay {}; the model predicts a miss of {:.0f} mm",
+        i + 1, n, c[0], c[1], c[2], from, throwing::describe(limits_.release_delay),
+        r->expected_miss_m * 1e3);
+    say(f.made_with);
+    return f;
+  }
+
+  void write_families(const std::vector<throwing::ThrowFamily>& families) const {
+    json all = json::array();
+    for (const auto& f : families) all.push_back(json::parse(throwing::to_json(f)));
+    write_file_atomic((fs::path(a_.out) / "families.json").string(), all.dump(2) + "\n");
+  }
+
+  // After the release delay is measured: the bases planned over a delay it differs from (throwing::differs;
+  // a base without a recorded one: the configuration's) are planned again over it, from the same centres,
+  // before the next round. A base planned for a 25 ms spread that the hand does not have trades its aim for
+  // it (on ideal, the far families' bases fell short). Bases from --families-from are the user's, kept.
+  // Returns the families planned again.
+  std::vector<std::size_t> replan_families(const model::Model& m,
+                                           std::vector<throwing::ThrowFamily>& families, int round,
+                                           const planner::Limits& configured) const {
+    std::vector<std::size_t> replanned;
+    if (!delay_ || !a_.families_from.empty() || families.empty()) return replanned;
+    std::unique_ptr<planner::ForwardModel> fm;
+    for (std::size_t g = 0; g < families.size(); ++g) {
+      const throwing::ReleaseDelay planned =
+          families[g].base_release_delay.value_or(configured.release_delay);
+      if (!throwing::differs(*delay_, planned)) continue;
+      if (!fm) fm = planner::ForwardModel::create(m, limits_.setup_palm);
+      throwing::ThrowFamily f = plan_family(*fm, families[g].centre, g, families.size());
+      f.made_with += fmt::format(" (planned again after round {}: the measured delay differs from {})",
+                                 round + 1, throwing::describe(planned));
+      f.planned_after_round = round + 1;
+      families[g] = std::move(f);  // no calibration, no path residual: those were the old base's
+      replanned.push_back(g);
+    }
+    if (replanned.empty()) return replanned;
+    write_families(families);
+    say(
+        fmt::format("round {}/{}: {} of {} family bases planned again over the measured release delay; their "
+                    "earlier practice throws leave their fits",
+                    round + 1, a_.rounds, replanned.size(), families.size()));
+    return replanned;
   }
 
   // k centres of the points (X, Z) by Lloyd's k-means, started from the farthest-point spread (the first
@@ -1254,6 +1373,13 @@ CLI::App* add_throw_jobs(host::Commands& commands, ThrowJobArgs& a) {
           "its release window from its practice throws, and plans and calibrates with it added "
           "(default off: it cost hits on the ideal profile)")
       ->check(CLI::IsMember({"on", "off"}));
+  a.calibrate_cmd
+      ->add_option(
+          "--release-delay", a.release_delay,
+          "the hand's release delay the planner weighs throws over: measured (default: the practice "
+          "throws' own, from 10 of them on, where it differs from the configuration's; the bases are "
+          "planned again over it and the model stores it) or config ([hand] release_delay_*)")
+      ->check(CLI::IsMember({"measured", "config"}));
   a.calibrate_cmd->add_option(
       "--side", a.side,
       "MIN,MAX: practice only this far to the side (X) of the setup palm, m (default: all the envelope)");

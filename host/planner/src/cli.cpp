@@ -242,6 +242,9 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
     const ModelFile mf = read_model_file(a.model_path);
     Limits limits;
     if (!a.config_path.empty()) limits = limits_from_config(a.config_path);
+    // The release delay throw calibrate measured, when the model carries one, over the configuration's.
+    std::string delay_from;
+    limits = with_release_delay(limits, mf.release_delay, &delay_from);
     std::optional<throwing::EnvelopeFile> env;
     if (!a.envelope_path.empty()) {
       try {
@@ -287,8 +290,8 @@ host::ExitCode cli_plan_throw(const CliArgs& a, bool json_out, std::ostream& out
                                                                   cal, g, *families, adjust, &source, &o)
                                        : plan_throw_primitive(*fm, o);
     if (!a.quiet)
-      err << fmt::format("plan throw: started from {}{}\n", source,
-                         o.calibration != nullptr ? "; with the model's calibration" : "");
+      err << fmt::format("plan throw: started from {}{}; the release delay {}\n", source,
+                         o.calibration != nullptr ? "; with the model's calibration" : "", delay_from);
     const std::string summary = to_json(r);
     write_outputs(a.out_path, *to_plan(r, fm->fingerprint()), summary);
     print_warnings(r.solve, err);

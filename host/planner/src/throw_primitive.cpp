@@ -408,6 +408,7 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
       std::hypot(detail.nominal_landing[0] - o.target[0], detail.nominal_landing[2] - o.target[2]);
   r.calibrated = o.calibration != nullptr && !o.calibration->empty();
   r.path_residual_throws = o.path_residual != nullptr ? o.path_residual->throws : 0;
+  r.release_delay = o.delay;
   if (obj.last_zone() > 1e-9)
     r.solve.warnings.push_back(
         fmt::format("the predicted palm leaves the safety zone minus {:.3f} m (penalty {:.3g})",
@@ -452,6 +453,11 @@ std::string to_json(const PrimitiveThrowResult& r) {
       {"landing_spread_m", r.landing_spread_m},
       {"calibrated", r.calibrated},
       {"path_residual_throws", r.path_residual_throws},
+      {"release_delay",
+       {{"mean_s", r.release_delay.mean_s},
+        {"sd_s", r.release_delay.sd_s},
+        {"min_s", r.release_delay.min_s},
+        {"max_s", r.release_delay.max_s}}},
       {"family", r.family >= 0 ? nlohmann::json(r.family + 1) : nlohmann::json(nullptr)},
       {"envelope_distance_m",
        r.envelope_distance_m ? nlohmann::json(*r.envelope_distance_m) : nlohmann::json(nullptr)},

@@ -37,6 +37,8 @@ ModelFile read_model_file(const std::string& path) {
       if (j.contains("throw_families"))
         for (const auto& fam : j.at("throw_families"))
           f.families.push_back(throwing::family_from_json(fam.dump()));
+      if (j.contains("throw_release_delay"))
+        f.release_delay = throwing::release_delay_from_json(j.at("throw_release_delay").dump());
       if (j.contains("throw_envelope"))
         f.envelope =
             throwing::envelope_from_json(j.at("throw_envelope").dump(), path + " (its throw_envelope)");
@@ -61,6 +63,27 @@ std::string attachment_with_families(const std::string& attachment,
   j["throw_families"] = nlohmann::json::array();
   for (const auto& one : f) j["throw_families"].push_back(nlohmann::json::parse(throwing::to_json(one)));
   return j.dump();
+}
+
+std::string attachment_with_release_delay(const std::string& attachment,
+                                          const std::optional<throwing::MeasuredReleaseDelay>& d) {
+  if (attachment.empty() && !d) return attachment;
+  nlohmann::json j = attachment.empty() ? nlohmann::json::object() : nlohmann::json::parse(attachment);
+  if (d)
+    j["throw_release_delay"] = nlohmann::json::parse(throwing::to_json(*d));
+  else
+    j.erase("throw_release_delay");
+  return j.dump();
+}
+
+Limits with_release_delay(Limits limits, const std::optional<throwing::MeasuredReleaseDelay>& measured,
+                          std::string* where_from) {
+  if (measured) limits.release_delay = measured->delay;
+  if (where_from)
+    *where_from = measured ? fmt::format("measured on {} practice throws: {}", measured->throws,
+                                         throwing::describe(measured->delay))
+                           : "the configuration's: " + throwing::describe(limits.release_delay);
+  return limits;
 }
 
 std::string attachment_with_envelope(const std::string& attachment, const throwing::EnvelopeFile& e) {

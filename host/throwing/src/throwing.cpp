@@ -249,6 +249,88 @@ std::vector<std::pair<double, double>> ReleaseDelay::nodes(int n) const {
   return out;
 }
 
+namespace {
+// A stored delay distribution that is one (what: the field, for the message).
+void check_release_delay(const ReleaseDelay& r, const char* what) {
+  if (!std::isfinite(r.mean_s) || !std::isfinite(r.sd_s) || !std::isfinite(r.min_s) ||
+      !std::isfinite(r.max_s))
+    throw std::invalid_argument(fmt::format("{}: not finite", what));
+  if (!(r.min_s > 0) || !(r.max_s <= 2.0) || !(r.min_s <= r.max_s))
+    throw std::invalid_argument(
+        fmt::format("{} min_s {} / max_s {}: expected 0 < min_s <= max_s <= 2 s", what, r.min_s, r.max_s));
+  if (!(r.mean_s >= r.min_s && r.mean_s <= r.max_s))
+    throw std::invalid_argument(
+        fmt::format("{} mean_s {}: outside [min_s, max_s] = [{}, {}]", what, r.mean_s, r.min_s, r.max_s));
+  if (!(r.sd_s >= 0)) throw std::invalid_argument(fmt::format("{} sd_s {}: negative", what, r.sd_s));
+}
+nlohmann::json delay_json(const ReleaseDelay& d) {
+  return {{"mean_s", d.mean_s}, {"sd_s", d.sd_s}, {"min_s", d.min_s}, {"max_s", d.max_s}};
+}
+ReleaseDelay delay_of(const nlohmann::json& j) {
+  return {j.at("mean_s").get<double>(), j.at("sd_s").get<double>(), j.at("min_s").get<double>(),
+          j.at("max_s").get<double>()};
+}
+}  // namespace
+
+std::optional<MeasuredReleaseDelay> measure_release_delay(const std::vector<double>& delays_s,
+                                                          int min_throws) {
+  for (double d : delays_s)
+    if (!std::isfinite(d) || !(d > 0) || d > 2.0)
+      throw std::invalid_argument(
+          fmt::format("release delay {} s: not a measured delay (0 < delay <= 2 s)", d));
+  if (delays_s.empty() || static_cast<int>(delays_s.size()) < min_throws) return std::nullopt;
+  MeasuredReleaseDelay m;
+  const double n = static_cast<double>(delays_s.size());
+  double mean = 0;
+  for (double d : delays_s) mean += d / n;
+  double ss = 0;
+  for (double d : delays_s) ss += (d - mean) * (d - mean);
+  const auto [lo, hi] = std::minmax_element(delays_s.begin(), delays_s.end());
+  m.delay.min_s = *lo;
+  m.delay.max_s = *hi;
+  // Rounding must not put the mean outside the range (a stored one is checked against it), nor give equal
+  // delays a spread.
+  m.delay.mean_s = std::clamp(mean, *lo, *hi);
+  m.delay.sd_s = *hi > *lo ? std::sqrt(ss / (n - 1)) : 0.0;
+  m.throws = static_cast<int>(delays_s.size());
+  return m;
+}
+
+std::string to_json(const MeasuredReleaseDelay& d) {
+  nlohmann::json j = delay_json(d.delay);
+  j["throws"] = d.throws;
+  j["fitted_with"] = d.fitted_with;
+  return j.dump();
+}
+
+MeasuredReleaseDelay release_delay_from_json(const std::string& text) {
+  MeasuredReleaseDelay d;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    d.delay = delay_of(j);
+    d.throws = j.at("throws").get<int>();
+    d.fitted_with = j.value("fitted_with", std::string());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(std::string("throw release delay: ") + e.what());
+  }
+  check_release_delay(d.delay, "throw release delay");
+  if (d.throws < 1)
+    throw std::invalid_argument(fmt::format("throw release delay throws {}: expected >= 1", d.throws));
+  return d;
+}
+
+bool differs(const MeasuredReleaseDelay& measured, const ReleaseDelay& planned) {
+  const ReleaseDelay& m = measured.delay;
+  const double n = std::max(1, measured.throws);
+  return std::abs(m.mean_s - planned.mean_s) > 0.005 + 3 * m.sd_s / std::sqrt(n) ||
+         std::abs(m.sd_s - planned.sd_s) > 0.005 + 0.25 * std::max(m.sd_s, planned.sd_s);
+}
+
+std::string describe(const ReleaseDelay& d) {
+  return fmt::format("mean {:.3f} s, sd {:.1f} ms, in [{:.3f}, {:.3f}] s", d.mean_s, d.sd_s * 1e3, d.min_s,
+                     d.max_s);
+}
+
 // ---- calibration ----
 namespace {
 constexpr const char* kSampleColumns = "release_p XYZ, release_v XYZ, predicted_landing XYZ, landing XYZ";
@@ -569,6 +651,9 @@ std::string to_json(const ThrowFamily& f) {
                       {"centre", f.centre},
                       {"hand_open_search", f.hand_open_search},
                       {"made_with", f.made_with}};
+  j["base_release_delay"] =
+      f.base_release_delay ? delay_json(*f.base_release_delay) : nlohmann::json(nullptr);
+  j["planned_after_round"] = f.planned_after_round;
   j["calibration"] = f.calibration ? nlohmann::json::parse(to_json(*f.calibration)) : nlohmann::json(nullptr);
   if (f.path_residual) {
     // To 10 um, as the calibration's samples: the arm repeats a plan to about a millimetre.
@@ -608,6 +693,11 @@ ThrowFamily family_from_json(const std::string& text) {
     f.made_with = j.value("made_with", std::string());
     if (j.contains("calibration") && !j.at("calibration").is_null())
       f.calibration = calibration_from_json(j.at("calibration").dump());
+    f.planned_after_round = j.value("planned_after_round", 0);
+    if (j.contains("base_release_delay") && !j.at("base_release_delay").is_null()) {  // older files: unknown
+      f.base_release_delay = delay_of(j.at("base_release_delay"));
+      check_release_delay(*f.base_release_delay, "base_release_delay");
+    }
     if (j.contains("path_residual") && !j.at("path_residual").is_null()) {  // files before it: none
       const auto& r = j.at("path_residual");
       PathResidual pr;
@@ -643,6 +733,8 @@ ThrowFamily family_from_json(const std::string& text) {
     throw std::invalid_argument("throw family regularisation: must be a finite number >= 0");
   for (double v : f.centre)
     if (!std::isfinite(v)) throw std::invalid_argument("throw family centre: not finite");
+  if (f.planned_after_round < 0)
+    throw std::invalid_argument("throw family planned_after_round: must be >= 0");
   if (f.hand_open_search < 0 || f.hand_open_search > kMaxHandOpenSearch)
     throw std::invalid_argument(
         fmt::format("throw family hand_open_search: must be 0..{} steps", kMaxHandOpenSearch));

@@ -120,6 +120,9 @@ struct ModelInfo {
   std::string file;
   std::string kind;               // "narx" | "lstm"
   std::uint64_t fingerprint = 0;  // model::fingerprint of the file
+  // The release-delay distribution its throws were planned over: measured by throw calibrate (the model's
+  // attachment) or the configuration's, as text ("" for reaches and older results).
+  std::string release_delay;
 };
 
 // Per plan step k: the planner's predicted palm and the true one at the end of step k; `actual` goes on past
@@ -462,6 +465,7 @@ struct ThrowJobArgs {
   int family_hand_open_search = 2;  // throwing::ThrowFamily::hand_open_search of every family
   // "on": each family learns its path residual (throwing::PathResidual) with its calibration; "off": not
   std::string path_residual = "off";
+  std::string release_delay = "measured";  // calibrate: measured | config (the planner's delay distribution)
   // A families.json of an earlier calibration (its OUT): this one throws from those bases instead of planning
   // its own, e.g. with a model refined on that calibration's practice throws
   std::string families_from;

@@ -296,7 +296,8 @@ struct PrimitiveThrowResult {
   double landing_spread_m = 0;  // sd of the landing over the delay distribution (release timing)
   bool calibrated = false;
   int path_residual_throws = 0;  // the path residual it was planned with: practice throws it is learned on
-  int family = -1;               // the throw family it was planned from (0-based; -1: none)
+  throwing::ReleaseDelay release_delay;  // the distribution expected_miss_m is over
+  int family = -1;                       // the throw family it was planned from (0-based; -1: none)
   std::optional<double>
       envelope_distance_m;  // signed distance of the target to the envelope's edge (> 0 inside)
   Solve solve;
@@ -307,11 +308,12 @@ PrimitiveThrowResult plan_throw_primitive(ForwardModel& model, const PrimitiveTh
 // ---------------------------------------
 struct ModelFile {
   std::unique_ptr<model::Model> model;
-  std::vector<std::uint8_t> bytes;                   // the file
-  std::string attachment;                            // its attachment (JSON text), "" if none
-  std::optional<throwing::Calibration> calibration;  // the attachment's "throw_calibration"
-  std::optional<throwing::EnvelopeFile> envelope;    // the attachment's "throw_envelope"
-  std::vector<throwing::ThrowFamily> families;       // the attachment's "throw_families"
+  std::vector<std::uint8_t> bytes;                              // the file
+  std::string attachment;                                       // its attachment (JSON text), "" if none
+  std::optional<throwing::Calibration> calibration;             // the attachment's "throw_calibration"
+  std::optional<throwing::EnvelopeFile> envelope;               // the attachment's "throw_envelope"
+  std::vector<throwing::ThrowFamily> families;                  // the attachment's "throw_families"
+  std::optional<throwing::MeasuredReleaseDelay> release_delay;  // the attachment's "throw_release_delay"
 };
 // Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration or envelope in the
 // attachment).
@@ -324,6 +326,13 @@ std::string attachment_with_envelope(const std::string& attachment, const throwi
 // The attachment with "throw_families" set to f (the rest kept), as JSON text.
 std::string attachment_with_families(const std::string& attachment,
                                      const std::vector<throwing::ThrowFamily>& f);
+// The attachment with "throw_release_delay" set to d (removed for nullopt; the rest kept), as JSON text.
+std::string attachment_with_release_delay(const std::string& attachment,
+                                          const std::optional<throwing::MeasuredReleaseDelay>& d);
+// limits with the release delay a model's calibration measured, when it has one (the configuration's
+// otherwise); where_from (optional) says which, as a person reads it.
+Limits with_release_delay(Limits limits, const std::optional<throwing::MeasuredReleaseDelay>& measured,
+                          std::string* where_from = nullptr);
 // Writes model + attachment to path atomically (path.tmp, fsync, rename). Throws std::runtime_error.
 void write_model_file(const std::string& path, const model::Model& m, const std::string& attachment);
 

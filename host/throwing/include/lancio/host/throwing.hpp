@@ -120,6 +120,32 @@ struct ReleaseDelay {
   // Nodes (s) and weights (summing to 1) of an n-point quadrature of the distribution (1 node when sd is 0).
   std::vector<std::pair<double, double>> nodes(int n = 9) const;
 };
+// The release delay as practice throws measured it (lancio throw calibrate: each throw's hand-open to
+// ball-free time, where the ball's parabola meets the palm's velocity). Stored in the model file's
+// attachment under "throw_release_delay"; the planner weighs a throw's landing over it in place of the
+// configuration's [hand] figures, which describe the hand someone expected, not the one the arm has
+// (lancio-sim's ideal hand lets go 0.370 s after every command: planned for a 25 ms spread, its far throws
+// fell short to spread less).
+struct MeasuredReleaseDelay {
+  ReleaseDelay delay;       // mean, sample sd, the smallest and largest measured
+  int throws = 0;           // practice throws it is measured on
+  std::string fitted_with;  // provenance (free text)
+};
+inline constexpr int kMinReleaseDelayThrows = 10;
+// The distribution of delays_s (s); nullopt with fewer than min_throws. Throws std::invalid_argument when a
+// delay is not finite or outside (0, 2] s (not a release delay: a measurement gone wrong).
+std::optional<MeasuredReleaseDelay> measure_release_delay(const std::vector<double>& delays_s,
+                                                          int min_throws = kMinReleaseDelayThrows);
+std::string to_json(const MeasuredReleaseDelay& d);
+// Throws std::invalid_argument naming the field (mean inside [min, max], sd >= 0, 0 < min, max <= 2 s,
+// throws >= 1).
+MeasuredReleaseDelay release_delay_from_json(const std::string& text);
+// Whether a measured delay differs from `planned` by more than its sampling error and a few milliseconds
+// (mean: 5 ms + 3 sd / sqrt(throws); sd: 5 ms + a quarter of the larger sd): a throw planned over `planned`
+// weighed a spread (or a timing) the hand does not have.
+bool differs(const MeasuredReleaseDelay& measured, const ReleaseDelay& planned);
+// "mean 0.370 s, sd 25.0 ms, in [0.320, 0.425] s": the distribution as a person reads it.
+std::string describe(const ReleaseDelay& d);
 
 // ---- landing calibration ----------------------------------------------------------------------------------
 // A residual learned from practice throws (as TossingBot does): landing = ballistic landing from the model's
@@ -248,6 +274,12 @@ struct ThrowFamily {
   // varies, two steps let a throw far from the centre put the release window where its landing moves least.
   int hand_open_search = 0;  // 0 .. kMaxHandOpenSearch
   std::string made_with;     // provenance (free text)
+  // The release-delay distribution the base was planned over (none: not recorded, files before it). throw
+  // calibrate plans the base again when the delay it measures differs from this one.
+  std::optional<ReleaseDelay> base_release_delay;
+  // throw calibrate planned the base again after this round (1-based; 0: never): the practice throws of that
+  // round and the ones before came from the old base and do not enter this family's fits.
+  int planned_after_round = 0;
   // The landing calibration learned on this family's practice throws (none: the model alone did best).
   std::optional<Calibration> calibration;
   // The arm's palm path against the model's on this family's practice throws (none: not learned). The
