@@ -971,9 +971,11 @@ class CalibrateJob {
     return out;
   }
 
-  // Family i of n: its base planned for centre c over the release delay the calibration plans with now.
-  throwing::ThrowFamily plan_family(planner::ForwardModel& fm, const Vec3& c, std::size_t i,
-                                    std::size_t n) const {
+  // Family i of n: its base planned for centre c over the release delay the calibration plans with now, with
+  // a landing calibration when one is given (what an earlier base's practice throws taught about where the
+  // model's landings fall in this region).
+  throwing::ThrowFamily plan_family(planner::ForwardModel& fm, const Vec3& c, std::size_t i, std::size_t n,
+                                    const throwing::Calibration* calibration = nullptr) const {
     throwing::ThrowFamily f;
     f.regularisation = a_.family_regularisation;
     f.runup = a_.family_runup == "on";
@@ -984,7 +986,7 @@ class CalibrateJob {
     g.seed = a_.seed;
     std::string source;
     planner::PrimitiveThrowOptions o =
-        planner::primitive_throw_options(fm, c, limits_, &envelope_, nullptr, g, &source);
+        planner::primitive_throw_options(fm, c, limits_, &envelope_, calibration, g, &source);
     // The base is planned from each of the kGuesses envelope throws that landed nearest the centre; the
     // one the model expects to miss least is kept (a base is planned once and every throw of its family
     // starts from it: worth the few seconds). It moves the family's joints only (from the guess's), the
@@ -1056,7 +1058,10 @@ class CalibrateJob {
           families[g].base_release_delay.value_or(configured.release_delay);
       if (!throwing::differs(*delay_, planned)) continue;
       if (!fm) fm = planner::ForwardModel::create(m, limits_.setup_palm);
-      throwing::ThrowFamily f = plan_family(*fm, families[g].centre, g, families.size());
+      // Aimed with the old base's calibration: the landing basis is a function of the predicted landing, so
+      // it carries the model's error in this region to the new base.
+      const throwing::Calibration* cal = families[g].calibration ? &*families[g].calibration : nullptr;
+      throwing::ThrowFamily f = plan_family(*fm, families[g].centre, g, families.size(), cal);
       f.made_with += fmt::format(" (planned again after round {}: the measured delay differs from {})",
                                  round + 1, throwing::describe(planned));
       f.planned_after_round = round + 1;
