@@ -315,8 +315,8 @@ struct ModelFile {
   std::vector<throwing::ThrowFamily> families;                  // the attachment's "throw_families"
   std::optional<throwing::MeasuredReleaseDelay> release_delay;  // the attachment's "throw_release_delay"
 };
-// Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration or envelope in the
-// attachment).
+// Throws PlanRefused naming the file and what is wrong (not a model, a bad calibration, family, release delay
+// or envelope in the attachment).
 ModelFile read_model_file(const std::string& path);
 // The attachment with "throw_calibration" set to c (the rest kept), as JSON text.
 std::string attachment_with_calibration(const std::string& attachment, const throwing::Calibration& c);
