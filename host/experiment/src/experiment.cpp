@@ -202,8 +202,9 @@ class Experiment {
         lm.calibration = std::move(mf.calibration);
         lm.envelope = std::move(mf.envelope);
         lm.families = std::move(mf.families);
-        if (!is_reach_)
-          lm.limits = planner::with_release_delay(limits_, mf.release_delay, &lm.info.release_delay);
+        std::string delay_from;
+        lm.limits = planner::with_release_delay(limits_, mf.release_delay, &delay_from);
+        if (!is_reach_) lm.info.release_delay = delay_from;  // what a reach plans with has no delay
       } catch (const planner::PlanRefused& e) {
         throw InputError(std::string("--model ") + e.what());
       }

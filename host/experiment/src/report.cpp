@@ -183,8 +183,7 @@ std::string arm_text(const ArmView& a) {
   return fmt::format(
       "Released at every instant of the release-delay distribution planned with (results.json "
       "models[].release_delay: measured by throw calibrate, or the configuration's [hand] release_delay_*), "
-      "the "
-      "arm's measured motions would have put "
+      "the arm's measured motions would have put "
       "{:.1f} of {} throws within 5 cm (landing spread over the delay: median {} mm measured, {} mm planned)",
       a.expected_hits, a.throws, mm(median(a.spreads)), mm(median(a.planned_spreads)));
 }

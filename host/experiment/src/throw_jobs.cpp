@@ -576,9 +576,8 @@ class CalibrateJob {
                 ? static_cast<std::size_t>(*t.family - 1)
                 : static_cast<std::size_t>(throwing::nearest_family(families, t.target.xyz) -
                                            families.data());
-        // Thrown from a base the family no longer has (planned again after this round or a later one).
-        if (!families.empty() && r + 1 <= families[g].planned_after_round) continue;
         PracticePath pp;
+        pp.round = r + 1;
         pp.path.measured = t.trajectory.actual;
         pp.path.model = t.trajectory.predicted;
         if (planned_with[g] && t.path_residual_throws > 0) {
@@ -598,6 +597,10 @@ class CalibrateJob {
       // Each family's path residual from its practice throws so far, then every practice throw's model
       // release state with it (the calibration is fitted, and used, with the residual added).
       for (std::size_t g = 0; g < groups; ++g) {
+        // Throws from a base the family no longer has (planned again after their round) leave its fits.
+        if (!families.empty())
+          std::erase_if(paths[g],
+                        [&](const PracticePath& pp) { return pp.round <= families[g].planned_after_round; });
         std::optional<throwing::PathResidual> residual;
         if (!families.empty() && a_.path_residual == "on") {
           std::vector<const throwing::MeasuredPath*> measured;
@@ -665,12 +668,9 @@ class CalibrateJob {
         else
           families[g].calibration = kept;
       }
-      // Bases planned over a delay the hand does not have are planned again for the next round; what their
-      // family learned belongs to the old base and is dropped from its fits (practice.lncd keeps the throws).
-      const std::vector<std::size_t> replanned = r + 1 < a_.rounds
-                                                     ? replan_families(*mf.model, families, r, configured)
-                                                     : std::vector<std::size_t>{};
-      for (std::size_t g : replanned) paths[g].clear(), practice[g].clear();
+      // Bases planned over a delay the hand does not have are planned again for the next round (their
+      // earlier throws leave the fits then; practice.lncd keeps them).
+      const int replanned = r + 1 < a_.rounds ? replan_families(*mf.model, families, r, configured) : 0;
       say(fmt::format("round {}/{}: landing error median {:.0f} mm", r + 1, a_.rounds, median * 1e3));
       json round = {{"round", r + 1},
                     {"throws", targets.size()},
@@ -679,7 +679,7 @@ class CalibrateJob {
                     {"calibration_throws", static_cast<int>(total)},
                     {"release_delay", delay_json(delay_)},
                     {"release_delay_measured", delay_json(measured_)},
-                    {"families_replanned", replanned.size()},
+                    {"families_replanned", replanned},
                     {"fits", fits},
                     {"results", (fs::path(ea.out) / "results.json").string()}};
       // The fields of a single calibration, as before families (scripts read them).
@@ -832,6 +832,7 @@ class CalibrateJob {
     return g < families.size() && families[g].path_residual ? families[g].path_residual->throws : 0;
   }
   struct PracticePath {
+    int round = 0;                // 1-based
     throwing::MeasuredPath path;  // the model's palm alone (less the residual the throw was planned with)
     double release_time_s = 0, plane_y = 0;
     Vec3 landing{};
@@ -869,9 +870,8 @@ class CalibrateJob {
     int dropped = 0;
     for (const auto& t : res.throws) {
       if (!t.release_delay_s) continue;
-      const double d = *t.release_delay_s;
-      if (std::isfinite(d) && d > 0 && d <= 2.0)
-        delays_.push_back(d);
+      if (throwing::plausible_release_delay(*t.release_delay_s))
+        delays_.push_back(*t.release_delay_s);
       else
         ++dropped;
     }
@@ -1028,8 +1028,7 @@ class CalibrateJob {
     f.centre = c;
     f.made_with = fmt::format(
         "lancio throw calibrate: family {} of {}, planned for ({:.3f}, {:.3f}, {:.3f}) from {} over the "
-        "release "
-        "delay {}; the model predicts a miss of {:.0f} mm",
+        "release delay {}; the model predicts a miss of {:.0f} mm",
         i + 1, n, c[0], c[1], c[2], from, throwing::describe(limits_.release_delay),
         r->expected_miss_m * 1e3);
     say(f.made_with);
@@ -1046,11 +1045,10 @@ class CalibrateJob {
   // a base without a recorded one: the configuration's) are planned again over it, from the same centres,
   // before the next round. A base planned for a 25 ms spread that the hand does not have trades its aim for
   // it (on ideal, the far families' bases fell short). Bases from --families-from are the user's, kept.
-  // Returns the families planned again.
-  std::vector<std::size_t> replan_families(const model::Model& m,
-                                           std::vector<throwing::ThrowFamily>& families, int round,
-                                           const planner::Limits& configured) const {
-    std::vector<std::size_t> replanned;
+  // Returns how many were planned again.
+  int replan_families(const model::Model& m, std::vector<throwing::ThrowFamily>& families, int round,
+                      const planner::Limits& configured) const {
+    int replanned = 0;
     if (!delay_ || !a_.families_from.empty() || families.empty()) return replanned;
     std::unique_ptr<planner::ForwardModel> fm;
     for (std::size_t g = 0; g < families.size(); ++g) {
@@ -1066,14 +1064,14 @@ class CalibrateJob {
                                  round + 1, throwing::describe(planned));
       f.planned_after_round = round + 1;
       families[g] = std::move(f);  // no calibration, no path residual: those were the old base's
-      replanned.push_back(g);
+      ++replanned;
     }
-    if (replanned.empty()) return replanned;
+    if (replanned == 0) return replanned;
     write_families(families);
     say(
         fmt::format("round {}/{}: {} of {} family bases planned again over the measured release delay; their "
                     "earlier practice throws leave their fits",
-                    round + 1, a_.rounds, replanned.size(), families.size()));
+                    round + 1, a_.rounds, replanned, families.size()));
     return replanned;
   }
 

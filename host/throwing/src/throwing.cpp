@@ -249,13 +249,17 @@ std::vector<std::pair<double, double>> ReleaseDelay::nodes(int n) const {
   return out;
 }
 
+bool plausible_release_delay(double d) {
+  return std::isfinite(d) && d > 0 && d <= 2.0;
+}
+
 namespace {
 // A stored delay distribution that is one (what: the field, for the message).
 void check_release_delay(const ReleaseDelay& r, const char* what) {
   if (!std::isfinite(r.mean_s) || !std::isfinite(r.sd_s) || !std::isfinite(r.min_s) ||
       !std::isfinite(r.max_s))
     throw std::invalid_argument(fmt::format("{}: not finite", what));
-  if (!(r.min_s > 0) || !(r.max_s <= 2.0) || !(r.min_s <= r.max_s))
+  if (!plausible_release_delay(r.min_s) || !plausible_release_delay(r.max_s) || !(r.min_s <= r.max_s))
     throw std::invalid_argument(
         fmt::format("{} min_s {} / max_s {}: expected 0 < min_s <= max_s <= 2 s", what, r.min_s, r.max_s));
   if (!(r.mean_s >= r.min_s && r.mean_s <= r.max_s))
@@ -275,7 +279,7 @@ ReleaseDelay delay_of(const nlohmann::json& j) {
 std::optional<MeasuredReleaseDelay> measure_release_delay(const std::vector<double>& delays_s,
                                                           int min_throws) {
   for (double d : delays_s)
-    if (!std::isfinite(d) || !(d > 0) || d > 2.0)
+    if (!plausible_release_delay(d))
       throw std::invalid_argument(
           fmt::format("release delay {} s: not a measured delay (0 < delay <= 2 s)", d));
   if (delays_s.empty() || static_cast<int>(delays_s.size()) < min_throws) return std::nullopt;

@@ -132,8 +132,10 @@ struct MeasuredReleaseDelay {
   std::string fitted_with;  // provenance (free text)
 };
 inline constexpr int kMinReleaseDelayThrows = 10;
+// Whether d (s) can be a hand's release delay: finite, in (0, 2] s (else a release misread).
+bool plausible_release_delay(double d);
 // The distribution of delays_s (s); nullopt with fewer than min_throws. Throws std::invalid_argument when a
-// delay is not finite or outside (0, 2] s (not a release delay: a measurement gone wrong).
+// delay is not plausible_release_delay (a measurement gone wrong).
 std::optional<MeasuredReleaseDelay> measure_release_delay(const std::vector<double>& delays_s,
                                                           int min_throws = kMinReleaseDelayThrows);
 std::string to_json(const MeasuredReleaseDelay& d);
